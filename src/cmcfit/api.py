@@ -1,0 +1,206 @@
+"""The notebook-level API: read trials, fit a hand, compute angles, save and load models.
+
+The command-line tool is a thin layer over these functions.
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> import cmcfit
+>>> from cmcfit.simulate import PhantomOptions
+>>> out = pathlib.Path(tempfile.mkdtemp())
+>>> truth = cmcfit.simulate_cohort(out, options=PhantomOptions(n_samples=600), sides=("right",))
+>>> hand = truth["hands"][0]
+>>> result = cmcfit.fit([out / t for t in hand["trials"]], marker_map=out / "protocol_right.toml",
+...                     restarts=2)
+>>> result.model.side, result.n_samples > 500
+('right', True)
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from cmcfit.costs import Weights
+from cmcfit.errors import InputError
+from cmcfit.fit import fit_hand
+from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
+from cmcfit.io.results import read_json, write_angles_csv, write_json
+from cmcfit.model import FitResult, JointModel
+from cmcfit.motion import RelativeMotion, relative_motion
+from cmcfit.presets import PROTOCOL, AxisReference
+
+__all__ = [
+    "JointAngles",
+    "prepare",
+    "fit",
+    "angles",
+    "save_model",
+    "load_model",
+    "resolve_side",
+]
+
+TrialLike = "Trial | str | os.PathLike"
+
+
+@dataclass(frozen=True)
+class JointAngles:
+    """Joint angles of a trial under a model.
+
+    Attributes
+    ----------
+    time_s : ndarray, shape (n_samples,)
+        Sample times of the trial, s.
+    theta : ndarray, shape (n_samples, 3)
+        (θ1 FE, θ2 PS, θ3 AA), radians; NaN where a marker was missing.
+    source : str
+    """
+
+    time_s: np.ndarray
+    theta: np.ndarray
+    source: str
+
+    @property
+    def degrees(self) -> np.ndarray:
+        """(θ1, θ2, θ3) in degrees, shape (n_samples, 3)."""
+        return np.rad2deg(self.theta)
+
+    def to_csv(self, path: str | os.PathLike) -> None:
+        """Write ``time_s,fe_deg,ps_deg,aa_deg`` (NaN where missing), atomically."""
+        write_angles_csv(path, self.time_s, self.degrees)
+
+
+def _trial(t: "Trial | str | os.PathLike") -> Trial:
+    return t if isinstance(t, Trial) else read_trial(t)
+
+
+def resolve_side(side: str | None, marker_map: MarkerMap) -> str:
+    """The side to use: the argument, else the protocol file's, else right."""
+    chosen = side or marker_map.side or "right"
+    if chosen not in ("right", "left"):
+        raise InputError(None, f"side must be 'right' or 'left', got {chosen!r}")
+    if side and marker_map.side and side != marker_map.side:
+        raise InputError(marker_map.source, f"protocol says side {marker_map.side!r} but "
+                                            f"{side!r} was asked for")
+    return chosen
+
+
+def prepare(
+    trial: "Trial | str | os.PathLike",
+    *,
+    marker_map: "MarkerMap | str | os.PathLike | None" = None,
+    side: str | None = None,
+) -> RelativeMotion:
+    """Read a trial (if a path) and prepare its relative motion.
+
+    Parameters
+    ----------
+    trial : Trial or path
+    marker_map : MarkerMap, ``--map`` string, protocol TOML path, or None (H1..T3 labels)
+    side : {"right", "left"}, optional
+        Left hands are mirrored into the right-hand frame.
+
+    Returns
+    -------
+    RelativeMotion
+    """
+    mm = resolve_map(marker_map)
+    side = resolve_side(side, mm)
+    tr = _trial(trial)
+    return relative_motion(mm.apply(tr), mirror=(side == "left"), source=tr.source)
+
+
+def _reference(mm: MarkerMap, reference: AxisReference | None) -> AxisReference:
+    if reference is not None:
+        return reference
+    if mm.fe_reference is None and mm.aa_reference is None:
+        return PROTOCOL
+    return AxisReference(
+        fe_hand=np.asarray(mm.fe_reference if mm.fe_reference else PROTOCOL.fe_hand),
+        aa_thumb=np.asarray(mm.aa_reference if mm.aa_reference else PROTOCOL.aa_thumb),
+        name=f"protocol file {mm.source}",
+    )
+
+
+def fit(
+    trials: "Sequence[Trial | str | os.PathLike]",
+    *,
+    side: str | None = None,
+    marker_map: "MarkerMap | str | os.PathLike | None" = None,
+    weights: Weights | None = None,
+    reference: AxisReference | None = None,
+    restarts: int = 10,
+    seed: int = 0,
+    method: str = "anatomy",
+) -> FitResult:
+    """Fit the CMC joint model of one hand from one or two repetitions.
+
+    Parameters
+    ----------
+    trials : sequence of Trial or path
+        One or two calibration repetitions of the same hand.
+    side : {"right", "left"}, optional
+        Default: the protocol file's side, else right.
+    marker_map : MarkerMap, ``--map`` string, protocol TOML path, or None
+    weights : Weights, optional
+        Anatomy cost weights (σ2 = 5°, µd = 5 mm, σd = 5 mm).
+    reference : AxisReference, optional
+        Hemisphere centres and sign convention (default: the protocol file's, else
+        :data:`cmcfit.presets.PROTOCOL`).
+    restarts : int
+    seed : int
+    method : str
+
+    Returns
+    -------
+    FitResult
+    """
+    if not 1 <= len(trials) <= 2:
+        raise InputError(None, f"expected one or two repetitions, got {len(trials)}")
+    mm = resolve_map(marker_map)
+    side = resolve_side(side, mm)
+    motions = [prepare(t, marker_map=mm, side=side) for t in trials]
+    return fit_hand(motions, side=side, method=method, weights=weights,
+                    reference=_reference(mm, reference), restarts=restarts, seed=seed)
+
+
+def angles(
+    model: JointModel,
+    trial: "Trial | str | os.PathLike",
+    *,
+    marker_map: "MarkerMap | str | os.PathLike | None" = None,
+) -> JointAngles:
+    """Apply a fitted model to any trial of the same hand.
+
+    Parameters
+    ----------
+    model : JointModel
+    trial : Trial or path
+    marker_map : as in :func:`fit`
+
+    Returns
+    -------
+    JointAngles
+        One row per sample of the trial; NaN where a marker was missing.
+    """
+    tr = _trial(trial)
+    mm = resolve_map(marker_map)
+    motion = relative_motion(mm.apply(tr), mirror=model.mirrored, source=tr.source,
+                             min_samples=1)
+    theta = np.full((tr.n_samples, 3), np.nan)
+    theta[motion.keep] = model.angles(motion)
+    return JointAngles(time_s=np.asarray(tr.time_s), theta=theta, source=tr.source)
+
+
+def save_model(result: FitResult, path: str | os.PathLike) -> None:
+    """Write a model file (JSON, schema ``cmcfit.model/1``) atomically."""
+    write_json(path, result.to_dict())
+
+
+def load_model(path: str | os.PathLike) -> JointModel:
+    """Read the kinematic model from a model file."""
+    return JointModel.from_dict(read_json(path), source=str(Path(path)))

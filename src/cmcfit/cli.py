@@ -1,0 +1,247 @@
+"""Command-line interface: parse, call the library, write. Nothing else lives here.
+
+User errors (bad files, bad options, data that cannot be fitted) end with a one-line message on
+stderr and exit code 2; no output file is left behind.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from pathlib import Path
+
+import click
+import numpy as np
+
+from cmcfit.errors import CmcfitError
+
+log = logging.getLogger("cmcfit")
+
+
+def _vector(text: str | None, name: str) -> np.ndarray | None:
+    if text is None:
+        return None
+    try:
+        v = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        raise click.BadParameter(f"expected three numbers x,y,z, got {text!r}",
+                                 param_hint=name) from None
+    if v.shape != (3,) or not np.all(np.isfinite(v)) or not np.linalg.norm(v) > 0:
+        raise click.BadParameter(f"expected a non-zero direction x,y,z, got {text!r}",
+                                 param_hint=name)
+    return v
+
+
+def _map_spec(text: str | None) -> str | Path | None:
+    if text is None:
+        return None
+    if "=" not in text:
+        return Path(text)
+    return text
+
+
+def _fmt_vec(v: np.ndarray) -> str:
+    return "[" + ", ".join(f"{x:+.4f}" for x in v) + "]"
+
+
+def summary_lines(result, *, label: str = "") -> list[str]:
+    """Human summary of a fit (for the terminal)."""
+    m = result.model
+    rom = result.rom_deg
+    c = result.evaluation.terms
+    where = "distal to" if m.d_mm >= 0 else "proximal to"
+    reps = result.repetitions
+    agree = ", ".join(f"{r['restarts_agreeing']}/{result.optimizer['restarts']}" for r in reps)
+    lines = [
+        f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} samples"
+        f" from {len(reps)} repetition(s), {result.n_dropped} dropped for missing markers",
+        f"  FE axis (hand TCS):  {_fmt_vec(m.fe_axis)}",
+        f"  AA axis (thumb TCS): {_fmt_vec(m.aa_axis)}",
+        f"  d = {m.d_mm:.2f} mm (AA axis {where} the FE axis), skew = {result.skew_deg:.1f} deg",
+        f"  RoM: FE {rom['fe']:.1f} deg, AA {rom['aa']:.1f} deg, PS {rom['ps']:.1f} deg",
+        f"  rms = {result.rms_mm:.3f} mm; cost = {c['total']:.4f} (ps {c['ps']:.4f}, "
+        f"rom {c['rom']:.4f}, d {c['d']:.4f})",
+        f"  search: {result.optimizer['restarts']} restarts, best reached by {agree}"
+        + (f"; cross-validation kept repetition {result.cross_validation['choice'] + 1}"
+           if len(reps) == 2 else ""),
+        f"  time: {result.elapsed_s:.1f} s",
+    ]
+    return lines
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="cmcfit")
+@click.option("-v", "--verbose", count=True, help="More log output (-vv for debug).")
+def cli(verbose: int) -> None:
+    """Subject-specific thumb CMC joint models from surface-marker motion capture."""
+    level = logging.WARNING - 10 * min(verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+
+
+@cli.command()
+@click.argument("trials", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--side", type=click.Choice(["right", "left"]), default=None,
+              help="Hand side (default: the protocol file's, else right). Left hands are "
+                   "mirrored into the right-hand frame.")
+@click.option("--map", "map_", metavar="H1=LABEL,...|PROTOCOL.toml", default=None,
+              help="File labels of H1, H2, H3, T1, T2, T3, or a TOML marker-protocol file.")
+@click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
+              help="Model file to write (JSON).")
+@click.option("--restarts", type=click.IntRange(min=1), default=10, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--sigma-ps-deg", type=float, default=5.0, show_default=True,
+              help="σ2 of the anatomy cost, degrees.")
+@click.option("--mu-d-mm", type=float, default=5.0, show_default=True,
+              help="µd of the anatomy cost, mm.")
+@click.option("--sigma-d-mm", type=float, default=5.0, show_default=True,
+              help="σd of the anatomy cost, mm.")
+@click.option("--fe-reference", metavar="X,Y,Z", default=None,
+              help="Reference FE direction in the hand TCS (search hemisphere and sign).")
+@click.option("--aa-reference", metavar="X,Y,Z", default=None,
+              help="Reference AA direction in the thumb TCS (search hemisphere and sign).")
+def fit(trials, side, map_, output, restarts, seed, sigma_ps_deg, mu_d_mm, sigma_d_mm,
+        fe_reference, aa_reference) -> None:
+    """Fit the CMC joint model of one hand from one or two calibration repetitions."""
+    from cmcfit.api import fit as fit_api
+    from cmcfit.api import save_model
+    from cmcfit.costs import Weights
+    from cmcfit.presets import reference_from
+
+    if len(trials) > 2:
+        raise click.UsageError(f"expected one or two repetitions, got {len(trials)}")
+    try:
+        weights = Weights(sigma_ps_deg=sigma_ps_deg, mu_d_mm=mu_d_mm, sigma_d_mm=sigma_d_mm)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from None
+    fe = _vector(fe_reference, "--fe-reference")
+    aa = _vector(aa_reference, "--aa-reference")
+    reference = None if fe is None and aa is None else reference_from(fe, aa)
+    result = fit_api(list(trials), side=side, marker_map=_map_spec(map_), weights=weights,
+                     reference=reference, restarts=restarts, seed=seed)
+    if output is not None:
+        save_model(result, output)
+    for line in summary_lines(result):
+        click.echo(line)
+    if output is not None:
+        click.echo(f"  wrote {output}")
+
+
+@cli.command()
+@click.argument("model", type=click.Path(path_type=Path))
+@click.argument("trial", type=click.Path(path_type=Path))
+@click.option("--map", "map_", metavar="H1=LABEL,...|PROTOCOL.toml", default=None,
+              help="File labels of the six markers, or a TOML marker-protocol file.")
+@click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
+              help="Angles CSV to write: time_s, fe_deg, ps_deg, aa_deg.")
+def angles(model, trial, map_, output) -> None:
+    """Joint angles of any trial of a hand under its fitted MODEL."""
+    from cmcfit.api import angles as angles_api
+    from cmcfit.api import load_model
+
+    jm = load_model(model)
+    ja = angles_api(jm, trial, marker_map=_map_spec(map_))
+    ja.to_csv(output)
+    n_missing = int(np.sum(~np.isfinite(ja.theta[:, 0])))
+    click.echo(f"{trial}: {ja.theta.shape[0]} samples ({n_missing} NaN for missing markers); "
+               f"wrote {output}")
+
+
+@cli.command()
+@click.argument("outdir", type=click.Path(path_type=Path))
+@click.option("--subjects", type=click.IntRange(min=1), default=1, show_default=True)
+@click.option("--samples", type=click.IntRange(min=200), default=4500, show_default=True,
+              help="Samples per repetition.")
+@click.option("--rate-hz", type=float, default=100.0, show_default=True)
+@click.option("--noise-mm", type=float, default=0.2, show_default=True,
+              help="SD of white marker noise, mm.")
+@click.option("--sta-mm", type=float, default=0.5, show_default=True,
+              help="SD of the smooth soft-tissue artifact, mm.")
+@click.option("--gap-fraction", type=float, default=0.02, show_default=True,
+              help="Share of samples lost to occlusion gaps.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--format", "fmt", type=click.Choice(["trc", "c3d", "csv"]), default="trc",
+              show_default=True)
+def simulate(outdir, subjects, samples, rate_hz, noise_mm, sta_mm, gap_fraction, seed,
+             fmt) -> None:
+    """Write phantom calibration trials with a known ground truth (truth.json) to OUTDIR."""
+    from cmcfit.simulate import PhantomOptions, simulate_cohort
+
+    try:
+        opts = PhantomOptions(n_samples=samples, rate_hz=rate_hz, noise_mm=noise_mm,
+                              sta_mm=sta_mm, gap_fraction=gap_fraction)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from None
+    truth = simulate_cohort(outdir, n_subjects=subjects, options=opts, seed=seed, fmt=fmt)
+    n = len(truth["hands"])
+    click.echo(f"wrote {2 * n} trials of {n} hands ({subjects} subjects) and truth.json "
+               f"to {outdir}")
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle between two lines (sign-free), degrees."""
+    c = abs(float(np.dot(a, b)) / (np.linalg.norm(a) * np.linalg.norm(b)))
+    return float(np.degrees(np.arccos(min(c, 1.0))))
+
+
+@cli.command()
+@click.argument("outdir", type=click.Path(path_type=Path), default=Path("cmcfit-demo"))
+@click.option("--samples", type=click.IntRange(min=200), default=4500, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+def demo(outdir, samples, seed) -> None:
+    """Simulate one subject's two hands, fit them, and print what was found next to the truth."""
+    from cmcfit.api import fit as fit_api
+    from cmcfit.api import save_model
+    from cmcfit.simulate import PhantomOptions, simulate_cohort
+
+    t0 = time.perf_counter()
+    click.echo(f"Simulating one subject (right and left hand, two repetitions each, "
+               f"{samples} samples) in {outdir} ...")
+    truth = simulate_cohort(outdir, n_subjects=1, options=PhantomOptions(n_samples=samples),
+                            seed=seed)
+    for hand in truth["hands"]:
+        side = hand["side"]
+        result = fit_api([outdir / t for t in hand["trials"]],
+                         marker_map=outdir / f"protocol_{side}.toml", seed=seed)
+        path = outdir / f"{hand['subject']}_{side}_model.json"
+        save_model(result, path)
+        click.echo("")
+        for line in summary_lines(result, label=f"{hand['subject']} "):
+            click.echo(line)
+        m = result.model
+        rom, trom = result.rom_deg, hand["rom_deg"]
+        click.echo("  against the truth:")
+        click.echo(f"    FE axis off by {_angle_deg(m.fe_axis, np.array(hand['fe_axis'])):.1f} "
+                   f"deg, AA axis off by "
+                   f"{_angle_deg(m.aa_axis, np.array(hand['aa_axis'])):.1f} deg")
+        click.echo(f"    d {m.d_mm:.2f} mm (true {hand['d_mm']:.2f}), skew "
+                   f"{result.skew_deg:.1f} deg (true {hand['skew_deg']:.1f})")
+        click.echo(f"    RoM FE {rom['fe']:.1f} / AA {rom['aa']:.1f} / PS {rom['ps']:.1f} deg "
+                   f"(true {trom['fe']:.1f} / {trom['aa']:.1f} / {trom['ps']:.1f})")
+        click.echo(f"  wrote {path}")
+    click.echo(f"\nDone in {time.perf_counter() - t0:.1f} s. Trials, truth.json and models are "
+               f"in {outdir}/")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``cmcfit`` console script."""
+    try:
+        cli.main(args=argv, prog_name="cmcfit", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.ClickException as exc:
+        exc.show()
+        sys.exit(2)
+    except click.exceptions.Abort:
+        click.echo("Aborted.", err=True)
+        sys.exit(130)
+    except CmcfitError as exc:
+        click.echo(f"cmcfit: error: {exc}", err=True)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        click.echo("Interrupted.", err=True)
+        sys.exit(130)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

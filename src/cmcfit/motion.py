@@ -1,0 +1,175 @@
+"""Relative motion of the thumb metacarpal in the hand TCS, prepared once per repetition.
+
+:func:`relative_motion` turns the six protocol markers of a trial into what every cost evaluation
+needs: the measured orientations ``Rm(k)``, the three thumb markers in the hand TCS, and the O(N)
+sums of the location least squares that do not depend on the candidate axes (design.md §1 step 4).
+Everything here is computed once; the search only reads it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cmcfit.errors import FitError
+from cmcfit.frames import mirror_lab, points_in_frame, relative_pose, tcs_from_markers
+
+__all__ = ["RelativeMotion", "relative_motion", "concatenate", "MIN_SAMPLES"]
+
+#: Fewest usable samples a repetition may have.
+MIN_SAMPLES = 100
+
+
+@dataclass(frozen=True)
+class RelativeMotion:
+    """Measured thumb motion relative to the hand, with the precomputed least-squares sums.
+
+    Attributes
+    ----------
+    R : ndarray, shape (n, 3, 3)
+        ``Rm(k)``, thumb TCS orientation in the hand TCS, for the usable samples.
+    p : ndarray, shape (n, 3, 3)
+        ``pm1..pm3(k)``: T1, T2, T3 in the hand TCS, mm (axis 1 is the marker).
+    keep : ndarray of bool, shape (n_samples,)
+        Which samples of the source trial are usable (all six markers present, frames defined).
+    offset : ndarray, shape (3,)
+        Mean thumb-marker position in the hand TCS, mm. The sums below are of the positions
+        relative to it (``pmi − offset``), which keeps the normal equations well scaled.
+    p_sum : ndarray, shape (n, 3)
+        ``Σ_i (pmi(k) − offset)``, mm.
+    sum_R : ndarray, shape (3, 3)
+        ``Σ_k Rm(k)``.
+    sum_p : ndarray, shape (3,)
+        ``Σ_k Σ_i (pmi(k) − offset)``, mm (zero up to rounding).
+    sum_Rtp : ndarray, shape (3, 3)
+        Row i is ``Σ_k Rm(k)^T (pmi(k) − offset)``, mm.
+    sum_pp : float
+        ``Σ_k Σ_i |pmi(k) − offset|²``, mm².
+    source : str
+        What the data came from (for messages).
+    mirrored : bool
+        True if the lab coordinates were mirrored (a left hand).
+    """
+
+    R: np.ndarray
+    p: np.ndarray
+    keep: np.ndarray
+    offset: np.ndarray
+    p_sum: np.ndarray
+    sum_R: np.ndarray
+    sum_p: np.ndarray
+    sum_Rtp: np.ndarray
+    sum_pp: float
+    source: str = "<memory>"
+    mirrored: bool = False
+
+    @property
+    def n(self) -> int:
+        """Number of usable samples."""
+        return int(self.R.shape[0])
+
+    @property
+    def n_dropped(self) -> int:
+        """Samples of the source dropped because a marker was missing or a frame undefined."""
+        return int(self.keep.size - self.n)
+
+    @classmethod
+    def from_arrays(
+        cls,
+        R: np.ndarray,
+        p: np.ndarray,
+        keep: np.ndarray | None = None,
+        *,
+        source: str = "<memory>",
+        mirrored: bool = False,
+    ) -> "RelativeMotion":
+        """Build from ``Rm`` (n, 3, 3) and the thumb markers in the hand TCS (n, 3, 3), mm."""
+        R = np.ascontiguousarray(R, dtype=float)
+        p = np.ascontiguousarray(p, dtype=float)
+        if keep is None:
+            keep = np.ones(R.shape[0], dtype=bool)
+        offset = p.mean(axis=(0, 1))
+        pc = p - offset
+        p_sum = pc.sum(axis=1)
+        return cls(
+            R=R,
+            p=p,
+            keep=np.asarray(keep, dtype=bool),
+            offset=offset,
+            p_sum=p_sum,
+            sum_R=R.sum(axis=0),
+            sum_p=p_sum.sum(axis=0),
+            sum_Rtp=np.einsum("nji,nmj->mi", R, pc),
+            sum_pp=float(np.einsum("nmi,nmi->", pc, pc)),
+            source=source,
+            mirrored=mirrored,
+        )
+
+
+def relative_motion(
+    markers: np.ndarray,
+    *,
+    mirror: bool = False,
+    source: str = "<memory>",
+    min_samples: int = MIN_SAMPLES,
+) -> RelativeMotion:
+    """Prepare one repetition from the six protocol markers.
+
+    Parameters
+    ----------
+    markers : ndarray, shape (n_samples, 6, 3)
+        H1, H2, H3, T1, T2, T3 in the lab frame, mm; NaN where missing.
+    mirror : bool
+        Mirror the lab coordinates first (left hand, design.md §2).
+    source : str
+        Name of the data for messages.
+    min_samples : int
+        Fewest usable samples accepted (a fit needs ``MIN_SAMPLES``; applying a model, one).
+
+    Returns
+    -------
+    RelativeMotion
+
+    Raises
+    ------
+    FitError
+        If fewer than ``min_samples`` samples are usable, naming why (missing markers or
+        collinear markers).
+    """
+    m = np.asarray(markers, dtype=float)
+    if m.ndim != 3 or m.shape[1:] != (6, 3):
+        raise FitError(source, f"expected markers with shape (n_samples, 6, 3), got {m.shape}")
+    if mirror:
+        m = mirror_lab(m)
+    present = np.all(np.isfinite(m), axis=(1, 2))
+    R_lab_hand, o_hand, ok_h = tcs_from_markers(m[:, 0], m[:, 1], m[:, 2])
+    R_lab_thumb, o_thumb, ok_t = tcs_from_markers(m[:, 3], m[:, 4], m[:, 5])
+    keep = present & ok_h & ok_t
+    n = int(keep.sum())
+    if n < max(min_samples, 1):
+        if not present.any():
+            why = "no sample has all six markers (H1..H3, T1..T3)"
+        elif not (present & ok_h).any():
+            why = "the hand markers H1, H2, H3 are collinear in every sample"
+        elif not (present & ok_t).any():
+            why = "the thumb markers T1, T2, T3 are collinear in every sample"
+        else:
+            why = f"only {n} usable samples (at least {min_samples} needed)"
+        raise FitError(source, why)
+    R, _ = relative_pose(R_lab_hand[keep], o_hand[keep], R_lab_thumb[keep], o_thumb[keep])
+    p = points_in_frame(R_lab_hand[keep], o_hand[keep], m[keep, 3:6])
+    return RelativeMotion.from_arrays(R, p, keep, source=source, mirrored=mirror)
+
+
+def concatenate(parts: "list[RelativeMotion]") -> RelativeMotion:
+    """Join repetitions of the same hand into one data set (sums add)."""
+    if len(parts) == 1:
+        return parts[0]
+    return RelativeMotion.from_arrays(
+        np.concatenate([q.R for q in parts]),
+        np.concatenate([q.p for q in parts]),
+        np.concatenate([q.keep for q in parts]),
+        source=" + ".join(q.source for q in parts),
+        mirrored=parts[0].mirrored,
+    )
