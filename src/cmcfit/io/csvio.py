@@ -1,0 +1,264 @@
+"""Read and write marker trials as CSV files.
+
+Layout::
+
+    # units: mm
+    # rate_hz: 100
+    time,H1_x,H1_y,H1_z,H2_x,H2_y,H2_z,...
+    0.00,12.5,40.1,-3.2,,,,...
+    0.01,12.6,40.0,-3.1,NaN,NaN,NaN,...
+
+- Optional comment lines starting with ``#`` come first. Two are understood, written
+  ``# key: value`` (``=`` also works, keys in any case): ``units`` (``mm``, ``cm`` or ``m``; the
+  default is ``mm``) and ``rate_hz`` (the sampling rate, Hz). Other comments are ignored, and so
+  are blank lines and comment lines further down.
+- A header row: the column ``time`` (seconds; ``time_s`` is also accepted) first, then three
+  columns ``<label>_x,<label>_y,<label>_z`` per marker, in that order. A label may itself contain
+  underscores; the suffix after the last one names the axis (``x``/``y``/``z``, any case).
+- One row per sample: the time, then the coordinates in the stated unit, lab frame. An empty cell
+  or ``NaN`` is a gap; a row that stops early has gaps in the missing trailing cells.
+- Without a ``rate_hz`` line the rate comes from the median time step (refined as the mean of
+  the steps within 1 % of the median, so that printed times round less and dropped rows do not
+  count).
+
+Positions are converted to mm on reading (``Trial.units`` keeps the stored unit). The writer
+writes mm with six decimals, both comment lines, blank cells for gaps, atomically.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import math
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+from cmcfit.errors import InputError
+from cmcfit.io.trial import Trial
+
+__all__ = ["read_csv", "write_csv"]
+
+logger = logging.getLogger(__name__)
+
+_LINE_BREAK = re.compile(r"\r\n|\r|\n")
+_COMMENT_KEY = re.compile(r"#\s*([A-Za-z_]+)\s*[:=]\s*(.*?)\s*$")
+_TIME_COLUMNS = ("time", "time_s")
+
+
+def _labels_from_header(path: Path, cells: list[str]) -> list[str]:
+    if not cells or cells[0].lower() not in _TIME_COLUMNS:
+        got = cells[0] if cells else ""
+        raise InputError(path, f"header row must start with a 'time' column, got {got!r}")
+    columns = cells[1:]
+    if not columns:
+        raise InputError(path, "header row names no marker columns")
+    if len(columns) % 3:
+        raise InputError(
+            path, f"header row has {len(columns)} coordinate columns, not a multiple of 3"
+        )
+    labels = []
+    for i in range(0, len(columns), 3):
+        triple = columns[i : i + 3]
+        stems = []
+        for column, axis in zip(triple, "xyz"):
+            stem, sep, suffix = column.rpartition("_")
+            if not sep or not stem or suffix.lower() != axis:
+                raise InputError(
+                    path,
+                    f"header column {i + 2 + 'xyz'.index(axis)} is {column!r}; expected "
+                    f"'<label>_{axis}' (columns come as <label>_x,<label>_y,<label>_z)",
+                )
+            stems.append(stem)
+        if len(set(stems)) != 1:
+            raise InputError(path, f"columns {', '.join(triple)} do not name one marker")
+        labels.append(stems[0])
+    return labels
+
+
+def _split(path: Path, lineno: int, line: str) -> list[str]:
+    try:
+        return [c.strip() for c in next(csv.reader([line], strict=True))]
+    except csv.Error as exc:
+        raise InputError(path, f"line {lineno}: not a CSV row ({exc})") from None
+
+
+def _number(path: Path, lineno: int, cell: str, what: str) -> float:
+    try:
+        return float(cell)
+    except ValueError:
+        raise InputError(path, f"line {lineno}: {what} {cell!r} is not a number") from None
+
+
+def read_csv(path: str | os.PathLike) -> Trial:
+    """Read a marker trial from a CSV file (layout in the module docstring).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The ``.csv`` file (UTF-8 text). It is only read.
+
+    Returns
+    -------
+    Trial
+        ``markers`` of shape (n_samples, n_markers, 3), lab frame, mm (converted from the stored
+        unit), NaN for gaps; ``time_s`` from the time column, s; ``units`` the stored unit.
+
+    Raises
+    ------
+    InputError
+        If the file is missing, empty, not UTF-8, has a malformed header, a cell that is not a
+        number, no data rows, only gaps, or a rate that is not positive (stated or inferred).
+    """
+    from cmcfit.io import check_has_data, read_input_text, unit_scale
+
+    path = Path(path)
+    text = read_input_text(path)
+    lines = _LINE_BREAK.split(text)
+
+    settings: dict[str, tuple[int, str]] = {}
+    index = 0
+    while index < len(lines) and (not lines[index].strip() or lines[index].lstrip()[:1] == "#"):
+        match = _COMMENT_KEY.match(lines[index].strip())
+        if match:
+            settings[match.group(1).lower()] = (index + 1, match.group(2))
+        index += 1
+    if index == len(lines):
+        raise InputError(path, "no header row (only comments or blank lines)")
+
+    header = _split(path, index + 1, lines[index])
+    while header and not header[-1]:
+        header.pop()
+    labels = _labels_from_header(path, header)
+    n_markers = len(labels)
+    n_cells = 1 + 3 * n_markers
+
+    units = "mm"
+    if "units" in settings:
+        units = settings["units"][1]
+    mm_per_unit = unit_scale(path, units)
+    rate_hz: float | None = None
+    if "rate_hz" in settings:
+        lineno, value = settings["rate_hz"]
+        rate_hz = _number(path, lineno, value, "rate_hz")
+        if not math.isfinite(rate_hz) or rate_hz <= 0:
+            raise InputError(path, f"rate_hz must be positive, got {value!r}")
+
+    times: list[float] = []
+    rows: list[list[float]] = []
+    for lineno, line in enumerate(lines[index + 1 :], start=index + 2):
+        if not line.strip() or line.lstrip()[:1] == "#":
+            continue
+        cells = _split(path, lineno, line)
+        if len(cells) > n_cells and any(cells[n_cells:]):
+            raise InputError(
+                path,
+                f"line {lineno}: {len(cells) - 1} coordinates for {n_markers} markers "
+                f"(expected at most {3 * n_markers})",
+            )
+        if not cells or not cells[0]:
+            raise InputError(path, f"line {lineno}: no time value")
+        times.append(_number(path, lineno, cells[0], "time"))
+        row = [math.nan] * (3 * n_markers)
+        for j, cell in enumerate(cells[1:n_cells]):
+            if cell:
+                row[j] = _number(path, lineno, cell, "coordinate")
+        rows.append(row)
+    if not rows:
+        raise InputError(path, "no data rows")
+
+    time_s = np.asarray(times, dtype=float)
+    if not np.isfinite(time_s).all():
+        raise InputError(path, "the time column holds a value that is not finite")
+    if rate_hz is None:
+        rate_hz = _rate_from_times(path, time_s)
+    markers = np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3) * mm_per_unit
+    trial = Trial(
+        markers=markers,
+        labels=tuple(labels),
+        rate_hz=rate_hz,
+        source=str(path),
+        time_s=time_s,
+        units=units,
+        format="csv",
+        meta={"comments": {k: v for k, (_, v) in settings.items()}},
+    )
+    logger.debug(
+        "%s: %d samples of %d markers at %g Hz (%s)",
+        path,
+        trial.n_samples,
+        n_markers,
+        rate_hz,
+        units,
+    )
+    return check_has_data(trial)
+
+
+def _rate_from_times(path: Path, time_s: np.ndarray) -> float:
+    """Sampling rate, Hz, from sample times, s: 1 / the mean of the steps near the median."""
+    if len(time_s) < 2:
+        raise InputError(path, "one sample and no '# rate_hz:' line: cannot tell the rate")
+    steps = np.diff(time_s)
+    step = float(np.median(steps))
+    if not step > 0:
+        raise InputError(
+            path, f"the time column does not increase (median step {step:g} s): rate unknown"
+        )
+    # The mean of the steps near the median is less affected by the rounding of printed times
+    # than the median itself, and still ignores dropped rows.
+    step = float(np.mean(steps[np.abs(steps - step) <= 0.01 * step]))
+    return 1.0 / step
+
+
+def _check_labels(path: Path, labels: tuple[str, ...]) -> None:
+    for label in labels:
+        if not label.strip() or label != label.strip() or any(ch in label for ch in ',"\r\n'):
+            raise InputError(
+                path,
+                f"cannot write marker label {label!r} to CSV (empty, padded, "
+                "or holds a comma, quote or line break)",
+            )
+
+
+def _format(value: float) -> str:
+    return f"{value:.6f}" if math.isfinite(value) else ""
+
+
+def write_csv(path: str | os.PathLike, trial: Trial) -> None:
+    """Write a trial as a CSV file (layout in the module docstring), atomically.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Destination file; replaced atomically (temporary file in the same directory, then
+        :func:`os.replace`).
+    trial : Trial
+        Markers (n_samples, n_markers, 3), lab frame, mm. Written in mm with six decimals, gaps
+        as blank cells, with ``# units: mm`` and ``# rate_hz:`` comment lines.
+
+    Raises
+    ------
+    InputError
+        If a label cannot be written (empty, padded, or with a comma, quote or line break), or
+        the file cannot be written.
+    """
+    from cmcfit.io import atomic_write_bytes
+
+    path = Path(path)
+    _check_labels(path, trial.labels)
+    n, m = trial.n_samples, len(trial.labels)
+    lines = [
+        "# units: mm",
+        f"# rate_hz: {float(trial.rate_hz)!r}",
+        ",".join(["time"] + [f"{lab}_{axis}" for lab in trial.labels for axis in "xyz"]),
+    ]
+    flat = trial.markers.reshape(n, 3 * m)
+    times = np.asarray(trial.time_s, dtype=float)
+    for k in range(n):
+        cells = [_format(float(times[k]))]
+        cells.extend(_format(v) for v in flat[k].tolist())
+        lines.append(",".join(cells))
+    atomic_write_bytes(path, ("\n".join(lines) + "\n").encode("utf-8"))
+    logger.debug("%s: wrote %d samples of %d markers", path, n, m)
