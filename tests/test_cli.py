@@ -30,7 +30,7 @@ def test_fit_and_angles_commands(phantom_dir, tmp_path):
     hand = next(h for h in truth["hands"] if h["side"] == "left")
     model = tmp_path / "model.json"
     r = run("fit", *(out / t for t in hand["trials"]), "--side", "left", "--map",
-            out / "protocol_left.toml", "--restarts", "3", "-o", model)
+            out / "protocol_left.toml", "--search", "paper", "--restarts", "3", "-o", model)
     assert r.returncode == 0, r.stderr
     assert "FE axis" in r.stdout and "RoM" in r.stdout and "time:" in r.stdout
     data = json.loads(model.read_text())
@@ -42,7 +42,8 @@ def test_fit_and_angles_commands(phantom_dir, tmp_path):
     assert len(data["repetitions"]) == 2
     assert np.array(data["cross_validation"]["cost"]).shape == (2, 2)
     assert data["cross_validation"]["choice"] in (0, 1)
-    assert data["optimizer"]["restarts"] == 3
+    assert data["optimizer"]["search"] == "paper" and data["optimizer"]["restarts"] == 3
+    assert all(len(rep["restarts"]) == 3 for rep in data["repetitions"])
     assert data["weights"] == {"sigma_ps_deg": 5.0, "mu_d_mm": 5.0, "sigma_d_mm": 5.0}
     assert set(data["cost"]) == {"total", "ps", "rom", "d"}
 
@@ -74,6 +75,11 @@ def test_weights_and_map_string(phantom_dir, tmp_path):
     data = json.loads(model.read_text())
     assert data["weights"] == {"sigma_ps_deg": 4.0, "mu_d_mm": 3.0, "sigma_d_mm": 5.0}
     assert len(data["repetitions"]) == 1 and data["side"] == "right"
+    # the default search is the global one, and it says what it did
+    opt = data["optimizer"]
+    assert opt["search"] == "global"
+    assert opt["coarse_candidates"] == [opt["grid_per_axis"] ** 2]
+    assert opt["basins_within_1pct"][0] >= 1 and opt["evaluations"] > 0
 
 
 def test_simulate_command(tmp_path):

@@ -133,6 +133,7 @@ def fit(
     marker_map: "MarkerMap | str | os.PathLike | None" = None,
     weights: Weights | None = None,
     reference: AxisReference | None = None,
+    search: str = "global",
     restarts: int = 10,
     seed: int = 0,
     method: str = "anatomy",
@@ -151,7 +152,10 @@ def fit(
     reference : AxisReference, optional
         Hemisphere centres and sign convention (default: the protocol file's, else
         :data:`cmcfit.presets.PROTOCOL`).
+    search : {"global", "paper"}
+        The search over axis directions (:func:`cmcfit.fit.search_axes`).
     restarts : int
+        Restarts of the ``paper`` search.
     seed : int
     method : str
 
@@ -165,7 +169,8 @@ def fit(
     side = resolve_side(side, mm)
     motions = [prepare(t, marker_map=mm, side=side) for t in trials]
     return fit_hand(motions, side=side, method=method, weights=weights,
-                    reference=_reference(mm, reference), restarts=restarts, seed=seed)
+                    reference=_reference(mm, reference), search=search, restarts=restarts,
+                    seed=seed)
 
 
 def angles(

@@ -52,7 +52,9 @@ def summary_lines(result, *, label: str = "") -> list[str]:
     c = result.evaluation.terms
     where = "distal to" if m.d_mm >= 0 else "proximal to"
     reps = result.repetitions
-    agree = ", ".join(f"{r['restarts_agreeing']}/{result.optimizer['restarts']}" for r in reps)
+    opt = result.optimizer
+    agree = ", ".join(f"{r['restarts_agreeing']}/{len(r['restarts'])}" for r in reps)
+    basins = ", ".join(str(b) for b in opt["basins_within_1pct"])
     lines = [
         f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} samples"
         f" from {len(reps)} repetition(s), {result.n_dropped} dropped for missing markers",
@@ -62,7 +64,8 @@ def summary_lines(result, *, label: str = "") -> list[str]:
         f"  RoM: FE {rom['fe']:.1f} deg, AA {rom['aa']:.1f} deg, PS {rom['ps']:.1f} deg",
         f"  rms = {result.rms_mm:.3f} mm; cost = {c['total']:.4f} (ps {c['ps']:.4f}, "
         f"rom {c['rom']:.4f}, d {c['d']:.4f})",
-        f"  search: {result.optimizer['restarts']} restarts, best reached by {agree}"
+        f"  search: {opt['search']}, {opt['evaluations']} evaluations; best reached by {agree} "
+        f"runs; distinct basins within 1 %: {basins}"
         + (f"; cross-validation kept repetition {result.cross_validation['choice'] + 1}"
            if len(reps) == 2 else ""),
         f"  time: {result.elapsed_s:.1f} s",
@@ -88,7 +91,12 @@ def cli(verbose: int) -> None:
               help="File labels of H1, H2, H3, T1, T2, T3, or a TOML marker-protocol file.")
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
               help="Model file to write (JSON).")
-@click.option("--restarts", type=click.IntRange(min=1), default=10, show_default=True)
+@click.option("--search", type=click.Choice(["global", "paper"]), default="global",
+              show_default=True,
+              help="global: cover all axis pairs, then polish the best cells (reliable); "
+                   "paper: random Nelder-Mead restarts as published.")
+@click.option("--restarts", type=click.IntRange(min=1), default=10, show_default=True,
+              help="Restarts of the paper search.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--sigma-ps-deg", type=float, default=5.0, show_default=True,
               help="σ2 of the anatomy cost, degrees.")
@@ -100,7 +108,7 @@ def cli(verbose: int) -> None:
               help="Reference FE direction in the hand TCS (search hemisphere and sign).")
 @click.option("--aa-reference", metavar="X,Y,Z", default=None,
               help="Reference AA direction in the thumb TCS (search hemisphere and sign).")
-def fit(trials, side, map_, output, restarts, seed, sigma_ps_deg, mu_d_mm, sigma_d_mm,
+def fit(trials, side, map_, output, search, restarts, seed, sigma_ps_deg, mu_d_mm, sigma_d_mm,
         fe_reference, aa_reference) -> None:
     """Fit the CMC joint model of one hand from one or two calibration repetitions."""
     from cmcfit.api import fit as fit_api
@@ -118,7 +126,7 @@ def fit(trials, side, map_, output, restarts, seed, sigma_ps_deg, mu_d_mm, sigma
     aa = _vector(aa_reference, "--aa-reference")
     reference = None if fe is None and aa is None else reference_from(fe, aa)
     result = fit_api(list(trials), side=side, marker_map=_map_spec(map_), weights=weights,
-                     reference=reference, restarts=restarts, seed=seed)
+                     reference=reference, search=search, restarts=restarts, seed=seed)
     if output is not None:
         save_model(result, output)
     for line in summary_lines(result):

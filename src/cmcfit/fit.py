@@ -8,6 +8,12 @@ hemisphere, which holds every line once.
 The ``paper`` search (Chang & Pollard 2008, §II-E): ten restarts, each axis drawn uniformly from that
 disc, each polished by Nelder–Mead with MATLAB ``fminsearch`` defaults (initial simplex 5 % of each
 non-zero coordinate, TolX = TolFun = 1e-4, at most 200·n evaluations); the best restart is kept.
+
+The ``global`` search (the default) covers every pair of lines — a Fibonacci lattice of directions
+on each axis's hemisphere, all pairs — evaluates the covering in one batch on a subsample, and
+polishes the best few distinct cells on all samples. The anatomy cost is piecewise (ranges, 5°
+modes) with several deep basins; covering first is what makes the answer the same from seed to
+seed (benchmarks/bench_search.py measures it).
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from scipy.optimize import minimize
 from cmcfit.costs import COSTS, Evaluation, Weights, evaluate
 from cmcfit.errors import FitError
 from cmcfit.joint import rotation_with_z
+from cmcfit.kernels import TiltObjective
 from cmcfit.locate import residuals
 from cmcfit.model import FitResult, JointModel
 from cmcfit.motion import RelativeMotion, concatenate
@@ -118,10 +125,14 @@ class SearchResult:
     n_evals : int
         Cost evaluations over all restarts.
     n_agree : int
-        Restarts within ``AGREE_TOL`` of the best cost.
+        Restarts (or polished cells) within ``AGREE_TOL`` of the best cost.
     search : str
         Which search ran.
     seed : int
+    n_coarse : int
+        Candidates of the ``global`` search's covering (on the subsample).
+    n_basins : int
+        Distinct optima found within 1 % of the best cost.
     """
 
     zh: np.ndarray
@@ -132,17 +143,9 @@ class SearchResult:
     n_agree: int
     search: str
     seed: int
+    n_coarse: int = 0
+    n_basins: int = 1
     elapsed_s: float = field(default=0.0, compare=False)
-
-
-def _objective(motion: RelativeMotion, method: str, weights: Weights, R_ref_h, R_ref_t):
-    cost = COSTS[method]
-
-    def f(x: np.ndarray) -> float:
-        v = cost(motion, tilt_to_axis(x[:2], R_ref_h), tilt_to_axis(x[2:], R_ref_t), weights)
-        return float(v) if np.isfinite(v) else _BAD
-
-    return f
 
 
 def _disc(rng: np.random.Generator) -> np.ndarray:
@@ -151,19 +154,122 @@ def _disc(rng: np.random.Generator) -> np.ndarray:
     return np.array([r * np.cos(phi), r * np.sin(phi)])
 
 
+def _nelder_mead(f, x0, *, tol_x, tol_f, max_evals, step=None):
+    options = {"xatol": tol_x, "fatol": tol_f, "maxiter": max_evals, "maxfev": max_evals}
+    if step is not None:
+        options["initial_simplex"] = np.vstack([x0, x0 + step * np.eye(len(x0))])
+    return minimize(f, x0, method="Nelder-Mead", options=options)
+
+
+def _paper_search(f, rng, *, restarts, tol_x, tol_f, max_evals) -> list[Restart]:
+    runs = []
+    for _ in range(restarts):
+        x0 = np.concatenate([_disc(rng), _disc(rng)])
+        res = _nelder_mead(f, x0, tol_x=tol_x, tol_f=tol_f, max_evals=max_evals)
+        runs.append(Restart(x0, np.asarray(res.x), float(res.fun), int(res.nfev),
+                            bool(res.success)))
+    return runs
+
+
+def hemisphere_tilts(n: int, rng: np.random.Generator | None = None) -> np.ndarray:
+    """Tilts of ``n`` nearly uniform directions covering one hemisphere (a Fibonacci lattice).
+
+    With ``rng``, the lattice is turned by a random angle about the pole and shifted by a random
+    fraction of a ring, so that different seeds cover the hemisphere differently.
+
+    Returns
+    -------
+    ndarray, shape (n, 2)
+    """
+    u = 0.5 if rng is None else rng.random()
+    phi0 = 0.0 if rng is None else 2 * np.pi * rng.random()
+    i = np.arange(n)
+    cos_a = 1.0 - (i + u) / n  # equal-area rings from the pole to the equator
+    a = np.arccos(cos_a)
+    phi = phi0 + i * np.pi * (3.0 - np.sqrt(5.0))
+    return np.column_stack([a * np.cos(phi), a * np.sin(phi)])
+
+
+def _line_angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Angle between lines (sign-free), radians; u (..., 3), v (3,)."""
+    return np.arccos(np.clip(np.abs(u @ v), 0.0, 1.0))
+
+
+def _axes_of(tilts: np.ndarray, R_ref_h, R_ref_t) -> tuple[np.ndarray, np.ndarray]:
+    zh = np.array([tilt_to_axis(t[:2], R_ref_h) for t in tilts])
+    zt = np.array([tilt_to_axis(t[2:], R_ref_t) for t in tilts])
+    return zh, zt
+
+
+def _distinct(tilts, costs, R_ref_h, R_ref_t, k: int, min_angle: float) -> list[int]:
+    """Indices of the ``k`` best candidates that are pairwise ``min_angle`` apart (either axis)."""
+    zh, zt = _axes_of(tilts, R_ref_h, R_ref_t)
+    chosen: list[int] = []
+    for i in np.argsort(costs, kind="stable"):
+        if not np.isfinite(costs[i]):
+            break
+        if all(_line_angle(zh[j], zh[i]) > min_angle or _line_angle(zt[j], zt[i]) > min_angle
+               for j in chosen):
+            chosen.append(int(i))
+            if len(chosen) == k:
+                break
+    return chosen
+
+
+#: Defaults of the global search (measured in benchmarks/bench_search.py).
+GLOBAL_GRID = 96  # directions per axis, 96² pairs
+GLOBAL_SUBSAMPLE = 750  # samples the covering is evaluated on
+GLOBAL_POLISH = 8  # distinct cells polished on all samples
+BASIN_ANGLE = np.deg2rad(2.0)  # polished optima closer than this on both axes are one basin
+
+
+def _global_search(f, coarse, rng, R_ref_h, R_ref_t, *, grid, polish, tol_x, tol_f,
+                   max_evals) -> tuple[list[Restart], int]:
+    th = hemisphere_tilts(grid, rng)
+    tt = hemisphere_tilts(grid, rng)
+    pairs = np.hstack([np.repeat(th, grid, axis=0), np.tile(tt, (grid, 1))])
+    costs = coarse.batch(pairs)
+    spacing = float(np.sqrt(2 * np.pi / grid))
+    cells = _distinct(pairs, costs, R_ref_h, R_ref_t, polish, 1.5 * spacing)
+    runs = []
+    for i in cells:
+        x0 = pairs[i]
+        res = _nelder_mead(f, x0, tol_x=tol_x, tol_f=tol_f, max_evals=max_evals,
+                           step=spacing / 2)
+        runs.append(Restart(x0, np.asarray(res.x), float(res.fun), int(res.nfev),
+                            bool(res.success)))
+    return runs, int(pairs.shape[0])
+
+
+def _basins(runs: list[Restart], best: float, R_ref_h, R_ref_t, rel: float = 0.01) -> int:
+    """Distinct optima (more than BASIN_ANGLE apart) with a cost within ``rel`` of the best."""
+    good = [r for r in runs if r.cost <= best + rel * abs(best)]
+    zh, zt = _axes_of(np.array([r.tilt for r in good]), R_ref_h, R_ref_t)
+    reps: list[int] = []
+    for i in range(len(good)):
+        if all(_line_angle(zh[j], zh[i]) > BASIN_ANGLE or _line_angle(zt[j], zt[i]) > BASIN_ANGLE
+               for j in reps):
+            reps.append(i)
+    return len(reps)
+
+
+SEARCHES = ("global", "paper")
+
+
 def search_axes(
     motion: RelativeMotion,
     *,
     method: str = "anatomy",
     weights: Weights | None = None,
     reference: AxisReference = PROTOCOL,
+    search: str = "global",
     restarts: int = 10,
     seed: int = 0,
     tol_x: float = 1e-4,
     tol_f: float = 1e-4,
     max_evals: int | None = None,
 ) -> SearchResult:
-    """Find the axis pair that minimises a cost on one data set (the ``paper`` search).
+    """Find the axis pair that minimises a cost on one data set.
 
     Parameters
     ----------
@@ -174,15 +280,23 @@ def search_axes(
     weights : Weights, optional
         Anatomy cost weights.
     reference : AxisReference
-        Hemisphere centres for the restarts.
+        Hemisphere centres of the restarts and of the covering.
+    search : {"global", "paper"}
+        ``paper``: ``restarts`` random Nelder–Mead restarts from one hemisphere with
+        ``fminsearch`` tolerances (``tol_x``, ``tol_f``), as published. ``global``: the cost of
+        ``GLOBAL_GRID``² axis pairs covering both hemispheres is evaluated in one batch on a
+        subsample of at most ``GLOBAL_SUBSAMPLE`` samples; the ``GLOBAL_POLISH`` best distinct
+        cells are polished by Nelder–Mead on all samples (tolerances 1e-6 / 1e-9); ``restarts``
+        is not used.
     restarts : int
-        Number of random restarts (>= 1).
+        Number of random restarts of the ``paper`` search (>= 1).
     seed : int
-        Seed of the restart draws; the same seed gives the same result bit for bit.
+        Seed of the restart draws (``paper``) or of the covering's placement (``global``); the
+        same seed gives the same result bit for bit.
     tol_x, tol_f : float
-        Nelder–Mead tolerances on the simplex size (radians of tilt) and on the cost.
+        Nelder–Mead tolerances of the ``paper`` search (radians of tilt, cost).
     max_evals : int, optional
-        Evaluations per restart (default 200 · 4).
+        Evaluations per Nelder–Mead run (default 200 · 4 for ``paper``, 2000 for ``global``).
 
     Returns
     -------
@@ -190,26 +304,25 @@ def search_axes(
     """
     if method not in COSTS:
         raise ValueError(f"Expected `method` in {sorted(COSTS)}, got {method!r}")
+    if search not in SEARCHES:
+        raise ValueError(f"Expected `search` in {SEARCHES}, got {search!r}")
     if restarts < 1:
         raise ValueError(f"Expected `restarts` >= 1, got {restarts}")
     w = weights or Weights()
     t0 = time.perf_counter()
     R_ref_h = rotation_with_z(reference.fe_hand)
     R_ref_t = rotation_with_z(reference.aa_thumb)
-    f = _objective(motion, method, w, R_ref_h, R_ref_t)
+    f = TiltObjective(motion, R_ref_h, R_ref_t, w, method)
     rng = np.random.default_rng(seed)
-    max_evals = max_evals or 200 * 4
-    runs = []
-    for _ in range(restarts):
-        x0 = np.concatenate([_disc(rng), _disc(rng)])
-        res = minimize(
-            f,
-            x0,
-            method="Nelder-Mead",
-            options={"xatol": tol_x, "fatol": tol_f, "maxiter": max_evals, "maxfev": max_evals},
-        )
-        runs.append(Restart(x0, np.asarray(res.x), float(res.fun), int(res.nfev),
-                            bool(res.success)))
+    n_coarse = 0
+    if search == "paper":
+        runs = _paper_search(f, rng, restarts=restarts, tol_x=tol_x, tol_f=tol_f,
+                             max_evals=max_evals or 200 * 4)
+    else:
+        coarse = TiltObjective(motion.subsample(GLOBAL_SUBSAMPLE), R_ref_h, R_ref_t, w, method)
+        runs, n_coarse = _global_search(f, coarse, rng, R_ref_h, R_ref_t, grid=GLOBAL_GRID,
+                                        polish=GLOBAL_POLISH, tol_x=1e-6, tol_f=1e-9,
+                                        max_evals=max_evals or 2000)
     costs = np.array([r.cost for r in runs])
     best = runs[int(np.argmin(costs))]
     if not np.isfinite(best.cost) or best.cost >= _BAD:
@@ -219,10 +332,12 @@ def search_axes(
         zt=tilt_to_axis(best.tilt[2:], R_ref_t),
         cost=best.cost,
         restarts=tuple(runs),
-        n_evals=int(sum(r.n_evals for r in runs)),
+        n_evals=int(f.n_evals),
         n_agree=int(np.sum(costs <= best.cost + AGREE_TOL)),
-        search="paper",
+        search=search,
         seed=int(seed),
+        n_coarse=n_coarse,
+        n_basins=_basins(runs, best.cost, R_ref_h, R_ref_t),
         elapsed_s=time.perf_counter() - t0,
     )
 
@@ -242,6 +357,23 @@ def signed_evaluation(
     return evaluate(motion, zh, zt, weights)
 
 
+def _optimizer_summary(search: str, restarts: int, seed: int, fits: list[SearchResult]) -> dict:
+    out: dict = {
+        "search": search,
+        "seed": int(seed),
+        "evaluations": int(sum(s.n_evals for s in fits)),
+        "restarts_agreeing": [s.n_agree for s in fits],
+        "basins_within_1pct": [s.n_basins for s in fits],
+    }
+    if search == "paper":
+        out.update(restarts=restarts, tol_x=1e-4, tol_f=1e-4, max_evals=200 * 4)
+    else:
+        out.update(restarts=GLOBAL_POLISH, grid_per_axis=GLOBAL_GRID,
+                   coarse_candidates=[s.n_coarse for s in fits],
+                   coarse_samples=GLOBAL_SUBSAMPLE, tol_x=1e-6, tol_f=1e-9, max_evals=2000)
+    return out
+
+
 def _cost_of(method: str, motion: RelativeMotion, zh, zt, w: Weights) -> float:
     return float(COSTS[method](motion, zh, zt, w))
 
@@ -253,6 +385,7 @@ def fit_hand(
     method: str = "anatomy",
     weights: Weights | None = None,
     reference: AxisReference = PROTOCOL,
+    search: str = "global",
     restarts: int = 10,
     seed: int = 0,
 ) -> FitResult:
@@ -272,7 +405,10 @@ def fit_hand(
     weights : Weights, optional
     reference : AxisReference
         Hemisphere centres of the search and of the reported axis signs.
+    search : {"global", "paper"}
+        See :func:`search_axes`.
     restarts : int
+        Restarts of the ``paper`` search.
     seed : int
         Repetition i uses the seed sequence (seed, i).
 
@@ -290,7 +426,7 @@ def fit_hand(
     for i, m in enumerate(motions):
         rep_seed = int(np.random.SeedSequence([seed, i]).generate_state(1)[0])
         fits.append(search_axes(m, method=method, weights=w, reference=reference,
-                                restarts=restarts, seed=rep_seed))
+                                search=search, restarts=restarts, seed=rep_seed))
         log.info("%s: repetition %d cost %.6g (%d of %d restarts agree)", m.source, i + 1,
                  fits[-1].cost, fits[-1].n_agree, restarts)
     n = len(motions)
@@ -320,6 +456,8 @@ def fit_hand(
             "seed": s.seed,
             "evaluations": s.n_evals,
             "restarts_agreeing": s.n_agree,
+            "basins_within_1pct": s.n_basins,
+            "search_time_s": s.elapsed_s,
             "restarts": [r.to_dict() for r in s.restarts],
         })
     return FitResult(
@@ -330,15 +468,7 @@ def fit_hand(
         reference=reference,
         n_samples=everything.n,
         n_dropped=sum(m.n_dropped for m in motions),
-        optimizer={
-            "search": "paper",
-            "restarts": restarts,
-            "seed": int(seed),
-            "evaluations": int(sum(s.n_evals for s in fits)),
-            "restarts_agreeing": [s.n_agree for s in fits],
-            "tol_x": 1e-4,
-            "tol_f": 1e-4,
-        },
+        optimizer=_optimizer_summary(search, restarts, seed, fits),
         repetitions=reps,
         cross_validation={
             "cost": cv.tolist(),

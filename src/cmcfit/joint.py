@@ -128,8 +128,9 @@ def extract_angles(
 ) -> np.ndarray:
     """Joint angles on the positive-θ2 branch for given functional frames.
 
-    ``Rj(k) = Rh^T Rm(k) Rt^T``; θ2 = acos(Rj33) ∈ [0, π], θ1 = atan2(Rj23, Rj13),
-    θ3 = atan2(Rj32, −Rj31).
+    ``Rj(k) = Rh^T Rm(k) Rt^T``; θ2 = acos(Rj33) ∈ [0, π] (evaluated as
+    atan2(hypot(Rj13, Rj23), Rj33), which is exact to rounding near 0 and π), θ1 = atan2(Rj23,
+    Rj13), θ3 = atan2(Rj32, −Rj31).
 
     Parameters
     ----------
@@ -149,10 +150,13 @@ def extract_angles(
     zt = R_t[2, :]
     w = R_hand_thumb @ zt  # Rm zt, (n, 3)
     v = np.einsum("nji,j->ni", R_hand_thumb, zh)  # Rm^T zh
-    c2 = np.clip(w @ zh, -1.0, 1.0)
-    t1 = np.arctan2(w @ R_h[:, 1], w @ R_h[:, 0])
+    a13 = w @ R_h[:, 0]
+    a23 = w @ R_h[:, 1]
+    t1 = np.arctan2(a23, a13)
+    # θ2 = acos(Rj33), computed as atan2(sin θ2, cos θ2): the same angle, accurate near 0 and π
+    t2 = np.arctan2(np.hypot(a13, a23), w @ zh)
     t3 = np.arctan2(v @ R_t[1, :], -(v @ R_t[0, :]))
-    return np.column_stack([wrap_angle(t1), np.arccos(c2), wrap_angle(t3)])
+    return np.column_stack([wrap_angle(t1), t2, wrap_angle(t3)])
 
 
 def canonical_reference(

@@ -46,6 +46,10 @@ class RelativeMotion:
         Row i is ``Σ_k Rm(k)^T (pmi(k) − offset)``, mm.
     sum_pp : float
         ``Σ_k Σ_i |pmi(k) − offset|²``, mm².
+    R_soa : ndarray, shape (9, n)
+        ``Rm`` as structure-of-arrays (row ``3 i + j`` is ``Rm[:, i, j]``), for the kernels.
+    p_sum_soa : ndarray, shape (3, n)
+        ``p_sum`` transposed, for the kernels.
     source : str
         What the data came from (for messages).
     mirrored : bool
@@ -61,6 +65,8 @@ class RelativeMotion:
     sum_p: np.ndarray
     sum_Rtp: np.ndarray
     sum_pp: float
+    R_soa: np.ndarray
+    p_sum_soa: np.ndarray
     source: str = "<memory>"
     mirrored: bool = False
 
@@ -73,6 +79,14 @@ class RelativeMotion:
     def n_dropped(self) -> int:
         """Samples of the source dropped because a marker was missing or a frame undefined."""
         return int(self.keep.size - self.n)
+
+    def subsample(self, max_samples: int) -> "RelativeMotion":
+        """Every k-th sample, with k the smallest stride that leaves at most ``max_samples``."""
+        step = max(1, -(-self.n // max_samples))
+        if step == 1:
+            return self
+        return RelativeMotion.from_arrays(self.R[::step], self.p[::step], source=self.source,
+                                          mirrored=self.mirrored)
 
     @classmethod
     def from_arrays(
@@ -102,6 +116,8 @@ class RelativeMotion:
             sum_p=p_sum.sum(axis=0),
             sum_Rtp=np.einsum("nji,nmj->mi", R, pc),
             sum_pp=float(np.einsum("nmi,nmi->", pc, pc)),
+            R_soa=np.ascontiguousarray(R.reshape(-1, 9).T),
+            p_sum_soa=np.ascontiguousarray(p_sum.T),
             source=source,
             mirrored=mirrored,
         )

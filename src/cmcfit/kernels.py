@@ -1,0 +1,496 @@
+"""The compiled hot loop: the cost of candidate axis pairs, one at a time or in batches.
+
+Everything a search evaluates thousands of times lives here, compiled with numba (cached on disk,
+so a command pays the compile time once per installation). The plain numpy implementation in
+:mod:`cmcfit.costs` is the reference these kernels are tested against (to 1e-9).
+
+Per sample the kernel needs five dot products of ``Rm(k)`` with the candidate frames and three
+arctangents — written out here as a branch-free Cephes-style ``atan2`` so that the loop
+vectorises — then O(N) sums: the 5° histograms of θ1 and θ3, the mean and variance of θ2, the
+shifted ranges, and the u1-weighted sums of the location least squares, reduced to a 4 × 4 solve.
+
+The data are laid out structure-of-arrays: ``Rs`` is ``Rm`` as (9, N) with row ``3 i + j`` holding
+``Rm[:, i, j]``; ``Ps`` is the centred ``Σ_i pmi(k)`` as (3, N).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+__all__ = [
+    "KERNEL_FIELDS",
+    "METHOD_CODES",
+    "atan2_fast",
+    "batch_costs",
+    "candidate_cost",
+    "frame_from_z",
+]
+
+_FM = {"reassoc", "contract", "nsz"}
+_JIT = {"cache": True, "fastmath": _FM, "error_model": "numpy", "nogil": True}
+
+# Cephes atan rational approximation on [−0.66, 0.66] (relative error ~1e-16)
+_P0 = -8.750608600031904122785e-1
+_P1 = -1.615753718733365076637e1
+_P2 = -7.500855792314704667340e1
+_P3 = -1.228866684490136173410e2
+_P4 = -6.485021904942025371773e1
+_Q0 = 2.485846490142306297962e1
+_Q1 = 1.650270098316988542046e2
+_Q2 = 4.328810604912902668951e2
+_Q3 = 4.853903996359136964868e2
+_Q4 = 1.945506571482613964425e2
+_MOREBITS = 6.123233995736765886130e-17
+_PIO4 = math.pi / 4
+_PIO2 = math.pi / 2
+_PI = math.pi
+_TWO_PI = 2 * math.pi
+_BIN = math.radians(5.0)
+_NBINS = 72
+
+#: Names of the values :func:`candidate_cost` returns, in order.
+KERNEL_FIELDS = ("total", "ps", "rom", "d", "d_physical", "sse", "n")
+
+#: Which cost :func:`batch_costs` returns: the anatomy cost or the 3-DOF reconstruction RMS (mm).
+METHOD_CODES = {"anatomy": 0, "recon3": 1}
+
+
+@nb.njit(inline="always", **_JIT)
+def atan2_fast(y: float, x: float) -> float:
+    """atan2(y, x) in (−π, π], accurate to a few ulp, without branches (vectorisable)."""
+    ax = abs(x)
+    ay = abs(y)
+    mx = max(ax, ay)
+    mn = min(ax, ay)
+    t = mn / mx if mx > 0 else 0.0
+    big = t > 0.66
+    u = (t - 1.0) / (t + 1.0) if big else t
+    z = u * u
+    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
+    q = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
+    a = u * (z * p / q) + u
+    a = a + (_PIO4 + 0.5 * _MOREBITS) if big else a
+    a = (_PIO2 - a) + _MOREBITS if ay > ax else a
+    a = (_PI - a) + 2 * _MOREBITS if x < 0 else a
+    return -a if y < 0 else a
+
+
+@nb.njit(inline="always", **_JIT)
+def _wrap(a: float) -> float:
+    """Wrap a difference of two angles of (−π, π] (so a ∈ (−2π, 2π)) to (−π, π]."""
+    a = a - _TWO_PI if a > _PI else a
+    return a + _TWO_PI if a <= -_PI else a
+
+
+@nb.njit(**_JIT)
+def frame_from_z(z: np.ndarray) -> np.ndarray:
+    """Same as :func:`cmcfit.joint.rotation_with_z`: a rotation (3, 3) with third column z."""
+    n = math.sqrt(z[0] * z[0] + z[1] * z[1] + z[2] * z[2])
+    z0, z1, z2 = z[0] / n, z[1] / n, z[2] / n
+    if abs(z0) < 0.9:
+        h0, h1, h2 = 1.0, 0.0, 0.0
+    else:
+        h0, h1, h2 = 0.0, 1.0, 0.0
+    dot = h0 * z0 + h1 * z1 + h2 * z2
+    x0, x1, x2 = h0 - z0 * dot, h1 - z1 * dot, h2 - z2 * dot
+    nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
+    y0 = z1 * x2 - z2 * x1
+    y1 = z2 * x0 - z0 * x2
+    y2 = z0 * x1 - z1 * x0
+    out = np.empty((3, 3))
+    out[0, 0], out[1, 0], out[2, 0] = x0, x1, x2
+    out[0, 1], out[1, 1], out[2, 1] = y0, y1, y2
+    out[0, 2], out[1, 2], out[2, 2] = z0, z1, z2
+    return out
+
+
+@nb.njit(**_JIT)
+def _angles(Rs, C, t1, t2, t3, s1, c1):
+    """Per-sample angles and sin/cos of θ1 (a vectorised loop).
+
+    The coefficients are copied to locals first: read from ``C`` inside the loop, they could alias
+    the outputs, and the loop would neither hoist them nor vectorise.
+    """
+    N = Rs.shape[1]
+    c00, c01, c02, c03, c04, c05, c06, c07, c08 = (C[0, 0], C[0, 1], C[0, 2], C[0, 3], C[0, 4], C[0, 5], C[0, 6], C[0, 7], C[0, 8])
+    c10, c11, c12, c13, c14, c15, c16, c17, c18 = (C[1, 0], C[1, 1], C[1, 2], C[1, 3], C[1, 4], C[1, 5], C[1, 6], C[1, 7], C[1, 8])
+    c20, c21, c22, c23, c24, c25, c26, c27, c28 = (C[2, 0], C[2, 1], C[2, 2], C[2, 3], C[2, 4], C[2, 5], C[2, 6], C[2, 7], C[2, 8])
+    c30, c31, c32, c33, c34, c35, c36, c37, c38 = (C[3, 0], C[3, 1], C[3, 2], C[3, 3], C[3, 4], C[3, 5], C[3, 6], C[3, 7], C[3, 8])
+    c40, c41, c42, c43, c44, c45, c46, c47, c48 = (C[4, 0], C[4, 1], C[4, 2], C[4, 3], C[4, 4], C[4, 5], C[4, 6], C[4, 7], C[4, 8])
+    for k in range(N):
+        r0 = Rs[0, k]
+        r1 = Rs[1, k]
+        r2 = Rs[2, k]
+        r3 = Rs[3, k]
+        r4 = Rs[4, k]
+        r5 = Rs[5, k]
+        r6 = Rs[6, k]
+        r7 = Rs[7, k]
+        r8 = Rs[8, k]
+        rj33 = (c00 * r0 + c01 * r1 + c02 * r2 + c03 * r3 + c04 * r4
+               + c05 * r5 + c06 * r6 + c07 * r7 + c08 * r8)
+        a13 = (c10 * r0 + c11 * r1 + c12 * r2 + c13 * r3 + c14 * r4
+               + c15 * r5 + c16 * r6 + c17 * r7 + c18 * r8)
+        a23 = (c20 * r0 + c21 * r1 + c22 * r2 + c23 * r3 + c24 * r4
+               + c25 * r5 + c26 * r6 + c27 * r7 + c28 * r8)
+        a31 = (c30 * r0 + c31 * r1 + c32 * r2 + c33 * r3 + c34 * r4
+               + c35 * r5 + c36 * r6 + c37 * r7 + c38 * r8)
+        a32 = (c40 * r0 + c41 * r1 + c42 * r2 + c43 * r3 + c44 * r4
+               + c45 * r5 + c46 * r6 + c47 * r7 + c48 * r8)
+        rho = math.sqrt(a13 * a13 + a23 * a23)
+        t2[k] = atan2_fast(rho, rj33)
+        t1[k] = atan2_fast(a23, a13)
+        t3[k] = atan2_fast(a32, -a31)
+        inv = 1.0 / rho if rho > 0 else 0.0
+        # sin θ1 and cos θ1; at θ2 = 0 or π atan2 gives θ1 = 0, so (0, 1)
+        s1[k] = a23 * inv
+        c1[k] = a13 * inv if rho > 0 else 1.0
+
+
+@nb.njit(**_JIT)
+def _mode(t: np.ndarray, counts: np.ndarray) -> float:
+    """Centre of the most populated 5° bin (ties to the lowest), like joint.mode_5deg."""
+    counts[:] = 0
+    for k in range(t.shape[0]):
+        i = math.floor((t[k] + _PI) / _BIN)
+        i = min(max(i, 0), _NBINS - 1)
+        counts[i] += 1
+    best = 0
+    for i in range(1, _NBINS):
+        if counts[i] > counts[best]:
+            best = i
+    return -_PI + (best + 0.5) * _BIN
+
+
+@nb.njit(**_JIT)
+def _shifted_range(t: np.ndarray, m: float) -> float:
+    lo = np.inf
+    hi = -np.inf
+    for k in range(t.shape[0]):
+        a = _wrap(t[k] - m)
+        lo = min(lo, a)
+        hi = max(hi, a)
+    return hi - lo
+
+
+@nb.njit(**_JIT)
+def _solve4(A: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Gaussian elimination with partial pivoting; least-norm fallback when singular."""
+    M = A.copy()
+    b = r.copy()
+    n = 4
+    ok = True
+    for c in range(n):
+        p = c
+        for i in range(c + 1, n):
+            if abs(M[i, c]) > abs(M[p, c]):
+                p = i
+        if abs(M[p, c]) < 1e-12 * (abs(M[0, 0]) + abs(M[3, 3]) + 1e-300):
+            ok = False
+            break
+        if p != c:
+            for j in range(n):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+            b[c], b[p] = b[p], b[c]
+        for i in range(c + 1, n):
+            f = M[i, c] / M[c, c]
+            for j in range(c, n):
+                M[i, j] -= f * M[c, j]
+            b[i] -= f * b[c]
+    if not ok:
+        return np.linalg.lstsq(A, r)[0]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, n):
+            s -= M[i, j] * x[j]
+        x[i] = s / M[i, i]
+    return x
+
+
+@nb.njit(**_JIT)
+def candidate_cost(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, sigma_d,
+                   work, counts):
+    """Anatomy cost terms and location summary of one candidate.
+
+    Parameters
+    ----------
+    Rs : ndarray, shape (9, N)
+        ``Rm`` structure-of-arrays.
+    Ps : ndarray, shape (3, N)
+        Centred ``Σ_i pmi(k)``, mm.
+    sum_R, sum_p, sum_Rtp, sum_pp
+        The per-trial sums of :class:`cmcfit.motion.RelativeMotion`.
+    zh, zt : ndarray, shape (3,)
+        Candidate axes (hand TCS, thumb TCS).
+    sigma2 : float
+        σ2, radians.
+    mu_d, sigma_d : float
+        µd, σd, mm.
+    work : ndarray, shape (5, N)
+        Scratch space.
+    counts : ndarray of int64, shape (72,)
+        Scratch space.
+
+    Returns
+    -------
+    ndarray, shape (7,)
+        See :data:`KERNEL_FIELDS`: total, ps, rom, d terms; physical d (mm); SSE (mm²); N.
+    """
+    N = Rs.shape[1]
+    Rh = frame_from_z(zh)
+    Rtt = frame_from_z(zt)  # Rt^T: columns xt', yt', zt
+    C = np.empty((5, 9))
+    for i in range(3):
+        for j in range(3):
+            C[0, 3 * i + j] = Rh[i, 2] * Rtt[j, 2]
+            C[1, 3 * i + j] = Rh[i, 0] * Rtt[j, 2]
+            C[2, 3 * i + j] = Rh[i, 1] * Rtt[j, 2]
+            C[3, 3 * i + j] = Rh[i, 2] * Rtt[j, 0]
+            C[4, 3 * i + j] = Rh[i, 2] * Rtt[j, 1]
+    t1 = work[0]
+    t2 = work[1]
+    t3 = work[2]
+    s1 = work[3]
+    c1 = work[4]
+    _angles(Rs, C, t1, t2, t3, s1, c1)
+
+    # PS term: variance of θ2 (two passes)
+    m2 = 0.0
+    for k in range(N):
+        m2 += t2[k]
+    m2 /= N
+    v2 = 0.0
+    for k in range(N):
+        e = t2[k] - m2
+        v2 += e * e
+    v2 /= N
+    ps = v2 / (2.0 * sigma2 * sigma2)
+
+    # RoM term: ranges after the canonical shift
+    m1 = _mode(t1, counts)
+    m3 = _mode(t3, counts)
+    r1 = _shifted_range(t1, m1)
+    r3 = _shifted_range(t3, m3)
+    rom = r3 / r1 if r1 > 0 else np.inf
+
+    # location least squares: u1-weighted sums (b = Rh u1 is the same before and after the shift)
+    Ms = np.zeros(9)
+    Mc = np.zeros(9)
+    ss = 0.0
+    sc = 0.0
+    hs0 = 0.0
+    hs1 = 0.0
+    hs2 = 0.0
+    hc0 = 0.0
+    hc1 = 0.0
+    hc2 = 0.0
+    for k in range(N):
+        s = s1[k]
+        c = c1[k]
+        ss += s
+        sc += c
+        hs0 += s * Ps[0, k]
+        hs1 += s * Ps[1, k]
+        hs2 += s * Ps[2, k]
+        hc0 += c * Ps[0, k]
+        hc1 += c * Ps[1, k]
+        hc2 += c * Ps[2, k]
+    for j in range(9):
+        accs = 0.0
+        accc = 0.0
+        row = Rs[j]
+        for k in range(N):
+            accs += s1[k] * row[k]
+            accc += c1[k] * row[k]
+        Ms[j] = accs
+        Mc[j] = accc
+    B = np.empty(3)
+    G = np.empty(3)
+    for i in range(3):
+        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
+    for j in range(3):
+        g = 0.0
+        for i in range(3):
+            g += -Rh[i, 0] * Ms[3 * i + j] + Rh[i, 1] * Mc[3 * i + j]
+        G[j] = g
+    h = (-(Rh[0, 0] * hs0 + Rh[1, 0] * hs1 + Rh[2, 0] * hs2)
+         + (Rh[0, 1] * hc0 + Rh[1, 1] * hc1 + Rh[2, 1] * hc2))
+    T_sum = np.zeros(3)
+    for i in range(3):
+        for j in range(3):
+            T_sum[j] += sum_Rtp[i, j]
+    A = np.empty((4, 4))
+    r = np.empty(4)
+    SG = np.zeros(3)
+    ST = np.zeros(3)
+    for i in range(3):
+        for j in range(3):
+            SG[i] += sum_R[i, j] * G[j]
+            ST[i] += sum_R[i, j] * T_sum[j]
+    for i in range(3):
+        for j in range(3):
+            ss_ij = 0.0
+            for k in range(3):
+                ss_ij += sum_R[i, k] * sum_R[j, k]
+            A[i, j] = (3.0 * N if i == j else 0.0) - 3.0 * ss_ij / N
+        A[i, 3] = 3.0 * B[i] - 3.0 * SG[i] / N
+        A[3, i] = A[i, 3]
+        r[i] = sum_p[i] - ST[i] / N
+    GG = G[0] * G[0] + G[1] * G[1] + G[2] * G[2]
+    A[3, 3] = 3.0 * N - 3.0 * GG / N
+    r[3] = h - (G[0] * T_sum[0] + G[1] * T_sum[1] + G[2] * T_sum[2]) / N
+    x = _solve4(A, r)
+    d = x[3]
+    # q_i = (T_i − S_R^T ph − G^T d) / N; SSE = Σ|y|² − x^T A^T y
+    qT = 0.0
+    for i in range(3):
+        for j in range(3):
+            srt = sum_R[0, j] * x[0] + sum_R[1, j] * x[1] + sum_R[2, j] * x[2]
+            qij = (sum_Rtp[i, j] - srt - d * G[j]) / N
+            qT += qij * sum_Rtp[i, j]
+    sse = sum_pp - (x[0] * sum_p[0] + x[1] * sum_p[1] + x[2] * sum_p[2] + d * h + qT)
+    side = h / 3.0 - (B[0] * x[0] + B[1] * x[1] + B[2] * x[2])
+    d_phys = d if side >= 0 else -d
+    dterm = (d_phys - mu_d) ** 2 / (2.0 * sigma_d * sigma_d)
+    out = np.empty(7)
+    out[0] = ps + rom + dterm
+    out[1] = ps
+    out[2] = rom
+    out[3] = dterm
+    out[4] = d_phys
+    out[5] = sse
+    out[6] = N
+    return out
+
+
+@nb.njit(**_JIT)
+def batch_costs(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, sigma_d, method):
+    """Costs of many candidates in one call.
+
+    Parameters
+    ----------
+    axes : ndarray, shape (M, 6)
+        Rows ``(zh, zt)``: FE axis in the hand TCS, AA axis in the thumb TCS.
+    method : int
+        0 for the anatomy cost, 1 for the 3-DOF reconstruction RMS (mm).
+    (others as :func:`candidate_cost`)
+
+    Returns
+    -------
+    ndarray, shape (M,)
+        The cost of each candidate (non-finite costs are returned as they are).
+    """
+    M = axes.shape[0]
+    N = Rs.shape[1]
+    work = np.empty((5, N))
+    counts = np.zeros(_NBINS, dtype=np.int64)
+    out = np.empty(M)
+    for m in range(M):
+        res = candidate_cost(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, axes[m, :3], axes[m, 3:],
+                             sigma2, mu_d, sigma_d, work, counts)
+        if method == 0:
+            out[m] = res[0]
+        else:
+            out[m] = math.sqrt(max(res[5], 0.0) / (3.0 * N))
+    return out
+
+
+# ------------------------------------------------------------------------ Python-side wrappers
+
+
+def motion_arrays(motion) -> tuple:
+    """The arrays of a :class:`~cmcfit.motion.RelativeMotion` the kernels take, in order."""
+    return (motion.R_soa, motion.p_sum_soa, motion.sum_R, motion.sum_p, motion.sum_Rtp,
+            float(motion.sum_pp))
+
+
+def cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights) -> dict:
+    """Anatomy cost terms of one candidate by the kernel (see :data:`KERNEL_FIELDS`)."""
+    n = motion.n
+    res = candidate_cost(*motion_arrays(motion), np.asarray(zh, dtype=float),
+                         np.asarray(zt, dtype=float), math.radians(weights.sigma_ps_deg),
+                         float(weights.mu_d_mm), float(weights.sigma_d_mm), np.empty((5, n)),
+                         np.zeros(_NBINS, dtype=np.int64))
+    return dict(zip(KERNEL_FIELDS, (float(v) for v in res)))
+
+
+def costs_of(motion, axes: np.ndarray, weights, method: str = "anatomy") -> np.ndarray:
+    """Costs of candidates ``axes`` (M, 6) = rows (zh, zt), by the kernel; shape (M,)."""
+    axes = np.ascontiguousarray(axes, dtype=float).reshape(-1, 6)
+    return batch_costs(*motion_arrays(motion), axes, math.radians(weights.sigma_ps_deg),
+                       float(weights.mu_d_mm), float(weights.sigma_d_mm), METHOD_CODES[method])
+
+
+@nb.njit(inline="always", **_JIT)
+def _tilt_axis(x: float, y: float, R_ref: np.ndarray, out: np.ndarray) -> None:
+    """Axis for a tilt (x, y) about ``R_ref`` (see :func:`cmcfit.fit.tilt_to_axis`)."""
+    a = math.sqrt(x * x + y * y)
+    sinc = math.sin(a) / a if a > 0 else 1.0
+    v0 = y * sinc
+    v1 = -x * sinc
+    v2 = math.cos(a)
+    for i in range(3):
+        out[i] = R_ref[i, 0] * v0 + R_ref[i, 1] * v1 + R_ref[i, 2] * v2
+
+
+@nb.njit(**_JIT)
+def batch_tilt_costs(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, R_ref_t, sigma2,
+                     mu_d, sigma_d, method, work, counts):
+    """Costs of candidates given as tilts (M, 4) about the reference frames; shape (M,).
+
+    ``work`` (5, N) and ``counts`` (72,) int64 are scratch space, passed in so that a search
+    calling this once per candidate allocates nothing.
+    """
+    M = tilts.shape[0]
+    N = Rs.shape[1]
+    zh = np.empty(3)
+    zt = np.empty(3)
+    out = np.empty(M)
+    for m in range(M):
+        _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
+        _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
+        res = candidate_cost(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
+                             sigma_d, work, counts)
+        out[m] = res[0] if method == 0 else math.sqrt(max(res[5], 0.0) / (3.0 * N))
+    return out
+
+
+class TiltObjective:
+    """A cost as a function of the 4-D tilt, with its arrays and scratch space bound once.
+
+    Parameters
+    ----------
+    motion : RelativeMotion
+    R_ref_h, R_ref_t : ndarray, shape (3, 3)
+        Frames whose third columns are the reference directions.
+    weights : Weights
+    method : {"anatomy", "recon3"}
+
+    Calling it with one tilt (4,) gives a float; :meth:`batch` takes (M, 4). ``n_evals`` counts
+    every candidate evaluated.
+    """
+
+    def __init__(self, motion, R_ref_h, R_ref_t, weights, method: str = "anatomy") -> None:
+        self.arrays = motion_arrays(motion)
+        self.R_ref_h = np.ascontiguousarray(R_ref_h, dtype=float)
+        self.R_ref_t = np.ascontiguousarray(R_ref_t, dtype=float)
+        self.params = (math.radians(weights.sigma_ps_deg), float(weights.mu_d_mm),
+                       float(weights.sigma_d_mm), METHOD_CODES[method])
+        self.work = np.empty((5, motion.n))
+        self.counts = np.zeros(_NBINS, dtype=np.int64)
+        self.n_evals = 0
+
+    def batch(self, tilts: np.ndarray) -> np.ndarray:
+        tilts = np.ascontiguousarray(tilts, dtype=float).reshape(-1, 4)
+        self.n_evals += tilts.shape[0]
+        return batch_tilt_costs(*self.arrays, tilts, self.R_ref_h, self.R_ref_t, *self.params,
+                                self.work, self.counts)
+
+    def __call__(self, tilt: np.ndarray) -> float:
+        v = float(self.batch(tilt)[0])
+        return v if math.isfinite(v) else 1e10
