@@ -82,8 +82,8 @@ def tilt_to_axis(tilt: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
 def axis_to_tilt(axis: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
     """Inverse of :func:`tilt_to_axis` (the tilt of length at most π)."""
     v = R_ref.T @ (np.asarray(axis, dtype=float) / np.linalg.norm(axis))
-    a = np.arccos(np.clip(v[2], -1.0, 1.0))
     s = np.hypot(v[0], v[1])
+    a = np.arctan2(s, v[2])  # accurate next to the reference and its opposite
     if s < 1e-15:
         return np.array([0.0, 0.0]) if v[2] > 0 else np.array([np.pi, 0.0])
     return a * np.array([-v[1], v[0]]) / s
@@ -231,14 +231,30 @@ def _global_search(f, coarse, rng, R_ref_h, R_ref_t, *, grid, polish, tol_x, tol
     costs = coarse.batch(pairs)
     spacing = float(np.sqrt(2 * np.pi / grid))
     cells = _distinct(pairs, costs, R_ref_h, R_ref_t, polish, 1.5 * spacing)
-    runs = []
-    for i in cells:
-        x0 = pairs[i]
-        res = _nelder_mead(f, x0, tol_x=tol_x, tol_f=tol_f, max_evals=max_evals,
-                           step=spacing / 2)
-        runs.append(Restart(x0, np.asarray(res.x), float(res.fun), int(res.nfev),
-                            bool(res.success)))
+    runs = [_polish(f, pairs[i], spacing / 2, tol_x=tol_x, tol_f=tol_f, max_evals=max_evals)
+            for i in cells]
     return runs, int(pairs.shape[0])
+
+
+#: Restarts of a polish: Nelder–Mead stalls on the kinks of the range terms, and a fresh simplex
+#: at the point it stopped at lets it move on along the kink.
+POLISH_ROUNDS = 3
+POLISH_RESTART_STEP = 0.05
+
+
+def _polish(f, x0, step, *, tol_x, tol_f, max_evals) -> Restart:
+    x, fx, n_evals, ok = np.asarray(x0, dtype=float), np.inf, 0, True
+    for _ in range(POLISH_ROUNDS):
+        res = _nelder_mead(f, x, tol_x=tol_x, tol_f=tol_f, max_evals=max_evals, step=step)
+        n_evals += int(res.nfev)
+        ok = bool(res.success)
+        improved = float(res.fun) < fx - tol_f
+        if float(res.fun) < fx:
+            x, fx = np.asarray(res.x), float(res.fun)
+        if not improved:
+            break
+        step = POLISH_RESTART_STEP
+    return Restart(np.asarray(x0, dtype=float), x, fx, n_evals, ok)
 
 
 def _basins(runs: list[Restart], best: float, R_ref_h, R_ref_t, rel: float = 0.01) -> int:

@@ -109,7 +109,9 @@ def rotation_with_z(z: np.ndarray) -> np.ndarray:
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
     """Wrap angles to (−π, π], radians."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2 * np.pi)
+    out = np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2 * np.pi)
+    # mod() rounds a tiny negative remainder up to 2π, which would give −π
+    return np.where(out <= -np.pi, out + 2 * np.pi, out)
 
 
 def mode_5deg(a: np.ndarray) -> float:

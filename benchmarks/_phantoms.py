@@ -1,0 +1,26 @@
+"""Phantom repetitions shared by the benchmarks (deterministic)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cmcfit.motion import RelativeMotion, relative_motion
+from cmcfit.simulate import PhantomHand, PhantomOptions, random_hand, simulate_repetition
+
+
+def phantom_hand(seed: int) -> PhantomHand:
+    return random_hand(np.random.default_rng(seed))
+
+
+def phantom_repetitions(hand_seed: int, n_samples: int, reps: int = 2,
+                        **options: float) -> list[RelativeMotion]:
+    """Noisy phantom repetitions of one hand (default phantom options unless given), prepared."""
+    rng = np.random.default_rng(hand_seed)
+    hand = random_hand(rng)
+    out = []
+    for r in range(reps):
+        opts = PhantomOptions(n_samples=n_samples, **options)  # type: ignore[arg-type]
+        trial, _ = simulate_repetition(hand, rng, opts,
+                                       source=f"hand{hand_seed}-rep{r + 1}")
+        out.append(relative_motion(trial.markers[:, :6], source=trial.source))
+    return out

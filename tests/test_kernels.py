@@ -1,0 +1,176 @@
+"""The compiled kernels against the plain numpy reference (cmcfit.costs.evaluate), to 1e-9."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from cmcfit import kernels
+from cmcfit.costs import Weights, evaluate
+from cmcfit.fit import tilt_to_axis
+from cmcfit.joint import forward, rotation_with_z
+from cmcfit.motion import RelativeMotion
+
+TOL = 1e-9
+FIELDS = dict(zip(kernels.KERNEL_FIELDS, range(len(kernels.KERNEL_FIELDS))))
+
+
+def _unit(v):
+    v = np.asarray(v, dtype=float)
+    return v / np.linalg.norm(v)
+
+
+def _kernel(motion, zh, zt, w):
+    return kernels.cost_terms(motion, zh, zt, w)
+
+
+def _assert_match(motion, zh, zt, w=Weights()):
+    got = _kernel(motion, zh, zt, w)
+    ref = evaluate(motion, zh, zt, w)
+    for key in ("total", "ps", "rom", "d"):
+        a, b = got[key], ref.terms[key]
+        if math.isinf(b):
+            assert math.isinf(a)
+        elif key == "total":
+            assert a == pytest.approx(b, rel=TOL, abs=1e-12), key
+        else:
+            # a small term (e.g. d ≈ µd) is compared on the scale of the cost it adds to
+            assert a == pytest.approx(b, rel=TOL, abs=TOL * 0.1), key
+    assert got["d_physical"] == pytest.approx(ref.loc.d_physical, rel=TOL, abs=1e-9)
+    # the SSE comes from the normal equations: compare on the scale of what is cancelled
+    assert abs(got["sse"] - ref.loc.sse) <= TOL * max(motion.sum_pp, 1.0)
+    assert got["n"] == motion.n
+
+
+def _motion_from_angles(theta, seed, d=4.0, noise=0.0):
+    rng = np.random.default_rng(seed)
+    R_h = Rotation.random(random_state=rng).as_matrix()
+    R_t = Rotation.random(random_state=rng).as_matrix()
+    p_h = rng.normal(0, 20, 3)
+    pts = rng.normal(0, 20, (3, 3))
+    R, _ = forward(theta, R_h, p_h, R_t, pts[0], d)
+    P = np.stack([forward(theta, R_h, p_h, R_t, pts[i], d)[1] for i in range(3)], axis=1)
+    P = P + noise * rng.normal(size=P.shape)
+    return RelativeMotion.from_arrays(R, P), R_h[:, 2], R_t[2]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(3, 400))
+def test_kernel_matches_reference_on_random_inputs(seed, n):
+    rng = np.random.default_rng(seed)
+    R = Rotation.random(n, random_state=rng).as_matrix()
+    P = rng.normal(0, 30, (n, 3, 3))
+    motion = RelativeMotion.from_arrays(R, P)
+    zh, zt = _unit(rng.normal(size=3)), _unit(rng.normal(size=3))
+    w = Weights(sigma_ps_deg=rng.uniform(1, 10), mu_d_mm=rng.uniform(-5, 10),
+                sigma_d_mm=rng.uniform(1, 10))
+    _assert_match(motion, zh, zt, w)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), where=st.sampled_from(["pi1", "pi3", "zero2", "pi2"]))
+def test_kernel_matches_reference_near_singular_angles(seed, where):
+    """θ1, θ3 near ±180° (wrapping), and θ2 within 1e-4..1e-3 rad of 0 or π.
+
+    Closer to θ2 = 0 or π, θ1 and θ3 are ill-conditioned in themselves (they rest on Rj13, Rj23
+    of size sin θ2): two correct implementations then differ by rounding/sin θ2.
+    """
+    rng = np.random.default_rng(seed)
+    n = 300
+    th = np.column_stack([rng.uniform(-0.5, 0.5, n), np.full(n, 1.4) + rng.normal(0, 0.05, n),
+                          rng.uniform(-0.3, 0.3, n)])
+    if where == "pi1":
+        th[:, 0] = np.pi - rng.uniform(-0.05, 0.05, n)
+    elif where == "pi3":
+        th[:, 2] = -np.pi + rng.uniform(-0.05, 0.05, n)
+    elif where == "zero2":
+        th[:, 1] = rng.uniform(1e-4, 1e-3, n)
+    else:
+        th[:, 1] = np.pi - rng.uniform(1e-4, 1e-3, n)
+    motion, zh, zt = _motion_from_angles(th, seed, noise=0.1)
+    _assert_match(motion, zh, zt)
+    # and for axes off the true ones
+    _assert_match(motion, _unit(zh + 0.2 * rng.normal(size=3)),
+                  _unit(zt + 0.2 * rng.normal(size=3)))
+
+
+def test_kernel_on_degenerate_inputs():
+    # no motion at all: range θ1 = 0, the RoM term is infinite in both
+    R = np.repeat(Rotation.from_euler("xyz", [10, 20, 30], degrees=True).as_matrix()[None], 50, 0)
+    P = np.repeat(np.arange(9.0).reshape(1, 3, 3), 50, 0)
+    motion = RelativeMotion.from_arrays(R, P)
+    got = _kernel(motion, np.array([0, 0, 1.0]), np.array([0, 1.0, 0]), Weights())
+    ref = evaluate(motion, np.array([0, 0, 1.0]), np.array([0, 1.0, 0]))
+    assert math.isinf(got["rom"]) and math.isinf(ref.terms["rom"])
+    assert math.isinf(got["total"]) and math.isinf(ref.terms["total"])
+    # the search's objective turns a non-finite cost into a large finite one
+    R_ref = np.eye(3)
+    f = kernels.TiltObjective(motion, R_ref, R_ref, Weights())
+    assert f(np.zeros(4)) == 1e10
+    # exact data, true axes: the SSE is ~0 and the physical d recovered
+    th = np.column_stack([np.linspace(-0.6, 0.6, 200), np.full(200, 1.5),
+                          np.sin(np.linspace(0, 9, 200)) * 0.4])
+    motion, zh, zt = _motion_from_angles(th, 3, d=5.0)
+    got = _kernel(motion, zh, zt, Weights())
+    assert abs(got["d_physical"]) == pytest.approx(5.0, abs=1e-6)
+    assert got["sse"] == pytest.approx(0.0, abs=1e-6)
+    _assert_match(motion, zh, zt)
+
+
+def _circle_diff(a, b):
+    return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
+
+
+@settings(max_examples=300, deadline=None)
+@given(y=st.floats(-1e3, 1e3), x=st.floats(-1e3, 1e3))
+def test_atan2_fast_matches_numpy(y, x):
+    """Equal as angles (the kernel is compiled without signed zeros, so atan2(−0, −1) may give
+    +π for −π, and atan2(0, −0) is 0: the two wrap to the same canonical angle)."""
+    got, ref = kernels.atan2_fast(y, x), math.atan2(y, x)
+    if x == 0 and y == 0:
+        assert got == 0.0
+    else:
+        assert _circle_diff(got, ref) <= 4e-16 * math.pi
+        assert -math.pi <= got <= math.pi
+
+
+def test_atan2_fast_special_values():
+    for y, x in [(0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (-1.0, 0.0), (0.0, -1.0), (1.0, 1.0),
+                 (-1.0, -1.0), (1e-300, -1.0), (-1e-300, -1.0), (3.0, -1e-300)]:
+        assert kernels.atan2_fast(y, x) == pytest.approx(math.atan2(y, x), abs=1e-15), (y, x)
+
+
+@settings(max_examples=50, deadline=None)
+@given(z=st.lists(st.floats(-1, 1), min_size=3, max_size=3).filter(
+    lambda v: np.linalg.norm(v) > 1e-3))
+def test_frame_from_z_is_rotation_with_z(z):
+    z = np.array(z)
+    assert np.allclose(kernels.frame_from_z(z), rotation_with_z(z), atol=1e-14)
+
+
+def test_batch_and_tilt_objective_match_single_evaluations():
+    rng = np.random.default_rng(0)
+    th = np.column_stack([rng.uniform(-0.6, 0.6, 500), 1.5 + rng.normal(0, 0.05, 500),
+                          rng.uniform(-0.4, 0.4, 500)])
+    motion, _, _ = _motion_from_angles(th, 1, noise=0.3)
+    w = Weights()
+    tilts = rng.uniform(-1.5, 1.5, (30, 4))
+    R_h, R_t = rotation_with_z(np.array([0, 0.3, 1.0])), rotation_with_z(np.array([1.0, 0, 0]))
+    f = kernels.TiltObjective(motion, R_h, R_t, w)
+    batch = f.batch(tilts)
+    assert f.n_evals == 30
+    axes = np.array([np.r_[tilt_to_axis(t[:2], R_h), tilt_to_axis(t[2:], R_t)] for t in tilts])
+    direct = kernels.costs_of(motion, axes, w)
+    ref = np.array([evaluate(motion, a[:3], a[3:], w).total for a in axes])
+    assert np.allclose(batch, ref, rtol=TOL, atol=0)
+    assert np.allclose(direct, ref, rtol=TOL, atol=0)
+    assert f(tilts[3]) == pytest.approx(ref[3], rel=TOL)
+    # the reconstruction-RMS flavour equals the numpy rms
+    rms = kernels.costs_of(motion, axes[:5], w, method="recon3")
+    assert np.allclose(rms, [evaluate(motion, a[:3], a[3:]).rms_mm for a in axes[:5]],
+                       rtol=1e-7)
