@@ -187,11 +187,11 @@ def test_reported_axes_are_frames_columns_and_signed_into_reference_hemispheres(
     for R in (A_h[:3, :3], A_t[:3, :3]):
         np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
         assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-12)
-    assert fe @ presets.PROTOCOL.fe_hand >= 0
-    assert aa @ presets.PROTOCOL.aa_thumb >= 0
+    assert fe @ presets.DEFAULT.fe_hand >= 0
+    assert aa @ presets.DEFAULT.aa_thumb >= 0
     for rep in out["repetitions"]:
-        assert np.dot(rep["fe_axis"], presets.PROTOCOL.fe_hand) >= 0
-        assert np.dot(rep["aa_axis"], presets.PROTOCOL.aa_thumb) >= 0
+        assert np.dot(rep["fe_axis"], presets.DEFAULT.fe_hand) >= 0
+        assert np.dot(rep["aa_axis"], presets.DEFAULT.aa_thumb) >= 0
 
 
 def test_protocol_reference_is_the_nominal_hand():

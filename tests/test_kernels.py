@@ -174,3 +174,29 @@ def test_batch_and_tilt_objective_match_single_evaluations():
     rms = kernels.costs_of(motion, axes[:5], w, method="recon3")
     assert np.allclose(rms, [evaluate(motion, a[:3], a[3:]).rms_mm for a in axes[:5]],
                        rtol=1e-7)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_two_dof_rms_matches_dense_reference(seed):
+    from cmcfit.costs import two_dof_rms
+
+    rng = np.random.default_rng(seed)
+    th = np.column_stack([rng.uniform(-0.6, 0.6, 400), 1.5 + rng.normal(0, 0.08, 400),
+                          rng.uniform(-0.4, 0.4, 400)])
+    motion, zh, zt = _motion_from_angles(th, seed, noise=0.3)
+    w = Weights()
+    for a, b in ((zh, zt), (_unit(zh + 0.3 * rng.normal(size=3)),
+                            _unit(zt + 0.3 * rng.normal(size=3)))):
+        ref = two_dof_rms(motion, evaluate(motion, a, b, w))
+        got = kernels.costs_of(motion, np.r_[a, b][None], w, method="recon2")[0]
+        assert got == pytest.approx(ref, rel=1e-7)
+        # θ2 varies, so the 2-DOF model fits worse than the 3-DOF one
+        assert got > kernels.costs_of(motion, np.r_[a, b][None], w, method="recon3")[0]
+
+
+def test_two_dof_rms_is_exact_when_theta2_is_constant():
+    th = np.column_stack([np.linspace(-0.6, 0.6, 300), np.full(300, 1.4),
+                          0.4 * np.sin(np.linspace(0, 12, 300))])
+    motion, zh, zt = _motion_from_angles(th, 5)
+    got = kernels.costs_of(motion, np.r_[zh, zt][None], Weights(), method="recon2")[0]
+    assert got == pytest.approx(0.0, abs=1e-5)

@@ -74,7 +74,7 @@ def test_fit_reaches_cost_of_true_axes_on_every_repetition(phantom_dir):
     out, truth = phantom_dir
     for hand in truth["hands"]:
         side = hand["side"]
-        result = cmcfit.fit([out / t for t in hand["trials"]], marker_map=out /
+        result = cmcfit.fit_hand([out / t for t in hand["trials"]], marker_map=out /
                             f"protocol_{side}.toml", restarts=6, seed=1)
         assert result.model.side == side
         assert result.model.mirrored == (side == "left")

@@ -15,7 +15,7 @@ from cmcfit.costs import anatomy_cost
 from cmcfit.fit import AGREE_TOL, axis_to_tilt, fit_hand, search_axes, tilt_to_axis
 from cmcfit.joint import rotation_with_z
 from cmcfit.motion import relative_motion
-from cmcfit.presets import PROTOCOL
+from cmcfit.presets import DEFAULT
 
 N_REPS = 3
 # the default search, and the published one asked for by name
@@ -42,7 +42,7 @@ def _search(i: int, kwargs: tuple):
 
 
 def _ref_frames():
-    return rotation_with_z(PROTOCOL.fe_hand), rotation_with_z(PROTOCOL.aa_thumb)
+    return rotation_with_z(DEFAULT.fe_hand), rotation_with_z(DEFAULT.aa_thumb)
 
 
 @pytest.mark.parametrize("kwargs", SEARCH_KWARGS)

@@ -4,12 +4,12 @@ The anatomy-based method of Chang & Pollard (IEEE TBME 2008): from surface marke
 dorsum and the thumb metacarpal, find the flexion–extension and abduction–adduction axes, the
 pronation–supination rotation, the axis separation and skew, and the joint angles over time.
 
-Start with :func:`fit` (one hand from one or two calibration repetitions), :func:`angles` (a
+Start with :func:`fit_hand` (one hand from one or two calibration repetitions), :func:`angles` (a
 fitted model applied to any trial), :func:`save_model` / :func:`load_model`, and
 :func:`simulate_cohort` (phantom trials with a known truth).
 """
 
-from cmcfit.api import JointAngles, angles, fit, load_model, prepare, save_model
+from cmcfit.api import JointAngles, angles, fit_hand, load_model, prepare, save_model
 from cmcfit.costs import Weights
 from cmcfit.errors import CmcfitError, FitError, InputError
 from cmcfit.io import MarkerMap, Trial, read_trial, write_trial
@@ -30,7 +30,7 @@ __all__ = [
     "Trial",
     "Weights",
     "angles",
-    "fit",
+    "fit_hand",
     "load_model",
     "prepare",
     "read_trial",

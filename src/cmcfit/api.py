@@ -8,43 +8,48 @@ Examples
 >>> import cmcfit
 >>> from cmcfit.simulate import PhantomOptions
 >>> out = pathlib.Path(tempfile.mkdtemp())
->>> truth = cmcfit.simulate_cohort(out, options=PhantomOptions(n_samples=600), sides=("right",))
+>>> truth = cmcfit.simulate_cohort(out, options=PhantomOptions(n_samples=1500), sides=("right",))
 >>> hand = truth["hands"][0]
->>> result = cmcfit.fit([out / t for t in hand["trials"]], marker_map=out / "protocol_right.toml",
-...                     restarts=2)
->>> result.model.side, result.n_samples > 500
+>>> result = cmcfit.fit_hand([out / t for t in hand["trials"]],
+...                          marker_map=out / "protocol_right.toml")
+>>> result.model.side, result.n_samples > 1000
 ('right', True)
 """
 
 from __future__ import annotations
 
+import logging
 import os
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
+from cmcfit.conditioning import ConditioningOptions, ConditioningReport, check_rom, condition
 from cmcfit.costs import Weights
 from cmcfit.errors import InputError
-from cmcfit.fit import fit_hand
+from cmcfit.fit import fit_hand as fit_motions
 from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
 from cmcfit.io.results import read_json, write_angles_csv, write_json
 from cmcfit.model import FitResult, JointModel
 from cmcfit.motion import RelativeMotion, relative_motion
-from cmcfit.presets import PROTOCOL, AxisReference
+from cmcfit.presets import DEFAULT, AxisReference
 
 __all__ = [
+    "ConditioningOptions",
     "JointAngles",
-    "prepare",
-    "fit",
     "angles",
-    "save_model",
+    "fit_hand",
     "load_model",
+    "prepare",
     "resolve_side",
+    "save_model",
 ]
 
 TrialLike = "Trial | str | os.PathLike"
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -74,7 +79,7 @@ class JointAngles:
         write_angles_csv(path, self.time_s, self.degrees)
 
 
-def _trial(t: "Trial | str | os.PathLike") -> Trial:
+def _trial(t: Trial | str | os.PathLike) -> Trial:
     return t if isinstance(t, Trial) else read_trial(t)
 
 
@@ -90,53 +95,81 @@ def resolve_side(side: str | None, marker_map: MarkerMap) -> str:
 
 
 def prepare(
-    trial: "Trial | str | os.PathLike",
+    trial: Trial | str | os.PathLike,
     *,
-    marker_map: "MarkerMap | str | os.PathLike | None" = None,
+    marker_map: MarkerMap | str | os.PathLike | None = None,
     side: str | None = None,
-) -> RelativeMotion:
-    """Read a trial (if a path) and prepare its relative motion.
+    conditioning: ConditioningOptions | None = None,
+    return_report: bool = False,
+) -> RelativeMotion | tuple[RelativeMotion, ConditioningReport]:
+    """Read a trial (if a path), condition it and prepare its relative motion.
+
+    This is what :func:`fit` does to each repetition before the search.
 
     Parameters
     ----------
     trial : Trial or path
-    marker_map : MarkerMap, ``--map`` string, protocol TOML path, or None (H1..T3 labels)
+    marker_map : MarkerMap, ``--map`` string, ``"preset:NAME"``, protocol TOML path, or None
+        (H1..T3 labels).
     side : {"right", "left"}, optional
         Left hands are mirrored into the right-hand frame.
+    conditioning : ConditioningOptions, optional
+        Static-end clipping and motion checks (:mod:`cmcfit.conditioning`); the default clips
+        static runs of at least 0.5 s under 20 mm/s. ``ConditioningOptions(clip_static=False)``
+        keeps every sample.
+    return_report : bool
+        Also return the :class:`~cmcfit.conditioning.ConditioningReport`.
 
     Returns
     -------
     RelativeMotion
+        The kept samples: ``motion.keep`` spans trial samples ``report.start`` to
+        ``report.stop`` (all of them when nothing was clipped).
+    report : ConditioningReport
+        Only with ``return_report``.
+
+    Raises
+    ------
+    InputError
+        If the file cannot be read or a mapped marker is not in it.
+    FitError
+        If fewer than 100 samples are usable, a segment's markers are collinear, or the motion
+        is degenerate (see :func:`cmcfit.conditioning.condition`).
     """
     mm = resolve_map(marker_map)
     side = resolve_side(side, mm)
     tr = _trial(trial)
-    return relative_motion(mm.apply(tr), mirror=(side == "left"), source=tr.source)
+    whole = relative_motion(mm.apply(tr), mirror=(side == "left"), source=tr.source)
+    motion, report = condition(whole, tr.rate_hz, conditioning)
+    for line in report.warnings:
+        logger.warning("%s: %s", tr.source, line)
+    return (motion, report) if return_report else motion
 
 
 def _reference(mm: MarkerMap, reference: AxisReference | None) -> AxisReference:
     if reference is not None:
         return reference
     if mm.fe_reference is None and mm.aa_reference is None:
-        return PROTOCOL
+        return DEFAULT
     return AxisReference(
-        fe_hand=np.asarray(mm.fe_reference if mm.fe_reference else PROTOCOL.fe_hand),
-        aa_thumb=np.asarray(mm.aa_reference if mm.aa_reference else PROTOCOL.aa_thumb),
+        fe_hand=np.asarray(mm.fe_reference if mm.fe_reference else DEFAULT.fe_hand),
+        aa_thumb=np.asarray(mm.aa_reference if mm.aa_reference else DEFAULT.aa_thumb),
         name=f"protocol file {mm.source}",
     )
 
 
-def fit(
-    trials: "Sequence[Trial | str | os.PathLike]",
+def fit_hand(
+    trials: Sequence[Trial | str | os.PathLike],
     *,
     side: str | None = None,
-    marker_map: "MarkerMap | str | os.PathLike | None" = None,
+    marker_map: MarkerMap | str | os.PathLike | None = None,
     weights: Weights | None = None,
     reference: AxisReference | None = None,
     search: str = "global",
     restarts: int = 10,
     seed: int = 0,
     method: str = "anatomy",
+    conditioning: ConditioningOptions | None = None,
 ) -> FitResult:
     """Fit the CMC joint model of one hand from one or two repetitions.
 
@@ -151,33 +184,62 @@ def fit(
         Anatomy cost weights (σ2 = 5°, µd = 5 mm, σd = 5 mm).
     reference : AxisReference, optional
         Hemisphere centres and sign convention (default: the protocol file's, else
-        :data:`cmcfit.presets.PROTOCOL`).
+        :data:`cmcfit.presets.DEFAULT`, the Cooney preset).
     search : {"global", "paper"}
         The search over axis directions (:func:`cmcfit.fit.search_axes`).
     restarts : int
         Restarts of the ``paper`` search.
     seed : int
     method : str
+    conditioning : ConditioningOptions, optional
+        Static-end clipping and the checks of the motion (default: clip static runs of at
+        least 0.5 s under 20 mm/s; warn under 500 usable samples or 10 deg FE or AA range).
 
     Returns
     -------
     FitResult
+        ``repetitions[i]["conditioning"]`` says what was clipped from repetition i, its range
+        of motion under the fitted model and any warnings
+        (:meth:`cmcfit.conditioning.ConditioningReport.to_dict`).
+
+    Raises
+    ------
+    InputError
+        If a file cannot be read or a mapped marker is not in it.
+    FitError
+        If a repetition cannot be fitted (too few usable samples, collinear markers, a thumb
+        that does not move relative to the hand).
     """
     if not 1 <= len(trials) <= 2:
         raise InputError(None, f"expected one or two repetitions, got {len(trials)}")
     mm = resolve_map(marker_map)
     side = resolve_side(side, mm)
-    motions = [prepare(t, marker_map=mm, side=side) for t in trials]
-    return fit_hand(motions, side=side, method=method, weights=weights,
-                    reference=_reference(mm, reference), search=search, restarts=restarts,
-                    seed=seed)
+    prepared = [prepare(t, marker_map=mm, side=side, conditioning=conditioning,
+                        return_report=True) for t in trials]
+    result = fit_motions([m for m, _ in prepared], side=side, method=method, weights=weights,
+                      reference=_reference(mm, reference), search=search, restarts=restarts,
+                      seed=seed)
+    return _with_conditioning(result, prepared)
+
+
+def _with_conditioning(
+    result: FitResult, prepared: list[tuple[RelativeMotion, ConditioningReport]]
+) -> FitResult:
+    """The result with each repetition's conditioning report (and range-of-motion check)."""
+    reps = []
+    for rep, (motion, report) in zip(result.repetitions, prepared):
+        checked = check_rom(report, result.model.angles(motion))
+        for line in checked.warnings[len(report.warnings):]:
+            logger.warning("%s: %s", report.source, line)
+        reps.append({**rep, "conditioning": checked.to_dict()})
+    return replace(result, repetitions=reps)
 
 
 def angles(
     model: JointModel,
-    trial: "Trial | str | os.PathLike",
+    trial: Trial | str | os.PathLike,
     *,
-    marker_map: "MarkerMap | str | os.PathLike | None" = None,
+    marker_map: MarkerMap | str | os.PathLike | None = None,
 ) -> JointAngles:
     """Apply a fitted model to any trial of the same hand.
 

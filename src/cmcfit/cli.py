@@ -1,7 +1,9 @@
 """Command-line interface: parse, call the library, write. Nothing else lives here.
 
 User errors (bad files, bad options, data that cannot be fitted) end with a one-line message on
-stderr and exit code 2; no output file is left behind.
+stderr and exit code 2; no output file is left behind. Log warnings (a unit assumed, a file read
+as Windows-1252, a small range of motion) are printed to stderr when the command succeeds and
+dropped when it fails, so that a failure is one line; ``-v`` shows them (and info) at once.
 """
 
 from __future__ import annotations
@@ -17,6 +19,30 @@ import numpy as np
 from cmcfit.errors import CmcfitError
 
 log = logging.getLogger("cmcfit")
+_FORMAT = "%(levelname)s %(name)s: %(message)s"
+
+
+class _DeferredHandler(logging.Handler):
+    """Holds log records until the command ends: shown if it succeeds, dropped if it fails with
+    a user error (whose one-line message says what matters)."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.records: list[logging.LogRecord] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.records.append(record)
+
+    def finish(self, show: bool) -> None:
+        records, self.records = self.records, []
+        if show and records:
+            target = logging.StreamHandler(sys.stderr)
+            target.setFormatter(logging.Formatter(_FORMAT))
+            for record in records:
+                target.handle(record)
+
+
+_deferred = _DeferredHandler()
 
 
 def _vector(text: str | None, name: str) -> np.ndarray | None:
@@ -36,9 +62,16 @@ def _vector(text: str | None, name: str) -> np.ndarray | None:
 def _map_spec(text: str | None) -> str | Path | None:
     if text is None:
         return None
+    if text.strip().lower().startswith("preset:"):
+        return text
     if "=" not in text:
         return Path(text)
     return text
+
+
+_MAP_HELP = ("File labels of H1, H2, H3, T1, T2, T3 (LABEL#k picks the k-th of a repeated "
+             "label), a built-in preset (preset:default, preset:vicon-right, preset:vicon-left) "
+             "or a TOML marker-protocol file.")
 
 
 def _fmt_vec(v: np.ndarray) -> str:
@@ -56,21 +89,31 @@ def summary_lines(result, *, label: str = "") -> list[str]:
     agree = ", ".join(f"{r['restarts_agreeing']}/{len(r['restarts'])}" for r in reps)
     basins = ", ".join(str(b) for b in opt["basins_within_1pct"])
     lines = [
-        f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} samples"
-        f" from {len(reps)} repetition(s), {result.n_dropped} dropped for missing markers",
+        (f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} "
+         f"samples from {len(reps)} repetition(s), {result.n_dropped} dropped for missing "
+         "markers"),
         f"  FE axis (hand TCS):  {_fmt_vec(m.fe_axis)}",
         f"  AA axis (thumb TCS): {_fmt_vec(m.aa_axis)}",
         f"  d = {m.d_mm:.2f} mm (AA axis {where} the FE axis), skew = {result.skew_deg:.1f} deg",
         f"  RoM: FE {rom['fe']:.1f} deg, AA {rom['aa']:.1f} deg, PS {rom['ps']:.1f} deg",
-        f"  rms = {result.rms_mm:.3f} mm; cost = {c['total']:.4f} (ps {c['ps']:.4f}, "
-        f"rom {c['rom']:.4f}, d {c['d']:.4f})",
+        (f"  rms = {result.rms_mm:.3f} mm; cost = {c['total']:.4f} (ps {c['ps']:.4f}, "
+         f"rom {c['rom']:.4f}, d {c['d']:.4f})"),
         f"  search: {opt['search']}, {opt['evaluations']} evaluations; best reached by {agree} "
         f"runs; distinct basins within 1 %: {basins}"
         + (f"; cross-validation kept repetition {result.cross_validation['choice'] + 1}"
            if len(reps) == 2 else ""),
         f"  time: {result.elapsed_s:.1f} s",
     ]
-    return lines
+    from cmcfit.conditioning import describe  # light: numpy and cmcfit.motion only
+
+    notes = []
+    for i, rep in enumerate(reps):
+        cond = rep.get("conditioning")
+        if not cond:
+            continue
+        lines.append(f"  conditioning, repetition {i + 1}: {describe(cond)}")
+        notes.extend(f"  warning: repetition {i + 1}: {w}" for w in cond.get("warnings", ()))
+    return lines + notes
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -78,8 +121,13 @@ def summary_lines(result, *, label: str = "") -> list[str]:
 @click.option("-v", "--verbose", count=True, help="More log output (-vv for debug).")
 def cli(verbose: int) -> None:
     """Subject-specific thumb CMC joint models from surface-marker motion capture."""
-    level = logging.WARNING - 10 * min(verbose, 2)
-    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    if verbose:
+        logging.basicConfig(level=logging.WARNING - 10 * min(verbose, 2), format=_FORMAT)
+    else:
+        root = logging.getLogger()
+        if _deferred not in root.handlers:
+            root.addHandler(_deferred)
+        root.setLevel(logging.WARNING)
 
 
 @cli.command()
@@ -87,8 +135,8 @@ def cli(verbose: int) -> None:
 @click.option("--side", type=click.Choice(["right", "left"]), default=None,
               help="Hand side (default: the protocol file's, else right). Left hands are "
                    "mirrored into the right-hand frame.")
-@click.option("--map", "map_", metavar="H1=LABEL,...|PROTOCOL.toml", default=None,
-              help="File labels of H1, H2, H3, T1, T2, T3, or a TOML marker-protocol file.")
+@click.option("--map", "map_", metavar="H1=LABEL,...|preset:NAME|PROTOCOL.toml", default=None,
+              help=_MAP_HELP)
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
               help="Model file to write (JSON).")
 @click.option("--search", type=click.Choice(["global", "paper"]), default="global",
@@ -108,11 +156,18 @@ def cli(verbose: int) -> None:
               help="Reference FE direction in the hand TCS (search hemisphere and sign).")
 @click.option("--aa-reference", metavar="X,Y,Z", default=None,
               help="Reference AA direction in the thumb TCS (search hemisphere and sign).")
+@click.option("--clip-static/--no-clip-static", default=True, show_default=True,
+              help="Clip static segments at the start and the end of each repetition.")
+@click.option("--static-speed-mm-s", type=float, default=20.0, show_default=True,
+              help="Thumb-marker speed in the hand frame under which a sample is static, mm/s.")
+@click.option("--static-min-s", type=float, default=0.5, show_default=True,
+              help="Shortest static segment that is clipped, s.")
 def fit(trials, side, map_, output, search, restarts, seed, sigma_ps_deg, mu_d_mm, sigma_d_mm,
-        fe_reference, aa_reference) -> None:
+        fe_reference, aa_reference, clip_static, static_speed_mm_s, static_min_s) -> None:
     """Fit the CMC joint model of one hand from one or two calibration repetitions."""
-    from cmcfit.api import fit as fit_api
+    from cmcfit.api import fit_hand as fit_api
     from cmcfit.api import save_model
+    from cmcfit.conditioning import ConditioningOptions
     from cmcfit.costs import Weights
     from cmcfit.presets import reference_from
 
@@ -120,13 +175,17 @@ def fit(trials, side, map_, output, search, restarts, seed, sigma_ps_deg, mu_d_m
         raise click.UsageError(f"expected one or two repetitions, got {len(trials)}")
     try:
         weights = Weights(sigma_ps_deg=sigma_ps_deg, mu_d_mm=mu_d_mm, sigma_d_mm=sigma_d_mm)
+        conditioning = ConditioningOptions(clip_static=clip_static,
+                                           static_speed_mm_s=static_speed_mm_s,
+                                           static_min_s=static_min_s)
     except ValueError as exc:
         raise click.BadParameter(str(exc)) from None
     fe = _vector(fe_reference, "--fe-reference")
     aa = _vector(aa_reference, "--aa-reference")
     reference = None if fe is None and aa is None else reference_from(fe, aa)
     result = fit_api(list(trials), side=side, marker_map=_map_spec(map_), weights=weights,
-                     reference=reference, search=search, restarts=restarts, seed=seed)
+                     reference=reference, search=search, restarts=restarts, seed=seed,
+                     conditioning=conditioning)
     if output is not None:
         save_model(result, output)
     for line in summary_lines(result):
@@ -138,8 +197,8 @@ def fit(trials, side, map_, output, search, restarts, seed, sigma_ps_deg, mu_d_m
 @cli.command()
 @click.argument("model", type=click.Path(path_type=Path))
 @click.argument("trial", type=click.Path(path_type=Path))
-@click.option("--map", "map_", metavar="H1=LABEL,...|PROTOCOL.toml", default=None,
-              help="File labels of the six markers, or a TOML marker-protocol file.")
+@click.option("--map", "map_", metavar="H1=LABEL,...|preset:NAME|PROTOCOL.toml", default=None,
+              help=_MAP_HELP)
 @click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
               help="Angles CSV to write: time_s, fe_deg, ps_deg, aa_deg.")
 def angles(model, trial, map_, output) -> None:
@@ -153,6 +212,40 @@ def angles(model, trial, map_, output) -> None:
     n_missing = int(np.sum(~np.isfinite(ja.theta[:, 0])))
     click.echo(f"{trial}: {ja.theta.shape[0]} samples ({n_missing} NaN for missing markers); "
                f"wrote {output}")
+
+
+@cli.command()
+@click.argument("file", type=click.Path(path_type=Path))
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object: labels, rate_hz, units, n_samples, "
+                   "missing_fraction, format (and processor for C3D).")
+def markers(file, as_json) -> None:
+    """List the markers of a marker FILE (TRC, CSV, C3D, TSV): labels, rate, units, gaps."""
+    import json
+
+    from cmcfit.io import describe, read_trial
+
+    info = describe(read_trial(file))
+    if as_json:
+        click.echo(json.dumps(info, allow_nan=False))
+        return
+    kind = info["format"]
+    if kind == "c3d":
+        kind += f" ({info['processor']}, {info['storage']})"
+    click.echo(f"{file}: {kind}, {len(info['labels'])} markers, {info['n_samples']} samples at "
+               f"{info['rate_hz']:g} Hz ({info['duration_s'] or 0:.2f} s), stored in "
+               f"{info['units']}")
+    width = max(len(s) for s in info["missing_fraction"])
+    click.echo(f"  {'#':>4}  {'label':<{width}}  missing")
+    for i, (sel, frac) in enumerate(info["missing_fraction"].items(), start=1):
+        click.echo(f"  {i:>4}  {sel:<{width}}  {100 * frac:5.1f} %")
+    if info["repeated"]:
+        reps = ", ".join(f"{k!r} ({v} times)" for k, v in info["repeated"].items())
+        click.echo(f"repeated labels: {reps}; a marker map must pick one as LABEL#k, "
+                   "e.g. --map H1=LABEL#2")
+    if info["presets"]:
+        click.echo("all six markers of: " + ", ".join(f"--map preset:{p}"
+                                                       for p in info["presets"]))
 
 
 @cli.command()
@@ -198,7 +291,7 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
 @click.option("--seed", type=int, default=0, show_default=True)
 def demo(outdir, samples, seed) -> None:
     """Simulate one subject's two hands, fit them, and print what was found next to the truth."""
-    from cmcfit.api import fit as fit_api
+    from cmcfit.api import fit_hand as fit_api
     from cmcfit.api import save_model
     from cmcfit.simulate import PhantomOptions, simulate_cohort
 
@@ -236,19 +329,28 @@ def main(argv: list[str] | None = None) -> None:
     try:
         cli.main(args=argv, prog_name="cmcfit", standalone_mode=False)
     except click.exceptions.Exit as exc:
+        _deferred.finish(show=True)
         sys.exit(exc.exit_code)
     except click.ClickException as exc:
+        _deferred.finish(show=False)
         exc.show()
         sys.exit(2)
     except click.exceptions.Abort:
+        _deferred.finish(show=True)
         click.echo("Aborted.", err=True)
         sys.exit(130)
     except CmcfitError as exc:
+        _deferred.finish(show=False)
         click.echo(f"cmcfit: error: {exc}", err=True)
         sys.exit(2)
     except KeyboardInterrupt:
+        _deferred.finish(show=True)
         click.echo("Interrupted.", err=True)
         sys.exit(130)
+    except BaseException:
+        _deferred.finish(show=True)
+        raise
+    _deferred.finish(show=True)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -20,8 +20,8 @@ from typing import Callable
 
 import numpy as np
 
-from cmcfit.joint import joint_angles
-from cmcfit.locate import Locations, locate
+from cmcfit.joint import dh_rotation, joint_angles
+from cmcfit.locate import Locations, locate, locate_dense
 from cmcfit.motion import RelativeMotion
 
 __all__ = [
@@ -30,6 +30,8 @@ __all__ = [
     "evaluate",
     "anatomy_cost",
     "recon3_cost",
+    "recon2_cost",
+    "two_dof_rms",
     "COSTS",
     "angle_range",
 ]
@@ -165,5 +167,29 @@ def recon3_cost(
     return evaluate(motion, zh, zt, weights).rms_mm
 
 
+def two_dof_rms(motion: RelativeMotion, ev: Evaluation) -> float:
+    """Reconstruction RMS of the 2-DOF model of an evaluated candidate, mm.
+
+    The model's thumb orientation with θ2 fixed to its mean, ``Rh Rz(θ1) Ry(mean θ2) Rz(θ3) Rt``,
+    replaces the measured one, and the locations are solved again (dense least squares: this is
+    the reference the kernel is tested against).
+    """
+    theta = ev.theta.copy()
+    theta[:, 1] = theta[:, 1].mean()
+    R2 = ev.R_h @ dh_rotation(theta) @ ev.R_t
+    return locate_dense(motion, ev.R_h, ev.theta[:, 0], R_thumb=R2).rms_mm
+
+
+def recon2_cost(
+    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | None = None
+) -> float:
+    """Marker reconstruction RMS of the 2-DOF model (θ2 fixed to its mean), mm."""
+    return two_dof_rms(motion, evaluate(motion, zh, zt, weights))
+
+
 #: Costs by method name; each has the signature ``cost(motion, zh, zt, weights) -> float``.
-COSTS: dict[str, Callable[..., float]] = {"anatomy": anatomy_cost, "recon3": recon3_cost}
+COSTS: dict[str, Callable[..., float]] = {
+    "anatomy": anatomy_cost,
+    "recon3": recon3_cost,
+    "recon2": recon2_cost,
+}

@@ -9,7 +9,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["CmcfitError", "InputError", "FitError"]
+__all__ = ["CmcfitError", "FitError", "InputError", "one_line"]
+
+#: Characters that would break a message over lines, and how a message shows them.
+_LINE_BREAKS = str.maketrans({
+    "\n": "\\n", "\r": "\\r", "\x0b": "\\x0b", "\x0c": "\\x0c", "\x1c": "\\x1c",
+    "\x1d": "\\x1d", "\x1e": "\\x1e", "\x85": "\\x85", "\u2028": "\\u2028",
+    "\u2029": "\\u2029",
+})
+
+
+def one_line(text: str) -> str:
+    """``text`` with every line-breaking character escaped (``\\n`` for a newline, ...)."""
+    return text.translate(_LINE_BREAKS)
 
 
 class CmcfitError(Exception):
@@ -24,13 +36,15 @@ class InputError(CmcfitError):
     source : str or Path or None
         The file (or other source) the problem is in; quoted first in the message.
     message : str
-        What is wrong, in one line.
+        What is wrong, in one line (line breaks in it, or in the file name, are escaped so
+        that the message stays one line whatever a file holds).
     """
 
     def __init__(self, source: str | Path | None, message: str) -> None:
         self.source = None if source is None else str(source)
-        self.reason = message
-        super().__init__(f"{self.source}: {message}" if self.source else message)
+        self.reason = one_line(str(message))
+        where = one_line(self.source) if self.source else None
+        super().__init__(f"{where}: {self.reason}" if where else self.reason)
 
 
 class FitError(InputError):

@@ -32,7 +32,7 @@ from cmcfit.kernels import TiltObjective
 from cmcfit.locate import residuals
 from cmcfit.model import FitResult, JointModel
 from cmcfit.motion import RelativeMotion, concatenate
-from cmcfit.presets import PROTOCOL, AxisReference
+from cmcfit.presets import DEFAULT, AxisReference
 
 __all__ = [
     "tilt_to_axis",
@@ -277,7 +277,7 @@ def search_axes(
     *,
     method: str = "anatomy",
     weights: Weights | None = None,
-    reference: AxisReference = PROTOCOL,
+    reference: AxisReference = DEFAULT,
     search: str = "global",
     restarts: int = 10,
     seed: int = 0,
@@ -362,7 +362,7 @@ def signed_evaluation(
     motion: RelativeMotion,
     zh: np.ndarray,
     zt: np.ndarray,
-    reference: AxisReference = PROTOCOL,
+    reference: AxisReference = DEFAULT,
     weights: Weights | None = None,
 ) -> Evaluation:
     """Evaluate axes after signing them into the reference hemispheres (design.md §2)."""
@@ -400,7 +400,7 @@ def fit_hand(
     side: str = "right",
     method: str = "anatomy",
     weights: Weights | None = None,
-    reference: AxisReference = PROTOCOL,
+    reference: AxisReference = DEFAULT,
     search: str = "global",
     restarts: int = 10,
     seed: int = 0,

@@ -52,10 +52,11 @@ _BIN = math.radians(5.0)
 _NBINS = 72
 
 #: Names of the values :func:`candidate_cost` returns, in order.
-KERNEL_FIELDS = ("total", "ps", "rom", "d", "d_physical", "sse", "n")
+KERNEL_FIELDS = ("total", "ps", "rom", "d", "d_physical", "sse", "n", "sse_2dof")
 
-#: Which cost :func:`batch_costs` returns: the anatomy cost or the 3-DOF reconstruction RMS (mm).
-METHOD_CODES = {"anatomy": 0, "recon3": 1}
+#: Which cost :func:`batch_costs` returns: the anatomy cost, or the reconstruction RMS (mm) of the
+#: 3-DOF model or of the 2-DOF model (θ2 fixed to its mean).
+METHOD_CODES = {"anatomy": 0, "recon3": 1, "recon2": 2}
 
 
 @nb.njit(inline="always", **_JIT)
@@ -213,8 +214,150 @@ def _solve4(A: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 
 @nb.njit(**_JIT)
-def candidate_cost(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, sigma_d,
-                   work, counts):
+def _solve_locations(N, S, G, T, B, h, sum_p, sum_pp):
+    """Location least squares from its sums; returns (ph, d) as x (4,) and the SSE.
+
+    ``S`` = Σ R(k) (3, 3), ``G`` = Σ b(k)^T R(k) (3,), row i of ``T`` = Σ R(k)^T p̃i(k), ``B`` =
+    Σ b(k), ``h`` = Σ b(k) · Σ_i p̃i(k), with R the thumb orientation the model reproduces (the
+    measured Rm for 3 DOF) and p̃ the centred markers. The qi are eliminated (4 × 4 solve).
+    """
+    T_sum = np.zeros(3)
+    for i in range(3):
+        for j in range(3):
+            T_sum[j] += T[i, j]
+    A = np.empty((4, 4))
+    r = np.empty(4)
+    SG = np.zeros(3)
+    ST = np.zeros(3)
+    for i in range(3):
+        for j in range(3):
+            SG[i] += S[i, j] * G[j]
+            ST[i] += S[i, j] * T_sum[j]
+    for i in range(3):
+        for j in range(3):
+            ss_ij = 0.0
+            for k in range(3):
+                ss_ij += S[i, k] * S[j, k]
+            A[i, j] = (3.0 * N if i == j else 0.0) - 3.0 * ss_ij / N
+        A[i, 3] = 3.0 * B[i] - 3.0 * SG[i] / N
+        A[3, i] = A[i, 3]
+        r[i] = sum_p[i] - ST[i] / N
+    GG = G[0] * G[0] + G[1] * G[1] + G[2] * G[2]
+    A[3, 3] = 3.0 * N - 3.0 * GG / N
+    r[3] = h - (G[0] * T_sum[0] + G[1] * T_sum[1] + G[2] * T_sum[2]) / N
+    x = _solve4(A, r)
+    d = x[3]
+    # q_i = (T_i − S^T ph − G^T d) / N; SSE = Σ|y|² − x^T A^T y
+    qT = 0.0
+    for i in range(3):
+        for j in range(3):
+            srt = S[0, j] * x[0] + S[1, j] * x[1] + S[2, j] * x[2]
+            qT += (T[i, j] - srt - d * G[j]) / N * T[i, j]
+    sse = sum_pp - (x[0] * sum_p[0] + x[1] * sum_p[1] + x[2] * sum_p[2] + d * h + qT)
+    return x, sse
+
+
+@nb.njit(**_JIT)
+def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1):
+    """Sums of the 2-DOF least squares: the model's rotation with θ2 fixed to its mean.
+
+    ``R2(k) = Rh Rz(θ1) Ry(m2) Rz(θ3) Rt``; with ``J = Rz(θ1) Ry(m2) Rz(θ3)``, Σ R2 = Rh (Σ J) Rt,
+    Σ b^T R2 = (Σ sin θ3, Σ cos θ3, 0) Rt and Σ R2^T p̃i = Rt^T Σ J^T (Rh^T p̃i). cos θ3 and sin θ3
+    come from Rj31, Rj32 (no trigonometry per sample). Returns (S, G, T).
+    """
+    N = Rs.shape[1]
+    cm = math.cos(m2)
+    sm = math.sin(m2)
+    c30, c31, c32, c33, c34, c35, c36, c37, c38 = (C[3, 0], C[3, 1], C[3, 2], C[3, 3], C[3, 4],
+                                                   C[3, 5], C[3, 6], C[3, 7], C[3, 8])
+    c40, c41, c42, c43, c44, c45, c46, c47, c48 = (C[4, 0], C[4, 1], C[4, 2], C[4, 3], C[4, 4],
+                                                   C[4, 5], C[4, 6], C[4, 7], C[4, 8])
+    h00, h10, h20 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
+    h01, h11, h21 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
+    h02, h12, h22 = Rh[0, 2], Rh[1, 2], Rh[2, 2]
+    j00 = j01 = j02 = j10 = j11 = j12 = j20 = j21 = 0.0
+    ss3 = sc3 = 0.0
+    t00 = t01 = t02 = t10 = t11 = t12 = t20 = t21 = t22 = 0.0
+    for k in range(N):
+        r0 = Rs[0, k]
+        r1 = Rs[1, k]
+        r2 = Rs[2, k]
+        r3 = Rs[3, k]
+        r4 = Rs[4, k]
+        r5 = Rs[5, k]
+        r6 = Rs[6, k]
+        r7 = Rs[7, k]
+        r8 = Rs[8, k]
+        a31 = (c30 * r0 + c31 * r1 + c32 * r2 + c33 * r3 + c34 * r4 + c35 * r5 + c36 * r6
+               + c37 * r7 + c38 * r8)
+        a32 = (c40 * r0 + c41 * r1 + c42 * r2 + c43 * r3 + c44 * r4 + c45 * r5 + c46 * r6
+               + c47 * r7 + c48 * r8)
+        rho = math.sqrt(a31 * a31 + a32 * a32)
+        inv = 1.0 / rho if rho > 0 else 0.0
+        c3 = -a31 * inv if rho > 0 else 1.0
+        s3 = a32 * inv
+        c = c1[k]
+        s = s1[k]
+        e00 = c * cm * c3 - s * s3
+        e01 = -c * cm * s3 - s * c3
+        e02 = c * sm
+        e10 = s * cm * c3 + c * s3
+        e11 = -s * cm * s3 + c * c3
+        e12 = s * sm
+        e20 = -sm * c3
+        e21 = sm * s3
+        j00 += e00
+        j01 += e01
+        j02 += e02
+        j10 += e10
+        j11 += e11
+        j12 += e12
+        j20 += e20
+        j21 += e21
+        ss3 += s3
+        sc3 += c3
+        # J^T (Rh^T p̃i) for the three markers
+        for i in range(3):
+            p0 = P9[3 * i, k]
+            p1 = P9[3 * i + 1, k]
+            p2 = P9[3 * i + 2, k]
+            v0 = h00 * p0 + h10 * p1 + h20 * p2
+            v1 = h01 * p0 + h11 * p1 + h21 * p2
+            v2 = h02 * p0 + h12 * p1 + h22 * p2
+            w0 = e00 * v0 + e10 * v1 + e20 * v2
+            w1 = e01 * v0 + e11 * v1 + e21 * v2
+            w2 = e02 * v0 + e12 * v1 + cm * v2
+            if i == 0:
+                t00 += w0
+                t01 += w1
+                t02 += w2
+            elif i == 1:
+                t10 += w0
+                t11 += w1
+                t12 += w2
+            else:
+                t20 += w0
+                t21 += w1
+                t22 += w2
+    SJ = np.empty((3, 3))
+    SJ[0, 0], SJ[0, 1], SJ[0, 2] = j00, j01, j02
+    SJ[1, 0], SJ[1, 1], SJ[1, 2] = j10, j11, j12
+    SJ[2, 0], SJ[2, 1], SJ[2, 2] = j20, j21, cm * N
+    Tp = np.empty((3, 3))
+    Tp[0, 0], Tp[0, 1], Tp[0, 2] = t00, t01, t02
+    Tp[1, 0], Tp[1, 1], Tp[1, 2] = t10, t11, t12
+    Tp[2, 0], Tp[2, 1], Tp[2, 2] = t20, t21, t22
+    S = Rh @ SJ @ Rtt.T
+    G = np.empty(3)
+    for j in range(3):
+        G[j] = ss3 * Rtt[j, 0] + sc3 * Rtt[j, 1]
+    T = Tp @ Rtt.T  # row i: (Rt^T Tp_i)^T = Tp_i Rt
+    return S, G, T
+
+
+@nb.njit(**_JIT)
+def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, sigma_d,
+                   two_dof, work, counts):
     """Anatomy cost terms and location summary of one candidate.
 
     Parameters
@@ -223,6 +366,8 @@ def candidate_cost(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, 
         ``Rm`` structure-of-arrays.
     Ps : ndarray, shape (3, N)
         Centred ``Σ_i pmi(k)``, mm.
+    P9 : ndarray, shape (9, N)
+        Centred thumb markers, row ``3 i + j`` = coordinate j of marker i, mm (2-DOF only).
     sum_R, sum_p, sum_Rtp, sum_pp
         The per-trial sums of :class:`cmcfit.motion.RelativeMotion`.
     zh, zt : ndarray, shape (3,)
@@ -231,6 +376,8 @@ def candidate_cost(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, 
         σ2, radians.
     mu_d, sigma_d : float
         µd, σd, mm.
+    two_dof : bool
+        Also compute the SSE of the 2-DOF model (θ2 fixed to its mean), a second pass.
     work : ndarray, shape (5, N)
         Scratch space.
     counts : ndarray of int64, shape (72,)
@@ -238,8 +385,9 @@ def candidate_cost(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, 
 
     Returns
     -------
-    ndarray, shape (7,)
-        See :data:`KERNEL_FIELDS`: total, ps, rom, d terms; physical d (mm); SSE (mm²); N.
+    ndarray, shape (8,)
+        See :data:`KERNEL_FIELDS`: total, ps, rom, d terms; physical d (mm); SSE of the 3-DOF
+        model (mm²); N; SSE of the 2-DOF model (mm², NaN unless ``two_dof``).
     """
     N = Rs.shape[1]
     Rh = frame_from_z(zh)
@@ -320,44 +468,16 @@ def candidate_cost(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, 
         G[j] = g
     h = (-(Rh[0, 0] * hs0 + Rh[1, 0] * hs1 + Rh[2, 0] * hs2)
          + (Rh[0, 1] * hc0 + Rh[1, 1] * hc1 + Rh[2, 1] * hc2))
-    T_sum = np.zeros(3)
-    for i in range(3):
-        for j in range(3):
-            T_sum[j] += sum_Rtp[i, j]
-    A = np.empty((4, 4))
-    r = np.empty(4)
-    SG = np.zeros(3)
-    ST = np.zeros(3)
-    for i in range(3):
-        for j in range(3):
-            SG[i] += sum_R[i, j] * G[j]
-            ST[i] += sum_R[i, j] * T_sum[j]
-    for i in range(3):
-        for j in range(3):
-            ss_ij = 0.0
-            for k in range(3):
-                ss_ij += sum_R[i, k] * sum_R[j, k]
-            A[i, j] = (3.0 * N if i == j else 0.0) - 3.0 * ss_ij / N
-        A[i, 3] = 3.0 * B[i] - 3.0 * SG[i] / N
-        A[3, i] = A[i, 3]
-        r[i] = sum_p[i] - ST[i] / N
-    GG = G[0] * G[0] + G[1] * G[1] + G[2] * G[2]
-    A[3, 3] = 3.0 * N - 3.0 * GG / N
-    r[3] = h - (G[0] * T_sum[0] + G[1] * T_sum[1] + G[2] * T_sum[2]) / N
-    x = _solve4(A, r)
+    x, sse = _solve_locations(N, sum_R, G, sum_Rtp, B, h, sum_p, sum_pp)
     d = x[3]
-    # q_i = (T_i − S_R^T ph − G^T d) / N; SSE = Σ|y|² − x^T A^T y
-    qT = 0.0
-    for i in range(3):
-        for j in range(3):
-            srt = sum_R[0, j] * x[0] + sum_R[1, j] * x[1] + sum_R[2, j] * x[2]
-            qij = (sum_Rtp[i, j] - srt - d * G[j]) / N
-            qT += qij * sum_Rtp[i, j]
-    sse = sum_pp - (x[0] * sum_p[0] + x[1] * sum_p[1] + x[2] * sum_p[2] + d * h + qT)
     side = h / 3.0 - (B[0] * x[0] + B[1] * x[1] + B[2] * x[2])
     d_phys = d if side >= 0 else -d
     dterm = (d_phys - mu_d) ** 2 / (2.0 * sigma_d * sigma_d)
-    out = np.empty(7)
+    sse2 = np.nan
+    if two_dof:
+        S2, G2, T2 = _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1)
+        sse2 = _solve_locations(N, S2, G2, T2, B, h, sum_p, sum_pp)[1]
+    out = np.empty(8)
     out[0] = ps + rom + dterm
     out[1] = ps
     out[2] = rom
@@ -365,11 +485,20 @@ def candidate_cost(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, 
     out[4] = d_phys
     out[5] = sse
     out[6] = N
+    out[7] = sse2
     return out
 
 
+@nb.njit(inline="always", **_JIT)
+def _pick(res, method, N):
+    if method == 0:
+        return res[0]
+    sse = res[5] if method == 1 else res[7]
+    return math.sqrt(max(sse, 0.0) / (3.0 * N))
+
+
 @nb.njit(**_JIT)
-def batch_costs(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, sigma_d, method):
+def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, sigma_d, method):
     """Costs of many candidates in one call.
 
     Parameters
@@ -377,7 +506,8 @@ def batch_costs(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, sigma
     axes : ndarray, shape (M, 6)
         Rows ``(zh, zt)``: FE axis in the hand TCS, AA axis in the thumb TCS.
     method : int
-        0 for the anatomy cost, 1 for the 3-DOF reconstruction RMS (mm).
+        A value of :data:`METHOD_CODES`: 0 anatomy cost, 1 3-DOF reconstruction RMS (mm), 2 2-DOF
+        reconstruction RMS (mm).
     (others as :func:`candidate_cost`)
 
     Returns
@@ -391,12 +521,9 @@ def batch_costs(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, sigma
     counts = np.zeros(_NBINS, dtype=np.int64)
     out = np.empty(M)
     for m in range(M):
-        res = candidate_cost(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, axes[m, :3], axes[m, 3:],
-                             sigma2, mu_d, sigma_d, work, counts)
-        if method == 0:
-            out[m] = res[0]
-        else:
-            out[m] = math.sqrt(max(res[5], 0.0) / (3.0 * N))
+        res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes[m, :3], axes[m, 3:],
+                             sigma2, mu_d, sigma_d, method == 2, work, counts)
+        out[m] = _pick(res, method, N)
     return out
 
 
@@ -405,17 +532,17 @@ def batch_costs(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, sigma
 
 def motion_arrays(motion) -> tuple:
     """The arrays of a :class:`~cmcfit.motion.RelativeMotion` the kernels take, in order."""
-    return (motion.R_soa, motion.p_sum_soa, motion.sum_R, motion.sum_p, motion.sum_Rtp,
-            float(motion.sum_pp))
+    return (motion.R_soa, motion.p_sum_soa, motion.p_soa, motion.sum_R, motion.sum_p,
+            motion.sum_Rtp, float(motion.sum_pp))
 
 
-def cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights) -> dict:
+def cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights, *, two_dof: bool = False) -> dict:
     """Anatomy cost terms of one candidate by the kernel (see :data:`KERNEL_FIELDS`)."""
     n = motion.n
     res = candidate_cost(*motion_arrays(motion), np.asarray(zh, dtype=float),
                          np.asarray(zt, dtype=float), math.radians(weights.sigma_ps_deg),
-                         float(weights.mu_d_mm), float(weights.sigma_d_mm), np.empty((5, n)),
-                         np.zeros(_NBINS, dtype=np.int64))
+                         float(weights.mu_d_mm), float(weights.sigma_d_mm), two_dof,
+                         np.empty((5, n)), np.zeros(_NBINS, dtype=np.int64))
     return dict(zip(KERNEL_FIELDS, (float(v) for v in res)))
 
 
@@ -439,7 +566,7 @@ def _tilt_axis(x: float, y: float, R_ref: np.ndarray, out: np.ndarray) -> None:
 
 
 @nb.njit(**_JIT)
-def batch_tilt_costs(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, R_ref_t, sigma2,
+def batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, R_ref_t, sigma2,
                      mu_d, sigma_d, method, work, counts):
     """Costs of candidates given as tilts (M, 4) about the reference frames; shape (M,).
 
@@ -454,9 +581,9 @@ def batch_tilt_costs(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, R_re
     for m in range(M):
         _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
         _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
-        res = candidate_cost(Rs, Ps, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
-                             sigma_d, work, counts)
-        out[m] = res[0] if method == 0 else math.sqrt(max(res[5], 0.0) / (3.0 * N))
+        res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
+                             sigma_d, method == 2, work, counts)
+        out[m] = _pick(res, method, N)
     return out
 
 

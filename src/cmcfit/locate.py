@@ -137,12 +137,21 @@ def residuals(
     return pred - motion.p
 
 
-def locate_dense(motion: RelativeMotion, R_h: np.ndarray, theta1: np.ndarray) -> Locations:
+def locate_dense(
+    motion: RelativeMotion,
+    R_h: np.ndarray,
+    theta1: np.ndarray,
+    *,
+    R_thumb: np.ndarray | None = None,
+) -> Locations:
     """Reference solution: the full 9N × 13 linear least squares, solved densely.
 
-    Slow (it is the straightforward implementation); used to test :func:`locate`.
+    Slow (it is the straightforward implementation); used to test :func:`locate` and the kernels.
+    ``R_thumb`` (n, 3, 3) replaces the measured ``Rm`` by the orientation a model reproduces (the
+    2-DOF model's, say); by default the 3-DOF model, which reproduces ``Rm`` exactly.
     """
     N = motion.n
+    R = motion.R if R_thumb is None else R_thumb
     u1 = np.stack([-np.sin(theta1), np.cos(theta1), np.zeros(N)], axis=-1)
     b = u1 @ R_h.T
     A = np.zeros((N, 3, 3, 13))
@@ -150,7 +159,7 @@ def locate_dense(motion: RelativeMotion, R_h: np.ndarray, theta1: np.ndarray) ->
     for i in range(3):
         A[:, i, :, 0:3] = np.eye(3)
         A[:, i, :, 3] = b
-        A[:, i, :, 4 + 3 * i : 7 + 3 * i] = motion.R
+        A[:, i, :, 4 + 3 * i : 7 + 3 * i] = R
     x, *_ = np.linalg.lstsq(A.reshape(9 * N, 13), y.reshape(9 * N), rcond=None)
     resid = A.reshape(9 * N, 13) @ x - y.reshape(9 * N)
     p_h, d, q = x[:3], float(x[3]), x[4:].reshape(3, 3)

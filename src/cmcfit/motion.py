@@ -50,6 +50,8 @@ class RelativeMotion:
         ``Rm`` as structure-of-arrays (row ``3 i + j`` is ``Rm[:, i, j]``), for the kernels.
     p_sum_soa : ndarray, shape (3, n)
         ``p_sum`` transposed, for the kernels.
+    p_soa : ndarray, shape (9, n)
+        Centred thumb markers, row ``3 i + j`` = coordinate j of marker i, for the kernels, mm.
     source : str
         What the data came from (for messages).
     mirrored : bool
@@ -67,6 +69,7 @@ class RelativeMotion:
     sum_pp: float
     R_soa: np.ndarray
     p_sum_soa: np.ndarray
+    p_soa: np.ndarray
     source: str = "<memory>"
     mirrored: bool = False
 
@@ -118,6 +121,7 @@ class RelativeMotion:
             sum_pp=float(np.einsum("nmi,nmi->", pc, pc)),
             R_soa=np.ascontiguousarray(R.reshape(-1, 9).T),
             p_sum_soa=np.ascontiguousarray(p_sum.T),
+            p_soa=np.ascontiguousarray(pc.reshape(-1, 9).T),
             source=source,
             mirrored=mirrored,
         )

@@ -1,13 +1,20 @@
-"""Reference axis directions: the hemisphere centres of the search and the reporting signs.
+"""Reference axis directions: the constant in vitro axes, the search hemispheres, the signs.
 
 A reference gives one direction per axis: the FE axis in the hand TCS and the AA axis in the thumb
 TCS of the standard marker protocol (design.md §1, Fig. 1 of Chang & Pollard 2008). The search
 draws its restarts from the hemisphere around each, and the reported axes are signed into the same
 hemispheres, so that positive θ1 is flexion and positive θ3 abduction for every hand (design.md §2).
 
+``COONEY`` is the constant-axis preset derived from Cooney et al. (1981): trapezium reference axes
+at 48° flexion, 38° abduction and 80° pronation relative to the 3rd metacarpal, converted to the
+moving-axis model and to the TCS of the standard protocol (the derivation and its assumptions are
+in docs/constant-axes.md). It is the default reference (``DEFAULT``) and the axes of the
+``constant`` method.
+
 ``PROTOCOL`` is the nominal anatomy of :mod:`cmcfit.simulate` seen through the standard protocol's
 technical frames (hand TCS: x distal along the 3rd metacarpal, y radial, z dorsal for a right hand;
-thumb TCS: x distal along the 1st metacarpal from T1 to T2, z = x × (T3 − T1)):
+thumb TCS: x distal along the 1st metacarpal from T1 to T2, z = x × (T3 − T1)); it lies within
+about 10° of ``COONEY``:
 
 * FE axis: palmar and a little proximal-ulnar, so that a positive rotation carries the thumb
   metacarpal across the palm toward the little finger (flexion);
@@ -21,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["AxisReference", "PROTOCOL", "reference_from"]
+__all__ = ["COONEY", "DEFAULT", "PROTOCOL", "AxisReference", "cooney_axes", "reference_from"]
 
 
 def _unit(v: "np.ndarray | list[float] | tuple[float, ...]") -> np.ndarray:
@@ -70,14 +77,48 @@ PROTOCOL = AxisReference(
 )
 
 
+def cooney_axes(
+    flexion_deg: float = 48.0, abduction_deg: float = 38.0, pronation_deg: float = 80.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Constant FE and AA axes from trapezium angles relative to the 3rd metacarpal.
+
+    The trapezium frame is the 3rd-metacarpal frame (hand TCS: x distal, y radial, z dorsal)
+    turned by ``R = Rz(abduction) · Ry(flexion) · Rx(pronation)`` — flexion carries the long axis
+    palmarly, abduction radially, pronation turns the bone about its own long axis. The FE axis is
+    the trapezium's −y axis (a positive rotation carries the metacarpal toward the ulnar side); the
+    AA axis, fixed in the metacarpal, is the trapezium's −z axis at the neutral pose, which is
+    (0, −1, 0) in the thumb TCS of the standard protocol (T1, T2 radial, T3 ulnar on the dorsal
+    surface). See docs/constant-axes.md.
+
+    Returns
+    -------
+    fe_hand : ndarray, shape (3,)
+        FE axis in the hand TCS.
+    aa_thumb : ndarray, shape (3,)
+        AA axis in the thumb TCS.
+    """
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_euler("ZYX", [abduction_deg, flexion_deg, pronation_deg],
+                            degrees=True).as_matrix()
+    return -R[:, 1], np.array([0.0, -1.0, 0.0])
+
+
+#: Constant in vitro axes after Cooney et al. (1981), the default reference.
+COONEY = AxisReference(*cooney_axes(), name="cooney1981")
+
+#: The reference used when none is given.
+DEFAULT = COONEY
+
+
 def reference_from(
     fe: "np.ndarray | list[float] | None" = None, aa: "np.ndarray | list[float] | None" = None
 ) -> AxisReference:
     """The default reference with either direction replaced by a user's."""
     if fe is None and aa is None:
-        return PROTOCOL
+        return DEFAULT
     return AxisReference(
-        fe_hand=PROTOCOL.fe_hand if fe is None else np.asarray(fe, dtype=float),
-        aa_thumb=PROTOCOL.aa_thumb if aa is None else np.asarray(aa, dtype=float),
+        fe_hand=DEFAULT.fe_hand if fe is None else np.asarray(fe, dtype=float),
+        aa_thumb=DEFAULT.aa_thumb if aa is None else np.asarray(aa, dtype=float),
         name="custom",
     )

@@ -220,10 +220,6 @@ def test_writer_is_atomic(tmp_path, monkeypatch):
     ("trial", "match"),
     [
         (Trial(np.zeros((0, 1, 3)), ("A",), rate_hz=10.0), "nothing to write"),
-        (
-            Trial(np.zeros((2, 256, 3)), tuple(f"M{i}" for i in range(256)), rate_hz=10.0),
-            "cannot write 256 markers to C3D",
-        ),
         (Trial(np.zeros((2, 1, 3)), ("Hé",), rate_hz=10.0), "not printable ASCII"),
         (Trial(np.zeros((2, 1, 3)), ("",), rate_hz=10.0), "cannot write marker label ''"),
         (Trial(np.zeros((2, 1, 3)), ("L" * 256,), rate_hz=10.0), "256-character marker label"),
@@ -366,8 +362,8 @@ def test_inconsistent_metadata(tmp_path):
     path.write_bytes(bytes(data))
     with pytest.raises(
         InputError,
-        match=r"meta.c3d: malformed C3D file \(AssertionError: "
-        r"inconsistent point count",
+        match=r"meta.c3d: header and parameters disagree \(inconsistent point count! 27 header "
+        r"!= 26 POINT:USED\)",
     ):
         read_c3d(path)
 

@@ -191,11 +191,11 @@ def test_errors(tmp_path, text, match):
         read_csv(_write(tmp_path / "bad.csv", text))
 
 
-def test_not_utf8(tmp_path):
+def test_not_utf8_is_read_as_windows_1252(tmp_path, caplog):
     path = tmp_path / "latin.csv"
-    path.write_bytes("time,Hé_x,Hé_y,Hé_z\n0,1,2,3\n".encode("latin-1"))
-    with pytest.raises(InputError, match=r"latin.csv: not UTF-8 text \(byte 0xe9"):
-        read_csv(path)
+    path.write_bytes("# rate_hz: 10\ntime,Hé_x,Hé_y,Hé_z\n0,1,2,3\n".encode("latin-1"))
+    assert read_csv(path).labels == ("Hé",)
+    assert "latin.csv: not UTF-8 (byte 0xe9 at offset 20); read as Windows-1252" in caplog.text
 
 
 def test_missing_and_empty_file(tmp_path):

@@ -192,8 +192,103 @@ def test_apply_missing_label():
 
 def test_apply_repeated_label():
     labels = [*LAB.values(), "RMC3H"]
-    with pytest.raises(InputError, match=r"walk.c3d: marker label 'RMC3H' appears 2 times"):
+    with pytest.raises(
+        InputError,
+        match=r"^walk.c3d: protocol marker H2 is mapped to label 'RMC3H', which appears 2 times "
+        r"in the file \(markers 2, 7\); pick one in the map, e.g. H2=RMC3H#2 for the last "
+        r"\(occurrences count from 1\)$",
+    ):
         MarkerMap(LAB).apply(_trial(labels))
+
+
+@pytest.mark.parametrize(("selector", "column"), [("RMC3H#1", 1), ("RMC3H#2", 6)])
+def test_apply_picks_an_occurrence(selector, column):
+    trial = _trial([*LAB.values(), "RMC3H"])
+    got = MarkerMap({**LAB, "H2": selector}).apply(trial)
+    np.testing.assert_array_equal(got[:, 1], trial.markers[:, column])
+    assert MarkerMap({**LAB, "H2": selector}).indices(trial) == [0, column, 2, 3, 4, 5]
+
+
+def test_occurrence_out_of_range():
+    trial = _trial([*LAB.values(), "RMC3H"])
+    with pytest.raises(
+        InputError,
+        match=r"^walk.c3d: protocol marker H2: 'RMC3H#3' asks for occurrence 3 of label "
+        r"'RMC3H', which appears 2 times \(occurrences count from 1\)$",
+    ):
+        MarkerMap({**LAB, "H2": "RMC3H#3"}).apply(trial)
+    with pytest.raises(InputError, match="asks for occurrence 0 of label 'RMC3H'"):
+        MarkerMap({**LAB, "H2": "RMC3H#0"}).apply(trial)
+
+
+def test_literal_hash_label_wins_and_unknown_base_is_missing():
+    trial = _trial([*list(LAB.values())[:5], "M#2"])
+    np.testing.assert_array_equal(
+        MarkerMap({**LAB, "T3": "M#2"}).apply(trial)[:, 5], trial.markers[:, 5]
+    )
+    with pytest.raises(InputError, match="mapped to label 'Q#2', which is not in the file"):
+        MarkerMap({**LAB, "T3": "Q#2"}).apply(trial)
+
+
+def test_two_names_resolving_to_one_marker():
+    """'RMC3H#1' (the first of one) and 'RMC3H' both find marker 2."""
+    trial = _trial(list(LAB.values()))
+    with pytest.raises(
+        InputError, match=r"protocol markers H2 and H3 both resolve to marker 2 \('RMC3H'\)"
+    ):
+        MarkerMap({**LAB, "H2": "RMC3H#1", "H3": "RMC3H"}).apply(trial)
+
+
+def test_trial_selectors_and_find():
+    trial = _trial(["A", "B", "A", "C", "A"])
+    assert trial.selectors == ("A#1", "B", "A#2", "C", "A#3")
+    assert [trial.find(s) for s in trial.selectors] == [0, 1, 2, 3, 4]
+    with pytest.raises(
+        InputError,
+        match=r"walk.c3d: marker label 'A' appears 3 times \(markers 1, 3, 5\); refusing to "
+        r"guess which: name one as A#1 to A#3",
+    ):
+        trial.marker("A")
+    with pytest.raises(InputError, match=r"name one as B#1 or B#2"):
+        _trial(["B", "B"]).find("B")
+    with pytest.raises(InputError, match=r"no marker labelled 'Z' \(labels: A, B, A, C, A\)"):
+        trial.find("Z")
+
+
+def test_long_label_lists_are_shortened():
+    trial = _trial([f"M{i}" for i in range(300)], n=1)
+    with pytest.raises(InputError, match=r"labels: M0, M1, .*, M23, \.\.\. \(300 in all\)\)$"):
+        MarkerMap.default().apply(trial)
+
+
+# -- presets -----------------------------------------------------------------------------------
+
+
+def test_presets_match_the_phantom():
+    from cmcfit.simulate import VICON_LABELS, marker_map_for
+
+    for side in ("right", "left"):
+        mm = MarkerMap.preset(f"vicon-{side}")
+        assert mm.labels == marker_map_for(side)
+        assert mm.side == side
+        assert mm.source == f"preset:vicon-{side}"
+        assert all(v[1:] == VICON_LABELS[k] for k, v in mm.labels.items())
+    assert MarkerMap.preset("default") == MarkerMap.default()
+
+
+@pytest.mark.parametrize("spec", ["preset:vicon-right", " PRESET:Vicon-Right "])
+def test_preset_spellings(spec):
+    for mm in (resolve_map(spec), MarkerMap.preset(spec), MarkerMap.preset("vicon-right")):
+        assert mm.labels["H1"] == "RMC3B" and mm.side == "right"
+
+
+def test_unknown_preset():
+    with pytest.raises(
+        InputError,
+        match=r"^--map: unknown marker preset 'preset:vicon' \(presets: default, vicon-right, "
+        r"vicon-left\)$",
+    ):
+        resolve_map("preset:vicon")
 
 
 def test_direct_construction_is_checked():

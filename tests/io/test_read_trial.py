@@ -27,7 +27,8 @@ def _trial() -> Trial:
     return Trial(markers, ("H1", "T1"), rate_hz=25.0)
 
 
-@pytest.mark.parametrize("suffix", [".trc", ".csv", ".c3d", ".TRC", ".Csv", ".C3D"])
+@pytest.mark.parametrize("suffix", [".trc", ".csv", ".c3d", ".tsv", ".TRC", ".Csv", ".C3D",
+                                    ".TSV"])
 def test_dispatch_round_trip(tmp_path, suffix):
     trial = _trial()
     path = tmp_path / f"trial{suffix}"
@@ -58,7 +59,7 @@ def test_directory(tmp_path):
         read_trial(tmp_path / "folder.csv")
 
 
-@pytest.mark.parametrize("suffix", [".trc", ".csv", ".c3d"])
+@pytest.mark.parametrize("suffix", [".trc", ".csv", ".c3d", ".tsv"])
 def test_empty_file(tmp_path, suffix):
     path = tmp_path / f"empty{suffix}"
     path.write_bytes(b"")
@@ -71,7 +72,8 @@ def test_empty_file(tmp_path, suffix):
     [
         (
             "trial.mat",
-            r"trial.mat: unknown marker file type \('.mat'\); expected one of .trc, .csv",
+            (r"trial.mat: unknown marker file type \('.mat'\); expected one of .trc, .csv, .c3d, "
+             r".tsv$"),
         ),
         ("trial", r"trial: unknown marker file type \(no suffix\)"),
     ],
@@ -89,8 +91,9 @@ def test_unknown_suffix(tmp_path, name, match):
 @pytest.mark.parametrize(
     ("name", "content", "match"),
     [
-        ("bin.trc", bytes(range(128, 256)), "bin.trc: not UTF-8 text"),
-        ("bin.csv", b"\xff\xfe\x00t\x00i", "bin.csv: not UTF-8 text"),
+        ("bin.trc", bytes(range(128, 256)), "bin.trc: not UTF-8 text .* nor Windows-1252"),
+        ("bin.csv", b"\xff\xfe\x00\xd8", "bin.csv: not UTF-16 text, although it starts with"),
+        ("bin.tsv", b"\x81\x81", "bin.tsv: not UTF-8 text .* nor Windows-1252"),
         ("text.c3d", b"PathFileType\t4\n" * 64, r"text.c3d: not a C3D file"),
         ("words.trc", b"hello world\n", r"words.trc: not a TRC file"),
         ("words.csv", b"hello world\n", r"words.csv: header row must start with a 'time'"),
@@ -133,7 +136,7 @@ def test_rate_not_positive(tmp_path, rate, fmt):
         read_trial(path)
 
 
-@pytest.mark.parametrize("suffix", [".trc", ".csv", ".c3d"])
+@pytest.mark.parametrize("suffix", [".trc", ".csv", ".c3d", ".tsv"])
 def test_nan_only(tmp_path, suffix):
     path = tmp_path / f"gaps{suffix}"
     write_trial(path, Trial(np.full((5, 2, 3), np.nan), ("A", "B"), rate_hz=10.0))
@@ -151,7 +154,7 @@ def test_errors_are_one_line_and_name_the_file(tmp_path):
     assert info.value.source == str(path)
 
 
-@pytest.mark.parametrize("suffix", [".trc", ".csv", ".c3d"])
+@pytest.mark.parametrize("suffix", [".trc", ".csv", ".c3d", ".tsv"])
 def test_readers_do_not_modify_input(tmp_path, suffix):
     path = tmp_path / f"t{suffix}"
     write_trial(path, _trial())
@@ -177,7 +180,7 @@ def test_import_is_light():
     code = (
         "import sys, cmcfit.io; "
         "heavy = [m for m in ('c3d', 'cmcfit.io.c3dio', 'cmcfit.io.trc', 'cmcfit.io.csvio', "
-        "'tomllib') if m in sys.modules]; "
+        "'cmcfit.io.qtsv', 'tomllib') if m in sys.modules]; "
         "print(','.join(heavy))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

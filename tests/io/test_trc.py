@@ -224,8 +224,8 @@ def test_writer_rejects_bad_labels(tmp_path, label):
         ("hello\tworld\n", r"not a TRC file \(line 1"),
         ("PathFileType\t4\n1\n2\n", r"TRC header is incomplete \(3 lines"),
         (
-            "PathFileType\t4\nCameraRate\tUnits\n100\tmm\nFrame#\tTime\tA\n\t\tX1\n",
-            "no DataRate",
+            "PathFileType\t4\nCameraRate\tUnits\n0\tmm\nFrame#\tTime\tA\n\t\tX1\n",
+            "CameraRate must be positive, got '0'",
         ),
         (
             "PathFileType\t4\nDataRate\tUnits\n100\tmm\nFrame\tSomething\tA\n\t\tX1\n",
@@ -286,13 +286,14 @@ def test_row_errors(tmp_path, rows, match):
         read_trc(_trc(tmp_path, rows=rows))
 
 
-def test_not_utf8(tmp_path):
+def test_not_utf8(tmp_path, caplog):
     path = tmp_path / "latin.trc"
     path.write_bytes(
         HEADER.format(rate="100", units="mm").replace("H1", "H\xe91").encode("latin-1")
+        + b"1\t0\t1\t2\t3\n"
     )
-    with pytest.raises(InputError, match=r"latin.trc: not UTF-8 text \(byte 0xe9 at offset"):
-        read_trc(path)
+    assert read_trc(path).labels[0] == "H\xe91"
+    assert "latin.trc: not UTF-8 (byte 0xe9 at offset" in caplog.text
 
 
 def test_missing_and_empty_file(tmp_path):
@@ -308,8 +309,12 @@ def test_missing_and_empty_file(tmp_path):
 
 def test_binary_garbage(tmp_path):
     path = tmp_path / "garbage.trc"
+    path.write_bytes(bytes(range(1, 256)) * 4)
+    with pytest.raises(InputError, match=r"garbage.trc: not UTF-8 text \(byte 0x80 at offset 127\), "
+                       "nor Windows-1252"):
+        read_trc(path)
     path.write_bytes(bytes(range(256)) * 4)
-    with pytest.raises(InputError, match="garbage.trc: not UTF-8 text"):
+    with pytest.raises(InputError, match="garbage.trc: not a text file .contains NUL bytes"):
         read_trc(path)
     path.write_bytes(b"PathFileType\x00\x00\x00")
     with pytest.raises(InputError, match="NUL bytes"):

@@ -1,19 +1,35 @@
 """Read and write C3D marker files with the pure-Python ``c3d`` package.
 
-Reading takes the 3-D points only (analog channels are skipped), in any of the three processor
-encodings (Intel, DEC, MIPS/SGI) and either storage (scaled 16-bit integers or 32-bit floats).
-``POINT:UNITS`` (mm, cm or m) is converted to mm; a point whose residual word is negative
-(occluded or otherwise invalid) becomes NaN; labels lose their padding. Before anything is
-allocated the header counts are checked against the file size, and every failure of the ``c3d``
-package on a malformed file becomes an :class:`~cmcfit.errors.InputError` with a one-line cause.
+Why this package: ezc3d 1.7.2 refuses MIPS (SGI) files and has crashed the interpreter on a
+malformed parameter section; the pure-Python ``c3d`` package (pinned, 0.6.0) reads all three
+processor encodings and can only raise Python exceptions. Its failure modes, and what is done
+about them: it trusts the header's counts blindly (they are checked against the file size
+first); it raises anything at all on a malformed file (every exception becomes a one-line
+:class:`~cmcfit.errors.InputError`); it only warns when the data run short (the size check makes
+that an error); it decodes a DEC float parameter of 0.0 as -1.7e38 and then refuses DEC files
+without analog channels (corrected while reading, :func:`_dec_zero_fix`); and its frame loop is
+slow. So its parser is trusted with the header and the parameter section only, and the 3-D
+points are decoded here, vectorised, from one read of exactly the bytes the header promises
+(bit for bit what ``c3d.Reader.read_frames`` gives).
 
-Writing produces an Intel, float-storage file in mm with no analog channels, atomically.
+Reading takes the 3-D points only (analog channels are skipped, present or not), in any of the
+three processor encodings (Intel, DEC, MIPS/SGI) and either storage (scaled 16-bit integers or
+32-bit floats). ``POINT:UNITS`` (mm, cm or m) is converted to mm and kept in ``Trial.units``; a
+point whose residual word is negative (occluded or otherwise invalid), or whose coordinates are
+not finite, becomes NaN; labels lose their padding and come from ``POINT:LABELS`` then
+``POINT:LABELS2``, ``POINT:LABELS3``, ... (more than 255 points); labels that are not UTF-8 are
+read as Latin-1. Every failure on a malformed file is an :class:`~cmcfit.errors.InputError`
+with a one-line cause, and memory stays a small multiple of the file's real size.
+
+Writing produces an Intel, float-storage file in mm with no analog channels (labels past the
+255th go to ``POINT:LABELS2``, ...), atomically.
 
 The ``c3d`` package is imported only when a C3D file is read or written.
 """
 
 from __future__ import annotations
 
+import contextlib
 import io
 import logging
 import math
@@ -25,21 +41,75 @@ from pathlib import Path
 import numpy as np
 
 from cmcfit.errors import InputError
-from cmcfit.io.trial import Trial
+from cmcfit.io.trial import Trial, printable
 
-__all__ = ["read_c3d", "write_c3d"]
+__all__ = ["MAX_WRITE_MARKERS", "read_c3d", "write_c3d"]
 
 logger = logging.getLogger(__name__)
 
 _BLOCK = 512
 _PROCESSORS = {84: "intel", 85: "dec", 86: "mips"}
-#: Most markers :func:`write_c3d` writes (one POINT:LABELS parameter; no LABELS2).
-MAX_WRITE_MARKERS = 255
+#: Labels per POINT:LABELS parameter (its dimensions are bytes).
+_LABELS_PER_PARAM = 255
+#: Most markers :func:`write_c3d` writes (POINT:USED is a 16-bit word).
+MAX_WRITE_MARKERS = 65535
+_INSTALL_HINT = "reading C3D files needs the 'c3d' package (pip install 'c3d==0.6.0')"
 
 
 def _one_line(exc: BaseException) -> str:
     text = " ".join(str(exc).split()) or type(exc).__name__
     return text if len(text) <= 160 else text[:157] + "..."
+
+
+def _cause(exc: BaseException) -> str:
+    name = "struct.error" if isinstance(exc, struct.error) else type(exc).__name__
+    return f"{name}: {_one_line(exc)}"
+
+
+def _parse_parameters(path: Path, c3d, handle):
+    """``c3d.Reader(handle)``, its failures told apart: the package asserts that the header
+    and the parameters agree, and trips over a garbled parameter section in many ways."""
+    try:
+        return c3d.Reader(handle)
+    except AssertionError as exc:
+        raise InputError(path, f"header and parameters disagree ({_one_line(exc)})") from exc
+    except (OSError, MemoryError):
+        raise
+    except Exception as exc:
+        raise InputError(path, f"garbled parameter section ({_cause(exc)})") from exc
+
+
+def _import_c3d(path: Path):
+    try:
+        import c3d
+    except ImportError:
+        raise InputError(path, _INSTALL_HINT) from None
+    return c3d
+
+
+@contextlib.contextmanager
+def _dec_zero_fix(c3d):
+    """Correct ``c3d`` 0.6.0's scalar DEC float decoding while a file is read.
+
+    The package turns a DEC F_floating zero (exponent 0) into -1.7e38, so a DEC file without
+    analog channels (``ANALOG:RATE`` = 0) fails its own consistency check ("inconsistent analog
+    rate"). Exponent 0 means 0.0 (or, with the sign bit, DEC's reserved operand, read as NaN).
+    The package's array decoder, used for the data, has no such problem.
+    """
+    module = c3d.c3d
+    original = module.DEC_to_IEEE
+
+    def fixed(uint_32):
+        bits = int(uint_32)
+        if (bits >> 7) & 0xFF == 0:
+            return math.nan if bits & 0x8000 else 0.0
+        return original(uint_32)
+
+    module.DEC_to_IEEE = fixed
+    try:
+        yield
+    finally:
+        module.DEC_to_IEEE = original
 
 
 def _precheck(path: Path, handle, size: int) -> None:
@@ -50,18 +120,33 @@ def _precheck(path: Path, handle, size: int) -> None:
     parameter_block, magic = head[0], head[1]
     if magic != 0x50:
         raise InputError(path, f"not a C3D file (byte 2 is 0x{magic:02x}, expected 0x50)")
+    n_file_blocks = -(-size // _BLOCK)
+    if parameter_block < 1:
+        raise InputError(
+            path, "header points to parameter block 0 (blocks count from 1; usually 2)"
+        )
     start = (parameter_block - 1) * _BLOCK
-    if parameter_block < 1 or start + 4 > size:
-        raise InputError(path, f"parameter section (block {parameter_block}) is not in the file")
+    if start + 4 > size:
+        raise InputError(
+            path,
+            f"parameter section (block {parameter_block}) is not in the file "
+            f"({n_file_blocks} blocks)",
+        )
     handle.seek(start)
     _, _, n_blocks, processor = handle.read(4)
     if processor not in _PROCESSORS:
         raise InputError(
-            path, f"unknown C3D processor type {processor} (expected 84 Intel, 85 DEC, 86 MIPS)"
+            path,
+            f"unknown C3D processor type {processor} at parameter block {parameter_block} "
+            "(expected 84 Intel, 85 DEC, 86 MIPS; is the header's parameter block right?)",
         )
+    if n_blocks == 0:
+        raise InputError(path, f"parameter section at block {parameter_block} is empty (0 blocks)")
     if start + n_blocks * _BLOCK > size:
         raise InputError(
-            path, f"parameter section ({n_blocks} blocks) runs past the end of the file"
+            path,
+            f"parameter section ({n_blocks} blocks from block {parameter_block}) runs past "
+            f"the end of the file ({n_file_blocks} blocks)",
         )
     handle.seek(0)
 
@@ -86,13 +171,14 @@ def _strings(path: Path, param, name: str, limit: int) -> list[str]:
             text = chunk.decode("utf-8")
         except UnicodeDecodeError:
             text = chunk.decode("latin-1")
-        out.append(text.strip(" \x00"))
+        out.append(printable(text.strip(" \x00")))
     return out
 
 
 def _labels(path: Path, reader, n_points: int) -> tuple[list[str], list[int]]:
+    """Point labels from POINT:LABELS, LABELS2, LABELS3, ... (placeholders where missing)."""
     labels: list[str] = []
-    for key in ["POINT:LABELS"] + [f"POINT:LABELS{i}" for i in range(2, 100)]:
+    for key in ["POINT:LABELS"] + [f"POINT:LABELS{i}" for i in range(2, 258)]:
         if len(labels) >= n_points:
             break
         param = reader.get(key)
@@ -123,8 +209,60 @@ def _units(path: Path, reader) -> str:
     return units
 
 
-def _read(path: Path, reader, size: int) -> Trial:
-    from cmcfit.io import check_has_data, unit_scale
+def _decode_points(
+    c3d, raw: bytes, processor: str, scale: float, n_samples: int, n_points: int,
+    frame_bytes: int,
+) -> tuple[np.ndarray, int]:
+    """Decode the 3-D points of the data section.
+
+    Parameters
+    ----------
+    raw : bytes
+        Exactly ``n_samples * frame_bytes`` bytes from the first data block.
+    processor : {"intel", "dec", "mips"}
+    scale : float
+        POINT:SCALE (negative: float storage).
+
+    Returns
+    -------
+    xyz : ndarray, shape (n_samples, n_points, 3)
+        Coordinates in the stored unit, float32 precision (as the ``c3d`` package gives them);
+        NaN where the residual word is negative or a value is not finite.
+    n_bad : int
+        Point samples whose residual says valid but whose coordinates are not finite.
+    """
+    frames = np.frombuffer(raw, dtype=np.uint8).reshape(n_samples, frame_bytes)
+    is_float = scale < 0
+    word = 4 if is_float else 2
+    point_bytes = np.ascontiguousarray(frames[:, : 16 * n_points if is_float else 8 * n_points])
+    endian = ">" if processor == "mips" else "<"
+    if is_float:
+        if processor == "dec":
+            values = c3d.c3d.DEC_to_IEEE_BYTES(point_bytes.reshape(-1))
+        else:
+            values = point_bytes.reshape(-1).view(f"{endian}f4")
+        words = values.reshape(n_samples, n_points, 4)
+        last = words[..., 3]
+        with np.errstate(invalid="ignore"):
+            valid = np.isfinite(last) & (np.trunc(last) >= 0)
+        xyz = words[..., :3].astype(np.float64)
+    else:
+        words = point_bytes.reshape(-1).view(f"{endian}i{word}").reshape(n_samples, n_points, 4)
+        valid = words[..., 3] >= 0
+        # the c3d package's arithmetic: int16 × scale in float64, stored as float32
+        xyz = words[..., :3].astype(np.float64)
+        xyz *= abs(scale)
+        xyz[...] = xyz.astype(np.float32)
+    del words, point_bytes
+    finite = np.isfinite(xyz).all(axis=-1)
+    bad = int(np.count_nonzero(valid & ~finite))
+    valid &= finite
+    xyz[~valid] = np.nan
+    return xyz, bad
+
+
+def _read(path: Path, c3d, reader, handle, size: int) -> Trial:
+    from cmcfit.io import check_has_data, to_mm, unit_scale
 
     processor = str(reader.proc_type).lower()
     n_points = int(reader.point_used)
@@ -149,7 +287,8 @@ def _read(path: Path, reader, size: int) -> Trial:
     if analog_words < 0:
         raise InputError(path, f"negative analog sample count per frame ({analog_words})")
     frame_bytes = (4 * n_points + analog_words) * word
-    needed = (data_block - 1) * _BLOCK + n_samples * frame_bytes
+    start = (data_block - 1) * _BLOCK
+    needed = start + n_samples * frame_bytes
     if needed > size:
         raise InputError(
             path,
@@ -160,17 +299,21 @@ def _read(path: Path, reader, size: int) -> Trial:
     units = _units(path, reader)
     mm_per_unit = unit_scale(path, units)
 
-    markers = np.full((n_samples, n_points, 3), np.nan)
-    count = 0
-    for _, points, _ in reader.read_frames(copy=False):
-        if count == n_samples:
-            break
-        valid = points[:, 3] >= 0
-        markers[count, valid] = points[valid, :3]
-        count += 1
-    if count < n_samples:
-        raise InputError(path, f"file ends after {count} of {n_samples} samples")
-    markers *= mm_per_unit
+    handle.seek(start)
+    raw = handle.read(n_samples * frame_bytes)
+    if len(raw) < n_samples * frame_bytes:  # the file shrank while being read
+        raise InputError(path, f"file ends inside the data section ({len(raw)} bytes read)")
+    markers, n_bad = _decode_points(
+        c3d, raw, processor, scale, n_samples, n_points, frame_bytes
+    )
+    del raw
+    if n_bad:
+        logger.warning(
+            "%s: %d point samples flagged valid hold non-finite coordinates; read as gaps",
+            path,
+            n_bad,
+        )
+    markers = to_mm(path, markers, mm_per_unit)
     meta: dict[str, object] = {
         "processor": processor,
         "storage": "float" if scale < 0 else "integer",
@@ -222,8 +365,9 @@ def read_c3d(path: str | os.PathLike) -> Trial:
         ``markers`` of shape (n_samples, n_markers, 3), lab frame, mm (converted from
         POINT:UNITS), NaN where the residual word is negative; ``rate_hz`` from POINT:RATE;
         ``time_s`` = (frame − 1) / rate, s, so that frame 1 is at 0 s; ``labels`` stripped of
-        padding; ``meta["processor"]`` one of ``"intel"``, ``"dec"``, ``"mips"``, and
-        ``meta["storage"]`` ``"integer"`` or ``"float"``.
+        padding (repeated labels are kept as they are; a marker map must pick one, see
+        :class:`~cmcfit.io.markermap.MarkerMap`); ``meta["processor"]`` one of ``"intel"``,
+        ``"dec"``, ``"mips"``, and ``meta["storage"]`` ``"integer"`` or ``"float"``.
 
     Raises
     ------
@@ -235,23 +379,28 @@ def read_c3d(path: str | os.PathLike) -> Trial:
     from cmcfit.io import check_input_file
 
     path = check_input_file(path)
-    import c3d
+    c3d = _import_c3d(path)
 
     caught: list = []
     try:
-        with open(path, "rb") as handle, warnings.catch_warnings(record=True) as caught:
+        with (
+            open(path, "rb") as handle,
+            warnings.catch_warnings(record=True) as caught,
+            _dec_zero_fix(c3d),
+        ):
             warnings.simplefilter("always")
             size = os.fstat(handle.fileno()).st_size
             _precheck(path, handle, size)
-            reader = c3d.Reader(handle)
-            return _read(path, reader, size)
+            reader = _parse_parameters(path, c3d, handle)
+            return _read(path, c3d, reader, handle, size)
     except InputError:
         raise
+    except MemoryError:
+        raise InputError(path, "malformed C3D file (it asks for more memory than there is)") from None
     except OSError as exc:
         raise InputError(path, f"cannot read file ({exc.strerror or _one_line(exc)})") from exc
     except Exception as exc:  # the c3d package raises anything at all on bad input
-        cause = f"{type(exc).__name__}: {_one_line(exc)}"
-        raise InputError(path, f"malformed C3D file ({cause})") from exc
+        raise InputError(path, f"malformed C3D parameter ({_cause(exc)})") from exc
     finally:
         _log_warnings(path, caught)
 
@@ -281,13 +430,15 @@ def write_c3d(path: str | os.PathLike, trial: Trial) -> None:
     trial : Trial
         Markers (n_samples, n_markers, 3), lab frame, mm, stored as 32-bit floats. A marker with
         any NaN coordinate in a sample is written as invalid (residual −1) and reads back as NaN.
-        The first sample's time sets the first frame number.
+        The first sample's time sets the first frame number. Labels 256 and on go to
+        ``POINT:LABELS2``, ``POINT:LABELS3``, ...
 
     Raises
     ------
     InputError
-        If the trial has no samples, more than 255 markers, a label that is not printable ASCII
-        or longer than 255 characters, a rate beyond 32-bit float, or the file cannot be written.
+        If the trial has no samples, more than 65535 markers, a label that is not printable
+        ASCII or longer than 255 characters, a rate beyond 32-bit float, or the file cannot be
+        written.
     """
     from cmcfit.io import atomic_write_bytes
 
@@ -307,7 +458,9 @@ def write_c3d(path: str | os.PathLike, trial: Trial) -> None:
         raise InputError(path, f"cannot write a {width}-character marker label to C3D (max 255)")
     if trial.rate_hz > float(np.finfo(np.float32).max):
         raise InputError(path, f"rate {trial.rate_hz:g} Hz does not fit a C3D file")
-    import c3d
+    if n > 0xFFFFFFFE:
+        raise InputError(path, f"cannot write {n} samples to C3D")
+    c3d = _import_c3d(path)
 
     points = np.zeros((n, m, 5), dtype=np.float32)
     valid = np.isfinite(trial.markers).all(axis=2)
@@ -322,15 +475,19 @@ def write_c3d(path: str | os.PathLike, trial: Trial) -> None:
             writer = c3d.Writer(
                 point_rate=float(trial.rate_hz), analog_rate=0.0, point_scale=-1.0, point_units="mm"
             )
-            writer.point_group.add_str(
-                "LABELS",
-                "Point labels.",
-                "".join(label.ljust(width) for label in trial.labels),
-                width,
-                m,
-            )
+            group = writer.point_group
+            for i in range(0, m, _LABELS_PER_PARAM):
+                chunk = trial.labels[i : i + _LABELS_PER_PARAM]
+                name = "LABELS" if i == 0 else f"LABELS{i // _LABELS_PER_PARAM + 1}"
+                group.add_str(
+                    name, "Point labels.", "".join(s.ljust(width) for s in chunk), width, len(chunk)
+                )
+            # the package would write DESCRIPTIONS with one entry per point, which does not fit
+            # a parameter's byte-sized dimensions past 255 points
+            k = min(m, _LABELS_PER_PARAM)
+            group.add_str("DESCRIPTIONS", "Point descriptions.", " " * k, 1, k)
             writer.set_start_frame(_first_frame(trial))
-            writer.add_frames([(points[k], no_analog) for k in range(n)])
+            writer.add_frames([(points[s], no_analog) for s in range(n)])
             writer.write(buffer)
         except (struct.error, ValueError, OverflowError) as exc:
             raise InputError(path, f"cannot encode the trial as C3D ({_one_line(exc)})") from exc

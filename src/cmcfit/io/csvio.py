@@ -12,11 +12,16 @@ Layout::
   ``# key: value`` (``=`` also works, keys in any case): ``units`` (``mm``, ``cm`` or ``m``; the
   default is ``mm``) and ``rate_hz`` (the sampling rate, Hz). Other comments are ignored, and so
   are blank lines and comment lines further down.
-- A header row: the column ``time`` (seconds; ``time_s`` is also accepted) first, then three
-  columns ``<label>_x,<label>_y,<label>_z`` per marker, in that order. A label may itself contain
-  underscores; the suffix after the last one names the axis (``x``/``y``/``z``, any case).
+- A header row: optionally a frame-number column (``frame``, ``frame#``, ``sample``; ignored),
+  then the time column (seconds: ``time``, ``time_s``, ``time (s)``, ``t``), then three columns
+  ``<label>_x,<label>_y,<label>_z`` per marker, in that order. The axis letter (``x``/``y``/``z``,
+  any case) may also follow a ``.``, ``:`` or a space (``H1.X``, ``H1 X``); a label may itself
+  contain these characters, the last one splits.
+- The separator is the comma; a file whose header row has no comma but semicolons (or tabs) is
+  read with those, and with semicolons a decimal comma (``12,5``) is understood.
 - One row per sample: the time, then the coordinates in the stated unit, lab frame. An empty cell
-  or ``NaN`` is a gap; a row that stops early has gaps in the missing trailing cells.
+  or ``NaN`` is a gap; a row that stops early has gaps in the missing trailing cells; an infinite
+  coordinate is a gap (with a warning).
 - Without a ``rate_hz`` line the rate comes from the median time step (refined as the mean of
   the steps within 1 % of the median, so that printed times round less and dropped rows do not
   count).
@@ -37,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from cmcfit.errors import InputError
-from cmcfit.io.trial import Trial
+from cmcfit.io.trial import Trial, printable
 
 __all__ = ["read_csv", "write_csv"]
 
@@ -45,13 +50,28 @@ logger = logging.getLogger(__name__)
 
 _LINE_BREAK = re.compile(r"\r\n|\r|\n")
 _COMMENT_KEY = re.compile(r"#\s*([A-Za-z_]+)\s*[:=]\s*(.*?)\s*$")
-_TIME_COLUMNS = ("time", "time_s")
+_TIME_COLUMNS = ("time", "time_s", "time (s)", "time(s)", "time [s]", "t")
+_FRAME_COLUMNS = ("frame", "frame#", "frames", "sample", "sample#", "index")
+_AXIS_SEPARATORS = "_.: "
 
 
-def _labels_from_header(path: Path, cells: list[str]) -> list[str]:
+def _split_axis(column: str) -> tuple[str, str]:
+    """(label, axis letter) of a coordinate column name, splitting at the last separator."""
+    at = max(column.rfind(sep) for sep in _AXIS_SEPARATORS)
+    if at <= 0:
+        return "", ""
+    return column[:at].strip(), column[at + 1 :].strip()
+
+
+def _labels_from_header(path: Path, cells: list[str]) -> tuple[list[str], bool]:
+    """Marker labels of the header row, and whether a frame column comes first."""
+    has_frame = bool(cells) and cells[0].lower() in _FRAME_COLUMNS
+    if has_frame:
+        cells = cells[1:]
     if not cells or cells[0].lower() not in _TIME_COLUMNS:
         got = cells[0] if cells else ""
         raise InputError(path, f"header row must start with a 'time' column, got {got!r}")
+    first = 2 + has_frame
     columns = cells[1:]
     if not columns:
         raise InputError(path, "header row names no marker columns")
@@ -64,30 +84,41 @@ def _labels_from_header(path: Path, cells: list[str]) -> list[str]:
         triple = columns[i : i + 3]
         stems = []
         for column, axis in zip(triple, "xyz"):
-            stem, sep, suffix = column.rpartition("_")
-            if not sep or not stem or suffix.lower() != axis:
+            stem, suffix = _split_axis(column)
+            if not stem or suffix.lower() != axis:
                 raise InputError(
                     path,
-                    f"header column {i + 2 + 'xyz'.index(axis)} is {column!r}; expected "
+                    f"header column {i + first + 'xyz'.index(axis)} is {column!r}; expected "
                     f"'<label>_{axis}' (columns come as <label>_x,<label>_y,<label>_z)",
                 )
             stems.append(stem)
         if len(set(stems)) != 1:
             raise InputError(path, f"columns {', '.join(triple)} do not name one marker")
-        labels.append(stems[0])
-    return labels
+        labels.append(printable(stems[0]))
+    return labels, has_frame
 
 
-def _split(path: Path, lineno: int, line: str) -> list[str]:
+def _split(path: Path, lineno: int, line: str, delimiter: str = ",") -> list[str]:
     try:
-        return [c.strip() for c in next(csv.reader([line], strict=True))]
+        return [c.strip() for c in next(csv.reader([line], delimiter=delimiter, strict=True))]
     except csv.Error as exc:
         raise InputError(path, f"line {lineno}: not a CSV row ({exc})") from None
 
 
-def _number(path: Path, lineno: int, cell: str, what: str) -> float:
+def _delimiter(line: str) -> str:
+    """The separator of a header row: a comma, unless there is none but semicolons or tabs."""
+    if "," in line:
+        return ","
+    if ";" in line:
+        return ";"
+    if "\t" in line:
+        return "\t"
+    return ","
+
+
+def _number(path: Path, lineno: int, cell: str, what: str, decimal_comma: bool = False) -> float:
     try:
-        return float(cell)
+        return float(cell.replace(",", ".") if decimal_comma else cell)
     except ValueError:
         raise InputError(path, f"line {lineno}: {what} {cell!r} is not a number") from None
 
@@ -112,10 +143,10 @@ def read_csv(path: str | os.PathLike) -> Trial:
         If the file is missing, empty, not UTF-8, has a malformed header, a cell that is not a
         number, no data rows, only gaps, or a rate that is not positive (stated or inferred).
     """
-    from cmcfit.io import check_has_data, read_input_text, unit_scale
+    from cmcfit.io import check_expansion, check_has_data, read_input_text, to_mm, unit_scale
 
     path = Path(path)
-    text = read_input_text(path)
+    text = read_input_text(path, legacy=True)
     lines = _LINE_BREAK.split(text)
 
     settings: dict[str, tuple[int, str]] = {}
@@ -128,12 +159,16 @@ def read_csv(path: str | os.PathLike) -> Trial:
     if index == len(lines):
         raise InputError(path, "no header row (only comments or blank lines)")
 
-    header = _split(path, index + 1, lines[index])
+    delimiter = _delimiter(lines[index])
+    comma = delimiter == ";"
+    header = _split(path, index + 1, lines[index], delimiter)
     while header and not header[-1]:
         header.pop()
-    labels = _labels_from_header(path, header)
+    labels, has_frame = _labels_from_header(path, header)
+    skip = int(has_frame)
     n_markers = len(labels)
     n_cells = 1 + 3 * n_markers
+    check_expansion(path, (len(lines) - index) * 3 * n_markers, len(text))
 
     units = "mm"
     if "units" in settings:
@@ -151,7 +186,7 @@ def read_csv(path: str | os.PathLike) -> Trial:
     for lineno, line in enumerate(lines[index + 1 :], start=index + 2):
         if not line.strip() or line.lstrip()[:1] == "#":
             continue
-        cells = _split(path, lineno, line)
+        cells = _split(path, lineno, line, delimiter)[skip:]
         if len(cells) > n_cells and any(cells[n_cells:]):
             raise InputError(
                 path,
@@ -160,11 +195,11 @@ def read_csv(path: str | os.PathLike) -> Trial:
             )
         if not cells or not cells[0]:
             raise InputError(path, f"line {lineno}: no time value")
-        times.append(_number(path, lineno, cells[0], "time"))
+        times.append(_number(path, lineno, cells[0], "time", comma))
         row = [math.nan] * (3 * n_markers)
         for j, cell in enumerate(cells[1:n_cells]):
             if cell:
-                row[j] = _number(path, lineno, cell, "coordinate")
+                row[j] = _number(path, lineno, cell, "coordinate", comma)
         rows.append(row)
     if not rows:
         raise InputError(path, "no data rows")
@@ -173,8 +208,10 @@ def read_csv(path: str | os.PathLike) -> Trial:
     if not np.isfinite(time_s).all():
         raise InputError(path, "the time column holds a value that is not finite")
     if rate_hz is None:
-        rate_hz = _rate_from_times(path, time_s)
-    markers = np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3) * mm_per_unit
+        rate_hz = rate_from_times(path, time_s)
+    markers = to_mm(path, np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3),
+                    mm_per_unit)
+    del rows
     trial = Trial(
         markers=markers,
         labels=tuple(labels),
@@ -196,20 +233,35 @@ def read_csv(path: str | os.PathLike) -> Trial:
     return check_has_data(trial)
 
 
-def _rate_from_times(path: Path, time_s: np.ndarray) -> float:
-    """Sampling rate, Hz, from sample times, s: 1 / the mean of the steps near the median."""
+def rate_from_times(
+    path: Path, time_s: np.ndarray, *, hint: str = "no '# rate_hz:' line"
+) -> float:
+    """Sampling rate, Hz, from sample times, s: 1 / the mean of the steps near the median.
+
+    The median is the lower one for an even number of steps, so that it is one of the steps.
+
+    Raises
+    ------
+    InputError
+        If there is one sample only, or the times do not increase (``hint`` says why the rate
+        had to come from the times), or the steps give no finite rate.
+    """
     if len(time_s) < 2:
-        raise InputError(path, "one sample and no '# rate_hz:' line: cannot tell the rate")
-    steps = np.diff(time_s)
-    step = float(np.median(steps))
+        raise InputError(path, f"one sample and {hint}: cannot tell the rate")
+    steps = np.sort(np.diff(time_s))
+    step = float(steps[(len(steps) - 1) // 2])
     if not step > 0:
         raise InputError(
             path, f"the time column does not increase (median step {step:g} s): rate unknown"
         )
     # The mean of the steps near the median is less affected by the rounding of printed times
     # than the median itself, and still ignores dropped rows.
-    step = float(np.mean(steps[np.abs(steps - step) <= 0.01 * step]))
-    return 1.0 / step
+    with np.errstate(over="ignore", invalid="ignore"):
+        step = float(np.mean(steps[np.abs(steps - step) <= 0.01 * step]))
+    rate = 1.0 / step if step > 0 else math.inf
+    if not math.isfinite(rate) or rate <= 0:
+        raise InputError(path, f"the time column gives no usable rate (step {step:g} s)")
+    return rate
 
 
 def _check_labels(path: Path, labels: tuple[str, ...]) -> None:

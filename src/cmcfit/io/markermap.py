@@ -22,6 +22,18 @@ the hand and the reference directions used to sign the reported axes::
 
 Protocol names not given map to themselves (H1 → "H1", ...).
 
+Built-in presets (``--map preset:NAME``, :meth:`MarkerMap.preset`, :data:`PRESETS`):
+``default`` (the labels are H1, H2, H3, T1, T2, T3), ``vicon-right`` and ``vicon-left`` (the
+labels RMC3B, RMC3H, RMC2H, RTMCB, RTMCH, RTMCU, or with an L prefix, as the phantom writes them;
+each also sets the side).
+
+A label that appears more than once in a file (C3D files do have them) is refused unless the map
+picks one occurrence: ``LABEL#k`` is the k-th marker with that label, counting from 1 in file
+order (``--map H1=RMC3B#2``); ``cmcfit markers FILE`` lists them under these names. A label
+that is literally in the file (``"Marker#2"``) always means itself. When a label is not in the
+file but exactly one ``SUBJECT:LABEL`` is (Vicon Nexus and Motive exports prefix the subject or
+asset name), that one is used, and the log says so.
+
 Examples
 --------
 >>> from cmcfit.io.markermap import MarkerMap
@@ -44,9 +56,9 @@ from typing import Any
 import numpy as np
 
 from cmcfit.errors import InputError
-from cmcfit.io.trial import SEGMENT_MARKERS, Trial
+from cmcfit.io.trial import SEGMENT_MARKERS, Trial, label_list
 
-__all__ = ["SIDES", "MarkerMap", "resolve_map"]
+__all__ = ["PRESETS", "SIDES", "MarkerMap", "resolve_map"]
 
 logger = logging.getLogger(__name__)
 
@@ -54,6 +66,27 @@ logger = logging.getLogger(__name__)
 SIDES: tuple[str, ...] = ("right", "left")
 
 _MAP_SOURCE = "--map"
+_PRESET_PREFIX = "preset:"
+
+#: The phantom's (and a common Vicon hand model's) labels without the side prefix; the same as
+#: :data:`cmcfit.simulate.VICON_LABELS`, restated here so that ``cmcfit.io`` does not import the
+#: simulator.
+_VICON = {"H1": "MC3B", "H2": "MC3H", "H3": "MC2H", "T1": "TMCB", "T2": "TMCH", "T3": "TMCU"}
+
+#: Built-in marker maps: name → (protocol name → file label, side or None, description).
+PRESETS: dict[str, tuple[dict[str, str], str | None, str]] = {
+    "default": ({}, None, "labels H1, H2, H3, T1, T2, T3"),
+    "vicon-right": (
+        {k: "R" + v for k, v in _VICON.items()},
+        "right",
+        "right hand, labels " + ", ".join("R" + v for v in _VICON.values()),
+    ),
+    "vicon-left": (
+        {k: "L" + v for k, v in _VICON.items()},
+        "left",
+        "left hand, labels " + ", ".join("L" + v for v in _VICON.values()),
+    ),
+}
 _TOP_LEVEL_KEYS = {"markers", "side", "reference", "name", "description"}
 _REFERENCE_KEYS = {"fe_axis": "fe_reference", "aa_axis": "aa_reference"}
 
@@ -153,6 +186,26 @@ class MarkerMap:
         return cls({})
 
     @classmethod
+    def preset(cls, name: str) -> MarkerMap:
+        """A built-in map (:data:`PRESETS`): ``"default"``, ``"vicon-right"``, ``"vicon-left"``.
+
+        Raises
+        ------
+        InputError
+            If there is no preset of that name (the message lists them).
+        """
+        key = name.strip().lower()
+        if key.startswith(_PRESET_PREFIX):
+            key = key[len(_PRESET_PREFIX) :].strip()
+        if key not in PRESETS:
+            raise InputError(
+                _MAP_SOURCE,
+                f"unknown marker preset {name!r} (presets: {', '.join(PRESETS)})",
+            )
+        labels, side, _ = PRESETS[key]
+        return cls(dict(labels), side=side, source=f"{_PRESET_PREFIX}{key}")
+
+    @classmethod
     def from_string(cls, text: str) -> MarkerMap:
         """Parse the ``--map`` form ``"H1=RMC3B,H2=RMC3H,..."``.
 
@@ -243,6 +296,30 @@ class MarkerMap:
         """File labels in protocol order (H1, H2, H3, T1, T2, T3)."""
         return tuple(self.labels[name] for name in SEGMENT_MARKERS)
 
+    def indices(self, trial: Trial) -> list[int]:
+        """Marker index in ``trial`` of each protocol marker, in protocol order.
+
+        Raises
+        ------
+        InputError
+            Naming the trial's file, if a mapped label is missing from it (the message names the
+            protocol marker and the label), appears more than once and the map does not pick
+            one (``LABEL#k``), or two protocol markers resolve to the same marker.
+        """
+        out: list[int] = []
+        for name in SEGMENT_MARKERS:
+            out.append(_resolve(trial, name, self.labels[name]))
+        seen: dict[int, str] = {}
+        for name, index in zip(SEGMENT_MARKERS, out):
+            if index in seen:
+                raise InputError(
+                    trial.source,
+                    f"protocol markers {seen[index]} and {name} both resolve to marker "
+                    f"{index + 1} ({trial.labels[index]!r})",
+                )
+            seen[index] = name
+        return out
+
     def apply(self, trial: Trial) -> np.ndarray:
         """The six protocol markers of a trial, in protocol order.
 
@@ -259,19 +336,52 @@ class MarkerMap:
         Raises
         ------
         InputError
-            Naming the trial's file, if a mapped label is missing from it (the message names the
-            protocol marker and the label) or appears more than once.
+            As :meth:`indices`.
         """
-        present = set(trial.labels)
-        for name in SEGMENT_MARKERS:
-            label = self.labels[name]
-            if label not in present:
-                raise InputError(
-                    trial.source,
-                    f"protocol marker {name} is mapped to label {label!r}, which is not in the "
-                    f"file (labels: {', '.join(trial.labels) or 'none'})",
-                )
-        return trial.select(self.file_labels)
+        return trial.markers[:, self.indices(trial), :]  # fancy indexing: a new array
+
+
+def _resolve(trial: Trial, name: str, label: str) -> int:
+    """Index of the marker ``label`` names for protocol marker ``name`` (see module docs)."""
+    hits = trial.indices(label)
+    if len(hits) == 1:
+        return hits[0]
+    if len(hits) > 1:
+        where = ", ".join(str(i + 1) for i in hits[:10]) + (", ..." if len(hits) > 10 else "")
+        raise InputError(
+            trial.source,
+            f"protocol marker {name} is mapped to label {label!r}, which appears {len(hits)} "
+            f"times in the file (markers {where}); pick one in the map, e.g. "
+            f"{name}={label}#{len(hits)} for the last (occurrences count from 1)",
+        )
+    base, sep, k = label.rpartition("#")
+    if sep and base and k.isdigit() and trial.indices(base):
+        try:
+            return trial.find(label)
+        except InputError as exc:
+            raise InputError(trial.source, f"protocol marker {name}: {exc.reason}") from None
+    prefixed = [i for i, s in enumerate(trial.labels) if s.endswith(":" + label)]
+    if len(prefixed) == 1:
+        logger.info(
+            "%s: protocol marker %s: using %r for label %r",
+            trial.source,
+            name,
+            trial.labels[prefixed[0]],
+            label,
+        )
+        return prefixed[0]
+    if len(prefixed) > 1:
+        raise InputError(
+            trial.source,
+            f"protocol marker {name} is mapped to label {label!r}, which is not in the file; "
+            f"{len(prefixed)} labels end with ':{label}' "
+            f"({', '.join(trial.labels[i] for i in prefixed[:6])}): name one in the map",
+        )
+    raise InputError(
+        trial.source,
+        f"protocol marker {name} is mapped to label {label!r}, which is not in the "
+        f"file (labels: {label_list(trial.labels)})",
+    )
 
 
 def resolve_map(spec: MarkerMap | str | os.PathLike | None) -> MarkerMap:
@@ -280,8 +390,9 @@ def resolve_map(spec: MarkerMap | str | os.PathLike | None) -> MarkerMap:
     Parameters
     ----------
     spec : MarkerMap, str, path-like or None
-        None for the identity map; a ``--map`` string (``"H1=RMC3B,..."``); or a path to a
-        ``.toml`` protocol file (a :class:`~pathlib.Path` is always read as one).
+        None for the identity map; ``"preset:NAME"`` for a built-in map (:data:`PRESETS`); a
+        ``--map`` string (``"H1=RMC3B,..."``); or a path to a ``.toml`` protocol file (a
+        :class:`~pathlib.Path` is always read as one).
 
     Raises
     ------
@@ -298,10 +409,14 @@ def resolve_map(spec: MarkerMap | str | os.PathLike | None) -> MarkerMap:
     if not isinstance(spec, str):
         raise InputError(_MAP_SOURCE, f"expected a marker map string or path, got {spec!r}")
     text = spec.strip()
+    if text.lower().startswith(_PRESET_PREFIX):
+        return MarkerMap.preset(text)
     if text.lower().endswith(".toml"):
         return MarkerMap.from_toml(text)
     if "=" in text:
         return MarkerMap.from_string(text)
     raise InputError(
-        _MAP_SOURCE, f"{spec!r} is neither NAME=LABEL pairs (H1=RMC3B,...) nor a .toml file"
+        _MAP_SOURCE,
+        f"{spec!r} is neither NAME=LABEL pairs (H1=RMC3B,...), a preset:NAME "
+        f"({', '.join(PRESETS)}) nor a .toml file",
     )

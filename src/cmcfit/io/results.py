@@ -13,7 +13,7 @@ import numpy as np
 from cmcfit.errors import InputError
 from cmcfit.io import atomic_write_bytes, read_input_text
 
-__all__ = ["write_json", "read_json", "write_angles_csv"]
+__all__ = ["read_json", "write_angles_csv", "write_json"]
 
 
 def _clean(obj: Any) -> Any:

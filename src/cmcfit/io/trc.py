@@ -11,10 +11,19 @@ Layout, one header of five lines and then one row per sample::
     1       0.0   x   y   z   x   y   z ...
 
 Cells are separated by tabs. A gap is a blank cell or ``NaN``; a row may stop early, and the
-missing trailing cells are gaps. The reader also takes CRLF line ends, trailing tabs, and lines
-that use spaces instead of tabs (where no cell is blank, so that the split is unambiguous). The
-rate comes from ``DataRate``, the sample times from the ``Time`` column; ``Units`` may be ``mm``,
-``cm`` or ``m`` and the positions are converted to mm (``Trial.units`` keeps the stored unit).
+missing trailing cells are gaps; an infinite coordinate is a gap too (with a warning). The reader
+also takes CRLF line ends, trailing tabs, lines that use spaces instead of tabs (where no cell is
+blank, so that the split is unambiguous), labels with spaces or a ``Subject:`` prefix (Motive,
+Vicon Nexus), and Windows-1252 text (with a warning). The rate comes from ``DataRate`` (else
+``CameraRate``, else the ``Time`` column, with a warning), the sample times from the ``Time``
+column; ``Units`` may be ``mm``, ``cm`` or ``m`` and the positions are converted to mm
+(``Trial.units`` keeps the stored unit). A file with fewer rows than ``NumFrames`` is read with
+a warning, and a short last row without a line break is dropped (it was cut off).
+
+Writers met in practice: OpenSim (``subject01_walk1.trc`` layout, mm), Motion Analysis Cortex
+(the format's origin), OptiTrack Motive (``m`` or ``mm``, ``Asset:Marker`` labels, blank cells
+for gaps) and Vicon Nexus (``Subject:Marker`` labels, CRLF); fixtures of each are in
+``tests/data/trc/``.
 
 The writer always writes mm, tab-separated, six decimals, blank cells for gaps, atomically.
 """
@@ -30,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from cmcfit.errors import InputError
-from cmcfit.io.trial import Trial
+from cmcfit.io.trial import Trial, printable
 
 __all__ = ["read_trc", "write_trc"]
 
@@ -87,10 +96,12 @@ def read_trc(path: str | os.PathLike) -> Trial:
         If the file is missing, empty, not UTF-8, not laid out as a TRC file, holds a cell that is
         not a number, has no data rows or only gaps, or has a DataRate that is not positive.
     """
-    from cmcfit.io import check_has_data, read_input_text, unit_scale
+    from cmcfit.io import check_expansion, check_has_data, read_input_text, to_mm, unit_scale
 
     path = Path(path)
-    text = read_input_text(path)
+    text = read_input_text(path, legacy=True)
+    size = len(text)
+    cut_off = not text.endswith(("\n", "\r"))
     lines = _LINE_BREAK.split(text)
     while lines and not lines[-1].strip():
         lines.pop()
@@ -105,11 +116,15 @@ def read_trc(path: str | os.PathLike) -> Trial:
     values = _cells(lines[2])
     header = {k: (values[i] if i < len(values) else "") for i, k in enumerate(keys) if k}
     lower = {k.lower(): v for k, v in header.items()}
-    if "datarate" not in lower:
-        raise InputError(path, "line 2: no DataRate in the TRC header")
-    rate_hz = _number(path, 3, lower["datarate"], "DataRate")
-    if not math.isfinite(rate_hz) or rate_hz <= 0:
-        raise InputError(path, f"DataRate must be positive, got {lower['datarate']!r}")
+    rate_hz: float | None = None
+    rate_key = next((k for k in ("datarate", "camerarate") if lower.get(k)), None)
+    if rate_key is not None:
+        name = "DataRate" if rate_key == "datarate" else "CameraRate"
+        if rate_key != "datarate":
+            logger.warning("%s: no DataRate in the TRC header; using CameraRate", path)
+        rate_hz = _number(path, 3, lower[rate_key], name)
+        if not math.isfinite(rate_hz) or rate_hz <= 0:
+            raise InputError(path, f"{name} must be positive, got {lower[rate_key]!r}")
     units = lower.get("units", "")
     if not units:
         logger.warning("%s: no Units in the TRC header; assuming mm", path)
@@ -119,7 +134,7 @@ def read_trc(path: str | os.PathLike) -> Trial:
     names = _cells(lines[3])
     if len(names) < 2 or not names[0].lower().startswith("frame") or names[1].lower() != "time":
         raise InputError(path, "line 4 does not start with 'Frame#' and 'Time'")
-    labels = [c for c in names[2:] if c]
+    labels = [printable(c) for c in names[2:] if c]
     if not labels:
         raise InputError(path, "line 4 names no markers")
     n_markers = len(labels)
@@ -138,15 +153,18 @@ def read_trc(path: str | os.PathLike) -> Trial:
         body = 5
 
     n_cells = 2 + 3 * n_markers
+    check_expansion(path, (len(lines) - body) * 3 * n_markers, size)
     times: list[float] = []
     frames: list[str] = []
     rows: list[list[float]] = []
+    last_cells = 0
     for index in range(body, len(lines)):
         line = lines[index]
         if not line.strip():
             continue
         lineno = index + 1
         cells = _cells(line)
+        last_cells = len(cells)
         if len(cells) > n_cells and any(cells[n_cells:]):
             raise InputError(
                 path,
@@ -162,13 +180,37 @@ def read_trc(path: str | os.PathLike) -> Trial:
             if cell:
                 row[j] = _number(path, lineno, cell, "coordinate")
         rows.append(row)
+    if cut_off and rows and last_cells < n_cells:
+        rows.pop()
+        times.pop()
+        frames.pop()
+        logger.warning(
+            "%s: the last row is short and has no line break; dropped it (cut off)", path
+        )
+    declared_frames = lower.get("numframes", "")
+    if declared_frames.isdigit() and int(declared_frames) > len(rows):
+        logger.warning(
+            "%s: NumFrames is %s but the file holds %d rows (truncated?); reading those",
+            path,
+            declared_frames,
+            len(rows),
+        )
     if not rows:
         raise InputError(path, "no data rows")
 
     time_s = np.asarray(times, dtype=float)
     if not np.isfinite(time_s).all():
         raise InputError(path, "the Time column holds a value that is not finite")
-    markers = np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3) * mm_per_unit
+    markers = to_mm(path, np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3),
+                    mm_per_unit)
+    del rows
+    if rate_hz is None:
+        from cmcfit.io.csvio import rate_from_times
+
+        rate_hz = rate_from_times(path, time_s, hint="no DataRate in the TRC header")
+        logger.warning(
+            "%s: no DataRate in the TRC header; %g Hz from the Time column", path, rate_hz
+        )
     if len(time_s) >= 3:
         step = float(np.median(np.diff(time_s)))
         if step > 0 and abs(1.0 / step - rate_hz) > 0.01 * rate_hz:

@@ -1,0 +1,468 @@
+"""Conditioning of a calibration repetition before a fit: static ends clipped, motion checked.
+
+A calibration trial starts and ends with the hand at rest (the paper clips these static poses,
+and so does the phantom's design: 1 s at each end). They carry no information about the joint
+axes but weigh in every sum, so :func:`condition` removes them: the speed of the thumb markers
+in the hand technical frame (so that a hand moving in the lab does not count) is computed with
+a light smoothing, and a leading or trailing run of samples where it stays under
+``static_speed_mm_s`` for at least ``static_min_s`` is clipped. Short bursts above the threshold
+(a marker swap, a glitch; under 0.1 s) do not end a static run.
+
+Then the motion is checked:
+
+* **degenerate** (a :class:`~cmcfit.errors.FitError`): the thumb never moves relative to the
+  hand (no sample above the speed threshold, when clipping), or its orientation in the hand
+  frame spreads less than ``min_spread_deg`` (99th percentile of the angle from the mean
+  orientation, after a 0.25 s moving average) — a static trial, or thumb markers that are
+  really on the hand;
+* **too small for a meaningful fit** (a warning, logged and kept in the report): fewer than
+  ``min_samples`` usable samples, or, once a model is fitted (:func:`check_rom`), an FE or AA
+  range of motion under ``min_rom_deg``.
+
+Units: mm, s, degrees at the boundary (options, reports); radians inside.
+
+Examples
+--------
+>>> import numpy as np
+>>> from cmcfit.conditioning import static_bounds
+>>> speed = np.r_[np.full(100, 2.0), np.full(300, 80.0), np.full(100, 3.0)]  # mm/s, 100 Hz
+>>> static_bounds(speed, 100.0, threshold_mm_s=20.0, min_s=0.5)
+(100, 400)
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from cmcfit.errors import FitError
+from cmcfit.motion import MIN_SAMPLES, RelativeMotion
+
+__all__ = [
+    "ConditioningOptions",
+    "ConditioningReport",
+    "check_rom",
+    "condition",
+    "describe",
+    "orientation_spread_deg",
+    "static_bounds",
+    "thumb_speed",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Window of the moving average applied to positions before differentiating, s.
+SMOOTH_S = 0.1
+#: Half-span of the central difference, s.
+DIFF_HALF_S = 0.15
+#: Bursts above the speed threshold shorter than this do not end a static run, s.
+MIN_BURST_S = 0.1
+#: Window of the moving average of the orientations before their spread is taken, s.
+SPREAD_SMOOTH_S = 0.25
+
+
+@dataclass(frozen=True)
+class ConditioningOptions:
+    """How a repetition is conditioned before a fit.
+
+    Parameters
+    ----------
+    clip_static : bool
+        Clip static segments at the start and the end.
+    static_speed_mm_s : float
+        Thumb-marker speed in the hand TCS under which a sample is static, mm/s (> 0).
+    static_min_s : float
+        Shortest static run that is clipped, s (>= 0).
+    min_rom_deg : float
+        FE or AA range of motion under which a fit gets a warning, degrees.
+    min_samples : int
+        Usable samples under which a fit gets a warning.
+    min_spread_deg : float
+        Orientation spread of the thumb in the hand under which the motion is degenerate (a
+        :class:`~cmcfit.errors.FitError`), degrees.
+
+    Raises
+    ------
+    ValueError
+        If a threshold is not a finite number in its range.
+    """
+
+    clip_static: bool = True
+    static_speed_mm_s: float = 20.0
+    static_min_s: float = 0.5
+    min_rom_deg: float = 10.0
+    min_samples: int = 500
+    min_spread_deg: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.static_speed_mm_s) and self.static_speed_mm_s > 0):
+            raise ValueError(
+                f"Expected `static_speed_mm_s` > 0, got {self.static_speed_mm_s}"
+            )
+        if not (math.isfinite(self.static_min_s) and self.static_min_s >= 0):
+            raise ValueError(f"Expected `static_min_s` >= 0, got {self.static_min_s}")
+        for name in ("min_rom_deg", "min_spread_deg"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"Expected `{name}` >= 0, got {value}")
+        if self.min_samples < 0:
+            raise ValueError(f"Expected `min_samples` >= 0, got {self.min_samples}")
+
+    def to_dict(self) -> dict:
+        """The options, JSON-ready."""
+        return {
+            "clip_static": bool(self.clip_static),
+            "static_speed_mm_s": float(self.static_speed_mm_s),
+            "static_min_s": float(self.static_min_s),
+            "min_rom_deg": float(self.min_rom_deg),
+            "min_samples": int(self.min_samples),
+            "min_spread_deg": float(self.min_spread_deg),
+        }
+
+
+@dataclass(frozen=True)
+class ConditioningReport:
+    """What :func:`condition` did to one repetition, and what it found.
+
+    Attributes
+    ----------
+    source : str
+        The trial.
+    rate_hz : float
+        Its sampling rate, Hz.
+    n_samples : int
+        Samples in the trial.
+    start, stop : int
+        The kept samples are ``start <= k < stop`` (trial sample indices). The clipped ends
+        hold every sample cut, gaps (unknown speed) included.
+    n_usable : int
+        Usable samples (all six markers present, frames defined) among the kept ones.
+    spread_deg : float
+        99th percentile of the angle between the thumb's orientation in the hand TCS (smoothed
+        over :data:`SPREAD_SMOOTH_S`) and its mean orientation, over the kept usable samples,
+        degrees.
+    options : ConditioningOptions
+    rom_deg : dict or None
+        FE, AA and PS range of motion of this repetition under the fitted model, degrees
+        (filled in by :func:`check_rom`).
+    warnings : tuple of str
+        Reasons the fit may not be meaningful.
+    """
+
+    source: str
+    rate_hz: float
+    n_samples: int
+    start: int
+    stop: int
+    n_usable: int
+    spread_deg: float
+    options: ConditioningOptions = field(default_factory=ConditioningOptions)
+    rom_deg: dict | None = None
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def clipped_start(self) -> int:
+        """Samples clipped at the start."""
+        return self.start
+
+    @property
+    def clipped_end(self) -> int:
+        """Samples clipped at the end."""
+        return self.n_samples - self.stop
+
+    def to_dict(self) -> dict:
+        """The report as written to the model file (``repetitions[i]["conditioning"]``)."""
+        out = {
+            **self.options.to_dict(),
+            "n_samples_in": int(self.n_samples),
+            "kept": [int(self.start), int(self.stop)],
+            "clipped_start": int(self.clipped_start),
+            "clipped_end": int(self.clipped_end),
+            "clipped_start_s": self.clipped_start / self.rate_hz,
+            "clipped_end_s": self.clipped_end / self.rate_hz,
+            "n_usable": int(self.n_usable),
+            "orientation_spread_deg": float(self.spread_deg),
+            "warnings": list(self.warnings),
+        }
+        if self.rom_deg is not None:
+            out["rom_deg"] = {k: float(v) for k, v in self.rom_deg.items()}
+        return out
+
+    def summary(self) -> str:
+        """One line for the terminal (:func:`describe`)."""
+        return describe(self.to_dict())
+
+
+def describe(report: dict) -> str:
+    """One line saying what was clipped, from a report dict (:meth:`ConditioningReport.to_dict`,
+    as in a model file's ``repetitions[i]["conditioning"]``)."""
+    if not report.get("clip_static", True):
+        return "static clip off"
+    start, end = int(report["clipped_start"]), int(report["clipped_end"])
+    if not start and not end:
+        return "no static segment at either end"
+    return (
+        f"clipped {report['clipped_start_s']:.2f} s static at the start and "
+        f"{report['clipped_end_s']:.2f} s at the end ({start} + {end} samples under "
+        f"{report['static_speed_mm_s']:g} mm/s)"
+    )
+
+
+def _moving_mean(x: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving mean along axis 0 that skips NaN; NaN where no more than half of the
+    window (truncated at the ends) is present. ``x`` has shape (n, k)."""
+    n = x.shape[0]
+    ok = np.isfinite(x)
+    v = np.where(ok, x, 0.0)
+    csum = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(v, axis=0)])
+    ccnt = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(ok, axis=0)])
+    half = window // 2
+    k = np.arange(n)
+    lo = np.clip(k - half, 0, n)
+    hi = np.clip(k + half + 1, 0, n)
+    total = csum[hi] - csum[lo]
+    count = ccnt[hi] - ccnt[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = total / count
+    out[2 * count <= (hi - lo)[:, None]] = np.nan
+    return out
+
+
+def thumb_speed(motion: RelativeMotion, rate_hz: float) -> np.ndarray:
+    """Speed of the thumb markers in the hand TCS, per trial sample.
+
+    Parameters
+    ----------
+    motion : RelativeMotion
+        Prepared repetition; ``motion.p`` holds T1, T2, T3 in the hand TCS (mm) for the usable
+        samples ``motion.keep``.
+    rate_hz : float
+        Sampling rate, Hz.
+
+    Returns
+    -------
+    ndarray, shape (n_samples,)
+        The largest of the three markers' speeds, mm/s, from positions smoothed over
+        :data:`SMOOTH_S` and a central difference over ±:data:`DIFF_HALF_S`; NaN where unknown
+        (markers missing).
+    """
+    n = motion.keep.size
+    p = np.full((n, 9), np.nan)
+    p[motion.keep] = motion.p.reshape(-1, 9)
+    window = max(1, round(SMOOTH_S * rate_hz))
+    smooth = _moving_mean(p, window)
+    h = max(1, round(DIFF_HALF_S * rate_hz))
+    k = np.arange(n)
+    hi = np.minimum(k + h, n - 1)
+    lo = np.maximum(k - h, 0)
+    span = np.maximum(hi - lo, 1) / rate_hz
+    v = (smooth[hi] - smooth[lo]) / span[:, None]
+    speed = np.sqrt(np.einsum("nij,nij->ni", v.reshape(n, 3, 3), v.reshape(n, 3, 3)))
+    return np.fmax.reduce(speed, axis=1)
+
+
+def _runs(mask: np.ndarray) -> np.ndarray:
+    """(start, stop) of each run of True in a boolean array, shape (n_runs, 2)."""
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return np.column_stack([np.flatnonzero(d == 1), np.flatnonzero(d == -1)])
+
+
+def static_bounds(
+    speed: np.ndarray, rate_hz: float, *, threshold_mm_s: float, min_s: float
+) -> tuple[int, int] | None:
+    """The samples to keep once static runs at both ends are clipped.
+
+    Parameters
+    ----------
+    speed : ndarray, shape (n_samples,)
+        Thumb speed, mm/s; NaN where unknown (neither static nor moving).
+    rate_hz : float
+        Sampling rate, Hz.
+    threshold_mm_s : float
+        A sample is static under this speed, moving at or above it, mm/s.
+    min_s : float
+        A leading or trailing run is clipped when it holds at least this much static time, s.
+
+    Returns
+    -------
+    (start, stop) or None
+        Keep samples ``start <= k < stop``; None if the thumb never moves (no burst of moving
+        samples at least :data:`MIN_BURST_S` long).
+    """
+    with np.errstate(invalid="ignore"):
+        moving = speed >= threshold_mm_s
+        static = speed < threshold_mm_s
+    burst = max(1, round(MIN_BURST_S * rate_hz))
+    runs = _runs(moving)
+    runs = runs[(runs[:, 1] - runs[:, 0]) >= burst]
+    if not len(runs):
+        return None
+    first, last = int(runs[0, 0]), int(runs[-1, 1])
+    need = min_s * rate_hz
+    n = speed.size
+    start = first if first > 0 and np.count_nonzero(static[:first]) >= need else 0
+    stop = last if last < n and np.count_nonzero(static[last:]) >= need else n
+    return start, stop
+
+
+def orientation_spread_deg(R: np.ndarray, q: float = 99.0, window: int = 1) -> float:
+    """Spread of a sequence of rotations: the ``q``-th percentile of the angle from their mean.
+
+    Parameters
+    ----------
+    R : ndarray, shape (n, 3, 3)
+        Rotations in time order (here the thumb TCS in the hand TCS).
+    q : float
+        Percentile, 0..100.
+    window : int
+        Moving average of the matrices over this many samples (then projected back onto the
+        rotations) before the spread is taken, so that marker noise on a small marker cluster
+        does not pass for motion.
+
+    Returns
+    -------
+    float
+        Degrees; 0 for an empty sequence.
+    """
+    if len(R) == 0:
+        return 0.0
+    R = np.asarray(R, dtype=float)
+    if window > 1 and len(R) > window:
+        R = _moving_mean(R.reshape(-1, 9), window).reshape(-1, 3, 3)
+        U, _, Vt = np.linalg.svd(R)
+        D = np.ones((len(R), 3))
+        D[:, 2] = np.sign(np.linalg.det(U @ Vt))
+        R = (U * D[:, None, :]) @ Vt
+    U, _, Vt = np.linalg.svd(R.mean(axis=0))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
+    mean = U @ D @ Vt
+    cos = (np.einsum("ij,nij->n", mean, R) - 1.0) / 2.0
+    angles = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return float(np.percentile(angles, q))
+
+
+def condition(
+    motion: RelativeMotion,
+    rate_hz: float,
+    options: ConditioningOptions | None = None,
+) -> tuple[RelativeMotion, ConditioningReport]:
+    """Clip the static ends of a prepared repetition and check what is left.
+
+    Parameters
+    ----------
+    motion : RelativeMotion
+        The whole repetition, prepared (``motion.keep`` spans every sample of the trial).
+    rate_hz : float
+        Sampling rate of the trial, Hz.
+    options : ConditioningOptions, optional
+
+    Returns
+    -------
+    motion : RelativeMotion
+        The kept samples (``keep`` spans ``report.start <= k < report.stop``).
+    report : ConditioningReport
+
+    Raises
+    ------
+    FitError
+        If the thumb never moves relative to the hand (clipping on), fewer than
+        :data:`~cmcfit.motion.MIN_SAMPLES` usable samples are left, or the thumb's orientation
+        in the hand does not spread by ``options.min_spread_deg``.
+    """
+    opts = options or ConditioningOptions()
+    source = motion.source
+    n = motion.keep.size
+    start, stop = 0, n
+    if opts.clip_static:
+        bounds = static_bounds(
+            thumb_speed(motion, rate_hz),
+            rate_hz,
+            threshold_mm_s=opts.static_speed_mm_s,
+            min_s=opts.static_min_s,
+        )
+        if bounds is None:
+            raise FitError(
+                source,
+                f"the thumb never moves faster than {opts.static_speed_mm_s:g} mm/s relative "
+                "to the hand: a static trial? (--static-speed-mm-s sets the threshold, "
+                "--no-clip-static keeps every sample)",
+            )
+        start, stop = bounds
+    if (start, stop) != (0, n):
+        index = np.flatnonzero(motion.keep)
+        inside = (index >= start) & (index < stop)
+        kept = int(np.count_nonzero(inside))
+        if kept < MIN_SAMPLES:
+            raise FitError(
+                source,
+                f"only {kept} usable samples once the static ends are clipped "
+                f"({start / rate_hz:.2f} s at the start, {(n - stop) / rate_hz:.2f} s at the "
+                f"end, gaps included; at least {MIN_SAMPLES} needed; --no-clip-static keeps "
+                "them)",
+            )
+        motion = RelativeMotion.from_arrays(
+            motion.R[inside], motion.p[inside], motion.keep[start:stop], source=source,
+            mirrored=motion.mirrored,
+        )
+    spread = orientation_spread_deg(motion.R, window=max(1, round(SPREAD_SMOOTH_S * rate_hz)))
+    if spread < opts.min_spread_deg:
+        raise FitError(
+            source,
+            f"the thumb does not rotate relative to the hand ({spread:.2f} deg orientation "
+            f"spread, under {opts.min_spread_deg:g} deg): are T1, T2, T3 on the thumb "
+            "metacarpal and H1, H2, H3 on the hand?",
+        )
+    warnings: list[str] = []
+    if motion.n < opts.min_samples:
+        warnings.append(
+            f"only {motion.n} usable samples ({opts.min_samples} or more make a meaningful fit)"
+        )
+    report = ConditioningReport(
+        source=source,
+        rate_hz=float(rate_hz),
+        n_samples=n,
+        start=start,
+        stop=stop,
+        n_usable=motion.n,
+        spread_deg=spread,
+        options=opts,
+        warnings=tuple(warnings),
+    )
+    logger.info("%s: %s", source, report.summary())
+    return motion, report
+
+
+def check_rom(
+    report: ConditioningReport, theta: np.ndarray
+) -> ConditioningReport:
+    """Add the range of motion under a fitted model, and a warning if it is small.
+
+    Parameters
+    ----------
+    report : ConditioningReport
+        The repetition's report from :func:`condition`.
+    theta : ndarray, shape (n, 3)
+        (θ1 FE, θ2 PS, θ3 AA) of the repetition's kept samples under the model, radians.
+
+    Returns
+    -------
+    ConditioningReport
+        With ``rom_deg`` set and, if the FE or AA range is under ``min_rom_deg``, a warning.
+    """
+    theta = np.asarray(theta, dtype=float)
+    if theta.size:
+        rom = np.degrees(np.ptp(theta, axis=0))
+    else:
+        rom = np.zeros(3)
+    rom_deg = {"fe": float(rom[0]), "aa": float(rom[2]), "ps": float(rom[1])}
+    warnings = list(report.warnings)
+    limit = report.options.min_rom_deg
+    if rom_deg["fe"] < limit or rom_deg["aa"] < limit:
+        warnings.append(
+            f"small motion: FE range {rom_deg['fe']:.1f} deg, AA range {rom_deg['aa']:.1f} deg "
+            f"under the fitted model (under {limit:g} deg the axes are poorly determined)"
+        )
+    return replace(report, rom_deg=rom_deg, warnings=tuple(warnings))
