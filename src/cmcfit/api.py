@@ -34,7 +34,7 @@ from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
 from cmcfit.io.results import read_json, write_angles_csv, write_json
 from cmcfit.model import FitResult, JointModel
 from cmcfit.motion import RelativeMotion, relative_motion
-from cmcfit.presets import DEFAULT, AxisReference
+from cmcfit.presets import COONEY, DEFAULT, AxisReference
 
 __all__ = [
     "ConditioningOptions",
@@ -170,6 +170,7 @@ def fit_hand(
     seed: int = 0,
     method: str = "anatomy",
     conditioning: ConditioningOptions | None = None,
+    constant_axes: AxisReference | None = None,
 ) -> FitResult:
     """Fit the CMC joint model of one hand from one or two repetitions.
 
@@ -190,10 +191,13 @@ def fit_hand(
     restarts : int
         Restarts of the ``paper`` search.
     seed : int
-    method : str
+    method : {"anatomy", "constant", "recon3", "recon2"}
+        How the axes are found (:func:`cmcfit.fit.fit_hand`).
     conditioning : ConditioningOptions, optional
         Static-end clipping and the checks of the motion (default: clip static runs of at
         least 0.5 s under 20 mm/s; warn under 500 usable samples or 10 deg FE or AA range).
+    constant_axes : AxisReference, optional
+        Axes of the ``constant`` method (default :data:`cmcfit.presets.COONEY`).
 
     Returns
     -------
@@ -217,8 +221,8 @@ def fit_hand(
     prepared = [prepare(t, marker_map=mm, side=side, conditioning=conditioning,
                         return_report=True) for t in trials]
     result = fit_motions([m for m, _ in prepared], side=side, method=method, weights=weights,
-                      reference=_reference(mm, reference), search=search, restarts=restarts,
-                      seed=seed)
+                         reference=_reference(mm, reference), search=search, restarts=restarts,
+                         seed=seed, constant_axes=constant_axes or COONEY)
     return _with_conditioning(result, prepared)
 
 

@@ -139,6 +139,15 @@ def cli(verbose: int) -> None:
               help=_MAP_HELP)
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
               help="Model file to write (JSON).")
+@click.option("--method", type=click.Choice(["anatomy", "constant", "recon3", "recon2"]),
+              default="anatomy", show_default=True,
+              help="anatomy: the anatomy-based cost; constant: fixed in vitro axes (Cooney 1981, "
+                   "or --constant-fe/--constant-aa); recon3/recon2: minimise the marker "
+                   "reconstruction RMS of the 3-DOF / 2-DOF model.")
+@click.option("--constant-fe", metavar="X,Y,Z", default=None,
+              help="FE axis (hand TCS) of --method constant.")
+@click.option("--constant-aa", metavar="X,Y,Z", default=None,
+              help="AA axis (thumb TCS) of --method constant.")
 @click.option("--search", type=click.Choice(["global", "paper"]), default="global",
               show_default=True,
               help="global: cover all axis pairs, then polish the best cells (reliable); "
@@ -162,14 +171,14 @@ def cli(verbose: int) -> None:
               help="Thumb-marker speed in the hand frame under which a sample is static, mm/s.")
 @click.option("--static-min-s", type=float, default=0.5, show_default=True,
               help="Shortest static segment that is clipped, s.")
-def fit(trials, side, map_, output, search, restarts, seed, sigma_ps_deg, mu_d_mm, sigma_d_mm,
+def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, restarts, seed, sigma_ps_deg, mu_d_mm, sigma_d_mm,
         fe_reference, aa_reference, clip_static, static_speed_mm_s, static_min_s) -> None:
     """Fit the CMC joint model of one hand from one or two calibration repetitions."""
     from cmcfit.api import fit_hand as fit_api
     from cmcfit.api import save_model
     from cmcfit.conditioning import ConditioningOptions
     from cmcfit.costs import Weights
-    from cmcfit.presets import reference_from
+    from cmcfit.presets import COONEY, AxisReference, reference_from
 
     if len(trials) > 2:
         raise click.UsageError(f"expected one or two repetitions, got {len(trials)}")
@@ -183,9 +192,17 @@ def fit(trials, side, map_, output, search, restarts, seed, sigma_ps_deg, mu_d_m
     fe = _vector(fe_reference, "--fe-reference")
     aa = _vector(aa_reference, "--aa-reference")
     reference = None if fe is None and aa is None else reference_from(fe, aa)
+    cfe = _vector(constant_fe, "--constant-fe")
+    caa = _vector(constant_aa, "--constant-aa")
+    constant = None
+    if cfe is not None or caa is not None:
+        if method != "constant":
+            raise click.UsageError("--constant-fe/--constant-aa go with --method constant")
+        constant = AxisReference(cfe if cfe is not None else COONEY.fe_hand,
+                                 caa if caa is not None else COONEY.aa_thumb, name="user")
     result = fit_api(list(trials), side=side, marker_map=_map_spec(map_), weights=weights,
                      reference=reference, search=search, restarts=restarts, seed=seed,
-                     conditioning=conditioning)
+                     conditioning=conditioning, method=method, constant_axes=constant)
     if output is not None:
         save_model(result, output)
     for line in summary_lines(result):
@@ -277,6 +294,66 @@ def simulate(outdir, subjects, samples, rate_hz, noise_mm, sta_mm, gap_fraction,
     n = len(truth["hands"])
     click.echo(f"wrote {2 * n} trials of {n} hands ({subjects} subjects) and truth.json "
                f"to {outdir}")
+
+
+@cli.command()
+@click.argument("manifest", type=click.Path(path_type=Path))
+@click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
+              help="Output folder: models/, hands.csv, the tables (CSV and Markdown).")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Processes of the local pool (default: all cores).")
+@click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
+              help="Run on a Dask cluster instead (needs cmcfit[cluster]).")
+@click.option("--force", is_flag=True, help="Refit hands that are already done.")
+def study(manifest, output, workers, scheduler, force) -> None:
+    """Fit every hand of a study manifest with every approach; write the tables."""
+    from cmcfit.io.manifest import read_manifest
+    from cmcfit.study import run_study
+
+    m = read_manifest(manifest)
+    bar = None
+    t0 = time.perf_counter()
+    state = {"done": 0, "total": 0}
+
+    def on_start(n_pending: int, n_skipped: int) -> None:
+        nonlocal bar
+        state["total"] = n_pending
+        if n_skipped:
+            click.echo(f"{n_skipped} hand-approach fits already done in {output} "
+                       f"(--force redoes them)", err=True)
+        if sys.stderr.isatty() and n_pending:
+            from tqdm import tqdm
+
+            bar = tqdm(total=n_pending, unit="fit", file=sys.stderr, dynamic_ncols=True)
+
+    def on_done(name: str, outcome: dict) -> None:
+        state["done"] += 1
+        status = "ok" if outcome["ok"] else "FAILED"
+        if bar is not None:
+            bar.set_postfix_str(f"{name} {status}")
+            bar.update(1)
+        else:
+            rate = state["done"] / max(time.perf_counter() - t0, 1e-9)
+            left = (state["total"] - state["done"]) / rate if rate > 0 else 0.0
+            click.echo(f"[{state['done']}/{state['total']}] {name} {status} "
+                       f"({rate:.2f} fits/s, {left:.0f} s left)", err=True)
+
+    try:
+        result = run_study(m, output, workers=workers, scheduler=scheduler, force=force,
+                           on_done=on_done, on_start=on_start)
+    finally:
+        if bar is not None:
+            bar.close()
+    click.echo(f"study {manifest}: {len(result.fitted)} fitted, {len(result.skipped)} already "
+               f"done, {len(result.failures)} failed, in {result.elapsed_s:.1f} s")
+    for name, path in result.tables.items():
+        click.echo(f"  {name}: {path}")
+    if result.failures:
+        click.echo(f"cmcfit: {len(result.failures)} fit(s) failed (also in "
+                   f"{output / 'failures.json'}):", err=True)
+        for name, err in sorted(result.failures.items()):
+            click.echo(f"  {name}: {err}", err=True)
+        sys.exit(1)
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:

@@ -28,11 +28,11 @@ from scipy.optimize import minimize
 from cmcfit.costs import COSTS, Evaluation, Weights, evaluate
 from cmcfit.errors import FitError
 from cmcfit.joint import rotation_with_z
-from cmcfit.kernels import TiltObjective
+from cmcfit.kernels import TiltObjective, cost_terms, costs_of
 from cmcfit.locate import residuals
 from cmcfit.model import FitResult, JointModel
 from cmcfit.motion import RelativeMotion, concatenate
-from cmcfit.presets import DEFAULT, AxisReference
+from cmcfit.presets import COONEY, DEFAULT, AxisReference
 
 __all__ = [
     "tilt_to_axis",
@@ -217,9 +217,9 @@ def _distinct(tilts, costs, R_ref_h, R_ref_t, k: int, min_angle: float) -> list[
 
 
 #: Defaults of the global search (measured in benchmarks/bench_search.py).
-GLOBAL_GRID = 96  # directions per axis, 96² pairs
+GLOBAL_GRID = 80  # directions per axis, 80² pairs
 GLOBAL_SUBSAMPLE = 750  # samples the covering is evaluated on
-GLOBAL_POLISH = 8  # distinct cells polished on all samples
+GLOBAL_POLISH = 6  # distinct cells polished on all samples
 BASIN_ANGLE = np.deg2rad(2.0)  # polished optima closer than this on both axes are one basin
 
 
@@ -238,7 +238,7 @@ def _global_search(f, coarse, rng, R_ref_h, R_ref_t, *, grid, polish, tol_x, tol
 
 #: Restarts of a polish: Nelder–Mead stalls on the kinks of the range terms, and a fresh simplex
 #: at the point it stopped at lets it move on along the kink.
-POLISH_ROUNDS = 3
+POLISH_ROUNDS = 2
 POLISH_RESTART_STEP = 0.05
 
 
@@ -270,6 +270,9 @@ def _basins(runs: list[Restart], best: float, R_ref_h, R_ref_t, rel: float = 0.0
 
 
 SEARCHES = ("global", "paper")
+
+#: The four ways to find the axes (Chang & Pollard 2008, §II-E and §III).
+METHODS = ("anatomy", "constant", "recon3", "recon2")
 
 
 def search_axes(
@@ -381,7 +384,9 @@ def _optimizer_summary(search: str, restarts: int, seed: int, fits: list[SearchR
         "restarts_agreeing": [s.n_agree for s in fits],
         "basins_within_1pct": [s.n_basins for s in fits],
     }
-    if search == "paper":
+    if search == "none":
+        out.update(restarts=0)
+    elif search == "paper":
         out.update(restarts=restarts, tol_x=1e-4, tol_f=1e-4, max_evals=200 * 4)
     else:
         out.update(restarts=GLOBAL_POLISH, grid_per_axis=GLOBAL_GRID,
@@ -391,7 +396,9 @@ def _optimizer_summary(search: str, restarts: int, seed: int, fits: list[SearchR
 
 
 def _cost_of(method: str, motion: RelativeMotion, zh, zt, w: Weights) -> float:
-    return float(COSTS[method](motion, zh, zt, w))
+    """A method's cost by the kernel: the search's own numbers, and single-threaded, so the same
+    bits in any process (a threaded BLAS under the dense reference would not guarantee that)."""
+    return float(costs_of(motion, np.concatenate([zh, zt])[None], w, method)[0])
 
 
 def fit_hand(
@@ -404,6 +411,7 @@ def fit_hand(
     search: str = "global",
     restarts: int = 10,
     seed: int = 0,
+    constant_axes: AxisReference = COONEY,
 ) -> FitResult:
     """Fit one hand from one or two repetitions (design.md §1, "Two repetitions").
 
@@ -416,8 +424,11 @@ def fit_hand(
     motions : list of RelativeMotion
         One or two prepared repetitions of the same hand (mirrored already for a left hand).
     side : {"right", "left"}
-    method : str
-        Cost to minimise.
+    method : {"anatomy", "constant", "recon3", "recon2"}
+        ``anatomy``: minimise the anatomy cost; ``constant``: no search, the axes of
+        ``constant_axes``; ``recon3`` / ``recon2``: minimise the marker reconstruction RMS of the
+        3-DOF model / of the 2-DOF model (θ2 fixed to its mean). Whatever the method, the reported
+        angles, RoM, locations and cost terms are those of the 3-DOF model at the axes found.
     weights : Weights, optional
     reference : AxisReference
         Hemisphere centres of the search and of the reported axis signs.
@@ -427,11 +438,15 @@ def fit_hand(
         Restarts of the ``paper`` search.
     seed : int
         Repetition i uses the seed sequence (seed, i).
+    constant_axes : AxisReference
+        The axes of the ``constant`` method (default: the Cooney et al. 1981 preset).
 
     Returns
     -------
     FitResult
     """
+    if method not in METHODS:
+        raise ValueError(f"Expected `method` in {METHODS}, got {method!r}")
     if not 1 <= len(motions) <= 2:
         raise ValueError(f"Expected one or two repetitions, got {len(motions)}")
     if side not in ("right", "left"):
@@ -439,20 +454,26 @@ def fit_hand(
     w = weights or Weights()
     t0 = time.perf_counter()
     fits = []
+    objective = "anatomy" if method == "constant" else method
     for i, m in enumerate(motions):
         rep_seed = int(np.random.SeedSequence([seed, i]).generate_state(1)[0])
-        fits.append(search_axes(m, method=method, weights=w, reference=reference,
-                                search=search, restarts=restarts, seed=rep_seed))
+        if method == "constant":
+            fits.append(_constant_solution(m, constant_axes, w, rep_seed))
+        else:
+            fits.append(search_axes(m, method=method, weights=w, reference=reference,
+                                    search=search, restarts=restarts, seed=rep_seed))
         log.info("%s: repetition %d cost %.6g (%d of %d restarts agree)", m.source, i + 1,
-                 fits[-1].cost, fits[-1].n_agree, restarts)
+                 fits[-1].cost, fits[-1].n_agree, len(fits[-1].restarts))
     n = len(motions)
-    cv = np.array([[_cost_of(method, motions[j], s.zh, s.zt, w) for j in range(n)]
+    cv = np.array([[_cost_of(objective, motions[j], s.zh, s.zt, w) for j in range(n)]
                    for s in fits])
     choice = int(np.argmin([cv[i, 1 - i] for i in range(2)])) if n == 2 else 0
     everything = concatenate(list(motions))
     final = signed_evaluation(everything, fits[choice].zh, fits[choice].zt, reference, w)
     res = residuals(everything, final.R_h, final.theta[:, 0], final.loc)
     rms = float(np.sqrt(np.sum(res**2) / (3 * everything.n)))
+    sse2 = cost_terms(everything, final.zh, final.zt, w, two_dof=True)["sse_2dof"]
+    rms2 = float(np.sqrt(max(sse2, 0.0) / (3 * everything.n)))
     model = JointModel.from_evaluation(final, side=side, mirrored=everything.mirrored,
                                        method=method)
     reps = []
@@ -484,13 +505,27 @@ def fit_hand(
         reference=reference,
         n_samples=everything.n,
         n_dropped=sum(m.n_dropped for m in motions),
-        optimizer=_optimizer_summary(search, restarts, seed, fits),
+        optimizer=_optimizer_summary("none" if method == "constant" else search, restarts, seed,
+                                     fits),
         repetitions=reps,
         cross_validation={
             "cost": cv.tolist(),
             "rows": "solution of repetition i",
             "columns": "cost on repetition j",
             "choice": choice,
+            "cost_function": objective,
         },
+        rms_2dof_mm=rms2,
+        objective={"name": objective, "value": _cost_of(objective, everything, final.zh,
+                                                        final.zt, w)},
         elapsed_s=time.perf_counter() - t0,
     )
+
+
+def _constant_solution(motion: RelativeMotion, axes: AxisReference, w: Weights,
+                       seed: int) -> SearchResult:
+    """The ``constant`` method's "search": the given axes, with their anatomy cost."""
+    t0 = time.perf_counter()
+    cost = _cost_of("anatomy", motion, axes.fe_hand, axes.aa_thumb, w)
+    return SearchResult(zh=axes.fe_hand, zt=axes.aa_thumb, cost=cost, restarts=(), n_evals=1,
+                        n_agree=1, search="none", seed=seed, elapsed_s=time.perf_counter() - t0)

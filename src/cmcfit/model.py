@@ -194,6 +194,10 @@ class FitResult:
         Usable samples, and samples dropped for missing markers.
     optimizer, repetitions, cross_validation : dict
         Diagnostics as written to the model file.
+    rms_2dof_mm : float
+        Reconstruction RMS of the 2-DOF model (θ2 fixed to its mean) at the same axes, mm.
+    objective : dict
+        What the search minimised (``name``) and its value on all the data (``value``).
     elapsed_s : float
         Wall time of the fit, s.
     """
@@ -208,6 +212,8 @@ class FitResult:
     optimizer: dict
     repetitions: list
     cross_validation: dict
+    rms_2dof_mm: float = float("nan")
+    objective: dict = field(default_factory=dict)
     elapsed_s: float = field(default=0.0, compare=False)
 
     @property
@@ -232,6 +238,8 @@ class FitResult:
             "skew_deg": self.skew_deg,
             "rom_deg": self.rom_deg,
             "rms_mm": float(self.rms_mm),
+            "rms_2dof_mm": float(self.rms_2dof_mm),
+            "objective": self.objective,
             "cost": {k: float(v) for k, v in self.evaluation.terms.items()},
             "n_samples": int(self.n_samples),
             "n_dropped": int(self.n_dropped),

@@ -418,9 +418,9 @@ def simulate_cohort(
     """Write phantom trials for a cohort, and ``truth.json``.
 
     Files: ``S01_right_rep1.trc`` ... (``fmt`` one of trc, c3d, csv), one marker-protocol TOML per
-    side (``protocol_right.toml``, ``protocol_left.toml``) and ``truth.json``:
-    ``{"schema": "cmcfit.truth/1", "seed", "options", "hands": [model-file dict + subject, trials,
-    map]}``.
+    side (``protocol_right.toml``, ``protocol_left.toml``), a study manifest ``study.toml`` for
+    ``cmcfit study`` and ``truth.json``: ``{"schema": "cmcfit.truth/1", "seed", "options",
+    "hands": [model-file dict + subject, trials, map]}``.
 
     Returns
     -------
@@ -428,6 +428,7 @@ def simulate_cohort(
         The content of ``truth.json``.
     """
     from cmcfit.io import write_trial
+    from cmcfit.io.manifest import write_manifest
 
     if fmt not in ("trc", "c3d", "csv"):
         raise ValueError(f"Expected `fmt` in ('trc', 'c3d', 'csv'), got {fmt!r}")
@@ -459,6 +460,9 @@ def simulate_cohort(
         "hands": hands,
     }
     _atomic_text(out / "truth.json", json.dumps(truth, indent=2) + "\n")
+    write_manifest(out / "study.toml", hands,
+                   comment=f"Phantom cohort written by cmcfit simulate (seed {seed}); "
+                           "the truth is in truth.json.")
     return truth
 
 

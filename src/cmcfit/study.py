@@ -1,0 +1,438 @@
+"""Cohort studies: every hand of a manifest fitted with every approach, and the paper's tables.
+
+:func:`run_study` turns a :class:`~cmcfit.io.manifest.Manifest` into one task per hand and
+approach, runs the tasks through a ``concurrent.futures`` executor — a process pool on one
+machine, or a Dask cluster's executor — and writes each finished model atomically as it arrives
+(``models/<subject>_<side>_<method>.json``); the approaches of one hand run as one job, which
+reads the hand's files once. A model file carries a fingerprint of what produced
+it, so a study that is stopped and started again skips what is done; ``force`` redoes it. A hand
+that fails is recorded with its error and the others go on.
+
+Seeds are derived from the manifest's seed, the subject, the side and the approach alone, so the
+results are the same for one worker, many workers or a cluster. The tables are built from the
+model files, in manifest order (:func:`build_tables`).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import hashlib
+import json
+import logging
+import os
+import time
+import zlib
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cmcfit.errors import CmcfitError, InputError
+from cmcfit.io import atomic_write_bytes
+from cmcfit.io.manifest import Manifest
+from cmcfit.io.markermap import MarkerMap
+from cmcfit.io.results import read_json, write_json
+from cmcfit.io.tables import write_table
+from cmcfit.model import SCHEMA
+from cmcfit.presets import COONEY
+from cmcfit.stats import describe, fold_to_hemisphere, line_angle_deg, spherical_mean
+
+__all__ = [
+    "Task",
+    "StudyResult",
+    "tasks_of",
+    "task_seed",
+    "run_task",
+    "run_hand",
+    "run_study",
+    "build_tables",
+    "REPEATABILITY_THRESHOLDS",
+]
+
+log = logging.getLogger(__name__)
+
+#: Thresholds of Table IV: (quantity, unit, strict, loose).
+REPEATABILITY_THRESHOLDS = (("fe", "deg", 5.0, 10.0), ("aa", "deg", 5.0, 10.0),
+                            ("skew", "deg", 1.0, 5.0), ("d", "mm", 0.5, 1.0))
+
+#: Published values (Chang & Pollard 2008) set beside the tables in summary.md.
+PAPER = {
+    "rom_deg": "FE 76, AA 43, PS 23 (PS at most 34 with the anatomy cost; mean >= 28 and "
+               "max >= 49 with the other approaches)",
+    "d_mm": "4.6 ± 1.2 (anatomy)",
+    "skew_deg": "87 ± 17 (anatomy)",
+    "rms_mm": "anatomy 2.4, constant 2.2, recon3 1.9, recon2 2.0",
+    "fe_distal": "anatomy 0 %, constant 10 %, recon3 35 %, recon2 67 % (reported in that order "
+                 "for the anatomy and the three other approaches)",
+    "deviation_deg": "mean axis deviation 9 (FE) and 22 (AA) with the anatomy cost",
+}
+
+
+@dataclass(frozen=True)
+class Task:
+    """One hand fitted with one approach (picklable; runs in any worker)."""
+
+    subject: str
+    side: str
+    method: str
+    trials: tuple[str, ...]
+    marker_map: MarkerMap
+    weights: dict
+    search: str
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.subject}_{self.side}_{self.method}"
+
+    def fingerprint(self) -> str:
+        """What the result depends on: inputs (names, sizes), approach, weights, search, seed."""
+        sizes = []
+        for t in self.trials:
+            try:
+                sizes.append(os.path.getsize(t))
+            except OSError:
+                sizes.append(-1)
+        key = json.dumps({
+            "trials": [Path(t).name for t in self.trials], "sizes": sizes,
+            "map": self.marker_map.labels, "method": self.method, "weights": self.weights,
+            "search": self.search, "seed": self.seed, "schema": SCHEMA,
+        }, sort_keys=True)
+        return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+
+def task_seed(base_seed: int, subject: str, side: str, method: str) -> int:
+    """Seed of one hand and approach: a function of these four values only."""
+    h = zlib.crc32(f"{subject}\x00{side}\x00{method}".encode())
+    return int(np.random.SeedSequence([int(base_seed), h]).generate_state(1)[0])
+
+
+def tasks_of(manifest: Manifest) -> list[Task]:
+    """The tasks of a manifest, hands in manifest order, approaches in manifest order."""
+    return [Task(subject=h.subject, side=h.side, method=m, trials=tuple(str(t) for t in h.trials),
+                 marker_map=h.marker_map, weights=dict(manifest.weights), search=manifest.search,
+                 seed=task_seed(manifest.seed, h.subject, h.side, m))
+            for h in manifest.hands for m in manifest.methods]
+
+
+def run_task(task: Task, trials: list | None = None) -> dict:
+    """Fit one task; returns ``{"ok": True, "model": dict}`` or ``{"ok": False, "error": str}``.
+
+    ``trials`` are the task's trials already read (:class:`~cmcfit.io.Trial`), to share the
+    reading between the approaches of one hand. User errors (bad files, degenerate motion) are
+    caught and returned; anything else is a bug and propagates.
+    """
+    from cmcfit.api import fit_hand
+    from cmcfit.costs import Weights
+
+    t0 = time.perf_counter()
+    try:
+        result = fit_hand(trials or list(task.trials), side=task.side,
+                          marker_map=task.marker_map, weights=Weights(**task.weights),
+                          search=task.search, seed=task.seed, method=task.method)
+    except CmcfitError as exc:
+        return {"ok": False, "error": str(exc), "task": task.name}
+    model = result.to_dict()
+    model["subject"] = task.subject
+    model["trials"] = [Path(t).name for t in task.trials]
+    model["study"] = {"fingerprint": task.fingerprint(), "seed": task.seed,
+                      "wall_s": time.perf_counter() - t0, "pid": os.getpid()}
+    return {"ok": True, "model": model, "task": task.name}
+
+
+def run_hand(tasks: tuple[Task, ...]) -> list[dict]:
+    """The tasks of one hand (same trials), reading its files once; one outcome per task."""
+    from cmcfit.io import read_trial
+
+    try:
+        trials = [read_trial(t) for t in tasks[0].trials]
+    except CmcfitError as exc:
+        return [{"ok": False, "error": str(exc), "task": t.name} for t in tasks]
+    return [run_task(t, trials) for t in tasks]
+
+
+@dataclass
+class StudyResult:
+    """What a study run did."""
+
+    outdir: Path
+    fitted: list[str] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+    failures: dict[str, str] = field(default_factory=dict)
+    tables: dict[str, Path] = field(default_factory=dict)
+    elapsed_s: float = 0.0
+
+
+def _model_path(outdir: Path, task: Task) -> Path:
+    return outdir / "models" / f"{task.name}.json"
+
+
+def _is_done(path: Path, task: Task) -> bool:
+    if not path.is_file():
+        return False
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and data.get("study", {}).get("fingerprint") == \
+        task.fingerprint()
+
+
+@contextmanager
+def _executor(workers: int | None, scheduler: str | None) -> Iterator[cf.Executor]:
+    if scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise InputError(None, "--scheduler needs dask.distributed: pip install "
+                                   "'cmcfit[cluster]'") from None
+        try:
+            client = Client(scheduler, timeout="10s", set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise InputError(scheduler, f"cannot reach the Dask scheduler ({exc})") from None
+        try:
+            yield client.get_executor(pure=False)
+        finally:
+            client.close()
+        return
+    n = workers or os.cpu_count() or 1
+    # the platform's default start method (fork on Linux): "spawn" would need every caller's
+    # script to guard its main module
+    with cf.ProcessPoolExecutor(max_workers=n) as ex:
+        try:
+            yield ex
+        except BaseException:
+            ex.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+def run_study(
+    manifest: Manifest,
+    outdir: str | os.PathLike,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    force: bool = False,
+    on_done: Callable[[str, dict], None] | None = None,
+    on_start: Callable[[int, int], None] | None = None,
+) -> StudyResult:
+    """Fit every hand of a manifest with every approach and write the tables.
+
+    Parameters
+    ----------
+    manifest : Manifest
+    outdir : path-like
+        Output folder (created): ``models/``, ``hands.csv``, the tables, ``failures.json``.
+    workers : int, optional
+        Processes of the local pool (default: all cores). Ignored with ``scheduler``.
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:port``); needs ``cmcfit[cluster]``.
+    force : bool
+        Refit hands whose model files are already there.
+    on_done : callable, optional
+        Called as ``on_done(task_name, outcome)`` as each task finishes (for progress).
+    on_start : callable, optional
+        Called as ``on_start(n_pending, n_skipped)`` before the tasks are submitted.
+
+    Returns
+    -------
+    StudyResult
+    """
+    t0 = time.perf_counter()
+    out = Path(outdir)
+    (out / "models").mkdir(parents=True, exist_ok=True)
+    result = StudyResult(outdir=out)
+    for stale in (out / "models").glob(".*.tmp"):  # a write cut short by a kill
+        stale.unlink(missing_ok=True)
+    tasks = tasks_of(manifest)
+    pending = []
+    for t in tasks:
+        if not force and _is_done(_model_path(out, t), t):
+            result.skipped.append(t.name)
+        else:
+            pending.append(t)
+    if on_start is not None:
+        on_start(len(pending), len(result.skipped))
+    log.info("study %s: %d tasks, %d already done", manifest.path, len(tasks),
+             len(result.skipped))
+    if pending:
+        # one job per hand: its files are read once for all its approaches
+        jobs: dict[tuple[str, str], list[Task]] = {}
+        for t in pending:
+            jobs.setdefault((t.subject, t.side), []).append(t)
+        with _executor(workers, scheduler) as ex:
+            futures = {ex.submit(run_hand, tuple(ts)): ts for ts in jobs.values()}
+            for fut in cf.as_completed(futures):
+                for task, outcome in zip(futures[fut], fut.result()):
+                    if outcome["ok"]:
+                        write_json(_model_path(out, task), outcome["model"])
+                        result.fitted.append(task.name)
+                    else:
+                        result.failures[task.name] = outcome["error"]
+                        log.warning("%s failed: %s", task.name, outcome["error"])
+                    if on_done is not None:
+                        on_done(task.name, outcome)
+    failures_path = out / "failures.json"
+    if result.failures:
+        atomic_write_bytes(failures_path, (json.dumps(result.failures, indent=2, sort_keys=True)
+                                           + "\n").encode("utf-8"))
+    elif failures_path.exists():
+        failures_path.unlink()
+    result.tables = build_tables(manifest, out)
+    result.elapsed_s = time.perf_counter() - t0
+    return result
+
+
+# ------------------------------------------------------------------------------------- tables
+
+
+def _load_models(manifest: Manifest, out: Path) -> list[dict]:
+    models = []
+    for t in tasks_of(manifest):
+        p = _model_path(out, t)
+        if _is_done(p, t):
+            models.append(read_json(p))
+    return models
+
+
+def _vec(d: dict, key: str) -> np.ndarray:
+    return np.asarray(d[key], dtype=float)
+
+
+def hand_rows(models: list[dict]) -> list[dict]:
+    """One row per hand and approach (``hands.csv``)."""
+    rows = []
+    for m in models:
+        fe, aa = _vec(m, "fe_axis"), _vec(m, "aa_axis")
+        row = {"subject": m["subject"], "side": m["side"], "method": m["method"],
+               "fe_x": fe[0], "fe_y": fe[1], "fe_z": fe[2],
+               "aa_x": aa[0], "aa_y": aa[1], "aa_z": aa[2],
+               "d_mm": m["d_mm"], "skew_deg": m["skew_deg"],
+               "rom_fe_deg": m["rom_deg"]["fe"], "rom_aa_deg": m["rom_deg"]["aa"],
+               "rom_ps_deg": m["rom_deg"]["ps"], "rms_mm": m["rms_mm"],
+               "rms_2dof_mm": m.get("rms_2dof_mm"), "cost_total": m["cost"]["total"],
+               "cost_ps": m["cost"]["ps"], "cost_rom": m["cost"]["rom"],
+               "cost_d": m["cost"]["d"], "n_samples": m["n_samples"],
+               "cv_choice": m["cross_validation"]["choice"] + 1}
+        reps = m["repetitions"]
+        for i, r in enumerate(reps[:2], start=1):
+            for k, v in zip("xyz", r["fe_axis"]):
+                row[f"rep{i}_fe_{k}"] = v
+            for k, v in zip("xyz", r["aa_axis"]):
+                row[f"rep{i}_aa_{k}"] = v
+            row[f"rep{i}_d_mm"] = r["d_mm"]
+            row[f"rep{i}_skew_deg"] = r["skew_deg"]
+            row[f"rep{i}_cost_total"] = r["cost"]["total"]
+        if len(reps) == 2:
+            a, b = reps
+            row["diff_fe_deg"] = float(line_angle_deg(np.asarray(a["fe_axis"]),
+                                                      np.asarray(b["fe_axis"])))
+            row["diff_aa_deg"] = float(line_angle_deg(np.asarray(a["aa_axis"]),
+                                                      np.asarray(b["aa_axis"])))
+            row["diff_skew_deg"] = abs(a["skew_deg"] - b["skew_deg"])
+            row["diff_d_mm"] = abs(a["d_mm"] - b["d_mm"])
+        rows.append(row)
+    return rows
+
+
+def _methods_present(manifest: Manifest, rows: list[dict]) -> list[str]:
+    have = {r["method"] for r in rows}
+    return [m for m in manifest.methods if m in have]
+
+
+def table2_axes(rows: list[dict], methods: list[str]) -> list[dict]:
+    """Per approach and axis: the spherical mean, its angle to the constant preset, deviations."""
+    out = []
+    for method in methods:
+        sel = [r for r in rows if r["method"] == method]
+        for axis, ref in (("FE", COONEY.fe_hand), ("AA", COONEY.aa_thumb)):
+            k = axis.lower()
+            v = fold_to_hemisphere(np.array([[r[f"{k}_x"], r[f"{k}_y"], r[f"{k}_z"]]
+                                             for r in sel]), ref)
+            mean = spherical_mean(v)
+            dev = line_angle_deg(v, mean)
+            out.append({"method": method, "axis": axis, "n": len(sel),
+                        "mean_x": mean[0], "mean_y": mean[1], "mean_z": mean[2],
+                        "angle_to_constant_deg": float(line_angle_deg(mean, ref)),
+                        "mean_deviation_deg": float(dev.mean()),
+                        "max_deviation_deg": float(dev.max())})
+    return out
+
+
+def table3_rom(rows: list[dict], methods: list[str]) -> list[dict]:
+    """Per approach: FE, AA, PS range of motion (mean, SD, min, max), degrees."""
+    out = []
+    for method in methods:
+        sel = [r for r in rows if r["method"] == method]
+        row: dict = {"method": method, "n": len(sel)}
+        for dof in ("fe", "aa", "ps"):
+            s = describe(np.array([r[f"rom_{dof}_deg"] for r in sel]))
+            for stat in ("mean", "sd", "min", "max"):
+                row[f"{dof}_{stat}_deg"] = s[stat]
+        out.append(row)
+    return out
+
+
+def table4_repeatability(rows: list[dict], methods: list[str]) -> list[dict]:
+    """Per approach: share of hands whose repetitions agree within thresholds; mean |diff|."""
+    out = []
+    for method in methods:
+        sel = [r for r in rows if r["method"] == method and "diff_fe_deg" in r]
+        row: dict = {"method": method, "n": len(sel)}
+        for q, unit, strict, loose in REPEATABILITY_THRESHOLDS:
+            diffs = np.array([r[f"diff_{q}_{unit}"] for r in sel])
+            for thr in (strict, loose):
+                row[f"{q}_within_{thr:g}{unit}"] = float(np.mean(diffs <= thr)) if sel else np.nan
+            row[f"{q}_mean_abs_diff_{unit}"] = float(diffs.mean()) if sel else np.nan
+        out.append(row)
+    return out
+
+
+def summary_rows(rows: list[dict], methods: list[str]) -> list[dict]:
+    """Per approach: hands, share with the FE axis distal to the AA axis (d < 0), means."""
+    out = []
+    for method in methods:
+        sel = [r for r in rows if r["method"] == method]
+        d = np.array([r["d_mm"] for r in sel])
+        skew = describe(np.array([r["skew_deg"] for r in sel]))
+        dd = describe(d)
+        out.append({"method": method, "n": len(sel),
+                    "fe_distal_share": float(np.mean(d < 0)),
+                    "rms_mean_mm": float(np.mean([r["rms_mm"] for r in sel])),
+                    "rms_2dof_mean_mm": float(np.mean([r["rms_2dof_mm"] for r in sel])),
+                    "d_mean_mm": dd["mean"], "d_sd_mm": dd["sd"],
+                    "skew_mean_deg": skew["mean"], "skew_sd_deg": skew["sd"],
+                    "cost_mean": float(np.mean([r["cost_total"] for r in sel]))})
+    return out
+
+
+def build_tables(manifest: Manifest, outdir: str | os.PathLike) -> dict[str, Path]:
+    """Write ``hands.csv`` and Tables II–IV and the summary (CSV and Markdown) from the models.
+
+    Returns
+    -------
+    dict
+        Table name → CSV path.
+    """
+    out = Path(outdir)
+    rows = hand_rows(_load_models(manifest, out))
+    paths: dict[str, Path] = {}
+    if not rows:
+        return paths
+    methods = _methods_present(manifest, rows)
+    paths["hands"] = write_table(out / "hands", rows, markdown=False)
+    paths["table2_axes"] = write_table(
+        out / "table2_axes", table2_axes(rows, methods),
+        title="Table II: axis directions (spherical means, deviations of the hands)")
+    paths["table3_rom"] = write_table(out / "table3_rom", table3_rom(rows, methods),
+                                      title="Table III: range of motion, degrees")
+    paths["table4_repeatability"] = write_table(
+        out / "table4_repeatability", table4_repeatability(rows, methods),
+        title="Table IV: repeatability between the two repetitions")
+    notes = ["", "Published (Chang & Pollard 2008, 48 hands):", ""]
+    notes += [f"- {k}: {v}" for k, v in PAPER.items()]
+    paths["summary"] = write_table(out / "summary", summary_rows(rows, methods),
+                                   title="Summary per approach", notes="\n".join(notes))
+    return paths
