@@ -17,19 +17,20 @@ import subprocess
 import sys
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _phantoms import phantom_repetitions  # noqa: E402
+from _phantoms import phantom_repetitions
 
-from cmcfit import kernels  # noqa: E402
-from cmcfit.costs import Weights, _terms  # noqa: E402
-from cmcfit.fit import fit_hand, search_axes  # noqa: E402
-from cmcfit.joint import joint_angles  # noqa: E402
-from cmcfit.locate import locate_dense  # noqa: E402
+from cmcfit import kernels
+from cmcfit.costs import Weights, _terms
+from cmcfit.fit import fit_hand, search_axes
+from cmcfit.joint import joint_angles
+from cmcfit.locate import locate_dense
 
 SIZES = (1000, 4500, 20000)
 
@@ -95,17 +96,22 @@ def main() -> None:
         axes[:, 3:] /= np.linalg.norm(axes[:, 3:], axis=1, keepdims=True)
         f = kernels.TiltObjective(m, np.eye(3), np.eye(3), w)
         tilts = rng.uniform(-1.5, 1.5, (64, 4))
-        i = iter(range(10**9))
-        k_us = 1e6 * median_time(lambda: f(tilts[next(i) % 64]), 50 if args.quick else 400)
-        j = iter(range(10**9))
+        cycle = iter(range(10**9))
+
+        def kernel_eval(f=f, tilts=tilts, cycle=cycle):
+            return f(tilts[next(cycle) % 64])
+
+        def straight_eval(m=m, axes=axes, cycle=cycle):
+            return straightforward_cost(m, *np.split(axes[next(cycle) % 64], 2), w)
+
+        k_us = 1e6 * median_time(kernel_eval, 50 if args.quick else 400)
         s_rep = 3 if args.quick else (15 if n <= 4500 else 5)
-        s_us = 1e6 * median_time(lambda: straightforward_cost(m, *np.split(axes[next(j) % 64], 2),
-                                                              w), s_rep)
+        s_us = 1e6 * median_time(straight_eval, s_rep)
         fit_rep = 1 if args.quick else 3
-        paper = median_time(lambda: search_axes(m, search="paper", seed=1), fit_rep)
-        glob = median_time(lambda: search_axes(m, search="global", seed=1), fit_rep)
-        hand = median_time(lambda: fit_hand(reps, search="global", seed=1), fit_rep)
-        hand_p = median_time(lambda: fit_hand(reps, search="paper", seed=1), fit_rep)
+        paper = median_time(partial(search_axes, m, search="paper", seed=1), fit_rep)
+        glob = median_time(partial(search_axes, m, search="global", seed=1), fit_rep)
+        hand = median_time(partial(fit_hand, reps, search="global", seed=1), fit_rep)
+        hand_p = median_time(partial(fit_hand, reps, search="paper", seed=1), fit_rep)
         rows.append((n, s_us, k_us, paper, glob, hand))
         print(f"{m.n:>6} {s_us:>12.0f} {k_us:>10.1f} {s_us / k_us:>6.0f}x {paper:>12.3f}"
               f" {glob:>13.3f} {hand:>14.3f} {hand_p:>13.3f}")

@@ -19,9 +19,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _phantoms import phantom_repetitions  # noqa: E402
+from _phantoms import phantom_repetitions
 
-from cmcfit.fit import search_axes  # noqa: E402
+from cmcfit.fit import search_axes
 
 
 def line_angle_deg(u: np.ndarray, v: np.ndarray) -> float:

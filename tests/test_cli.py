@@ -21,7 +21,7 @@ MODEL_KEYS = {
 
 
 def run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "cmcfit", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "cmcfit", *map(str, args)], capture_output=True, check=False,
                           text=True, cwd=cwd, timeout=600)
 
 

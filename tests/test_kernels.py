@@ -29,7 +29,8 @@ def _kernel(motion, zh, zt, w):
     return kernels.cost_terms(motion, zh, zt, w)
 
 
-def _assert_match(motion, zh, zt, w=Weights()):
+def _assert_match(motion, zh, zt, w=None):
+    w = w or Weights()
     got = _kernel(motion, zh, zt, w)
     ref = evaluate(motion, zh, zt, w)
     for key in ("total", "ps", "rom", "d"):

@@ -203,14 +203,15 @@ def test_resume_skips_done_work_and_force_redoes_it(cohort, tmp_path):
 
 
 def test_failed_hand_is_recorded_and_the_study_goes_on(cohort, tmp_path):
-    manifest, ref = cohort
+    manifest, _ref = cohort
     data = manifest.path.parent
     bad = tmp_path / "data"
     shutil.copytree(data, bad)
     (bad / "S03_left_rep2.trc").write_text("not a trc file\n")
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "cmcfit", "study", bad / "study.toml", "-o", out,
-                        "--workers", "2"], capture_output=True, text=True, timeout=600)
+                        "--workers", "2"], capture_output=True, text=True, timeout=600,
+                       check=False)
     assert r.returncode == 1
     assert "Traceback" not in r.stderr
     assert "4 fit(s) failed" in r.stderr and "S03_left_anatomy" in r.stderr
@@ -241,7 +242,8 @@ def test_killed_study_resumes_without_refitting(cohort, tmp_path):
     for content in done.values():
         json.loads(content)  # every model file is complete
     r = subprocess.run([sys.executable, "-m", "cmcfit", "study", manifest.path, "-o", out,
-                        "--workers", "2"], capture_output=True, text=True, timeout=600)
+                        "--workers", "2"], capture_output=True, text=True, timeout=600,
+                       check=False)
     assert r.returncode == 0, r.stderr
     assert f"{len(done)} hand-approach fits already done" in r.stderr
     assert f"{24 - len(done)} fitted, {len(done)} already done" in r.stdout

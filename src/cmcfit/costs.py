@@ -15,8 +15,8 @@ that flipping either axis leaves the cost unchanged.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -25,15 +25,15 @@ from cmcfit.locate import Locations, locate, locate_dense
 from cmcfit.motion import RelativeMotion
 
 __all__ = [
-    "Weights",
-    "Evaluation",
-    "evaluate",
-    "anatomy_cost",
-    "recon3_cost",
-    "recon2_cost",
-    "two_dof_rms",
     "COSTS",
+    "Evaluation",
+    "Weights",
+    "anatomy_cost",
     "angle_range",
+    "evaluate",
+    "recon2_cost",
+    "recon3_cost",
+    "two_dof_rms",
 ]
 
 

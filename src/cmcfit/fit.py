@@ -35,14 +35,14 @@ from cmcfit.motion import RelativeMotion, concatenate
 from cmcfit.presets import COONEY, DEFAULT, AxisReference
 
 __all__ = [
-    "tilt_to_axis",
-    "axis_to_tilt",
+    "AGREE_TOL",
     "Restart",
     "SearchResult",
-    "search_axes",
+    "axis_to_tilt",
     "fit_hand",
+    "search_axes",
     "signed_evaluation",
-    "AGREE_TOL",
+    "tilt_to_axis",
 ]
 
 log = logging.getLogger(__name__)
@@ -402,7 +402,7 @@ def _cost_of(method: str, motion: RelativeMotion, zh, zt, w: Weights) -> float:
 
 
 def fit_hand(
-    motions: "list[RelativeMotion]",
+    motions: list[RelativeMotion],
     *,
     side: str = "right",
     method: str = "anatomy",

@@ -12,11 +12,11 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "tcs_from_markers",
-    "relative_pose",
-    "points_in_frame",
-    "mirror_lab",
     "MIRROR_AXIS",
+    "mirror_lab",
+    "points_in_frame",
+    "relative_pose",
+    "tcs_from_markers",
 ]
 
 #: Lab axis negated to mirror a left hand into a right hand (0 = lab x). Any axis gives the same

@@ -16,24 +16,24 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "MODE_BIN",
+    "canonical_reference",
+    "dh_rotation",
+    "dh_translation",
+    "extract_angles",
+    "forward",
+    "joint_angles",
+    "mode_5deg",
     "rot_x",
     "rot_y",
     "rot_z",
-    "dh_rotation",
-    "dh_translation",
     "rotation_with_z",
-    "extract_angles",
     "wrap_angle",
-    "mode_5deg",
-    "canonical_reference",
-    "joint_angles",
-    "forward",
-    "MODE_BIN",
 ]
 
 #: Width of the bins of the canonical-reference mode (Chang & Pollard 2008, §II-D2), radians.
 MODE_BIN = np.deg2rad(5.0)
-_N_BINS = int(round(2 * np.pi / MODE_BIN))
+_N_BINS = round(2 * np.pi / MODE_BIN)
 
 
 def rot_x(a: np.ndarray | float) -> np.ndarray:

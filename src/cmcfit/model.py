@@ -20,7 +20,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.motion import RelativeMotion
     from cmcfit.presets import AxisReference
 
-__all__ = ["JointModel", "FitResult", "SCHEMA", "homogeneous"]
+__all__ = ["SCHEMA", "FitResult", "JointModel", "homogeneous"]
 
 SCHEMA = "cmcfit.model/1"
 
@@ -91,8 +91,8 @@ class JointModel:
 
     @classmethod
     def from_evaluation(
-        cls, ev: "Evaluation", *, side: str, mirrored: bool, method: str
-    ) -> "JointModel":
+        cls, ev: Evaluation, *, side: str, mirrored: bool, method: str
+    ) -> JointModel:
         """Model of an evaluated candidate (canonical frames, locations)."""
         return cls(
             R_h=ev.R_h.copy(),
@@ -106,7 +106,7 @@ class JointModel:
             method=method,
         )
 
-    def angles(self, motion: "RelativeMotion") -> np.ndarray:
+    def angles(self, motion: RelativeMotion) -> np.ndarray:
         """Joint angles of the model for prepared data, positive-θ2 branch.
 
         Returns
@@ -136,7 +136,7 @@ class JointModel:
         }
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], *, source: str = "<dict>") -> "JointModel":
+    def from_dict(cls, data: dict[str, Any], *, source: str = "<dict>") -> JointModel:
         """Read a model from a model-file dictionary; errors name ``source``."""
         if not isinstance(data, dict):
             raise InputError(source, "not a cmcfit model (expected a JSON object)")
@@ -203,10 +203,10 @@ class FitResult:
     """
 
     model: JointModel
-    evaluation: "Evaluation"
+    evaluation: Evaluation
     rms_mm: float
-    weights: "Weights"
-    reference: "AxisReference"
+    weights: Weights
+    reference: AxisReference
     n_samples: int
     n_dropped: int
     optimizer: dict

@@ -15,7 +15,7 @@ import numpy as np
 from cmcfit.errors import FitError
 from cmcfit.frames import mirror_lab, points_in_frame, relative_pose, tcs_from_markers
 
-__all__ = ["RelativeMotion", "relative_motion", "concatenate", "MIN_SAMPLES"]
+__all__ = ["MIN_SAMPLES", "RelativeMotion", "concatenate", "relative_motion"]
 
 #: Fewest usable samples a repetition may have.
 MIN_SAMPLES = 100
@@ -83,7 +83,7 @@ class RelativeMotion:
         """Samples of the source dropped because a marker was missing or a frame undefined."""
         return int(self.keep.size - self.n)
 
-    def subsample(self, max_samples: int) -> "RelativeMotion":
+    def subsample(self, max_samples: int) -> RelativeMotion:
         """Every k-th sample, with k the smallest stride that leaves at most ``max_samples``."""
         step = max(1, -(-self.n // max_samples))
         if step == 1:
@@ -100,7 +100,7 @@ class RelativeMotion:
         *,
         source: str = "<memory>",
         mirrored: bool = False,
-    ) -> "RelativeMotion":
+    ) -> RelativeMotion:
         """Build from ``Rm`` (n, 3, 3) and the thumb markers in the hand TCS (n, 3, 3), mm."""
         R = np.ascontiguousarray(R, dtype=float)
         p = np.ascontiguousarray(p, dtype=float)
@@ -182,7 +182,7 @@ def relative_motion(
     return RelativeMotion.from_arrays(R, p, keep, source=source, mirrored=mirror)
 
 
-def concatenate(parts: "list[RelativeMotion]") -> RelativeMotion:
+def concatenate(parts: list[RelativeMotion]) -> RelativeMotion:
     """Join repetitions of the same hand into one data set (sums add)."""
     if len(parts) == 1:
         return parts[0]

@@ -31,7 +31,7 @@ import numpy as np
 __all__ = ["COONEY", "DEFAULT", "PROTOCOL", "AxisReference", "cooney_axes", "reference_from"]
 
 
-def _unit(v: "np.ndarray | list[float] | tuple[float, ...]") -> np.ndarray:
+def _unit(v: np.ndarray | list[float] | tuple[float, ...]) -> np.ndarray:
     v = np.asarray(v, dtype=float)
     if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
         raise ValueError(f"Expected a non-zero finite 3-vector, got {v!r}")
@@ -112,7 +112,7 @@ DEFAULT = COONEY
 
 
 def reference_from(
-    fe: "np.ndarray | list[float] | None" = None, aa: "np.ndarray | list[float] | None" = None
+    fe: np.ndarray | list[float] | None = None, aa: np.ndarray | list[float] | None = None
 ) -> AxisReference:
     """The default reference with either direction replaced by a user's."""
     if fe is None and aa is None:

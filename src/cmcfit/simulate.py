@@ -32,15 +32,15 @@ from cmcfit.joint import dh_rotation, dh_translation, rot_y, wrap_angle
 from cmcfit.model import JointModel
 
 __all__ = [
-    "PhantomOptions",
-    "PhantomHand",
-    "random_hand",
-    "nominal_hand",
-    "calibration_angles",
-    "simulate_repetition",
-    "simulate_cohort",
-    "VICON_LABELS",
     "EXTRA_LABELS",
+    "VICON_LABELS",
+    "PhantomHand",
+    "PhantomOptions",
+    "calibration_angles",
+    "nominal_hand",
+    "random_hand",
+    "simulate_cohort",
+    "simulate_repetition",
 ]
 
 log = logging.getLogger(__name__)
@@ -100,9 +100,9 @@ class PhantomOptions:
             raise ValueError(f"Expected `gap_fraction` < 0.5, got {self.gap_fraction}")
 
     @classmethod
-    def noiseless(cls, **kw: object) -> "PhantomOptions":
+    def noiseless(cls, **kw: object) -> PhantomOptions:
         """Exact kinematics: no noise, no artifact, no gaps (hand still moves in the lab)."""
-        base = dict(noise_mm=0.0, sta_mm=0.0, gap_fraction=0.0)
+        base = {"noise_mm": 0.0, "sta_mm": 0.0, "gap_fraction": 0.0}
         base.update(kw)
         return cls(**base)  # type: ignore[arg-type]
 
@@ -334,7 +334,7 @@ def simulate_repetition(
         The true joint angles, radians.
     """
     n = options.n_samples
-    static = int(round(options.static_s * options.rate_hz))
+    static = round(options.static_s * options.rate_hz)
     static = min(static, n // 5)
     theta = calibration_angles(n, rng, hand, ps_sd_deg=options.ps_sd_deg, static=static)
     thumb = hand.thumb_in_hand(theta)  # (n, 3, 3)

@@ -12,11 +12,11 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "spherical_mean",
+    "describe",
     "fold_to_hemisphere",
     "line_angle_deg",
+    "spherical_mean",
     "vector_angle_deg",
-    "describe",
 ]
 
 

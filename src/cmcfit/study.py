@@ -40,15 +40,15 @@ from cmcfit.presets import COONEY
 from cmcfit.stats import describe, fold_to_hemisphere, line_angle_deg, spherical_mean
 
 __all__ = [
-    "Task",
+    "REPEATABILITY_THRESHOLDS",
     "StudyResult",
-    "tasks_of",
-    "task_seed",
-    "run_task",
+    "Task",
+    "build_tables",
     "run_hand",
     "run_study",
-    "build_tables",
-    "REPEATABILITY_THRESHOLDS",
+    "run_task",
+    "task_seed",
+    "tasks_of",
 ]
 
 log = logging.getLogger(__name__)
@@ -224,7 +224,9 @@ def run_study(
     ----------
     manifest : Manifest
     outdir : path-like
-        Output folder (created): ``models/``, ``hands.csv``, the tables, ``failures.json``.
+        Output folder (created): ``models/``, ``hands.csv``, the tables, ``failures.json``,
+        and ``study.json`` (what the study was: the manifest, methods and each hand's trials and
+        marker map, for the report).
     workers : int, optional
         Processes of the local pool (default: all cores). Ignored with ``scheduler``.
     scheduler : str, optional
@@ -246,6 +248,17 @@ def run_study(
     result = StudyResult(outdir=out)
     for stale in (out / "models").glob(".*.tmp"):  # a write cut short by a kill
         stale.unlink(missing_ok=True)
+    write_json(out / "study.json", {
+        "schema": "cmcfit.study/1",
+        "manifest": str(manifest.path.resolve()),
+        "methods": list(manifest.methods),
+        "weights": manifest.weights,
+        "search": manifest.search,
+        "seed": manifest.seed,
+        "hands": [{"subject": h.subject, "side": h.side,
+                   "trials": [str(t) for t in h.trials], "map": h.marker_map.labels}
+                  for h in manifest.hands],
+    })
     tasks = tasks_of(manifest)
     pending = []
     for t in tasks:

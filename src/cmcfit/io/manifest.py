@@ -31,7 +31,7 @@ from cmcfit.errors import InputError
 from cmcfit.io import atomic_write_bytes, read_input_text
 from cmcfit.io.markermap import MarkerMap, resolve_map
 
-__all__ = ["HandSpec", "Manifest", "read_manifest", "write_manifest", "METHODS"]
+__all__ = ["METHODS", "HandSpec", "Manifest", "read_manifest", "write_manifest"]
 
 #: Approaches a study can run, in the order the tables list them.
 METHODS = ("constant", "anatomy", "recon3", "recon2")

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from cmcfit.io import atomic_write_bytes
 
-__all__ = ["write_table", "read_table"]
+__all__ = ["read_table", "write_table"]
 
 
 def _columns(rows: list[dict]) -> list[str]:
