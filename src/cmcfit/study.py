@@ -64,8 +64,8 @@ PAPER = {
     "d_mm": "4.6 ± 1.2 (anatomy)",
     "skew_deg": "87 ± 17 (anatomy)",
     "rms_mm": "anatomy 2.4, constant 2.2, recon3 1.9, recon2 2.0",
-    "fe_distal": "anatomy 0 %, constant 10 %, recon3 35 %, recon2 67 % (reported in that order "
-                 "for the anatomy and the three other approaches)",
+    "fe_distal": "FE axis distal to the AA axis in 0 % of hands with the anatomy cost, against "
+                 "10 %, 35 % and 67 % with the other approaches",
     "deviation_deg": "mean axis deviation 9 (FE) and 22 (AA) with the anatomy cost",
 }
 
