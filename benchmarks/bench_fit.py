@@ -6,13 +6,19 @@ Run: ``python benchmarks/bench_fit.py`` (``--quick`` for fewer repeats). Prints,
 (median of many), their ratio measured in the same run; seconds per fit of one repetition for each
 search; seconds per hand (two repetitions, cross-validation, final model); and how time grows with
 N. It also reports the kernels' first-call compile time (fresh cache) and their load time from the
-on-disk cache, each in a new interpreter.
+on-disk cache, each in a new interpreter. BLAS is kept to one thread (the targets are per core).
 """
 
 from __future__ import annotations
 
-import argparse
 import os
+
+# The targets are for one core: keep BLAS (used by the straightforward implementation's dense
+# least squares) single-threaded too, before numpy is imported.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse
 import subprocess
 import sys
 import tempfile
