@@ -252,6 +252,16 @@ def read_input_text(path: str | os.PathLike, *, legacy: bool = False) -> str:
     return text
 
 
+def parse_number(
+    source: str | os.PathLike, lineno: int, cell: str, what: str, decimal_comma: bool = False
+) -> float:
+    """A number from a text cell; an InputError naming the file, line and cell otherwise."""
+    try:
+        return float(cell.replace(",", ".") if decimal_comma else cell)
+    except ValueError:
+        raise InputError(source, f"line {lineno}: {what} {cell!r} is not a number") from None
+
+
 def unit_scale(source: str | os.PathLike, unit: str) -> float:
     """Millimetres per stored unit for ``unit`` (``"mm"``, ``"cm"`` or ``"m"``, any case, or
     spelled out: ``"millimeters"``, ``"metres"``, ...).

@@ -116,13 +116,6 @@ def _delimiter(line: str) -> str:
     return ","
 
 
-def _number(path: Path, lineno: int, cell: str, what: str, decimal_comma: bool = False) -> float:
-    try:
-        return float(cell.replace(",", ".") if decimal_comma else cell)
-    except ValueError:
-        raise InputError(path, f"line {lineno}: {what} {cell!r} is not a number") from None
-
-
 def read_csv(path: str | os.PathLike) -> Trial:
     """Read a marker trial from a CSV file (layout in the module docstring).
 
@@ -143,7 +136,14 @@ def read_csv(path: str | os.PathLike) -> Trial:
         If the file is missing, empty, not UTF-8, has a malformed header, a cell that is not a
         number, no data rows, only gaps, or a rate that is not positive (stated or inferred).
     """
-    from cmcfit.io import check_expansion, check_has_data, read_input_text, to_mm, unit_scale
+    from cmcfit.io import (
+        check_expansion,
+        check_has_data,
+        parse_number,
+        read_input_text,
+        to_mm,
+        unit_scale,
+    )
 
     path = Path(path)
     text = read_input_text(path, legacy=True)
@@ -177,7 +177,7 @@ def read_csv(path: str | os.PathLike) -> Trial:
     rate_hz: float | None = None
     if "rate_hz" in settings:
         lineno, value = settings["rate_hz"]
-        rate_hz = _number(path, lineno, value, "rate_hz")
+        rate_hz = parse_number(path, lineno, value, "rate_hz")
         if not math.isfinite(rate_hz) or rate_hz <= 0:
             raise InputError(path, f"rate_hz must be positive, got {value!r}")
 
@@ -195,11 +195,11 @@ def read_csv(path: str | os.PathLike) -> Trial:
             )
         if not cells or not cells[0]:
             raise InputError(path, f"line {lineno}: no time value")
-        times.append(_number(path, lineno, cells[0], "time", comma))
+        times.append(parse_number(path, lineno, cells[0], "time", comma))
         row = [math.nan] * (3 * n_markers)
         for j, cell in enumerate(cells[1:n_cells]):
             if cell:
-                row[j] = _number(path, lineno, cell, "coordinate", comma)
+                row[j] = parse_number(path, lineno, cell, "coordinate", comma)
         rows.append(row)
     if not rows:
         raise InputError(path, "no data rows")

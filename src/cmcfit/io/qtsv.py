@@ -59,13 +59,6 @@ def _cells(line: str) -> list[str]:
     return cells
 
 
-def _number(path: Path, lineno: int, cell: str, what: str) -> float:
-    try:
-        return float(cell)
-    except ValueError:
-        raise InputError(path, f"line {lineno}: {what} {cell!r} is not a number") from None
-
-
 def read_tsv(path: str | os.PathLike) -> Trial:
     """Read a Qualisys TSV 3-D export (layout in the module docstring).
 
@@ -88,7 +81,14 @@ def read_tsv(path: str | os.PathLike) -> Trial:
         a 3-D export, has a rate that is not positive, a cell that is not a number, rows of the
         wrong length, no data rows or only gaps.
     """
-    from cmcfit.io import check_expansion, check_has_data, read_input_text, to_mm, unit_scale
+    from cmcfit.io import (
+        check_expansion,
+        check_has_data,
+        parse_number,
+        read_input_text,
+        to_mm,
+        unit_scale,
+    )
 
     path = Path(path)
     text = read_input_text(path, legacy=True)
@@ -126,7 +126,8 @@ def read_tsv(path: str | os.PathLike) -> Trial:
     if "FREQUENCY" not in header:
         raise InputError(path, "no FREQUENCY line (the sampling rate)")
     rate_text = header["FREQUENCY"].split("\t")[0]
-    rate_hz = _number(path, where["FREQUENCY"], rate_text, "FREQUENCY") if rate_text else math.nan
+    rate_hz = (parse_number(path, where["FREQUENCY"], rate_text, "FREQUENCY") if rate_text
+               else math.nan)
     if not math.isfinite(rate_hz) or rate_hz <= 0:
         raise InputError(path, f"FREQUENCY must be positive, got {rate_text!r}")
     units = header.get("UNITS", "mm").split("\t")[0] or "mm"
@@ -192,17 +193,17 @@ def read_tsv(path: str | os.PathLike) -> Trial:
             if offset:
                 if len(cells) < 2 or not cells[1]:
                     raise InputError(path, f"line {lineno}: no Time value")
-                times.append(_number(path, lineno, cells[1], "Time"))
+                times.append(parse_number(path, lineno, cells[1], "Time"))
             values = cells[offset:]
             row = [math.nan] * (3 * n_markers)
             for j, cell in enumerate(values):
                 if cell:
-                    row[j] = _number(path, lineno, cell, "coordinate")
+                    row[j] = parse_number(path, lineno, cell, "coordinate")
         else:
             if time_col is not None:
                 if time_col >= len(cells) or not cells[time_col]:
                     raise InputError(path, f"line {lineno}: no Time value")
-                times.append(_number(path, lineno, cells[time_col], "Time"))
+                times.append(parse_number(path, lineno, cells[time_col], "Time"))
             if len(cells) > n_titles and any(cells[n_titles:]):
                 raise InputError(
                     path, f"line {lineno}: more cells than the column-header row names"
@@ -210,7 +211,7 @@ def read_tsv(path: str | os.PathLike) -> Trial:
             row = [math.nan] * (3 * n_markers)
             for j, col in enumerate(columns):
                 if col < len(cells) and cells[col]:
-                    row[j] = _number(path, lineno, cells[col], "coordinate")
+                    row[j] = parse_number(path, lineno, cells[col], "coordinate")
         rows.append(row)
     if not rows:
         raise InputError(path, "no data rows")

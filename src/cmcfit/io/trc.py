@@ -68,13 +68,6 @@ def _cells(line: str) -> list[str]:
     return line.split()
 
 
-def _number(path: Path, lineno: int, cell: str, what: str) -> float:
-    try:
-        return float(cell)
-    except ValueError:
-        raise InputError(path, f"line {lineno}: {what} {cell!r} is not a number") from None
-
-
 def read_trc(path: str | os.PathLike) -> Trial:
     """Read a TRC marker file.
 
@@ -96,7 +89,14 @@ def read_trc(path: str | os.PathLike) -> Trial:
         If the file is missing, empty, not UTF-8, not laid out as a TRC file, holds a cell that is
         not a number, has no data rows or only gaps, or has a DataRate that is not positive.
     """
-    from cmcfit.io import check_expansion, check_has_data, read_input_text, to_mm, unit_scale
+    from cmcfit.io import (
+        check_expansion,
+        check_has_data,
+        parse_number,
+        read_input_text,
+        to_mm,
+        unit_scale,
+    )
 
     path = Path(path)
     text = read_input_text(path, legacy=True)
@@ -122,7 +122,7 @@ def read_trc(path: str | os.PathLike) -> Trial:
         name = "DataRate" if rate_key == "datarate" else "CameraRate"
         if rate_key != "datarate":
             logger.warning("%s: no DataRate in the TRC header; using CameraRate", path)
-        rate_hz = _number(path, 3, lower[rate_key], name)
+        rate_hz = parse_number(path, 3, lower[rate_key], name)
         if not math.isfinite(rate_hz) or rate_hz <= 0:
             raise InputError(path, f"{name} must be positive, got {lower[rate_key]!r}")
     units = lower.get("units", "")
@@ -174,11 +174,11 @@ def read_trc(path: str | os.PathLike) -> Trial:
         if len(cells) < 2 or not cells[1]:
             raise InputError(path, f"line {lineno}: no Time value")
         frames.append(cells[0])
-        times.append(_number(path, lineno, cells[1], "Time"))
+        times.append(parse_number(path, lineno, cells[1], "Time"))
         row = [math.nan] * (3 * n_markers)
         for j, cell in enumerate(cells[2:n_cells]):
             if cell:
-                row[j] = _number(path, lineno, cell, "coordinate")
+                row[j] = parse_number(path, lineno, cell, "coordinate")
         rows.append(row)
     if cut_off and rows and last_cells < n_cells:
         rows.pop()
