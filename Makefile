@@ -1,7 +1,9 @@
 # Two entry points for a newcomer: `make demo` and `make test`.
-PYTHON ?= python3
-VENV   ?= .venv
-BIN    := $(VENV)/bin
+# `make demo DEMO_ARGS="--hands 48"` runs the demo on the paper's cohort size.
+PYTHON    ?= python3
+VENV      ?= .venv
+BIN       := $(VENV)/bin
+DEMO_ARGS ?=
 
 .PHONY: demo test venv clean
 
@@ -20,7 +22,7 @@ $(VENV)/.installed-test: $(BIN)/python pyproject.toml
 venv: $(VENV)/.installed
 
 demo: $(VENV)/.installed
-	$(BIN)/cmcfit demo
+	$(BIN)/cmcfit demo $(DEMO_ARGS)
 
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest

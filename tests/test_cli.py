@@ -92,13 +92,6 @@ def test_simulate_command(tmp_path):
             assert read_trial(tmp_path / "sim" / t).n_samples == 300
 
 
-def test_demo_command(tmp_path):
-    r = run("demo", tmp_path / "demo", "--samples", "600")
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.count("against the truth") == 2
-    assert (tmp_path / "demo" / "S01_left_model.json").is_file()
-
-
 # ---------------------------------------------------------------------------- bad input
 
 

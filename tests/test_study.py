@@ -124,6 +124,10 @@ def test_outputs_and_tables(cohort):
     assert need <= set(rows[0])
     assert [r["method"] for r in rows[:4]] == list(manifest.methods)
     t2 = read_table(ref / "table2_axes.csv")
+    for r in t2:  # plain numbers, whatever numpy type they were computed in
+        float(r["mean_x"]), float(r["angle_to_constant_deg"])
+    for r in rows:
+        float(r["fe_x"]), float(r["diff_fe_deg"])
     assert {(r["method"], r["axis"]) for r in t2} == {(m, a) for m in manifest.methods
                                                        for a in ("FE", "AA")}
     const = [r for r in t2 if r["method"] == "constant"]

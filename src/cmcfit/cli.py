@@ -9,6 +9,7 @@ dropped when it fails, so that a failure is one line; ``-v`` shows them (and inf
 from __future__ import annotations
 
 import logging
+import os
 import sys
 import time
 from pathlib import Path
@@ -171,8 +172,15 @@ def cli(verbose: int) -> None:
               help="Thumb-marker speed in the hand frame under which a sample is static, mm/s.")
 @click.option("--static-min-s", type=float, default=0.5, show_default=True,
               help="Shortest static segment that is clipped, s.")
+@click.option("--report", "report_path", type=click.Path(path_type=Path), default=None,
+              metavar="PAGE.html",
+              help="Also write an HTML report of the hand (plotly.min.js beside it, works "
+                   "offline) and its figures (PNG, SVG) in PAGE_figures/.")
+@click.option("--report-figures/--no-report-figures", default=True, show_default=True,
+              help="With --report: also write the static figures.")
 def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, restarts, seed, sigma_ps_deg, mu_d_mm, sigma_d_mm,
-        fe_reference, aa_reference, clip_static, static_speed_mm_s, static_min_s) -> None:
+        fe_reference, aa_reference, clip_static, static_speed_mm_s, static_min_s, report_path,
+        report_figures) -> None:
     """Fit the CMC joint model of one hand from one or two calibration repetitions."""
     from cmcfit.api import fit_hand as fit_api
     from cmcfit.api import save_model
@@ -203,12 +211,23 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
     result = fit_api(list(trials), side=side, marker_map=_map_spec(map_), weights=weights,
                      reference=reference, search=search, restarts=restarts, seed=seed,
                      conditioning=conditioning, method=method, constant_axes=constant)
+    files = None
+    if report_path is not None:  # before the model file: a report that fails leaves nothing
+        from cmcfit.io import resolve_map
+        from cmcfit.report import write_hand_report
+
+        files = write_hand_report(result, list(trials), report_path,
+                                  marker_map=resolve_map(_map_spec(map_)),
+                                  side=result.model.side, figures=report_figures)
     if output is not None:
         save_model(result, output)
     for line in summary_lines(result):
         click.echo(line)
     if output is not None:
         click.echo(f"  wrote {output}")
+    if files is not None:
+        click.echo(f"  wrote {files.page} ({_mb(files.page_bytes)}; {files.plotly_js.name} "
+                   f"beside it{f', {len(files.figures)} figures' if files.figures else ''})")
 
 
 @cli.command()
@@ -356,49 +375,127 @@ def study(manifest, output, workers, scheduler, force) -> None:
         sys.exit(1)
 
 
-def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
-    """Angle between two lines (sign-free), degrees."""
-    c = abs(float(np.dot(a, b)) / (np.linalg.norm(a) * np.linalg.norm(b)))
-    return float(np.degrees(np.arccos(min(c, 1.0))))
+def _mb(n: int) -> str:
+    return f"{n / 1e6:.1f} MB"
+
+
+@cli.command()
+@click.argument("outdir", type=click.Path(path_type=Path))
+@click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
+              metavar="PAGE.html", help="The page to write (default OUTDIR/report.html).")
+@click.option("--figures/--no-figures", default=True, show_default=True,
+              help="Also write the static figures (PNG, SVG) to figures/ beside the page.")
+def report(outdir, output, figures) -> None:
+    """Write the HTML report of a study OUTDIR (the output folder of `cmcfit study`)."""
+    from cmcfit.report import write_study_report
+
+    files = write_study_report(outdir, output=output, figures=figures)
+    _echo_report(files)
+
+
+def _echo_report(files) -> None:
+    click.echo(f"wrote {files.page} ({_mb(files.page_bytes)}) and {files.plotly_js.name} "
+               f"({_mb(files.plotly_js.stat().st_size)}) beside it; open the page in a browser "
+               "(it works offline)")
+    if files.figures:
+        click.echo(f"  {len(files.figures)} figures (PNG and SVG) in "
+                   f"{files.page.parent / 'figures'}")
+    click.echo(f"  {_mb(files.total_bytes)} in all, in {files.elapsed_s:.1f} s")
+
+
+def _truth_lines(out: Path, truth: dict, methods: tuple[str, ...]) -> list[str]:
+    """The demo's comparison of every approach with the phantom's truth."""
+    from cmcfit.io.results import read_json
+    from cmcfit.report.data import truth_comparison
+
+    models: dict[str, dict[str, dict]] = {}
+    true = {f"{h['subject']}_{h['side']}": h for h in truth["hands"]}
+    for key in true:
+        for m in methods:
+            p = out / "models" / f"{key}_{m}.json"
+            if p.is_file():
+                models.setdefault(key, {})[m] = read_json(p)
+    table = truth_comparison(models, true)
+    ps_true = np.mean([h["rom_deg"]["ps"] for h in truth["hands"]])
+    lines = [(f"Against the truth ({len(true)} hands; mean over hands; true PS range "
+              f"{ps_true:.1f} deg):"),
+             (f"  {'approach':<9} {'FE axis':>8} {'AA axis':>8} {'|d err|':>8} "
+              f"{'|skew err|':>10} {'PS RoM':>7}"),
+             f"  {'':<9} {'deg':>8} {'deg':>8} {'mm':>8} {'deg':>10} {'deg':>7}"]
+    for row in table["rows"]:
+        method, _, fe, _, aa, _, d, skew = row[:8]
+        ps = np.mean([by[method]["rom_deg"]["ps"] for by in models.values() if method in by])
+        lines.append(f"  {method:<9} {fe:8.1f} {aa:8.1f} {d:8.2f} {skew:10.1f} {ps:7.1f}")
+    return lines
 
 
 @cli.command()
 @click.argument("outdir", type=click.Path(path_type=Path), default=Path("cmcfit-demo"))
-@click.option("--samples", type=click.IntRange(min=200), default=4500, show_default=True)
+@click.option("--hands", type=click.IntRange(min=2), default=12, show_default=True,
+              help="Hands to simulate, two per subject (48 is the paper's cohort).")
+@click.option("--samples", type=click.IntRange(min=200), default=4500, show_default=True,
+              help="Samples per repetition.")
 @click.option("--seed", type=int, default=0, show_default=True)
-def demo(outdir, samples, seed) -> None:
-    """Simulate one subject's two hands, fit them, and print what was found next to the truth."""
-    from cmcfit.api import fit_hand as fit_api
-    from cmcfit.api import save_model
-    from cmcfit.simulate import PhantomOptions, simulate_cohort
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Processes (default: all cores).")
+@click.option("--figures/--no-figures", default=True, show_default=True,
+              help="Also write the static figures (PNG, SVG).")
+def demo(outdir, hands, samples, seed, workers, figures) -> None:
+    """Simulate a phantom cohort, fit it with all four approaches, and write the report.
 
+    The phantom (trials, truth.json, study.toml) goes to OUTDIR/phantom, the study (models,
+    tables, report.html, figures) to OUTDIR/study. A second run reuses the fits already done.
+    """
+    from cmcfit.io.manifest import read_manifest
+    from cmcfit.report import write_study_report
+    from cmcfit.simulate import PhantomOptions, simulate_cohort
+    from cmcfit.study import run_study
+
+    if hands % 2:
+        raise click.BadParameter(f"each subject has two hands: expected an even number, got "
+                                 f"{hands}", param_hint="--hands")
     t0 = time.perf_counter()
-    click.echo(f"Simulating one subject (right and left hand, two repetitions each, "
-               f"{samples} samples) in {outdir} ...")
-    truth = simulate_cohort(outdir, n_subjects=1, options=PhantomOptions(n_samples=samples),
-                            seed=seed)
-    for hand in truth["hands"]:
-        side = hand["side"]
-        result = fit_api([outdir / t for t in hand["trials"]],
-                         marker_map=outdir / f"protocol_{side}.toml", seed=seed)
-        path = outdir / f"{hand['subject']}_{side}_model.json"
-        save_model(result, path)
-        click.echo("")
-        for line in summary_lines(result, label=f"{hand['subject']} "):
-            click.echo(line)
-        m = result.model
-        rom, trom = result.rom_deg, hand["rom_deg"]
-        click.echo("  against the truth:")
-        click.echo(f"    FE axis off by {_angle_deg(m.fe_axis, np.array(hand['fe_axis'])):.1f} "
-                   f"deg, AA axis off by "
-                   f"{_angle_deg(m.aa_axis, np.array(hand['aa_axis'])):.1f} deg")
-        click.echo(f"    d {m.d_mm:.2f} mm (true {hand['d_mm']:.2f}), skew "
-                   f"{result.skew_deg:.1f} deg (true {hand['skew_deg']:.1f})")
-        click.echo(f"    RoM FE {rom['fe']:.1f} / AA {rom['aa']:.1f} / PS {rom['ps']:.1f} deg "
-                   f"(true {trom['fe']:.1f} / {trom['aa']:.1f} / {trom['ps']:.1f})")
-        click.echo(f"  wrote {path}")
-    click.echo(f"\nDone in {time.perf_counter() - t0:.1f} s. Trials, truth.json and models are "
-               f"in {outdir}/")
+    phantom, out = outdir / "phantom", outdir / "study"
+    n_subjects = hands // 2
+    click.echo(f"Simulating {hands} hands ({n_subjects} subjects, two repetitions of the "
+               f"calibration movement each, {samples} samples) in {phantom} ...")
+    truth = simulate_cohort(phantom, n_subjects=n_subjects,
+                            options=PhantomOptions(n_samples=samples), seed=seed)
+    manifest = read_manifest(phantom / "study.toml")
+    counts: dict[str, int] = {}
+    n_methods = len(manifest.methods)
+
+    def on_start(n_pending: int, n_skipped: int) -> None:
+        done = f" ({n_skipped} fits already done)" if n_skipped else ""
+        click.echo(f"Fitting them with {', '.join(manifest.methods)} on "
+                   f"{workers or os.cpu_count() or 1} worker(s){done} ...")
+
+    def on_done(name: str, outcome: dict) -> None:
+        key = name.rsplit("_", 1)[0]
+        counts[key] = counts.get(key, 0) + 1
+        if not outcome["ok"]:
+            click.echo(f"  {name} FAILED: {outcome['error']}", err=True)
+        if counts[key] == n_methods:
+            click.echo(f"  [{len([k for k, v in counts.items() if v == n_methods])}/{hands}] "
+                       f"{key} ({time.perf_counter() - t0:.0f} s)", err=True)
+
+    result = run_study(manifest, out, workers=workers, on_start=on_start, on_done=on_done)
+    click.echo(f"Study: {len(result.fitted)} fits, {len(result.skipped)} reused, "
+               f"{len(result.failures)} failed, in {result.elapsed_s:.1f} s")
+    click.echo("Writing the report ...")
+    files = write_study_report(out, figures=figures)
+    click.echo("")
+    for line in _truth_lines(out, truth, manifest.methods):
+        click.echo(line)
+    click.echo("")
+    click.echo(f"Tables (CSV, Markdown) and models are in {out}/; the phantom's trials and "
+               f"truth.json in {phantom}/.")
+    click.echo(f"Report: {files.page}  ({_mb(files.page_bytes)} + {_mb(files.plotly_js.stat().st_size)} "
+               f"plotly.js; {len(files.figures)} figures in {files.page.parent / 'figures'})")
+    click.echo(f"Done in {time.perf_counter() - t0:.1f} s. Open the report in a browser "
+               "(it works offline).")
+    if result.failures:
+        sys.exit(1)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -25,8 +25,8 @@ def _columns(rows: list[dict]) -> list[str]:
 def _csv_cell(v: object) -> str:
     if v is None:
         return ""
-    if isinstance(v, float):
-        return "nan" if math.isnan(v) else repr(v)
+    if isinstance(v, float):  # numpy floats too: repr(float(v)), not "np.float64(...)"
+        return "nan" if math.isnan(v) else repr(float(v))
     return str(v)
 
 

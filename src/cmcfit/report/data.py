@@ -1,0 +1,730 @@
+"""What the report shows, gathered from model files and trials: plain, JSON-ready numbers.
+
+Nothing here draws. :func:`hand_data` gathers one hand (its models under each approach, its
+trials, its truth if known); :func:`study_data` a whole study output folder. The page
+(:mod:`cmcfit.report.html`) and the static figures (:mod:`cmcfit.report.figures`) are both drawn
+from these dictionaries, so they show the same numbers.
+
+Conventions of the gathered data (docs/conventions.md): degrees and mm; geometry in the hand TCS
+(left hands mirrored into the right-hand frame). An axis that lives in the thumb TCS (the AA axis)
+is shown at the hand's **reference pose**, the thumb TCS pose that the model gives for
+θ = (0, mean θ2, 0): the canonical zero of FE and AA (the mode pose) with the PS angle at the
+skew. Time series are downsampled by a constant stride to at most :data:`MAX_POINTS_PER_REP`
+points per repetition (gaps stay gaps: ``None``).
+
+Examples
+--------
+>>> stride_for(4500, 600), stride_for(300, 600)
+(8, 1)
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cmcfit.errors import CmcfitError, InputError
+from cmcfit.io import MarkerMap, Trial, read_trial
+from cmcfit.io.results import read_json
+from cmcfit.joint import dh_rotation
+from cmcfit.model import JointModel
+from cmcfit.motion import relative_motion
+from cmcfit.stats import fold_to_hemisphere, line_angle_deg, spherical_mean
+
+__all__ = [
+    "AXIS_HALF_LENGTH_MM",
+    "DISTRIBUTIONS",
+    "MAX_POINTS_PER_REP",
+    "METHOD_COLORS",
+    "REPEATABILITY",
+    "hand_data",
+    "reference_pose",
+    "stride_for",
+    "study_data",
+    "truth_comparison",
+]
+
+log = logging.getLogger(__name__)
+
+#: Most points of one repetition's time series on the page (per trace and repetition).
+MAX_POINTS_PER_REP = 600
+#: Most points per repetition of the PS angle under each approach (the comparison plot).
+MAX_POINTS_PS_BY_METHOD = 300
+#: Half length of a drawn axis, mm (the axis is drawn from point − L·dir to point + L·dir).
+AXIS_HALF_LENGTH_MM = 35.0
+
+#: Colour of each approach (and of the truth) on the page and in the figures.
+METHOD_COLORS = {
+    "constant": "#7f7f7f",
+    "anatomy": "#1f77b4",
+    "recon3": "#d62728",
+    "recon2": "#ff7f0e",
+    "truth": "#2ca02c",
+}
+
+#: Distributions per approach: (key, label, unit, published value or None).
+DISTRIBUTIONS = (
+    ("rom_fe_deg", "FE range of motion", "deg", 76.0),
+    ("rom_aa_deg", "AA range of motion", "deg", 43.0),
+    ("rom_ps_deg", "PS range of motion", "deg", 23.0),
+    ("d_mm", "FE–AA separation d", "mm", 4.6),
+    ("skew_deg", "Skew (mean θ2)", "deg", 87.0),
+    ("rms_mm", "Marker reconstruction rms", "mm", None),
+)
+
+#: Repeatability per approach: (key, label, unit).
+REPEATABILITY = (
+    ("diff_fe_deg", "FE axis, repetition 1 vs 2", "deg"),
+    ("diff_aa_deg", "AA axis, repetition 1 vs 2", "deg"),
+    ("diff_d_mm", "|d1 − d2|", "mm"),
+    ("diff_skew_deg", "|skew1 − skew2|", "deg"),
+)
+
+_TABLES = (
+    ("summary", "Summary per approach"),
+    ("table2_axes", "Table II: axis directions (spherical means, deviations of the hands)"),
+    ("table3_rom", "Table III: range of motion, degrees"),
+    ("table4_repeatability", "Table IV: repeatability between the two repetitions"),
+)
+
+
+# ------------------------------------------------------------------------------------ helpers
+
+
+def stride_for(n: int, max_points: int) -> int:
+    """Smallest stride that leaves at most ``max_points`` of ``n`` samples."""
+    return max(1, -(-int(n) // int(max_points)))
+
+
+def _r(a: Any, nd: int = 2) -> Any:
+    """JSON-ready copy of numbers, rounded to ``nd`` decimals; NaN → None."""
+    if isinstance(a, np.ndarray):
+        a = a.tolist()
+    if isinstance(a, (list, tuple)):
+        return [_r(v, nd) for v in a]
+    if isinstance(a, (float, np.floating)):
+        v = float(a)
+        return round(v, nd) if math.isfinite(v) else None
+    if isinstance(a, (int, np.integer)) and not isinstance(a, bool):
+        return int(a)
+    return a
+
+
+def _vec(d: dict, key: str) -> np.ndarray:
+    return np.asarray(d[key], dtype=float)
+
+
+def _label(subject: str, side: str) -> str:
+    return f"{subject} {side}"
+
+
+def reference_pose(model: JointModel, skew_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Thumb TCS pose in the hand TCS at θ = (0, skew, 0).
+
+    Parameters
+    ----------
+    model : JointModel
+    skew_deg : float
+        Mean θ2 of the model on its data, degrees.
+
+    Returns
+    -------
+    R_hand_thumb : ndarray, shape (3, 3)
+    p_hand : ndarray, shape (3,)
+        Thumb TCS origin (T1) in the hand TCS, mm.
+    """
+    theta = np.array([[0.0, np.deg2rad(skew_deg), 0.0]])
+    R, p = model.thumb_pose(theta)
+    return R[0], p[0]
+
+
+def model_axes(model: JointModel, skew_deg: float) -> dict[str, np.ndarray]:
+    """Both axes of a model in the hand TCS at the reference pose.
+
+    Returns
+    -------
+    dict
+        ``fe_point``, ``fe_dir`` (the FE axis through the hand FCS origin), ``aa_point``,
+        ``aa_dir`` (the AA axis through the thumb FCS origin, at θ = (0, skew, 0)); points mm,
+        directions unit, hand TCS.
+    """
+    theta = np.array([[0.0, np.deg2rad(skew_deg), 0.0]])
+    Rj = dh_rotation(theta)[0]
+    return {
+        "fe_point": model.p_h.copy(),
+        "fe_dir": model.R_h[:, 2].copy(),
+        "aa_point": model.p_h + model.dh_d_mm * model.R_h[:, 1],
+        "aa_dir": model.R_h @ Rj[:, 2],
+    }
+
+
+# ----------------------------------------------------------------------------------- one hand
+
+
+def _trial(t: Trial | str | os.PathLike) -> Trial:
+    return t if isinstance(t, Trial) else read_trial(t)
+
+
+def _measured(trial: Trial, mm: MarkerMap, mirrored: bool) -> dict:
+    """Relative motion of one repetition, and the marker geometry in the segment frames."""
+    from cmcfit.frames import mirror_lab, points_in_frame, tcs_from_markers
+
+    markers = mm.apply(trial)
+    motion = relative_motion(markers, mirror=mirrored, source=trial.source, min_samples=1)
+    m = mirror_lab(markers) if mirrored else markers
+    k = motion.keep
+    R_lab_hand, o_hand, _ = tcs_from_markers(m[k, 0], m[k, 1], m[k, 2])
+    hand = points_in_frame(R_lab_hand, o_hand, m[k, 0:3]).mean(axis=0)
+    rel = motion.p - motion.p[:, :1, :]  # T1..T3 relative to T1 (the thumb TCS origin)
+    q = np.einsum("nji,nmj->nmi", motion.R, rel).mean(axis=0)  # in the thumb TCS
+    return {"motion": motion, "hand_markers": hand, "thumb_tcs_markers": q,
+            "time_s": np.asarray(trial.time_s, dtype=float), "n": trial.n_samples,
+            "source": trial.source}
+
+
+def _full(keep: np.ndarray, values: np.ndarray) -> np.ndarray:
+    out = np.full((keep.size,) + values.shape[1:], np.nan)
+    out[keep] = values
+    return out
+
+
+def _hull(fe: np.ndarray, aa: np.ndarray) -> list:
+    pts = np.column_stack([fe, aa])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) < 3:
+        return [[], []]
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(pts)
+    except QhullError:
+        return [[], []]
+    v = np.append(hull.vertices, hull.vertices[0])
+    return [_r(pts[v, 0], 1), _r(pts[v, 1], 1)]
+
+
+def _model_numbers(method: str, m: dict, truth: dict | None) -> list:
+    row = [method, _r(m["fe_axis"], 3), _r(m["aa_axis"], 3), m["d_mm"], m["skew_deg"],
+           m["rom_deg"]["fe"], m["rom_deg"]["aa"], m["rom_deg"]["ps"], m.get("rms_mm"),
+           m.get("rms_2dof_mm"), m.get("cost", {}).get("total"), m.get("n_samples")]
+    if truth is not None:
+        row += [float(line_angle_deg(_vec(m, "fe_axis"), _vec(truth, "fe_axis"))),
+                float(line_angle_deg(_vec(m, "aa_axis"), _vec(truth, "aa_axis")))]
+    return _r(row, 4)
+
+
+def _agreement(method: str, m: dict) -> list | None:
+    reps = m.get("repetitions") or []
+    if len(reps) != 2:
+        return None
+    a, b = reps
+    return _r([method,
+               float(line_angle_deg(np.asarray(a["fe_axis"]), np.asarray(b["fe_axis"]))),
+               float(line_angle_deg(np.asarray(a["aa_axis"]), np.asarray(b["aa_axis"]))),
+               a["d_mm"], b["d_mm"], a["skew_deg"], b["skew_deg"],
+               a["cost"]["total"], b["cost"]["total"]], 4)
+
+
+def _diagnostics(method: str, m: dict) -> tuple[list, list, dict]:
+    opt = m.get("optimizer", {})
+    reps = m.get("repetitions") or []
+    costs = [[r["cost"] for r in rep.get("restarts", [])] for rep in reps]
+    agree = " / ".join(f"{rep.get('restarts_agreeing', 0)} of {len(rep['restarts'])}"
+                       for rep in reps if rep.get("restarts"))
+    cv = m.get("cross_validation") or {}
+    row = _r([method, opt.get("search", ""), opt.get("evaluations"), agree or "–",
+              " / ".join(str(b) for b in opt.get("basins_within_1pct", [])) or "–",
+              (cv.get("choice", 0) + 1) if cv.get("cost") else None,
+              m.get("elapsed_s")], 4)
+    return row, _r(costs, 6), {"cost": _r(cv.get("cost"), 6), "choice": cv.get("choice"),
+                               "function": cv.get("cost_function", method)}
+
+
+NUMBER_COLUMNS = [
+    {"name": "approach"}, {"name": "FE axis (hand TCS)", "fmt": 3},
+    {"name": "AA axis (thumb TCS)", "fmt": 3}, {"name": "d (mm)", "fmt": 2},
+    {"name": "skew (deg)", "fmt": 1}, {"name": "RoM FE (deg)", "fmt": 1},
+    {"name": "RoM AA (deg)", "fmt": 1}, {"name": "RoM PS (deg)", "fmt": 1},
+    {"name": "rms (mm)", "fmt": 2}, {"name": "rms 2-DOF (mm)", "fmt": 2},
+    {"name": "cost", "fmt": 3}, {"name": "samples", "fmt": 0},
+]
+TRUTH_COLUMNS = [{"name": "FE axis error (deg)", "fmt": 1}, {"name": "AA axis error (deg)",
+                                                              "fmt": 1}]
+AGREEMENT_COLUMNS = [
+    {"name": "approach"}, {"name": "FE axes apart (deg)", "fmt": 1},
+    {"name": "AA axes apart (deg)", "fmt": 1}, {"name": "d rep 1 (mm)", "fmt": 2},
+    {"name": "d rep 2 (mm)", "fmt": 2}, {"name": "skew rep 1 (deg)", "fmt": 1},
+    {"name": "skew rep 2 (deg)", "fmt": 1}, {"name": "cost rep 1", "fmt": 3},
+    {"name": "cost rep 2", "fmt": 3},
+]
+DIAGNOSTIC_COLUMNS = [
+    {"name": "approach"}, {"name": "search"}, {"name": "cost evaluations", "fmt": 0},
+    {"name": "restarts at the best cost (rep 1 / rep 2)"},
+    {"name": "distinct optima within 1 %"}, {"name": "kept solution of rep", "fmt": 0},
+    {"name": "fit time (s)", "fmt": 1},
+]
+
+
+def hand_data(
+    models: dict[str, dict],
+    trials: Sequence[Trial | str | os.PathLike],
+    marker_map: MarkerMap,
+    *,
+    subject: str = "",
+    side: str | None = None,
+    truth: dict | None = None,
+    max_points: int = MAX_POINTS_PER_REP,
+) -> dict:
+    """Gather one hand: its models, angles over time, marker paths, geometry and diagnostics.
+
+    Parameters
+    ----------
+    models : dict of str to dict
+        Approach → model-file dictionary (``FitResult.to_dict()``), all of the same hand.
+    trials : sequence of Trial or path
+        The hand's repetitions, in order. A trial that cannot be read is left out with a note.
+    marker_map : MarkerMap
+        The file labels of the six protocol markers.
+    subject : str
+    side : {"right", "left"}, optional
+        Default: the models' side.
+    truth : dict, optional
+        The hand's true model (a ``truth.json`` entry), shown beside the fitted ones.
+    max_points : int
+        Most points per repetition of a time series.
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``key``, ``label``, ``methods``, ``primary`` (the approach whose angles are
+        plotted: anatomy if present), ``numbers``, ``agreement``, ``diagnostics`` (tables:
+        ``columns``, ``rows``), ``restarts`` (approach → cost of each restart per repetition),
+        ``cv`` (approach → cross-validation matrix and choice), ``reps`` (per repetition:
+        display start ``t0`` and step ``dt`` in s, ``fe``, ``ps``, ``aa`` in degrees, ``t2``
+        (T2 in the hand TCS, mm, as x, y, z lists), ``clip`` (clipped time ranges) and ``ps_by``
+        (θ2 under each approach)), ``envelope`` (convex hull of the θ1–θ3 samples, degrees),
+        ``geometry`` (markers at the reference pose and each approach's axes, hand TCS, mm)
+        and ``notes``.
+
+    Raises
+    ------
+    InputError
+        If ``models`` is empty.
+    """
+    if not models:
+        raise InputError(subject or None, "no models to report")
+    methods = list(models)
+    primary = "anatomy" if "anatomy" in models else methods[0]
+    first = models[primary]
+    side = side or first.get("side", "right")
+    mirrored = bool(first.get("mirrored", side == "left"))
+    jm = {k: JointModel.from_dict(v, source=f"{subject} {side} {k}") for k, v in models.items()}
+    notes: list[str] = []
+
+    measured = []
+    for t in trials:
+        try:
+            measured.append(_measured(_trial(t), marker_map, mirrored))
+        except CmcfitError as exc:
+            notes.append(f"trial left out: {exc}")
+            log.warning("report: %s", exc)
+
+    columns = NUMBER_COLUMNS + (TRUTH_COLUMNS if truth is not None else [])
+    numbers = [_model_numbers(k, v, truth) for k, v in models.items()]
+    if truth is not None:
+        numbers.append(_r(["truth", _r(truth["fe_axis"], 3), _r(truth["aa_axis"], 3),
+                           truth["d_mm"], truth["skew_deg"], truth["rom_deg"]["fe"],
+                           truth["rom_deg"]["aa"], truth["rom_deg"]["ps"], None, None, None,
+                           truth.get("n_samples"), 0.0, 0.0], 4))
+    agreement = [row for row in (_agreement(k, v) for k, v in models.items()) if row]
+    diag_rows, restarts, cv = [], {}, {}
+    for k, v in models.items():
+        row, costs, matrix = _diagnostics(k, v)
+        diag_rows.append(row)
+        restarts[k] = costs
+        cv[k] = matrix
+
+    reps = []
+    fe_all, aa_all = [], []
+    t_start = 0.0
+    for i, meas in enumerate(measured):
+        motion = meas["motion"]
+        keep = motion.keep
+        theta = {k: _full(keep, np.rad2deg(m.angles(motion))) for k, m in jm.items()}
+        th = theta[primary]
+        fe_all.append(th[:, 0])
+        aa_all.append(th[:, 2])
+        t = meas["time_s"]
+        dt0 = float(np.median(np.diff(t))) if t.size > 1 else 0.01
+        s = stride_for(meas["n"], max_points)
+        s_ps = stride_for(meas["n"], MAX_POINTS_PS_BY_METHOD)
+        t2 = _full(keep, motion.p[:, 1, :])
+        offset = t_start - float(t[0])
+        clip = []
+        rep_info = (models[primary].get("repetitions") or [{}] * len(measured))
+        cond = rep_info[i].get("conditioning") if i < len(rep_info) else None
+        if cond and cond.get("kept"):
+            a, b = cond["kept"]
+            if a > 0:
+                clip.append([t_start, float(t[min(a, t.size - 1)]) + offset])
+            if b < t.size:
+                clip.append([float(t[min(b, t.size - 1)]) + offset, float(t[-1]) + offset])
+        reps.append({
+            "name": Path(meas["source"]).name,
+            "t0": round(t_start, 4), "dt": round(dt0 * s, 6), "dt_ps": round(dt0 * s_ps, 6),
+            "n": int(meas["n"]), "usable": int(motion.n),
+            "fe": _r(th[::s, 0], 1), "ps": _r(th[::s, 1], 1), "aa": _r(th[::s, 2], 1),
+            "t2": [_r(t2[::s, j], 1) for j in range(3)],
+            "ps_by": {k: _r(v[::s_ps, 1], 1) for k, v in theta.items()},
+            "clip": _r(clip, 3),
+        })
+        t_start = float(t[-1]) + offset + 1.0  # a second's gap between repetitions
+
+    geometry: dict[str, Any] = {"hand_markers": None, "thumb_markers": None, "axes": []}
+    for k, m in jm.items():
+        ax = model_axes(m, models[k]["skew_deg"])
+        geometry["axes"].append({"method": k, "fe_point": _r(ax["fe_point"]),
+                                 "fe_dir": _r(ax["fe_dir"], 4), "aa_point": _r(ax["aa_point"]),
+                                 "aa_dir": _r(ax["aa_dir"], 4), "d_mm": _r(m.d_mm, 3)})
+    ref_R, ref_p = reference_pose(jm[primary], models[primary]["skew_deg"])
+    geometry["reference_R"] = _r(ref_R, 6)
+    if measured:
+        hand = np.mean([m["hand_markers"] for m in measured], axis=0)
+        q = np.mean([m["thumb_tcs_markers"] for m in measured], axis=0)
+        geometry["hand_markers"] = _r(hand)
+        geometry["thumb_markers"] = _r(ref_p + q @ ref_R.T)
+
+    envelope = _hull(np.concatenate(fe_all), np.concatenate(aa_all)) if fe_all else [[], []]
+    return {
+        "key": f"{subject}_{side}" if subject else side,
+        "subject": subject, "side": side, "mirrored": mirrored,
+        "label": _label(subject, side) if subject else f"{side} hand",
+        "methods": methods, "primary": primary,
+        "numbers": {"columns": columns, "rows": numbers},
+        "agreement": {"columns": AGREEMENT_COLUMNS, "rows": agreement},
+        "diagnostics": {"columns": DIAGNOSTIC_COLUMNS, "rows": diag_rows},
+        "restarts": restarts, "cv": cv, "reps": reps, "envelope": envelope,
+        "geometry": geometry, "notes": notes,
+        "summary": _r({"d_mm": first["d_mm"], "skew_deg": first["skew_deg"],
+                       "rom_deg": first["rom_deg"], "rms_mm": first.get("rms_mm")}, 2),
+        "truth": None if truth is None else _r({
+            "fe_axis": truth["fe_axis"], "aa_axis": truth["aa_axis"], "d_mm": truth["d_mm"],
+            "skew_deg": truth["skew_deg"], "rom_deg": truth["rom_deg"]}, 4),
+    }
+
+
+# ---------------------------------------------------------------------------------- the study
+
+
+def _dict_table(rows: list[dict], title: str, table_id: str) -> dict | None:
+    """Rows of dicts (as the study writes them to CSV) as a page table."""
+    if not rows:
+        return None
+    names: list[str] = []
+    for r in rows:
+        names.extend(k for k in r if k not in names)
+    cells = [[r.get(c) for c in names] for r in rows]
+    cols = []
+    for j, name in enumerate(names):
+        vals = [row[j] for row in cells if row[j] is not None]
+        if vals and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+                        for v in vals):
+            cols.append({"name": name, "fmt": 0})
+        elif vals and all(isinstance(v, (int, float, np.number)) for v in vals):
+            cols.append({"name": name, "fmt": 3})
+        else:
+            cols.append({"name": name})
+    return {"id": table_id, "title": title, "columns": cols, "rows": _r(cells, 6),
+            "source": f"{table_id}.csv"}
+
+
+def _read_truth(manifest: Path) -> dict[str, dict]:
+    """Truth per hand key, from ``truth.json`` beside the manifest (a phantom study), or {}."""
+    path = manifest.parent / "truth.json"
+    if not path.is_file():
+        return {}
+    try:
+        data = read_json(path)
+    except InputError as exc:
+        log.warning("report: truth left out: %s", exc)
+        return {}
+    if data.get("schema") != "cmcfit.truth/1":
+        return {}
+    return {f"{h['subject']}_{h['side']}": h for h in data.get("hands", [])}
+
+
+def truth_comparison(models: dict[str, dict[str, dict]], truth: dict[str, dict]) -> dict:
+    """Fitted against true models, per approach.
+
+    Parameters
+    ----------
+    models : dict
+        Hand key → approach → model-file dictionary.
+    truth : dict
+        Hand key → true model (``truth.json`` entry).
+
+    Returns
+    -------
+    dict
+        A table (``columns``, ``rows``): per approach, hands compared, mean and max angle
+        between fitted and true FE axis and AA axis (deg), mean |error| of d (mm), of the skew
+        (deg) and of the FE, AA and PS ranges of motion (deg). Empty rows without a truth.
+    """
+    per: dict[str, list[dict]] = {}
+    for key, by_method in models.items():
+        t = truth.get(key)
+        if t is None:
+            continue
+        for method, m in by_method.items():
+            per.setdefault(method, []).append({
+                "fe": float(line_angle_deg(_vec(m, "fe_axis"), _vec(t, "fe_axis"))),
+                "aa": float(line_angle_deg(_vec(m, "aa_axis"), _vec(t, "aa_axis"))),
+                "d": abs(m["d_mm"] - t["d_mm"]), "skew": abs(m["skew_deg"] - t["skew_deg"]),
+                "rfe": abs(m["rom_deg"]["fe"] - t["rom_deg"]["fe"]),
+                "raa": abs(m["rom_deg"]["aa"] - t["rom_deg"]["aa"]),
+                "rps": abs(m["rom_deg"]["ps"] - t["rom_deg"]["ps"]),
+            })
+    columns = [{"name": "approach"}, {"name": "hands", "fmt": 0},
+               {"name": "FE axis error, mean (deg)", "fmt": 1},
+               {"name": "FE axis error, max (deg)", "fmt": 1},
+               {"name": "AA axis error, mean (deg)", "fmt": 1},
+               {"name": "AA axis error, max (deg)", "fmt": 1},
+               {"name": "|d error|, mean (mm)", "fmt": 2},
+               {"name": "|skew error|, mean (deg)", "fmt": 1},
+               {"name": "|RoM FE error|, mean (deg)", "fmt": 1},
+               {"name": "|RoM AA error|, mean (deg)", "fmt": 1},
+               {"name": "|RoM PS error|, mean (deg)", "fmt": 1}]
+    rows = []
+    for method, errs in per.items():
+        def col(k: str) -> np.ndarray:
+            return np.array([e[k] for e in errs])  # noqa: B023 - used at once
+        rows.append(_r([method, len(errs), col("fe").mean(), col("fe").max(), col("aa").mean(),
+                        col("aa").max(), col("d").mean(), col("skew").mean(), col("rfe").mean(),
+                        col("raa").mean(), col("rps").mean()], 4))
+    return {"id": "truth", "title": "Against the truth (phantom)", "columns": columns,
+            "rows": rows}
+
+
+def _cohort(hands: list[dict], models: dict[str, dict[str, dict]], methods: list[str],
+            table2: dict | None) -> dict:
+    """Mean axes per approach in the hand TCS, with cones, and the cohort's reference markers."""
+    from scipy.spatial.transform import Rotation
+
+    from cmcfit.presets import COONEY
+
+    hm = [h["geometry"]["hand_markers"] for h in hands if h["geometry"]["hand_markers"]]
+    tm = [h["geometry"]["thumb_markers"] for h in hands if h["geometry"]["thumb_markers"]]
+    means = []
+    t2 = {}
+    if table2 is not None:
+        names = [c["name"] for c in table2["columns"]]
+        for row in table2["rows"]:
+            r = dict(zip(names, row))
+            t2[(r["method"], r["axis"])] = r
+    for method in methods:
+        sel = [(key, by[method]) for key, by in models.items() if method in by]
+        if not sel:
+            continue
+        jms = [JointModel.from_dict(m, source=key) for key, m in sel]
+        refs = [reference_pose(j, m["skew_deg"])[0] for j, (_, m) in zip(jms, sel)]
+        R_mean = Rotation.from_matrix(np.array(refs)).mean().as_matrix()
+        axes = [model_axes(j, m["skew_deg"]) for j, (_, m) in zip(jms, sel)]
+        for axis, ref in (("FE", COONEY.fe_hand), ("AA", COONEY.aa_thumb)):
+            key = axis.lower()
+            vecs = fold_to_hemisphere(np.array([m[f"{key}_axis"] for _, m in sel]), ref)
+            row = t2.get((method, axis))
+            if row is not None and row.get("mean_x") is not None:
+                mean = np.array([row["mean_x"], row["mean_y"], row["mean_z"]], dtype=float)
+                dev = float(row["mean_deviation_deg"])
+            else:
+                mean = spherical_mean(vecs)
+                dev = float(line_angle_deg(vecs, mean).mean())
+            direction = mean if axis == "FE" else R_mean @ mean
+            point = np.mean([a[f"{key}_point"] for a in axes], axis=0)
+            means.append({"method": method, "axis": axis, "n": len(sel), "point": _r(point),
+                          "dir": _r(direction, 4), "half_angle_deg": _r(dev, 2),
+                          "frame": "hand TCS" if axis == "FE" else
+                          "thumb TCS, shown at the mean reference pose"})
+    return {"hand_markers": _r(np.mean(hm, axis=0)) if hm else None,
+            "thumb_markers": _r(np.mean(tm, axis=0)) if tm else None, "means": means}
+
+
+def _hand_table(rows: list[dict], methods: list[str]) -> dict:
+    """Compact one-row-per-hand-and-approach table (the page's hand overview)."""
+    cols = [("subject", None), ("side", None), ("method", None), ("d_mm", 2),
+            ("skew_deg", 1), ("rom_fe_deg", 1), ("rom_aa_deg", 1), ("rom_ps_deg", 1),
+            ("rms_mm", 2), ("cost_total", 3), ("diff_fe_deg", 1), ("diff_aa_deg", 1),
+            ("cv_choice", 0), ("n_samples", 0)]
+    order = {m: i for i, m in enumerate(methods)}
+    rows = sorted(rows, key=lambda r: order.get(r["method"], 99))
+    return {"id": "hands", "title": "Every hand and approach", "source": "hands.csv",
+            "columns": [{"name": c} if f is None else {"name": c, "fmt": f} for c, f in cols],
+            "rows": [_r([r.get(c) for c, _ in cols], 4) for r in rows]}
+
+
+def _series(values: dict[str, dict[str, list]], keys: Sequence[str]) -> dict:
+    return {m: {k: _r(v.get(k, []), 4) for k in keys} for m, v in values.items()}
+
+
+def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_REP) -> dict:
+    """Gather a study output folder for the report.
+
+    Parameters
+    ----------
+    outdir : path-like
+        A ``cmcfit study`` output: ``study.json``, ``models/``, the tables.
+    max_points : int
+        Most points per repetition of a time series.
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``kind`` ("study"), ``title``, ``meta``, ``methods``, ``colors``,
+        ``tables`` (summary, Tables II–IV, every hand, and the truth comparison of a phantom
+        study), ``cohort`` (mean axes with cone half-angles, reference markers),
+        ``distributions`` and ``repeatability`` (values per approach and hand), ``hands`` (one
+        :func:`hand_data` per hand, manifest order).
+
+    Raises
+    ------
+    InputError
+        If the folder holds no ``study.json`` or no model of any hand.
+    """
+    from cmcfit.study import (
+        hand_rows,
+        summary_rows,
+        table2_axes,
+        table3_rom,
+        table4_repeatability,
+    )
+
+    out = Path(outdir)
+    spec_path = out / "study.json"
+    if not spec_path.is_file():
+        raise InputError(out, "not a study output (no study.json); run `cmcfit study` first")
+    spec = read_json(spec_path)
+    methods = list(spec.get("methods", []))
+    manifest = Path(spec.get("manifest", out / "study.toml"))
+    truth = _read_truth(manifest)
+    models: dict[str, dict[str, dict]] = {}
+    hands = []
+    all_models: list[dict] = []
+    for h in spec.get("hands", []):
+        key = f"{h['subject']}_{h['side']}"
+        by_method = {}
+        for method in methods:
+            p = out / "models" / f"{key}_{method}.json"
+            if p.is_file():
+                by_method[method] = read_json(p)
+        if not by_method:
+            log.warning("report: no model of %s in %s", key, out / "models")
+            continue
+        models[key] = by_method
+        all_models.extend(by_method.values())
+        hands.append(hand_data(by_method, h.get("trials", []), MarkerMap(labels=h.get("map", {})),
+                               subject=h["subject"], side=h["side"], truth=truth.get(key),
+                               max_points=max_points))
+    if not hands:
+        raise InputError(out / "models", "no fitted hand to report (the study has no models)")
+    methods = [m for m in methods if any(m in by for by in models.values())]
+    # the tables are built from the model files by the study's own functions (the same numbers
+    # as the CSV and Markdown files of the study)
+    rows = hand_rows(all_models)
+    builders = {"summary": summary_rows, "table2_axes": table2_axes, "table3_rom": table3_rom,
+                "table4_repeatability": table4_repeatability}
+    tables = [t for t in (_dict_table(builders[stem](rows, methods), title, stem)
+                          for stem, title in _TABLES) if t is not None]
+    tables.append(_hand_table(rows, methods))
+    if truth:
+        tables.append(truth_comparison(models, truth))
+    table2 = next((t for t in tables if t["id"] == "table2_axes"), None)
+
+    dist: dict[str, dict[str, list]] = {}
+    rep: dict[str, dict[str, list]] = {}
+    labels: dict[str, list[str]] = {}
+    for r in rows:
+        d = dist.setdefault(r["method"], {})
+        for k, *_ in DISTRIBUTIONS:
+            d.setdefault(k, []).append(r.get(k))
+        labels.setdefault(r["method"], []).append(_label(r["subject"], r["side"]))
+        e = rep.setdefault(r["method"], {})
+        for k, *_ in REPEATABILITY:
+            e.setdefault(k, []).append(r.get(k))
+    if truth:
+        tvals: dict[str, list] = {k: [] for k, *_ in DISTRIBUTIONS}
+        for key in models:
+            t = truth.get(key)
+            if t is None:
+                continue
+            tvals["rom_fe_deg"].append(t["rom_deg"]["fe"])
+            tvals["rom_aa_deg"].append(t["rom_deg"]["aa"])
+            tvals["rom_ps_deg"].append(t["rom_deg"]["ps"])
+            tvals["d_mm"].append(t["d_mm"])
+            tvals["skew_deg"].append(t["skew_deg"])
+            labels.setdefault("truth", []).append(_label(t["subject"], t["side"]))
+        tvals["rms_mm"] = []
+        dist["truth"] = tvals
+
+    n_hands = len(hands)
+    return {
+        "kind": "study",
+        "title": f"cmcfit study: {n_hands} hands, {len(methods)} approaches",
+        "meta": {"outdir": str(out.resolve()), "manifest": str(manifest),
+                 "search": spec.get("search"), "seed": spec.get("seed"),
+                 "weights": spec.get("weights"), "phantom": bool(truth),
+                 "version": _version()},
+        "methods": methods, "colors": METHOD_COLORS,
+        "tables": tables,
+        "cohort": _cohort(hands, models, methods, table2),
+        "distributions": {"quantities": [list(q) for q in DISTRIBUTIONS],
+                          "series": _series(dist, [k for k, *_ in DISTRIBUTIONS]),
+                          "labels": labels},
+        "repeatability": {"quantities": [list(q) for q in REPEATABILITY],
+                          "series": _series(rep, [k for k, *_ in REPEATABILITY])},
+        "hands": hands,
+    }
+
+
+def single_hand_data(result_dict: dict, trials: Sequence[Trial | str | os.PathLike],
+                     marker_map: MarkerMap, *, side: str | None = None) -> dict:
+    """The page data of one fitted hand (``cmcfit fit --report``); see :func:`study_data`."""
+    method = result_dict.get("method", "anatomy")
+    hand = hand_data({method: result_dict}, trials, marker_map, side=side)
+    axes = [{"method": method, "axis": a, "n": 1,
+             "point": hand["geometry"]["axes"][0][f"{a.lower()}_point"],
+             "dir": hand["geometry"]["axes"][0][f"{a.lower()}_dir"], "half_angle_deg": 0.0,
+             "frame": "hand TCS"} for a in ("FE", "AA")]
+    names = [Path(getattr(t, "source", t)).name for t in trials]
+    return {
+        "kind": "hand",
+        "title": f"cmcfit: {hand['label']} ({method}), {' + '.join(names)}",
+        "meta": {"trials": [str(getattr(t, "source", t)) for t in trials],
+                 "version": _version(), "phantom": False},
+        "methods": [method], "colors": METHOD_COLORS, "tables": [],
+        "cohort": {"hand_markers": hand["geometry"]["hand_markers"],
+                   "thumb_markers": hand["geometry"]["thumb_markers"], "means": axes},
+        "distributions": None, "repeatability": None,
+        "hands": [hand],
+    }
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("cmcfit")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return "unknown"
+
+
+def to_json(data: dict) -> str:
+    """Compact JSON for embedding in a page (``</`` escaped so it cannot end the script)."""
+    text = json.dumps(data, separators=(",", ":"), allow_nan=False, ensure_ascii=False)
+    return text.replace("</", "<\\/")
