@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+from scipy.spatial.transform import Rotation
 
 from cmcfit import simulate
 from cmcfit.costs import anatomy_cost, evaluate
@@ -58,12 +59,9 @@ def _assert_same_model(a: FitResult, b: FitResult, atol: float) -> None:
 
 
 def _rotation(q) -> np.ndarray:
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    """Rotation matrix of a (w, x, y, z) quaternion (normalised by scipy)."""
+    w, x, y, z = q
+    return Rotation.from_quat([x, y, z, w]).as_matrix()
 
 
 quaternion = st.tuples(*[st.floats(-1, 1, allow_nan=False)] * 4).filter(

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
 from cmcfit import simulate
 from cmcfit.costs import anatomy_cost
@@ -114,12 +115,9 @@ quaternion = st.tuples(*[st.floats(-1, 1, allow_nan=False)] * 4).filter(
 
 
 def _rotation(q) -> np.ndarray:
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    """Rotation matrix of a (w, x, y, z) quaternion (normalised by scipy)."""
+    w, x, y, z = q
+    return Rotation.from_quat([x, y, z, w]).as_matrix()
 
 
 tilts = st.tuples(st.floats(0, np.pi - 1e-3), st.floats(-np.pi, np.pi)).map(
