@@ -5,7 +5,7 @@ VENV      ?= .venv
 BIN       := $(VENV)/bin
 DEMO_ARGS ?=
 
-.PHONY: demo test venv clean
+.PHONY: demo test lint venv clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +26,12 @@ demo: $(VENV)/.installed
 
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest
+
+# ruff and mypy (the dev extra); not part of `make test`
+lint: $(VENV)/.installed-test
+	$(BIN)/python -m pip install --quiet -e ".[test,dev]"
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/mypy src/cmcfit
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info

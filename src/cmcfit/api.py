@@ -136,6 +136,16 @@ def prepare(
         If fewer than 100 samples are usable, a segment's markers are collinear, or the motion
         is degenerate (see :func:`cmcfit.conditioning.condition`).
     """
+    motion, report = _prepared(trial, marker_map, side, conditioning)
+    return (motion, report) if return_report else motion
+
+
+def _prepared(
+    trial: Trial | str | os.PathLike,
+    marker_map: MarkerMap | str | os.PathLike | None,
+    side: str | None,
+    conditioning: ConditioningOptions | None,
+) -> tuple[RelativeMotion, ConditioningReport]:
     mm = resolve_map(marker_map)
     side = resolve_side(side, mm)
     tr = _trial(trial)
@@ -143,7 +153,7 @@ def prepare(
     motion, report = condition(whole, tr.rate_hz, conditioning)
     for line in report.warnings:
         logger.warning("%s: %s", tr.source, line)
-    return (motion, report) if return_report else motion
+    return motion, report
 
 
 def _reference(mm: MarkerMap, reference: AxisReference | None) -> AxisReference:
@@ -218,8 +228,7 @@ def fit_hand(
         raise InputError(None, f"expected one or two repetitions, got {len(trials)}")
     mm = resolve_map(marker_map)
     side = resolve_side(side, mm)
-    prepared = [prepare(t, marker_map=mm, side=side, conditioning=conditioning,
-                        return_report=True) for t in trials]
+    prepared = [_prepared(t, mm, side, conditioning) for t in trials]
     result = fit_motions([m for m, _ in prepared], side=side, method=method, weights=weights,
                          reference=_reference(mm, reference), search=search, restarts=restarts,
                          seed=seed, constant_axes=constant_axes or COONEY)

@@ -107,7 +107,7 @@ def summary_lines(result, *, label: str = "") -> list[str]:
     ]
     from cmcfit.conditioning import describe  # light: numpy and cmcfit.motion only
 
-    notes = []
+    notes: list[str] = []
     for i, rep in enumerate(reps):
         cond = rep.get("conditioning")
         if not cond:

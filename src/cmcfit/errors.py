@@ -7,7 +7,7 @@ anything else is a bug and keeps its traceback.
 
 from __future__ import annotations
 
-from pathlib import Path
+import os
 
 __all__ = ["CmcfitError", "FitError", "InputError", "one_line"]
 
@@ -40,7 +40,7 @@ class InputError(CmcfitError):
         that the message stays one line whatever a file holds).
     """
 
-    def __init__(self, source: str | Path | None, message: str) -> None:
+    def __init__(self, source: str | os.PathLike | None, message: str) -> None:
         self.source = None if source is None else str(source)
         self.reason = one_line(str(message))
         where = one_line(self.source) if self.source else None

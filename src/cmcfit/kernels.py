@@ -16,6 +16,7 @@ The data are laid out structure-of-arrays: ``Rs`` is ``Rm`` as (9, N) with row `
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -30,7 +31,7 @@ __all__ = [
 ]
 
 _FM = {"reassoc", "contract", "nsz"}
-_JIT = {"cache": True, "fastmath": _FM, "error_model": "numpy", "nogil": True}
+_JIT: dict[str, Any] = {"cache": True, "fastmath": _FM, "error_model": "numpy", "nogil": True}
 
 # Cephes atan rational approximation on [−0.66, 0.66] (relative error ~1e-16)
 _P0 = -8.750608600031904122785e-1

@@ -102,7 +102,7 @@ class PhantomOptions:
     @classmethod
     def noiseless(cls, **kw: object) -> PhantomOptions:
         """Exact kinematics: no noise, no artifact, no gaps (hand still moves in the lab)."""
-        base = {"noise_mm": 0.0, "sta_mm": 0.0, "gap_fraction": 0.0}
+        base: dict[str, object] = {"noise_mm": 0.0, "sta_mm": 0.0, "gap_fraction": 0.0}
         base.update(kw)
         return cls(**base)  # type: ignore[arg-type]
 

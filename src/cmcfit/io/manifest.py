@@ -134,6 +134,7 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
     hands_data = data.get("hands")
     _expect(isinstance(hands_data, list) and len(hands_data) > 0, src,
             "no [[hands]] entries")
+    assert isinstance(hands_data, list)  # checked just above, for the type checker
     hands = []
     seen = set()
     for i, h in enumerate(hands_data, start=1):

@@ -701,7 +701,7 @@ def single_hand_data(result_dict: dict, trials: Sequence[Trial | str | os.PathLi
              "point": hand["geometry"]["axes"][0][f"{a.lower()}_point"],
              "dir": hand["geometry"]["axes"][0][f"{a.lower()}_dir"], "half_angle_deg": 0.0,
              "frame": "hand TCS"} for a in ("FE", "AA")]
-    names = [Path(getattr(t, "source", t)).name for t in trials]
+    names = [Path(t.source if isinstance(t, Trial) else t).name for t in trials]
     return {
         "kind": "hand",
         "title": f"cmcfit: {hand['label']} ({method}), {' + '.join(names)}",
