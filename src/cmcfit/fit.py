@@ -57,14 +57,14 @@ def tilt_to_axis(tilt: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    tilt : ndarray, shape (2,)
+    tilt : ndarray, shape (2,) or (n, 2)
         x, y components of the rotation vector (radians) applied to the reference z.
     R_ref : ndarray, shape (3, 3)
         Frame whose third column is the reference direction.
 
     Returns
     -------
-    ndarray, shape (3,)
+    ndarray, shape (3,) or (n, 3)
 
     Examples
     --------
@@ -72,11 +72,12 @@ def tilt_to_axis(tilt: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
     >>> tilt_to_axis(np.array([0.0, np.pi / 2]), np.eye(3)).round(12).tolist()
     [1.0, 0.0, 0.0]
     """
-    x, y = float(tilt[0]), float(tilt[1])
+    tilt = np.asarray(tilt, dtype=float)
+    x, y = tilt[..., 0], tilt[..., 1]
     a = np.hypot(x, y)
     sinc = np.sinc(a / np.pi)  # sin(a) / a, 1 at a = 0
-    v = np.array([y * sinc, -x * sinc, np.cos(a)])
-    return R_ref @ v
+    v = np.stack([y * sinc, -x * sinc, np.cos(a)], axis=-1)
+    return v @ np.asarray(R_ref, dtype=float).T
 
 
 def axis_to_tilt(axis: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
@@ -196,24 +197,28 @@ def _line_angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def _axes_of(tilts: np.ndarray, R_ref_h, R_ref_t) -> tuple[np.ndarray, np.ndarray]:
-    zh = np.array([tilt_to_axis(t[:2], R_ref_h) for t in tilts])
-    zt = np.array([tilt_to_axis(t[2:], R_ref_t) for t in tilts])
-    return zh, zt
+    tilts = np.asarray(tilts, dtype=float).reshape(-1, 4)
+    return tilt_to_axis(tilts[:, :2], R_ref_h), tilt_to_axis(tilts[:, 2:], R_ref_t)
 
 
-def _distinct(tilts, costs, R_ref_h, R_ref_t, k: int, min_angle: float) -> list[int]:
-    """Indices of the ``k`` best candidates that are pairwise ``min_angle`` apart (either axis)."""
+def _apart(tilts, order, R_ref_h, R_ref_t, min_angle: float, k: int | None = None) -> list[int]:
+    """Indices taken greedily from ``order``, each more than ``min_angle`` (radians, on either
+    axis) from every index already taken; at most ``k``."""
     zh, zt = _axes_of(tilts, R_ref_h, R_ref_t)
     chosen: list[int] = []
-    for i in np.argsort(costs, kind="stable"):
-        if not np.isfinite(costs[i]):
-            break
+    for i in order:
         if all(_line_angle(zh[j], zh[i]) > min_angle or _line_angle(zt[j], zt[i]) > min_angle
                for j in chosen):
             chosen.append(int(i))
             if len(chosen) == k:
                 break
     return chosen
+
+
+def _distinct(tilts, costs, R_ref_h, R_ref_t, k: int, min_angle: float) -> list[int]:
+    """Indices of the ``k`` best candidates that are pairwise ``min_angle`` apart (either axis)."""
+    order = np.argsort(costs, kind="stable")
+    return _apart(tilts, order[np.isfinite(costs[order])], R_ref_h, R_ref_t, min_angle, k)
 
 
 #: Defaults of the global search (measured in benchmarks/bench_search.py).
@@ -260,13 +265,8 @@ def _polish(f, x0, step, *, tol_x, tol_f, max_evals) -> Restart:
 def _basins(runs: list[Restart], best: float, R_ref_h, R_ref_t, rel: float = 0.01) -> int:
     """Distinct optima (more than BASIN_ANGLE apart) with a cost within ``rel`` of the best."""
     good = [r for r in runs if r.cost <= best + rel * abs(best)]
-    zh, zt = _axes_of(np.array([r.tilt for r in good]), R_ref_h, R_ref_t)
-    reps: list[int] = []
-    for i in range(len(good)):
-        if all(_line_angle(zh[j], zh[i]) > BASIN_ANGLE or _line_angle(zt[j], zt[i]) > BASIN_ANGLE
-               for j in reps):
-            reps.append(i)
-    return len(reps)
+    tilts = np.array([r.tilt for r in good])
+    return len(_apart(tilts, range(len(good)), R_ref_h, R_ref_t, BASIN_ANGLE))
 
 
 SEARCHES = ("global", "paper")
