@@ -33,7 +33,7 @@ from cmcfit.errors import CmcfitError, InputError
 from cmcfit.io import atomic_write_bytes
 from cmcfit.io.manifest import Manifest
 from cmcfit.io.markermap import MarkerMap
-from cmcfit.io.results import read_json, write_json
+from cmcfit.io.results import write_json
 from cmcfit.io.tables import write_table
 from cmcfit.model import SCHEMA
 from cmcfit.presets import COONEY
@@ -169,15 +169,17 @@ def _model_path(outdir: Path, task: Task) -> Path:
     return outdir / "models" / f"{task.name}.json"
 
 
-def _is_done(path: Path, task: Task) -> bool:
+def _done_model(path: Path, task: Task) -> dict | None:
+    """The model file of a finished task, or None if it is missing, unreadable or stale."""
     if not path.is_file():
-        return False
+        return None
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
-        return False
-    return isinstance(data, dict) and data.get("study", {}).get("fingerprint") == \
-        task.fingerprint()
+        return None
+    if isinstance(data, dict) and data.get("study", {}).get("fingerprint") == task.fingerprint():
+        return data
+    return None
 
 
 @contextmanager
@@ -262,7 +264,7 @@ def run_study(
     tasks = tasks_of(manifest)
     pending = []
     for t in tasks:
-        if not force and _is_done(_model_path(out, t), t):
+        if not force and _done_model(_model_path(out, t), t) is not None:
             result.skipped.append(t.name)
         else:
             pending.append(t)
@@ -302,12 +304,8 @@ def run_study(
 
 
 def _load_models(manifest: Manifest, out: Path) -> list[dict]:
-    models = []
-    for t in tasks_of(manifest):
-        p = _model_path(out, t)
-        if _is_done(p, t):
-            models.append(read_json(p))
-    return models
+    models = [_done_model(_model_path(out, t), t) for t in tasks_of(manifest)]
+    return [m for m in models if m is not None]
 
 
 def _vec(d: dict, key: str) -> np.ndarray:
