@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cmcfit.motion import RelativeMotion, relative_motion
+from cmcfit.fitting.motion import RelativeMotion, relative_motion
 from cmcfit.simulate import PhantomHand, PhantomOptions, random_hand, simulate_repetition
 
 

@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _phantoms import phantom_repetitions
 
-from cmcfit.fit import search_axes
+from cmcfit.fitting.search import search_axes
 
 
 def line_angle_deg(u: np.ndarray, v: np.ndarray) -> float:

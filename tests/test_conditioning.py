@@ -13,7 +13,8 @@ import pytest
 
 import cmcfit
 from cmcfit.api import ConditioningOptions, fit_hand, prepare
-from cmcfit.conditioning import (
+from cmcfit.errors import FitError
+from cmcfit.fitting.conditioning import (
     ConditioningReport,
     check_rom,
     condition,
@@ -22,9 +23,8 @@ from cmcfit.conditioning import (
     static_bounds,
     thumb_speed,
 )
-from cmcfit.errors import FitError
+from cmcfit.fitting.motion import relative_motion
 from cmcfit.io import Trial, write_trial
-from cmcfit.motion import relative_motion
 from cmcfit.simulate import PhantomOptions, random_hand, simulate_repetition
 
 RATE = 100.0
@@ -107,7 +107,7 @@ def test_thumb_speed_of_a_known_motion():
     R = np.repeat(np.eye(3)[None], n, 0)
     p = np.zeros((n, 3, 3)) + np.array([[0, 0, 0], [30, 0, 0], [30, 10, 0]], float)
     p[:, :, 0] += 30.0 * np.arange(n)[:, None] / RATE
-    from cmcfit.motion import RelativeMotion
+    from cmcfit.fitting.motion import RelativeMotion
 
     speed = thumb_speed(RelativeMotion.from_arrays(R, p), RATE)
     np.testing.assert_allclose(speed[20:-20], 30.0, rtol=1e-9)

@@ -183,8 +183,8 @@ def _pipeline(trial: Trial) -> None:
     json.dumps(info, allow_nan=False)
     if len(trial.labels) < 6:
         return
-    from cmcfit.conditioning import condition
-    from cmcfit.motion import relative_motion
+    from cmcfit.fitting.conditioning import condition
+    from cmcfit.fitting.motion import relative_motion
 
     mm = MarkerMap(dict(zip(("H1", "H2", "H3", "T1", "T2", "T3"), trial.selectors[:6])))
     markers = mm.apply(trial)

@@ -15,8 +15,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from cmcfit import presets, simulate
-from cmcfit.fit import fit_hand
-from cmcfit.motion import relative_motion
+from cmcfit.fitting.fit import fit_hand
+from cmcfit.fitting.motion import relative_motion
 
 REL = 1e-6
 PROTOCOL_NAMES = ("H1", "H2", "H3", "T1", "T2", "T3")

@@ -13,11 +13,11 @@ from hypothesis.extra import numpy as hnp
 from scipy.spatial.transform import Rotation
 
 from cmcfit import simulate
-from cmcfit.costs import anatomy_cost, evaluate
-from cmcfit.fit import fit_hand
+from cmcfit.fitting.costs import anatomy_cost, evaluate
+from cmcfit.fitting.fit import fit_hand
+from cmcfit.fitting.motion import relative_motion
 from cmcfit.frames import mirror_lab
 from cmcfit.model import FitResult
-from cmcfit.motion import relative_motion
 
 MODEL_KEYS = ("fe_axis", "aa_axis", "d_mm", "skew_deg", "A_h", "A_t")
 RESTARTS = 2

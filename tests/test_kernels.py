@@ -1,4 +1,4 @@
-"""The compiled kernels against the plain numpy reference (cmcfit.costs.evaluate), to 1e-9."""
+"""The compiled kernels against the plain numpy reference (cmcfit.fitting.costs.evaluate), to 1e-9."""
 
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from cmcfit import kernels
-from cmcfit.costs import Weights, evaluate
-from cmcfit.fit import tilt_to_axis
+from cmcfit.fitting import kernels
+from cmcfit.fitting.costs import Weights, evaluate
+from cmcfit.fitting.motion import RelativeMotion
+from cmcfit.fitting.search import tilt_to_axis
 from cmcfit.joint import forward, rotation_with_z
-from cmcfit.motion import RelativeMotion
 
 TOL = 1e-9
 FIELDS = dict(zip(kernels.KERNEL_FIELDS, range(len(kernels.KERNEL_FIELDS))))
@@ -179,7 +179,7 @@ def test_batch_and_tilt_objective_match_single_evaluations():
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_two_dof_rms_matches_dense_reference(seed):
-    from cmcfit.costs import two_dof_rms
+    from cmcfit.fitting.costs import two_dof_rms
 
     rng = np.random.default_rng(seed)
     th = np.column_stack([rng.uniform(-0.6, 0.6, 400), 1.5 + rng.normal(0, 0.08, 400),

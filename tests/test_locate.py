@@ -1,4 +1,4 @@
-"""Tests of cmcfit.locate: the normal-equation solver against the dense 9N × 13 reference, exact
+"""Tests of cmcfit.fitting.locate: the normal-equation solver against the dense 9N × 13 reference, exact
 recovery on noise-free data, and the explicit residuals."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from cmcfit.fitting.locate import Locations, locate, locate_dense, physical_sign, residuals
+from cmcfit.fitting.motion import RelativeMotion
 from cmcfit.joint import forward, rot_z
-from cmcfit.locate import Locations, locate, locate_dense, physical_sign, residuals
-from cmcfit.motion import RelativeMotion
 
 REL = 1e-9
 

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 import cmcfit
-from cmcfit.costs import anatomy_cost, evaluate
+from cmcfit.fitting.costs import anatomy_cost, evaluate
+from cmcfit.fitting.locate import residuals
+from cmcfit.fitting.motion import relative_motion
 from cmcfit.io import read_trial, write_trial
 from cmcfit.joint import mode_5deg, wrap_angle
-from cmcfit.locate import residuals
-from cmcfit.motion import relative_motion
 from cmcfit.simulate import (
     PhantomOptions,
     marker_map_for,

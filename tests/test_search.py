@@ -1,4 +1,4 @@
-"""Tests of the axis search in cmcfit.fit: it reaches the true axes' cost on phantom data, its tilt
+"""Tests of the axis search in cmcfit.fitting.fit: it reaches the true axes' cost on phantom data, its tilt
 parametrisation round-trips, its diagnostics count what they say, and bad arguments are refused."""
 
 from __future__ import annotations
@@ -12,10 +12,11 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from cmcfit import simulate
-from cmcfit.costs import anatomy_cost
-from cmcfit.fit import AGREE_TOL, axis_to_tilt, fit_hand, search_axes, tilt_to_axis
+from cmcfit.fitting.costs import anatomy_cost
+from cmcfit.fitting.fit import fit_hand
+from cmcfit.fitting.motion import relative_motion
+from cmcfit.fitting.search import AGREE_TOL, axis_to_tilt, search_axes, tilt_to_axis
 from cmcfit.joint import rotation_with_z
-from cmcfit.motion import relative_motion
 from cmcfit.presets import DEFAULT
 
 N_REPS = 3

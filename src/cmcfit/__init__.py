@@ -10,8 +10,8 @@ fitted model applied to any trial), :func:`save_model` / :func:`load_model`, and
 """
 
 from cmcfit.api import JointAngles, angles, fit_hand, load_model, prepare, save_model
-from cmcfit.costs import Weights
 from cmcfit.errors import CmcfitError, FitError, InputError
+from cmcfit.fitting.costs import Weights
 from cmcfit.io import MarkerMap, Trial, read_trial, write_trial
 from cmcfit.model import FitResult, JointModel
 from cmcfit.simulate import PhantomOptions, simulate_cohort

@@ -26,14 +26,19 @@ from pathlib import Path
 
 import numpy as np
 
-from cmcfit.conditioning import ConditioningOptions, ConditioningReport, check_rom, condition
-from cmcfit.costs import Weights
 from cmcfit.errors import InputError
-from cmcfit.fit import fit_hand as fit_motions
+from cmcfit.fitting.conditioning import (
+    ConditioningOptions,
+    ConditioningReport,
+    check_rom,
+    condition,
+)
+from cmcfit.fitting.costs import Weights
+from cmcfit.fitting.fit import fit_hand as fit_motions
+from cmcfit.fitting.motion import RelativeMotion, relative_motion
 from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
 from cmcfit.io.results import read_json, write_angles_csv, write_json
 from cmcfit.model import FitResult, JointModel
-from cmcfit.motion import RelativeMotion, relative_motion
 from cmcfit.presets import COONEY, DEFAULT, AxisReference
 
 __all__ = [
@@ -114,11 +119,11 @@ def prepare(
     side : {"right", "left"}, optional
         Left hands are mirrored into the right-hand frame.
     conditioning : ConditioningOptions, optional
-        Static-end clipping and motion checks (:mod:`cmcfit.conditioning`); the default clips
+        Static-end clipping and motion checks (:mod:`cmcfit.fitting.conditioning`); the default clips
         static runs of at least 0.5 s under 20 mm/s. ``ConditioningOptions(clip_static=False)``
         keeps every sample.
     return_report : bool
-        Also return the :class:`~cmcfit.conditioning.ConditioningReport`.
+        Also return the :class:`~cmcfit.fitting.conditioning.ConditioningReport`.
 
     Returns
     -------
@@ -134,7 +139,7 @@ def prepare(
         If the file cannot be read or a mapped marker is not in it.
     FitError
         If fewer than 100 samples are usable, a segment's markers are collinear, or the motion
-        is degenerate (see :func:`cmcfit.conditioning.condition`).
+        is degenerate (see :func:`cmcfit.fitting.conditioning.condition`).
     """
     motion, report = _prepared(trial, marker_map, side, conditioning)
     return (motion, report) if return_report else motion
@@ -197,12 +202,12 @@ def fit_hand(
         Hemisphere centres and sign convention (default: the protocol file's, else
         :data:`cmcfit.presets.DEFAULT`, the Cooney preset).
     search : {"global", "paper"}
-        The search over axis directions (:func:`cmcfit.fit.search_axes`).
+        The search over axis directions (:func:`cmcfit.fitting.search.search_axes`).
     restarts : int
         Restarts of the ``paper`` search.
     seed : int
     method : {"anatomy", "constant", "recon3", "recon2"}
-        How the axes are found (:func:`cmcfit.fit.fit_hand`).
+        How the axes are found (:func:`cmcfit.fitting.fit.fit_hand`).
     conditioning : ConditioningOptions, optional
         Static-end clipping and the checks of the motion (default: clip static runs of at
         least 0.5 s under 20 mm/s; warn under 500 usable samples or 10 deg FE or AA range).
@@ -214,7 +219,7 @@ def fit_hand(
     FitResult
         ``repetitions[i]["conditioning"]`` says what was clipped from repetition i, its range
         of motion under the fitted model and any warnings
-        (:meth:`cmcfit.conditioning.ConditioningReport.to_dict`).
+        (:meth:`cmcfit.fitting.conditioning.ConditioningReport.to_dict`).
 
     Raises
     ------

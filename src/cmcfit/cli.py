@@ -105,7 +105,7 @@ def summary_lines(result, *, label: str = "") -> list[str]:
            if len(reps) == 2 else ""),
         f"  time: {result.elapsed_s:.1f} s",
     ]
-    from cmcfit.conditioning import describe  # light: numpy and cmcfit.motion only
+    from cmcfit.fitting.conditioning import describe  # light: numpy and cmcfit.fitting.motion only
 
     notes: list[str] = []
     for i, rep in enumerate(reps):
@@ -184,8 +184,8 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
     """Fit the CMC joint model of one hand from one or two calibration repetitions."""
     from cmcfit.api import fit_hand as fit_api
     from cmcfit.api import save_model
-    from cmcfit.conditioning import ConditioningOptions
-    from cmcfit.costs import Weights
+    from cmcfit.fitting.conditioning import ConditioningOptions
+    from cmcfit.fitting.costs import Weights
     from cmcfit.presets import COONEY, AxisReference, reference_from
 
     if len(trials) > 2:

@@ -16,8 +16,8 @@ from cmcfit.errors import InputError
 from cmcfit.joint import extract_angles, forward
 
 if TYPE_CHECKING:  # pragma: no cover
-    from cmcfit.costs import Evaluation, Weights
-    from cmcfit.motion import RelativeMotion
+    from cmcfit.fitting.costs import Evaluation, Weights
+    from cmcfit.fitting.motion import RelativeMotion
     from cmcfit.presets import AxisReference
 
 __all__ = ["SCHEMA", "FitResult", "JointModel", "homogeneous"]

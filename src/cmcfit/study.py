@@ -125,7 +125,7 @@ def run_task(task: Task, trials: list | None = None) -> dict:
     caught and returned; anything else is a bug and propagates.
     """
     from cmcfit.api import fit_hand
-    from cmcfit.costs import Weights
+    from cmcfit.fitting.costs import Weights
 
     t0 = time.perf_counter()
     try:

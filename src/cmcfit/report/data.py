@@ -31,11 +31,11 @@ from typing import Any
 import numpy as np
 
 from cmcfit.errors import CmcfitError, InputError
+from cmcfit.fitting.motion import relative_motion
 from cmcfit.io import MarkerMap, Trial, read_trial
 from cmcfit.io.results import read_json
 from cmcfit.joint import dh_rotation
 from cmcfit.model import JointModel
-from cmcfit.motion import relative_motion
 from cmcfit.stats import fold_to_hemisphere, line_angle_deg, spherical_mean
 
 __all__ = [

@@ -24,7 +24,7 @@ Units: mm, s, degrees at the boundary (options, reports); radians inside.
 Examples
 --------
 >>> import numpy as np
->>> from cmcfit.conditioning import static_bounds
+>>> from cmcfit.fitting.conditioning import static_bounds
 >>> speed = np.r_[np.full(100, 2.0), np.full(300, 80.0), np.full(100, 3.0)]  # mm/s, 100 Hz
 >>> static_bounds(speed, 100.0, threshold_mm_s=20.0, min_s=0.5)
 (100, 400)
@@ -39,7 +39,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from cmcfit.errors import FitError
-from cmcfit.motion import MIN_SAMPLES, RelativeMotion
+from cmcfit.fitting.motion import MIN_SAMPLES, RelativeMotion
 
 __all__ = [
     "ConditioningOptions",
@@ -369,7 +369,7 @@ def condition(
     ------
     FitError
         If the thumb never moves relative to the hand (clipping on), fewer than
-        :data:`~cmcfit.motion.MIN_SAMPLES` usable samples are left, or the thumb's orientation
+        :data:`~cmcfit.fitting.motion.MIN_SAMPLES` usable samples are left, or the thumb's orientation
         in the hand does not spread by ``options.min_spread_deg``.
     """
     opts = options or ConditioningOptions()

@@ -2,7 +2,7 @@
 
 Everything a search evaluates thousands of times lives here, compiled with numba (cached on disk,
 so a command pays the compile time once per installation). The plain numpy implementation in
-:mod:`cmcfit.costs` is the reference these kernels are tested against (to 1e-9).
+:mod:`cmcfit.fitting.costs` is the reference these kernels are tested against (to 1e-9).
 
 Per sample the kernel needs five dot products of ``Rm(k)`` with the candidate frames and three
 arctangents — written out here as a branch-free Cephes-style ``atan2`` so that the loop
@@ -370,7 +370,7 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
     P9 : ndarray, shape (9, N)
         Centred thumb markers, row ``3 i + j`` = coordinate j of marker i, mm (2-DOF only).
     sum_R, sum_p, sum_Rtp, sum_pp
-        The per-trial sums of :class:`cmcfit.motion.RelativeMotion`.
+        The per-trial sums of :class:`cmcfit.fitting.motion.RelativeMotion`.
     zh, zt : ndarray, shape (3,)
         Candidate axes (hand TCS, thumb TCS).
     sigma2 : float
@@ -532,7 +532,7 @@ def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, s
 
 
 def motion_arrays(motion) -> tuple:
-    """The arrays of a :class:`~cmcfit.motion.RelativeMotion` the kernels take, in order."""
+    """The arrays of a :class:`~cmcfit.fitting.motion.RelativeMotion` the kernels take, in order."""
     return (motion.R_soa, motion.p_sum_soa, motion.p_soa, motion.sum_R, motion.sum_p,
             motion.sum_Rtp, float(motion.sum_pp))
 
@@ -556,7 +556,7 @@ def costs_of(motion, axes: np.ndarray, weights, method: str = "anatomy") -> np.n
 
 @nb.njit(inline="always", **_JIT)
 def _tilt_axis(x: float, y: float, R_ref: np.ndarray, out: np.ndarray) -> None:
-    """Axis for a tilt (x, y) about ``R_ref`` (see :func:`cmcfit.fit.tilt_to_axis`)."""
+    """Axis for a tilt (x, y) about ``R_ref`` (see :func:`cmcfit.fitting.search.tilt_to_axis`)."""
     a = math.sqrt(x * x + y * y)
     sinc = math.sin(a) / a if a > 0 else 1.0
     v0 = y * sinc

@@ -7,7 +7,7 @@ marker i gives three linear equations
 
 in 13 unknowns: ``ph`` (a point of the FE axis in the hand TCS), the directed distance ``d`` and the
 three marker positions ``qi = Rt^T pti``. :func:`locate` solves the normal equations from the sums
-prepared in :class:`~cmcfit.motion.RelativeMotion` plus four u1-weighted sums, after eliminating the
+prepared in :class:`~cmcfit.fitting.motion.RelativeMotion` plus four u1-weighted sums, after eliminating the
 ``qi`` (a 4 × 4 solve). :func:`locate_dense` is the plain 9N × 13 reference it is tested against.
 """
 
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cmcfit.motion import RelativeMotion
+from cmcfit.fitting.motion import RelativeMotion
 
 __all__ = ["Locations", "locate", "locate_dense", "physical_sign", "residuals"]
 

@@ -1,7 +1,7 @@
 """Costs of a candidate pair of axis directions, one signature for all of them.
 
 Every cost is ``cost(motion, zh_hand, zt_thumb, weights) -> float`` and is a pure function of the
-prepared :class:`~cmcfit.motion.RelativeMotion`. :func:`evaluate` computes everything about a
+prepared :class:`~cmcfit.fitting.motion.RelativeMotion`. :func:`evaluate` computes everything about a
 candidate once (canonical angles and frames, locations, cost terms, rms), and is what the fit uses
 to report a solution.
 
@@ -20,9 +20,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from cmcfit.fitting.locate import Locations, locate, locate_dense
+from cmcfit.fitting.motion import RelativeMotion
 from cmcfit.joint import dh_rotation, joint_angles
-from cmcfit.locate import Locations, locate, locate_dense
-from cmcfit.motion import RelativeMotion
 
 __all__ = [
     "COSTS",
