@@ -36,7 +36,7 @@ from cmcfit.fitting import kernels
 from cmcfit.fitting.costs import Weights, _terms
 from cmcfit.fitting.fit import fit_hand
 from cmcfit.fitting.locate import locate_dense
-from cmcfit.fitting.search import search_axes
+from cmcfit.fitting.search import SearchOptions, search_axes
 from cmcfit.joint import joint_angles
 
 SIZES = (1000, 4500, 20000)
@@ -115,8 +115,9 @@ def main() -> None:
         s_rep = 3 if args.quick else (15 if n <= 4500 else 5)
         s_us = 1e6 * median_time(straight_eval, s_rep)
         fit_rep = 1 if args.quick else 3
-        paper = median_time(partial(search_axes, m, search="paper", seed=1), fit_rep)
-        glob = median_time(partial(search_axes, m, search="global", seed=1), fit_rep)
+        paper_opts = SearchOptions(kind="paper")
+        paper = median_time(partial(search_axes, m, options=paper_opts, seed=1), fit_rep)
+        glob = median_time(partial(search_axes, m, seed=1), fit_rep)
         hand = median_time(partial(fit_hand, reps, search="global", seed=1), fit_rep)
         hand_p = median_time(partial(fit_hand, reps, search="paper", seed=1), fit_rep)
         rows.append((n, s_us, k_us, paper, glob, hand))

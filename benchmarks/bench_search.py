@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _phantoms import phantom_repetitions
 
-from cmcfit.fitting.search import search_axes
+from cmcfit.fitting.search import SearchOptions, search_axes
 
 
 def line_angle_deg(u: np.ndarray, v: np.ndarray) -> float:
@@ -50,7 +50,7 @@ def main() -> None:
             runs = []
             t0 = time.perf_counter()
             for seed in range(args.seeds):
-                runs.append(search_axes(motion, search=s, seed=seed))
+                runs.append(search_axes(motion, options=SearchOptions(kind=s), seed=seed))
             results[s] = (runs, (time.perf_counter() - t0) / args.seeds)
         best = min(run.cost for runs, _ in results.values() for run in runs)
         best_run = min((run for runs, _ in results.values() for run in runs),

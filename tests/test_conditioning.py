@@ -41,7 +41,7 @@ def _phantom(seed: int, **kw) -> Trial:
 def test_clip_finds_the_phantoms_static_poses(seed):
     """The default phantom holds still for 1 s (100 samples) at each end."""
     trial = _phantom(seed)
-    motion, report = prepare(trial, marker_map=MAP, return_report=True)
+    motion, report = prepare(trial, marker_map=MAP)
     static = round(PhantomOptions().static_s * RATE)
     assert abs(report.clipped_start - static) <= 0.3 * RATE
     assert abs(report.clipped_end - static) <= 0.3 * RATE
@@ -55,23 +55,24 @@ def test_clip_on_short_phantoms_stays_near_the_static_poses():
     and that slow part is clipped too, but never the movement itself."""
     for seed in range(4):
         trial = _phantom(seed, n_samples=1200)
-        _, report = prepare(trial, marker_map=MAP, return_report=True)
+        _, report = prepare(trial, marker_map=MAP)
         assert 70 <= report.clipped_start <= 200 and 70 <= report.clipped_end <= 200
 
 
 def test_left_hand_and_lab_motion_do_not_change_the_clip():
     trial = _phantom(3)
-    _, right = prepare(trial, marker_map=MAP, return_report=True)
+    _, right = prepare(trial, marker_map=MAP)
     mirrored = replace(trial, markers=trial.markers * np.array([-1.0, 1.0, 1.0]), time_s=None)
-    _, left = prepare(mirrored, marker_map=MAP, side="left", return_report=True)
+    _, left = prepare(mirrored, marker_map=MAP, side="left")
     assert (left.start, left.stop) == (right.start, right.stop)
 
 
 def test_no_clip_keeps_every_sample():
     trial = _phantom(1)
-    whole = prepare(trial, marker_map=MAP, conditioning=ConditioningOptions(clip_static=False))
+    whole, _ = prepare(trial, marker_map=MAP,
+                       conditioning=ConditioningOptions(clip_static=False))
     assert whole.keep.size == trial.n_samples
-    _, report = prepare(trial, marker_map=MAP, return_report=True,
+    _, report = prepare(trial, marker_map=MAP,
                         conditioning=ConditioningOptions(clip_static=False))
     assert (report.start, report.stop) == (0, trial.n_samples)
     assert report.summary() == "static clip off"
@@ -79,11 +80,11 @@ def test_no_clip_keeps_every_sample():
 
 def test_thresholds_are_settable():
     trial = _phantom(2)
-    _, loose = prepare(trial, marker_map=MAP, return_report=True,
+    _, loose = prepare(trial, marker_map=MAP,
                        conditioning=ConditioningOptions(static_speed_mm_s=60.0))
-    _, default = prepare(trial, marker_map=MAP, return_report=True)
+    _, default = prepare(trial, marker_map=MAP)
     assert loose.clipped_start >= default.clipped_start
-    _, long_min = prepare(trial, marker_map=MAP, return_report=True,
+    _, long_min = prepare(trial, marker_map=MAP,
                           conditioning=ConditioningOptions(static_min_s=1.5))
     assert (long_min.clipped_start, long_min.clipped_end) == (0, 0)
     assert long_min.summary() == "no static segment at either end"
@@ -151,12 +152,12 @@ def test_too_few_samples_left_after_clipping():
                                        r"gaps included; at least 100 needed; --no-clip-static "
                                        r"keeps them\)$"):
         prepare(tr, marker_map=MAP)
-    assert prepare(tr, marker_map=MAP, conditioning=ConditioningOptions(clip_static=False)).n > 100
+    assert prepare(tr, marker_map=MAP, conditioning=ConditioningOptions(clip_static=False)).motion.n > 100
 
 
 def test_few_samples_warning(caplog):
     trial = _phantom(7, n_samples=600)
-    _, report = prepare(trial, marker_map=MAP, return_report=True)
+    _, report = prepare(trial, marker_map=MAP)
     assert len(report.warnings) == 1
     assert report.warnings[0].startswith(f"only {report.n_usable} usable samples (500 or more")
     assert "500 or more make a meaningful fit" in caplog.text
@@ -180,7 +181,7 @@ def test_small_rom_reaches_the_fit_result(caplog):
     hand = replace(random_hand(rng), rom_deg=(4.0, 3.0))
     trial, _ = simulate_repetition(hand, rng, PhantomOptions(n_samples=1500))
     result = fit_hand([trial], marker_map=MAP, seed=1)
-    cond = result.repetitions[0]["conditioning"]
+    cond = result.repetitions[0].conditioning
     assert cond["rom_deg"]["aa"] < 10
     assert any(w.startswith("small motion: FE range") for w in cond["warnings"])
     assert "small motion" in caplog.text
@@ -219,7 +220,7 @@ def test_condition_leaves_an_unclipped_motion_alone():
 
 def test_describe_matches_the_report():
     trial = _phantom(0)
-    _, report = prepare(trial, marker_map=MAP, return_report=True)
+    _, report = prepare(trial, marker_map=MAP)
     assert describe(report.to_dict()) == report.summary()
     assert report.summary().startswith(f"clipped {report.clipped_start / RATE:.2f} s static at "
                                        "the start and ")
@@ -245,16 +246,16 @@ def test_fit_result_and_model_file_say_what_was_clipped(two_reps, tmp_path):
     _, paths = two_reps
     result = fit_hand(paths, marker_map="preset:vicon-right", seed=0)
     for rep in result.repetitions:
-        cond = rep["conditioning"]
+        cond = rep.conditioning
         assert 70 <= cond["clipped_start"] <= 200 and 70 <= cond["clipped_end"] <= 200
         assert cond["kept"] == [cond["clipped_start"], 1500 - cond["clipped_end"]]
-        assert cond["n_usable"] == rep["n_samples"]
+        assert cond["n_usable"] == rep.n_samples
         assert cond["clip_static"] is True and cond["static_speed_mm_s"] == 20.0
         assert set(cond["rom_deg"]) == {"fe", "aa", "ps"}
-    assert result.n_samples == sum(r["n_samples"] for r in result.repetitions)
+    assert result.n_samples == sum(r.n_samples for r in result.repetitions)
     cmcfit.save_model(result, tmp_path / "m.json")
     saved = json.loads((tmp_path / "m.json").read_text())
-    assert saved["repetitions"][1]["conditioning"] == result.repetitions[1]["conditioning"]
+    assert saved["repetitions"][1]["conditioning"] == result.repetitions[1].conditioning
     off = fit_hand(paths, marker_map="preset:vicon-right", seed=0,
                    conditioning=ConditioningOptions(clip_static=False))
     assert off.n_samples > result.n_samples

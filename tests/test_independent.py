@@ -17,6 +17,7 @@ from scipy.spatial.transform import Rotation
 from cmcfit import presets, simulate
 from cmcfit.fitting.fit import fit_hand
 from cmcfit.fitting.motion import relative_motion
+from cmcfit.fitting.search import SearchOptions
 
 REL = 1e-6
 PROTOCOL_NAMES = ("H1", "H2", "H3", "T1", "T2", "T3")
@@ -37,7 +38,7 @@ def _case():
         idx = [tr.labels.index(labels[name]) for name in PROTOCOL_NAMES]
         raw.append(np.asarray(tr.markers)[:, idx, :])
     result = fit_hand([relative_motion(m, source=f"rep{i}") for i, m in enumerate(raw)],
-                      restarts=2, seed=5)
+                      options=SearchOptions(restarts=2), seed=5)
     return raw, result
 
 

@@ -16,6 +16,7 @@ from cmcfit import simulate
 from cmcfit.fitting.costs import anatomy_cost, evaluate
 from cmcfit.fitting.fit import fit_hand
 from cmcfit.fitting.motion import relative_motion
+from cmcfit.fitting.search import SearchOptions
 from cmcfit.frames import mirror_lab
 from cmcfit.model import FitResult
 
@@ -43,7 +44,8 @@ SEARCHES = ("global", "paper")
 def _fit(trials, *, mirror: bool = False, side: str = "right", seed: int = 0,
          restarts: int = RESTARTS, search: str = "global") -> FitResult:
     motions = [relative_motion(t, mirror=mirror) for t in trials]
-    return fit_hand(motions, side=side, restarts=restarts, seed=seed, search=search)
+    return fit_hand(motions, side=side, seed=seed,
+                    options=SearchOptions(kind=search, restarts=restarts))
 
 
 @cache
@@ -101,7 +103,7 @@ def test_rigid_lab_move_leaves_fitted_model_unchanged(search, q, t):
         # point of the same kinked valley, within its tolerance (cost 1e-9 per repetition): axes
         # some 1e-4 rad apart, and a final cost on both repetitions within a few 1e-6.
         for ra, rb in zip(base.repetitions, result.repetitions):
-            assert rb["search_cost"] == pytest.approx(ra["search_cost"], abs=1e-8)
+            assert rb.search_cost == pytest.approx(ra.search_cost, abs=1e-8)
         assert result.evaluation.total == pytest.approx(base.evaluation.total, rel=1e-5)
         da, db = base.to_dict(), result.to_dict()
         for key, tol in (("fe_axis", 1e-3), ("aa_axis", 1e-3), ("skew_deg", 0.06),

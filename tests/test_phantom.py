@@ -75,13 +75,13 @@ def test_fit_reaches_cost_of_true_axes_on_every_repetition(phantom_dir):
     for hand in truth["hands"]:
         side = hand["side"]
         result = cmcfit.fit_hand([out / t for t in hand["trials"]], marker_map=out /
-                            f"protocol_{side}.toml", restarts=6, seed=1)
+                            f"protocol_{side}.toml", seed=1)
         assert result.model.side == side
         assert result.model.mirrored == (side == "left")
         for rep, name in zip(result.repetitions, hand["trials"]):
-            motion = cmcfit.prepare(out / name, marker_map=out / f"protocol_{side}.toml")
+            motion = cmcfit.prepare(out / name, marker_map=out / f"protocol_{side}.toml").motion
             true_cost = anatomy_cost(motion, np.array(hand["fe_axis"]), np.array(hand["aa_axis"]))
-            assert rep["search_cost"] <= true_cost + 1e-9
+            assert rep.search_cost <= true_cost + 1e-9
         # the axes are near the truth (noisy phantom: loose bounds)
         fe = abs(np.dot(result.model.fe_axis, hand["fe_axis"]))
         assert np.degrees(np.arccos(min(fe, 1.0))) < 15

@@ -15,13 +15,19 @@ from cmcfit import simulate
 from cmcfit.fitting.costs import anatomy_cost
 from cmcfit.fitting.fit import fit_hand
 from cmcfit.fitting.motion import relative_motion
-from cmcfit.fitting.search import AGREE_TOL, axis_to_tilt, search_axes, tilt_to_axis
+from cmcfit.fitting.search import (
+    AGREE_TOL,
+    SearchOptions,
+    axis_to_tilt,
+    search_axes,
+    tilt_to_axis,
+)
 from cmcfit.joint import rotation_with_z
 from cmcfit.presets import DEFAULT
 
 N_REPS = 3
 # the default search, and the published one asked for by name
-SEARCH_KWARGS = [pytest.param({}, id="default"), pytest.param({"search": "paper"}, id="paper")]
+SEARCH_KWARGS = [pytest.param({}, id="default"), pytest.param({"kind": "paper"}, id="paper")]
 
 
 @cache
@@ -40,7 +46,7 @@ def _phantom():
 
 @cache
 def _search(i: int, kwargs: tuple):
-    return search_axes(_phantom()[1][i], restarts=10, seed=i, **dict(kwargs))
+    return search_axes(_phantom()[1][i], seed=i, options=SearchOptions(**dict(kwargs)))
 
 
 def _ref_frames():
@@ -89,7 +95,7 @@ def test_n_agree_counts_restarts_within_tolerance_of_best(kwargs):
 
 
 def test_paper_search_uses_the_requested_restarts_from_one_hemisphere():
-    result = _search(0, (("search", "paper"),))
+    result = _search(0, (("kind", "paper"),))
     assert len(result.restarts) == 10
     for r in result.restarts:
         # both starting tilts inside the disc of radius π/2
@@ -100,8 +106,8 @@ def test_paper_search_uses_the_requested_restarts_from_one_hemisphere():
 
 def test_same_seed_same_search_bit_for_bit():
     motion = _phantom()[1][0]
-    a = search_axes(motion, restarts=3, seed=9, search="paper")
-    b = search_axes(motion, restarts=3, seed=9, search="paper")
+    a = search_axes(motion, options=SearchOptions(kind="paper", restarts=3), seed=9)
+    b = search_axes(motion, options=SearchOptions(kind="paper", restarts=3), seed=9)
     np.testing.assert_array_equal(a.zh, b.zh)
     np.testing.assert_array_equal(a.zt, b.zt)
     assert a.cost == b.cost
@@ -171,24 +177,22 @@ def test_tilt_special_values():
 
 # --------------------------------------------------------------------------- errors
 
-def test_search_axes_refuses_zero_restarts():
-    motion = _phantom()[1][0]
+def test_search_options_refuse_zero_restarts():
     with pytest.raises(ValueError, match=r"Expected `restarts` >= 1, got 0"):
-        search_axes(motion, restarts=0)
+        SearchOptions(restarts=0)
     with pytest.raises(ValueError, match=r"Expected `restarts` >= 1, got -2"):
-        search_axes(motion, restarts=-2, search="paper")
+        SearchOptions(kind="paper", restarts=-2)
 
 
 def test_search_axes_refuses_unknown_method():
     motion = _phantom()[1][0]
-    with pytest.raises(ValueError, match=r"Expected `method` in \[.*'anatomy'.*\], got 'nope'"):
+    with pytest.raises(ValueError, match=r"Expected `method` in \(.*'anatomy'.*\), got 'nope'"):
         search_axes(motion, method="nope")
 
 
-def test_search_axes_refuses_unknown_search():
-    motion = _phantom()[1][0]
+def test_search_options_refuse_unknown_search():
     with pytest.raises(ValueError, match=r"Expected `search` in .*got 'newton'"):
-        search_axes(motion, search="newton")
+        SearchOptions(kind="newton")  # type: ignore[arg-type]
 
 
 def test_fit_hand_refuses_bad_arguments():

@@ -23,6 +23,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -36,14 +37,17 @@ from cmcfit.fitting.conditioning import (
 from cmcfit.fitting.costs import Weights
 from cmcfit.fitting.fit import fit_hand as fit_motions
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
+from cmcfit.fitting.search import SearchOptions
 from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
 from cmcfit.io.results import read_json, write_angles_csv, write_json
 from cmcfit.model import FitResult, JointModel
+from cmcfit.names import SIDES, Method, SearchKind, Side
 from cmcfit.presets import COONEY, DEFAULT, AxisReference
 
 __all__ = [
     "ConditioningOptions",
     "JointAngles",
+    "Prepared",
     "angles",
     "fit_hand",
     "load_model",
@@ -51,8 +55,6 @@ __all__ = [
     "resolve_side",
     "save_model",
 ]
-
-TrialLike = "Trial | str | os.PathLike"
 
 logger = logging.getLogger(__name__)
 
@@ -88,10 +90,10 @@ def _trial(t: Trial | str | os.PathLike) -> Trial:
     return t if isinstance(t, Trial) else read_trial(t)
 
 
-def resolve_side(side: str | None, marker_map: MarkerMap) -> str:
+def resolve_side(side: str | None, marker_map: MarkerMap) -> Side:
     """The side to use: the argument, else the protocol file's, else right."""
     chosen = side or marker_map.side or "right"
-    if chosen not in ("right", "left"):
+    if chosen not in SIDES:
         raise InputError(None, f"side must be 'right' or 'left', got {chosen!r}")
     if side and marker_map.side and side != marker_map.side:
         raise InputError(marker_map.source, f"protocol says side {marker_map.side!r} but "
@@ -99,17 +101,23 @@ def resolve_side(side: str | None, marker_map: MarkerMap) -> str:
     return chosen
 
 
+class Prepared(NamedTuple):
+    """A repetition ready to fit: its relative motion and what conditioning did to it."""
+
+    motion: RelativeMotion
+    report: ConditioningReport
+
+
 def prepare(
     trial: Trial | str | os.PathLike,
     *,
     marker_map: MarkerMap | str | os.PathLike | None = None,
-    side: str | None = None,
+    side: Side | None = None,
     conditioning: ConditioningOptions | None = None,
-    return_report: bool = False,
-) -> RelativeMotion | tuple[RelativeMotion, ConditioningReport]:
+) -> Prepared:
     """Read a trial (if a path), condition it and prepare its relative motion.
 
-    This is what :func:`fit` does to each repetition before the search.
+    This is what :func:`fit_hand` does to each repetition before the search.
 
     Parameters
     ----------
@@ -119,19 +127,17 @@ def prepare(
     side : {"right", "left"}, optional
         Left hands are mirrored into the right-hand frame.
     conditioning : ConditioningOptions, optional
-        Static-end clipping and motion checks (:mod:`cmcfit.fitting.conditioning`); the default clips
-        static runs of at least 0.5 s under 20 mm/s. ``ConditioningOptions(clip_static=False)``
-        keeps every sample.
-    return_report : bool
-        Also return the :class:`~cmcfit.fitting.conditioning.ConditioningReport`.
+        Static-end clipping and motion checks (:mod:`cmcfit.fitting.conditioning`); the default
+        clips static runs of at least 0.5 s under 20 mm/s.
+        ``ConditioningOptions(clip_static=False)`` keeps every sample.
 
     Returns
     -------
-    RelativeMotion
-        The kept samples: ``motion.keep`` spans trial samples ``report.start`` to
-        ``report.stop`` (all of them when nothing was clipped).
-    report : ConditioningReport
-        Only with ``return_report``.
+    Prepared
+        ``(motion, report)``: the kept samples as a
+        :class:`~cmcfit.fitting.motion.RelativeMotion` (``motion.keep`` spans trial samples
+        ``report.start`` to ``report.stop``) and the
+        :class:`~cmcfit.fitting.conditioning.ConditioningReport`.
 
     Raises
     ------
@@ -141,8 +147,7 @@ def prepare(
         If fewer than 100 samples are usable, a segment's markers are collinear, or the motion
         is degenerate (see :func:`cmcfit.fitting.conditioning.condition`).
     """
-    motion, report = _prepared(trial, marker_map, side, conditioning)
-    return (motion, report) if return_report else motion
+    return Prepared(*_prepared(trial, marker_map, side, conditioning))
 
 
 def _prepared(
@@ -176,16 +181,17 @@ def _reference(mm: MarkerMap, reference: AxisReference | None) -> AxisReference:
 def fit_hand(
     trials: Sequence[Trial | str | os.PathLike],
     *,
-    side: str | None = None,
+    side: Side | None = None,
     marker_map: MarkerMap | str | os.PathLike | None = None,
     weights: Weights | None = None,
     reference: AxisReference | None = None,
-    search: str = "global",
-    restarts: int = 10,
-    seed: int = 0,
-    method: str = "anatomy",
+    options: SearchOptions | None = None,
+    seed: int | np.random.Generator = 0,
+    method: Method = "anatomy",
     conditioning: ConditioningOptions | None = None,
     constant_axes: AxisReference | None = None,
+    search: SearchKind | None = None,
+    restarts: int | None = None,
 ) -> FitResult:
     """Fit the CMC joint model of one hand from one or two repetitions.
 
@@ -201,11 +207,12 @@ def fit_hand(
     reference : AxisReference, optional
         Hemisphere centres and sign convention (default: the protocol file's, else
         :data:`cmcfit.presets.DEFAULT`, the Cooney preset).
-    search : {"global", "paper"}
-        The search over axis directions (:func:`cmcfit.fitting.search.search_axes`).
-    restarts : int
-        Restarts of the ``paper`` search.
-    seed : int
+    options : SearchOptions, optional
+        The search over axis directions (:func:`cmcfit.fitting.search.search_axes`); default
+        ``SearchOptions()``, the ``global`` search.
+    seed : int or numpy.random.Generator
+        An int ``s``: repetition i searches with the seed sequence (s, i). A Generator: ``s`` is
+        one draw from it, recorded in the model file (:func:`cmcfit.fitting.fit.hand_seed`).
     method : {"anatomy", "constant", "recon3", "recon2"}
         How the axes are found (:func:`cmcfit.fitting.fit.fit_hand`).
     conditioning : ConditioningOptions, optional
@@ -213,11 +220,14 @@ def fit_hand(
         least 0.5 s under 20 mm/s; warn under 500 usable samples or 10 deg FE or AA range).
     constant_axes : AxisReference, optional
         Axes of the ``constant`` method (default :data:`cmcfit.presets.COONEY`).
+    search, restarts : optional
+        Shorthand for ``options=SearchOptions(kind=search, restarts=restarts)``; not with
+        ``options``.
 
     Returns
     -------
     FitResult
-        ``repetitions[i]["conditioning"]`` says what was clipped from repetition i, its range
+        ``repetitions[i].conditioning`` says what was clipped from repetition i, its range
         of motion under the fitted model and any warnings
         (:meth:`cmcfit.fitting.conditioning.ConditioningReport.to_dict`).
 
@@ -231,13 +241,28 @@ def fit_hand(
     """
     if not 1 <= len(trials) <= 2:
         raise InputError(None, f"expected one or two repetitions, got {len(trials)}")
+    options = _options(options, search, restarts)
     mm = resolve_map(marker_map)
     side = resolve_side(side, mm)
     prepared = [_prepared(t, mm, side, conditioning) for t in trials]
     result = fit_motions([m for m, _ in prepared], side=side, method=method, weights=weights,
-                         reference=_reference(mm, reference), search=search, restarts=restarts,
-                         seed=seed, constant_axes=constant_axes or COONEY)
+                         reference=_reference(mm, reference), options=options, seed=seed,
+                         constant_axes=constant_axes or COONEY)
     return _with_conditioning(result, prepared)
+
+
+def _options(options: SearchOptions | None, search: str | None,
+             restarts: int | None) -> SearchOptions:
+    if options is not None:
+        if search is not None or restarts is not None:
+            raise ValueError("Give `options` or `search`/`restarts`, not both")
+        return options
+    shorthand: dict = {}
+    if search is not None:
+        shorthand["kind"] = search
+    if restarts is not None:
+        shorthand["restarts"] = restarts
+    return SearchOptions(**shorthand)
 
 
 def _with_conditioning(
@@ -249,8 +274,8 @@ def _with_conditioning(
         checked = check_rom(report, result.model.angles(motion))
         for line in checked.warnings[len(report.warnings):]:
             logger.warning("%s: %s", report.source, line)
-        reps.append({**rep, "conditioning": checked.to_dict()})
-    return replace(result, repetitions=reps)
+        reps.append(replace(rep, conditioning=checked.to_dict()))
+    return replace(result, repetitions=tuple(reps))
 
 
 def angles(

@@ -9,7 +9,6 @@ dropped when it fails, so that a failure is one line; ``-v`` shows them (and inf
 from __future__ import annotations
 
 import logging
-import os
 import sys
 import time
 from pathlib import Path
@@ -73,48 +72,6 @@ def _map_spec(text: str | None) -> str | Path | None:
 _MAP_HELP = ("File labels of H1, H2, H3, T1, T2, T3 (LABEL#k picks the k-th of a repeated "
              "label), a built-in preset (preset:default, preset:vicon-right, preset:vicon-left) "
              "or a TOML marker-protocol file.")
-
-
-def _fmt_vec(v: np.ndarray) -> str:
-    return "[" + ", ".join(f"{x:+.4f}" for x in v) + "]"
-
-
-def summary_lines(result, *, label: str = "") -> list[str]:
-    """Human summary of a fit (for the terminal)."""
-    m = result.model
-    rom = result.rom_deg
-    c = result.evaluation.terms
-    where = "distal to" if m.d_mm >= 0 else "proximal to"
-    reps = result.repetitions
-    opt = result.optimizer
-    agree = ", ".join(f"{r['restarts_agreeing']}/{len(r['restarts'])}" for r in reps)
-    basins = ", ".join(str(b) for b in opt["basins_within_1pct"])
-    lines = [
-        (f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} "
-         f"samples from {len(reps)} repetition(s), {result.n_dropped} dropped for missing "
-         "markers"),
-        f"  FE axis (hand TCS):  {_fmt_vec(m.fe_axis)}",
-        f"  AA axis (thumb TCS): {_fmt_vec(m.aa_axis)}",
-        f"  d = {m.d_mm:.2f} mm (AA axis {where} the FE axis), skew = {result.skew_deg:.1f} deg",
-        f"  RoM: FE {rom['fe']:.1f} deg, AA {rom['aa']:.1f} deg, PS {rom['ps']:.1f} deg",
-        (f"  rms = {result.rms_mm:.3f} mm; cost = {c['total']:.4f} (ps {c['ps']:.4f}, "
-         f"rom {c['rom']:.4f}, d {c['d']:.4f})"),
-        f"  search: {opt['search']}, {opt['evaluations']} evaluations; best reached by {agree} "
-        f"runs; distinct basins within 1 %: {basins}"
-        + (f"; cross-validation kept repetition {result.cross_validation['choice'] + 1}"
-           if len(reps) == 2 else ""),
-        f"  time: {result.elapsed_s:.1f} s",
-    ]
-    from cmcfit.fitting.conditioning import describe  # light: numpy and cmcfit.fitting.motion only
-
-    notes: list[str] = []
-    for i, rep in enumerate(reps):
-        cond = rep.get("conditioning")
-        if not cond:
-            continue
-        lines.append(f"  conditioning, repetition {i + 1}: {describe(cond)}")
-        notes.extend(f"  warning: repetition {i + 1}: {w}" for w in cond.get("warnings", ()))
-    return lines + notes
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -221,7 +178,9 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
                                   side=result.model.side, figures=report_figures)
     if output is not None:
         save_model(result, output)
-    for line in summary_lines(result):
+    from cmcfit.summary import fit_summary_lines
+
+    for line in fit_summary_lines(result):
         click.echo(line)
     if output is not None:
         click.echo(f"  wrote {output}")
@@ -403,32 +362,6 @@ def _echo_report(files) -> None:
     click.echo(f"  {_mb(files.total_bytes)} in all, in {files.elapsed_s:.1f} s")
 
 
-def _truth_lines(out: Path, truth: dict, methods: tuple[str, ...]) -> list[str]:
-    """The demo's comparison of every approach with the phantom's truth."""
-    from cmcfit.io.results import read_json
-    from cmcfit.report.data import truth_comparison
-
-    models: dict[str, dict[str, dict]] = {}
-    true = {f"{h['subject']}_{h['side']}": h for h in truth["hands"]}
-    for key in true:
-        for m in methods:
-            p = out / "models" / f"{key}_{m}.json"
-            if p.is_file():
-                models.setdefault(key, {})[m] = read_json(p)
-    table = truth_comparison(models, true)
-    ps_true = np.mean([h["rom_deg"]["ps"] for h in truth["hands"]])
-    lines = [(f"Against the truth ({len(true)} hands; mean over hands; true PS range "
-              f"{ps_true:.1f} deg):"),
-             (f"  {'approach':<9} {'FE axis':>8} {'AA axis':>8} {'|d err|':>8} "
-              f"{'|skew err|':>10} {'PS RoM':>7}"),
-             f"  {'':<9} {'deg':>8} {'deg':>8} {'mm':>8} {'deg':>10} {'deg':>7}"]
-    for row in table["rows"]:
-        method, _, fe, _, aa, _, d, skew = row[:8]
-        ps = np.mean([by[method]["rom_deg"]["ps"] for by in models.values() if method in by])
-        lines.append(f"  {method:<9} {fe:8.1f} {aa:8.1f} {d:8.2f} {skew:10.1f} {ps:7.1f}")
-    return lines
-
-
 @cli.command()
 @click.argument("outdir", type=click.Path(path_type=Path), default=Path("cmcfit-demo"))
 @click.option("--hands", type=click.IntRange(min=2), default=12, show_default=True,
@@ -446,55 +379,18 @@ def demo(outdir, hands, samples, seed, workers, figures) -> None:
     The phantom (trials, truth.json, study.toml) goes to OUTDIR/phantom, the study (models,
     tables, report.html, figures) to OUTDIR/study. A second run reuses the fits already done.
     """
-    from cmcfit.io.manifest import read_manifest
-    from cmcfit.report import write_study_report
-    from cmcfit.simulate import PhantomOptions, simulate_cohort
-    from cmcfit.study import run_study
+    from cmcfit.demo import run_demo
 
     if hands % 2:
         raise click.BadParameter(f"each subject has two hands: expected an even number, got "
                                  f"{hands}", param_hint="--hands")
-    t0 = time.perf_counter()
-    phantom, out = outdir / "phantom", outdir / "study"
-    n_subjects = hands // 2
-    click.echo(f"Simulating {hands} hands ({n_subjects} subjects, two repetitions of the "
-               f"calibration movement each, {samples} samples) in {phantom} ...")
-    truth = simulate_cohort(phantom, n_subjects=n_subjects,
-                            options=PhantomOptions(n_samples=samples), seed=seed)
-    manifest = read_manifest(phantom / "study.toml")
-    counts: dict[str, int] = {}
-    n_methods = len(manifest.methods)
 
-    def on_start(n_pending: int, n_skipped: int) -> None:
-        done = f" ({n_skipped} fits already done)" if n_skipped else ""
-        click.echo(f"Fitting them with {', '.join(manifest.methods)} on "
-                   f"{workers or os.cpu_count() or 1} worker(s){done} ...")
+    def say(line: str, progress: bool) -> None:
+        click.echo(line, err=progress)
 
-    def on_done(name: str, outcome: dict) -> None:
-        key = name.rsplit("_", 1)[0]
-        counts[key] = counts.get(key, 0) + 1
-        if not outcome["ok"]:
-            click.echo(f"  {name} FAILED: {outcome['error']}", err=True)
-        if counts[key] == n_methods:
-            click.echo(f"  [{len([k for k, v in counts.items() if v == n_methods])}/{hands}] "
-                       f"{key} ({time.perf_counter() - t0:.0f} s)", err=True)
-
-    result = run_study(manifest, out, workers=workers, on_start=on_start, on_done=on_done)
-    click.echo(f"Study: {len(result.fitted)} fits, {len(result.skipped)} reused, "
-               f"{len(result.failures)} failed, in {result.elapsed_s:.1f} s")
-    click.echo("Writing the report ...")
-    files = write_study_report(out, figures=figures)
-    click.echo("")
-    for line in _truth_lines(out, truth, manifest.methods):
-        click.echo(line)
-    click.echo("")
-    click.echo(f"Tables (CSV, Markdown) and models are in {out}/; the phantom's trials and "
-               f"truth.json in {phantom}/.")
-    click.echo(f"Report: {files.page}  ({_mb(files.page_bytes)} + {_mb(files.plotly_js.stat().st_size)} "
-               f"plotly.js; {len(files.figures)} figures in {files.page.parent / 'figures'})")
-    click.echo(f"Done in {time.perf_counter() - t0:.1f} s. Open the report in a browser "
-               "(it works offline).")
-    if result.failures:
+    result = run_demo(outdir, hands=hands, samples=samples, seed=seed, workers=workers,
+                      figures=figures, say=say)
+    if result.n_failed:
         sys.exit(1)
 
 

@@ -1,7 +1,8 @@
 """Value types of a fitted CMC joint: :class:`JointModel` and :class:`FitResult`.
 
-A model file (schema ``cmcfit.model/1``) is ``FitResult.to_dict()`` written as JSON; a model is read
-back with :meth:`JointModel.from_dict`, which needs only the keys that define the kinematics.
+A model file (schema ``cmcfit.model/1``, described in docs/method.md) is ``FitResult.to_dict()``
+written as JSON. :meth:`FitResult.from_dict` reads the whole file back into the same object;
+:meth:`JointModel.from_dict` needs only the keys that define the kinematics.
 Boundary units: mm and degrees.
 """
 
@@ -14,6 +15,15 @@ import numpy as np
 
 from cmcfit.errors import InputError
 from cmcfit.joint import extract_angles, forward
+from cmcfit.names import SIDES
+from cmcfit.results import (
+    CrossValidation,
+    Objective,
+    RangeOfMotion,
+    RepetitionFit,
+    SearchDiagnostics,
+    StudyRecord,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.fitting.costs import Evaluation, Weights
@@ -163,7 +173,7 @@ class JointModel:
             R = A[:3, :3]
             if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
                 raise InputError(source, f"`{name}` does not hold a rotation")
-        if side not in ("right", "left"):
+        if side not in SIDES:
             raise InputError(source, f"`side` must be 'right' or 'left', got {side!r}")
         return cls(R_h=A_h[:3, :3], p_h=A_h[:3, 3], R_t=A_t[:3, :3], p_t=A_t[:3, 3],
                    dh_d_mm=dh_d, d_mm=d_mm, side=side, mirrored=mirrored, method=method)
@@ -173,81 +183,148 @@ def _list(a: np.ndarray) -> list:
     return np.asarray(a, dtype=float).tolist()
 
 
-def _deg(x: float) -> float:
-    return float(np.rad2deg(x))
-
-
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class FitResult:
     """A fitted hand: the model, its numbers on all the data used, and the fitting diagnostics.
+
+    A model file is :meth:`to_dict` written as JSON; :meth:`from_dict` reads it back into the
+    same object (everything but :attr:`evaluation`, which holds per-sample arrays and is not
+    written).
 
     Attributes
     ----------
     model : JointModel
-    evaluation : Evaluation
-        The final model evaluated on all repetitions together (angles in radians).
     rms_mm : float
         Marker reconstruction RMS over all thumb markers and samples (explicit residuals), mm.
-    weights : Weights
-    reference : AxisReference
-    n_samples, n_dropped : int
-        Usable samples, and samples dropped for missing markers.
-    optimizer, repetitions, cross_validation : dict
-        Diagnostics as written to the model file.
     rms_2dof_mm : float
         Reconstruction RMS of the 2-DOF model (θ2 fixed to its mean) at the same axes, mm.
-    objective : dict
-        What the search minimised (``name``) and its value on all the data (``value``).
+    skew_deg : float
+        Mean θ2 on all the data, degrees: the angle from the positive FE axis to the positive
+        AA axis.
+    rom_deg : RangeOfMotion
+        Range of motion of each DOF on all the data, degrees.
+    cost : dict of str to float
+        Anatomy cost terms (``total``, ``ps``, ``rom``, ``d``) on all the data.
+    objective : Objective
+        What the search minimised and its value on all the data.
+    weights : Weights
+    reference : AxisReference
+        Hemisphere centres of the search and of the reported axis signs.
+    n_samples, n_dropped : int
+        Usable samples, and samples dropped for missing markers, over the repetitions.
+    optimizer : SearchDiagnostics
+        The search options that ran and what the search did.
+    repetitions : tuple of RepetitionFit
+        Each repetition fitted alone.
+    cross_validation : CrossValidation
     elapsed_s : float
-        Wall time of the fit, s.
+        Wall time of the fit, s (not compared).
+    evaluation : Evaluation or None
+        The final model evaluated on all repetitions together (angles in radians); None for a
+        result read from a file.
+    study : StudyRecord or None
+        Where the model came from, for a model of a study.
+    quality : dict or None
+        Reserved for the verdict on the fit's trustworthiness (written only when set).
     """
 
     model: JointModel
-    evaluation: Evaluation
     rms_mm: float
+    rms_2dof_mm: float
+    skew_deg: float
+    rom_deg: RangeOfMotion
+    cost: dict[str, float]
+    objective: Objective
     weights: Weights
     reference: AxisReference
     n_samples: int
     n_dropped: int
-    optimizer: dict
-    repetitions: list
-    cross_validation: dict
-    rms_2dof_mm: float = float("nan")
-    objective: dict = field(default_factory=dict)
+    optimizer: SearchDiagnostics
+    repetitions: tuple[RepetitionFit, ...]
+    cross_validation: CrossValidation
     elapsed_s: float = field(default=0.0, compare=False)
-
-    @property
-    def skew_deg(self) -> float:
-        """Mean θ2, degrees: the angle from the positive FE axis to the positive AA axis."""
-        return _deg(self.evaluation.theta[:, 1].mean())
-
-    @property
-    def rom_deg(self) -> dict[str, float]:
-        """Range of motion of each DOF, degrees."""
-        t = self.evaluation.theta
-        return {
-            "fe": _deg(np.ptp(t[:, 0])),
-            "aa": _deg(np.ptp(t[:, 2])),
-            "ps": _deg(np.ptp(t[:, 1])),
-        }
+    evaluation: Evaluation | None = field(default=None, compare=False)
+    study: StudyRecord | None = None
+    quality: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The whole model file (schema ``cmcfit.model/1``)."""
         out = self.model.to_dict()
         out.update({
-            "skew_deg": self.skew_deg,
-            "rom_deg": self.rom_deg,
+            "skew_deg": float(self.skew_deg),
+            "rom_deg": self.rom_deg.to_dict(),
             "rms_mm": float(self.rms_mm),
             "rms_2dof_mm": float(self.rms_2dof_mm),
-            "objective": self.objective,
-            "cost": {k: float(v) for k, v in self.evaluation.terms.items()},
+            "objective": self.objective.to_dict(),
+            "cost": {k: float(v) for k, v in self.cost.items()},
             "n_samples": int(self.n_samples),
             "n_dropped": int(self.n_dropped),
             "weights": self.weights.to_dict(),
             "reference": self.reference.to_dict(),
-            "optimizer": self.optimizer,
-            "repetitions": self.repetitions,
-            "cross_validation": self.cross_validation,
+            "optimizer": self.optimizer.to_dict(),
+            "repetitions": [r.to_dict() for r in self.repetitions],
+            "cross_validation": self.cross_validation.to_dict(),
             "elapsed_s": float(self.elapsed_s),
         })
+        if self.quality is not None:
+            out["quality"] = self.quality
+        if self.study is not None:
+            out.update(self.study.to_dict())
         return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], *, source: str = "<dict>") -> FitResult:
+        """Read a whole model file (as written by :meth:`to_dict`); errors name ``source``.
+
+        Raises
+        ------
+        InputError
+            If a key is missing or malformed (a file with only the kinematic keys is read
+            with :meth:`JointModel.from_dict`).
+        """
+        from cmcfit.fitting.costs import Weights
+        from cmcfit.presets import AxisReference
+
+        model = JointModel.from_dict(data, source=source)
+        try:
+            return cls(
+                model=model,
+                rms_mm=_float(data["rms_mm"]),
+                rms_2dof_mm=_float(data.get("rms_2dof_mm")),
+                skew_deg=_float(data["skew_deg"]),
+                rom_deg=RangeOfMotion.from_dict(data["rom_deg"]),
+                cost={str(k): _float(v) for k, v in data["cost"].items()},
+                objective=Objective.from_dict(data["objective"]),
+                weights=Weights(**data["weights"]),
+                reference=AxisReference.from_dict(data["reference"]),
+                n_samples=int(data["n_samples"]),
+                n_dropped=int(data["n_dropped"]),
+                optimizer=SearchDiagnostics.from_dict(data["optimizer"]),
+                repetitions=tuple(RepetitionFit.from_dict(r) for r in data["repetitions"]),
+                cross_validation=CrossValidation.from_dict(data["cross_validation"]),
+                elapsed_s=_float(data.get("elapsed_s", 0.0)),
+                study=StudyRecord.from_dict(data),
+                quality=data.get("quality"),
+            )
+        except KeyError as exc:
+            raise InputError(source, f"model file lacks the key {exc.args[0]!r}") from None
+        except (TypeError, ValueError, AttributeError) as exc:
+            raise InputError(source, f"malformed model file ({exc})") from None
+
+    def __repr__(self) -> str:
+        m = self.model
+        reps = len(self.repetitions)
+        fe = ", ".join(f"{v:+.3f}" for v in m.fe_axis)
+        aa = ", ".join(f"{v:+.3f}" for v in m.aa_axis)
+        r = self.rom_deg
+        return (f"FitResult({m.side} hand, method={m.method!r}, search={self.optimizer.search!r}, "
+                f"{reps} repetition(s), {self.n_samples} samples; fe_axis=[{fe}], "
+                f"aa_axis=[{aa}], d_mm={m.d_mm:.3f}, skew_deg={self.skew_deg:.2f}, "
+                f"rom_deg=(fe {r.fe:.1f}, aa {r.aa:.1f}, ps {r.ps:.1f}), "
+                f"rms_mm={self.rms_mm:.3f}, {self.objective.name} cost="
+                f"{self.objective.value:.5g})")
+
+
+def _float(v: Any) -> float:
+    """A JSON number back to float (NaN and infinities are written as null)."""
+    return float("nan") if v is None else float(v)

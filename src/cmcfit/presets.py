@@ -67,6 +67,16 @@ class AxisReference:
             "aa_axis": [float(x) for x in self.aa_thumb],
         }
 
+    @classmethod
+    def from_dict(cls, data: dict) -> AxisReference:
+        """Inverse of :meth:`to_dict`; the written directions are kept bit for bit."""
+        fe = np.asarray(data["fe_axis"], dtype=float)
+        aa = np.asarray(data["aa_axis"], dtype=float)
+        ref = cls(fe_hand=fe, aa_thumb=aa, name=str(data["name"]))
+        object.__setattr__(ref, "fe_hand", fe)  # already unit: no second normalisation
+        object.__setattr__(ref, "aa_thumb", aa)
+        return ref
+
 
 #: Default reference of the standard protocol (see the module docstring).
 #: The numbers are the axes of :func:`cmcfit.simulate.nominal_hand` (skew 87°), rounded.

@@ -24,7 +24,7 @@ import time
 import zlib
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -35,8 +35,10 @@ from cmcfit.io.manifest import Manifest
 from cmcfit.io.markermap import MarkerMap
 from cmcfit.io.results import write_json
 from cmcfit.io.tables import write_table
-from cmcfit.model import SCHEMA
+from cmcfit.model import SCHEMA, FitResult
+from cmcfit.names import Method, SearchKind, Side
 from cmcfit.presets import COONEY
+from cmcfit.results import StudyRecord
 from cmcfit.stats import describe, fold_to_hemisphere, line_angle_deg, spherical_mean
 
 __all__ = [
@@ -75,12 +77,12 @@ class Task:
     """One hand fitted with one approach (picklable; runs in any worker)."""
 
     subject: str
-    side: str
-    method: str
+    side: Side
+    method: Method
     trials: tuple[str, ...]
     marker_map: MarkerMap
     weights: dict
-    search: str
+    search: SearchKind
     seed: int
 
     @property
@@ -126,19 +128,20 @@ def run_task(task: Task, trials: list | None = None) -> dict:
     """
     from cmcfit.api import fit_hand
     from cmcfit.fitting.costs import Weights
+    from cmcfit.fitting.search import SearchOptions
 
     t0 = time.perf_counter()
     try:
         result = fit_hand(trials or list(task.trials), side=task.side,
                           marker_map=task.marker_map, weights=Weights(**task.weights),
-                          search=task.search, seed=task.seed, method=task.method)
+                          options=SearchOptions(kind=task.search), seed=task.seed,
+                          method=task.method)
     except CmcfitError as exc:
         return {"ok": False, "error": str(exc), "task": task.name}
-    model = result.to_dict()
-    model["subject"] = task.subject
-    model["trials"] = [Path(t).name for t in task.trials]
-    model["study"] = {"fingerprint": task.fingerprint(), "seed": task.seed,
-                      "wall_s": time.perf_counter() - t0, "pid": os.getpid()}
+    record = StudyRecord(subject=task.subject, trials=tuple(Path(t).name for t in task.trials),
+                         fingerprint=task.fingerprint(), seed=task.seed,
+                         wall_s=time.perf_counter() - t0, pid=os.getpid())
+    model = replace(result, study=record, evaluation=None).to_dict()
     return {"ok": True, "model": model, "task": task.name}
 
 
@@ -303,47 +306,51 @@ def run_study(
 # ------------------------------------------------------------------------------------- tables
 
 
-def _load_models(manifest: Manifest, out: Path) -> list[dict]:
-    models = [_done_model(_model_path(out, t), t) for t in tasks_of(manifest)]
-    return [m for m in models if m is not None]
+def _load_models(manifest: Manifest, out: Path) -> list[FitResult]:
+    models = []
+    for t in tasks_of(manifest):
+        path = _model_path(out, t)
+        data = _done_model(path, t)
+        if data is not None:
+            models.append(FitResult.from_dict(data, source=str(path)))
+    return models
 
 
-def _vec(d: dict, key: str) -> np.ndarray:
-    return np.asarray(d[key], dtype=float)
-
-
-def hand_rows(models: list[dict]) -> list[dict]:
-    """One row per hand and approach (``hands.csv``)."""
+def hand_rows(models: list[FitResult]) -> list[dict]:
+    """One row per hand and approach (``hands.csv``); the models are of a study (with
+    :attr:`~cmcfit.model.FitResult.study`)."""
     rows = []
     for m in models:
-        fe, aa = _vec(m, "fe_axis"), _vec(m, "aa_axis")
-        row = {"subject": m["subject"], "side": m["side"], "method": m["method"],
+        jm = m.model
+        fe, aa = jm.fe_axis, jm.aa_axis
+        subject = m.study.subject if m.study is not None else ""
+        row = {"subject": subject, "side": jm.side, "method": jm.method,
                "fe_x": fe[0], "fe_y": fe[1], "fe_z": fe[2],
                "aa_x": aa[0], "aa_y": aa[1], "aa_z": aa[2],
-               "d_mm": m["d_mm"], "skew_deg": m["skew_deg"],
-               "rom_fe_deg": m["rom_deg"]["fe"], "rom_aa_deg": m["rom_deg"]["aa"],
-               "rom_ps_deg": m["rom_deg"]["ps"], "rms_mm": m["rms_mm"],
-               "rms_2dof_mm": m.get("rms_2dof_mm"), "cost_total": m["cost"]["total"],
-               "cost_ps": m["cost"]["ps"], "cost_rom": m["cost"]["rom"],
-               "cost_d": m["cost"]["d"], "n_samples": m["n_samples"],
-               "cv_choice": m["cross_validation"]["choice"] + 1}
-        reps = m["repetitions"]
+               "d_mm": jm.d_mm, "skew_deg": m.skew_deg,
+               "rom_fe_deg": m.rom_deg.fe, "rom_aa_deg": m.rom_deg.aa,
+               "rom_ps_deg": m.rom_deg.ps, "rms_mm": m.rms_mm,
+               "rms_2dof_mm": m.rms_2dof_mm, "cost_total": m.cost["total"],
+               "cost_ps": m.cost["ps"], "cost_rom": m.cost["rom"],
+               "cost_d": m.cost["d"], "n_samples": m.n_samples,
+               "cv_choice": m.cross_validation.choice + 1}
+        reps = m.repetitions
         for i, r in enumerate(reps[:2], start=1):
-            for k, v in zip("xyz", r["fe_axis"]):
+            for k, v in zip("xyz", r.fe_axis):
                 row[f"rep{i}_fe_{k}"] = v
-            for k, v in zip("xyz", r["aa_axis"]):
+            for k, v in zip("xyz", r.aa_axis):
                 row[f"rep{i}_aa_{k}"] = v
-            row[f"rep{i}_d_mm"] = r["d_mm"]
-            row[f"rep{i}_skew_deg"] = r["skew_deg"]
-            row[f"rep{i}_cost_total"] = r["cost"]["total"]
+            row[f"rep{i}_d_mm"] = r.d_mm
+            row[f"rep{i}_skew_deg"] = r.skew_deg
+            row[f"rep{i}_cost_total"] = r.cost["total"]
         if len(reps) == 2:
             a, b = reps
-            row["diff_fe_deg"] = float(line_angle_deg(np.asarray(a["fe_axis"]),
-                                                      np.asarray(b["fe_axis"])))
-            row["diff_aa_deg"] = float(line_angle_deg(np.asarray(a["aa_axis"]),
-                                                      np.asarray(b["aa_axis"])))
-            row["diff_skew_deg"] = abs(a["skew_deg"] - b["skew_deg"])
-            row["diff_d_mm"] = abs(a["d_mm"] - b["d_mm"])
+            row["diff_fe_deg"] = float(line_angle_deg(np.asarray(a.fe_axis),
+                                                      np.asarray(b.fe_axis)))
+            row["diff_aa_deg"] = float(line_angle_deg(np.asarray(a.aa_axis),
+                                                      np.asarray(b.aa_axis)))
+            row["diff_skew_deg"] = abs(a.skew_deg - b.skew_deg)
+            row["diff_d_mm"] = abs(a.d_mm - b.d_mm)
         rows.append(row)
     return rows
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -12,18 +13,19 @@ from cmcfit.fitting.costs import Evaluation, Weights, evaluate
 from cmcfit.fitting.kernels import cost_terms, costs_of
 from cmcfit.fitting.locate import residuals
 from cmcfit.fitting.motion import RelativeMotion, concatenate
-from cmcfit.fitting.search import (
-    GLOBAL_GRID,
-    GLOBAL_POLISH,
-    GLOBAL_SUBSAMPLE,
-    METHODS,
-    SearchResult,
-    search_axes,
-)
+from cmcfit.fitting.search import SearchOptions, SearchResult, search_axes
 from cmcfit.model import FitResult, JointModel
+from cmcfit.names import METHODS, SIDES, Method, Side
 from cmcfit.presets import COONEY, DEFAULT, AxisReference
+from cmcfit.results import (
+    CrossValidation,
+    Objective,
+    RangeOfMotion,
+    RepetitionFit,
+    SearchDiagnostics,
+)
 
-__all__ = ["fit_hand", "signed_evaluation"]
+__all__ = ["fit_hand", "hand_seed", "repetition_seeds", "signed_evaluation"]
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +37,7 @@ def signed_evaluation(
     reference: AxisReference = DEFAULT,
     weights: Weights | None = None,
 ) -> Evaluation:
-    """Evaluate axes after signing them into the reference hemispheres (design.md §2)."""
+    """Evaluate axes after signing them into the reference hemispheres (docs/method.md, "Conventions")."""
     zh = np.asarray(zh, dtype=float)
     zt = np.asarray(zt, dtype=float)
     zh = zh if zh @ reference.fe_hand >= 0 else -zh
@@ -43,23 +45,22 @@ def signed_evaluation(
     return evaluate(motion, zh, zt, weights)
 
 
-def _optimizer_summary(search: str, restarts: int, seed: int, fits: list[SearchResult]) -> dict:
-    out: dict = {
-        "search": search,
-        "seed": int(seed),
-        "evaluations": int(sum(s.n_evals for s in fits)),
-        "restarts_agreeing": [s.n_agree for s in fits],
-        "basins_within_1pct": [s.n_basins for s in fits],
-    }
-    if search == "none":
-        out.update(restarts=0)
-    elif search == "paper":
-        out.update(restarts=restarts, tol_x=1e-4, tol_f=1e-4, max_evals=200 * 4)
-    else:
-        out.update(restarts=GLOBAL_POLISH, grid_per_axis=GLOBAL_GRID,
-                   coarse_candidates=[s.n_coarse for s in fits],
-                   coarse_samples=GLOBAL_SUBSAMPLE, tol_x=1e-6, tol_f=1e-9, max_evals=2000)
-    return out
+def hand_seed(seed: int | np.random.Generator) -> int:
+    """The integer seed of a fit: ``seed`` itself, or one draw from a Generator.
+
+    A :class:`numpy.random.Generator` gives ``int(seed.integers(2**63))`` (one draw, so the
+    Generator advances and the same Generator state gives the same fit).
+    """
+    if isinstance(seed, np.random.Generator):
+        return int(seed.integers(2**63))
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"Expected `seed` an int or a numpy Generator, got {type(seed).__name__}")
+    return int(seed)
+
+
+def repetition_seeds(seed: int, n: int) -> list[int]:
+    """Seeds of the searches of repetitions 0..n-1: the seed sequence (seed, i), one word each."""
+    return [int(np.random.SeedSequence([seed, i]).generate_state(1)[0]) for i in range(n)]
 
 
 def _cost_of(method: str, motion: RelativeMotion, zh, zt, w: Weights) -> float:
@@ -68,19 +69,66 @@ def _cost_of(method: str, motion: RelativeMotion, zh, zt, w: Weights) -> float:
     return float(costs_of(motion, np.concatenate([zh, zt])[None], w, method)[0])
 
 
+@dataclass(frozen=True)
+class _Measured:
+    """Every number a fit reports about one pair of axes on one data set."""
+
+    ev: Evaluation
+    rms_mm: float
+    rms_2dof_mm: float
+    objective: float
+
+
+def _measure(motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, reference: AxisReference,
+             w: Weights, objective: str, *, whole: bool) -> _Measured:
+    """The one evaluation path of a fit's result: axes signed into the reference hemispheres,
+    angles, locations and anatomy terms (numpy); with ``whole`` (the final model), also the
+    explicit-residual RMS, the 2-DOF RMS and the objective by the kernel. A repetition reports
+    the normal-equation RMS of its location solve instead (``whole=False``)."""
+    ev = signed_evaluation(motion, zh, zt, reference, w)
+    if not whole:
+        return _Measured(ev, ev.rms_mm, float("nan"), float("nan"))
+    res = residuals(motion, ev.R_h, ev.theta[:, 0], ev.loc)
+    rms = float(np.sqrt(np.sum(res**2) / (3 * motion.n)))
+    sse2 = cost_terms(motion, ev.zh, ev.zt, w, two_dof=True)["sse_2dof"]
+    rms2 = float(np.sqrt(max(sse2, 0.0) / (3 * motion.n)))
+    return _Measured(ev, rms, rms2, _cost_of(objective, motion, ev.zh, ev.zt, w))
+
+
+def _repetition(m: RelativeMotion, s: SearchResult, measured: _Measured) -> RepetitionFit:
+    ev = measured.ev
+    return RepetitionFit(
+        source=m.source,
+        n_samples=m.n,
+        n_dropped=m.n_dropped,
+        fe_axis=tuple(float(v) for v in ev.zh),
+        aa_axis=tuple(float(v) for v in ev.zt),
+        d_mm=float(ev.loc.d_physical),
+        skew_deg=float(np.rad2deg(ev.theta[:, 1].mean())),
+        cost={k: float(v) for k, v in ev.terms.items()},
+        search_cost=float(s.cost),
+        rms_mm=float(measured.rms_mm),
+        seed=int(s.seed),
+        evaluations=int(s.n_evals),
+        restarts_agreeing=int(s.n_agree),
+        basins_within_1pct=int(s.n_basins),
+        search_time_s=float(s.elapsed_s),
+        restarts=tuple(s.restarts),
+    )
+
+
 def fit_hand(
     motions: list[RelativeMotion],
     *,
-    side: str = "right",
-    method: str = "anatomy",
+    side: Side = "right",
+    method: Method = "anatomy",
     weights: Weights | None = None,
     reference: AxisReference = DEFAULT,
-    search: str = "global",
-    restarts: int = 10,
-    seed: int = 0,
+    options: SearchOptions | None = None,
+    seed: int | np.random.Generator = 0,
     constant_axes: AxisReference = COONEY,
 ) -> FitResult:
-    """Fit one hand from one or two repetitions (design.md §1, "Two repetitions").
+    """Fit one hand from one or two repetitions (docs/method.md, "Two repetitions").
 
     Each repetition is fitted alone; with two, each solution's cost is evaluated on the other
     repetition and the solution with the lower cross-validation cost is kept. The final angles,
@@ -99,12 +147,12 @@ def fit_hand(
     weights : Weights, optional
     reference : AxisReference
         Hemisphere centres of the search and of the reported axis signs.
-    search : {"global", "paper"}
-        See :func:`search_axes`.
-    restarts : int
-        Restarts of the ``paper`` search.
-    seed : int
-        Repetition i uses the seed sequence (seed, i).
+    options : SearchOptions, optional
+        The search (default ``SearchOptions()``, the ``global`` search); see :func:`search_axes`.
+    seed : int or numpy.random.Generator
+        An int ``s``: repetition i searches with the seed sequence (s, i)
+        (:func:`repetition_seeds`). A Generator: ``s`` is one draw from it (:func:`hand_seed`),
+        recorded as the fit's seed, so a fit is repeated exactly from that int.
     constant_axes : AxisReference
         The axes of the ``constant`` method (default: the Cooney et al. 1981 preset).
 
@@ -116,76 +164,56 @@ def fit_hand(
         raise ValueError(f"Expected `method` in {METHODS}, got {method!r}")
     if not 1 <= len(motions) <= 2:
         raise ValueError(f"Expected one or two repetitions, got {len(motions)}")
-    if side not in ("right", "left"):
+    if side not in SIDES:
         raise ValueError(f"Expected `side` 'right' or 'left', got {side!r}")
     w = weights or Weights()
+    opts = SearchOptions(kind="none") if method == "constant" else (options or SearchOptions())
+    base_seed = hand_seed(seed)
     t0 = time.perf_counter()
     fits = []
     objective = "anatomy" if method == "constant" else method
-    for i, m in enumerate(motions):
-        rep_seed = int(np.random.SeedSequence([seed, i]).generate_state(1)[0])
+    for m, rep_seed in zip(motions, repetition_seeds(base_seed, len(motions))):
         if method == "constant":
             fits.append(_constant_solution(m, constant_axes, w, rep_seed))
         else:
             fits.append(search_axes(m, method=method, weights=w, reference=reference,
-                                    search=search, restarts=restarts, seed=rep_seed))
-        log.info("%s: repetition %d cost %.6g (%d of %d restarts agree)", m.source, i + 1,
-                 fits[-1].cost, fits[-1].n_agree, len(fits[-1].restarts))
+                                    options=opts, seed=rep_seed))
+        log.info("%s: repetition %d cost %.6g (%d of %d restarts agree)", m.source,
+                 len(fits), fits[-1].cost, fits[-1].n_agree, len(fits[-1].restarts))
     n = len(motions)
     cv = np.array([[_cost_of(objective, motions[j], s.zh, s.zt, w) for j in range(n)]
                    for s in fits])
     choice = int(np.argmin([cv[i, 1 - i] for i in range(2)])) if n == 2 else 0
     everything = concatenate(list(motions))
-    final = signed_evaluation(everything, fits[choice].zh, fits[choice].zt, reference, w)
-    res = residuals(everything, final.R_h, final.theta[:, 0], final.loc)
-    rms = float(np.sqrt(np.sum(res**2) / (3 * everything.n)))
-    sse2 = cost_terms(everything, final.zh, final.zt, w, two_dof=True)["sse_2dof"]
-    rms2 = float(np.sqrt(max(sse2, 0.0) / (3 * everything.n)))
-    model = JointModel.from_evaluation(final, side=side, mirrored=everything.mirrored,
+    final = _measure(everything, fits[choice].zh, fits[choice].zt, reference, w, objective,
+                     whole=True)
+    ev = final.ev
+    model = JointModel.from_evaluation(ev, side=side, mirrored=everything.mirrored,
                                        method=method)
-    reps = []
-    for i, (m, s) in enumerate(zip(motions, fits)):
-        ev = signed_evaluation(m, s.zh, s.zt, reference, w)
-        reps.append({
-            "source": m.source,
-            "n_samples": m.n,
-            "n_dropped": m.n_dropped,
-            "fe_axis": [float(v) for v in ev.zh],
-            "aa_axis": [float(v) for v in ev.zt],
-            "d_mm": ev.loc.d_physical,
-            "skew_deg": float(np.rad2deg(ev.theta[:, 1].mean())),
-            "cost": {k: float(v) for k, v in ev.terms.items()},
-            "search_cost": s.cost,
-            "rms_mm": ev.rms_mm,
-            "seed": s.seed,
-            "evaluations": s.n_evals,
-            "restarts_agreeing": s.n_agree,
-            "basins_within_1pct": s.n_basins,
-            "search_time_s": s.elapsed_s,
-            "restarts": [r.to_dict() for r in s.restarts],
-        })
+    reps = tuple(_repetition(m, s, _measure(m, s.zh, s.zt, reference, w, objective, whole=False))
+                 for m, s in zip(motions, fits))
     return FitResult(
         model=model,
-        evaluation=final,
-        rms_mm=rms,
+        rms_mm=final.rms_mm,
+        rms_2dof_mm=final.rms_2dof_mm,
+        skew_deg=float(np.rad2deg(ev.theta[:, 1].mean())),
+        rom_deg=RangeOfMotion.of(ev.theta),
+        cost={k: float(v) for k, v in ev.terms.items()},
+        objective=Objective(name=objective, value=final.objective),
         weights=w,
         reference=reference,
         n_samples=everything.n,
         n_dropped=sum(m.n_dropped for m in motions),
-        optimizer=_optimizer_summary("none" if method == "constant" else search, restarts, seed,
-                                     fits),
+        optimizer=SearchDiagnostics(
+            options=opts, seed=base_seed, evaluations=int(sum(s.n_evals for s in fits)),
+            restarts_agreeing=tuple(s.n_agree for s in fits),
+            basins_within_1pct=tuple(s.n_basins for s in fits),
+            coarse_candidates=tuple(s.n_coarse for s in fits) if opts.kind == "global" else ()),
         repetitions=reps,
-        cross_validation={
-            "cost": cv.tolist(),
-            "rows": "solution of repetition i",
-            "columns": "cost on repetition j",
-            "choice": choice,
-            "cost_function": objective,
-        },
-        rms_2dof_mm=rms2,
-        objective={"name": objective, "value": _cost_of(objective, everything, final.zh,
-                                                        final.zt, w)},
+        cross_validation=CrossValidation(cost=tuple(tuple(float(v) for v in row) for row in cv),
+                                         choice=choice, cost_function=objective),
         elapsed_s=time.perf_counter() - t0,
+        evaluation=ev,
     )
 
 

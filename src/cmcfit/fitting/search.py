@@ -21,22 +21,25 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.optimize import minimize
 
 from cmcfit.errors import FitError
-from cmcfit.fitting.costs import COSTS, Weights
-from cmcfit.fitting.kernels import TiltObjective
-from cmcfit.fitting.motion import RelativeMotion
 from cmcfit.joint import rotation_with_z
+from cmcfit.names import BAD_COST, METHODS, OBJECTIVES, SEARCHES, Objective, SearchKind
 from cmcfit.presets import DEFAULT, AxisReference
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cmcfit.fitting.costs import Weights
+    from cmcfit.fitting.motion import RelativeMotion
 
 __all__ = [
     "AGREE_TOL",
     "METHODS",
     "SEARCHES",
     "Restart",
+    "SearchOptions",
     "SearchResult",
     "axis_to_tilt",
     "hemisphere_tilts",
@@ -48,7 +51,6 @@ log = logging.getLogger(__name__)
 
 #: Two restarts "agree" when their costs differ by at most this much.
 AGREE_TOL = 1e-6
-_BAD = 1e10
 
 
 def tilt_to_axis(tilt: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
@@ -108,6 +110,18 @@ class Restart:
             "converged": bool(self.converged),
         }
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Restart:
+        """Inverse of :meth:`to_dict`."""
+        return cls(start=np.asarray(data["start"], dtype=float),
+                   tilt=np.asarray(data["tilt"], dtype=float), cost=_float(data["cost"]),
+                   n_evals=int(data["evaluations"]), converged=bool(data["converged"]))
+
+
+def _float(v: Any) -> float:
+    """A JSON number back to float (a model file writes NaN and infinities as null)."""
+    return float("nan") if v is None else float(v)
+
 
 @dataclass(frozen=True)
 class SearchResult:
@@ -155,6 +169,8 @@ def _disc(rng: np.random.Generator) -> np.ndarray:
 
 
 def _nelder_mead(f, x0, *, tol_x, tol_f, max_evals, step=None):
+    from scipy.optimize import minimize  # ~0.2 s to import: paid by a fit, not by `import cmcfit`
+
     options = {"xatol": tol_x, "fatol": tol_f, "maxiter": max_evals, "maxfev": max_evals}
     if step is not None:
         options["initial_simplex"] = np.vstack([x0, x0 + step * np.eye(len(x0))])
@@ -268,24 +284,103 @@ def _basins(runs: list[Restart], best: float, R_ref_h, R_ref_t, rel: float = 0.0
     return len(_apart(tilts, range(len(good)), R_ref_h, R_ref_t, BASIN_ANGLE))
 
 
-SEARCHES = ("global", "paper")
+@dataclass(frozen=True)
+class SearchOptions:
+    """How the axis directions are searched: the one record of it, run and written as is.
 
-#: The four ways to find the axes (Chang & Pollard 2008, §II-E and §III).
-METHODS = ("anatomy", "constant", "recon3", "recon2")
+    The model file's ``optimizer`` section is :meth:`to_dict` (with the search's diagnostics),
+    so what is written is what ran.
+
+    Parameters
+    ----------
+    kind : {"global", "paper", "none"}
+        ``global``: cover all axis pairs, polish the best distinct cells; ``paper``: random
+        Nelder–Mead restarts as published (Chang & Pollard 2008, §II-E); ``none``: no search (what
+        the ``constant`` method records).
+    restarts : int
+        Random restarts of the ``paper`` search (>= 1).
+    grid_per_axis : int
+        Directions per axis of the ``global`` covering (``grid_per_axis``² pairs).
+    coarse_samples : int
+        Most samples the covering is evaluated on (an even subsample).
+    polish : int
+        Distinct cells of the covering polished on all samples (``global``).
+    tol_x, tol_f : float, optional
+        Nelder–Mead tolerances (radians of tilt; cost). Default: 1e-4 and 1e-4 (``fminsearch``)
+        for ``paper``, 1e-6 and 1e-9 for ``global``.
+    max_evals : int, optional
+        Evaluations per Nelder–Mead run. Default: 200 · 4 (``fminsearch``) for ``paper``, 2000
+        for ``global``.
+
+    The defaults of ``tol_x``, ``tol_f`` and ``max_evals`` are filled in at construction from
+    ``kind``; :func:`dataclasses.replace` keeps them, so change ``kind`` by building anew.
+    """
+
+    kind: SearchKind = "global"
+    restarts: int = 10
+    grid_per_axis: int = GLOBAL_GRID
+    coarse_samples: int = GLOBAL_SUBSAMPLE
+    polish: int = GLOBAL_POLISH
+    tol_x: float | None = None
+    tol_f: float | None = None
+    max_evals: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in (*SEARCHES, "none"):
+            raise ValueError(f"Expected `search` in {SEARCHES}, got {self.kind!r}")
+        for name in ("restarts", "grid_per_axis", "coarse_samples", "polish"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"Expected `{name}` >= 1, got {getattr(self, name)}")
+        defaults = _TOLERANCES.get(self.kind)
+        if defaults is not None:
+            for name, value in zip(("tol_x", "tol_f", "max_evals"), defaults):
+                if getattr(self, name) is None:
+                    object.__setattr__(self, name, value)
+        for name in ("tol_x", "tol_f", "max_evals"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise ValueError(f"Expected `{name}` > 0, got {v}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The options that the search of this kind uses (model file ``optimizer`` keys)."""
+        if self.kind == "none":
+            return {"search": "none", "restarts": 0}
+        if self.kind == "paper":
+            return {"search": "paper", "restarts": int(self.restarts),
+                    "tol_x": float(self.tol_x or 0), "tol_f": float(self.tol_f or 0),
+                    "max_evals": int(self.max_evals or 0)}
+        return {"search": "global", "restarts": int(self.polish),
+                "grid_per_axis": int(self.grid_per_axis),
+                "coarse_samples": int(self.coarse_samples), "tol_x": float(self.tol_x or 0),
+                "tol_f": float(self.tol_f or 0), "max_evals": int(self.max_evals or 0)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SearchOptions:
+        """Inverse of :meth:`to_dict` (the keys another kind does not use get their defaults)."""
+        kind = data.get("search", "global")
+        if kind == "none":
+            return cls(kind="none")
+        common = {k: data[k] for k in ("tol_x", "tol_f", "max_evals") if k in data}
+        if kind == "paper":
+            return cls(kind="paper", restarts=int(data.get("restarts", 10)), **common)
+        return cls(kind=kind, polish=int(data.get("restarts", GLOBAL_POLISH)),
+                   grid_per_axis=int(data.get("grid_per_axis", GLOBAL_GRID)),
+                   coarse_samples=int(data.get("coarse_samples", GLOBAL_SUBSAMPLE)), **common)
+
+
+#: Default (tol_x, tol_f, max_evals) of each search: ``fminsearch``'s for ``paper``.
+_TOLERANCES: dict[str, tuple[float, float, int]] = {"paper": (1e-4, 1e-4, 200 * 4),
+                                                     "global": (1e-6, 1e-9, 2000)}
 
 
 def search_axes(
     motion: RelativeMotion,
     *,
-    method: str = "anatomy",
+    method: Objective = "anatomy",
     weights: Weights | None = None,
     reference: AxisReference = DEFAULT,
-    search: str = "global",
-    restarts: int = 10,
+    options: SearchOptions | None = None,
     seed: int = 0,
-    tol_x: float = 1e-4,
-    tol_f: float = 1e-4,
-    max_evals: int | None = None,
 ) -> SearchResult:
     """Find the axis pair that minimises a cost on one data set.
 
@@ -293,39 +388,35 @@ def search_axes(
     ----------
     motion : RelativeMotion
         Prepared data.
-    method : str
+    method : {"anatomy", "recon3", "recon2"}
         Cost name, a key of :data:`cmcfit.fitting.costs.COSTS`.
     weights : Weights, optional
         Anatomy cost weights.
     reference : AxisReference
         Hemisphere centres of the restarts and of the covering.
-    search : {"global", "paper"}
-        ``paper``: ``restarts`` random Nelder–Mead restarts from one hemisphere with
-        ``fminsearch`` tolerances (``tol_x``, ``tol_f``), as published. ``global``: the cost of
-        ``GLOBAL_GRID``² axis pairs covering both hemispheres is evaluated in one batch on a
-        subsample of at most ``GLOBAL_SUBSAMPLE`` samples; the ``GLOBAL_POLISH`` best distinct
-        cells are polished by Nelder–Mead on all samples (tolerances 1e-6 / 1e-9); ``restarts``
-        is not used.
-    restarts : int
-        Number of random restarts of the ``paper`` search (>= 1).
+    options : SearchOptions, optional
+        Which search and its settings (default ``SearchOptions()``, the ``global`` search).
+        ``paper``: ``options.restarts`` random Nelder–Mead restarts from one hemisphere with
+        ``fminsearch`` tolerances, as published. ``global``: the cost of
+        ``options.grid_per_axis``² axis pairs covering both hemispheres is evaluated in one batch
+        on a subsample of at most ``options.coarse_samples`` samples; the ``options.polish`` best
+        distinct cells are polished by Nelder–Mead on all samples.
     seed : int
         Seed of the restart draws (``paper``) or of the covering's placement (``global``); the
         same seed gives the same result bit for bit.
-    tol_x, tol_f : float
-        Nelder–Mead tolerances of the ``paper`` search (radians of tilt, cost).
-    max_evals : int, optional
-        Evaluations per Nelder–Mead run (default 200 · 4 for ``paper``, 2000 for ``global``).
 
     Returns
     -------
     SearchResult
     """
-    if method not in COSTS:
-        raise ValueError(f"Expected `method` in {sorted(COSTS)}, got {method!r}")
-    if search not in SEARCHES:
-        raise ValueError(f"Expected `search` in {SEARCHES}, got {search!r}")
-    if restarts < 1:
-        raise ValueError(f"Expected `restarts` >= 1, got {restarts}")
+    from cmcfit.fitting.costs import Weights
+    from cmcfit.fitting.kernels import TiltObjective
+
+    if method not in OBJECTIVES:
+        raise ValueError(f"Expected `method` in {OBJECTIVES}, got {method!r}")
+    opts = options or SearchOptions()
+    if opts.kind not in SEARCHES:
+        raise ValueError(f"Expected `search` in {SEARCHES}, got {opts.kind!r}")
     w = weights or Weights()
     t0 = time.perf_counter()
     R_ref_h = rotation_with_z(reference.fe_hand)
@@ -333,17 +424,18 @@ def search_axes(
     f = TiltObjective(motion, R_ref_h, R_ref_t, w, method)
     rng = np.random.default_rng(seed)
     n_coarse = 0
-    if search == "paper":
-        runs = _paper_search(f, rng, restarts=restarts, tol_x=tol_x, tol_f=tol_f,
-                             max_evals=max_evals or 200 * 4)
+    if opts.kind == "paper":
+        runs = _paper_search(f, rng, restarts=opts.restarts, tol_x=opts.tol_x, tol_f=opts.tol_f,
+                             max_evals=opts.max_evals)
     else:
-        coarse = TiltObjective(motion.subsample(GLOBAL_SUBSAMPLE), R_ref_h, R_ref_t, w, method)
-        runs, n_coarse = _global_search(f, coarse, rng, R_ref_h, R_ref_t, grid=GLOBAL_GRID,
-                                        polish=GLOBAL_POLISH, tol_x=1e-6, tol_f=1e-9,
-                                        max_evals=max_evals or 2000)
+        coarse = TiltObjective(motion.subsample(opts.coarse_samples), R_ref_h, R_ref_t, w, method)
+        runs, n_coarse = _global_search(f, coarse, rng, R_ref_h, R_ref_t,
+                                        grid=opts.grid_per_axis, polish=opts.polish,
+                                        tol_x=opts.tol_x, tol_f=opts.tol_f,
+                                        max_evals=opts.max_evals)
     costs = np.array([r.cost for r in runs])
     best = runs[int(np.argmin(costs))]
-    if not np.isfinite(best.cost) or best.cost >= _BAD:
+    if not np.isfinite(best.cost) or best.cost >= BAD_COST:
         raise FitError(motion.source, "no candidate axes gave a finite cost (degenerate motion)")
     return SearchResult(
         zh=tilt_to_axis(best.tilt[:2], R_ref_h),
@@ -352,11 +444,9 @@ def search_axes(
         restarts=tuple(runs),
         n_evals=int(f.n_evals),
         n_agree=int(np.sum(costs <= best.cost + AGREE_TOL)),
-        search=search,
+        search=opts.kind,
         seed=int(seed),
         n_coarse=n_coarse,
         n_basins=_basins(runs, best.cost, R_ref_h, R_ref_t),
         elapsed_s=time.perf_counter() - t0,
     )
-
-

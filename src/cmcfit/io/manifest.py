@@ -25,16 +25,17 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from cmcfit.errors import InputError
 from cmcfit.io import atomic_write_bytes, read_input_text
 from cmcfit.io.markermap import MarkerMap, resolve_map
+from cmcfit.names import SEARCHES, SIDES, STUDY_METHODS, Method, SearchKind, Side
 
 __all__ = ["METHODS", "HandSpec", "Manifest", "read_manifest", "write_manifest"]
 
 #: Approaches a study can run, in the order the tables list them.
-METHODS = ("constant", "anatomy", "recon3", "recon2")
+METHODS: tuple[Method, ...] = STUDY_METHODS
 _WEIGHT_KEYS = ("sigma_ps_deg", "mu_d_mm", "sigma_d_mm")
 
 
@@ -52,7 +53,7 @@ class HandSpec:
     """
 
     subject: str
-    side: str
+    side: Side
     trials: tuple[Path, ...]
     marker_map: MarkerMap
 
@@ -68,9 +69,9 @@ class Manifest:
 
     path: Path
     hands: tuple[HandSpec, ...]
-    methods: tuple[str, ...] = METHODS
+    methods: tuple[Method, ...] = METHODS
     weights: dict[str, float] = field(default_factory=dict)
-    search: str = "global"
+    search: SearchKind = "global"
     seed: int = 0
 
 
@@ -124,7 +125,7 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
         _expect(isinstance(v, (int, float)) and not isinstance(v, bool), src,
                 f"defaults.weights.{k} must be a number, got {v!r}")
     search = defaults.get("search", "global")
-    _expect(search in ("global", "paper"), src,
+    _expect(search in SEARCHES, src,
             f"defaults.search must be 'global' or 'paper', got {search!r}")
     seed = defaults.get("seed", 0)
     _expect(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0, src,
@@ -148,7 +149,7 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
         _expect(all(c.isalnum() or c in "-_." for c in subject), where,
                 f"subject {subject!r} may hold only letters, digits, '-', '_' and '.'")
         side = h.get("side")
-        _expect(side in ("right", "left"), where, f"side must be 'right' or 'left', got {side!r}")
+        _expect(side in SIDES, where, f"side must be 'right' or 'left', got {side!r}")
         trials = h.get("trials")
         _expect(isinstance(trials, list) and 1 <= len(trials) <= 2
                 and all(isinstance(t, str) for t in trials), where,
@@ -163,7 +164,7 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
         else:
             mm = MarkerMap.default()
         paths = tuple((base / t) if not Path(t).is_absolute() else Path(t) for t in trials)
-        hands.append(HandSpec(subject=subject, side=side, trials=paths, marker_map=mm))
+        hands.append(HandSpec(subject=subject, side=cast(Side, side), trials=paths, marker_map=mm))
     return Manifest(path=path, hands=tuple(hands), methods=methods,
                     weights={k: float(v) for k, v in weights.items()}, search=search, seed=seed)
 
@@ -180,7 +181,7 @@ def write_manifest(
     path: str | os.PathLike,
     hands: list[dict],
     *,
-    methods: tuple[str, ...] = METHODS,
+    methods: tuple[Method, ...] = METHODS,
     comment: str = "",
 ) -> None:
     """Write a ``study.toml`` (atomically).

@@ -24,7 +24,7 @@ import json
 import logging
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +35,7 @@ from cmcfit.fitting.motion import relative_motion
 from cmcfit.io import MarkerMap, Trial, read_trial
 from cmcfit.io.results import read_json
 from cmcfit.joint import dh_rotation
-from cmcfit.model import JointModel
+from cmcfit.model import FitResult, JointModel
 from cmcfit.stats import fold_to_hemisphere, line_angle_deg, spherical_mean
 
 __all__ = [
@@ -210,41 +210,41 @@ def _hull(fe: np.ndarray, aa: np.ndarray) -> list:
     return [_r(pts[v, 0], 1), _r(pts[v, 1], 1)]
 
 
-def _model_numbers(method: str, m: dict, truth: dict | None) -> list:
-    row = [method, _r(m["fe_axis"], 3), _r(m["aa_axis"], 3), m["d_mm"], m["skew_deg"],
-           m["rom_deg"]["fe"], m["rom_deg"]["aa"], m["rom_deg"]["ps"], m.get("rms_mm"),
-           m.get("rms_2dof_mm"), m.get("cost", {}).get("total"), m.get("n_samples")]
+def _as_result(m: FitResult | dict, source: str) -> FitResult:
+    """A model as a :class:`~cmcfit.model.FitResult` (a model-file dictionary is read)."""
+    return m if isinstance(m, FitResult) else FitResult.from_dict(m, source=source)
+
+
+def _model_numbers(method: str, m: FitResult, truth: dict | None) -> list:
+    jm, rom = m.model, m.rom_deg
+    row = [method, _r(jm.fe_axis, 3), _r(jm.aa_axis, 3), jm.d_mm, m.skew_deg,
+           rom.fe, rom.aa, rom.ps, m.rms_mm, m.rms_2dof_mm, m.cost.get("total"), m.n_samples]
     if truth is not None:
-        row += [float(line_angle_deg(_vec(m, "fe_axis"), _vec(truth, "fe_axis"))),
-                float(line_angle_deg(_vec(m, "aa_axis"), _vec(truth, "aa_axis")))]
+        row += [float(line_angle_deg(jm.fe_axis, _vec(truth, "fe_axis"))),
+                float(line_angle_deg(jm.aa_axis, _vec(truth, "aa_axis")))]
     return _r(row, 4)
 
 
-def _agreement(method: str, m: dict) -> list | None:
-    reps = m.get("repetitions") or []
-    if len(reps) != 2:
+def _agreement(method: str, m: FitResult) -> list | None:
+    if len(m.repetitions) != 2:
         return None
-    a, b = reps
+    a, b = m.repetitions
     return _r([method,
-               float(line_angle_deg(np.asarray(a["fe_axis"]), np.asarray(b["fe_axis"]))),
-               float(line_angle_deg(np.asarray(a["aa_axis"]), np.asarray(b["aa_axis"]))),
-               a["d_mm"], b["d_mm"], a["skew_deg"], b["skew_deg"],
-               a["cost"]["total"], b["cost"]["total"]], 4)
+               float(line_angle_deg(np.asarray(a.fe_axis), np.asarray(b.fe_axis))),
+               float(line_angle_deg(np.asarray(a.aa_axis), np.asarray(b.aa_axis))),
+               a.d_mm, b.d_mm, a.skew_deg, b.skew_deg, a.cost["total"], b.cost["total"]], 4)
 
 
-def _diagnostics(method: str, m: dict) -> tuple[list, list, dict]:
-    opt = m.get("optimizer", {})
-    reps = m.get("repetitions") or []
-    costs = [[r["cost"] for r in rep.get("restarts", [])] for rep in reps]
-    agree = " / ".join(f"{rep.get('restarts_agreeing', 0)} of {len(rep['restarts'])}"
-                       for rep in reps if rep.get("restarts"))
-    cv = m.get("cross_validation") or {}
-    row = _r([method, opt.get("search", ""), opt.get("evaluations"), agree or "–",
-              " / ".join(str(b) for b in opt.get("basins_within_1pct", [])) or "–",
-              (cv.get("choice", 0) + 1) if cv.get("cost") else None,
-              m.get("elapsed_s")], 4)
-    return row, _r(costs, 6), {"cost": _r(cv.get("cost"), 6), "choice": cv.get("choice"),
-                               "function": cv.get("cost_function", method)}
+def _diagnostics(method: str, m: FitResult) -> tuple[list, list, dict]:
+    opt, reps, cv = m.optimizer, m.repetitions, m.cross_validation
+    costs = [[r.cost for r in rep.restarts] for rep in reps]
+    agree = " / ".join(f"{rep.restarts_agreeing} of {len(rep.restarts)}"
+                       for rep in reps if rep.restarts)
+    row = _r([method, opt.search, opt.evaluations, agree or "–",
+              " / ".join(str(b) for b in opt.basins_within_1pct) or "–",
+              (cv.choice + 1) if cv.cost else None, m.elapsed_s], 4)
+    return row, _r(costs, 6), {"cost": _r([list(r) for r in cv.cost], 6), "choice": cv.choice,
+                               "function": cv.cost_function}
 
 
 NUMBER_COLUMNS = [
@@ -273,7 +273,7 @@ DIAGNOSTIC_COLUMNS = [
 
 
 def hand_data(
-    models: dict[str, dict],
+    models: Mapping[str, FitResult | dict],
     trials: Sequence[Trial | str | os.PathLike],
     marker_map: MarkerMap,
     *,
@@ -286,8 +286,8 @@ def hand_data(
 
     Parameters
     ----------
-    models : dict of str to dict
-        Approach → model-file dictionary (``FitResult.to_dict()``), all of the same hand.
+    models : dict of str to FitResult (or model-file dictionary)
+        Approach → fitted model, all of the same hand.
     trials : sequence of Trial or path
         The hand's repetitions, in order. A trial that cannot be read is left out with a note.
     marker_map : MarkerMap
@@ -320,12 +320,14 @@ def hand_data(
     """
     if not models:
         raise InputError(subject or None, "no models to report")
-    methods = list(models)
-    primary = "anatomy" if "anatomy" in models else methods[0]
-    first = models[primary]
-    side = side or first.get("side", "right")
-    mirrored = bool(first.get("mirrored", side == "left"))
-    jm = {k: JointModel.from_dict(v, source=f"{subject} {side} {k}") for k, v in models.items()}
+    results = {k: _as_result(v, f"{subject} {side or ''} {k}".strip())
+               for k, v in models.items()}
+    methods = list(results)
+    primary = "anatomy" if "anatomy" in results else methods[0]
+    first = results[primary]
+    side = side or first.model.side
+    mirrored = bool(first.model.mirrored)
+    jm = {k: v.model for k, v in results.items()}
     notes: list[str] = []
 
     measured = []
@@ -337,15 +339,15 @@ def hand_data(
             log.warning("report: %s", exc)
 
     columns = NUMBER_COLUMNS + (TRUTH_COLUMNS if truth is not None else [])
-    numbers = [_model_numbers(k, v, truth) for k, v in models.items()]
+    numbers = [_model_numbers(k, v, truth) for k, v in results.items()]
     if truth is not None:
         numbers.append(_r(["truth", _r(truth["fe_axis"], 3), _r(truth["aa_axis"], 3),
                            truth["d_mm"], truth["skew_deg"], truth["rom_deg"]["fe"],
                            truth["rom_deg"]["aa"], truth["rom_deg"]["ps"], None, None, None,
                            truth.get("n_samples"), 0.0, 0.0], 4))
-    agreement = [row for row in (_agreement(k, v) for k, v in models.items()) if row]
+    agreement = [row for row in (_agreement(k, v) for k, v in results.items()) if row]
     diag_rows, restarts, cv = [], {}, {}
-    for k, v in models.items():
+    for k, v in results.items():
         row, costs, matrix = _diagnostics(k, v)
         diag_rows.append(row)
         restarts[k] = costs
@@ -368,8 +370,8 @@ def hand_data(
         t2 = _full(keep, motion.p[:, 1, :])
         offset = t_start - float(t[0])
         clip = []
-        rep_info = (models[primary].get("repetitions") or [{}] * len(measured))
-        cond = rep_info[i].get("conditioning") if i < len(rep_info) else None
+        rep_info = first.repetitions
+        cond = rep_info[i].conditioning if i < len(rep_info) else None
         if cond and cond.get("kept"):
             a, b = cond["kept"]
             if a > 0:
@@ -389,11 +391,11 @@ def hand_data(
 
     geometry: dict[str, Any] = {"hand_markers": None, "thumb_markers": None, "axes": []}
     for k, m in jm.items():
-        ax = model_axes(m, models[k]["skew_deg"])
+        ax = model_axes(m, results[k].skew_deg)
         geometry["axes"].append({"method": k, "fe_point": _r(ax["fe_point"]),
                                  "fe_dir": _r(ax["fe_dir"], 4), "aa_point": _r(ax["aa_point"]),
                                  "aa_dir": _r(ax["aa_dir"], 4), "d_mm": _r(m.d_mm, 3)})
-    ref_R, ref_p = reference_pose(jm[primary], models[primary]["skew_deg"])
+    ref_R, ref_p = reference_pose(jm[primary], first.skew_deg)
     geometry["reference_R"] = _r(ref_R, 6)
     if measured:
         hand = np.mean([m["hand_markers"] for m in measured], axis=0)
@@ -412,8 +414,8 @@ def hand_data(
         "diagnostics": {"columns": DIAGNOSTIC_COLUMNS, "rows": diag_rows},
         "restarts": restarts, "cv": cv, "reps": reps, "envelope": envelope,
         "geometry": geometry, "notes": notes,
-        "summary": _r({"d_mm": first["d_mm"], "skew_deg": first["skew_deg"],
-                       "rom_deg": first["rom_deg"], "rms_mm": first.get("rms_mm")}, 2),
+        "summary": _r({"d_mm": first.model.d_mm, "skew_deg": first.skew_deg,
+                       "rom_deg": first.rom_deg.to_dict(), "rms_mm": first.rms_mm}, 2),
         "truth": None if truth is None else _r({
             "fe_axis": truth["fe_axis"], "aa_axis": truth["aa_axis"], "d_mm": truth["d_mm"],
             "skew_deg": truth["skew_deg"], "rom_deg": truth["rom_deg"]}, 4),
@@ -460,13 +462,14 @@ def _read_truth(manifest: Path) -> dict[str, dict]:
     return {f"{h['subject']}_{h['side']}": h for h in data.get("hands", [])}
 
 
-def truth_comparison(models: dict[str, dict[str, dict]], truth: dict[str, dict]) -> dict:
+def truth_comparison(models: Mapping[str, Mapping[str, FitResult]],
+                     truth: dict[str, dict]) -> dict:
     """Fitted against true models, per approach.
 
     Parameters
     ----------
     models : dict
-        Hand key → approach → model-file dictionary.
+        Hand key → approach → fitted model.
     truth : dict
         Hand key → true model (``truth.json`` entry).
 
@@ -484,12 +487,12 @@ def truth_comparison(models: dict[str, dict[str, dict]], truth: dict[str, dict])
             continue
         for method, m in by_method.items():
             per.setdefault(method, []).append({
-                "fe": float(line_angle_deg(_vec(m, "fe_axis"), _vec(t, "fe_axis"))),
-                "aa": float(line_angle_deg(_vec(m, "aa_axis"), _vec(t, "aa_axis"))),
-                "d": abs(m["d_mm"] - t["d_mm"]), "skew": abs(m["skew_deg"] - t["skew_deg"]),
-                "rfe": abs(m["rom_deg"]["fe"] - t["rom_deg"]["fe"]),
-                "raa": abs(m["rom_deg"]["aa"] - t["rom_deg"]["aa"]),
-                "rps": abs(m["rom_deg"]["ps"] - t["rom_deg"]["ps"]),
+                "fe": float(line_angle_deg(m.model.fe_axis, _vec(t, "fe_axis"))),
+                "aa": float(line_angle_deg(m.model.aa_axis, _vec(t, "aa_axis"))),
+                "d": abs(m.model.d_mm - t["d_mm"]), "skew": abs(m.skew_deg - t["skew_deg"]),
+                "rfe": abs(m.rom_deg.fe - t["rom_deg"]["fe"]),
+                "raa": abs(m.rom_deg.aa - t["rom_deg"]["aa"]),
+                "rps": abs(m.rom_deg.ps - t["rom_deg"]["ps"]),
             })
     columns = [{"name": "approach"}, {"name": "hands", "fmt": 0},
                {"name": "FE axis error, mean (deg)", "fmt": 1},
@@ -512,7 +515,7 @@ def truth_comparison(models: dict[str, dict[str, dict]], truth: dict[str, dict])
             "rows": rows}
 
 
-def _cohort(hands: list[dict], models: dict[str, dict[str, dict]], methods: list[str],
+def _cohort(hands: list[dict], models: dict[str, dict[str, FitResult]], methods: list[str],
             table2: dict | None) -> dict:
     """Mean axes per approach in the hand TCS, with cones, and the cohort's reference markers."""
     from scipy.spatial.transform import Rotation
@@ -532,13 +535,14 @@ def _cohort(hands: list[dict], models: dict[str, dict[str, dict]], methods: list
         sel = [(key, by[method]) for key, by in models.items() if method in by]
         if not sel:
             continue
-        jms = [JointModel.from_dict(m, source=key) for key, m in sel]
-        refs = [reference_pose(j, m["skew_deg"])[0] for j, (_, m) in zip(jms, sel)]
+        jms = [m.model for _, m in sel]
+        refs = [reference_pose(j, m.skew_deg)[0] for j, (_, m) in zip(jms, sel)]
         R_mean = Rotation.from_matrix(np.array(refs)).mean().as_matrix()
-        axes = [model_axes(j, m["skew_deg"]) for j, (_, m) in zip(jms, sel)]
+        axes = [model_axes(j, m.skew_deg) for j, (_, m) in zip(jms, sel)]
         for axis, ref in (("FE", COONEY.fe_hand), ("AA", COONEY.aa_thumb)):
             key = axis.lower()
-            vecs = fold_to_hemisphere(np.array([m[f"{key}_axis"] for _, m in sel]), ref)
+            vecs = fold_to_hemisphere(np.array([getattr(m.model, f"{key}_axis")
+                                                for _, m in sel]), ref)
             row = t2.get((method, axis))
             if row is not None and row.get("mean_x") is not None:
                 mean = np.array([row["mean_x"], row["mean_y"], row["mean_z"]], dtype=float)
@@ -613,16 +617,16 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
     methods = list(spec.get("methods", []))
     manifest = Path(spec.get("manifest", out / "study.toml"))
     truth = _read_truth(manifest)
-    models: dict[str, dict[str, dict]] = {}
+    models: dict[str, dict[str, FitResult]] = {}
     hands = []
-    all_models: list[dict] = []
+    all_models: list[FitResult] = []
     for h in spec.get("hands", []):
         key = f"{h['subject']}_{h['side']}"
         by_method = {}
         for method in methods:
             p = out / "models" / f"{key}_{method}.json"
             if p.is_file():
-                by_method[method] = read_json(p)
+                by_method[method] = FitResult.from_dict(read_json(p), source=str(p))
         if not by_method:
             log.warning("report: no model of %s in %s", key, out / "models")
             continue
@@ -692,11 +696,12 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
     }
 
 
-def single_hand_data(result_dict: dict, trials: Sequence[Trial | str | os.PathLike],
+def single_hand_data(result: FitResult | dict, trials: Sequence[Trial | str | os.PathLike],
                      marker_map: MarkerMap, *, side: str | None = None) -> dict:
     """The page data of one fitted hand (``cmcfit fit --report``); see :func:`study_data`."""
-    method = result_dict.get("method", "anatomy")
-    hand = hand_data({method: result_dict}, trials, marker_map, side=side)
+    result = _as_result(result, "the fitted hand")
+    method = result.model.method
+    hand = hand_data({method: result}, trials, marker_map, side=side)
     axes = [{"method": method, "axis": a, "n": 1,
              "point": hand["geometry"]["axes"][0][f"{a.lower()}_point"],
              "dir": hand["geometry"]["axes"][0][f"{a.lower()}_dir"], "half_angle_deg": 0.0,

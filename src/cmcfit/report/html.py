@@ -401,8 +401,7 @@ def write_hand_report(
     """
     t0 = time.perf_counter()
     page = Path(path)
-    model = result if isinstance(result, dict) else result.to_dict()
-    data = rdata.single_hand_data(model, list(trials), marker_map or MarkerMap.default(),
+    data = rdata.single_hand_data(result, list(trials), marker_map or MarkerMap.default(),
                                   side=side)
     figs = page.with_name(f"{page.stem}_figures") if figures else None
     return _write_page(data, page, figs, t0)

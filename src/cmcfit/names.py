@@ -1,0 +1,47 @@
+"""The names the package accepts, in one place: methods, objectives, searches, hand sides.
+
+Each is a :data:`typing.Literal` type (for signatures) and a tuple of its values (for checks,
+CLI choices and manifests), kept together so that they cannot drift apart.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, get_args
+
+__all__ = [
+    "BAD_COST",
+    "METHODS",
+    "OBJECTIVES",
+    "SEARCHES",
+    "SIDES",
+    "STUDY_METHODS",
+    "Method",
+    "Objective",
+    "SearchKind",
+    "Side",
+]
+
+#: How the axes of a hand are found (Chang & Pollard 2008, §II-E and §III): ``anatomy`` the
+#: anatomy cost; ``constant`` fixed in vitro axes; ``recon3`` / ``recon2`` the marker
+#: reconstruction RMS of the 3-DOF / 2-DOF model.
+Method = Literal["anatomy", "constant", "recon3", "recon2"]
+METHODS: tuple[Method, ...] = get_args(Method)
+
+#: The methods in the order a study runs and tabulates them (the constant baseline first).
+STUDY_METHODS: tuple[Method, ...] = ("constant", "anatomy", "recon3", "recon2")
+
+#: What a search minimises: every method but ``constant`` (which does not search).
+Objective = Literal["anatomy", "recon3", "recon2"]
+OBJECTIVES: tuple[Objective, ...] = get_args(Objective)
+
+#: The searches over the axis directions (:func:`cmcfit.fitting.search.search_axes`);
+#: ``none`` is what a ``constant`` fit records.
+SearchKind = Literal["global", "paper", "none"]
+SEARCHES: tuple[SearchKind, ...] = ("global", "paper")
+
+#: Hand sides; a left hand is mirrored into the right-hand frame.
+Side = Literal["right", "left"]
+SIDES: tuple[Side, ...] = get_args(Side)
+
+#: The cost that stands for "no valid value" (degenerate candidate), for the searches.
+BAD_COST = 1e10

@@ -1,0 +1,98 @@
+"""Plain-text summaries for the terminal: one fit, and a phantom cohort against its truth.
+
+The command line prints these lines as they are; nothing here prints or writes files.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from cmcfit.model import FitResult
+
+__all__ = ["fit_summary_lines", "truth_lines"]
+
+
+def _fmt_vec(v: np.ndarray) -> str:
+    return "[" + ", ".join(f"{x:+.4f}" for x in v) + "]"
+
+
+def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
+    """Human summary of a fit: axes, separation, skew, ranges, cost, search, warnings."""
+    from cmcfit.fitting.conditioning import describe  # light: numpy and fitting.motion only
+
+    m = result.model
+    rom = result.rom_deg
+    c = result.cost
+    where = "distal to" if m.d_mm >= 0 else "proximal to"
+    reps = result.repetitions
+    opt = result.optimizer
+    agree = ", ".join(f"{r.restarts_agreeing}/{len(r.restarts)}" for r in reps)
+    basins = ", ".join(str(b) for b in opt.basins_within_1pct)
+    lines = [
+        (f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} "
+         f"samples from {len(reps)} repetition(s), {result.n_dropped} dropped for missing "
+         "markers"),
+        f"  FE axis (hand TCS):  {_fmt_vec(m.fe_axis)}",
+        f"  AA axis (thumb TCS): {_fmt_vec(m.aa_axis)}",
+        f"  d = {m.d_mm:.2f} mm (AA axis {where} the FE axis), skew = {result.skew_deg:.1f} deg",
+        f"  RoM: FE {rom.fe:.1f} deg, AA {rom.aa:.1f} deg, PS {rom.ps:.1f} deg",
+        (f"  rms = {result.rms_mm:.3f} mm; cost = {c['total']:.4f} (ps {c['ps']:.4f}, "
+         f"rom {c['rom']:.4f}, d {c['d']:.4f})"),
+        f"  search: {opt.search}, {opt.evaluations} evaluations; best reached by {agree} "
+        f"runs; distinct basins within 1 %: {basins}"
+        + (f"; cross-validation kept repetition {result.cross_validation.choice + 1}"
+           if len(reps) == 2 else ""),
+        f"  time: {result.elapsed_s:.1f} s",
+    ]
+    notes: list[str] = []
+    for i, rep in enumerate(reps):
+        cond = rep.conditioning
+        if not cond:
+            continue
+        lines.append(f"  conditioning, repetition {i + 1}: {describe(cond)}")
+        notes.extend(f"  warning: repetition {i + 1}: {w}" for w in cond.get("warnings", ()))
+    return lines + notes
+
+
+def truth_lines(study_dir: Path, truth: dict, methods: Sequence[str]) -> list[str]:
+    """Every approach of a phantom study against the truth (mean over hands).
+
+    Parameters
+    ----------
+    study_dir : Path
+        Output folder of the study (``models/`` in it).
+    truth : dict
+        The phantom's ``truth.json`` (:func:`cmcfit.simulate.simulate_cohort`).
+    methods : sequence of str
+        Approaches, in the order of the lines.
+    """
+    from cmcfit.io.results import read_json
+    from cmcfit.report.data import truth_comparison
+
+    models: dict[str, dict[str, FitResult]] = {}
+    true = {f"{h['subject']}_{h['side']}": h for h in truth["hands"]}
+    for key in true:
+        for m in methods:
+            p = study_dir / "models" / f"{key}_{m}.json"
+            if p.is_file():
+                models.setdefault(key, {})[m] = FitResult.from_dict(read_json(p), source=str(p))
+    table = truth_comparison(models, true)
+    names = [c["name"] for c in table["columns"]]
+    ps_true = np.mean([h["rom_deg"]["ps"] for h in truth["hands"]])
+    lines = [(f"Against the truth ({len(true)} hands; mean over hands; true PS range "
+              f"{ps_true:.1f} deg):"),
+             (f"  {'approach':<9} {'FE axis':>8} {'AA axis':>8} {'|d err|':>8} "
+              f"{'|skew err|':>10} {'PS RoM':>7}"),
+             f"  {'':<9} {'deg':>8} {'deg':>8} {'mm':>8} {'deg':>10} {'deg':>7}"]
+    for cells in table["rows"]:
+        row = dict(zip(names, cells))
+        method = row["approach"]
+        ps = np.mean([by[method].rom_deg.ps for by in models.values() if method in by])
+        lines.append(f"  {method:<9} {row['FE axis error, mean (deg)']:8.1f} "
+                     f"{row['AA axis error, mean (deg)']:8.1f} "
+                     f"{row['|d error|, mean (mm)']:8.2f} "
+                     f"{row['|skew error|, mean (deg)']:10.1f} {ps:7.1f}")
+    return lines
