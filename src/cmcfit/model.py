@@ -79,6 +79,14 @@ class JointModel:
     mirrored: bool = False
     method: str = "anatomy"
 
+    def __eq__(self, other: object) -> bool:
+        """Equal models: the same model-file keys (arrays compared by value)."""
+        if not isinstance(other, JointModel):
+            return NotImplemented
+        return self.to_dict() == other.to_dict()
+
+    __hash__ = None  # type: ignore[assignment]
+
     @property
     def fe_axis(self) -> np.ndarray:
         """FE axis ``zh`` in the hand TCS, shape (3,)."""
@@ -311,6 +319,14 @@ class FitResult:
         except (TypeError, ValueError, AttributeError) as exc:
             raise InputError(source, f"malformed model file ({exc})") from None
 
+    def __eq__(self, other: object) -> bool:
+        """Equal results: the same model file, timings aside (arrays compared by value)."""
+        if not isinstance(other, FitResult):
+            return NotImplemented
+        return _without_timings(self.to_dict()) == _without_timings(other.to_dict())
+
+    __hash__ = None  # type: ignore[assignment]
+
     def __repr__(self) -> str:
         m = self.model
         reps = len(self.repetitions)
@@ -323,6 +339,17 @@ class FitResult:
                 f"rom_deg=(fe {r.fe:.1f}, aa {r.aa:.1f}, ps {r.ps:.1f}), "
                 f"rms_mm={self.rms_mm:.3f}, {self.objective.name} cost="
                 f"{self.objective.value:.5g})")
+
+
+_TIMINGS = frozenset({"elapsed_s", "search_time_s", "wall_s", "pid"})
+
+
+def _without_timings(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _without_timings(v) for k, v in obj.items() if k not in _TIMINGS}
+    if isinstance(obj, list):
+        return [_without_timings(v) for v in obj]
+    return obj
 
 
 def _float(v: Any) -> float:

@@ -1,0 +1,76 @@
+"""The numbers of the code before the typed-results restructuring, bit for bit
+(tests/data/golden/README.md), and model files read back into the objects that wrote them."""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+from pathlib import Path
+
+import pytest
+
+import cmcfit
+from cmcfit.model import FitResult
+from cmcfit.simulate import PhantomOptions
+
+GOLDEN = Path(__file__).parent / "data" / "golden"
+FILES = sorted(GOLDEN.glob("*.json"))
+#: Keys that are not results: wall times, the process, where the trials were.
+NOT_RESULTS = {"elapsed_s", "search_time_s", "source"}
+#: The 2-DOF RMS is a sum that the compiled kernel reassociates (fastmath): a kernel loaded
+#: from numba's cache and one compiled in the process may differ in the last bits.
+LAST_BITS = {"rms_2dof_mm"}
+
+
+def _strip(obj):
+    if isinstance(obj, dict):
+        return {k: _strip(v) for k, v in obj.items() if k not in NOT_RESULTS | LAST_BITS}
+    if isinstance(obj, list):
+        return [_strip(v) for v in obj]
+    return obj
+
+
+@cache
+def _phantom(tmp: Path) -> dict:
+    return cmcfit.simulate_cohort(tmp, n_subjects=1, seed=5,
+                                  options=PhantomOptions(n_samples=1200))
+
+
+@pytest.fixture(scope="module")
+def phantom(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("golden")
+    return tmp, {h["side"]: h for h in _phantom(tmp)["hands"]}
+
+
+def _case(path: Path) -> tuple[str, str, str]:
+    side, method, search = path.stem.split("_")
+    return side, method, search
+
+
+@pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
+def test_fit_equals_the_pre_change_code_bit_for_bit(path, phantom):
+    data, hands = phantom
+    side, method, search = _case(path)
+    hand = hands[side]
+    result = cmcfit.fit_hand([data / t for t in hand["trials"]],
+                             marker_map=data / f"protocol_{side}.toml", method=method,
+                             search=search, restarts=3, seed=11)
+    golden = json.loads(path.read_text())
+    new = json.loads(json.dumps(result.to_dict()))
+    assert list(new) == list(golden)  # same keys, same order
+    assert _strip(new) == _strip(golden)
+    assert new["rms_2dof_mm"] == pytest.approx(golden["rms_2dof_mm"], rel=1e-12)
+
+
+@pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
+def test_model_file_reads_back_into_the_same_object(path):
+    golden = json.loads(path.read_text())
+    result = FitResult.from_dict(golden, source=str(path))
+    assert result.to_dict() == golden
+    assert FitResult.from_dict(result.to_dict()) == result
+    assert result.optimizer.options.kind == golden["optimizer"]["search"]
+    assert [r.cost for r in result.repetitions[0].restarts] == \
+        [r["cost"] for r in golden["repetitions"][0]["restarts"]]
+    assert result.cross_validation.choice == golden["cross_validation"]["choice"]
+    assert len(repr(result)) < 1000
+    assert result.model.side in repr(result)
