@@ -13,10 +13,14 @@ import sys
 import time
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 import click
-import numpy as np
 
 from cmcfit.errors import CmcfitError
+
+if TYPE_CHECKING:  # pragma: no cover
+    import numpy as np
 
 log = logging.getLogger("cmcfit")
 _FORMAT = "%(levelname)s %(name)s: %(message)s"
@@ -48,6 +52,8 @@ _deferred = _DeferredHandler()
 def _vector(text: str | None, name: str) -> np.ndarray | None:
     if text is None:
         return None
+    import numpy as np
+
     try:
         v = np.array([float(x) for x in text.split(",")])
     except ValueError:
@@ -204,6 +210,8 @@ def angles(model, trial, map_, output) -> None:
     jm = load_model(model)
     ja = angles_api(jm, trial, marker_map=_map_spec(map_))
     ja.to_csv(output)
+    import numpy as np
+
     n_missing = int(np.sum(~np.isfinite(ja.theta[:, 0])))
     click.echo(f"{trial}: {ja.theta.shape[0]} samples ({n_missing} NaN for missing markers); "
                f"wrote {output}")
