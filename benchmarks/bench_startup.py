@@ -40,7 +40,7 @@ def main() -> None:
         out = Path(tmp)
         subprocess.run([py, "-m", "cmcfit", "simulate", str(out), "--samples", "4500"],
                        check=True, capture_output=True)
-        trial = sorted(out.glob("*_right_rep1.trc"))[0]
+        trial = min(out.glob("*_right_rep1.trc"))
         protocol = out / "protocol_right.toml"
         cases = {
             "python -c 'import cmcfit'": [py, "-c", "import cmcfit"],

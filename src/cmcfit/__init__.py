@@ -52,7 +52,34 @@ _EXPORTS = {
     "write_trial": "cmcfit.io",
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = [
+    "AxisReference",
+    "CmcfitError",
+    "ConditioningOptions",
+    "CrossValidation",
+    "FitError",
+    "FitResult",
+    "InputError",
+    "JointAngles",
+    "JointModel",
+    "MarkerMap",
+    "PhantomOptions",
+    "Prepared",
+    "RangeOfMotion",
+    "RepetitionFit",
+    "SearchDiagnostics",
+    "SearchOptions",
+    "Trial",
+    "Weights",
+    "angles",
+    "fit_hand",
+    "load_model",
+    "prepare",
+    "read_trial",
+    "save_model",
+    "simulate_cohort",
+    "write_trial",
+]
 
 if TYPE_CHECKING:  # pragma: no cover - what the lazy names are, for type checkers and IDEs
     from cmcfit.api import JointAngles, Prepared, angles, fit_hand, load_model, prepare, save_model
