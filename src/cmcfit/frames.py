@@ -1,6 +1,6 @@
 """Technical coordinate systems (TCS) from three markers, relative poses, and mirroring.
 
-Conventions (design.md §1–2): a TCS built from markers (P1, P2, P3) has origin P1,
+Conventions (docs/method.md §1, docs/conventions.md): a TCS built from markers (P1, P2, P3) has origin P1,
 ``x = unit(P2 - P1)``, ``z = unit(x × (P3 - P1))``, ``y = z × x``. The hand TCS comes from
 (H1, H2, H3) and the thumb TCS from (T1, T2, T3). Rotations are stored as matrices whose columns are
 the axes of the named frame expressed in the other: ``R_lab_hand[:, :, 0]`` is the hand x axis in
@@ -91,7 +91,7 @@ def relative_pose(
     Returns
     -------
     R_hand_thumb : ndarray, shape (n_samples, 3, 3)
-        ``Rm(k)`` of design.md §1.
+        ``Rm(k)`` of docs/method.md §1.
     p_hand : ndarray, shape (n_samples, 3)
         The thumb TCS origin in the hand TCS, ``pm(k)``, mm.
     """

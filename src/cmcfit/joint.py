@@ -1,7 +1,7 @@
 """The Denavit–Hartenberg model of the CMC joint: forward kinematics, angles, canonical reference.
 
 The measured pose of the thumb TCS in the hand TCS is modelled as ``Am(k) = Ah · Aj(k) · At``
-(design.md §1), with
+(docs/method.md §2), with
 
     Aj(k) = Rz(θ1) · Trans(0, d, 0) · Ry(θ2) · Rz(θ3),
     Rj = Rz(θ1) Ry(θ2) Rz(θ3),   pj = d · (−sin θ1, cos θ1, 0).

@@ -1,9 +1,9 @@
 """Reference axis directions: the constant in vitro axes, the search hemispheres, the signs.
 
 A reference gives one direction per axis: the FE axis in the hand TCS and the AA axis in the thumb
-TCS of the standard marker protocol (design.md §1, Fig. 1 of Chang & Pollard 2008). The search
+TCS of the standard marker protocol (docs/method.md §1, Fig. 1 of Chang & Pollard 2008). The search
 draws its restarts from the hemisphere around each, and the reported axes are signed into the same
-hemispheres, so that positive θ1 is flexion and positive θ3 abduction for every hand (design.md §2).
+hemispheres, so that positive θ1 is flexion and positive θ3 abduction for every hand (docs/conventions.md).
 
 ``COONEY`` is the constant-axis preset derived from Cooney et al. (1981): trapezium reference axes
 at 48° flexion, 38° abduction and 80° pronation relative to the 3rd metacarpal, converted to the

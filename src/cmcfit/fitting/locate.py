@@ -1,4 +1,4 @@
-"""Location parameters of the joint model by linear least squares (design.md §1 step 4).
+"""Location parameters of the joint model by linear least squares (docs/method.md §2, eqs. 14–16).
 
 For a candidate pair of axes, with the canonical ``Rh`` and θ1 known, every sample k and thumb
 marker i gives three linear equations

@@ -2,7 +2,7 @@
 
 :func:`relative_motion` turns the six protocol markers of a trial into what every cost evaluation
 needs: the measured orientations ``Rm(k)``, the three thumb markers in the hand TCS, and the O(N)
-sums of the location least squares that do not depend on the candidate axes (design.md §1 step 4).
+sums of the location least squares that do not depend on the candidate axes (docs/method.md §2).
 Everything here is computed once; the search only reads it.
 """
 
@@ -141,7 +141,7 @@ def relative_motion(
     markers : ndarray, shape (n_samples, 6, 3)
         H1, H2, H3, T1, T2, T3 in the lab frame, mm; NaN where missing.
     mirror : bool
-        Mirror the lab coordinates first (left hand, design.md §2).
+        Mirror the lab coordinates first (left hand, docs/conventions.md).
     source : str
         Name of the data for messages.
     min_samples : int

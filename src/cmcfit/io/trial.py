@@ -14,7 +14,7 @@ from cmcfit.errors import InputError
 
 __all__ = ["SEGMENT_MARKERS", "Trial", "label_list"]
 
-#: The six markers of the protocol, in the order the pipeline uses them (design.md §1).
+#: The six markers of the protocol, in the order the pipeline uses them (docs/method.md §1).
 SEGMENT_MARKERS: tuple[str, ...] = ("H1", "H2", "H3", "T1", "T2", "T3")
 
 
