@@ -601,7 +601,7 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
     InputError
         If the folder holds no ``study.json`` or no model of any hand.
     """
-    from cmcfit.study import (
+    from cmcfit.tables import (
         hand_rows,
         summary_rows,
         table2_axes,
