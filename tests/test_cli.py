@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from dataclasses import replace
@@ -156,14 +157,34 @@ def test_bad_input_one_line_error_exit_2(clean_trial, tmp_path, case):
     assert not list(tmp_path.glob(".model.json*"))
 
 
-def test_bad_options_exit_2(phantom_dir, tmp_path):
+@pytest.mark.parametrize(("args", "named"), [
+    (["--sigma-ps-deg", "0"], "--sigma-ps-deg"),
+    (["--sigma-d-mm", "-1"], "--sigma-d-mm"),
+    (["--static-speed-mm-s", "0"], "--static-speed-mm-s"),
+    (["--fe-reference", "1,2"], "--fe-reference"),
+    (["--constant-aa", "0,0,0"], "--constant-aa"),
+    (["--restarts", "0"], "--restarts"),
+    (["--search", "newton"], "--search"),
+    (["--map", "H9=X"], None),
+])
+def test_bad_option_exits_2_naming_the_option(phantom_dir, tmp_path, args, named):
     out, truth = phantom_dir
     trial = out / truth["hands"][0]["trials"][0]
-    for args in (["--sigma-ps-deg", "0"], ["--fe-reference", "1,2"], ["--map", "H9=X"]):
-        r = run("fit", trial, *args, "-o", tmp_path / "m.json")
-        assert r.returncode == 2, args
-        assert "Traceback" not in r.stderr
+    r = run("fit", trial, *args, "-o", tmp_path / "m.json")
+    assert r.returncode == 2, args
+    assert "Traceback" not in r.stderr
+    if named is None:  # not an option's value but the map's content: the message names it
+        assert "H9" in r.stderr, r.stderr
+    else:
+        assert re.search(rf"Invalid value for '?{named}'?:", r.stderr), r.stderr
     assert not (tmp_path / "m.json").exists()
+
+
+def test_bad_simulate_option_names_it(tmp_path):
+    r = run("simulate", tmp_path / "out", "--noise-mm", "-1")
+    assert r.returncode == 2
+    assert re.search(r"Invalid value for '?--noise-mm'?:", r.stderr), r.stderr
+    assert not (tmp_path / "out").exists()
 
 
 def test_bad_model_file(phantom_dir, tmp_path):

@@ -12,14 +12,11 @@ import logging
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import click
 
 from cmcfit.errors import CmcfitError
-
-if TYPE_CHECKING:  # pragma: no cover
-    import numpy as np
+from cmcfit.names import METHODS, SEARCHES, SIDES
 
 log = logging.getLogger("cmcfit")
 _FORMAT = "%(levelname)s %(name)s: %(message)s"
@@ -48,35 +45,115 @@ class _DeferredHandler(logging.Handler):
 _deferred = _DeferredHandler()
 
 
-def _vector(text: str | None, name: str) -> np.ndarray | None:
-    if text is None:
-        return None
-    import numpy as np
+class _Direction(click.ParamType):
+    """A non-zero direction ``x,y,z`` → ndarray (3,)."""
 
-    try:
-        v = np.array([float(x) for x in text.split(",")])
-    except ValueError:
-        raise click.BadParameter(f"expected three numbers x,y,z, got {text!r}",
-                                 param_hint=name) from None
-    if v.shape != (3,) or not np.all(np.isfinite(v)) or not np.linalg.norm(v) > 0:
-        raise click.BadParameter(f"expected a non-zero direction x,y,z, got {text!r}",
-                                 param_hint=name)
-    return v
+    name = "X,Y,Z"
+
+    def convert(self, value, param, ctx):
+        import numpy as np
+
+        if not isinstance(value, str):
+            return value
+        try:
+            v = np.array([float(x) for x in value.split(",")])
+        except ValueError:
+            self.fail(f"expected three numbers x,y,z, got {value!r}", param, ctx)
+        if v.shape != (3,) or not np.all(np.isfinite(v)) or not np.linalg.norm(v) > 0:
+            self.fail(f"expected a non-zero direction x,y,z, got {value!r}", param, ctx)
+        return v
 
 
-def _map_spec(text: str | None) -> str | Path | None:
-    if text is None:
-        return None
-    if text.strip().lower().startswith("preset:"):
-        return text
-    if "=" not in text:
-        return Path(text)
-    return text
+class _MapSpec(click.ParamType):
+    """A ``--map`` value as :func:`cmcfit.io.resolve_map` takes it: ``H1=LABEL,...`` and
+    ``preset:NAME`` stay strings, anything else is a protocol file path."""
 
+    name = "H1=LABEL,...|preset:NAME|PROTOCOL.toml"
+
+    def convert(self, value, param, ctx):
+        if not isinstance(value, str):
+            return value
+        if value.strip().lower().startswith("preset:") or "=" in value:
+            return value
+        return Path(value)
+
+
+DIRECTION = _Direction()
+MAP_SPEC = _MapSpec()
 
 _MAP_HELP = ("File labels of H1, H2, H3, T1, T2, T3 (LABEL#k picks the k-th of a repeated "
              "label), a built-in preset (preset:default, preset:vicon-right, preset:vicon-left) "
              "or a TOML marker-protocol file.")
+
+#: Where the options' defaults live: dataclass → its module (imported when a default is needed,
+#: so that ``cmcfit --help`` does not load numpy).
+_OPTION_CLASSES = {
+    "Weights": "cmcfit.fitting.costs",
+    "ConditioningOptions": "cmcfit.fitting.conditioning",
+    "PhantomOptions": "cmcfit.simulate",
+    "SearchOptions": "cmcfit.fitting.search",
+}
+
+
+def _field_default(cls_name: str, field_name: str):
+    import dataclasses
+    import importlib
+
+    cls = getattr(importlib.import_module(_OPTION_CLASSES[cls_name]), cls_name)
+    return {f.name: f.default for f in dataclasses.fields(cls)}[field_name]
+
+
+class _FieldOption(click.Option):
+    """An option whose default is the default of a dataclass field (one source of truth)."""
+
+    def __init__(self, *args, field: tuple[str, str], **kwargs) -> None:
+        self._field = field
+        kwargs.setdefault("show_default", True)
+        super().__init__(*args, **kwargs)
+
+    def _resolve(self) -> None:
+        self.default = _field_default(*self._field)
+
+    def get_default(self, ctx, call=True):
+        self._resolve()
+        return super().get_default(ctx, call=call)
+
+    def get_help_record(self, ctx):
+        self._resolve()
+        return super().get_help_record(ctx)
+
+
+def _field_option(*decls: str, field: tuple[str, str], **kwargs):
+    return click.option(*decls, cls=_FieldOption, field=field, **kwargs)
+
+
+def _build(cls, options: dict[str, str], **values):
+    """``cls(**values)``; a ValueError names the option that holds the bad value."""
+    try:
+        return cls(**values)
+    except ValueError as exc:
+        message = str(exc)
+        hint = next((opt for name, opt in options.items() if f"`{name}`" in message), None)
+        raise click.BadParameter(message, param_hint=hint) from None
+
+
+def _map_option(f):
+    return click.option("--map", "map_", type=MAP_SPEC, default=None, help=_MAP_HELP,
+                        metavar="H1=LABEL,...|preset:NAME|PROTOCOL.toml")(f)
+
+
+def _seed_option(f):
+    return click.option("--seed", type=int, default=0, show_default=True)(f)
+
+
+def _workers_option(f):
+    return click.option("--workers", type=click.IntRange(min=1), default=None,
+                        help="Processes of the local pool (default: all cores).")(f)
+
+
+def _figures_option(f):
+    return click.option("--figures/--no-figures", default=True, show_default=True,
+                        help="Also write the static figures (PNG, SVG).")(f)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -95,83 +172,83 @@ def cli(verbose: int) -> None:
 
 @cli.command()
 @click.argument("trials", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--side", type=click.Choice(["right", "left"]), default=None,
+@click.option("--side", type=click.Choice(SIDES), default=None,
               help="Hand side (default: the protocol file's, else right). Left hands are "
                    "mirrored into the right-hand frame.")
-@click.option("--map", "map_", metavar="H1=LABEL,...|preset:NAME|PROTOCOL.toml", default=None,
-              help=_MAP_HELP)
+@_map_option
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
               help="Model file to write (JSON).")
-@click.option("--method", type=click.Choice(["anatomy", "constant", "recon3", "recon2"]),
-              default="anatomy", show_default=True,
+@click.option("--method", type=click.Choice(METHODS), default=METHODS[0], show_default=True,
               help="anatomy: the anatomy-based cost; constant: fixed in vitro axes (Cooney 1981, "
                    "or --constant-fe/--constant-aa); recon3/recon2: minimise the marker "
                    "reconstruction RMS of the 3-DOF / 2-DOF model.")
-@click.option("--constant-fe", metavar="X,Y,Z", default=None,
+@click.option("--constant-fe", type=DIRECTION, default=None,
               help="FE axis (hand TCS) of --method constant.")
-@click.option("--constant-aa", metavar="X,Y,Z", default=None,
+@click.option("--constant-aa", type=DIRECTION, default=None,
               help="AA axis (thumb TCS) of --method constant.")
-@click.option("--search", type=click.Choice(["global", "paper"]), default="global",
-              show_default=True,
-              help="global: cover all axis pairs, then polish the best cells (reliable); "
-                   "paper: random Nelder-Mead restarts as published.")
-@click.option("--restarts", type=click.IntRange(min=1), default=10, show_default=True,
-              help="Restarts of the paper search.")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--sigma-ps-deg", type=float, default=5.0, show_default=True,
-              help="σ2 of the anatomy cost, degrees.")
-@click.option("--mu-d-mm", type=float, default=5.0, show_default=True,
-              help="µd of the anatomy cost, mm.")
-@click.option("--sigma-d-mm", type=float, default=5.0, show_default=True,
-              help="σd of the anatomy cost, mm.")
-@click.option("--fe-reference", metavar="X,Y,Z", default=None,
+@_field_option("--search", type=click.Choice(SEARCHES), field=("SearchOptions", "kind"),
+               help="global: cover all axis pairs, then polish the best cells (reliable); "
+                    "paper: random Nelder-Mead restarts as published.")
+@_field_option("--restarts", type=click.IntRange(min=1), field=("SearchOptions", "restarts"),
+               help="Restarts of the paper search.")
+@_seed_option
+@_field_option("--sigma-ps-deg", type=float, field=("Weights", "sigma_ps_deg"),
+               help="σ2 of the anatomy cost, degrees.")
+@_field_option("--mu-d-mm", type=float, field=("Weights", "mu_d_mm"),
+               help="µd of the anatomy cost, mm.")
+@_field_option("--sigma-d-mm", type=float, field=("Weights", "sigma_d_mm"),
+               help="σd of the anatomy cost, mm.")
+@click.option("--fe-reference", type=DIRECTION, default=None,
               help="Reference FE direction in the hand TCS (search hemisphere and sign).")
-@click.option("--aa-reference", metavar="X,Y,Z", default=None,
+@click.option("--aa-reference", type=DIRECTION, default=None,
               help="Reference AA direction in the thumb TCS (search hemisphere and sign).")
-@click.option("--clip-static/--no-clip-static", default=True, show_default=True,
-              help="Clip static segments at the start and the end of each repetition.")
-@click.option("--static-speed-mm-s", type=float, default=20.0, show_default=True,
-              help="Thumb-marker speed in the hand frame under which a sample is static, mm/s.")
-@click.option("--static-min-s", type=float, default=0.5, show_default=True,
-              help="Shortest static segment that is clipped, s.")
+@_field_option("--clip-static/--no-clip-static", field=("ConditioningOptions", "clip_static"),
+               help="Clip static segments at the start and the end of each repetition.")
+@_field_option("--static-speed-mm-s", type=float,
+               field=("ConditioningOptions", "static_speed_mm_s"),
+               help="Thumb-marker speed in the hand frame under which a sample is static, "
+                    "mm/s.")
+@_field_option("--static-min-s", type=float, field=("ConditioningOptions", "static_min_s"),
+               help="Shortest static segment that is clipped, s.")
 @click.option("--report", "report_path", type=click.Path(path_type=Path), default=None,
               metavar="PAGE.html",
               help="Also write an HTML report of the hand (plotly.min.js beside it, works "
                    "offline) and its figures (PNG, SVG) in PAGE_figures/.")
 @click.option("--report-figures/--no-report-figures", default=True, show_default=True,
               help="With --report: also write the static figures.")
-def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, restarts, seed, sigma_ps_deg, mu_d_mm, sigma_d_mm,
-        fe_reference, aa_reference, clip_static, static_speed_mm_s, static_min_s, report_path,
-        report_figures) -> None:
+def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, restarts, seed,
+        sigma_ps_deg, mu_d_mm, sigma_d_mm, fe_reference, aa_reference, clip_static,
+        static_speed_mm_s, static_min_s, report_path, report_figures) -> None:
     """Fit the CMC joint model of one hand from one or two calibration repetitions."""
     from cmcfit.api import fit_hand as fit_api
     from cmcfit.api import save_model
     from cmcfit.fitting.conditioning import ConditioningOptions
     from cmcfit.fitting.costs import Weights
+    from cmcfit.fitting.search import SearchOptions
     from cmcfit.presets import COONEY, AxisReference, reference_from
 
     if len(trials) > 2:
         raise click.UsageError(f"expected one or two repetitions, got {len(trials)}")
-    try:
-        weights = Weights(sigma_ps_deg=sigma_ps_deg, mu_d_mm=mu_d_mm, sigma_d_mm=sigma_d_mm)
-        conditioning = ConditioningOptions(clip_static=clip_static,
-                                           static_speed_mm_s=static_speed_mm_s,
-                                           static_min_s=static_min_s)
-    except ValueError as exc:
-        raise click.BadParameter(str(exc)) from None
-    fe = _vector(fe_reference, "--fe-reference")
-    aa = _vector(aa_reference, "--aa-reference")
+    weights = _build(Weights, {"sigma_ps_deg": "--sigma-ps-deg", "mu_d_mm": "--mu-d-mm",
+                               "sigma_d_mm": "--sigma-d-mm"},
+                     sigma_ps_deg=sigma_ps_deg, mu_d_mm=mu_d_mm, sigma_d_mm=sigma_d_mm)
+    conditioning = _build(ConditioningOptions, {"static_speed_mm_s": "--static-speed-mm-s",
+                                                "static_min_s": "--static-min-s"},
+                          clip_static=clip_static, static_speed_mm_s=static_speed_mm_s,
+                          static_min_s=static_min_s)
+    options = _build(SearchOptions, {"restarts": "--restarts", "search": "--search"},
+                     kind=search, restarts=restarts)
+    fe, aa = fe_reference, aa_reference
     reference = None if fe is None and aa is None else reference_from(fe, aa)
-    cfe = _vector(constant_fe, "--constant-fe")
-    caa = _vector(constant_aa, "--constant-aa")
     constant = None
-    if cfe is not None or caa is not None:
+    if constant_fe is not None or constant_aa is not None:
         if method != "constant":
             raise click.UsageError("--constant-fe/--constant-aa go with --method constant")
-        constant = AxisReference(cfe if cfe is not None else COONEY.fe_hand,
-                                 caa if caa is not None else COONEY.aa_thumb, name="user")
-    result = fit_api(list(trials), side=side, marker_map=_map_spec(map_), weights=weights,
-                     reference=reference, search=search, restarts=restarts, seed=seed,
+        constant = AxisReference(constant_fe if constant_fe is not None else COONEY.fe_hand,
+                                 constant_aa if constant_aa is not None else COONEY.aa_thumb,
+                                 name="user")
+    result = fit_api(list(trials), side=side, marker_map=map_, weights=weights,
+                     reference=reference, options=options, seed=seed,
                      conditioning=conditioning, method=method, constant_axes=constant)
     files = None
     if report_path is not None:  # before the model file: a report that fails leaves nothing
@@ -179,7 +256,7 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
         from cmcfit.report import write_hand_report
 
         files = write_hand_report(result, list(trials), report_path,
-                                  marker_map=resolve_map(_map_spec(map_)),
+                                  marker_map=resolve_map(map_),
                                   side=result.model.side, figures=report_figures)
     if output is not None:
         save_model(result, output)
@@ -197,8 +274,7 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
 @cli.command()
 @click.argument("model", type=click.Path(path_type=Path))
 @click.argument("trial", type=click.Path(path_type=Path))
-@click.option("--map", "map_", metavar="H1=LABEL,...|preset:NAME|PROTOCOL.toml", default=None,
-              help=_MAP_HELP)
+@_map_option
 @click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
               help="Angles CSV to write: time_s, fe_deg, ps_deg, aa_deg.")
 def angles(model, trial, map_, output) -> None:
@@ -207,7 +283,7 @@ def angles(model, trial, map_, output) -> None:
     from cmcfit.api import load_model
 
     jm = load_model(model)
-    ja = angles_api(jm, trial, marker_map=_map_spec(map_))
+    ja = angles_api(jm, trial, marker_map=map_)
     ja.to_csv(output)
     import numpy as np
 
@@ -253,16 +329,16 @@ def markers(file, as_json) -> None:
 @cli.command()
 @click.argument("outdir", type=click.Path(path_type=Path))
 @click.option("--subjects", type=click.IntRange(min=1), default=1, show_default=True)
-@click.option("--samples", type=click.IntRange(min=200), default=4500, show_default=True,
-              help="Samples per repetition.")
-@click.option("--rate-hz", type=float, default=100.0, show_default=True)
-@click.option("--noise-mm", type=float, default=0.2, show_default=True,
-              help="SD of white marker noise, mm.")
-@click.option("--sta-mm", type=float, default=0.5, show_default=True,
-              help="SD of the smooth soft-tissue artifact, mm.")
-@click.option("--gap-fraction", type=float, default=0.02, show_default=True,
-              help="Share of samples lost to occlusion gaps.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@_field_option("--samples", type=click.IntRange(min=200), field=("PhantomOptions", "n_samples"),
+               help="Samples per repetition.")
+@_field_option("--rate-hz", type=float, field=("PhantomOptions", "rate_hz"))
+@_field_option("--noise-mm", type=float, field=("PhantomOptions", "noise_mm"),
+               help="SD of white marker noise, mm.")
+@_field_option("--sta-mm", type=float, field=("PhantomOptions", "sta_mm"),
+               help="SD of the smooth soft-tissue artifact, mm.")
+@_field_option("--gap-fraction", type=float, field=("PhantomOptions", "gap_fraction"),
+               help="Share of samples lost to occlusion gaps.")
+@_seed_option
 @click.option("--format", "fmt", type=click.Choice(["trc", "c3d", "csv"]), default="trc",
               show_default=True)
 def simulate(outdir, subjects, samples, rate_hz, noise_mm, sta_mm, gap_fraction, seed,
@@ -270,11 +346,11 @@ def simulate(outdir, subjects, samples, rate_hz, noise_mm, sta_mm, gap_fraction,
     """Write phantom calibration trials with a known ground truth (truth.json) to OUTDIR."""
     from cmcfit.simulate import PhantomOptions, simulate_cohort
 
-    try:
-        opts = PhantomOptions(n_samples=samples, rate_hz=rate_hz, noise_mm=noise_mm,
-                              sta_mm=sta_mm, gap_fraction=gap_fraction)
-    except ValueError as exc:
-        raise click.BadParameter(str(exc)) from None
+    opts = _build(PhantomOptions, {"n_samples": "--samples", "rate_hz": "--rate-hz",
+                                   "noise_mm": "--noise-mm", "sta_mm": "--sta-mm",
+                                   "gap_fraction": "--gap-fraction"},
+                  n_samples=samples, rate_hz=rate_hz, noise_mm=noise_mm, sta_mm=sta_mm,
+                  gap_fraction=gap_fraction)
     truth = simulate_cohort(outdir, n_subjects=subjects, options=opts, seed=seed, fmt=fmt)
     n = len(truth["hands"])
     click.echo(f"wrote {2 * n} trials of {n} hands ({subjects} subjects) and truth.json "
@@ -285,8 +361,7 @@ def simulate(outdir, subjects, samples, rate_hz, noise_mm, sta_mm, gap_fraction,
 @click.argument("manifest", type=click.Path(path_type=Path))
 @click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
               help="Output folder: models/, hands.csv, the tables (CSV and Markdown).")
-@click.option("--workers", type=click.IntRange(min=1), default=None,
-              help="Processes of the local pool (default: all cores).")
+@_workers_option
 @click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
               help="Run on a Dask cluster instead (needs cmcfit[cluster]).")
 @click.option("--force", is_flag=True, help="Refit hands that are already done.")
@@ -349,8 +424,7 @@ def _mb(n: int) -> str:
 @click.argument("outdir", type=click.Path(path_type=Path))
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
               metavar="PAGE.html", help="The page to write (default OUTDIR/report.html).")
-@click.option("--figures/--no-figures", default=True, show_default=True,
-              help="Also write the static figures (PNG, SVG) to figures/ beside the page.")
+@_figures_option
 def report(outdir, output, figures) -> None:
     """Write the HTML report of a study OUTDIR (the output folder of `cmcfit study`)."""
     from cmcfit.report import write_study_report
@@ -375,11 +449,9 @@ def _echo_report(files) -> None:
               help="Hands to simulate, two per subject (48 is the paper's cohort).")
 @click.option("--samples", type=click.IntRange(min=200), default=4500, show_default=True,
               help="Samples per repetition.")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--workers", type=click.IntRange(min=1), default=None,
-              help="Processes (default: all cores).")
-@click.option("--figures/--no-figures", default=True, show_default=True,
-              help="Also write the static figures (PNG, SVG).")
+@_seed_option
+@_workers_option
+@_figures_option
 def demo(outdir, hands, samples, seed, workers, figures) -> None:
     """Simulate a phantom cohort, fit it with all four approaches, and write the report.
 
