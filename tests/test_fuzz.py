@@ -43,6 +43,11 @@ SEED = int(os.environ.get("CMCFIT_FUZZ_SEED", "0"))
 CASE_LIMIT_S = 2.0
 #: Cases the whole module must run.
 MIN_CASES = 10_000
+#: Cases per family (at ``CMCFIT_FUZZ_SCALE`` 1); each family's test checks its own count, so
+#: the check does not depend on which tests ran before it.
+FAMILIES = {"c3d bytes": 2600, "c3d fields": 2600, "c3d counts": 800, "trc bytes": 1500,
+            "trc cells": 1700, "csv/tsv": 1300}
+assert sum(FAMILIES.values()) >= MIN_CASES
 
 COUNTS: Counter = Counter()
 OUTCOMES: Counter = Counter()
@@ -231,14 +236,23 @@ def work(tmp_path_factory):
 
 
 def _timed(kind: str):
+    """Time a family's test, then check that its cases ran and that both outcomes occurred."""
+
     def deco(f):
         @functools.wraps(f)
         def wrapper(*a, **kw):
+            before = COUNTS[kind], OUTCOMES[kind, "read"], OUTCOMES[kind, "refused"]
             t0 = time.perf_counter()
             try:
-                return f(*a, **kw)
+                f(*a, **kw)
             finally:
                 ELAPSED[kind] = ELAPSED.get(kind, 0.0) + time.perf_counter() - t0
+            ran = COUNTS[kind] - before[0]
+            read = OUTCOMES[kind, "read"] - before[1]
+            refused = OUTCOMES[kind, "refused"] - before[2]
+            summary = f"{kind}: {ran} cases ({read} read, {refused} refused)"
+            assert ran >= _examples(FAMILIES[kind]), summary
+            assert read and refused, summary
 
         return wrapper
 
@@ -253,7 +267,7 @@ def test_fuzz_c3d_bytes(work):
     """Byte flips, overwrites, truncations, insertions, deletions; half of them aimed at the
     header and the parameter section."""
 
-    @_settings(2600)
+    @_settings(FAMILIES["c3d bytes"])
     @_seeded
     @given(st.integers(0, len(C3D_SEEDS) - 1), st.lists(byte_ops, min_size=1, max_size=6),
            st.booleans())
@@ -272,7 +286,7 @@ def test_fuzz_c3d_fields(work):
     """Header words and parameter values overwritten with boundary values (0, -1, 0x7fff,
     0x8000, NaN, inf, ...) or random bytes."""
 
-    @_settings(2600)
+    @_settings(FAMILIES["c3d fields"])
     @_seeded
     @given(st.integers(0, len(C3D_SEEDS) - 1),
            st.lists(st.tuples(st.integers(0, 10_000),
@@ -294,7 +308,7 @@ def test_fuzz_c3d_fields(work):
 def test_fuzz_c3d_counts(work):
     """Counts and pointers set to values that point past the end: frames, points, blocks."""
 
-    @_settings(800)
+    @_settings(FAMILIES["c3d counts"])
     @_seeded
     @given(st.integers(0, len(C3D_SEEDS) - 1), st.sampled_from([0, 2, 4, 6, 8, 16, 18]),
            st.integers(0, 0xFFFF), st.integers(0, 3))
@@ -357,7 +371,7 @@ def _separator(suffix: str, text: str) -> str:
 def test_fuzz_trc_bytes(work):
     """Byte-level mutations of TRC files (which must stay or stop being text, UTF-8 or not)."""
 
-    @_settings(1500)
+    @_settings(FAMILIES["trc bytes"])
     @_seeded
     @given(st.integers(0, len(TRC_SEEDS) - 1), st.lists(byte_ops, min_size=1, max_size=6))
     def case(which, ops):
@@ -375,7 +389,7 @@ def test_fuzz_trc_cells(work):
     """TRC header fields (DataRate, NumFrames, Units, ...), labels and data cells replaced with
     boundary tokens; lines dropped, duplicated, swapped and cut."""
 
-    @_settings(1700)
+    @_settings(FAMILIES["trc cells"])
     @_seeded
     @given(st.integers(0, len(TRC_SEEDS) - 1), st.lists(cell_ops, min_size=1, max_size=5),
            st.booleans())
@@ -396,7 +410,7 @@ def test_fuzz_trc_cells(work):
 def test_fuzz_csv_and_tsv(work):
     """The CSV and Qualisys TSV fixtures under byte and cell mutations."""
 
-    @_settings(1300)
+    @_settings(FAMILIES["csv/tsv"])
     @_seeded
     @given(st.integers(0, len(OTHER_TEXT_SEEDS) - 1),
            st.lists(st.one_of(byte_ops, cell_ops), min_size=1, max_size=5))
@@ -412,25 +426,3 @@ def test_fuzz_csv_and_tsv(work):
         _check(work / f"case{suffix}", bytes(data), "csv/tsv")
 
     case()
-
-
-# -- the count -------------------------------------------------------------------------------------
-
-
-def test_fuzz_case_count(record_property):
-    """At least 10,000 cases ran, and both outcomes occurred in every family."""
-    total = sum(COUNTS.values())
-    if not total:
-        pytest.skip("the fuzz tests did not run in this session")
-    seconds = sum(ELAPSED.values())
-    families = ", ".join(
-        f"{k} {COUNTS[k]} ({OUTCOMES[k, 'read']} read, {OUTCOMES[k, 'refused']} refused)"
-        for k in COUNTS
-    )
-    summary = f"fuzz: {total} cases in {seconds:.1f} s, no crash or hang: {families}"
-    record_property("fuzz_summary", summary)
-    record_property("fuzz_cases", total)
-    if len(COUNTS) == 6:
-        assert total >= _examples(MIN_CASES) * min(SCALE, 1.0), summary
-    for kind in COUNTS:
-        assert OUTCOMES[kind, "read"] and OUTCOMES[kind, "refused"], summary
