@@ -266,6 +266,7 @@ def _run(*args):
                           text=True, timeout=600, check=False)
 
 
+@pytest.mark.slow
 def test_cli_summary_and_options(two_reps, tmp_path):
     _, paths = two_reps
     r = _run("fit", *paths, "--map", "preset:vicon-right", "-o", tmp_path / "m.json")

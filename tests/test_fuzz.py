@@ -42,6 +42,8 @@ SEED = int(os.environ.get("CMCFIT_FUZZ_SEED", "0"))
 #: Wall-time bound per case, s (the slowest real case takes a few ms).
 CASE_LIMIT_S = 2.0
 #: Cases the whole module must run.
+pytestmark = pytest.mark.slow
+
 MIN_CASES = 10_000
 #: Cases per family (at ``CMCFIT_FUZZ_SCALE`` 1); each family's test checks its own count, so
 #: the check does not depend on which tests ran before it.

@@ -223,6 +223,7 @@ def test_stride_keeps_at_most_max_points():
         assert len(range(0, n, s)) <= 600 and (s == 1 or len(range(0, n, s - 1)) > 600)
 
 
+@pytest.mark.slow
 def test_study_data_holds_every_hand_and_table(study_out):
     base, _ = study_out
     data = study_data(base / "out")
@@ -247,6 +248,7 @@ def test_study_data_holds_every_hand_and_table(study_out):
         assert np.linalg.norm(m["dir"]) == pytest.approx(1.0, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_reference_pose_puts_the_aa_axis_through_the_thumb_fcs(study_out):
     """At θ = (0, skew, 0) the AA axis of a model is perpendicular to the PS segment, which is
     perpendicular to the FE axis, and the two are d apart."""
@@ -260,6 +262,7 @@ def test_reference_pose_puts_the_aa_axis_through_the_thumb_fcs(study_out):
         assert abs(ps @ fe_d) < 0.05 and abs(ps @ aa_d) < 0.05
 
 
+@pytest.mark.slow
 def test_the_aa_axis_is_carried_into_the_hand_tcs_by_the_model(study_out):
     """The AA direction shown is the model's thumb-TCS axis rotated by the thumb TCS pose at
     θ = (0, skew, 0) (JointModel.thumb_pose), and the thumb markers sit at that pose."""
@@ -284,6 +287,7 @@ def test_the_aa_axis_is_carried_into_the_hand_tcs_by_the_model(study_out):
     np.testing.assert_allclose(ref, R, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_a_missing_trial_is_a_note_not_a_failure(study_out, tmp_path):
     base, _ = study_out
     model = json.loads((base / "out" / "models" / "S01_right_anatomy.json").read_text())
@@ -312,6 +316,7 @@ def test_hand_data_needs_a_model():
 # ----------------------------------------------------------------------------- the files
 
 
+@pytest.mark.slow
 def test_report_files_are_offline_and_small(study_out):
     base, files = study_out
     page = files.page.read_text(encoding="utf-8")
@@ -327,6 +332,7 @@ def test_report_files_are_offline_and_small(study_out):
         assert f'id="{table}"' in page
 
 
+@pytest.mark.slow
 def test_figures_are_written_as_png_and_svg(study_out):
     base, files = study_out
     figs = base / "out" / "figures"
@@ -366,6 +372,7 @@ def _run(*args):
                           capture_output=True, text=True, check=False, timeout=600)
 
 
+@pytest.mark.slow
 def test_report_command(study_out, tmp_path):
     base, _ = study_out
     out = tmp_path / "copy"
@@ -385,6 +392,7 @@ def test_report_command_on_a_folder_that_is_no_study(tmp_path):
     assert not (tmp_path / "report.html").exists()
 
 
+@pytest.mark.slow
 def test_fit_report_option(phantom_dir, tmp_path):
     data, truth = phantom_dir
     hand = truth["hands"][0]
@@ -400,6 +408,7 @@ def test_fit_report_option(phantom_dir, tmp_path):
     assert f"wrote {page}" in r.stdout
 
 
+@pytest.mark.slow
 def test_fit_report_to_an_unwritable_place_fails_cleanly(phantom_dir, tmp_path):
     data, truth = phantom_dir
     hand = truth["hands"][0]
@@ -414,6 +423,7 @@ def test_fit_report_to_an_unwritable_place_fails_cleanly(phantom_dir, tmp_path):
     assert r.returncode == 2 and "cmcfit" in r.stderr and "hand.html" in r.stderr
 
 
+@pytest.mark.slow
 def test_demo_command_writes_the_study_and_the_report(tmp_path):
     out = tmp_path / "demo"
     args = ("demo", out, "--hands", "2", "--samples", "600", "--no-figures")
@@ -483,6 +493,8 @@ def _check_page(page: Path, profile: Path, shot: Path, *, n_cards: int) -> dict:
         browser.close()
 
 
+@pytest.mark.slow
+@pytest.mark.browser
 @needs_chromium
 def test_study_report_renders_in_chromium(study_out, tmp_path):
     _, files = study_out
@@ -511,6 +523,8 @@ def test_study_report_renders_in_chromium(study_out, tmp_path):
     assert shot.stat().st_size > 50_000
 
 
+@pytest.mark.slow
+@pytest.mark.browser
 @needs_chromium
 def test_hand_report_renders_in_chromium(phantom_dir, tmp_path):
     from cmcfit.api import fit_hand
@@ -529,6 +543,8 @@ def test_hand_report_renders_in_chromium(phantom_dir, tmp_path):
     assert state["view3d_colours"] > 200 and state["cards"] == 1
 
 
+@pytest.mark.slow
+@pytest.mark.browser
 @needs_chromium
 def test_the_browser_check_catches_a_broken_page(study_out, tmp_path):
     """The harness itself: a page whose script throws, and one without plotly.js, must fail."""

@@ -98,6 +98,7 @@ def test_manifest_paths_maps_and_defaults(tmp_path):
     assert m.hands[1].trials == (tmp_path.resolve() / "x" / "b.trc",)
 
 
+@pytest.mark.slow
 def test_seeds_depend_on_hand_and_approach_only(cohort):
     manifest, _ = cohort
     tasks = tasks_of(manifest)
@@ -109,6 +110,7 @@ def test_seeds_depend_on_hand_and_approach_only(cohort):
 # --------------------------------------------------------------------------------- tables
 
 
+@pytest.mark.slow
 def test_outputs_and_tables(cohort):
     manifest, ref = cohort
     models = sorted(p.name for p in (ref / "models").glob("*.json"))
@@ -137,6 +139,7 @@ def test_outputs_and_tables(cohort):
     assert "Published (Chang & Pollard 2008" in (ref / "summary.md").read_text()
 
 
+@pytest.mark.slow
 def test_phantom_reproduces_the_robust_findings(cohort):
     """What the phantom reproduces robustly (see the closing note of the study for the rest)."""
     _, ref = cohort
@@ -158,6 +161,7 @@ def test_phantom_reproduces_the_robust_findings(cohort):
 # ------------------------------------------------------------------ executors and resuming
 
 
+@pytest.mark.slow
 def test_one_worker_gives_the_same_results(cohort, tmp_path):
     manifest, ref = cohort
     run_study(manifest, tmp_path / "one", workers=1)
@@ -165,6 +169,8 @@ def test_one_worker_gives_the_same_results(cohort, tmp_path):
     assert _tables(tmp_path / "one") == _tables(ref)
 
 
+@pytest.mark.slow
+@pytest.mark.cluster
 def test_dask_cluster_gives_the_same_results(cohort, tmp_path):
     distributed = pytest.importorskip("distributed")
     manifest, ref = cohort
@@ -183,6 +189,8 @@ def test_dask_cluster_gives_the_same_results(cohort, tmp_path):
     assert _tables(tmp_path / "dask") == _tables(ref)
 
 
+@pytest.mark.slow
+@pytest.mark.cluster
 def test_unreachable_scheduler_is_a_clear_error(cohort, tmp_path):
     pytest.importorskip("distributed")
     manifest, _ = cohort
@@ -190,6 +198,7 @@ def test_unreachable_scheduler_is_a_clear_error(cohort, tmp_path):
         run_study(manifest, tmp_path / "x", scheduler="tcp://127.0.0.1:9")
 
 
+@pytest.mark.slow
 def test_resume_skips_done_work_and_force_redoes_it(cohort, tmp_path):
     manifest, ref = cohort
     out = tmp_path / "resume"
@@ -206,6 +215,7 @@ def test_resume_skips_done_work_and_force_redoes_it(cohort, tmp_path):
     assert len(result.fitted) == 24 and not result.skipped
 
 
+@pytest.mark.slow
 def test_failed_hand_is_recorded_and_the_study_goes_on(cohort, tmp_path):
     manifest, _ref = cohort
     data = manifest.path.parent
@@ -227,6 +237,7 @@ def test_failed_hand_is_recorded_and_the_study_goes_on(cohort, tmp_path):
                          if row["side"] == "left"]
 
 
+@pytest.mark.slow
 def test_killed_study_resumes_without_refitting(cohort, tmp_path):
     """A real SIGKILL to the study's process group half-way; the rerun completes the study."""
     manifest, ref = cohort
