@@ -99,10 +99,17 @@ def test_elementary_rotations_turn_right_handed():
     assert rot_z(0.3).shape == (3, 3)
 
 
-def test_dh_rotation_is_zyz_product():
-    theta = np.array([[0.3, 1.2, -2.0], [-3.0, 0.1, 3.1]])
-    expected = np.stack([rot_z(t[0]) @ rot_y(t[1]) @ rot_z(t[2]) for t in theta])
-    np.testing.assert_allclose(dh_rotation(theta), expected, atol=1e-15)
+def test_dh_rotation_turns_about_the_fe_axis_then_the_aa_axis():
+    """θ1 turns about the hand's z (the FE axis), θ3 about the thumb's z (the AA axis), and θ2 is
+    the angle between the two axes (Table I)."""
+    theta = np.array([[0.3, 1.2, -2.0], [-3.0, 0.1, 3.1], [1.0, 2.9, 0.4]])
+    R = dh_rotation(theta)
+    _assert_rotation(R, atol=1e-14)
+    ez = np.array([0.0, 0.0, 1.0])
+    np.testing.assert_allclose((R @ ez) @ ez, np.cos(theta[:, 1]), atol=1e-14)
+    a, b = 0.7, -1.1
+    turned = dh_rotation(theta + np.array([a, 0.0, b]))
+    np.testing.assert_allclose(turned, rot_z(a) @ R @ rot_z(b), atol=1e-14)
 
 
 # --------------------------------------------------------------------------- forward / extract

@@ -75,12 +75,11 @@ def test_search_reaches_the_cost_of_the_true_axes(i, kwargs):
 @pytest.mark.parametrize("kwargs", SEARCH_KWARGS)
 def test_n_agree_counts_restarts_within_tolerance_of_best(kwargs):
     R_ref_h, R_ref_t = _ref_frames()
-    assert AGREE_TOL == 1e-6
     for i in range(N_REPS):
         result = _search(i, tuple(kwargs.items()))
         costs = np.array([r.cost for r in result.restarts])
         assert result.cost == costs.min()
-        assert result.n_agree == int(np.sum(costs <= result.cost + 1e-6))
+        assert result.n_agree == int(np.sum(costs <= result.cost + AGREE_TOL))
         assert 1 <= result.n_agree <= len(result.restarts)
         best = result.restarts[int(np.argmin(costs))]
         np.testing.assert_array_equal(result.zh, tilt_to_axis(best.tilt[:2], R_ref_h))
