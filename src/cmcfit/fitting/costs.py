@@ -23,6 +23,7 @@ import numpy as np
 from cmcfit.fitting.locate import Locations, locate, locate_dense
 from cmcfit.fitting.motion import RelativeMotion
 from cmcfit.joint import dh_rotation, joint_angles
+from cmcfit.names import Objective
 
 __all__ = [
     "COSTS",
@@ -188,7 +189,7 @@ def recon2_cost(
 
 
 #: Costs by method name; each has the signature ``cost(motion, zh, zt, weights) -> float``.
-COSTS: dict[str, Callable[..., float]] = {
+COSTS: dict[Objective, Callable[..., float]] = {
     "anatomy": anatomy_cost,
     "recon3": recon3_cost,
     "recon2": recon2_cost,

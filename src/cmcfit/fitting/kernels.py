@@ -21,6 +21,8 @@ from typing import Any
 import numba as nb
 import numpy as np
 
+from cmcfit.names import BAD_COST, OBJECTIVES
+
 __all__ = [
     "KERNEL_FIELDS",
     "METHOD_CODES",
@@ -57,7 +59,7 @@ KERNEL_FIELDS = ("total", "ps", "rom", "d", "d_physical", "sse", "n", "sse_2dof"
 
 #: Which cost :func:`batch_costs` returns: the anatomy cost, or the reconstruction RMS (mm) of the
 #: 3-DOF model or of the 2-DOF model (θ2 fixed to its mean).
-METHOD_CODES = {"anatomy": 0, "recon3": 1, "recon2": 2}
+METHOD_CODES: dict[str, int] = {name: code for code, name in enumerate(OBJECTIVES)}  # 0, 1, 2
 
 
 @nb.njit(inline="always", **_JIT)
@@ -621,4 +623,4 @@ class TiltObjective:
 
     def __call__(self, tilt: np.ndarray) -> float:
         v = float(self.batch(tilt)[0])
-        return v if math.isfinite(v) else 1e10
+        return v if math.isfinite(v) else BAD_COST
