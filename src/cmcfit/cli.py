@@ -12,11 +12,15 @@ import logging
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from cmcfit.errors import CmcfitError
 from cmcfit.names import METHODS, SEARCHES, SIDES
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cmcfit.study import TaskOutcome
 
 log = logging.getLogger("cmcfit")
 _FORMAT = "%(levelname)s %(name)s: %(message)s"
@@ -386,9 +390,9 @@ def study(manifest, output, workers, scheduler, force) -> None:
 
             bar = tqdm(total=n_pending, unit="fit", file=sys.stderr, dynamic_ncols=True)
 
-    def on_done(name: str, outcome: dict) -> None:
+    def on_done(name: str, outcome: TaskOutcome) -> None:
         state["done"] += 1
-        status = "ok" if outcome["ok"] else "FAILED"
+        status = "ok" if outcome.ok else "FAILED"
         if bar is not None:
             bar.set_postfix_str(f"{name} {status}")
             bar.update(1)

@@ -12,8 +12,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from cmcfit.summary import truth_lines
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cmcfit.study import TaskOutcome
 
 __all__ = ["DemoResult", "run_demo"]
 
@@ -104,11 +108,11 @@ def run_demo(
         tell(f"Fitting them with {', '.join(manifest.methods)} on "
              f"{workers or os.cpu_count() or 1} worker(s){done} ...")
 
-    def on_done(name: str, outcome: dict) -> None:
+    def on_done(name: str, outcome: TaskOutcome) -> None:
         key = name.rsplit("_", 1)[0]
         counts[key] = counts.get(key, 0) + 1
-        if not outcome["ok"]:
-            tell(f"  {name} FAILED: {outcome['error']}", True)
+        if not outcome.ok:
+            tell(f"  {name} FAILED: {outcome.error}", True)
         if counts[key] == n_methods:
             tell(f"  [{len([k for k, v in counts.items() if v == n_methods])}/{hands}] "
                  f"{key} ({time.perf_counter() - t0:.0f} s)", True)

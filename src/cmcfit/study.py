@@ -52,6 +52,7 @@ from cmcfit.tables import (
 __all__ = [
     "StudyResult",
     "Task",
+    "TaskOutcome",
     "build_tables",
     "run_hand",
     "run_study",
@@ -109,8 +110,31 @@ def tasks_of(manifest: Manifest) -> list[Task]:
             for h in manifest.hands for m in manifest.methods]
 
 
-def run_task(task: Task, trials: list | None = None) -> dict:
-    """Fit one task; returns ``{"ok": True, "model": dict}`` or ``{"ok": False, "error": str}``.
+@dataclass(frozen=True)
+class TaskOutcome:
+    """What one task gave: the model file's dictionary, or the one-line error of a user error.
+
+    Attributes
+    ----------
+    task : str
+        The task's name (``<subject>_<side>_<method>``).
+    model : dict or None
+        ``FitResult.to_dict()`` with the study record, when the fit succeeded.
+    error : str or None
+        Why it failed, otherwise.
+    """
+
+    task: str
+    model: dict | None = None
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.model is not None
+
+
+def run_task(task: Task, trials: list | None = None) -> TaskOutcome:
+    """Fit one task: a :class:`TaskOutcome` with the model file's dictionary, or the error.
 
     ``trials`` are the task's trials already read (:class:`~cmcfit.io.Trial`), to share the
     reading between the approaches of one hand. User errors (bad files, degenerate motion) are
@@ -127,22 +151,22 @@ def run_task(task: Task, trials: list | None = None) -> dict:
                           options=SearchOptions(kind=task.search), seed=task.seed,
                           method=task.method)
     except CmcfitError as exc:
-        return {"ok": False, "error": str(exc), "task": task.name}
+        return TaskOutcome(task=task.name, error=str(exc))
     record = StudyRecord(subject=task.subject, trials=tuple(Path(t).name for t in task.trials),
                          fingerprint=task.fingerprint(), seed=task.seed,
                          wall_s=time.perf_counter() - t0, pid=os.getpid())
     model = replace(result, study=record, evaluation=None).to_dict()
-    return {"ok": True, "model": model, "task": task.name}
+    return TaskOutcome(task=task.name, model=model)
 
 
-def run_hand(tasks: tuple[Task, ...]) -> list[dict]:
+def run_hand(tasks: tuple[Task, ...]) -> list[TaskOutcome]:
     """The tasks of one hand (same trials), reading its files once; one outcome per task."""
     from cmcfit.io import read_trial
 
     try:
         trials = [read_trial(t) for t in tasks[0].trials]
     except CmcfitError as exc:
-        return [{"ok": False, "error": str(exc), "task": t.name} for t in tasks]
+        return [TaskOutcome(task=t.name, error=str(exc)) for t in tasks]
     return [run_task(t, trials) for t in tasks]
 
 
@@ -210,7 +234,7 @@ def run_study(
     workers: int | None = None,
     scheduler: str | None = None,
     force: bool = False,
-    on_done: Callable[[str, dict], None] | None = None,
+    on_done: Callable[[str, TaskOutcome], None] | None = None,
     on_start: Callable[[int, int], None] | None = None,
 ) -> StudyResult:
     """Fit every hand of a manifest with every approach and write the tables.
@@ -274,12 +298,12 @@ def run_study(
             futures = {ex.submit(run_hand, tuple(ts)): ts for ts in jobs.values()}
             for fut in cf.as_completed(futures):
                 for task, outcome in zip(futures[fut], fut.result()):
-                    if outcome["ok"]:
-                        write_json(_model_path(out, task), outcome["model"])
+                    if outcome.model is not None:
+                        write_json(_model_path(out, task), outcome.model)
                         result.fitted.append(task.name)
                     else:
-                        result.failures[task.name] = outcome["error"]
-                        log.warning("%s failed: %s", task.name, outcome["error"])
+                        result.failures[task.name] = str(outcome.error)
+                        log.warning("%s failed: %s", task.name, outcome.error)
                     if on_done is not None:
                         on_done(task.name, outcome)
     failures_path = out / "failures.json"
