@@ -253,6 +253,10 @@ def _timed(kind: str):
             read = OUTCOMES[kind, "read"] - before[1]
             refused = OUTCOMES[kind, "refused"] - before[2]
             summary = f"{kind}: {ran} cases ({read} read, {refused} refused)"
+            if "record_property" in kw:  # shown by conftest's fuzzing section
+                kw["record_property"]("fuzz_summary",
+                                      f"fuzz {summary} in {time.perf_counter() - t0:.1f} s, "
+                                      "no crash or hang")
             assert ran >= _examples(FAMILIES[kind]), summary
             assert read and refused, summary
 
@@ -265,7 +269,7 @@ def _timed(kind: str):
 
 
 @_timed("c3d bytes")
-def test_fuzz_c3d_bytes(work):
+def test_fuzz_c3d_bytes(work, record_property):
     """Byte flips, overwrites, truncations, insertions, deletions; half of them aimed at the
     header and the parameter section."""
 
@@ -284,7 +288,7 @@ def test_fuzz_c3d_bytes(work):
 
 
 @_timed("c3d fields")
-def test_fuzz_c3d_fields(work):
+def test_fuzz_c3d_fields(work, record_property):
     """Header words and parameter values overwritten with boundary values (0, -1, 0x7fff,
     0x8000, NaN, inf, ...) or random bytes."""
 
@@ -307,7 +311,7 @@ def test_fuzz_c3d_fields(work):
 
 
 @_timed("c3d counts")
-def test_fuzz_c3d_counts(work):
+def test_fuzz_c3d_counts(work, record_property):
     """Counts and pointers set to values that point past the end: frames, points, blocks."""
 
     @_settings(FAMILIES["c3d counts"])
@@ -370,7 +374,7 @@ def _separator(suffix: str, text: str) -> str:
 
 
 @_timed("trc bytes")
-def test_fuzz_trc_bytes(work):
+def test_fuzz_trc_bytes(work, record_property):
     """Byte-level mutations of TRC files (which must stay or stop being text, UTF-8 or not)."""
 
     @_settings(FAMILIES["trc bytes"])
@@ -387,7 +391,7 @@ def test_fuzz_trc_bytes(work):
 
 
 @_timed("trc cells")
-def test_fuzz_trc_cells(work):
+def test_fuzz_trc_cells(work, record_property):
     """TRC header fields (DataRate, NumFrames, Units, ...), labels and data cells replaced with
     boundary tokens; lines dropped, duplicated, swapped and cut."""
 
@@ -409,7 +413,7 @@ def test_fuzz_trc_cells(work):
 
 
 @_timed("csv/tsv")
-def test_fuzz_csv_and_tsv(work):
+def test_fuzz_csv_and_tsv(work, record_property):
     """The CSV and Qualisys TSV fixtures under byte and cell mutations."""
 
     @_settings(FAMILIES["csv/tsv"])
