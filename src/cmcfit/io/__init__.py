@@ -1,448 +1,61 @@
-"""Marker input and output: TRC, CSV and C3D trials, and the marker map.
+"""Marker input and output: TRC, CSV, C3D and Qualisys TSV trials, and the marker map.
 
 Every reader returns a :class:`~cmcfit.io.trial.Trial` whose marker array has shape
 (n_samples, n_markers, 3), lab frame, millimetres, with NaN where a marker is missing; the unit
 stored in the file is kept in ``Trial.units`` and converted at the reader. Every problem with an
 input file is an :class:`~cmcfit.errors.InputError` whose one-line message starts with the file.
 
-The format modules (:mod:`cmcfit.io.trc`, :mod:`cmcfit.io.csvio`, :mod:`cmcfit.io.c3dio`,
-:mod:`cmcfit.io.qtsv`) are imported only when a file of their kind is read or written, so
-``import cmcfit.io`` stays cheap. :func:`describe` summarises a trial for ``cmcfit markers``.
+This package only re-exports. Where things live:
 
-Helpers shared by every reader and writer of the package (also for result files):
-:func:`check_input_file`, :func:`read_input_bytes`, :func:`read_input_text` (UTF-8, UTF-16 with
-a byte-order mark, or Windows-1252 with a warning; one-line errors), :func:`unit_scale`,
-:func:`check_expansion` (memory bounded by the file size), :func:`check_has_data` and
-:func:`atomic_write_bytes` (temporary file in the same directory, then :func:`os.replace`).
+- :mod:`cmcfit.io.formats`: the suffix table, :func:`read_trial`, :func:`write_trial`;
+- :mod:`cmcfit.io.trc`, :mod:`cmcfit.io.csvio`, :mod:`cmcfit.io.c3dio`, :mod:`cmcfit.io.qtsv`:
+  one format each, imported only when a file of their kind is read or written;
+- :mod:`cmcfit.io._common`: helpers every reader and writer shares (input checks, text
+  decoding, number parsing, unit scaling, (0, 0, 0) gaps, atomic writes);
+- :mod:`cmcfit.io.markermap`: marker maps and protocol files; :mod:`cmcfit.io.markersets`:
+  known hand marker sets, from which ``cmcfit markers`` proposes a map;
+- :mod:`cmcfit.io.describe`: :func:`describe`, what ``cmcfit markers`` reports.
 """
 
 from __future__ import annotations
 
-import logging
-import math
-import os
-import uuid
-from pathlib import Path
-
-import numpy as np
-
-from cmcfit.errors import InputError
+from cmcfit.io._common import (
+    MAX_COORDINATE_MM,
+    UNIT_TO_MM,
+    atomic_write_bytes,
+    check_expansion,
+    check_has_data,
+    check_input_file,
+    parse_number,
+    read_input_bytes,
+    read_input_text,
+    to_mm,
+    unit_scale,
+)
+from cmcfit.io.describe import describe
+from cmcfit.io.formats import FORMATS, SUFFIXES, read_trial, write_trial
 from cmcfit.io.markermap import MarkerMap, resolve_map
 from cmcfit.io.trial import SEGMENT_MARKERS, Trial
 
 __all__ = [
+    "FORMATS",
+    "MAX_COORDINATE_MM",
     "SEGMENT_MARKERS",
     "SUFFIXES",
+    "UNIT_TO_MM",
     "MarkerMap",
     "Trial",
+    "atomic_write_bytes",
+    "check_expansion",
+    "check_has_data",
+    "check_input_file",
     "describe",
+    "parse_number",
+    "read_input_bytes",
+    "read_input_text",
     "read_trial",
     "resolve_map",
+    "to_mm",
+    "unit_scale",
     "write_trial",
 ]
-
-logger = logging.getLogger(__name__)
-
-#: File suffixes (lower case) understood by :func:`read_trial` and :func:`write_trial`.
-SUFFIXES: tuple[str, ...] = (".trc", ".csv", ".c3d", ".tsv")
-
-#: Length units a reader accepts, with their size in millimetres (the short names are the ones
-#: files use; the spelled-out ones are accepted too).
-UNIT_TO_MM: dict[str, float] = {
-    "mm": 1.0,
-    "cm": 10.0,
-    "m": 1000.0,
-    "millimeter": 1.0,
-    "millimeters": 1.0,
-    "millimetre": 1.0,
-    "millimetres": 1.0,
-    "centimeter": 10.0,
-    "centimeters": 10.0,
-    "centimetre": 10.0,
-    "centimetres": 10.0,
-    "meter": 1000.0,
-    "meters": 1000.0,
-    "metre": 1000.0,
-    "metres": 1000.0,
-}
-_UNIT_NAMES = ("mm", "cm", "m")
-
-#: Largest coordinate magnitude a reader keeps, mm (1000 km). A value beyond it (or infinite)
-#: makes its marker a gap in that sample, so that no later product of coordinates overflows.
-MAX_COORDINATE_MM = 1e9
-
-#: Values a text reader may expand a file into: at most this many per byte of the file, plus
-#: :data:`EXPANSION_FLOOR` (a real file spends at least one byte, a separator, per value).
-EXPANSION_PER_BYTE = 4
-EXPANSION_FLOOR = 1_000_000
-
-
-def _suffix(path: Path) -> str:
-    suffix = path.suffix.lower()
-    if suffix not in SUFFIXES:
-        shown = repr(path.suffix) if path.suffix else "no suffix"
-        raise InputError(
-            path, f"unknown marker file type ({shown}); expected one of {', '.join(SUFFIXES)}"
-        )
-    return suffix
-
-
-def read_trial(path: str | os.PathLike) -> Trial:
-    """Read a marker trial, choosing the reader from the file suffix.
-
-    Parameters
-    ----------
-    path : str or path-like
-        A ``.trc``, ``.csv``, ``.c3d`` or ``.tsv`` (Qualisys) file (suffix case-insensitive).
-        It is only read.
-
-    Returns
-    -------
-    Trial
-        Markers of shape (n_samples, n_markers, 3), lab frame, mm, NaN for gaps.
-
-    Raises
-    ------
-    InputError
-        If the file is missing, a directory, empty, of an unknown type, garbled, has no data
-        rows or only gaps, or states a rate that is not positive.
-    """
-    path = Path(path)
-    check_input_file(path)
-    suffix = _suffix(path)
-    if suffix == ".trc":
-        from cmcfit.io.trc import read_trc
-
-        return read_trc(path)
-    if suffix == ".csv":
-        from cmcfit.io.csvio import read_csv
-
-        return read_csv(path)
-    if suffix == ".tsv":
-        from cmcfit.io.qtsv import read_tsv
-
-        return read_tsv(path)
-    from cmcfit.io.c3dio import read_c3d
-
-    return read_c3d(path)
-
-
-def write_trial(path: str | os.PathLike, trial: Trial) -> None:
-    """Write a marker trial, choosing the writer from the file suffix.
-
-    The file is written atomically: a temporary file in the same directory is filled and then
-    renamed over ``path``, so a failed write never leaves a half-written file.
-
-    Parameters
-    ----------
-    path : str or path-like
-        Destination ``.trc``, ``.csv``, ``.c3d`` or ``.tsv`` file (suffix case-insensitive).
-    trial : Trial
-        The trial to write; markers (n_samples, n_markers, 3), lab frame, mm, are written in mm.
-
-    Raises
-    ------
-    InputError
-        If the suffix is unknown, the trial cannot be expressed in the format (e.g. a label with
-        a separator in it) or the file cannot be written.
-    """
-    path = Path(path)
-    suffix = _suffix(path)
-    if suffix == ".trc":
-        from cmcfit.io.trc import write_trc
-
-        write_trc(path, trial)
-    elif suffix == ".csv":
-        from cmcfit.io.csvio import write_csv
-
-        write_csv(path, trial)
-    elif suffix == ".tsv":
-        from cmcfit.io.qtsv import write_tsv
-
-        write_tsv(path, trial)
-    else:
-        from cmcfit.io.c3dio import write_c3d
-
-        write_c3d(path, trial)
-
-
-# ---------------------------------------------------------------------------------------------
-# Helpers shared by the format modules.
-
-
-def check_input_file(path: str | os.PathLike) -> Path:
-    """Check that ``path`` is an existing, non-empty regular file and return it as a Path.
-
-    Raises
-    ------
-    InputError
-        If the file does not exist, is a directory (or other non-file) or is empty.
-    """
-    path = Path(path)
-    try:
-        st = path.stat()
-    except FileNotFoundError:
-        raise InputError(path, "file does not exist") from None
-    except OSError as exc:
-        raise InputError(path, f"cannot access file ({exc.strerror or exc})") from None
-    if path.is_dir():
-        raise InputError(path, "is a directory, not a marker file")
-    if not path.is_file():
-        raise InputError(path, "is not a regular file")
-    if st.st_size == 0:
-        raise InputError(path, "file is empty")
-    return path
-
-
-def read_input_bytes(path: str | os.PathLike) -> bytes:
-    """Return the whole content of an input file, after :func:`check_input_file`."""
-    path = check_input_file(path)
-    try:
-        return path.read_bytes()
-    except OSError as exc:
-        raise InputError(path, f"cannot read file ({exc.strerror or exc})") from None
-
-
-def read_input_text(path: str | os.PathLike, *, legacy: bool = False) -> str:
-    """Return the content of a text input file.
-
-    UTF-8 (a byte-order mark is allowed) is read. With ``legacy`` (marker files, which come
-    from lab exporters), a file with a UTF-16 byte-order mark (Excel's "Unicode text") is read
-    as UTF-16, and one that is not UTF-8 as Windows-1252, with a warning, if it decodes as
-    such. Protocol and model files (TOML, JSON) must be UTF-8.
-
-    Raises
-    ------
-    InputError
-        As :func:`check_input_file`, or if the bytes are none of these encodings, hold NUL
-        bytes or only white space.
-    """
-    import codecs
-
-    path = Path(path)
-    data = read_input_bytes(path)
-    if legacy and data.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
-        try:
-            text = data.decode("utf-16")
-        except UnicodeDecodeError:
-            raise InputError(path, "not UTF-16 text, although it starts with a UTF-16 mark") from None
-    else:
-        if b"\x00" in data:
-            raise InputError(path, "not a text file (contains NUL bytes)")
-        try:
-            text = data.decode("utf-8-sig")
-        except UnicodeDecodeError as exc:
-            where = f"byte 0x{data[exc.start]:02x} at offset {exc.start}"
-            if not legacy:
-                raise InputError(path, f"not UTF-8 text ({where})") from None
-            try:
-                text = data.decode("cp1252")
-            except UnicodeDecodeError:
-                raise InputError(path, f"not UTF-8 text ({where}), nor Windows-1252") from None
-            logger.warning(
-                "%s: not UTF-8 (byte 0x%02x at offset %d); read as Windows-1252",
-                path,
-                data[exc.start],
-                exc.start,
-            )
-    if "\x00" in text:
-        raise InputError(path, "not a text file (contains NUL bytes)")
-    if not text.strip():
-        raise InputError(path, "file holds only white space")
-    return text
-
-
-def parse_number(
-    source: str | os.PathLike, lineno: int, cell: str, what: str, decimal_comma: bool = False
-) -> float:
-    """A number from a text cell; an InputError naming the file, line and cell otherwise."""
-    try:
-        return float(cell.replace(",", ".") if decimal_comma else cell)
-    except ValueError:
-        raise InputError(source, f"line {lineno}: {what} {cell!r} is not a number") from None
-
-
-def unit_scale(source: str | os.PathLike, unit: str) -> float:
-    """Millimetres per stored unit for ``unit`` (``"mm"``, ``"cm"`` or ``"m"``, any case, or
-    spelled out: ``"millimeters"``, ``"metres"``, ...).
-
-    Raises
-    ------
-    InputError
-        If the unit is not a length unit cmcfit knows.
-    """
-    try:
-        return UNIT_TO_MM[unit.strip().lower()]
-    except KeyError:
-        raise InputError(
-            os.fspath(source),
-            f"unknown length unit {unit!r}; expected one of {', '.join(_UNIT_NAMES)}",
-        ) from None
-
-
-def to_mm(source: str | os.PathLike, values: np.ndarray, mm_per_unit: float) -> np.ndarray:
-    """Convert stored coordinates to mm, in place, and turn implausible ones into gaps.
-
-    Parameters
-    ----------
-    values : ndarray, shape (n_samples, n_markers, 3)
-        Coordinates in the stored unit; NaN for gaps. Modified and returned.
-    mm_per_unit : float
-        From :func:`unit_scale`.
-
-    Returns
-    -------
-    ndarray
-        ``values`` in mm. A marker with an infinite coordinate, or one beyond
-        :data:`MAX_COORDINATE_MM`, is NaN in that sample (logged as a warning with the count).
-    """
-    with np.errstate(over="ignore", invalid="ignore"):
-        values *= mm_per_unit
-        bad = ~(np.abs(values) <= MAX_COORDINATE_MM) & ~np.isnan(values)
-    if bad.any():
-        logger.warning(
-            "%s: %d coordinates are infinite or beyond %g mm; read as gaps",
-            os.fspath(source),
-            int(np.count_nonzero(bad)),
-            MAX_COORDINATE_MM,
-        )
-        values[bad.any(axis=-1)] = np.nan
-    return values
-
-
-def check_expansion(source: str | os.PathLike, n_values: int, file_size: int) -> None:
-    """Refuse to expand a text file into far more values than it can hold.
-
-    A row that stops early is read as gaps in its missing trailing cells, so a header naming
-    many markers above short rows could ask for an array much larger than the file. Real files
-    spend at least one byte (a separator) on every value, blank or not.
-
-    Parameters
-    ----------
-    n_values : int
-        Values the reader would allocate (samples × markers × 3).
-    file_size : int
-        Size of the file, bytes.
-
-    Raises
-    ------
-    InputError
-        If ``n_values`` exceeds ``EXPANSION_PER_BYTE * file_size + EXPANSION_FLOOR``.
-    """
-    limit = EXPANSION_PER_BYTE * file_size + EXPANSION_FLOOR
-    if n_values > limit:
-        raise InputError(
-            os.fspath(source),
-            f"the rows hold far fewer cells than the header's markers need ({n_values} values "
-            f"from a {file_size}-byte file); refusing to read it",
-        )
-
-
-def check_has_data(trial: Trial) -> Trial:
-    """Return ``trial`` unchanged if it holds at least one marker position.
-
-    Raises
-    ------
-    InputError
-        If the trial has no samples, no markers, or only gaps (NaN everywhere).
-    """
-    if trial.n_samples == 0:
-        raise InputError(trial.source, "no data rows")
-    if trial.markers.shape[1] == 0:
-        raise InputError(trial.source, "no markers")
-    if not np.isfinite(trial.markers).any():
-        raise InputError(trial.source, "no marker data: every sample of every marker is a gap")
-    return trial
-
-
-def describe(trial: Trial) -> dict:
-    """What ``cmcfit markers`` reports about a trial: a JSON-ready dict.
-
-    Parameters
-    ----------
-    trial : Trial
-
-    Returns
-    -------
-    dict
-        ``source``, ``format``, ``labels`` (list, as stored; a repeated label appears once per
-        marker), ``rate_hz``, ``units`` (as stored), ``n_samples``, ``duration_s``,
-        ``missing_fraction`` (selector → share of samples where the marker is missing; the
-        selector is the label, or ``LABEL#k`` for a repeated label, as a marker map names it),
-        ``repeated`` (label → count, for labels that repeat), ``presets`` (the built-in marker
-        maps whose six labels are all in the file) and, for C3D, ``processor`` and ``storage``.
-    """
-    from cmcfit.io.markermap import PRESETS
-
-    gaps = ~np.isfinite(trial.markers).all(axis=2)
-    fraction = gaps.mean(axis=0) if trial.n_samples else np.ones(len(trial.labels))
-    counts: dict[str, int] = {}
-    for label in trial.labels:
-        counts[label] = counts.get(label, 0) + 1
-    present = set(trial.labels)
-    presets = []
-    for name, (labels, _, _) in PRESETS.items():
-        wanted = [labels.get(k, k) for k in SEGMENT_MARKERS]
-        if all(label in present and counts[label] == 1 for label in wanted):
-            presets.append(name)
-    t = np.asarray(trial.time_s, dtype=float)
-    duration = float(t[-1] - t[0]) if trial.n_samples > 1 else 0.0
-    out: dict = {
-        "source": trial.source,
-        "format": trial.format,
-        "labels": list(trial.labels),
-        "rate_hz": float(trial.rate_hz),
-        "units": trial.units,
-        "n_samples": int(trial.n_samples),
-        "duration_s": duration if math.isfinite(duration) else None,
-        "missing_fraction": {
-            sel: float(f) for sel, f in zip(trial.selectors, fraction.tolist())
-        },
-        "repeated": {k: v for k, v in counts.items() if v > 1},
-        "presets": presets,
-    }
-    if trial.format == "c3d":
-        out["processor"] = trial.meta.get("processor")
-        out["storage"] = trial.meta.get("storage")
-    return out
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically.
-
-    The bytes go to a new temporary file in the destination directory, which is flushed to disk
-    and then renamed over ``path`` with :func:`os.replace`. On any failure the temporary file is
-    removed and ``path`` is left as it was. A new file gets the usual permissions (0666 less the
-    umask); an existing file keeps its permission bits.
-
-    Raises
-    ------
-    InputError
-        If the file cannot be written (missing directory, no permission, ``path`` a directory).
-    """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
-    try:
-        mode = path.stat().st_mode & 0o7777 if path.is_file() else None
-    except OSError:
-        mode = None
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    except OSError as exc:
-        raise InputError(path, f"cannot write file ({exc.strerror or exc})") from None
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        if mode is not None:
-            os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        if isinstance(exc, OSError):
-            raise InputError(path, f"cannot write file ({exc.strerror or exc})") from None
-        raise

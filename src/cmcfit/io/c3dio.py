@@ -261,8 +261,8 @@ def _decode_points(
     return xyz, bad
 
 
-def _read(path: Path, c3d, reader, handle, size: int) -> Trial:
-    from cmcfit.io import check_has_data, to_mm, unit_scale
+def _read(path: Path, c3d, reader, handle, size: int, zero_is_gap: bool) -> Trial:
+    from cmcfit.io._common import check_has_data, to_mm, unit_scale, zero_gaps
 
     processor = str(reader.proc_type).lower()
     n_points = int(reader.point_used)
@@ -313,8 +313,10 @@ def _read(path: Path, c3d, reader, handle, size: int) -> Trial:
             path,
             n_bad,
         )
+    n_zero = zero_gaps(path, markers) if zero_is_gap else 0
     markers = to_mm(path, markers, mm_per_unit)
     meta: dict[str, object] = {
+        "zero_gaps": n_zero,
         "processor": processor,
         "storage": "float" if scale < 0 else "integer",
         "point_scale": scale,
@@ -351,7 +353,7 @@ def _log_warnings(path: Path, caught: list) -> None:
         logger.debug("%s: c3d: %s", path, _one_line(item.message))
 
 
-def read_c3d(path: str | os.PathLike) -> Trial:
+def read_c3d(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
     """Read the 3-D points of a C3D file.
 
     Parameters
@@ -376,7 +378,7 @@ def read_c3d(path: str | os.PathLike) -> Trial:
         trips over, promises more data than it holds, has no points or only gaps, or a rate that
         is not positive.
     """
-    from cmcfit.io import check_input_file
+    from cmcfit.io._common import check_input_file
 
     path = check_input_file(path)
     c3d = _import_c3d(path)
@@ -392,7 +394,7 @@ def read_c3d(path: str | os.PathLike) -> Trial:
             size = os.fstat(handle.fileno()).st_size
             _precheck(path, handle, size)
             reader = _parse_parameters(path, c3d, handle)
-            return _read(path, c3d, reader, handle, size)
+            return _read(path, c3d, reader, handle, size, zero_is_gap)
     except InputError:
         raise
     except MemoryError:
@@ -440,7 +442,7 @@ def write_c3d(path: str | os.PathLike, trial: Trial) -> None:
         ASCII or longer than 255 characters, a rate beyond 32-bit float, or the file cannot be
         written.
     """
-    from cmcfit.io import atomic_write_bytes
+    from cmcfit.io._common import atomic_write_bytes
 
     path = Path(path)
     n, m = trial.n_samples, len(trial.labels)

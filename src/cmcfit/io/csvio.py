@@ -116,7 +116,7 @@ def _delimiter(line: str) -> str:
     return ","
 
 
-def read_csv(path: str | os.PathLike) -> Trial:
+def read_csv(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
     """Read a marker trial from a CSV file (layout in the module docstring).
 
     Parameters
@@ -136,13 +136,14 @@ def read_csv(path: str | os.PathLike) -> Trial:
         If the file is missing, empty, not UTF-8, has a malformed header, a cell that is not a
         number, no data rows, only gaps, or a rate that is not positive (stated or inferred).
     """
-    from cmcfit.io import (
+    from cmcfit.io._common import (
         check_expansion,
         check_has_data,
         parse_number,
         read_input_text,
         to_mm,
         unit_scale,
+        zero_gaps,
     )
 
     path = Path(path)
@@ -209,9 +210,10 @@ def read_csv(path: str | os.PathLike) -> Trial:
         raise InputError(path, "the time column holds a value that is not finite")
     if rate_hz is None:
         rate_hz = rate_from_times(path, time_s)
-    markers = to_mm(path, np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3),
-                    mm_per_unit)
+    markers = np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3)
     del rows
+    n_zero = zero_gaps(path, markers) if zero_is_gap else 0
+    markers = to_mm(path, markers, mm_per_unit)
     trial = Trial(
         markers=markers,
         labels=tuple(labels),
@@ -220,7 +222,7 @@ def read_csv(path: str | os.PathLike) -> Trial:
         time_s=time_s,
         units=units,
         format="csv",
-        meta={"comments": {k: v for k, (_, v) in settings.items()}},
+        meta={"comments": {k: v for k, (_, v) in settings.items()}, "zero_gaps": n_zero},
     )
     logger.debug(
         "%s: %d samples of %d markers at %g Hz (%s)",
@@ -296,7 +298,7 @@ def write_csv(path: str | os.PathLike, trial: Trial) -> None:
         If a label cannot be written (empty, padded, or with a comma, quote or line break), or
         the file cannot be written.
     """
-    from cmcfit.io import atomic_write_bytes
+    from cmcfit.io._common import atomic_write_bytes
 
     path = Path(path)
     _check_labels(path, trial.labels)

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from cmcfit.errors import InputError
-from cmcfit.io import atomic_write_bytes, read_input_text
+from cmcfit.io._common import atomic_write_bytes, read_input_text
 from cmcfit.io.markermap import MarkerMap, resolve_map
 
 __all__ = ["METHODS", "HandSpec", "Manifest", "read_manifest", "write_manifest"]

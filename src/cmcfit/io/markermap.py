@@ -259,7 +259,7 @@ class MarkerMap:
         """
         import tomllib
 
-        from cmcfit.io import read_input_text
+        from cmcfit.io._common import read_input_text
 
         path = Path(path)
         text = read_input_text(path)

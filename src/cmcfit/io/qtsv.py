@@ -24,8 +24,8 @@ then one row per sample, tab-separated::
 - The column-header row is optional: without it a row holds either the coordinates only (three
   per marker; times are ``(frame − 1) / rate``) or a frame number and a time first. With it,
   the ``<label> X/Y/Z`` columns are found by name and other columns (``Type``, ...) ignored.
-- A gap is a blank cell, ``NaN``, or a marker at exactly (0, 0, 0) in all three coordinates,
-  which is how QTM writes a marker that was not seen.
+- A gap is a blank cell, ``NaN``, or (unless ``zero_is_gap=False``) a marker at exactly
+  (0, 0, 0) in all three coordinates, which is how QTM writes a marker that was not seen.
 
 The writer writes this layout (with Frame and Time columns), mm, gaps as blank cells,
 atomically.
@@ -59,7 +59,7 @@ def _cells(line: str) -> list[str]:
     return cells
 
 
-def read_tsv(path: str | os.PathLike) -> Trial:
+def read_tsv(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
     """Read a Qualisys TSV 3-D export (layout in the module docstring).
 
     Parameters
@@ -81,13 +81,14 @@ def read_tsv(path: str | os.PathLike) -> Trial:
         a 3-D export, has a rate that is not positive, a cell that is not a number, rows of the
         wrong length, no data rows or only gaps.
     """
-    from cmcfit.io import (
+    from cmcfit.io._common import (
         check_expansion,
         check_has_data,
         parse_number,
         read_input_text,
         to_mm,
         unit_scale,
+        zero_gaps,
     )
 
     path = Path(path)
@@ -217,8 +218,7 @@ def read_tsv(path: str | os.PathLike) -> Trial:
         raise InputError(path, "no data rows")
     markers = np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3)
     del rows
-    unseen = (markers == 0.0).all(axis=2)
-    markers[unseen] = np.nan
+    n_zero = zero_gaps(path, markers) if zero_is_gap else 0
     markers = to_mm(path, markers, mm_per_unit)
     if times:
         time_s = np.asarray(times, dtype=float)
@@ -239,7 +239,7 @@ def read_tsv(path: str | os.PathLike) -> Trial:
         time_s=time_s,
         units=units,
         format="tsv",
-        meta={"header": header},
+        meta={"header": header, "zero_gaps": n_zero},
     )
     logger.debug(
         "%s: %d samples of %d markers at %g Hz", path, trial.n_samples, n_markers, rate_hz
@@ -267,7 +267,7 @@ def write_tsv(path: str | os.PathLike, trial: Trial) -> None:
     InputError
         If a label is empty or holds a tab or line break, or the file cannot be written.
     """
-    from cmcfit.io import atomic_write_bytes
+    from cmcfit.io._common import atomic_write_bytes
 
     path = Path(path)
     for label in trial.labels:

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from cmcfit.errors import InputError
-from cmcfit.io import atomic_write_bytes, read_input_text
+from cmcfit.io._common import atomic_write_bytes, read_input_text
 
 __all__ = ["read_json", "write_angles_csv", "write_json"]
 

@@ -8,7 +8,7 @@ import math
 import os
 from pathlib import Path
 
-from cmcfit.io import atomic_write_bytes
+from cmcfit.io._common import atomic_write_bytes
 
 __all__ = ["read_table", "write_table"]
 

@@ -68,7 +68,7 @@ def _cells(line: str) -> list[str]:
     return line.split()
 
 
-def read_trc(path: str | os.PathLike) -> Trial:
+def read_trc(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
     """Read a TRC marker file.
 
     Parameters
@@ -89,13 +89,14 @@ def read_trc(path: str | os.PathLike) -> Trial:
         If the file is missing, empty, not UTF-8, not laid out as a TRC file, holds a cell that is
         not a number, has no data rows or only gaps, or has a DataRate that is not positive.
     """
-    from cmcfit.io import (
+    from cmcfit.io._common import (
         check_expansion,
         check_has_data,
         parse_number,
         read_input_text,
         to_mm,
         unit_scale,
+        zero_gaps,
     )
 
     path = Path(path)
@@ -201,9 +202,10 @@ def read_trc(path: str | os.PathLike) -> Trial:
     time_s = np.asarray(times, dtype=float)
     if not np.isfinite(time_s).all():
         raise InputError(path, "the Time column holds a value that is not finite")
-    markers = to_mm(path, np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3),
-                    mm_per_unit)
+    markers = np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3)
     del rows
+    n_zero = zero_gaps(path, markers) if zero_is_gap else 0
+    markers = to_mm(path, markers, mm_per_unit)
     if rate_hz is None:
         from cmcfit.io.csvio import rate_from_times
 
@@ -217,7 +219,7 @@ def read_trc(path: str | os.PathLike) -> Trial:
             logger.warning(
                 "%s: DataRate %g Hz but the Time column steps at %g Hz", path, rate_hz, 1.0 / step
             )
-    meta: dict = {"header": header}
+    meta: dict = {"header": header, "zero_gaps": n_zero}
     if len(first) > 3:
         meta["name"] = first[3]
     try:
@@ -275,7 +277,7 @@ def write_trc(path: str | os.PathLike, trial: Trial) -> None:
     InputError
         If a label is empty or holds a tab or line break, or the file cannot be written.
     """
-    from cmcfit.io import atomic_write_bytes
+    from cmcfit.io._common import atomic_write_bytes
 
     path = Path(path)
     _check_labels(path, trial.labels)
