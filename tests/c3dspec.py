@@ -125,7 +125,10 @@ def build_c3d(
     p.int16(1, "USED", m)
     p.float32(1, "SCALE", point_scale)
     p.float32(1, "RATE", rate)
-    p.int16(1, "FRAMES", n)
+    if n <= 32767:
+        p.int16(1, "FRAMES", n)
+    else:  # an unsigned word, saturated past 65535 (TRIAL:ACTUAL_END_FIELD holds the last frame)
+        p.param(1, "FRAMES", 2, [], int_bytes([min(n, 65535)], processor, "H"))
     p.text(1, "UNITS", [units])
     raw_labels = [s if isinstance(s, bytes) else s.encode("latin-1") for s in labels]
     width = label_width or max(len(s) for s in raw_labels)

@@ -34,6 +34,7 @@ def _c3d_claiming(frames: int = 0xFFFFFFFF, points: int = 65535) -> bytes:
     """A 1 kB C3D file whose header and parameters claim ``frames`` samples of ``points``."""
     data = bytearray(build_c3d(np.ones((1, 1, 3)), ["H1"]))
     struct.pack_into("<H", data, 2, points)
+    struct.pack_into("<H", data, 8, 0xFFFF)  # header last frame saturated: count from parameters
     struct.pack_into("<H", data, data.index(b"USED", 512) + 8, points)
     at = data.index(b"ACTUAL_END_FIELD") + 16 + 5
     struct.pack_into("<HH", data, at, frames & 0xFFFF, frames >> 16)

@@ -314,9 +314,11 @@ def test_empty_parameter_section(tmp_path):
 
 
 def test_two_gigabyte_claim_in_a_small_file(tmp_path):
-    """A 1.5 kB file whose TRIAL:ACTUAL_END_FIELD says 2**32 − 1 frames of 65535 points."""
+    """A 1.5 kB file whose TRIAL:ACTUAL_END_FIELD says 2**32 − 1 frames of 65535 points (the
+    header's last frame word saturated at 65535, as in a file of more frames than it holds)."""
     data = bytearray(build_c3d(np.ones((1, 1, 3)), ["A"]))
     struct.pack_into("<H", data, 2, 65535)
+    struct.pack_into("<H", data, 8, 0xFFFF)
     at = data.index(b"USED", 512) + 4 + 2 + 2  # name, offset, type and no dimensions
     struct.pack_into("<H", data, at, 65535)
     at = data.index(b"ACTUAL_END_FIELD") + 16 + 2 + 2 + 1

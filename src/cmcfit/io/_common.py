@@ -171,15 +171,30 @@ def parse_number(
 
 def unit_scale(source: str | os.PathLike, unit: str) -> float:
     """Millimetres per stored unit for ``unit`` (``"mm"``, ``"cm"`` or ``"m"``, any case, or
-    spelled out: ``"millimeters"``, ``"metres"``, ...).
+    spelled out: ``"millimeters"``, ``"metres"``, ...; a spelled-out name cut short to three or
+    more letters, such as ``"mete"``, is read with a warning).
 
     Raises
     ------
     InputError
         If the unit is not a length unit cmcfit knows.
     """
+    key = unit.strip().lower()
+    if key in UNIT_TO_MM:
+        return UNIT_TO_MM[key]
+    # a unit cut short by a fixed-width field ("mete", as c3d.org's FP1.C3D stores it)
+    scales = {v for k, v in UNIT_TO_MM.items() if len(key) >= 3 and k.startswith(key)}
+    if len(scales) == 1:
+        scale = scales.pop()
+        logger.warning(
+            "%s: length unit %r read as %s (a unit name cut short)",
+            os.fspath(source),
+            unit,
+            {1.0: "mm", 10.0: "cm", 1000.0: "m"}[scale],
+        )
+        return scale
     try:
-        return UNIT_TO_MM[unit.strip().lower()]
+        return UNIT_TO_MM[key]
     except KeyError:
         raise InputError(
             os.fspath(source),

@@ -88,6 +88,92 @@ def _import_c3d(path: Path):
 
 
 @contextlib.contextmanager
+def _lenient(c3d, repeated: list[str], analog: list[str]):
+    """Let ``c3d`` 0.6.0 parse what labs write, while a file is read.
+
+    - A parameter section that repeats a parameter (Vicon Nexus writes the PROCESSING group's
+      subject measurements more than once): the package raises ``KeyError``. Here the later
+      occurrence replaces the earlier one, as ezc3d does, so both readers see the same
+      parameters; the names go to ``repeated``.
+    - Analog counts that do not add up (header word 3 against ANALOG:USED × ANALOG:RATE /
+      POINT:RATE): the package asserts. This reader needs only the points, so the analog
+      checks become messages in ``analog``; the point checks (count, scale, rate) still
+      assert, as they decide how the points are decoded.
+    """
+    module = c3d.c3d
+    original_add = module.Group.add_param
+    original_check = module.Manager._check_metadata
+
+    def add_param(self, name, **kwargs):
+        key = str(name).upper()
+        if key in self._params:
+            repeated.append(key)
+            del self._params[key]
+        return original_add(self, name, **kwargs)
+
+    def check_metadata(self):
+        header = self._header
+        assert header.point_count == self.point_used, (
+            f"inconsistent point count! {header.point_count} header != {self.point_used} "
+            "POINT:USED"
+        )
+        assert header.scale_factor == self.point_scale, (
+            f"inconsistent scale factor! {header.scale_factor} header != {self.point_scale} "
+            "POINT:SCALE"
+        )
+        assert header.frame_rate == self.point_rate, (
+            f"inconsistent frame rate! {header.frame_rate} header != {self.point_rate} "
+            "POINT:RATE"
+        )
+        ratio = self.analog_rate / self.point_rate if self.point_rate else 0
+        if header.analog_per_frame != ratio:
+            analog.append(
+                f"header says {header.analog_per_frame} analog samples per frame, ANALOG:RATE "
+                f"/ POINT:RATE = {self.analog_rate:g} / {self.point_rate:g}"
+            )
+        count = self.analog_used * header.analog_per_frame
+        if self.get("ANALOG:USED") is None and header.analog_count:
+            analog.append(
+                f"no ANALOG:USED parameter; the header's {header.analog_count} analog values "
+                "per frame are taken"
+            )
+        elif header.analog_count != count:
+            analog.append(
+                f"header says {header.analog_count} analog values per frame, ANALOG:USED × "
+                f"per frame = {self.analog_used} × {header.analog_per_frame}"
+            )
+        # the package's remaining checks only warn; keep them (logged at debug level)
+        start = self.get("POINT:DATA_START")
+        if start is None:
+            warnings.warn("no POINT:DATA_START; using the header's data block", stacklevel=2)
+        elif header.data_block != start.uint16_value:
+            warnings.warn(
+                f"inconsistent data block! {header.data_block} header != "
+                f"{start.uint16_value} POINT:DATA_START",
+                stacklevel=2,
+            )
+        if self.point_used > 0:
+            missing = [k for k in ("POINT:LABELS", "POINT:DESCRIPTIONS") if self.get(k) is None]
+        else:
+            missing = []
+            warnings.warn("No point data found in file.", stacklevel=2)
+        if self.analog_used > 0:
+            missing += [k for k in ("ANALOG:LABELS", "ANALOG:DESCRIPTIONS") if self.get(k) is None]
+        else:
+            warnings.warn("No analog data found in file.", stacklevel=2)
+        for name in missing:
+            warnings.warn(f"missing parameter {name}", stacklevel=2)
+
+    module.Group.add_param = add_param
+    module.Manager._check_metadata = check_metadata
+    try:
+        yield
+    finally:
+        module.Group.add_param = original_add
+        module.Manager._check_metadata = original_check
+
+
+@contextlib.contextmanager
 def _dec_zero_fix(c3d):
     """Correct ``c3d`` 0.6.0's scalar DEC float decoding while a file is read.
 
@@ -261,6 +347,74 @@ def _decode_points(
     return xyz, bad
 
 
+def _uint16_or_float(param) -> int:
+    """A frame count or number stored as a 16-bit word, or (files past 65535) a float."""
+    if param.bytes_per_element == 4:
+        value = float(param.float_value)
+        return int(value) if math.isfinite(value) else -1
+    return int(param.uint16_value)
+
+
+def _sample_count(path: Path, reader) -> tuple[int, int, str]:
+    """First frame number, number of samples and where the count came from.
+
+    The C3D header holds the first and last frame as 16-bit words, and the samples in the
+    file are ``last - first + 1`` (``c3d.Reader.last_frame`` takes POINT:FRAMES, a count, for a
+    last frame number, one too many whenever the first frame is 1). A trial of more than
+    65535 frames does not fit the header word, which then reads 65535: as ezc3d does, the
+    count then comes from the parameters, TRIAL:ACTUAL_END_FIELD (a 32-bit last frame), else
+    POINT:LONG_FRAMES, else POINT:FRAMES (a float in such files), whichever is given first.
+    """
+    first = int(reader.first_frame)
+    header_last = int(reader.header.last_frame)
+    n = header_last - int(reader.header.first_frame) + 1
+    if header_last < 65535:
+        return first, n, "header"
+    param = reader.get("TRIAL:ACTUAL_END_FIELD")
+    if param is not None and param.bytes_per_element == 2 and param.num_elements >= 2:
+        words = param.uint16_array
+        end = int(words[0]) + int(words[1]) * 65536
+        if end >= header_last:
+            return first, end - first + 1, "TRIAL:ACTUAL_END_FIELD"
+    for key in ("POINT:LONG_FRAMES", "POINT:FRAMES"):
+        param = reader.get(key)
+        if param is not None:
+            count = _uint16_or_float(param)
+            if count > n:
+                return first, count, key
+    return first, n, "header"
+
+
+def _analog_words(
+    path: Path, reader, size: int, data_block: int, n_samples: int, n_points: int, word: int
+) -> int:
+    """Analog values stored per frame: header word 3 (the C3D specification's count), unless
+    it does not fit the file and ANALOG:USED × ANALOG:RATE / POINT:RATE does."""
+    header_words = int(reader.header.analog_count)
+    if reader.get("ANALOG:USED") is None:  # the package would take the header's count twice
+        return max(header_words, 0)
+    n_analog = int(reader.analog_used)
+    per_frame = reader.analog_rate / reader.point_rate if reader.point_rate else 0
+    from_params = int(n_analog * per_frame) if n_analog and math.isfinite(per_frame) else 0
+    if header_words == from_params or from_params < 0:
+        return max(header_words, 0)
+    start = (data_block - 1) * _BLOCK
+
+    def fits(words: int) -> bool:
+        return words >= 0 and start + n_samples * (4 * n_points + words) * word <= size
+
+    chosen = header_words if fits(header_words) or not fits(from_params) else from_params
+    (logger.warning if chosen != header_words else logger.debug)(
+        "%s: inconsistent analog counts (header %d values per frame, parameters %d); the "
+        "points are read with %d (the analog channels are not used)",
+        path,
+        header_words,
+        from_params,
+        chosen,
+    )
+    return max(chosen, 0)
+
+
 def _read(path: Path, c3d, reader, handle, size: int, zero_is_gap: bool) -> Trial:
     from cmcfit.io._common import check_has_data, to_mm, unit_scale, zero_gaps
 
@@ -274,8 +428,8 @@ def _read(path: Path, c3d, reader, handle, size: int, zero_is_gap: bool) -> Tria
     scale = float(reader.point_scale)
     if not math.isfinite(scale) or scale == 0:
         raise InputError(path, f"POINT:SCALE must be finite and non-zero, got {scale:g}")
-    first, last = int(reader.first_frame), int(reader.last_frame)
-    n_samples = last - first + 1
+    first, n_samples, counted_from = _sample_count(path, reader)
+    last = first + n_samples - 1
     if n_samples <= 0:
         raise InputError(path, f"no data rows (first frame {first}, last frame {last})")
     data_block = int(reader.header.data_block)
@@ -283,9 +437,7 @@ def _read(path: Path, c3d, reader, handle, size: int, zero_is_gap: bool) -> Tria
         raise InputError(path, f"data section starts at block {data_block}")
     word = 4 if scale < 0 else 2
     n_analog = int(reader.analog_used)
-    analog_words = n_analog * int(reader.analog_per_frame) if n_analog else 0
-    if analog_words < 0:
-        raise InputError(path, f"negative analog sample count per frame ({analog_words})")
+    analog_words = _analog_words(path, reader, size, data_block, n_samples, n_points, word)
     frame_bytes = (4 * n_points + analog_words) * word
     start = (data_block - 1) * _BLOCK
     needed = start + n_samples * frame_bytes
@@ -321,6 +473,7 @@ def _read(path: Path, c3d, reader, handle, size: int, zero_is_gap: bool) -> Tria
         "storage": "float" if scale < 0 else "integer",
         "point_scale": scale,
         "first_frame": first,
+        "samples_from": counted_from,
         "analog_channels": n_analog,
     }
     if unnamed:
@@ -384,17 +537,34 @@ def read_c3d(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
     c3d = _import_c3d(path)
 
     caught: list = []
+    repeated: list[str] = []
+    analog: list[str] = []
     try:
         with (
             open(path, "rb") as handle,
             warnings.catch_warnings(record=True) as caught,
             _dec_zero_fix(c3d),
+            _lenient(c3d, repeated, analog),
         ):
             warnings.simplefilter("always")
             size = os.fstat(handle.fileno()).st_size
             _precheck(path, handle, size)
             reader = _parse_parameters(path, c3d, handle)
-            return _read(path, c3d, reader, handle, size, zero_is_gap)
+            if repeated:
+                names = sorted(set(repeated))
+                logger.warning(
+                    "%s: the parameter section repeats %d parameters (%s); kept the last of "
+                    "each, as ezc3d does",
+                    path,
+                    len(repeated),
+                    ", ".join(names[:6]) + (", ..." if len(names) > 6 else ""),
+                )
+            for message in analog:
+                logger.warning("%s: analog section: %s; reading the points only", path, message)
+            trial = _read(path, c3d, reader, handle, size, zero_is_gap)
+            if repeated:
+                trial.meta["repeated_parameters"] = sorted(set(repeated))
+            return trial
     except InputError:
         raise
     except MemoryError:
