@@ -255,13 +255,16 @@ def angles(model, trial, map_, output) -> None:
 @click.option("--json", "as_json", is_flag=True,
               help="Print one JSON object: labels, rate_hz, units, n_samples, "
                    "missing_fraction, format (and processor for C3D).")
-def markers(file, as_json) -> None:
+@click.option("--zero-gaps/--no-zero-gaps", default=True, show_default=True,
+              help="Read markers at exactly (0, 0, 0) as gaps (how Vicon, Qualisys and "
+                   "Motive write unseen markers).")
+def markers(file, as_json, zero_gaps) -> None:
     """List the markers of a marker FILE (TRC, CSV, C3D, TSV): labels, rate, units, gaps."""
     import json
 
     from cmcfit.io import describe, read_trial
 
-    info = describe(read_trial(file))
+    info = describe(read_trial(file, zero_is_gap=zero_gaps))
     if as_json:
         click.echo(json.dumps(info, allow_nan=False))
         return
@@ -279,9 +282,13 @@ def markers(file, as_json) -> None:
         reps = ", ".join(f"{k!r} ({v} times)" for k, v in info["repeated"].items())
         click.echo(f"repeated labels: {reps}; a marker map must pick one as LABEL#k, "
                    "e.g. --map H1=LABEL#2")
-    if info["presets"]:
-        click.echo("all six markers of: " + ", ".join(f"--map preset:{p}"
-                                                       for p in info["presets"]))
+    if info["zero_gaps"]:
+        click.echo(f"{info['zero_gaps']} marker samples at exactly (0, 0, 0) read as gaps "
+                   "(--no-zero-gaps keeps them)")
+    for proposal in info["proposed_maps"]:
+        click.echo(f"proposed map: --map {proposal['map']}  ({proposal['description']})")
+        for warning in proposal["warnings"]:
+            click.echo(f"  warning: {warning}")
 
 
 @cli.command()

@@ -1,5 +1,12 @@
 """Technical coordinate systems (TCS) from three markers, relative poses, and mirroring.
 
+Segments with more than three markers (clusters) get their pose per sample by least squares,
+a rigid-body fit of the marker cloud (Söderkvist & Wedin 1993, "Determining the movements of the
+skeleton using well-configured markers", J Biomech 26:1473; Challis 1995, J Biomech 28:733):
+:func:`cluster_reference`, :func:`fit_rigid` and :func:`fitted_axis_markers`. The axis
+convention stays the three-marker one, applied to the fitted positions of the segment's three
+axis markers, so a TCS means the same thing with three markers or with twenty.
+
 Conventions (design.md §1–2): a TCS built from markers (P1, P2, P3) has origin P1,
 ``x = unit(P2 - P1)``, ``z = unit(x × (P3 - P1))``, ``y = z × x``. The hand TCS comes from
 (H1, H2, H3) and the thumb TCS from (T1, T2, T3). Rotations are stored as matrices whose columns are
@@ -13,6 +20,9 @@ import numpy as np
 
 __all__ = [
     "MIRROR_AXIS",
+    "cluster_reference",
+    "fit_rigid",
+    "fitted_axis_markers",
     "mirror_lab",
     "points_in_frame",
     "relative_pose",
@@ -137,4 +147,139 @@ def mirror_lab(markers: np.ndarray, axis: int = MIRROR_AXIS) -> np.ndarray:
     """
     out = np.array(markers, dtype=float, copy=True)
     out[..., axis] *= -1.0
+    return out
+
+
+def cluster_reference(points: np.ndarray, axes: tuple[int, int, int] = (0, 1, 2)) -> np.ndarray:
+    """Mean shape of a marker cluster, in the TCS of its three axis markers.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n_samples, n_markers, 3)
+        The segment's markers in the lab, mm, NaN for gaps (n_markers >= 3).
+    axes : tuple of 3 int
+        Which markers are P1, P2, P3 of the TCS convention (:func:`tcs_from_markers`).
+
+    Returns
+    -------
+    ndarray, shape (n_markers, 3)
+        Each marker's mean position in that TCS over the samples where every marker is present
+        and the TCS is defined, mm.
+
+    Raises
+    ------
+    ValueError
+        If no sample has every marker of the cluster with a defined TCS.
+    """
+    points = np.asarray(points, dtype=float)
+    R, origin, ok = tcs_from_markers(points[:, axes[0]], points[:, axes[1]], points[:, axes[2]])
+    ok &= np.isfinite(points).all(axis=(1, 2))
+    if not ok.any():
+        raise ValueError("no sample has every marker of the cluster")
+    local = points_in_frame(R[ok], origin[ok], points[ok])
+    return local.mean(axis=0)
+
+
+def fit_rigid(
+    reference: np.ndarray, points: np.ndarray, *, min_markers: int = 3
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares rigid motion carrying a reference cloud onto measured markers, per sample.
+
+    Minimises ``sum_i |R a_i + t - b_i|^2`` over the markers present in each sample, by the
+    singular value decomposition of their cross-covariance (Söderkvist & Wedin 1993), with the
+    determinant sign fixed so that ``R`` is a rotation, not a reflection.
+
+    Parameters
+    ----------
+    reference : ndarray, shape (n_markers, 3)
+        Marker positions in the segment's frame, mm (e.g. :func:`cluster_reference`).
+    points : ndarray, shape (n_samples, n_markers, 3)
+        Measured positions, lab frame, mm, NaN for gaps.
+    min_markers : int
+        Fewest markers present for a sample to count (at least 3).
+
+    Returns
+    -------
+    R_lab_ref : ndarray, shape (n_samples, 3, 3)
+        Rotation from the reference frame to the lab; NaN where the sample is not usable.
+    t_lab : ndarray, shape (n_samples, 3)
+        Translation, mm, so that ``b ≈ R_lab_ref @ a + t_lab``.
+    ok : ndarray of bool, shape (n_samples,)
+        Samples with at least ``min_markers`` markers present, not (nearly) collinear.
+    rms : ndarray, shape (n_samples,)
+        Root-mean-square residual of the present markers, mm (NaN where not ``ok``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ref = np.array([[0.0, 0, 0], [10, 0, 0], [0, 10, 0], [0, 0, 10]])
+    >>> R, t, ok, rms = fit_rigid(ref, (ref + [1.0, 2, 3])[None])
+    >>> bool(ok[0]), t[0].round(9).tolist(), float(rms[0].round(9))
+    (True, [1.0, 2.0, 3.0], 0.0)
+    """
+    a = np.asarray(reference, dtype=float)
+    b = np.asarray(points, dtype=float)
+    w = np.isfinite(b).all(axis=2)
+    count = w.sum(axis=1)
+    wf = w.astype(float)
+    safe = np.maximum(count, 1)[:, None]
+    bz = np.where(w[..., None], b, 0.0)
+    ca = (wf @ a) / safe
+    cb = np.einsum("nm,nmi->ni", wf, bz) / safe
+    da = (a[None, :, :] - ca[:, None, :]) * wf[..., None]
+    db = (bz - cb[:, None, :]) * wf[..., None]
+    H = np.einsum("nmi,nmj->nij", da, db)
+    U, S, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.einsum("nji,nkj->nik", Vt, U)))
+    d[d == 0] = 1.0
+    D = np.zeros_like(H)
+    D[:, 0, 0] = 1.0
+    D[:, 1, 1] = 1.0
+    D[:, 2, 2] = d
+    R = np.einsum("nji,njk,nlk->nil", Vt, D, U)
+    t = cb - np.einsum("nij,nj->ni", R, ca)
+    scale = np.maximum(S[:, 0], np.finfo(float).tiny)
+    ok = (count >= max(3, min_markers)) & (S[:, 1] >= COLLINEAR_SINE**2 * scale)
+    resid = (np.einsum("nij,mj->nmi", R, a) + t[:, None, :] - bz) * wf[..., None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rms = np.sqrt(np.einsum("nmi,nmi->n", resid, resid) / safe[:, 0])
+    R[~ok] = np.nan
+    t[~ok] = np.nan
+    rms[~ok] = np.nan
+    return R, t, ok, rms
+
+
+def fitted_axis_markers(
+    points: np.ndarray, axes: tuple[int, int, int] = (0, 1, 2)
+) -> np.ndarray:
+    """Least-squares positions of a cluster's three axis markers, per sample.
+
+    The cluster's mean shape (:func:`cluster_reference`) is fitted to every sample
+    (:func:`fit_rigid`), and the fitted positions of the axis markers P1, P2, P3 are returned:
+    :func:`tcs_from_markers` of them is the segment's TCS by least squares, with the
+    three-marker axis convention. A sample keeps its pose while any three markers of the
+    cluster are seen.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n_samples, n_markers, 3)
+        The segment's markers, lab frame, mm, NaN for gaps (n_markers >= 3).
+    axes : tuple of 3 int
+        Indices of P1, P2, P3 in ``points``.
+
+    Returns
+    -------
+    ndarray, shape (n_samples, 3, 3)
+        Fitted P1, P2, P3 (axis 1), lab frame, mm; NaN where fewer than three markers are
+        present or they are collinear.
+
+    Raises
+    ------
+    ValueError
+        As :func:`cluster_reference`.
+    """
+    reference = cluster_reference(points, axes)
+    R, t, ok, _ = fit_rigid(reference, points)
+    out = np.einsum("nij,mj->nmi", R, reference[list(axes)]) + t[:, None, :]
+    out[~ok] = np.nan
     return out

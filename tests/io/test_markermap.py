@@ -286,7 +286,7 @@ def test_unknown_preset():
     with pytest.raises(
         InputError,
         match=r"^--map: unknown marker preset 'preset:vicon' \(presets: default, vicon-right, "
-        r"vicon-left\)$",
+        r"vicon-left, qualisys-heidelberg\)$",
     ):
         resolve_map("preset:vicon")
 

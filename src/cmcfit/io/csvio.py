@@ -15,13 +15,18 @@ Layout::
 - A header row: optionally a frame-number column (``frame``, ``frame#``, ``sample``; ignored),
   then the time column (seconds: ``time``, ``time_s``, ``time (s)``, ``t``), then three columns
   ``<label>_x,<label>_y,<label>_z`` per marker, in that order. The axis letter (``x``/``y``/``z``,
-  any case) may also follow a ``.``, ``:`` or a space (``H1.X``, ``H1 X``); a label may itself
-  contain these characters, the last one splits.
+  any case) may also follow a ``.``, ``:`` or a space (``H1.X``, ``H1 X``), or be glued to the
+  label (``FT1X``, as Qualisys text exports write it); a label may itself contain these
+  characters, the last one splits.
 - The separator is the comma; a file whose header row has no comma but semicolons (or tabs) is
   read with those, and with semicolons a decimal comma (``12,5``) is understood.
 - One row per sample: the time, then the coordinates in the stated unit, lab frame. An empty cell
   or ``NaN`` is a gap; a row that stops early has gaps in the missing trailing cells; an infinite
   coordinate is a gap (with a warning).
+- An exact (0, 0, 0) triple is a gap (``zero_is_gap=True``, the default), as Qualisys, Vicon
+  and Motive write a marker they did not see.
+- An OptiTrack Motive export (first line ``Format Version,...``, then the Type / Name / ID /
+  Position rows) is read by :mod:`cmcfit.io.motive`.
 - Without a ``rate_hz`` line the rate comes from the median time step (refined as the mean of
   the steps within 1 % of the median, so that printed times round less and dropped rows do not
   count).
@@ -42,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from cmcfit.errors import InputError
+from cmcfit.io.motive import is_motive, read_motive_text
 from cmcfit.io.trial import Trial, printable
 
 __all__ = ["read_csv", "write_csv"]
@@ -82,14 +88,21 @@ def _labels_from_header(path: Path, cells: list[str]) -> tuple[list[str], bool]:
     labels = []
     for i in range(0, len(columns), 3):
         triple = columns[i : i + 3]
+        split = [_split_axis(column) for column in triple]
+        glued = [(column[:-1].strip(), column[-1:]) for column in triple]
+        good = [all(stem and suffix.lower() == axis for (stem, suffix), axis in zip(parts, "xyz"))
+                for parts in (split, glued)]
+        if not good[0] and good[1] and len({stem for stem, _ in glued}) == 1:
+            # the axis letter glued to the label, as Qualisys text exports write it (FT1X)
+            split = glued
         stems = []
-        for column, axis in zip(triple, "xyz"):
-            stem, suffix = _split_axis(column)
+        for column, (stem, suffix), axis in zip(triple, split, "xyz"):
             if not stem or suffix.lower() != axis:
                 raise InputError(
                     path,
                     f"header column {i + first + 'xyz'.index(axis)} is {column!r}; expected "
-                    f"'<label>_{axis}' (columns come as <label>_x,<label>_y,<label>_z)",
+                    f"'<label>_{axis}' (columns come as <label>_x,<label>_y,<label>_z, or "
+                    "<label>X,<label>Y,<label>Z)",
                 )
             stems.append(stem)
         if len(set(stems)) != 1:
@@ -159,6 +172,8 @@ def read_csv(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
         index += 1
     if index == len(lines):
         raise InputError(path, "no header row (only comments or blank lines)")
+    if index == 0 and is_motive(lines[0]):
+        return read_motive_text(path, text, lines, zero_is_gap=zero_is_gap)
 
     delimiter = _delimiter(lines[index])
     comma = delimiter == ";"

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from cmcfit.io.trial import SEGMENT_MARKERS, Trial
+from cmcfit.io.trial import Trial
 
 __all__ = ["describe"]
 
@@ -26,21 +26,19 @@ def describe(trial: Trial) -> dict:
         ``missing_fraction`` (selector → share of samples where the marker is missing; the
         selector is the label, or ``LABEL#k`` for a repeated label, as a marker map names it),
         ``repeated`` (label → count, for labels that repeat), ``presets`` (the built-in marker
-        maps whose six labels are all in the file) and, for C3D, ``processor`` and ``storage``.
+        maps whose six labels are all in the file), ``proposed_maps`` (the maps that fit,
+        also through ``SUBJECT:LABEL`` prefixes, each with its ``--map`` value and warnings:
+        :func:`cmcfit.io.markersets.propose`), ``zero_gaps`` (marker samples at exactly
+        (0, 0, 0), read as gaps) and, for C3D, ``processor`` and ``storage``.
     """
-    from cmcfit.io.markermap import PRESETS
+    from cmcfit.io.markersets import propose
 
     gaps = ~np.isfinite(trial.markers).all(axis=2)
     fraction = gaps.mean(axis=0) if trial.n_samples else np.ones(len(trial.labels))
     counts: dict[str, int] = {}
     for label in trial.labels:
         counts[label] = counts.get(label, 0) + 1
-    present = set(trial.labels)
-    presets = []
-    for name, (labels, _, _) in PRESETS.items():
-        wanted = [labels.get(k, k) for k in SEGMENT_MARKERS]
-        if all(label in present and counts[label] == 1 for label in wanted):
-            presets.append(name)
+    proposals = propose(trial)
     t = np.asarray(trial.time_s, dtype=float)
     duration = float(t[-1] - t[0]) if trial.n_samples > 1 else 0.0
     out: dict = {
@@ -55,7 +53,9 @@ def describe(trial: Trial) -> dict:
             sel: float(f) for sel, f in zip(trial.selectors, fraction.tolist())
         },
         "repeated": {k: v for k, v in counts.items() if v > 1},
-        "presets": presets,
+        "presets": [p.preset for p in proposals if p.option == f"preset:{p.preset}"],
+        "proposed_maps": [p.to_dict() for p in proposals],
+        "zero_gaps": int(trial.meta.get("zero_gaps", 0)),
     }
     if trial.format == "c3d":
         out["processor"] = trial.meta.get("processor")

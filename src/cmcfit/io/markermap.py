@@ -22,10 +22,36 @@ the hand and the reference directions used to sign the reported axes::
 
 Protocol names not given map to themselves (H1 → "H1", ...).
 
+Segments of three or more markers (clusters) and where markers sit, also in the protocol file::
+
+    [segments.hand]               # the first three (or `axes`) are H1, H2, H3
+    markers = ["CMC2", "MP2", "MP3", "CMC5"]
+    bone = ["second metacarpal", "third metacarpal"]   # optional
+
+    [segments.thumb]
+    markers = ["CMC1", "MP1", "IP"]
+    axes = ["CMC1", "MP1", "IP"]  # optional: origin, x toward, plane marker
+    bone = "thumb metacarpal"
+
+    [bones]                       # optional: file label = the bone it sits on
+    IP = "thumb proximal phalanx"
+
+The axis convention is always the three-marker one (origin P1, x toward P2, z normal to the
+plane of P1, P2, P3), applied to the segment's three axis markers. A segment of more than three
+markers gets them by least squares: the cluster's mean shape is fitted to every sample
+(:func:`cmcfit.frames.fitted_axis_markers`, Söderkvist & Wedin 1993), so its frame uses every
+marker and survives the loss of any but three. A marker whose ``[bones]`` entry is not one of
+its segment's ``bone`` values is warned about whenever the map is applied (the Heidelberg thumb
+"segment" borrows IP from the proximal phalanx). With three markers a segment is computed
+exactly as without ``[segments]``.
+
 Built-in presets (``--map preset:NAME``, :meth:`MarkerMap.preset`, :data:`PRESETS`):
 ``default`` (the labels are H1, H2, H3, T1, T2, T3), ``vicon-right`` and ``vicon-left`` (the
 labels RMC3B, RMC3H, RMC2H, RTMCB, RTMCH, RTMCU, or with an L prefix, as the phantom writes them;
-each also sets the side).
+each also sets the side), ``qualisys-heidelberg`` (the public Heidelberg Qualisys hand set: hand
+CMC2, MP2, MP3, thumb CMC1, MP1, IP, with IP warned about as a proximal-phalanx marker).
+:func:`cmcfit.io.markersets.propose` picks the presets a file's labels fit, for ``cmcfit
+markers``.
 
 A label that appears more than once in a file (C3D files do have them) is refused unless the map
 picks one occurrence: ``LABEL#k`` is the k-th marker with that label, counting from 1 in file
@@ -58,7 +84,7 @@ import numpy as np
 from cmcfit.errors import InputError
 from cmcfit.io.trial import SEGMENT_MARKERS, Trial, label_list
 
-__all__ = ["PRESETS", "SIDES", "MarkerMap", "resolve_map"]
+__all__ = ["PRESETS", "PRESET_BONES", "SEGMENT_SLOTS", "SIDES", "MarkerMap", "resolve_map"]
 
 logger = logging.getLogger(__name__)
 
@@ -86,8 +112,46 @@ PRESETS: dict[str, tuple[dict[str, str], str | None, str]] = {
         "left",
         "left hand, labels " + ", ".join("L" + v for v in _VICON.values()),
     ),
+    "qualisys-heidelberg": (
+        {"H1": "CMC2", "H2": "MP2", "H3": "MP3", "T1": "CMC1", "T2": "MP1", "T3": "IP"},
+        None,
+        (
+            "Qualisys hand set of the Heidelberg data (Ganguly et al. 2021): hand CMC2, MP2, "
+            "MP3; thumb CMC1, MP1 and IP (on the proximal phalanx)"
+        ),
+    ),
 }
-_TOP_LEVEL_KEYS = {"markers", "side", "reference", "name", "description"}
+
+_FIRST_MC = "thumb metacarpal"
+#: Where each preset's markers sit: (file label → bone, segment → the bones it should use).
+PRESET_BONES: dict[str, tuple[dict[str, str], dict[str, tuple[str, ...]]]] = {
+    **{
+        name: (
+            {
+                side + "MC3B": "third metacarpal",
+                side + "MC3H": "third metacarpal",
+                side + "MC2H": "second metacarpal",
+                side + "TMCB": _FIRST_MC,
+                side + "TMCH": _FIRST_MC,
+                side + "TMCU": _FIRST_MC,
+            },
+            {"hand": ("second metacarpal", "third metacarpal"), "thumb": (_FIRST_MC,)},
+        )
+        for name, side in (("vicon-right", "R"), ("vicon-left", "L"))
+    },
+    "qualisys-heidelberg": (
+        {
+            "CMC2": "second metacarpal",
+            "MP2": "second metacarpal",
+            "MP3": "third metacarpal",
+            "CMC1": _FIRST_MC,
+            "MP1": _FIRST_MC,
+            "IP": "thumb proximal phalanx",
+        },
+        {"hand": ("second metacarpal", "third metacarpal"), "thumb": (_FIRST_MC,)},
+    ),
+}
+_TOP_LEVEL_KEYS = {"markers", "side", "reference", "name", "description", "segments", "bones"}
 _REFERENCE_KEYS = {"fe_axis": "fe_reference", "aa_axis": "aa_reference"}
 
 
@@ -138,6 +202,68 @@ def _check_direction(
     return (float(unit[0]), float(unit[1]), float(unit[2]))
 
 
+#: The two segments and the protocol markers that hold their three axis markers.
+SEGMENT_SLOTS: dict[str, tuple[str, str, str]] = {
+    "hand": ("H1", "H2", "H3"),
+    "thumb": ("T1", "T2", "T3"),
+}
+
+
+def _check_segments(
+    source: str | Path | None, segments: dict[str, Any]
+) -> dict[str, tuple[str, ...]]:
+    out: dict[str, tuple[str, ...]] = {}
+    for name, labels in segments.items():
+        if name not in SEGMENT_SLOTS:
+            raise InputError(source, f"unknown segment {name!r} (expected hand, thumb)")
+        labels = tuple(labels)
+        if len(labels) < 3 or not all(isinstance(s, str) and s.strip() for s in labels):
+            raise InputError(
+                source, f"segment {name} needs at least three non-empty marker labels, got "
+                f"{list(labels)!r}"
+            )
+        labels = tuple(s.strip() for s in labels)
+        if len(set(labels)) != len(labels):
+            raise InputError(source, f"segment {name} names a marker twice: {list(labels)!r}")
+        out[name] = labels
+    return out
+
+
+def _segments_from_toml(
+    path: Path, table: Any
+) -> tuple[dict[str, tuple[str, ...]], dict[str, tuple[str, ...]]]:
+    """``[segments.hand]`` / ``[segments.thumb]``: markers, axes (optional), bone (optional)."""
+    if not isinstance(table, dict):
+        raise InputError(path, "'segments' must be a table with hand and thumb tables")
+    segments: dict[str, tuple[str, ...]] = {}
+    bones: dict[str, tuple[str, ...]] = {}
+    for name, seg in table.items():
+        if name not in SEGMENT_SLOTS:
+            raise InputError(path, f"unknown segment [segments.{name}] (expected hand, thumb)")
+        if not isinstance(seg, dict):
+            raise InputError(path, f"[segments.{name}] must be a table with a markers list")
+        bad = sorted(set(seg) - {"markers", "axes", "bone"})
+        if bad:
+            raise InputError(
+                path, f"unknown key {bad[0]!r} in [segments.{name}] (expected markers, axes, bone)"
+            )
+        markers = seg.get("markers")
+        if not isinstance(markers, list) or len(markers) < 3:
+            raise InputError(
+                path, f"[segments.{name}] markers must list at least three file labels"
+            )
+        axes = seg.get("axes", markers[:3])
+        if not isinstance(axes, list) or len(axes) != 3 or not set(axes) <= set(markers):
+            raise InputError(
+                path, f"[segments.{name}] axes must name three of its markers (origin, x, plane)"
+            )
+        segments[name] = tuple(axes) + tuple(m for m in markers if m not in axes)
+        bone = seg.get("bone")
+        if bone is not None:
+            bones[name] = (bone,) if isinstance(bone, str) else tuple(bone)
+    return segments, bones
+
+
 @dataclass(frozen=True)
 class MarkerMap:
     """Which file label is each protocol marker, and optional protocol facts.
@@ -157,6 +283,15 @@ class MarkerMap:
         thumb technical frame (the frame zt is expressed in).
     source : str or None
         Where the map came from (``"--map"``, a protocol file path, or None for the default).
+    segments : dict of str to tuple of str
+        Optional: ``"hand"`` / ``"thumb"`` → the segment's file labels, its three axis markers
+        first (they are H1, H2, H3 or T1, T2, T3). A segment of more than three markers gets
+        its frame by least squares (:func:`cmcfit.frames.fitted_axis_markers`).
+    bones : dict of str to str
+        Optional: file label → the bone the marker sits on.
+    segment_bones : dict of str to tuple of str
+        Optional: segment → the bones its markers should sit on; a marker on another bone
+        (per ``bones``) is warned about (:meth:`borrowed`).
     """
 
     labels: dict[str, str] = field(default_factory=dict)
@@ -164,9 +299,31 @@ class MarkerMap:
     fe_reference: tuple[float, float, float] | None = None
     aa_reference: tuple[float, float, float] | None = None
     source: str | None = field(default=None, compare=False)
+    segments: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    bones: dict[str, str] = field(default_factory=dict)
+    segment_bones: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "labels", _check_labels(self.source, dict(self.labels)))
+        segments = _check_segments(self.source, dict(self.segments))
+        labels = dict(self.labels)
+        for segment, names in SEGMENT_SLOTS.items():
+            if segment in segments:
+                for name, label in zip(names, segments[segment][:3]):
+                    if name in labels and labels[name].strip() != label:
+                        raise InputError(
+                            self.source,
+                            f"[markers] gives {name} = {labels[name]!r} but [segments.{segment}] "
+                            f"makes {label!r} its axis marker {names.index(name) + 1}",
+                        )
+                    labels[name] = label
+        object.__setattr__(self, "segments", segments)
+        object.__setattr__(self, "labels", _check_labels(self.source, labels))
+        object.__setattr__(self, "bones", {str(k): str(v) for k, v in dict(self.bones).items()})
+        object.__setattr__(
+            self,
+            "segment_bones",
+            {k: tuple(str(b) for b in v) for k, v in dict(self.segment_bones).items()},
+        )
         object.__setattr__(self, "side", _check_side(self.source, self.side))
         object.__setattr__(
             self, "fe_reference", _check_direction(self.source, "fe_axis", self.fe_reference)
@@ -176,7 +333,8 @@ class MarkerMap:
         )
 
     def __hash__(self) -> int:
-        return hash((tuple(self.labels.items()), self.side, self.fe_reference, self.aa_reference))
+        return hash((tuple(self.labels.items()), self.side, self.fe_reference, self.aa_reference,
+                     tuple(self.segments.items()), tuple(self.bones.items())))
 
     # -- constructors -------------------------------------------------------------------------
 
@@ -203,7 +361,9 @@ class MarkerMap:
                 f"unknown marker preset {name!r} (presets: {', '.join(PRESETS)})",
             )
         labels, side, _ = PRESETS[key]
-        return cls(dict(labels), side=side, source=f"{_PRESET_PREFIX}{key}")
+        bones, segment_bones = PRESET_BONES.get(key, ({}, {}))
+        return cls(dict(labels), side=side, source=f"{_PRESET_PREFIX}{key}", bones=dict(bones),
+                   segment_bones=dict(segment_bones))
 
     @classmethod
     def from_string(cls, text: str) -> MarkerMap:
@@ -270,9 +430,15 @@ class MarkerMap:
         unknown = sorted(set(doc) - _TOP_LEVEL_KEYS)
         if unknown:
             logger.warning("%s: ignoring unknown protocol keys: %s", path, ", ".join(unknown))
-        markers = doc.get("markers")
+        markers = doc.get("markers", {} if "segments" in doc else None)
         if not isinstance(markers, dict):
-            raise InputError(path, 'no [markers] table (H1 = "label", ...)')
+            raise InputError(path, 'no [markers] table (H1 = "label", ...) nor [segments]')
+        segments, segment_bones = _segments_from_toml(path, doc.get("segments", {}))
+        bones = doc.get("bones", {})
+        if not isinstance(bones, dict) or not all(
+            isinstance(v, str) and v.strip() for v in bones.values()
+        ):
+            raise InputError(path, '[bones] must map file labels to bone names (IP = "...")')
         reference = doc.get("reference", {})
         if not isinstance(reference, dict):
             raise InputError(path, "'reference' must be a table with fe_axis and aa_axis")
@@ -287,6 +453,9 @@ class MarkerMap:
             fe_reference=reference.get("fe_axis"),
             aa_reference=reference.get("aa_axis"),
             source=str(path),
+            segments=segments,
+            bones=bones,
+            segment_bones=segment_bones,
         )
 
     # -- use ----------------------------------------------------------------------------------
@@ -338,7 +507,67 @@ class MarkerMap:
         InputError
             As :meth:`indices`.
         """
-        return trial.markers[:, self.indices(trial), :]  # fancy indexing: a new array
+        index = self.indices(trial)
+        for message in self.borrowed():
+            logger.warning("%s: %s", trial.source, message)
+        if not self.clusters:
+            return trial.markers[:, index, :]  # fancy indexing: a new array
+        from cmcfit.frames import fitted_axis_markers
+
+        out = trial.markers[:, index, :]
+        for segment, names in SEGMENT_SLOTS.items():
+            labels = self.segments.get(segment, ())
+            if len(labels) <= 3:
+                continue
+            slot = SEGMENT_MARKERS.index(names[0])
+            columns = index[slot : slot + 3] + [
+                _resolve(trial, f"{segment} cluster marker", label) for label in labels[3:]
+            ]
+            if len(set(columns)) != len(columns):
+                raise InputError(
+                    trial.source, f"segment {segment}: two of its markers are the same marker"
+                )
+            try:
+                out[:, slot : slot + 3] = fitted_axis_markers(trial.markers[:, columns, :])
+            except ValueError:
+                raise InputError(
+                    trial.source,
+                    f"segment {segment}: no sample has all {len(labels)} of its markers "
+                    f"({', '.join(labels)}), so the cluster's shape is unknown",
+                ) from None
+        return out
+
+    @property
+    def clusters(self) -> bool:
+        """True if a segment has more than three markers (its frame by least squares)."""
+        return any(len(v) > 3 for v in self.segments.values())
+
+    def segment_labels(self, segment: str) -> tuple[str, ...]:
+        """File labels of a segment (``"hand"`` or ``"thumb"``), its three axis markers first."""
+        if segment in self.segments:
+            return self.segments[segment]
+        return tuple(self.labels[name] for name in SEGMENT_SLOTS[segment])
+
+    def borrowed(self) -> list[str]:
+        """Messages for markers that sit on another bone than their segment's.
+
+        Known only where the map says where the markers sit (a preset such as
+        ``qualisys-heidelberg``, or a protocol file's ``[bones]`` and ``bone`` keys).
+        """
+        out = []
+        for segment in SEGMENT_SLOTS:
+            allowed = self.segment_bones.get(segment)
+            if not allowed:
+                continue
+            for label in self.segment_labels(segment):
+                bone = self.bones.get(label)
+                if bone is not None and bone not in allowed:
+                    out.append(
+                        f"the {segment} segment uses marker {label!r}, which sits on the {bone}, "
+                        f"not on the {' or '.join(allowed)}: the {segment} frame moves with the "
+                        "joint between them"
+                    )
+        return out
 
 
 def _resolve(trial: Trial, name: str, label: str) -> int:
