@@ -132,7 +132,7 @@ def read_motive_text(path: Path, text: str, lines: list[str], *, zero_is_gap: bo
             skipped[types[j]] = skipped.get(types[j], 0) + 1
         j += 1
     if not labels:
-        found = sorted({t for t in types if t})
+        found = sorted({t for t in types if t.lower() in _TYPES})
         raise InputError(
             path,
             f"Motive CSV holds no measured markers (type 'Marker'; found {', '.join(found)}); "
