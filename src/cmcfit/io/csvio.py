@@ -15,13 +15,18 @@ Layout::
 - A header row: optionally a frame-number column (``frame``, ``frame#``, ``sample``; ignored),
   then the time column (seconds: ``time``, ``time_s``, ``time (s)``, ``t``), then three columns
   ``<label>_x,<label>_y,<label>_z`` per marker, in that order. The axis letter (``x``/``y``/``z``,
-  any case) may also follow a ``.``, ``:`` or a space (``H1.X``, ``H1 X``); a label may itself
-  contain these characters, the last one splits.
+  any case) may also follow a ``.``, ``:`` or a space (``H1.X``, ``H1 X``), or be glued to the
+  label (``FT1X``, as Qualisys text exports write it); a label may itself contain these
+  characters, the last one splits.
 - The separator is the comma; a file whose header row has no comma but semicolons (or tabs) is
   read with those, and with semicolons a decimal comma (``12,5``) is understood.
 - One row per sample: the time, then the coordinates in the stated unit, lab frame. An empty cell
   or ``NaN`` is a gap; a row that stops early has gaps in the missing trailing cells; an infinite
   coordinate is a gap (with a warning).
+- An exact (0, 0, 0) triple is a gap (``zero_is_gap=True``, the default), as Qualisys, Vicon
+  and Motive write a marker they did not see.
+- An OptiTrack Motive export (first line ``Format Version,...``, then the Type / Name / ID /
+  Position rows) is read by :mod:`cmcfit.io.motive`.
 - Without a ``rate_hz`` line the rate comes from the median time step (refined as the mean of
   the steps within 1 % of the median, so that printed times round less and dropped rows do not
   count).
@@ -42,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from cmcfit.errors import InputError
+from cmcfit.io.motive import is_motive, read_motive_text
 from cmcfit.io.trial import Trial, printable
 
 __all__ = ["read_csv", "write_csv"]
@@ -82,14 +88,21 @@ def _labels_from_header(path: Path, cells: list[str]) -> tuple[list[str], bool]:
     labels = []
     for i in range(0, len(columns), 3):
         triple = columns[i : i + 3]
+        split = [_split_axis(column) for column in triple]
+        glued = [(column[:-1].strip(), column[-1:]) for column in triple]
+        good = [all(stem and suffix.lower() == axis for (stem, suffix), axis in zip(parts, "xyz"))
+                for parts in (split, glued)]
+        if not good[0] and good[1] and len({stem for stem, _ in glued}) == 1:
+            # the axis letter glued to the label, as Qualisys text exports write it (FT1X)
+            split = glued
         stems = []
-        for column, axis in zip(triple, "xyz"):
-            stem, suffix = _split_axis(column)
+        for column, (stem, suffix), axis in zip(triple, split, "xyz"):
             if not stem or suffix.lower() != axis:
                 raise InputError(
                     path,
                     f"header column {i + first + 'xyz'.index(axis)} is {column!r}; expected "
-                    f"'<label>_{axis}' (columns come as <label>_x,<label>_y,<label>_z)",
+                    f"'<label>_{axis}' (columns come as <label>_x,<label>_y,<label>_z, or "
+                    "<label>X,<label>Y,<label>Z)",
                 )
             stems.append(stem)
         if len(set(stems)) != 1:
@@ -116,7 +129,7 @@ def _delimiter(line: str) -> str:
     return ","
 
 
-def read_csv(path: str | os.PathLike) -> Trial:
+def read_csv(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
     """Read a marker trial from a CSV file (layout in the module docstring).
 
     Parameters
@@ -136,13 +149,14 @@ def read_csv(path: str | os.PathLike) -> Trial:
         If the file is missing, empty, not UTF-8, has a malformed header, a cell that is not a
         number, no data rows, only gaps, or a rate that is not positive (stated or inferred).
     """
-    from cmcfit.io import (
+    from cmcfit.io._common import (
         check_expansion,
         check_has_data,
         parse_number,
         read_input_text,
         to_mm,
         unit_scale,
+        zero_gaps,
     )
 
     path = Path(path)
@@ -158,6 +172,8 @@ def read_csv(path: str | os.PathLike) -> Trial:
         index += 1
     if index == len(lines):
         raise InputError(path, "no header row (only comments or blank lines)")
+    if index == 0 and is_motive(lines[0]):
+        return read_motive_text(path, text, lines, zero_is_gap=zero_is_gap)
 
     delimiter = _delimiter(lines[index])
     comma = delimiter == ";"
@@ -209,9 +225,10 @@ def read_csv(path: str | os.PathLike) -> Trial:
         raise InputError(path, "the time column holds a value that is not finite")
     if rate_hz is None:
         rate_hz = rate_from_times(path, time_s)
-    markers = to_mm(path, np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3),
-                    mm_per_unit)
+    markers = np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3)
     del rows
+    n_zero = zero_gaps(path, markers) if zero_is_gap else 0
+    markers = to_mm(path, markers, mm_per_unit)
     trial = Trial(
         markers=markers,
         labels=tuple(labels),
@@ -220,7 +237,7 @@ def read_csv(path: str | os.PathLike) -> Trial:
         time_s=time_s,
         units=units,
         format="csv",
-        meta={"comments": {k: v for k, (_, v) in settings.items()}},
+        meta={"comments": {k: v for k, (_, v) in settings.items()}, "zero_gaps": n_zero},
     )
     logger.debug(
         "%s: %d samples of %d markers at %g Hz (%s)",
@@ -296,7 +313,7 @@ def write_csv(path: str | os.PathLike, trial: Trial) -> None:
         If a label cannot be written (empty, padded, or with a comma, quote or line break), or
         the file cannot be written.
     """
-    from cmcfit.io import atomic_write_bytes
+    from cmcfit.io._common import atomic_write_bytes
 
     path = Path(path)
     _check_labels(path, trial.labels)
