@@ -36,6 +36,7 @@ from cmcfit.fitting.conditioning import (
 from cmcfit.fitting.costs import Weights
 from cmcfit.fitting.fit import fit_hand as fit_motions
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
+from cmcfit.frames import mirror_lab, points_in_frame, tcs_from_markers
 from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
 from cmcfit.io.results import read_json, write_angles_csv, write_json
 from cmcfit.model import FitResult, JointModel
@@ -233,11 +234,31 @@ def fit_hand(
         raise InputError(None, f"expected one or two repetitions, got {len(trials)}")
     mm = resolve_map(marker_map)
     side = resolve_side(side, mm)
-    prepared = [_prepared(t, mm, side, conditioning) for t in trials]
+    read = [_trial(t) for t in trials]
+    prepared = [_prepared(t, mm, side, conditioning) for t in read]
     result = fit_motions([m for m, _ in prepared], side=side, method=method, weights=weights,
                          reference=_reference(mm, reference), search=search, restarts=restarts,
                          seed=seed, constant_axes=constant_axes or COONEY)
-    return _with_conditioning(result, prepared)
+    return _with_hand_markers(_with_conditioning(result, prepared), read, prepared, mm)
+
+
+def _with_hand_markers(
+    result: FitResult,
+    trials: list[Trial],
+    prepared: list[tuple[RelativeMotion, ConditioningReport]],
+    mm: MarkerMap,
+) -> FitResult:
+    """The result with the mean positions of H1, H2, H3 in the hand TCS over the fitted samples
+    (``hand_markers_mm`` of the model file, which the exports place on the hand body)."""
+    parts = []
+    for tr, (motion, report) in zip(trials, prepared):
+        m = mm.apply(tr)[report.start:report.stop][motion.keep, :3]
+        if motion.mirrored:
+            m = mirror_lab(m)
+        R, o, _ = tcs_from_markers(m[:, 0], m[:, 1], m[:, 2])
+        parts.append(points_in_frame(R, o, m))
+    H = np.concatenate(parts).mean(axis=0)
+    return replace(result, model=replace(result.model, hand_markers_mm=H))
 
 
 def _with_conditioning(

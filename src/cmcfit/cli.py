@@ -236,18 +236,44 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
 @click.option("--map", "map_", metavar="H1=LABEL,...|preset:NAME|PROTOCOL.toml", default=None,
               help=_MAP_HELP)
 @click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
-              help="Angles CSV to write: time_s, fe_deg, ps_deg, aa_deg.")
-def angles(model, trial, map_, output) -> None:
+              help="Angles file to write: CSV (time_s, fe_deg, ps_deg, aa_deg) or .mot.")
+@click.option("--format", "fmt", type=click.Choice(["csv", "mot"]), default=None,
+              help="csv, or mot: an OpenSim motion file of cmc_flexion, cmc_pronation, "
+                   "cmc_abduction in degrees, for the `cmcfit export` model (default: mot for "
+                   "an .mot output, else csv).")
+def angles(model, trial, map_, output, fmt) -> None:
     """Joint angles of any trial of a hand under its fitted MODEL."""
     from cmcfit.api import angles as angles_api
     from cmcfit.api import load_model
 
     jm = load_model(model)
     ja = angles_api(jm, trial, marker_map=_map_spec(map_))
-    ja.to_csv(output)
+    if (fmt or ("mot" if output.suffix.lower() == ".mot" else "csv")) == "mot":
+        from cmcfit.export import write_mot
+
+        write_mot(output, ja.time_s, ja.theta, source=str(trial))
+    else:
+        ja.to_csv(output)
     n_missing = int(np.sum(~np.isfinite(ja.theta[:, 0])))
     click.echo(f"{trial}: {ja.theta.shape[0]} samples ({n_missing} NaN for missing markers); "
                f"wrote {output}")
+
+
+@cli.command("export")
+@click.argument("model", type=click.Path(path_type=Path))
+@click.option("--format", "fmt", type=click.Choice(["osim", "mjcf", "urdf", "all"]),
+              required=True,
+              help="osim: OpenSim model; mjcf: MuJoCo XML; urdf: URDF; all: the three into the "
+                   "folder -o.")
+@click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
+              metavar="FILE|DIR", help="The file to write (a folder for --format all).")
+def export_command(model, fmt, output) -> None:
+    """Export a fitted MODEL for OpenSim, MuJoCo or URDF tools (metres; coordinates
+    cmc_flexion, cmc_pronation, cmc_abduction = the angles of `cmcfit angles`)."""
+    from cmcfit.export import export_model
+
+    for path in export_model(model, fmt, output):
+        click.echo(f"wrote {path}")
 
 
 @cli.command()

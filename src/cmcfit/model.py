@@ -57,6 +57,13 @@ class JointModel:
         True when the data were mirrored into the right-hand frame (a left hand).
     method : str
         How the axes were found (``anatomy``, ...).
+    hand_markers_mm : ndarray, shape (3, 3), optional
+        Rows H1, H2, H3: their mean positions in the hand TCS over the fitted samples, mm
+        (mirrored like everything else for a left hand). Model file key ``hand_markers_mm``.
+    thumb_markers_mm : ndarray, shape (3, 3), optional
+        Rows T1, T2, T3 in the thumb TCS, mm: the marker positions the location least squares
+        solved for (``qi − q1``, so T1 is the origin), the ones the model's forward kinematics
+        moves. Model file key ``thumb_markers_mm``.
     """
 
     R_h: np.ndarray
@@ -68,6 +75,8 @@ class JointModel:
     side: str = "right"
     mirrored: bool = False
     method: str = "anatomy"
+    hand_markers_mm: np.ndarray | None = None
+    thumb_markers_mm: np.ndarray | None = None
 
     @property
     def fe_axis(self) -> np.ndarray:
@@ -104,7 +113,18 @@ class JointModel:
             side=side,
             mirrored=mirrored,
             method=method,
+            thumb_markers_mm=ev.loc.q - ev.loc.q[0],
         )
+
+    def thumb_markers_in_hand(self, theta: np.ndarray) -> np.ndarray:
+        """T1, T2, T3 in the hand TCS for joint angles (n, 3), radians → (n, 3, 3), mm.
+
+        The forward kinematics of :meth:`thumb_pose` applied to ``thumb_markers_mm``.
+        """
+        if self.thumb_markers_mm is None:
+            raise ValueError("this model holds no thumb marker positions (`thumb_markers_mm`)")
+        R, p = self.thumb_pose(theta)
+        return p[:, None, :] + np.einsum("nij,mj->nmi", R, self.thumb_markers_mm)
 
     def angles(self, motion: RelativeMotion) -> np.ndarray:
         """Joint angles of the model for prepared data, positive-θ2 branch.
@@ -122,7 +142,7 @@ class JointModel:
 
     def to_dict(self) -> dict[str, Any]:
         """The kinematic keys of a model file."""
-        return {
+        out: dict[str, Any] = {
             "schema": SCHEMA,
             "method": self.method,
             "side": self.side,
@@ -134,6 +154,10 @@ class JointModel:
             "d_mm": float(self.d_mm),
             "dh_d_mm": float(self.dh_d_mm),
         }
+        for key, names, value in _marker_entries(self):
+            if value is not None:
+                out[key] = {n: _list(v) for n, v in zip(names, value)}
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], *, source: str = "<dict>") -> JointModel:
@@ -165,8 +189,36 @@ class JointModel:
                 raise InputError(source, f"`{name}` does not hold a rotation")
         if side not in ("right", "left"):
             raise InputError(source, f"`side` must be 'right' or 'left', got {side!r}")
+        markers = {key: _read_markers(data, key, names, source)
+                   for key, names in (("hand_markers_mm", _HAND), ("thumb_markers_mm", _THUMB))}
         return cls(R_h=A_h[:3, :3], p_h=A_h[:3, 3], R_t=A_t[:3, :3], p_t=A_t[:3, 3],
-                   dh_d_mm=dh_d, d_mm=d_mm, side=side, mirrored=mirrored, method=method)
+                   dh_d_mm=dh_d, d_mm=d_mm, side=side, mirrored=mirrored, method=method,
+                   **markers)
+
+
+_HAND = ("H1", "H2", "H3")
+_THUMB = ("T1", "T2", "T3")
+
+
+def _marker_entries(m: JointModel) -> tuple:
+    return (("hand_markers_mm", _HAND, m.hand_markers_mm),
+            ("thumb_markers_mm", _THUMB, m.thumb_markers_mm))
+
+
+def _read_markers(data: dict, key: str, names: tuple, source: str) -> np.ndarray | None:
+    """An optional ``{"H1": [x, y, z], ...}`` entry of a model file as a (3, 3) array, mm."""
+    if key not in data:
+        return None
+    entry = data[key]
+    try:
+        if not isinstance(entry, dict) or set(entry) != set(names):
+            raise ValueError(f"expected the keys {', '.join(names)}")
+        out = np.array([entry[n] for n in names], dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(source, f"malformed `{key}` ({exc})") from None
+    if out.shape != (3, 3) or not np.all(np.isfinite(out)):
+        raise InputError(source, f"`{key}` must give three finite numbers per marker")
+    return out
 
 
 def _list(a: np.ndarray) -> list:
@@ -231,12 +283,20 @@ class FitResult:
             "ps": _deg(np.ptp(t[:, 1])),
         }
 
+    @property
+    def angle_range_deg(self) -> dict[str, list[float]]:
+        """[min, max] of each angle over the fitted samples, degrees (``fe``, ``ps``, ``aa``)."""
+        t = np.rad2deg(self.evaluation.theta)
+        return {k: [float(t[:, j].min()), float(t[:, j].max())]
+                for k, j in (("fe", 0), ("ps", 1), ("aa", 2))}
+
     def to_dict(self) -> dict[str, Any]:
         """The whole model file (schema ``cmcfit.model/1``)."""
         out = self.model.to_dict()
         out.update({
             "skew_deg": self.skew_deg,
             "rom_deg": self.rom_deg,
+            "angle_range_deg": self.angle_range_deg,
             "rms_mm": float(self.rms_mm),
             "rms_2dof_mm": float(self.rms_2dof_mm),
             "objective": self.objective,
