@@ -74,6 +74,7 @@ def main() -> None:
     ap.add_argument("--subjects", type=int, default=3)
     args = ap.parse_args()
     osim.Logger.setLevelString("error")
+    osim.Logger.removeFileSink()  # no opensim.log in the working directory
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         truth = simulate_cohort(d, n_subjects=args.subjects,

@@ -78,6 +78,9 @@ def test_model_file_marker_keys_round_trip(hands):
     assert data["hand_markers_mm"]["H2"][0] > 20
     m = JointModel.from_dict(data)
     assert m.to_dict()["thumb_markers_mm"] == data["thumb_markers_mm"]
+    # the mean recorded positions (here of 50 samples of one repetition, not all fitted samples)
+    hand = hands["right"]
+    assert hand.measured_mm()[:, :3].mean(axis=0) == pytest.approx(m.hand_markers_mm, abs=0.3)
 
 
 def test_model_file_errors(hands):

@@ -20,6 +20,15 @@ THUMB = ("T1", "T2", "T3")
 HAND = ("H1", "H2", "H3")
 
 @pytest.fixture(scope="module")
+def osim():
+    """OpenSim, without the opensim.log it would otherwise write into the working directory."""
+    module = pytest.importorskip("opensim",
+                                 reason="opensim (pip install opensim) is not installed")
+    module.Logger.removeFileSink()
+    return module
+
+
+@pytest.fixture(scope="module")
 def hands(phantom_dir, tmp_path_factory):
     return fit_hands(phantom_dir, tmp_path_factory.mktemp("export_loaders"))
 
@@ -42,8 +51,7 @@ def _osim_markers(model, state, names):
 
 
 @pytest.mark.parametrize("side", ["right", "left"])
-def test_opensim_model_and_mot_replay(hands, side, tmp_path):
-    osim = pytest.importorskip("opensim", reason="opensim (pip install opensim) is not installed")
+def test_opensim_model_and_mot_replay(osim, hands, side, tmp_path):
     hand = hands[side]
     (path,) = export_model(hand.model_path, "osim", tmp_path / "hand.osim")
     model = osim.Model(str(path))
