@@ -20,6 +20,8 @@ NOT_RESULTS = {"elapsed_s", "search_time_s", "source"}
 #: The 2-DOF RMS is a sum that the compiled kernel reassociates (fastmath): a kernel loaded
 #: from numba's cache and one compiled in the process may differ in the last bits.
 LAST_BITS = {"rms_2dof_mm"}
+#: Keys added to the model file since (additive: the exports' marker positions and angle ranges).
+ADDED = {"hand_markers_mm", "thumb_markers_mm", "angle_range_deg"}
 
 
 def _strip(obj):
@@ -57,8 +59,8 @@ def test_fit_equals_the_pre_change_code_bit_for_bit(path, phantom):
                              search=search, restarts=3, seed=11)
     golden = json.loads(path.read_text())
     new = json.loads(json.dumps(result.to_dict()))
-    assert list(new) == list(golden)  # same keys, same order
-    assert _strip(new) == _strip(golden)
+    assert [k for k in new if k not in ADDED] == list(golden)  # same keys, same order
+    assert _strip({k: v for k, v in new.items() if k not in ADDED}) == _strip(golden)
     assert new["rms_2dof_mm"] == pytest.approx(golden["rms_2dof_mm"], rel=1e-12)
 
 

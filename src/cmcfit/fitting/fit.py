@@ -14,7 +14,7 @@ from cmcfit.fitting.kernels import cost_terms, costs_of
 from cmcfit.fitting.locate import residuals
 from cmcfit.fitting.motion import RelativeMotion, concatenate
 from cmcfit.fitting.search import SearchOptions, SearchResult, search_axes
-from cmcfit.model import FitResult, JointModel
+from cmcfit.model import FitResult, JointModel, angle_ranges
 from cmcfit.names import METHODS, SIDES, Method, Side
 from cmcfit.presets import COONEY, DEFAULT, AxisReference
 from cmcfit.results import (
@@ -214,6 +214,7 @@ def fit_hand(
                                          choice=choice, cost_function=objective),
         elapsed_s=time.perf_counter() - t0,
         evaluation=ev,
+        angle_range_deg=angle_ranges(ev.theta),
     )
 
 
