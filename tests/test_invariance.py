@@ -245,17 +245,23 @@ def test_different_seed_gives_same_best_cost_on_clean_phantom(search):
     assert abs(np.dot(da["aa_axis"], db["aa_axis"])) > np.cos(np.deg2rad(1.0))
 
 
-@pytest.mark.xfail(
+_WRAP_XFAIL = pytest.mark.xfail(
     strict=True,
     reason="known limitation of the paper's cost (docs/conventions.md): it is flip-invariant "
     "only while θ1 and θ3 leave a gap on the circle: a flip maps θ to c − θ, whose 5° bins are "
     "not the old bins mirrored, so the canonical mode (and with it the wrap cut at mode ± 180° "
     "and range(θ)) moves by up to 5° when a sequence spans nearly 360°",
 )
-def test_flip_invariance_where_the_angles_wrap():
+
+
+@pytest.mark.parametrize("arc", [pytest.param(True, id="arc"),
+                                 pytest.param(False, id="literal", marks=_WRAP_XFAIL)])
+def test_flip_invariance_where_the_angles_wrap(arc):
+    """The shortest-arc range (docs/admissible.md) does not depend on the mode, so the cost stays
+    flip-invariant where the literal mode-centred one does not."""
     motion = relative_motion(_phantom()[1][0])
     zh = np.array([-0.606197, 0.118387, -0.786454])
     zt = np.array([0.269364, 0.225573, -0.936248])
-    ref = evaluate(motion, zh, zt)
+    ref = evaluate(motion, zh, zt, arc=arc)
     assert np.rad2deg(np.ptp(ref.theta[:, 0])) > 350  # θ1 almost all the way round
-    assert anatomy_cost(motion, -zh, zt) == pytest.approx(ref.total, rel=1e-9)
+    assert evaluate(motion, -zh, zt, arc=arc).total == pytest.approx(ref.total, rel=1e-9)

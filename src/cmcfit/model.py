@@ -224,12 +224,8 @@ class FitResult:
     @property
     def rom_deg(self) -> dict[str, float]:
         """Range of motion of each DOF, degrees."""
-        t = self.evaluation.theta
-        return {
-            "fe": _deg(np.ptp(t[:, 0])),
-            "aa": _deg(np.ptp(t[:, 2])),
-            "ps": _deg(np.ptp(t[:, 1])),
-        }
+        r1, r2, r3 = self.evaluation.ranges  # shortest arcs unless the literal problem was fitted
+        return {"fe": _deg(r1), "aa": _deg(r3), "ps": _deg(r2)}
 
     def to_dict(self) -> dict[str, Any]:
         """The whole model file (schema ``cmcfit.model/1``)."""

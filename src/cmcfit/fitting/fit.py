@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 
-from cmcfit.fitting.costs import Evaluation, Weights, evaluate
+from cmcfit.fitting.costs import Admissible, Evaluation, Weights, evaluate
 from cmcfit.fitting.kernels import cost_terms, costs_of
 from cmcfit.fitting.locate import residuals
 from cmcfit.fitting.motion import RelativeMotion, concatenate
@@ -34,13 +34,16 @@ def signed_evaluation(
     zt: np.ndarray,
     reference: AxisReference = DEFAULT,
     weights: Weights | None = None,
+    *,
+    arc: bool = True,
 ) -> Evaluation:
-    """Evaluate axes after signing them into the reference hemispheres (design.md §2)."""
+    """Evaluate axes after signing them into the reference hemispheres (docs/conventions.md);
+    ``arc`` as in :func:`cmcfit.fitting.costs.evaluate`."""
     zh = np.asarray(zh, dtype=float)
     zt = np.asarray(zt, dtype=float)
     zh = zh if zh @ reference.fe_hand >= 0 else -zh
     zt = zt if zt @ reference.aa_thumb >= 0 else -zt
-    return evaluate(motion, zh, zt, weights)
+    return evaluate(motion, zh, zt, weights, arc=arc)
 
 
 def _optimizer_summary(search: str, restarts: int, seed: int, fits: list[SearchResult]) -> dict:
@@ -62,10 +65,10 @@ def _optimizer_summary(search: str, restarts: int, seed: int, fits: list[SearchR
     return out
 
 
-def _cost_of(method: str, motion: RelativeMotion, zh, zt, w: Weights) -> float:
+def _cost_of(method: str, motion: RelativeMotion, zh, zt, w: Weights, arc: bool = True) -> float:
     """A method's cost by the kernel: the search's own numbers, and single-threaded, so the same
     bits in any process (a threaded BLAS under the dense reference would not guarantee that)."""
-    return float(costs_of(motion, np.concatenate([zh, zt])[None], w, method)[0])
+    return float(costs_of(motion, np.concatenate([zh, zt])[None], w, method, arc=arc)[0])
 
 
 def fit_hand(
@@ -79,6 +82,7 @@ def fit_hand(
     restarts: int = 10,
     seed: int = 0,
     constant_axes: AxisReference = COONEY,
+    admissible: Admissible | None = None,
 ) -> FitResult:
     """Fit one hand from one or two repetitions (design.md §1, "Two repetitions").
 
@@ -107,6 +111,9 @@ def fit_hand(
         Repetition i uses the seed sequence (seed, i).
     constant_axes : AxisReference
         The axes of the ``constant`` method (default: the Cooney et al. 1981 preset).
+    admissible : Admissible, optional
+        The admissible set of the searches (default ``Admissible()``; docs/admissible.md);
+        disabled: the literal published problem (mode-centred ranges, no constraint).
 
     Returns
     -------
@@ -119,24 +126,27 @@ def fit_hand(
     if side not in ("right", "left"):
         raise ValueError(f"Expected `side` 'right' or 'left', got {side!r}")
     w = weights or Weights()
+    adm = admissible if admissible is not None else Admissible()
+    arc = adm.enabled
     t0 = time.perf_counter()
     fits = []
     objective = "anatomy" if method == "constant" else method
     for i, m in enumerate(motions):
         rep_seed = int(np.random.SeedSequence([seed, i]).generate_state(1)[0])
         if method == "constant":
-            fits.append(_constant_solution(m, constant_axes, w, rep_seed))
+            fits.append(_constant_solution(m, constant_axes, w, rep_seed, arc))
         else:
             fits.append(search_axes(m, method=method, weights=w, reference=reference,
-                                    search=search, restarts=restarts, seed=rep_seed))
+                                    search=search, restarts=restarts, seed=rep_seed,
+                                    admissible=adm))
         log.info("%s: repetition %d cost %.6g (%d of %d restarts agree)", m.source, i + 1,
                  fits[-1].cost, fits[-1].n_agree, len(fits[-1].restarts))
     n = len(motions)
-    cv = np.array([[_cost_of(objective, motions[j], s.zh, s.zt, w) for j in range(n)]
+    cv = np.array([[_cost_of(objective, motions[j], s.zh, s.zt, w, arc) for j in range(n)]
                    for s in fits])
     choice = int(np.argmin([cv[i, 1 - i] for i in range(2)])) if n == 2 else 0
     everything = concatenate(list(motions))
-    final = signed_evaluation(everything, fits[choice].zh, fits[choice].zt, reference, w)
+    final = signed_evaluation(everything, fits[choice].zh, fits[choice].zt, reference, w, arc=arc)
     res = residuals(everything, final.R_h, final.theta[:, 0], final.loc)
     rms = float(np.sqrt(np.sum(res**2) / (3 * everything.n)))
     sse2 = cost_terms(everything, final.zh, final.zt, w, two_dof=True)["sse_2dof"]
@@ -145,7 +155,12 @@ def fit_hand(
                                        method=method)
     reps = []
     for i, (m, s) in enumerate(zip(motions, fits)):
-        ev = signed_evaluation(m, s.zh, s.zt, reference, w)
+        ev = signed_evaluation(m, s.zh, s.zt, reference, w, arc=arc)
+        extra: dict = {}
+        if s.feasibility is not None:
+            extra["feasibility"] = s.feasibility.to_dict()
+        if s.literal is not None:
+            extra["literal_minimum"] = s.literal.to_dict()
         reps.append({
             "source": m.source,
             "n_samples": m.n,
@@ -163,6 +178,7 @@ def fit_hand(
             "basins_within_1pct": s.n_basins,
             "search_time_s": s.elapsed_s,
             "restarts": [r.to_dict() for r in s.restarts],
+            **extra,
         })
     return FitResult(
         model=model,
@@ -172,8 +188,8 @@ def fit_hand(
         reference=reference,
         n_samples=everything.n,
         n_dropped=sum(m.n_dropped for m in motions),
-        optimizer=_optimizer_summary("none" if method == "constant" else search, restarts, seed,
-                                     fits),
+        optimizer={**_optimizer_summary("none" if method == "constant" else search, restarts,
+                                        seed, fits), "admissible": adm.to_dict()},
         repetitions=reps,
         cross_validation={
             "cost": cv.tolist(),
@@ -184,15 +200,15 @@ def fit_hand(
         },
         rms_2dof_mm=rms2,
         objective={"name": objective, "value": _cost_of(objective, everything, final.zh,
-                                                        final.zt, w)},
+                                                        final.zt, w, arc)},
         elapsed_s=time.perf_counter() - t0,
     )
 
 
 def _constant_solution(motion: RelativeMotion, axes: AxisReference, w: Weights,
-                       seed: int) -> SearchResult:
+                       seed: int, arc: bool = True) -> SearchResult:
     """The ``constant`` method's "search": the given axes, with their anatomy cost."""
     t0 = time.perf_counter()
-    cost = _cost_of("anatomy", motion, axes.fe_hand, axes.aa_thumb, w)
+    cost = _cost_of("anatomy", motion, axes.fe_hand, axes.aa_thumb, w, arc)
     return SearchResult(zh=axes.fe_hand, zt=axes.aa_thumb, cost=cost, restarts=(), n_evals=1,
                         n_agree=1, search="none", seed=seed, elapsed_s=time.perf_counter() - t0)

@@ -6,8 +6,10 @@ so a command pays the compile time once per installation). The plain numpy imple
 
 Per sample the kernel needs five dot products of ``Rm(k)`` with the candidate frames and three
 arctangents — written out here as a branch-free Cephes-style ``atan2`` so that the loop
-vectorises — then O(N) sums: the 5° histograms of θ1 and θ3, the mean and variance of θ2, the
-shifted ranges, and the u1-weighted sums of the location least squares, reduced to a 4 × 4 solve.
+vectorises — then O(N) sums: the 5° histograms of θ1 and θ3 (with the extremes of each 2.5°
+half-bin, from which both the mode-centred ranges and the shortest arcs follow exactly), the mean,
+variance and extremes of θ2, and the u1-weighted sums of the location least squares, reduced to a
+4 × 4 solve.
 
 The data are laid out structure-of-arrays: ``Rs`` is ``Rm`` as (9, N) with row ``3 i + j`` holding
 ``Rm[:, i, j]``; ``Ps`` is the centred ``Σ_i pmi(k)`` as (3, N).
@@ -50,10 +52,15 @@ _PIO2 = math.pi / 2
 _PI = math.pi
 _TWO_PI = 2 * math.pi
 _BIN = math.radians(5.0)
+_HALF = _BIN / 2
 _NBINS = 72
 
 #: Names of the values :func:`candidate_cost` returns, in order.
-KERNEL_FIELDS = ("total", "ps", "rom", "d", "d_physical", "sse", "n", "sse_2dof")
+KERNEL_FIELDS = ("total", "ps", "rom", "d", "d_physical", "sse", "n", "sse_2dof", "total_literal",
+                 "fe_arc", "aa_arc", "fe_mode_range", "aa_mode_range", "t2_min", "t2_max")
+
+#: Offset of an infeasible candidate's objective: above every feasible cost, ordered by violation.
+INFEASIBLE = 1e8
 
 #: Which cost :func:`batch_costs` returns: the anatomy cost, or the reconstruction RMS (mm) of the
 #: 3-DOF model or of the 2-DOF model (θ2 fixed to its mean).
@@ -154,13 +161,29 @@ def _angles(Rs, C, t1, t2, t3, s1, c1):
 
 
 @nb.njit(**_JIT)
-def _mode(t: np.ndarray, counts: np.ndarray) -> float:
-    """Centre of the most populated 5° bin (ties to the lowest), like joint.mode_5deg."""
+def _histogram(t: np.ndarray, counts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    """5° bins of angles in (−π, π] (``counts``, 72) and the smallest and largest angle of each
+    2.5° half-bin (``lo``, ``hi``, 144; ±inf when empty).
+
+    The half-bins are what make both ranges exact without another pass over the samples: the cut
+    of the mode-centred range (mode ± π, the mode a bin centre) is a half-bin boundary, and a gap
+    between the samples wider than 2.5° always runs from one half-bin to another.
+    """
     counts[:] = 0
+    lo[:] = np.inf
+    hi[:] = -np.inf
     for k in range(t.shape[0]):
-        i = math.floor((t[k] + _PI) / _BIN)
-        i = min(max(i, 0), _NBINS - 1)
-        counts[i] += 1
+        a = t[k]
+        j = math.floor((a + _PI) / _HALF)
+        j = min(max(j, 0), 2 * _NBINS - 1)
+        counts[j >> 1] += 1
+        lo[j] = min(lo[j], a)
+        hi[j] = max(hi[j], a)
+
+
+@nb.njit(**_JIT)
+def _mode_of(counts: np.ndarray) -> float:
+    """Centre of the most populated 5° bin (ties to the lowest), like joint.mode_5deg."""
     best = 0
     for i in range(1, _NBINS):
         if counts[i] > counts[best]:
@@ -169,14 +192,45 @@ def _mode(t: np.ndarray, counts: np.ndarray) -> float:
 
 
 @nb.njit(**_JIT)
-def _shifted_range(t: np.ndarray, m: float) -> float:
-    lo = np.inf
-    hi = -np.inf
-    for k in range(t.shape[0]):
-        a = _wrap(t[k] - m)
-        lo = min(lo, a)
-        hi = max(hi, a)
-    return hi - lo
+def _arc_from_bins(lo: np.ndarray, hi: np.ndarray) -> float:
+    """Shortest arc holding all binned angles: 2π minus the largest gap between occupied
+    half-bins (see :func:`_histogram`), radians.
+
+    Exact whenever the largest gap between the samples exceeds one half-bin (2.5°), since such a
+    gap cannot lie inside a half-bin; otherwise (arc ≥ 357.5°) an upper bound at most 2.5° too
+    long, 2π when every half-bin is occupied.
+    """
+    first = -1
+    last = -1
+    gap = 0.0
+    for i in range(2 * _NBINS):
+        if lo[i] <= hi[i]:
+            if first < 0:
+                first = i
+            else:
+                gap = max(gap, lo[i] - hi[last])
+            last = i
+    if first < 0:
+        return 0.0
+    gap = max(gap, lo[first] + _TWO_PI - hi[last])
+    return _TWO_PI - gap
+
+
+@nb.njit(**_JIT)
+def _mode_range_from_bins(lo: np.ndarray, hi: np.ndarray, m: float) -> float:
+    """max − min of the angles after the shift by ``m`` and the wrap to (−π, π], from the
+    half-bins: each half-bin lies on one side of the cut at m ± π, so the wrapped shift is
+    monotone inside it and its extremes are those of its own extremes (the same floating-point
+    operations as a pass over the samples)."""
+    a_lo = np.inf
+    a_hi = -np.inf
+    for i in range(2 * _NBINS):
+        if lo[i] <= hi[i]:
+            x = _wrap(lo[i] - m)
+            y = _wrap(hi[i] - m)
+            a_lo = min(a_lo, min(x, y))
+            a_hi = max(a_hi, max(x, y))
+    return a_hi - a_lo
 
 
 @nb.njit(**_JIT)
@@ -358,7 +412,7 @@ def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1):
 
 @nb.njit(**_JIT)
 def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, sigma_d,
-                   two_dof, work, counts):
+                   two_dof, work, counts, arc=True):
     """Anatomy cost terms and location summary of one candidate.
 
     Parameters
@@ -383,12 +437,17 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
         Scratch space.
     counts : ndarray of int64, shape (72,)
         Scratch space.
+    arc : bool
+        Ranges of θ1 and θ3 in the RoM term as the shortest arc holding all samples (True), or
+        as max − min after the shift by the 5° mode (False: the literal published cost).
 
     Returns
     -------
-    ndarray, shape (8,)
-        See :data:`KERNEL_FIELDS`: total, ps, rom, d terms; physical d (mm); SSE of the 3-DOF
-        model (mm²); N; SSE of the 2-DOF model (mm², NaN unless ``two_dof``).
+    ndarray, shape (15,)
+        See :data:`KERNEL_FIELDS`: total, ps, rom, d terms (ranges as ``arc`` says); physical d
+        (mm); SSE of the 3-DOF model (mm²); N; SSE of the 2-DOF model (mm², NaN unless
+        ``two_dof``); the literal total (mode-centred ranges); the shortest arcs of θ1 and θ3
+        and their mode-centred ranges (radians); smallest and largest θ2 (radians).
     """
     N = Rs.shape[1]
     Rh = frame_from_z(zh)
@@ -408,11 +467,16 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
     c1 = work[4]
     _angles(Rs, C, t1, t2, t3, s1, c1)
 
-    # PS term: variance of θ2 (two passes)
+    # PS term: variance of θ2 (two passes), and its extremes for the admissible set
     m2 = 0.0
     for k in range(N):
         m2 += t2[k]
     m2 /= N
+    t2lo = np.inf
+    t2hi = -np.inf
+    for k in range(N):
+        t2lo = min(t2lo, t2[k])
+        t2hi = max(t2hi, t2[k])
     v2 = 0.0
     for k in range(N):
         e = t2[k] - m2
@@ -420,12 +484,22 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
     v2 /= N
     ps = v2 / (2.0 * sigma2 * sigma2)
 
-    # RoM term: ranges after the canonical shift
-    m1 = _mode(t1, counts)
-    m3 = _mode(t3, counts)
-    r1 = _shifted_range(t1, m1)
-    r3 = _shifted_range(t3, m3)
-    rom = r3 / r1 if r1 > 0 else np.inf
+    # RoM term: ranges after the canonical shift (literal), and the shortest arcs from the bins
+    lo = np.empty(2 * _NBINS)
+    hi = np.empty(2 * _NBINS)
+    _histogram(t1, counts, lo, hi)
+    m1 = _mode_of(counts)
+    a1 = _arc_from_bins(lo, hi)
+    r1 = _mode_range_from_bins(lo, hi, m1)
+    _histogram(t3, counts, lo, hi)
+    m3 = _mode_of(counts)
+    a3 = _arc_from_bins(lo, hi)
+    r3 = _mode_range_from_bins(lo, hi, m3)
+    rom_lit = r3 / r1 if r1 > 0 else np.inf
+    if arc:
+        rom = a3 / a1 if a1 > 0 else np.inf
+    else:
+        rom = rom_lit
 
     # location least squares: u1-weighted sums (b = Rh u1 is the same before and after the shift)
     Ms = np.zeros(9)
@@ -478,7 +552,7 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
     if two_dof:
         S2, G2, T2 = _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1)
         sse2 = _solve_locations(N, S2, G2, T2, B, h, sum_p, sum_pp)[1]
-    out = np.empty(8)
+    out = np.empty(15)
     out[0] = ps + rom + dterm
     out[1] = ps
     out[2] = rom
@@ -487,6 +561,13 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
     out[5] = sse
     out[6] = N
     out[7] = sse2
+    out[8] = ps + rom_lit + dterm
+    out[9] = a1
+    out[10] = a3
+    out[11] = r1
+    out[12] = r3
+    out[13] = t2lo
+    out[14] = t2hi
     return out
 
 
@@ -498,8 +579,33 @@ def _pick(res, method, N):
     return math.sqrt(max(sse, 0.0) / (3.0 * N))
 
 
+@nb.njit(inline="always", **_JIT)
+def _violation(res, max_range, margin):
+    """How far a candidate lies outside the admissible set (radians, 0 inside).
+
+    The sum of the excess of the θ1 and θ3 arcs over ``max_range`` and of the θ2 extremes' excess
+    into the ``margin`` next to 0 and π.
+    """
+    v = max(res[9] - max_range, 0.0) + max(res[10] - max_range, 0.0)
+    v += max(margin - res[13], 0.0) + max(res[14] - (_PI - margin), 0.0)
+    return v
+
+
+@nb.njit(inline="always", **_JIT)
+def _objective(res, method, N, admissible, max_range, margin):
+    """The value a search minimises: the cost inside the admissible set, and outside it
+    ``INFEASIBLE`` plus the violation (so every infeasible candidate ranks above every feasible
+    one, nearer ones first); without ``admissible``, the cost."""
+    if admissible:
+        v = _violation(res, max_range, margin)
+        if v > 0:
+            return INFEASIBLE + v
+    return _pick(res, method, N)
+
+
 @nb.njit(**_JIT)
-def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, sigma_d, method):
+def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, sigma_d, method,
+                arc=True):
     """Costs of many candidates in one call.
 
     Parameters
@@ -509,12 +615,14 @@ def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, s
     method : int
         A value of :data:`METHOD_CODES`: 0 anatomy cost, 1 3-DOF reconstruction RMS (mm), 2 2-DOF
         reconstruction RMS (mm).
+    arc : bool
+        Ranges as shortest arcs (True) or mode-centred (False); see :func:`candidate_cost`.
     (others as :func:`candidate_cost`)
 
     Returns
     -------
     ndarray, shape (M,)
-        The cost of each candidate (non-finite costs are returned as they are).
+        The cost of each candidate (non-finite costs are returned as they are; no constraint).
     """
     M = axes.shape[0]
     N = Rs.shape[1]
@@ -523,7 +631,7 @@ def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, s
     out = np.empty(M)
     for m in range(M):
         res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes[m, :3], axes[m, 3:],
-                             sigma2, mu_d, sigma_d, method == 2, work, counts)
+                             sigma2, mu_d, sigma_d, method == 2, work, counts, arc)
         out[m] = _pick(res, method, N)
     return out
 
@@ -537,21 +645,32 @@ def motion_arrays(motion) -> tuple:
             motion.sum_Rtp, float(motion.sum_pp))
 
 
-def cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights, *, two_dof: bool = False) -> dict:
-    """Anatomy cost terms of one candidate by the kernel (see :data:`KERNEL_FIELDS`)."""
+def cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights, *, two_dof: bool = False,
+               arc: bool = True) -> dict:
+    """Anatomy cost terms and feasibility facts of one candidate by the kernel.
+
+    Keys are :data:`KERNEL_FIELDS` (ranges and θ2 extremes in radians); ``arc`` as in
+    :func:`candidate_cost`.
+    """
     n = motion.n
     res = candidate_cost(*motion_arrays(motion), np.asarray(zh, dtype=float),
                          np.asarray(zt, dtype=float), math.radians(weights.sigma_ps_deg),
                          float(weights.mu_d_mm), float(weights.sigma_d_mm), two_dof,
-                         np.empty((5, n)), np.zeros(_NBINS, dtype=np.int64))
+                         np.empty((5, n)), np.zeros(_NBINS, dtype=np.int64), arc)
     return dict(zip(KERNEL_FIELDS, (float(v) for v in res)))
 
 
-def costs_of(motion, axes: np.ndarray, weights, method: str = "anatomy") -> np.ndarray:
-    """Costs of candidates ``axes`` (M, 6) = rows (zh, zt), by the kernel; shape (M,)."""
+def costs_of(motion, axes: np.ndarray, weights, method: str = "anatomy", *,
+             arc: bool = True) -> np.ndarray:
+    """Costs of candidates ``axes`` (M, 6) = rows (zh, zt), by the kernel; shape (M,).
+
+    No constraint is applied (the cross-validation evaluates one repetition's answer on the
+    other); ``arc`` chooses the ranges as in :func:`candidate_cost`.
+    """
     axes = np.ascontiguousarray(axes, dtype=float).reshape(-1, 6)
     return batch_costs(*motion_arrays(motion), axes, math.radians(weights.sigma_ps_deg),
-                       float(weights.mu_d_mm), float(weights.sigma_d_mm), METHOD_CODES[method])
+                       float(weights.mu_d_mm), float(weights.sigma_d_mm), METHOD_CODES[method],
+                       arc)
 
 
 @nb.njit(inline="always", **_JIT)
@@ -568,9 +687,13 @@ def _tilt_axis(x: float, y: float, R_ref: np.ndarray, out: np.ndarray) -> None:
 
 @nb.njit(**_JIT)
 def batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, R_ref_t, sigma2,
-                     mu_d, sigma_d, method, work, counts):
-    """Costs of candidates given as tilts (M, 4) about the reference frames; shape (M,).
+                     mu_d, sigma_d, method, work, counts, admissible, max_range, margin, literal):
+    """Search objective of candidates given as tilts (M, 4) about the reference frames; (M,).
 
+    With ``admissible``, ranges are shortest arcs and a candidate outside the admissible set
+    (θ1 or θ3 arc above ``max_range``, or a θ2 within ``margin`` of 0 or π; radians) gets
+    ``INFEASIBLE`` plus its violation; without, the literal published cost (mode-centred ranges,
+    no constraint). ``literal`` (M,) receives the literal cost of every candidate either way.
     ``work`` (5, N) and ``counts`` (72,) int64 are scratch space, passed in so that a search
     calling this once per candidate allocates nothing.
     """
@@ -583,13 +706,15 @@ def batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, 
         _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
         _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
         res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
-                             sigma_d, method == 2, work, counts)
-        out[m] = _pick(res, method, N)
+                             sigma_d, method == 2, work, counts, admissible)
+        out[m] = _objective(res, method, N, admissible, max_range, margin)
+        literal[m] = res[8] if method == 0 else _pick(res, method, N)
     return out
 
 
 class TiltObjective:
-    """A cost as a function of the 4-D tilt, with its arrays and scratch space bound once.
+    """A search objective as a function of the 4-D tilt, with its arrays and scratch space bound
+    once.
 
     Parameters
     ----------
@@ -597,27 +722,48 @@ class TiltObjective:
     R_ref_h, R_ref_t : ndarray, shape (3, 3)
         Frames whose third columns are the reference directions.
     weights : Weights
-    method : {"anatomy", "recon3"}
+    method : {"anatomy", "recon3", "recon2"}
+    admissible : Admissible, optional
+        The admissible set (:class:`cmcfit.fitting.costs.Admissible`); None or disabled: the
+        literal published cost, unconstrained.
+    literal : bool
+        Minimise the literal cost (mode-centred ranges, no constraint) whatever ``admissible``
+        says (what the search of the literal minimum uses).
 
     Calling it with one tilt (4,) gives a float; :meth:`batch` takes (M, 4). ``n_evals`` counts
-    every candidate evaluated.
+    every candidate evaluated; ``best_literal`` is the lowest literal cost seen and
+    ``best_literal_tilt`` where (None before any evaluation).
     """
 
-    def __init__(self, motion, R_ref_h, R_ref_t, weights, method: str = "anatomy") -> None:
+    def __init__(self, motion, R_ref_h, R_ref_t, weights, method: str = "anatomy",
+                 admissible=None, *, literal: bool = False) -> None:
         self.arrays = motion_arrays(motion)
         self.R_ref_h = np.ascontiguousarray(R_ref_h, dtype=float)
         self.R_ref_t = np.ascontiguousarray(R_ref_t, dtype=float)
+        on = bool(admissible is not None and admissible.enabled and not literal)
+        self.admissible = on
+        max_range = math.radians(admissible.max_range_deg) if on else 0.0
+        margin = math.radians(admissible.singularity_margin_deg) if on else 0.0
         self.params = (math.radians(weights.sigma_ps_deg), float(weights.mu_d_mm),
                        float(weights.sigma_d_mm), METHOD_CODES[method])
+        self.constraint = (on, max_range, margin)
         self.work = np.empty((5, motion.n))
         self.counts = np.zeros(_NBINS, dtype=np.int64)
         self.n_evals = 0
+        self.best_literal = math.inf
+        self.best_literal_tilt: np.ndarray | None = None
 
     def batch(self, tilts: np.ndarray) -> np.ndarray:
         tilts = np.ascontiguousarray(tilts, dtype=float).reshape(-1, 4)
         self.n_evals += tilts.shape[0]
-        return batch_tilt_costs(*self.arrays, tilts, self.R_ref_h, self.R_ref_t, *self.params,
-                                self.work, self.counts)
+        lit = np.empty(tilts.shape[0])
+        out = batch_tilt_costs(*self.arrays, tilts, self.R_ref_h, self.R_ref_t, *self.params,
+                               self.work, self.counts, *self.constraint, lit)
+        i = 0 if lit.shape[0] == 1 else int(np.argmin(np.where(np.isfinite(lit), lit, np.inf)))
+        if lit[i] < self.best_literal:
+            self.best_literal = float(lit[i])
+            self.best_literal_tilt = tilts[i].copy()
+        return out
 
     def __call__(self, tilt: np.ndarray) -> float:
         v = float(self.batch(tilt)[0])

@@ -14,6 +14,14 @@ on each axis's hemisphere, all pairs — evaluates the covering in one batch on 
 polishes the best few distinct cells on all samples. The anatomy cost is piecewise (ranges, 5°
 modes) with several deep basins; covering first is what makes the answer the same from seed to
 seed (benchmarks/bench_search.py measures it).
+
+Both searches minimise over the admissible set (:class:`~cmcfit.fitting.costs.Admissible`, on by
+default; docs/admissible.md): ranges are shortest arcs, and a candidate outside the set is ranked
+above every admissible one by its violation (the cost inside the set is untouched). After an
+admissible search, the literal published cost (mode-centred ranges, no constraint) is polished
+from the best literal candidates the search saw and from the admissible answer; when that
+literal minimum is lower, :attr:`SearchResult.literal` records it and why it was rejected.
+``Admissible(enabled=False)`` runs the literal published problem exactly as before.
 """
 
 from __future__ import annotations
@@ -26,8 +34,8 @@ import numpy as np
 from scipy.optimize import minimize
 
 from cmcfit.errors import FitError
-from cmcfit.fitting.costs import COSTS, Weights
-from cmcfit.fitting.kernels import TiltObjective
+from cmcfit.fitting.costs import COSTS, Admissible, Feasibility, Weights
+from cmcfit.fitting.kernels import INFEASIBLE, TiltObjective, cost_terms
 from cmcfit.fitting.motion import RelativeMotion
 from cmcfit.joint import rotation_with_z
 from cmcfit.presets import DEFAULT, AxisReference
@@ -36,9 +44,12 @@ __all__ = [
     "AGREE_TOL",
     "METHODS",
     "SEARCHES",
+    "LiteralMinimum",
+    "Optimum",
     "Restart",
     "SearchResult",
     "axis_to_tilt",
+    "feasibility_of",
     "hemisphere_tilts",
     "search_axes",
     "tilt_to_axis",
@@ -110,6 +121,67 @@ class Restart:
 
 
 @dataclass(frozen=True)
+class Optimum:
+    """A distinct optimum a search polished: its cost and axes (unit, sign as found)."""
+
+    cost: float
+    zh: np.ndarray
+    zt: np.ndarray
+
+    def to_dict(self) -> dict:
+        return {"cost": float(self.cost), "fe_axis": [float(v) for v in self.zh],
+                "aa_axis": [float(v) for v in self.zt]}
+
+
+@dataclass(frozen=True)
+class LiteralMinimum:
+    """The literal published problem's minimum found next to an admissible search, when it is
+    lower than the admissible answer (the published cost would have chosen it).
+
+    Attributes
+    ----------
+    cost : float
+        Literal cost (mode-centred ranges).
+    zh, zt : ndarray, shape (3,)
+        Its axes (FE in the hand TCS, AA in the thumb TCS).
+    rom_deg : dict
+        ``fe``, ``aa``, ``ps``: its ranges as the published cost measures them (mode-centred),
+        degrees.
+    feasibility : Feasibility
+        Its arcs and θ2 extremes.
+    violations : dict
+        Constraint name → excess, degrees (``fe_range``, ``aa_range``, ``theta2_low``,
+        ``theta2_high``); empty when it is admissible and only the range definition differs.
+    below_by : float
+        Admissible cost minus literal cost (> 0).
+    reason : str
+        One sentence: why it was rejected.
+    """
+
+    cost: float
+    zh: np.ndarray
+    zt: np.ndarray
+    rom_deg: dict
+    feasibility: Feasibility
+    violations: dict
+    below_by: float
+    reason: str
+
+    @property
+    def degenerate(self) -> bool:
+        """Outside the admissible set, or its mode-centred range cut inside the data."""
+        f = self.feasibility
+        return bool(self.violations) or abs(f.fe_mode_range - f.fe_arc) > 1e-9 \
+            or abs(f.aa_mode_range - f.aa_arc) > 1e-9
+
+    def to_dict(self) -> dict:
+        return {"cost": float(self.cost), "fe_axis": [float(v) for v in self.zh],
+                "aa_axis": [float(v) for v in self.zt], "rom_deg": dict(self.rom_deg),
+                "feasibility": self.feasibility.to_dict(), "violations_deg": dict(self.violations),
+                "below_by": float(self.below_by), "reason": self.reason}
+
+
+@dataclass(frozen=True)
 class SearchResult:
     """Best axes of a search and its diagnostics.
 
@@ -133,6 +205,17 @@ class SearchResult:
         Candidates of the ``global`` search's covering (on the subsample).
     n_basins : int
         Distinct optima found within 1 % of the best cost.
+    admissible : Admissible
+        The set searched over (disabled: the literal published problem).
+    feasibility : Feasibility or None
+        Arcs, mode-centred ranges and θ2 extremes at the answer (all samples).
+    optima : tuple of Optimum
+        The distinct polished optima (more than ``BASIN_ANGLE`` apart), best first, admissible
+        ones only when the set is enabled.
+    literal : LiteralMinimum or None
+        The literal minimum found when it is below the answer (admissible searches only).
+    literal_time_s : float
+        Time spent searching the literal minimum, seconds.
     """
 
     zh: np.ndarray
@@ -146,6 +229,11 @@ class SearchResult:
     n_coarse: int = 0
     n_basins: int = 1
     elapsed_s: float = field(default=0.0, compare=False)
+    admissible: Admissible = field(default_factory=Admissible)
+    feasibility: Feasibility | None = None
+    optima: tuple[Optimum, ...] = ()
+    literal: LiteralMinimum | None = None
+    literal_time_s: float = field(default=0.0, compare=False)
 
 
 def _disc(rng: np.random.Generator) -> np.ndarray:
@@ -268,6 +356,79 @@ def _basins(runs: list[Restart], best: float, R_ref_h, R_ref_t, rel: float = 0.0
     return len(_apart(tilts, range(len(good)), R_ref_h, R_ref_t, BASIN_ANGLE))
 
 
+def feasibility_of(motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray) -> Feasibility:
+    """Arcs, mode-centred ranges and θ2 extremes of a candidate on all samples (by the kernel)."""
+    t = cost_terms(motion, zh, zt, Weights())
+    return Feasibility(fe_arc=t["fe_arc"], aa_arc=t["aa_arc"], fe_mode_range=t["fe_mode_range"],
+                       aa_mode_range=t["aa_mode_range"], theta2_min=t["t2_min"],
+                       theta2_max=t["t2_max"])
+
+
+def _why(f: Feasibility, viol: dict, adm: Admissible) -> str:
+    """One sentence: why a literal minimum is not admissible."""
+    deg = np.rad2deg
+    parts = []
+    for key, name, mode, arc in (("fe_range", "FE", f.fe_mode_range, f.fe_arc),
+                                 ("aa_range", "AA", f.aa_mode_range, f.aa_arc)):
+        if key in viol:
+            parts.append(f"its {name} range is {deg(mode):.1f}° as the published cost measures it"
+                         f" (shortest arc {deg(arc):.1f}°), above {adm.max_range_deg:g}°")
+        elif abs(mode - arc) > 1e-9:
+            parts.append(f"its {name} range reads {deg(mode):.1f}° mode-centred where the samples"
+                         f" span {deg(arc):.1f}°")
+    if "theta2_low" in viol:
+        parts.append(f"θ2 comes within {deg(f.theta2_min):.1f}° of 0° (margin "
+                     f"{adm.singularity_margin_deg:g}°)")
+    if "theta2_high" in viol:
+        parts.append(f"θ2 comes within {180 - deg(f.theta2_max):.1f}° of 180° (margin "
+                     f"{adm.singularity_margin_deg:g}°)")
+    if not parts:
+        return "admissible, but its published cost uses a different range than the shortest arc"
+    return "; ".join(parts)
+
+
+def _literal_minimum(motion, f, coarse, best: Restart, R_ref_h, R_ref_t, w: Weights, method: str,
+                     adm: Admissible, spacing: float) -> tuple[LiteralMinimum | None, list[Restart]]:
+    """Polish the literal cost from the best literal candidates the search saw and from its
+    answer; returns the literal minimum if below ``best.cost`` and any polished point that turned
+    out admissible and better (to be added to the search's runs)."""
+    lit = TiltObjective(motion, R_ref_h, R_ref_t, w, method, literal=True)
+    starts = []
+    if coarse is not None and coarse.best_literal_tilt is not None:
+        starts.append((coarse.best_literal_tilt, spacing / 2))
+    if f.best_literal_tilt is not None:
+        starts.append((f.best_literal_tilt, POLISH_RESTART_STEP))
+    starts.append((best.tilt, POLISH_RESTART_STEP))
+    runs = [_polish(lit, x0, step, tol_x=1e-6, tol_f=1e-9, max_evals=2000) for x0, step in starts]
+    found = min(runs, key=lambda r: r.cost)
+    extra = []
+    again = f(found.tilt)
+    if again < best.cost:
+        extra.append(Restart(found.start, found.tilt, again, found.n_evals, found.converged))
+    if not found.cost < best.cost - 1e-9 * max(1.0, abs(best.cost)):
+        return None, extra
+    zh = tilt_to_axis(found.tilt[:2], R_ref_h)
+    zt = tilt_to_axis(found.tilt[2:], R_ref_t)
+    fz = feasibility_of(motion, zh, zt)
+    viol = {k: float(np.rad2deg(v)) for k, v in fz.violations(adm).items()}
+    rom = {"fe": float(np.rad2deg(fz.fe_mode_range)), "aa": float(np.rad2deg(fz.aa_mode_range)),
+           "ps": float(np.rad2deg(fz.theta2_max - fz.theta2_min))}
+    return LiteralMinimum(cost=found.cost, zh=zh, zt=zt, rom_deg=rom, feasibility=fz,
+                          violations=viol, below_by=float(best.cost - found.cost),
+                          reason=_why(fz, viol, adm)), extra
+
+
+def _optima(runs: list[Restart], R_ref_h, R_ref_t, admissible: bool) -> tuple[Optimum, ...]:
+    good = sorted((r for r in runs if np.isfinite(r.cost) and r.cost < _BAD
+                   and not (admissible and r.cost >= INFEASIBLE)), key=lambda r: r.cost)
+    if not good:
+        return ()
+    tilts = np.array([r.tilt for r in good])
+    keep = _apart(tilts, range(len(good)), R_ref_h, R_ref_t, BASIN_ANGLE)
+    zh, zt = _axes_of(tilts[keep], R_ref_h, R_ref_t)
+    return tuple(Optimum(good[i].cost, zh[j], zt[j]) for j, i in enumerate(keep))
+
+
 SEARCHES = ("global", "paper")
 
 #: The four ways to find the axes (Chang & Pollard 2008, §II-E and §III).
@@ -286,8 +447,9 @@ def search_axes(
     tol_x: float = 1e-4,
     tol_f: float = 1e-4,
     max_evals: int | None = None,
+    admissible: Admissible | None = None,
 ) -> SearchResult:
-    """Find the axis pair that minimises a cost on one data set.
+    """Find the axis pair that minimises a cost on one data set, over the admissible set.
 
     Parameters
     ----------
@@ -315,10 +477,20 @@ def search_axes(
         Nelder–Mead tolerances of the ``paper`` search (radians of tilt, cost).
     max_evals : int, optional
         Evaluations per Nelder–Mead run (default 200 · 4 for ``paper``, 2000 for ``global``).
+    admissible : Admissible, optional
+        The admissible set (default ``Admissible()``: ranges as shortest arcs, FE and AA ranges
+        at most 180°, θ2 at least 10° from 0° and 180°). ``Admissible(enabled=False)``: the
+        literal published problem, bit for bit as before the set existed, and no literal
+        minimum search.
 
     Returns
     -------
     SearchResult
+
+    Raises
+    ------
+    FitError
+        When no candidate has a finite cost, or none is admissible.
     """
     if method not in COSTS:
         raise ValueError(f"Expected `method` in {sorted(COSTS)}, got {method!r}")
@@ -327,17 +499,20 @@ def search_axes(
     if restarts < 1:
         raise ValueError(f"Expected `restarts` >= 1, got {restarts}")
     w = weights or Weights()
+    adm = admissible if admissible is not None else Admissible()
     t0 = time.perf_counter()
     R_ref_h = rotation_with_z(reference.fe_hand)
     R_ref_t = rotation_with_z(reference.aa_thumb)
-    f = TiltObjective(motion, R_ref_h, R_ref_t, w, method)
+    f = TiltObjective(motion, R_ref_h, R_ref_t, w, method, adm)
     rng = np.random.default_rng(seed)
     n_coarse = 0
+    coarse = None
     if search == "paper":
         runs = _paper_search(f, rng, restarts=restarts, tol_x=tol_x, tol_f=tol_f,
                              max_evals=max_evals or 200 * 4)
     else:
-        coarse = TiltObjective(motion.subsample(GLOBAL_SUBSAMPLE), R_ref_h, R_ref_t, w, method)
+        coarse = TiltObjective(motion.subsample(GLOBAL_SUBSAMPLE), R_ref_h, R_ref_t, w, method,
+                               adm)
         runs, n_coarse = _global_search(f, coarse, rng, R_ref_h, R_ref_t, grid=GLOBAL_GRID,
                                         polish=GLOBAL_POLISH, tol_x=1e-6, tol_f=1e-9,
                                         max_evals=max_evals or 2000)
@@ -345,9 +520,29 @@ def search_axes(
     best = runs[int(np.argmin(costs))]
     if not np.isfinite(best.cost) or best.cost >= _BAD:
         raise FitError(motion.source, "no candidate axes gave a finite cost (degenerate motion)")
+    literal = None
+    t_lit = 0.0
+    if adm.enabled:
+        if best.cost >= INFEASIBLE:
+            raise FitError(motion.source, "no admissible axes found (every candidate has an FE or"
+                           f" AA range above {adm.max_range_deg:g}° or a θ2 within "
+                           f"{adm.singularity_margin_deg:g}° of 0° or 180°); --admissible off "
+                           "fits the literal published problem")
+        t1 = time.perf_counter()
+        literal, extra = _literal_minimum(motion, f, coarse, best, R_ref_h, R_ref_t, w, method,
+                                          adm, float(np.sqrt(2 * np.pi / GLOBAL_GRID)))
+        t_lit = time.perf_counter() - t1
+        if extra and search == "global":  # the published search keeps its own restarts
+            runs = runs + extra
+            costs = np.array([r.cost for r in runs])
+            best = runs[int(np.argmin(costs))]
+            if literal is not None and literal.cost >= best.cost:
+                literal = None
+    zh_best = tilt_to_axis(best.tilt[:2], R_ref_h)
+    zt_best = tilt_to_axis(best.tilt[2:], R_ref_t)
     return SearchResult(
-        zh=tilt_to_axis(best.tilt[:2], R_ref_h),
-        zt=tilt_to_axis(best.tilt[2:], R_ref_t),
+        zh=zh_best,
+        zt=zt_best,
         cost=best.cost,
         restarts=tuple(runs),
         n_evals=int(f.n_evals),
@@ -357,6 +552,11 @@ def search_axes(
         n_coarse=n_coarse,
         n_basins=_basins(runs, best.cost, R_ref_h, R_ref_t),
         elapsed_s=time.perf_counter() - t0,
+        admissible=adm,
+        feasibility=feasibility_of(motion, zh_best, zt_best),
+        optima=_optima(runs, R_ref_h, R_ref_t, adm.enabled),
+        literal=literal,
+        literal_time_s=t_lit,
     )
 
 

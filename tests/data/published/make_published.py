@@ -30,13 +30,16 @@ def motions():
     return out
 
 
-def main(kwargs=None) -> dict:
+def main(kwargs=None, ev_kwargs=None) -> dict:
+    """Rows of the file; ``kwargs`` go to search_axes and ``ev_kwargs`` to evaluate (on later
+    commits: ``{"admissible": Admissible(enabled=False)}`` and ``{"arc": False}``)."""
     kwargs = kwargs or {}
+    ev_kwargs = ev_kwargs or {}
     rows = []
     for i, m in enumerate(motions()):
         for search in ("global", "paper"):
             r = search_axes(m, search=search, seed=3 + i, **kwargs)
-            ev = evaluate(m, r.zh, r.zt)
+            ev = evaluate(m, r.zh, r.zt, **ev_kwargs)
             rows.append({
                 "repetition": i, "search": search,
                 "zh": [float(v).hex() for v in r.zh], "zt": [float(v).hex() for v in r.zt],
