@@ -8,6 +8,14 @@ from cmcfit.fitting.motion import RelativeMotion, relative_motion
 from cmcfit.simulate import PhantomHand, PhantomOptions, random_hand, simulate_repetition
 
 
+#: The benchmark phantom sets: soft-tissue artifact and noise, mm (default: the phantom's own).
+PHANTOM_SETS: dict[str, dict[str, float]] = {
+    "default": {},
+    "moderate": {"sta_mm": 0.8, "noise_mm": 0.3},
+    "hard": {"sta_mm": 1.5, "noise_mm": 0.5},
+}
+
+
 def phantom_hand(seed: int) -> PhantomHand:
     return random_hand(np.random.default_rng(seed))
 

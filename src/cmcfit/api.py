@@ -33,7 +33,7 @@ from cmcfit.fitting.conditioning import (
     check_rom,
     condition,
 )
-from cmcfit.fitting.costs import Weights
+from cmcfit.fitting.costs import Admissible, Weights
 from cmcfit.fitting.fit import fit_hand as fit_motions
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
 from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
@@ -186,6 +186,7 @@ def fit_hand(
     method: str = "anatomy",
     conditioning: ConditioningOptions | None = None,
     constant_axes: AxisReference | None = None,
+    admissible: Admissible | None = None,
 ) -> FitResult:
     """Fit the CMC joint model of one hand from one or two repetitions.
 
@@ -213,6 +214,9 @@ def fit_hand(
         least 0.5 s under 20 mm/s; warn under 500 usable samples or 10 deg FE or AA range).
     constant_axes : AxisReference, optional
         Axes of the ``constant`` method (default :data:`cmcfit.presets.COONEY`).
+    admissible : Admissible, optional
+        The admissible set of the searches (default ``Admissible()``, docs/admissible.md);
+        ``Admissible(enabled=False)`` fits the literal published problem.
 
     Returns
     -------
@@ -236,7 +240,8 @@ def fit_hand(
     prepared = [_prepared(t, mm, side, conditioning) for t in trials]
     result = fit_motions([m for m, _ in prepared], side=side, method=method, weights=weights,
                          reference=_reference(mm, reference), search=search, restarts=restarts,
-                         seed=seed, constant_axes=constant_axes or COONEY)
+                         seed=seed, constant_axes=constant_axes or COONEY,
+                         admissible=admissible)
     return _with_conditioning(result, prepared)
 
 

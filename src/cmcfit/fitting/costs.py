@@ -204,6 +204,11 @@ class Feasibility:
         return {k + "_deg": float(np.rad2deg(v)) for k, v in asdict(self).items()}
 
     @classmethod
+    def from_dict(cls, data: dict) -> Feasibility:
+        """Inverse of :meth:`to_dict`."""
+        return cls(**{k: float(np.deg2rad(data[k + "_deg"])) for k in cls.__dataclass_fields__})
+
+    @classmethod
     def of_angles(cls, theta: np.ndarray) -> Feasibility:
         """Facts of canonical angles (n, 3), radians (θ1, θ3 shifted by their 5° modes)."""
         return cls(fe_arc=arc_range(theta[:, 0]), aa_arc=arc_range(theta[:, 2]),

@@ -144,7 +144,13 @@ def fit_hand(
     n = len(motions)
     cv = np.array([[_cost_of(objective, motions[j], s.zh, s.zt, w, arc) for j in range(n)]
                    for s in fits])
-    choice = int(np.argmin([cv[i, 1 - i] for i in range(2)])) if n == 2 else 0
+    choice = 0
+    if n == 2:
+        # over the admissible set, a repetition's inadmissible answer (no admissible axes found
+        # on its data) is not chosen over an admissible one
+        bad = [bool(adm.enabled and s.feasibility is not None
+                    and not s.feasibility.admissible(adm)) for s in fits]
+        choice = min(range(2), key=lambda i: (bad[i], cv[i, 1 - i]))
     everything = concatenate(list(motions))
     final = signed_evaluation(everything, fits[choice].zh, fits[choice].zt, reference, w, arc=arc)
     res = residuals(everything, final.R_h, final.theta[:, 0], final.loc)
@@ -161,6 +167,8 @@ def fit_hand(
             extra["feasibility"] = s.feasibility.to_dict()
         if s.literal is not None:
             extra["literal_minimum"] = s.literal.to_dict()
+        if s.optima:
+            extra["optima"] = [o.to_dict() for o in s.optima]
         reps.append({
             "source": m.source,
             "n_samples": m.n,

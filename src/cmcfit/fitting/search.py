@@ -178,7 +178,17 @@ class LiteralMinimum:
         return {"cost": float(self.cost), "fe_axis": [float(v) for v in self.zh],
                 "aa_axis": [float(v) for v in self.zt], "rom_deg": dict(self.rom_deg),
                 "feasibility": self.feasibility.to_dict(), "violations_deg": dict(self.violations),
-                "below_by": float(self.below_by), "reason": self.reason}
+                "below_by": float(self.below_by), "reason": self.reason,
+                "degenerate": self.degenerate}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> LiteralMinimum:
+        """Inverse of :meth:`to_dict`."""
+        return cls(cost=float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
+                   zt=np.asarray(data["aa_axis"], dtype=float), rom_deg=dict(data["rom_deg"]),
+                   feasibility=Feasibility.from_dict(data["feasibility"]),
+                   violations=dict(data["violations_deg"]), below_by=float(data["below_by"]),
+                   reason=str(data["reason"]))
 
 
 @dataclass(frozen=True)
@@ -524,10 +534,8 @@ def search_axes(
     t_lit = 0.0
     if adm.enabled:
         if best.cost >= INFEASIBLE:
-            raise FitError(motion.source, "no admissible axes found (every candidate has an FE or"
-                           f" AA range above {adm.max_range_deg:g}° or a θ2 within "
-                           f"{adm.singularity_margin_deg:g}° of 0° or 180°); --admissible off "
-                           "fits the literal published problem")
+            log.warning("%s: no admissible axes found; the answer is the least inadmissible "
+                        "candidate (violation %.3g rad)", motion.source, best.cost - INFEASIBLE)
         t1 = time.perf_counter()
         literal, extra = _literal_minimum(motion, f, coarse, best, R_ref_h, R_ref_t, w, method,
                                           adm, float(np.sqrt(2 * np.pi / GLOBAL_GRID)))

@@ -1,0 +1,465 @@
+"""A verdict on a fit: is the answer trustworthy? Pure functions of plain, typed inputs.
+
+:func:`assess` takes the facts of each repetition's search (:class:`RepetitionFacts`, built from a
+:class:`~cmcfit.fitting.search.SearchResult` by :meth:`RepetitionFacts.from_search`), the
+two-fold cross-validation matrix and a near-identity measure of the two repetitions' data
+(:func:`repetition_difference_mm`), and returns a :class:`Quality`: a verdict ``ok``, ``warning``
+or ``unreliable`` and the reasons for it, each a :class:`Reason` with a code, a number and a
+sentence. The codes, what they measure and their thresholds (:class:`QualityThresholds`) are in
+docs/admissible.md.
+
+Codes (severity):
+
+``literal_degenerate`` (warning)
+    The literal published cost has a lower minimum outside the admissible set; value: how far
+    below the admissible minimum, % of it.
+``inadmissible`` (unreliable)
+    No admissible axes were found: the answer is the least inadmissible candidate; value: its
+    distance outside the set, degrees.
+``on_boundary`` (unreliable)
+    The answer lies on the admissible set's boundary (an FE or AA range at its limit, or θ2 at
+    the singularity margin); value: distance from the boundary, degrees.
+``ambiguous`` (warning)
+    Another basin within ``ambiguity_rel`` of the cost whose axes lie more than
+    ``ambiguity_deg`` away; value: the angle, degrees.
+``unidentified_dof`` (unreliable)
+    An FE or AA range below ``min_range_deg``: that axis is not determined; value: the range.
+``repetitions_disagree`` (warning)
+    The two repetitions' FE or AA axes more than ``axes_disagree_deg`` apart; value: the angle.
+``cv_mismatch`` (warning)
+    A repetition's solution costs more than ``cv_ratio`` times the other's own on the other's
+    data; value: the ratio.
+``identical_repetitions`` (unreliable)
+    The repetitions' thumb-marker trajectories agree to ``identical_mm``: one movement, not two;
+    value: the rms difference, mm.
+``few_samples`` (warning)
+    Fewer than ``min_samples`` usable samples in a repetition; value: the count.
+``high_rms`` (warning)
+    Marker reconstruction rms above ``max_rms_mm`` (the paper reports 2.4 mm); value: the rms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from cmcfit.fitting.costs import Admissible, Feasibility
+
+if TYPE_CHECKING:
+    from cmcfit.fitting.motion import RelativeMotion
+    from cmcfit.fitting.search import LiteralMinimum, SearchResult
+
+__all__ = [
+    "CODES",
+    "VERDICTS",
+    "Quality",
+    "QualityThresholds",
+    "Reason",
+    "RepetitionFacts",
+    "assess",
+    "assess_fit",
+    "repetition_difference_mm",
+]
+
+#: Verdicts, from best to worst.
+VERDICTS = ("ok", "warning", "unreliable")
+
+#: Every reason code and its severity.
+CODES: dict[str, str] = {
+    "literal_degenerate": "warning",
+    "inadmissible": "unreliable",
+    "on_boundary": "unreliable",
+    "ambiguous": "warning",
+    "unidentified_dof": "unreliable",
+    "repetitions_disagree": "warning",
+    "cv_mismatch": "warning",
+    "identical_repetitions": "unreliable",
+    "few_samples": "warning",
+    "high_rms": "warning",
+}
+
+
+@dataclass(frozen=True)
+class QualityThresholds:
+    """Thresholds of the verdict (docs/admissible.md). Units are in the names.
+
+    Parameters
+    ----------
+    boundary_deg : float
+        An answer closer than this to the admissible boundary is on it, degrees.
+    ambiguity_rel : float
+        A basin whose cost is within this fraction of the best cost competes with it.
+    ambiguity_deg : float
+        ... and is a different answer when either axis is more than this away, degrees.
+    min_range_deg : float
+        An FE or AA range below this does not identify the axis, degrees.
+    axes_disagree_deg : float
+        The repetitions' axes disagree above this angle, degrees.
+    cv_ratio : float
+        Cross-validation mismatch: a solution's cost on the other repetition above this many
+        times that repetition's own cost.
+    identical_mm : float
+        Repetitions whose thumb-marker trajectories differ by less (rms, mm) are one movement.
+    min_samples : int
+        Fewest usable samples per repetition without a warning.
+    max_rms_mm : float
+        Largest marker reconstruction rms without a warning, mm (paper: 2.4).
+    literal_rel : float
+        A degenerate literal minimum counts when below the admissible one by more than this
+        fraction.
+    """
+
+    boundary_deg: float = 0.5
+    ambiguity_rel: float = 0.01
+    ambiguity_deg: float = 5.0
+    min_range_deg: float = 15.0
+    axes_disagree_deg: float = 20.0
+    cv_ratio: float = 1.5
+    identical_mm: float = 1.0
+    min_samples: int = 500
+    max_rms_mm: float = 6.0
+    literal_rel: float = 1e-6
+
+    def __post_init__(self) -> None:
+        for name, v in asdict(self).items():
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"Expected `{name}` >= 0, got {v}")
+        if self.cv_ratio < 1:
+            raise ValueError(f"Expected `cv_ratio` >= 1, got {self.cv_ratio}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> QualityThresholds:
+        names = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"Unknown quality thresholds: {', '.join(unknown)}")
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class Reason:
+    """One reason of a verdict: a code of :data:`CODES`, its number and a sentence."""
+
+    code: str
+    value: float
+    message: str
+
+    def __post_init__(self) -> None:
+        if self.code not in CODES:
+            raise ValueError(f"Unknown reason code {self.code!r}")
+
+    @property
+    def severity(self) -> str:
+        return CODES[self.code]
+
+    def to_dict(self) -> dict:
+        return {"code": self.code, "value": float(self.value), "message": self.message,
+                "severity": self.severity}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Reason:
+        return cls(code=str(data["code"]), value=float(data["value"]),
+                   message=str(data["message"]))
+
+
+@dataclass(frozen=True)
+class Quality:
+    """A verdict and its reasons (the worst reason's severity, ``ok`` without reasons)."""
+
+    verdict: str
+    reasons: tuple[Reason, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.verdict not in VERDICTS:
+            raise ValueError(f"Expected a verdict in {VERDICTS}, got {self.verdict!r}")
+
+    @classmethod
+    def of(cls, reasons: list[Reason]) -> Quality:
+        worst = max((VERDICTS.index(r.severity) for r in reasons), default=0)
+        return cls(VERDICTS[worst], tuple(reasons))
+
+    @property
+    def codes(self) -> tuple[str, ...]:
+        return tuple(r.code for r in self.reasons)
+
+    def to_dict(self) -> dict:
+        return {"verdict": self.verdict, "reasons": [r.to_dict() for r in self.reasons]}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Quality:
+        return cls(verdict=str(data["verdict"]),
+                   reasons=tuple(Reason.from_dict(r) for r in data.get("reasons", [])))
+
+
+@dataclass(frozen=True)
+class RepetitionFacts:
+    """What the verdict needs to know about one repetition's search (radians inside, degrees in
+    ``rom_deg``).
+
+    Attributes
+    ----------
+    source : str
+        Where the repetition came from (for the sentences).
+    cost : float
+        Best cost of the search.
+    zh, zt : ndarray, shape (3,)
+        Its axes (FE in the hand TCS, AA in the thumb TCS, unit).
+    feasibility : Feasibility or None
+        Arcs and θ2 extremes at the answer (None: not known, e.g. the ``constant`` method).
+    rom_deg : dict
+        ``fe``, ``aa``, ``ps`` ranges at the answer, degrees.
+    n_samples : int
+    rms_mm : float
+        Marker reconstruction rms at the answer, mm.
+    others : tuple of (float, ndarray (3,), ndarray (3,))
+        Other polished optima: cost, FE axis, AA axis.
+    literal : LiteralMinimum or None
+        The literal minimum when it is below the answer.
+    admissible : Admissible
+        The set the search ran over.
+    """
+
+    source: str
+    cost: float
+    zh: np.ndarray
+    zt: np.ndarray
+    feasibility: Feasibility | None
+    rom_deg: dict
+    n_samples: int
+    rms_mm: float
+    others: tuple = ()
+    literal: LiteralMinimum | None = None
+    admissible: Admissible = field(default_factory=Admissible)
+
+    @classmethod
+    def from_search(cls, s: SearchResult, *, source: str, n_samples: int, rms_mm: float,
+                    rom_deg: dict | None = None) -> RepetitionFacts:
+        """Facts of a search result; ``rom_deg`` defaults to the arcs of its feasibility."""
+        f = s.feasibility
+        if rom_deg is None and f is not None:
+            rom_deg = {"fe": float(np.rad2deg(f.fe_arc)), "aa": float(np.rad2deg(f.aa_arc)),
+                       "ps": float(np.rad2deg(f.theta2_max - f.theta2_min))}
+        others = tuple((o.cost, o.zh, o.zt) for o in s.optima[1:])
+        return cls(source=source, cost=s.cost, zh=s.zh, zt=s.zt, feasibility=f,
+                   rom_deg=rom_deg or {}, n_samples=n_samples, rms_mm=rms_mm, others=others,
+                   literal=s.literal, admissible=s.admissible)
+
+
+    @classmethod
+    def from_repetition(cls, rep: dict, admissible: Admissible) -> RepetitionFacts:
+        """Facts of one entry of a fit's ``repetitions`` (:func:`cmcfit.fitting.fit.fit_hand`):
+        the search's own numbers (``search_cost``, feasibility, optima, literal minimum)."""
+        from cmcfit.fitting.search import LiteralMinimum
+
+        f = Feasibility.from_dict(rep["feasibility"]) if "feasibility" in rep else None
+        rom = {}
+        if f is not None:
+            rom = {"fe": float(np.rad2deg(f.fe_arc)), "aa": float(np.rad2deg(f.aa_arc)),
+                   "ps": float(np.rad2deg(f.theta2_max - f.theta2_min))}
+        others = tuple((float(o["cost"]), np.asarray(o["fe_axis"], dtype=float),
+                        np.asarray(o["aa_axis"], dtype=float)) for o in rep.get("optima", [])[1:])
+        lit = rep.get("literal_minimum")
+        return cls(source=str(rep.get("source", "")), cost=float(rep["search_cost"]),
+                   zh=np.asarray(rep["fe_axis"], dtype=float),
+                   zt=np.asarray(rep["aa_axis"], dtype=float), feasibility=f, rom_deg=rom,
+                   n_samples=int(rep["n_samples"]), rms_mm=float(rep["rms_mm"]), others=others,
+                   literal=LiteralMinimum.from_dict(lit) if lit else None, admissible=admissible)
+
+
+def _line_deg(u: np.ndarray, v: np.ndarray) -> float:
+    u = np.asarray(u, dtype=float)
+    v = np.asarray(v, dtype=float)
+    c = min(1.0, abs(float(u @ v)) / float(np.linalg.norm(u) * np.linalg.norm(v)))
+    return float(np.degrees(np.arccos(c)))
+
+
+def _fmt_axis(v: np.ndarray) -> str:
+    return "(" + ", ".join(f"{x:.2f}" for x in v) + ")"
+
+
+def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
+                        label: bool) -> list[Reason]:
+    who = f"repetition {i + 1} ({r.source}): " if label else ""
+    out: list[Reason] = []
+    lit = r.literal
+    if lit is not None and lit.degenerate and lit.below_by > th.literal_rel * abs(r.cost):
+        pct = 100.0 * lit.below_by / abs(r.cost)
+        out.append(Reason("literal_degenerate", pct,
+                          f"{who}the literal published cost has a lower minimum ({lit.cost:.4f} "
+                          f"vs {r.cost:.4f}, {pct:.1f} % lower) at FE {_fmt_axis(lit.zh)}, AA "
+                          f"{_fmt_axis(lit.zt)} (RoM FE {lit.rom_deg['fe']:.0f}°, AA "
+                          f"{lit.rom_deg['aa']:.0f}°), rejected: {lit.reason}"))
+    f = r.feasibility
+    if f is not None and r.admissible.enabled and not f.admissible(r.admissible):
+        dist = f.boundary_distance_deg(r.admissible)
+        viol = ", ".join(f"{k} by {np.rad2deg(v):.1f}°"
+                         for k, v in f.violations(r.admissible).items())
+        out.append(Reason("inadmissible", -dist,
+                          f"{who}no admissible axes: the least inadmissible answer violates "
+                          f"{viol} (FE range {np.rad2deg(f.fe_arc):.1f}°, AA range "
+                          f"{np.rad2deg(f.aa_arc):.1f}°, θ2 {np.rad2deg(f.theta2_min):.1f}–"
+                          f"{np.rad2deg(f.theta2_max):.1f}°): the data do not fit the joint model"))
+    elif f is not None and r.admissible.enabled:
+        dist = f.boundary_distance_deg(r.admissible)
+        if dist < th.boundary_deg:
+            adm = r.admissible
+            which = []
+            if np.rad2deg(f.fe_arc) > adm.max_range_deg - th.boundary_deg:
+                which.append(f"FE range {np.rad2deg(f.fe_arc):.1f}° of at most "
+                             f"{adm.max_range_deg:g}°")
+            if np.rad2deg(f.aa_arc) > adm.max_range_deg - th.boundary_deg:
+                which.append(f"AA range {np.rad2deg(f.aa_arc):.1f}° of at most "
+                             f"{adm.max_range_deg:g}°")
+            if np.rad2deg(f.theta2_min) < adm.singularity_margin_deg + th.boundary_deg:
+                which.append(f"θ2 down to {np.rad2deg(f.theta2_min):.1f}° (margin "
+                             f"{adm.singularity_margin_deg:g}°)")
+            if np.rad2deg(f.theta2_max) > 180 - adm.singularity_margin_deg - th.boundary_deg:
+                which.append(f"θ2 up to {np.rad2deg(f.theta2_max):.1f}° (margin "
+                             f"{adm.singularity_margin_deg:g}° from 180°)")
+            out.append(Reason("on_boundary", dist,
+                              f"{who}the answer sits on the admissible boundary ("
+                              f"{'; '.join(which)}): the cost would go lower outside the set, "
+                              "so these data do not determine the axes"))
+    for cost, zh, zt in r.others:
+        if cost <= r.cost + th.ambiguity_rel * abs(r.cost):
+            ang = max(_line_deg(zh, r.zh), _line_deg(zt, r.zt))
+            if ang > th.ambiguity_deg:
+                out.append(Reason("ambiguous", ang,
+                                  f"{who}another basin costs {cost:.4f} against {r.cost:.4f} "
+                                  f"({100 * (cost - r.cost) / abs(r.cost):.2f} % more) with axes "
+                                  f"{ang:.1f}° away: FE {_fmt_axis(r.zh)} / {_fmt_axis(zh)}, AA "
+                                  f"{_fmt_axis(r.zt)} / {_fmt_axis(zt)}"))
+                break
+    for dof, name in (("fe", "FE"), ("aa", "AA")):
+        v = r.rom_deg.get(dof)
+        if v is not None and v < th.min_range_deg:
+            out.append(Reason("unidentified_dof", float(v),
+                              f"{who}{name} moved over {v:.1f}° only (< {th.min_range_deg:g}°): "
+                              f"too little to identify the {name} axis"))
+    if r.n_samples < th.min_samples:
+        out.append(Reason("few_samples", float(r.n_samples),
+                          f"{who}{r.n_samples} usable samples (< {th.min_samples})"))
+    if r.rms_mm > th.max_rms_mm:
+        out.append(Reason("high_rms", float(r.rms_mm),
+                          f"{who}marker reconstruction rms {r.rms_mm:.2f} mm (> "
+                          f"{th.max_rms_mm:g} mm; the paper reports 2.4 mm)"))
+    return out
+
+
+def assess(
+    repetitions: list[RepetitionFacts],
+    *,
+    cross_validation: np.ndarray | None = None,
+    difference_mm: float | None = None,
+    final: Feasibility | None = None,
+    thresholds: QualityThresholds | None = None,
+) -> Quality:
+    """The verdict on a fit of one or two repetitions.
+
+    Parameters
+    ----------
+    repetitions : list of RepetitionFacts
+        One or two repetitions' search facts.
+    cross_validation : ndarray, shape (2, 2), optional
+        ``cv[i, j]`` = cost of repetition i's solution on repetition j's data.
+    difference_mm : float, optional
+        :func:`repetition_difference_mm` of the two repetitions' data, mm.
+    final : Feasibility, optional
+        The final model's facts on all repetitions together (two repetitions: the chosen axes
+        on both); not admissible → ``inadmissible``.
+    thresholds : QualityThresholds, optional
+
+    Returns
+    -------
+    Quality
+    """
+    th = thresholds or QualityThresholds()
+    if not 1 <= len(repetitions) <= 2:
+        raise ValueError(f"Expected one or two repetitions, got {len(repetitions)}")
+    two = len(repetitions) == 2
+    reasons: list[Reason] = []
+    for i, r in enumerate(repetitions):
+        reasons += _repetition_reasons(i, r, th, two)
+    adm = repetitions[0].admissible
+    if two and final is not None and adm.enabled and not final.admissible(adm):
+        viol = ", ".join(f"{k} by {np.rad2deg(v):.1f}°" for k, v in final.violations(adm).items())
+        reasons.append(Reason("inadmissible", -final.boundary_distance_deg(adm),
+                              f"the final model is not admissible on both repetitions together "
+                              f"({viol}; FE range {np.rad2deg(final.fe_arc):.1f}°, AA range "
+                              f"{np.rad2deg(final.aa_arc):.1f}°)"))
+    if two:
+        a, b = repetitions
+        ang = max(_line_deg(a.zh, b.zh), _line_deg(a.zt, b.zt))
+        if difference_mm is not None and difference_mm < th.identical_mm:
+            reasons.append(Reason("identical_repetitions", float(difference_mm),
+                                  f"the two repetitions' thumb markers differ by "
+                                  f"{difference_mm:.3f} mm rms (< {th.identical_mm:g} mm): one "
+                                  "movement given twice, so the cross-validation says nothing"))
+        elif ang > th.axes_disagree_deg:
+            reasons.append(Reason("repetitions_disagree", ang,
+                                  f"the repetitions' axes are {ang:.1f}° apart (> "
+                                  f"{th.axes_disagree_deg:g}°): FE {_fmt_axis(a.zh)} / "
+                                  f"{_fmt_axis(b.zh)}, AA {_fmt_axis(a.zt)} / {_fmt_axis(b.zt)}"))
+        if cross_validation is not None:
+            cv = np.asarray(cross_validation, dtype=float)
+            ratios = [cv[i, 1 - i] / cv[1 - i, 1 - i] for i in range(2)
+                      if np.isfinite(cv[i, 1 - i]) and cv[1 - i, 1 - i] > 0]
+            if ratios and max(ratios) > th.cv_ratio:
+                i = int(np.argmax(ratios))
+                j = 1 - i
+                reasons.append(Reason("cv_mismatch", float(max(ratios)),
+                                      f"repetition {i + 1}'s solution costs {cv[i, j]:.2f} on "
+                                      f"repetition {j + 1}, whose own solution costs "
+                                      f"{cv[j, j]:.2f} ({max(ratios):.2f}×): the repetitions do "
+                                      "not look like one joint"))
+    return Quality.of(reasons)
+
+
+def assess_fit(result, motions: list[RelativeMotion] | None = None,
+               thresholds: QualityThresholds | None = None) -> Quality:
+    """The verdict on a :class:`~cmcfit.model.FitResult` (its ``repetitions``,
+    ``cross_validation`` and ``optimizer["admissible"]``); with the prepared ``motions``, the
+    near-identity check of two repetitions too."""
+    adm = Admissible.from_dict(result.optimizer.get("admissible", {"enabled": False}))
+    reps = [RepetitionFacts.from_repetition(r, adm) for r in result.repetitions]
+    cv = result.cross_validation.get("cost") if result.cross_validation else None
+    diff = None
+    if motions is not None and len(motions) == 2:
+        diff = repetition_difference_mm(motions[0], motions[1])
+    return assess(reps, cross_validation=None if cv is None or len(reps) < 2 else np.array(cv),
+                  difference_mm=diff, final=result.evaluation.feasibility,
+                  thresholds=thresholds)
+
+
+def repetition_difference_mm(a: RelativeMotion, b: RelativeMotion, max_lag: int = 100) -> float:
+    """How alike two repetitions' data are: rms difference of the thumb markers in the hand TCS,
+    mm, at the best alignment of the samples (lag at most ``max_lag`` samples beyond the length
+    difference). ``inf`` when the lengths differ by more than ``max_lag``.
+
+    Parameters
+    ----------
+    a, b : RelativeMotion
+    max_lag : int
+
+    Returns
+    -------
+    float
+    """
+    pa = np.asarray(a.p, dtype=float).reshape(a.n, 9)
+    pb = np.asarray(b.p, dtype=float).reshape(b.n, 9)
+    if len(pa) > len(pb):
+        pa, pb = pb, pa
+    extra = len(pb) - len(pa)
+    if extra > max_lag:
+        return float("inf")
+    best = np.inf
+    for lag in range(extra + 1):
+        d = pa - pb[lag:lag + len(pa)]
+        best = min(best, float(np.sqrt(np.mean(np.sum(d * d, axis=1) / 3.0))))
+    return best
+
