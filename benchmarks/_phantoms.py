@@ -7,7 +7,6 @@ import numpy as np
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
 from cmcfit.simulate import PhantomHand, PhantomOptions, random_hand, simulate_repetition
 
-
 #: The benchmark phantom sets: soft-tissue artifact and noise, mm (default: the phantom's own).
 PHANTOM_SETS: dict[str, dict[str, float]] = {
     "default": {},

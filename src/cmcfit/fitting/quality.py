@@ -25,7 +25,8 @@ Codes (severity):
 ``unidentified_dof`` (unreliable)
     An FE or AA range below ``min_range_deg``: that axis is not determined; value: the range.
 ``repetitions_disagree`` (warning)
-    The two repetitions' FE or AA axes more than ``axes_disagree_deg`` apart; value: the angle.
+    The two repetitions' FE axes more than ``fe_disagree_deg`` apart, or their AA axes more than
+    ``aa_disagree_deg``; value: the larger angle.
 ``cv_mismatch`` (warning)
     A repetition's solution costs more than ``cv_ratio`` times the other's own on the other's
     data; value: the ratio.
@@ -95,8 +96,10 @@ class QualityThresholds:
         ... and is a different answer when either axis is more than this away, degrees.
     min_range_deg : float
         An FE or AA range below this does not identify the axis, degrees.
-    axes_disagree_deg : float
-        The repetitions' axes disagree above this angle, degrees.
+    fe_disagree_deg, aa_disagree_deg : float
+        The repetitions' FE (AA) axes disagree above this angle, degrees. The AA axis is the
+        less well determined one (on 48 phantom hands its repetitions differ by 12.7° on average,
+        the FE axis's by 4.1°), hence the larger default.
     cv_ratio : float
         Cross-validation mismatch: a solution's cost on the other repetition above this many
         times that repetition's own cost.
@@ -114,8 +117,9 @@ class QualityThresholds:
     boundary_deg: float = 0.5
     ambiguity_rel: float = 0.01
     ambiguity_deg: float = 5.0
-    min_range_deg: float = 15.0
-    axes_disagree_deg: float = 20.0
+    min_range_deg: float = 20.0
+    fe_disagree_deg: float = 20.0
+    aa_disagree_deg: float = 35.0
     cv_ratio: float = 1.5
     identical_mm: float = 1.0
     min_samples: int = 500
@@ -394,16 +398,17 @@ def assess(
                               f"{np.rad2deg(final.aa_arc):.1f}°)"))
     if two:
         a, b = repetitions
-        ang = max(_line_deg(a.zh, b.zh), _line_deg(a.zt, b.zt))
+        fe_ang, aa_ang = _line_deg(a.zh, b.zh), _line_deg(a.zt, b.zt)
         if difference_mm is not None and difference_mm < th.identical_mm:
             reasons.append(Reason("identical_repetitions", float(difference_mm),
                                   f"the two repetitions' thumb markers differ by "
                                   f"{difference_mm:.3f} mm rms (< {th.identical_mm:g} mm): one "
                                   "movement given twice, so the cross-validation says nothing"))
-        elif ang > th.axes_disagree_deg:
-            reasons.append(Reason("repetitions_disagree", ang,
-                                  f"the repetitions' axes are {ang:.1f}° apart (> "
-                                  f"{th.axes_disagree_deg:g}°): FE {_fmt_axis(a.zh)} / "
+        elif fe_ang > th.fe_disagree_deg or aa_ang > th.aa_disagree_deg:
+            reasons.append(Reason("repetitions_disagree", max(fe_ang, aa_ang),
+                                  f"the repetitions' axes disagree: FE {fe_ang:.1f}° apart "
+                                  f"(limit {th.fe_disagree_deg:g}°), AA {aa_ang:.1f}° apart "
+                                  f"(limit {th.aa_disagree_deg:g}°): FE {_fmt_axis(a.zh)} / "
                                   f"{_fmt_axis(b.zh)}, AA {_fmt_axis(a.zt)} / {_fmt_axis(b.zt)}"))
         if cross_validation is not None:
             cv = np.asarray(cross_validation, dtype=float)
