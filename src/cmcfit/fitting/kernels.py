@@ -732,7 +732,8 @@ class TiltObjective:
 
     Calling it with one tilt (4,) gives a float; :meth:`batch` takes (M, 4). ``n_evals`` counts
     every candidate evaluated; ``best_literal`` is the lowest literal cost seen and
-    ``best_literal_tilt`` where (None before any evaluation).
+    ``best_literal_tilt`` where (None before any evaluation); ``last_literal`` holds the literal
+    costs of the last batch of more than one candidate (a covering).
     """
 
     def __init__(self, motion, R_ref_h, R_ref_t, weights, method: str = "anatomy",
@@ -752,6 +753,7 @@ class TiltObjective:
         self.n_evals = 0
         self.best_literal = math.inf
         self.best_literal_tilt: np.ndarray | None = None
+        self.last_literal: np.ndarray | None = None
 
     def batch(self, tilts: np.ndarray) -> np.ndarray:
         tilts = np.ascontiguousarray(tilts, dtype=float).reshape(-1, 4)
@@ -759,6 +761,8 @@ class TiltObjective:
         lit = np.empty(tilts.shape[0])
         out = batch_tilt_costs(*self.arrays, tilts, self.R_ref_h, self.R_ref_t, *self.params,
                                self.work, self.counts, *self.constraint, lit)
+        if lit.shape[0] > 1:
+            self.last_literal = lit
         i = 0 if lit.shape[0] == 1 else int(np.argmin(np.where(np.isfinite(lit), lit, np.inf)))
         if lit[i] < self.best_literal:
             self.best_literal = float(lit[i])

@@ -202,7 +202,8 @@ class SearchResult:
     zt : ndarray, shape (3,)
         AA axis in the thumb TCS (unit; sign as found).
     cost : float
-        Best cost.
+        Best cost (over the admissible set when it is enabled; when no admissible candidate was
+        found, the cost at the least inadmissible one, see :attr:`feasibility`).
     restarts : tuple of Restart
     n_evals : int
         Cost evaluations over all restarts.
@@ -326,7 +327,7 @@ BASIN_ANGLE = np.deg2rad(2.0)  # polished optima closer than this on both axes a
 
 
 def _global_search(f, coarse, rng, R_ref_h, R_ref_t, *, grid, polish, tol_x, tol_f,
-                   max_evals) -> tuple[list[Restart], int]:
+                   max_evals) -> tuple[list[Restart], np.ndarray]:
     th = hemisphere_tilts(grid, rng)
     tt = hemisphere_tilts(grid, rng)
     pairs = np.hstack([np.repeat(th, grid, axis=0), np.tile(tt, (grid, 1))])
@@ -335,7 +336,7 @@ def _global_search(f, coarse, rng, R_ref_h, R_ref_t, *, grid, polish, tol_x, tol
     cells = _distinct(pairs, costs, R_ref_h, R_ref_t, polish, 1.5 * spacing)
     runs = [_polish(f, pairs[i], spacing / 2, tol_x=tol_x, tol_f=tol_f, max_evals=max_evals)
             for i in cells]
-    return runs, int(pairs.shape[0])
+    return runs, pairs
 
 
 #: Restarts of a polish: Nelder–Mead stalls on the kinks of the range terms, and a fresh simplex
@@ -397,14 +398,24 @@ def _why(f: Feasibility, viol: dict, adm: Admissible) -> str:
     return "; ".join(parts)
 
 
-def _literal_minimum(motion, f, coarse, best: Restart, R_ref_h, R_ref_t, w: Weights, method: str,
-                     adm: Admissible, spacing: float) -> tuple[LiteralMinimum | None, list[Restart]]:
-    """Polish the literal cost from the best literal candidates the search saw and from its
-    answer; returns the literal minimum if below ``best.cost`` and any polished point that turned
-    out admissible and better (to be added to the search's runs)."""
+#: Distinct best cells of the covering (by the literal cost) the literal minimum is polished from.
+LITERAL_CELLS = 2
+
+
+def _literal_minimum(motion, f, coarse, best: Restart, best_cost: float, R_ref_h, R_ref_t,
+                     w: Weights, method: str, adm: Admissible, spacing: float,
+                     pairs: np.ndarray | None) -> tuple[LiteralMinimum | None, list[Restart]]:
+    """Polish the literal cost from the best literal cells of the covering, the best literal
+    candidate the polishes saw and the search's answer; returns the literal minimum if below
+    ``best_cost`` (the answer's cost) and any polished point that turned out admissible and
+    better than the answer (to be added to the search's runs)."""
     lit = TiltObjective(motion, R_ref_h, R_ref_t, w, method, literal=True)
     starts = []
-    if coarse is not None and coarse.best_literal_tilt is not None:
+    if coarse is not None and coarse.last_literal is not None and pairs is not None:
+        for i in _distinct(pairs, coarse.last_literal, R_ref_h, R_ref_t, LITERAL_CELLS,
+                           1.5 * spacing):
+            starts.append((pairs[i], spacing / 2))
+    elif coarse is not None and coarse.best_literal_tilt is not None:
         starts.append((coarse.best_literal_tilt, spacing / 2))
     if f.best_literal_tilt is not None:
         starts.append((f.best_literal_tilt, POLISH_RESTART_STEP))
@@ -415,7 +426,7 @@ def _literal_minimum(motion, f, coarse, best: Restart, R_ref_h, R_ref_t, w: Weig
     again = f(found.tilt)
     if again < best.cost:
         extra.append(Restart(found.start, found.tilt, again, found.n_evals, found.converged))
-    if not found.cost < best.cost - 1e-9 * max(1.0, abs(best.cost)):
+    if not found.cost < best_cost - 1e-9 * max(1.0, abs(best_cost)):
         return None, extra
     zh = tilt_to_axis(found.tilt[:2], R_ref_h)
     zt = tilt_to_axis(found.tilt[2:], R_ref_t)
@@ -424,7 +435,7 @@ def _literal_minimum(motion, f, coarse, best: Restart, R_ref_h, R_ref_t, w: Weig
     rom = {"fe": float(np.rad2deg(fz.fe_mode_range)), "aa": float(np.rad2deg(fz.aa_mode_range)),
            "ps": float(np.rad2deg(fz.theta2_max - fz.theta2_min))}
     return LiteralMinimum(cost=found.cost, zh=zh, zt=zt, rom_deg=rom, feasibility=fz,
-                          violations=viol, below_by=float(best.cost - found.cost),
+                          violations=viol, below_by=float(best_cost - found.cost),
                           reason=_why(fz, viol, adm)), extra
 
 
@@ -437,6 +448,14 @@ def _optima(runs: list[Restart], R_ref_h, R_ref_t, admissible: bool) -> tuple[Op
     keep = _apart(tilts, range(len(good)), R_ref_h, R_ref_t, BASIN_ANGLE)
     zh, zt = _axes_of(tilts[keep], R_ref_h, R_ref_t)
     return tuple(Optimum(good[i].cost, zh[j], zt[j]) for j, i in enumerate(keep))
+
+
+def _plain_cost(motion, tilt, R_ref_h, R_ref_t, w: Weights, method: str) -> float:
+    """The method's cost (shortest-arc ranges, no constraint) at a tilt."""
+    from cmcfit.fitting.kernels import costs_of
+
+    axes = np.concatenate([tilt_to_axis(tilt[:2], R_ref_h), tilt_to_axis(tilt[2:], R_ref_t)])
+    return float(costs_of(motion, axes[None], w, method)[0])
 
 
 SEARCHES = ("global", "paper")
@@ -517,41 +536,48 @@ def search_axes(
     rng = np.random.default_rng(seed)
     n_coarse = 0
     coarse = None
+    pairs = None
     if search == "paper":
         runs = _paper_search(f, rng, restarts=restarts, tol_x=tol_x, tol_f=tol_f,
                              max_evals=max_evals or 200 * 4)
     else:
         coarse = TiltObjective(motion.subsample(GLOBAL_SUBSAMPLE), R_ref_h, R_ref_t, w, method,
                                adm)
-        runs, n_coarse = _global_search(f, coarse, rng, R_ref_h, R_ref_t, grid=GLOBAL_GRID,
-                                        polish=GLOBAL_POLISH, tol_x=1e-6, tol_f=1e-9,
-                                        max_evals=max_evals or 2000)
+        runs, pairs = _global_search(f, coarse, rng, R_ref_h, R_ref_t, grid=GLOBAL_GRID,
+                                     polish=GLOBAL_POLISH, tol_x=1e-6, tol_f=1e-9,
+                                     max_evals=max_evals or 2000)
+        n_coarse = int(pairs.shape[0])
     costs = np.array([r.cost for r in runs])
     best = runs[int(np.argmin(costs))]
     if not np.isfinite(best.cost) or best.cost >= _BAD:
         raise FitError(motion.source, "no candidate axes gave a finite cost (degenerate motion)")
     literal = None
     t_lit = 0.0
+    cost = best.cost
     if adm.enabled:
-        if best.cost >= INFEASIBLE:
+        t1 = time.perf_counter()
+        inadmissible = best.cost >= INFEASIBLE
+        if inadmissible:
+            cost = _plain_cost(motion, best.tilt, R_ref_h, R_ref_t, w, method)
             log.warning("%s: no admissible axes found; the answer is the least inadmissible "
                         "candidate (violation %.3g rad)", motion.source, best.cost - INFEASIBLE)
-        t1 = time.perf_counter()
-        literal, extra = _literal_minimum(motion, f, coarse, best, R_ref_h, R_ref_t, w, method,
-                                          adm, float(np.sqrt(2 * np.pi / GLOBAL_GRID)))
+        literal, extra = _literal_minimum(motion, f, coarse, best, cost, R_ref_h, R_ref_t, w,
+                                          method, adm, float(np.sqrt(2 * np.pi / GLOBAL_GRID)),
+                                          pairs)
         t_lit = time.perf_counter() - t1
         if extra and search == "global":  # the published search keeps its own restarts
             runs = runs + extra
             costs = np.array([r.cost for r in runs])
             best = runs[int(np.argmin(costs))]
-            if literal is not None and literal.cost >= best.cost:
+            cost = best.cost
+            if literal is not None and literal.cost >= cost:
                 literal = None
     zh_best = tilt_to_axis(best.tilt[:2], R_ref_h)
     zt_best = tilt_to_axis(best.tilt[2:], R_ref_t)
     return SearchResult(
         zh=zh_best,
         zt=zt_best,
-        cost=best.cost,
+        cost=cost,
         restarts=tuple(runs),
         n_evals=int(f.n_evals),
         n_agree=int(np.sum(costs <= best.cost + AGREE_TOL)),
