@@ -258,14 +258,15 @@ def test_search_over_the_set_rejects_the_degenerate_literal_minimum():
     assert off.literal is None
 
 
-@pytest.mark.parametrize("search", ["global", "paper"])
-def test_both_searches_stay_inside_the_set(search):
+@pytest.mark.parametrize("search,method", [("global", "anatomy"), ("paper", "anatomy"),
+                                           ("global", "recon3"), ("global", "recon2")])
+def test_both_searches_stay_inside_the_set(search, method):
     rng = np.random.default_rng(11)
     hand = simulate.random_hand(rng)
     trial, _ = simulate.simulate_repetition(hand, rng, simulate.PhantomOptions(n_samples=1200))
     motion = relative_motion(trial.markers[:, :6])
     adm = Admissible(max_range_deg=150.0, singularity_margin_deg=20.0)
-    res = search_axes(motion, search=search, seed=2, admissible=adm)
+    res = search_axes(motion, search=search, method=method, seed=2, admissible=adm)
     assert res.feasibility.admissible(adm)
     assert res.admissible == adm
     assert res.optima and res.optima[0].cost == pytest.approx(res.cost)

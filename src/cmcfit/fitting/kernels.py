@@ -636,6 +636,24 @@ def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, s
     return out
 
 
+@nb.njit(**_JIT)
+def single_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, sigma_d,
+                two_dof, arc):
+    """:func:`candidate_cost` of one candidate with its own scratch space.
+
+    Python calls go through this (and the batch functions), never to :func:`candidate_cost`
+    directly: a direct call compiles it on its own in the calling process, after which the
+    callers compiled later in that process link that separately optimised copy, whose
+    floating-point results can differ in the last bits from the cached callers' (the searches'
+    answers then depended on what the process had called before).
+    """
+    N = Rs.shape[1]
+    work = np.empty((5, N))
+    counts = np.zeros(_NBINS, dtype=np.int64)
+    return candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
+                          sigma_d, two_dof, work, counts, arc)
+
+
 # ------------------------------------------------------------------------ Python-side wrappers
 
 
@@ -652,11 +670,10 @@ def cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights, *, two_dof: bool
     Keys are :data:`KERNEL_FIELDS` (ranges and θ2 extremes in radians); ``arc`` as in
     :func:`candidate_cost`.
     """
-    n = motion.n
-    res = candidate_cost(*motion_arrays(motion), np.asarray(zh, dtype=float),
-                         np.asarray(zt, dtype=float), math.radians(weights.sigma_ps_deg),
-                         float(weights.mu_d_mm), float(weights.sigma_d_mm), two_dof,
-                         np.empty((5, n)), np.zeros(_NBINS, dtype=np.int64), arc)
+    res = single_cost(*motion_arrays(motion), np.asarray(zh, dtype=float),
+                      np.asarray(zt, dtype=float), math.radians(weights.sigma_ps_deg),
+                      float(weights.mu_d_mm), float(weights.sigma_d_mm), bool(two_dof),
+                      bool(arc))
     return dict(zip(KERNEL_FIELDS, (float(v) for v in res)))
 
 
