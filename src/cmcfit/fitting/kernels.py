@@ -639,14 +639,8 @@ def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, s
 @nb.njit(**_JIT)
 def single_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, sigma_d,
                 two_dof, arc):
-    """:func:`candidate_cost` of one candidate with its own scratch space.
-
-    Python calls go through this (and the batch functions), never to :func:`candidate_cost`
-    directly: a direct call compiles it on its own in the calling process, after which the
-    callers compiled later in that process link that separately optimised copy, whose
-    floating-point results can differ in the last bits from the cached callers' (the searches'
-    answers then depended on what the process had called before).
-    """
+    """:func:`candidate_cost` of one candidate with its own scratch space (what
+    :func:`cost_terms` calls)."""
     N = Rs.shape[1]
     work = np.empty((5, N))
     counts = np.zeros(_NBINS, dtype=np.int64)
