@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 import cmcfit
+from cmcfit.fitting.costs import Admissible
 from cmcfit.model import FitResult
 from cmcfit.simulate import PhantomOptions
 
@@ -20,8 +21,18 @@ NOT_RESULTS = {"elapsed_s", "search_time_s", "source"}
 #: The 2-DOF RMS is a sum that the compiled kernel reassociates (fastmath): a kernel loaded
 #: from numba's cache and one compiled in the process may differ in the last bits.
 LAST_BITS = {"rms_2dof_mm"}
-#: Keys added to the model file since (additive: the exports' marker positions and angle ranges).
+#: Keys added to the model file since (additive: the exports' marker positions and angle ranges,
+#: the admissible set the search ran with, each repetition's feasibility facts and optima).
 ADDED = {"hand_markers_mm", "thumb_markers_mm", "angle_range_deg"}
+ADDED_NESTED = {"admissible", "feasibility", "optima"}
+
+
+def _without_added(obj):
+    if isinstance(obj, dict):
+        return {k: _without_added(v) for k, v in obj.items() if k not in ADDED_NESTED}
+    if isinstance(obj, list):
+        return [_without_added(v) for v in obj]
+    return obj
 
 
 def _strip(obj):
@@ -54,13 +65,17 @@ def test_fit_equals_the_pre_change_code_bit_for_bit(path, phantom):
     data, hands = phantom
     side, method, search = _case(path)
     hand = hands[side]
+    # the golden files are the literal published problem (before the admissible set existed)
+    literal = cmcfit.SearchOptions(kind=search, restarts=3,
+                                   admissible=Admissible(enabled=False))
     result = cmcfit.fit_hand([data / t for t in hand["trials"]],
                              marker_map=data / f"protocol_{side}.toml", method=method,
-                             search=search, restarts=3, seed=11)
+                             options=literal, seed=11)
     golden = json.loads(path.read_text())
-    new = json.loads(json.dumps(result.to_dict()))
+    new = _without_added(json.loads(json.dumps(result.to_dict())))
     assert [k for k in new if k not in ADDED] == list(golden)  # same keys, same order
     assert _strip({k: v for k, v in new.items() if k not in ADDED}) == _strip(golden)
+    assert result.optimizer.options.admissible.enabled is False
     assert new["rms_2dof_mm"] == pytest.approx(golden["rms_2dof_mm"], rel=1e-12)
 
 
@@ -68,7 +83,9 @@ def test_fit_equals_the_pre_change_code_bit_for_bit(path, phantom):
 def test_model_file_reads_back_into_the_same_object(path):
     golden = json.loads(path.read_text())
     result = FitResult.from_dict(golden, source=str(path))
-    assert result.to_dict() == golden
+    # a file from before the admissible set reads as the literal problem, which then is written
+    assert result.optimizer.options.admissible == Admissible(enabled=False)
+    assert _without_added(result.to_dict()) == golden
     assert FitResult.from_dict(result.to_dict()) == result
     assert result.optimizer.options.kind == golden["optimizer"]["search"]
     assert [r.cost for r in result.repetitions[0].restarts] == \

@@ -10,6 +10,7 @@ from typing import Literal, get_args
 
 __all__ = [
     "BAD_COST",
+    "INFEASIBLE",
     "METHODS",
     "OBJECTIVES",
     "SEARCHES",
@@ -45,3 +46,7 @@ SIDES: tuple[Side, ...] = get_args(Side)
 
 #: The cost that stands for "no valid value" (degenerate candidate), for the searches.
 BAD_COST = 1e10
+
+#: Offset of an inadmissible candidate's objective over the admissible set: above every
+#: admissible cost, ordered by the violation (docs/admissible.md).
+INFEASIBLE = 1e8

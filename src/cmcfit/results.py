@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from cmcfit.fitting.search import Restart, SearchOptions
+from cmcfit.fitting.costs import Feasibility
+from cmcfit.fitting.search import LiteralMinimum, Optimum, Restart, SearchOptions
 
 __all__ = [
     "CrossValidation",
@@ -56,6 +57,13 @@ class RangeOfMotion:
 
     def to_dict(self) -> dict[str, float]:
         return {"fe": float(self.fe), "aa": float(self.aa), "ps": float(self.ps)}
+
+    @classmethod
+    def of_ranges(cls, ranges: tuple[float, float, float]) -> RangeOfMotion:
+        """From the ranges (θ1, θ2, θ3), radians, as :attr:`Evaluation.ranges` measures them
+        (shortest arcs, or mode-centred for the literal problem)."""
+        r1, r2, r3 = ranges
+        return cls(fe=float(np.rad2deg(r1)), aa=float(np.rad2deg(r3)), ps=float(np.rad2deg(r2)))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> RangeOfMotion:
@@ -116,6 +124,14 @@ class RepetitionFit:
         under the fitted model).
     quality : dict, optional
         Reserved for the verdict on the fit's trustworthiness (written only when set).
+    feasibility : Feasibility, optional
+        The solution's shortest arcs, mode-centred ranges and θ2 extremes on this repetition
+        (docs/admissible.md); written when the search measured them.
+    literal_minimum : LiteralMinimum, optional
+        The literal published problem's minimum when it is below the admissible answer, and why
+        it was rejected.
+    optima : tuple of Optimum
+        The distinct optima the search polished, best first.
     """
 
     source: str
@@ -136,6 +152,9 @@ class RepetitionFit:
     restarts: tuple[Restart, ...] = field(compare=False)
     conditioning: dict[str, Any] | None = None
     quality: dict[str, Any] | None = None
+    feasibility: Feasibility | None = None
+    literal_minimum: LiteralMinimum | None = None
+    optima: tuple[Optimum, ...] = field(default=(), compare=False)
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -156,6 +175,12 @@ class RepetitionFit:
             "search_time_s": float(self.search_time_s),
             "restarts": [r.to_dict() for r in self.restarts],
         }
+        if self.feasibility is not None:
+            out["feasibility"] = self.feasibility.to_dict()
+        if self.literal_minimum is not None:
+            out["literal_minimum"] = self.literal_minimum.to_dict()
+        if self.optima:
+            out["optima"] = [o.to_dict() for o in self.optima]
         if self.conditioning is not None:
             out["conditioning"] = self.conditioning
         if self.quality is not None:
@@ -183,6 +208,11 @@ class RepetitionFit:
             restarts=tuple(Restart.from_dict(r) for r in data.get("restarts", ())),
             conditioning=data.get("conditioning"),
             quality=data.get("quality"),
+            feasibility=(Feasibility.from_dict(data["feasibility"]) if "feasibility" in data
+                         else None),
+            literal_minimum=(LiteralMinimum.from_dict(data["literal_minimum"])
+                             if "literal_minimum" in data else None),
+            optima=tuple(Optimum.from_dict(o) for o in data.get("optima", ())),
         )
 
 

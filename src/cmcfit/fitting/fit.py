@@ -36,13 +36,16 @@ def signed_evaluation(
     zt: np.ndarray,
     reference: AxisReference = DEFAULT,
     weights: Weights | None = None,
+    *,
+    arc: bool = True,
 ) -> Evaluation:
-    """Evaluate axes after signing them into the reference hemispheres (docs/method.md, "Conventions")."""
+    """Evaluate axes after signing them into the reference hemispheres (docs/conventions.md);
+    ``arc`` as in :func:`cmcfit.fitting.costs.evaluate`."""
     zh = np.asarray(zh, dtype=float)
     zt = np.asarray(zt, dtype=float)
     zh = zh if zh @ reference.fe_hand >= 0 else -zh
     zt = zt if zt @ reference.aa_thumb >= 0 else -zt
-    return evaluate(motion, zh, zt, weights)
+    return evaluate(motion, zh, zt, weights, arc=arc)
 
 
 def hand_seed(seed: int | np.random.Generator) -> int:
@@ -63,10 +66,10 @@ def repetition_seeds(seed: int, n: int) -> list[int]:
     return [int(np.random.SeedSequence([seed, i]).generate_state(1)[0]) for i in range(n)]
 
 
-def _cost_of(method: str, motion: RelativeMotion, zh, zt, w: Weights) -> float:
+def _cost_of(method: str, motion: RelativeMotion, zh, zt, w: Weights, arc: bool = True) -> float:
     """A method's cost by the kernel: the search's own numbers, and single-threaded, so the same
     bits in any process (a threaded BLAS under the dense reference would not guarantee that)."""
-    return float(costs_of(motion, np.concatenate([zh, zt])[None], w, method)[0])
+    return float(costs_of(motion, np.concatenate([zh, zt])[None], w, method, arc=arc)[0])
 
 
 @dataclass(frozen=True)
@@ -80,19 +83,20 @@ class _Measured:
 
 
 def _measure(motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, reference: AxisReference,
-             w: Weights, objective: str, *, whole: bool) -> _Measured:
+             w: Weights, objective: str, *, whole: bool, arc: bool) -> _Measured:
     """The one evaluation path of a fit's result: axes signed into the reference hemispheres,
     angles, locations and anatomy terms (numpy); with ``whole`` (the final model), also the
     explicit-residual RMS, the 2-DOF RMS and the objective by the kernel. A repetition reports
-    the normal-equation RMS of its location solve instead (``whole=False``)."""
-    ev = signed_evaluation(motion, zh, zt, reference, w)
+    the normal-equation RMS of its location solve instead (``whole=False``). ``arc``: ranges as
+    shortest arcs (the admissible problem) or mode-centred (the literal one)."""
+    ev = signed_evaluation(motion, zh, zt, reference, w, arc=arc)
     if not whole:
         return _Measured(ev, ev.rms_mm, float("nan"), float("nan"))
     res = residuals(motion, ev.R_h, ev.theta[:, 0], ev.loc)
     rms = float(np.sqrt(np.sum(res**2) / (3 * motion.n)))
     sse2 = cost_terms(motion, ev.zh, ev.zt, w, two_dof=True)["sse_2dof"]
     rms2 = float(np.sqrt(max(sse2, 0.0) / (3 * motion.n)))
-    return _Measured(ev, rms, rms2, _cost_of(objective, motion, ev.zh, ev.zt, w))
+    return _Measured(ev, rms, rms2, _cost_of(objective, motion, ev.zh, ev.zt, w, arc))
 
 
 def _repetition(m: RelativeMotion, s: SearchResult, measured: _Measured) -> RepetitionFit:
@@ -114,6 +118,9 @@ def _repetition(m: RelativeMotion, s: SearchResult, measured: _Measured) -> Repe
         basins_within_1pct=int(s.n_basins),
         search_time_s=float(s.elapsed_s),
         restarts=tuple(s.restarts),
+        feasibility=s.feasibility,
+        literal_minimum=s.literal,
+        optima=tuple(s.optima),
     )
 
 
@@ -167,37 +174,47 @@ def fit_hand(
     if side not in SIDES:
         raise ValueError(f"Expected `side` 'right' or 'left', got {side!r}")
     w = weights or Weights()
-    opts = SearchOptions(kind="none") if method == "constant" else (options or SearchOptions())
+    opts = (SearchOptions(kind="none", admissible=(options or SearchOptions()).admissible)
+            if method == "constant" else (options or SearchOptions()))
+    adm = opts.admissible
+    arc = adm.enabled
     base_seed = hand_seed(seed)
     t0 = time.perf_counter()
     fits = []
     objective = "anatomy" if method == "constant" else method
     for m, rep_seed in zip(motions, repetition_seeds(base_seed, len(motions))):
         if method == "constant":
-            fits.append(_constant_solution(m, constant_axes, w, rep_seed))
+            fits.append(_constant_solution(m, constant_axes, w, rep_seed, arc))
         else:
             fits.append(search_axes(m, method=method, weights=w, reference=reference,
                                     options=opts, seed=rep_seed))
         log.info("%s: repetition %d cost %.6g (%d of %d restarts agree)", m.source,
                  len(fits), fits[-1].cost, fits[-1].n_agree, len(fits[-1].restarts))
     n = len(motions)
-    cv = np.array([[_cost_of(objective, motions[j], s.zh, s.zt, w) for j in range(n)]
+    cv = np.array([[_cost_of(objective, motions[j], s.zh, s.zt, w, arc) for j in range(n)]
                    for s in fits])
-    choice = int(np.argmin([cv[i, 1 - i] for i in range(2)])) if n == 2 else 0
+    choice = 0
+    if n == 2:
+        # over the admissible set, a repetition's inadmissible answer (no admissible axes found
+        # on its data) is not chosen over an admissible one
+        bad = [bool(adm.enabled and s.feasibility is not None
+                    and not s.feasibility.admissible(adm)) for s in fits]
+        choice = min(range(2), key=lambda i: (bad[i], cv[i, 1 - i]))
     everything = concatenate(list(motions))
     final = _measure(everything, fits[choice].zh, fits[choice].zt, reference, w, objective,
-                     whole=True)
+                     whole=True, arc=arc)
     ev = final.ev
     model = JointModel.from_evaluation(ev, side=side, mirrored=everything.mirrored,
                                        method=method)
-    reps = tuple(_repetition(m, s, _measure(m, s.zh, s.zt, reference, w, objective, whole=False))
+    reps = tuple(_repetition(m, s, _measure(m, s.zh, s.zt, reference, w, objective, whole=False,
+                                            arc=arc))
                  for m, s in zip(motions, fits))
     return FitResult(
         model=model,
         rms_mm=final.rms_mm,
         rms_2dof_mm=final.rms_2dof_mm,
         skew_deg=float(np.rad2deg(ev.theta[:, 1].mean())),
-        rom_deg=RangeOfMotion.of(ev.theta),
+        rom_deg=RangeOfMotion.of_ranges(ev.ranges),
         cost={k: float(v) for k, v in ev.terms.items()},
         objective=Objective(name=objective, value=final.objective),
         weights=w,
@@ -219,9 +236,9 @@ def fit_hand(
 
 
 def _constant_solution(motion: RelativeMotion, axes: AxisReference, w: Weights,
-                       seed: int) -> SearchResult:
+                       seed: int, arc: bool = True) -> SearchResult:
     """The ``constant`` method's "search": the given axes, with their anatomy cost."""
     t0 = time.perf_counter()
-    cost = _cost_of("anatomy", motion, axes.fe_hand, axes.aa_thumb, w)
+    cost = _cost_of("anatomy", motion, axes.fe_hand, axes.aa_thumb, w, arc)
     return SearchResult(zh=axes.fe_hand, zt=axes.aa_thumb, cost=cost, restarts=(), n_evals=1,
                         n_agree=1, search="none", seed=seed, elapsed_s=time.perf_counter() - t0)

@@ -14,6 +14,14 @@ on each axis's hemisphere, all pairs — evaluates the covering in one batch on 
 polishes the best few distinct cells on all samples. The anatomy cost is piecewise (ranges, 5°
 modes) with several deep basins; covering first is what makes the answer the same from seed to
 seed (benchmarks/bench_search.py measures it).
+
+Both searches minimise over the admissible set (:class:`~cmcfit.fitting.costs.Admissible`, on by
+default; docs/admissible.md): ranges are shortest arcs, and a candidate outside the set is ranked
+above every admissible one by its violation (the cost inside the set is untouched). After an
+admissible search, the literal published cost (mode-centred ranges, no constraint) is polished
+from the best literal candidates the search saw and from the admissible answer; when that
+literal minimum is lower, :attr:`SearchResult.literal` records it and why it was rejected.
+``Admissible(enabled=False)`` runs the literal published problem exactly as before.
 """
 
 from __future__ import annotations
@@ -26,22 +34,33 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cmcfit.errors import FitError
+from cmcfit.fitting.costs import Admissible, Feasibility, Weights
 from cmcfit.joint import rotation_with_z
-from cmcfit.names import BAD_COST, METHODS, OBJECTIVES, SEARCHES, Objective, SearchKind
+from cmcfit.names import (
+    BAD_COST,
+    INFEASIBLE,
+    METHODS,
+    OBJECTIVES,
+    SEARCHES,
+    Objective,
+    SearchKind,
+)
 from cmcfit.presets import DEFAULT, AxisReference
 
 if TYPE_CHECKING:  # pragma: no cover
-    from cmcfit.fitting.costs import Weights
     from cmcfit.fitting.motion import RelativeMotion
 
 __all__ = [
     "AGREE_TOL",
     "METHODS",
     "SEARCHES",
+    "LiteralMinimum",
+    "Optimum",
     "Restart",
     "SearchOptions",
     "SearchResult",
     "axis_to_tilt",
+    "feasibility_of",
     "hemisphere_tilts",
     "search_axes",
     "tilt_to_axis",
@@ -124,6 +143,83 @@ def _float(v: Any) -> float:
 
 
 @dataclass(frozen=True)
+class Optimum:
+    """A distinct optimum a search polished: its cost and axes (unit, sign as found)."""
+
+    cost: float
+    zh: np.ndarray
+    zt: np.ndarray
+
+    def to_dict(self) -> dict:
+        return {"cost": float(self.cost), "fe_axis": [float(v) for v in self.zh],
+                "aa_axis": [float(v) for v in self.zt]}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Optimum:
+        """Inverse of :meth:`to_dict`."""
+        return cls(cost=_float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
+                   zt=np.asarray(data["aa_axis"], dtype=float))
+
+
+@dataclass(frozen=True)
+class LiteralMinimum:
+    """The literal published problem's minimum found next to an admissible search, when it is
+    lower than the admissible answer (the published cost would have chosen it).
+
+    Attributes
+    ----------
+    cost : float
+        Literal cost (mode-centred ranges).
+    zh, zt : ndarray, shape (3,)
+        Its axes (FE in the hand TCS, AA in the thumb TCS).
+    rom_deg : dict
+        ``fe``, ``aa``, ``ps``: its ranges as the published cost measures them (mode-centred),
+        degrees.
+    feasibility : Feasibility
+        Its arcs and θ2 extremes.
+    violations : dict
+        Constraint name → excess, degrees (``fe_range``, ``aa_range``, ``theta2_low``,
+        ``theta2_high``); empty when it is admissible and only the range definition differs.
+    below_by : float
+        Admissible cost minus literal cost (> 0).
+    reason : str
+        One sentence: why it was rejected.
+    """
+
+    cost: float
+    zh: np.ndarray
+    zt: np.ndarray
+    rom_deg: dict
+    feasibility: Feasibility
+    violations: dict
+    below_by: float
+    reason: str
+
+    @property
+    def degenerate(self) -> bool:
+        """Outside the admissible set, or its mode-centred range cut inside the data."""
+        f = self.feasibility
+        return bool(self.violations) or abs(f.fe_mode_range - f.fe_arc) > 1e-9 \
+            or abs(f.aa_mode_range - f.aa_arc) > 1e-9
+
+    def to_dict(self) -> dict:
+        return {"cost": float(self.cost), "fe_axis": [float(v) for v in self.zh],
+                "aa_axis": [float(v) for v in self.zt], "rom_deg": dict(self.rom_deg),
+                "feasibility": self.feasibility.to_dict(), "violations_deg": dict(self.violations),
+                "below_by": float(self.below_by), "reason": self.reason,
+                "degenerate": self.degenerate}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> LiteralMinimum:
+        """Inverse of :meth:`to_dict`."""
+        return cls(cost=float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
+                   zt=np.asarray(data["aa_axis"], dtype=float), rom_deg=dict(data["rom_deg"]),
+                   feasibility=Feasibility.from_dict(data["feasibility"]),
+                   violations=dict(data["violations_deg"]), below_by=float(data["below_by"]),
+                   reason=str(data["reason"]))
+
+
+@dataclass(frozen=True)
 class SearchResult:
     """Best axes of a search and its diagnostics.
 
@@ -134,7 +230,8 @@ class SearchResult:
     zt : ndarray, shape (3,)
         AA axis in the thumb TCS (unit; sign as found).
     cost : float
-        Best cost.
+        Best cost (over the admissible set when it is enabled; when no admissible candidate was
+        found, the cost at the least inadmissible one, see :attr:`feasibility`).
     restarts : tuple of Restart
     n_evals : int
         Cost evaluations over all restarts.
@@ -147,6 +244,17 @@ class SearchResult:
         Candidates of the ``global`` search's covering (on the subsample).
     n_basins : int
         Distinct optima found within 1 % of the best cost.
+    admissible : Admissible
+        The set searched over (disabled: the literal published problem).
+    feasibility : Feasibility or None
+        Arcs, mode-centred ranges and θ2 extremes at the answer (all samples).
+    optima : tuple of Optimum
+        The distinct polished optima (more than ``BASIN_ANGLE`` apart), best first, admissible
+        ones only when the set is enabled.
+    literal : LiteralMinimum or None
+        The literal minimum found when it is below the answer (admissible searches only).
+    literal_time_s : float
+        Time spent searching the literal minimum, seconds.
     """
 
     zh: np.ndarray
@@ -160,6 +268,11 @@ class SearchResult:
     n_coarse: int = 0
     n_basins: int = 1
     elapsed_s: float = field(default=0.0, compare=False)
+    admissible: Admissible = field(default_factory=Admissible)
+    feasibility: Feasibility | None = None
+    optima: tuple[Optimum, ...] = ()
+    literal: LiteralMinimum | None = None
+    literal_time_s: float = field(default=0.0, compare=False)
 
 
 def _disc(rng: np.random.Generator) -> np.ndarray:
@@ -244,7 +357,7 @@ BASIN_ANGLE = np.deg2rad(2.0)  # polished optima closer than this on both axes a
 
 
 def _global_search(f, coarse, rng, R_ref_h, R_ref_t, *, grid, polish, tol_x, tol_f,
-                   max_evals) -> tuple[list[Restart], int]:
+                   max_evals) -> tuple[list[Restart], np.ndarray]:
     th = hemisphere_tilts(grid, rng)
     tt = hemisphere_tilts(grid, rng)
     pairs = np.hstack([np.repeat(th, grid, axis=0), np.tile(tt, (grid, 1))])
@@ -253,7 +366,7 @@ def _global_search(f, coarse, rng, R_ref_h, R_ref_t, *, grid, polish, tol_x, tol
     cells = _distinct(pairs, costs, R_ref_h, R_ref_t, polish, 1.5 * spacing)
     runs = [_polish(f, pairs[i], spacing / 2, tol_x=tol_x, tol_f=tol_f, max_evals=max_evals)
             for i in cells]
-    return runs, int(pairs.shape[0])
+    return runs, pairs
 
 
 #: Restarts of a polish: Nelder–Mead stalls on the kinks of the range terms, and a fresh simplex
@@ -284,6 +397,101 @@ def _basins(runs: list[Restart], best: float, R_ref_h, R_ref_t, rel: float = 0.0
     return len(_apart(tilts, range(len(good)), R_ref_h, R_ref_t, BASIN_ANGLE))
 
 
+def feasibility_of(motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray) -> Feasibility:
+    """Arcs, mode-centred ranges and θ2 extremes of a candidate on all samples (by the kernel)."""
+    from cmcfit.fitting.kernels import cost_terms
+
+    t = cost_terms(motion, zh, zt, Weights())
+    return Feasibility(fe_arc=t["fe_arc"], aa_arc=t["aa_arc"], fe_mode_range=t["fe_mode_range"],
+                       aa_mode_range=t["aa_mode_range"], theta2_min=t["t2_min"],
+                       theta2_max=t["t2_max"])
+
+
+def _why(f: Feasibility, viol: dict, adm: Admissible) -> str:
+    """One sentence: why a literal minimum is not admissible."""
+    deg = np.rad2deg
+    parts = []
+    for key, name, mode, arc in (("fe_range", "FE", f.fe_mode_range, f.fe_arc),
+                                 ("aa_range", "AA", f.aa_mode_range, f.aa_arc)):
+        if key in viol:
+            parts.append(f"its {name} range is {deg(mode):.1f}° as the published cost measures it"
+                         f" (shortest arc {deg(arc):.1f}°), above {adm.max_range_deg:g}°")
+        elif abs(mode - arc) > 1e-9:
+            parts.append(f"its {name} range reads {deg(mode):.1f}° mode-centred where the samples"
+                         f" span {deg(arc):.1f}°")
+    if "theta2_low" in viol:
+        parts.append(f"θ2 comes within {deg(f.theta2_min):.1f}° of 0° (margin "
+                     f"{adm.singularity_margin_deg:g}°)")
+    if "theta2_high" in viol:
+        parts.append(f"θ2 comes within {180 - deg(f.theta2_max):.1f}° of 180° (margin "
+                     f"{adm.singularity_margin_deg:g}°)")
+    if not parts:
+        return "admissible, but its published cost uses a different range than the shortest arc"
+    return "; ".join(parts)
+
+
+#: Distinct best cells of the covering (by the literal cost) the literal minimum is polished from.
+LITERAL_CELLS = 2
+
+
+def _literal_minimum(motion, f, coarse, best: Restart, best_cost: float, R_ref_h, R_ref_t,
+                     w: Weights, method: str, adm: Admissible, spacing: float,
+                     pairs: np.ndarray | None) -> tuple[LiteralMinimum | None, list[Restart]]:
+    """Polish the literal cost from the best literal cells of the covering, the best literal
+    candidate the polishes saw and the search's answer; returns the literal minimum if below
+    ``best_cost`` (the answer's cost) and any polished point that turned out admissible and
+    better than the answer (to be added to the search's runs)."""
+    from cmcfit.fitting.kernels import TiltObjective
+
+    lit = TiltObjective(motion, R_ref_h, R_ref_t, w, method, literal=True)
+    starts = []
+    if coarse is not None and coarse.last_literal is not None and pairs is not None:
+        for i in _distinct(pairs, coarse.last_literal, R_ref_h, R_ref_t, LITERAL_CELLS,
+                           1.5 * spacing):
+            starts.append((pairs[i], spacing / 2))
+    elif coarse is not None and coarse.best_literal_tilt is not None:
+        starts.append((coarse.best_literal_tilt, spacing / 2))
+    if f.best_literal_tilt is not None:
+        starts.append((f.best_literal_tilt, POLISH_RESTART_STEP))
+    starts.append((best.tilt, POLISH_RESTART_STEP))
+    runs = [_polish(lit, x0, step, tol_x=1e-6, tol_f=1e-9, max_evals=2000) for x0, step in starts]
+    found = min(runs, key=lambda r: r.cost)
+    extra = []
+    again = f(found.tilt)
+    if again < best.cost:
+        extra.append(Restart(found.start, found.tilt, again, found.n_evals, found.converged))
+    if not found.cost < best_cost - 1e-9 * max(1.0, abs(best_cost)):
+        return None, extra
+    zh = tilt_to_axis(found.tilt[:2], R_ref_h)
+    zt = tilt_to_axis(found.tilt[2:], R_ref_t)
+    fz = feasibility_of(motion, zh, zt)
+    viol = {k: float(np.rad2deg(v)) for k, v in fz.violations(adm).items()}
+    rom = {"fe": float(np.rad2deg(fz.fe_mode_range)), "aa": float(np.rad2deg(fz.aa_mode_range)),
+           "ps": float(np.rad2deg(fz.theta2_max - fz.theta2_min))}
+    return LiteralMinimum(cost=found.cost, zh=zh, zt=zt, rom_deg=rom, feasibility=fz,
+                          violations=viol, below_by=float(best_cost - found.cost),
+                          reason=_why(fz, viol, adm)), extra
+
+
+def _optima(runs: list[Restart], R_ref_h, R_ref_t, admissible: bool) -> tuple[Optimum, ...]:
+    good = sorted((r for r in runs if np.isfinite(r.cost) and r.cost < BAD_COST
+                   and not (admissible and r.cost >= INFEASIBLE)), key=lambda r: r.cost)
+    if not good:
+        return ()
+    tilts = np.array([r.tilt for r in good])
+    keep = _apart(tilts, range(len(good)), R_ref_h, R_ref_t, BASIN_ANGLE)
+    zh, zt = _axes_of(tilts[keep], R_ref_h, R_ref_t)
+    return tuple(Optimum(good[i].cost, zh[j], zt[j]) for j, i in enumerate(keep))
+
+
+def _plain_cost(motion, tilt, R_ref_h, R_ref_t, w: Weights, method: str) -> float:
+    """The method's cost (shortest-arc ranges, no constraint) at a tilt."""
+    from cmcfit.fitting.kernels import costs_of
+
+    axes = np.concatenate([tilt_to_axis(tilt[:2], R_ref_h), tilt_to_axis(tilt[2:], R_ref_t)])
+    return float(costs_of(motion, axes[None], w, method)[0])
+
+
 @dataclass(frozen=True)
 class SearchOptions:
     """How the axis directions are searched: the one record of it, run and written as is.
@@ -311,6 +519,11 @@ class SearchOptions:
     max_evals : int, optional
         Evaluations per Nelder–Mead run. Default: 200 · 4 (``fminsearch``) for ``paper``, 2000
         for ``global``.
+    admissible : Admissible
+        The set the search minimises over and how ranges are measured (default: shortest arcs,
+        FE and AA ranges at most 180°, θ2 at least 10° from 0° and 180°; docs/admissible.md).
+        ``Admissible(enabled=False)`` is the literal published problem. For ``kind="none"`` it
+        says how the reported ranges are measured.
 
     The defaults of ``tol_x``, ``tol_f`` and ``max_evals`` are filled in at construction from
     ``kind``; :func:`dataclasses.replace` keeps them, so change ``kind`` by building anew.
@@ -324,8 +537,12 @@ class SearchOptions:
     tol_x: float | None = None
     tol_f: float | None = None
     max_evals: int | None = None
+    admissible: Admissible = field(default_factory=Admissible)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.admissible, Admissible):
+            raise TypeError(f"Expected `admissible` an Admissible, got "
+                            f"{type(self.admissible).__name__}")
         if self.kind not in (*SEARCHES, "none"):
             raise ValueError(f"Expected `search` in {SEARCHES}, got {self.kind!r}")
         for name in ("restarts", "grid_per_axis", "coarse_samples", "polish"):
@@ -343,29 +560,38 @@ class SearchOptions:
 
     def to_dict(self) -> dict[str, Any]:
         """The options that the search of this kind uses (model file ``optimizer`` keys)."""
+        adm = {"admissible": self.admissible.to_dict()}
         if self.kind == "none":
-            return {"search": "none", "restarts": 0}
+            return {"search": "none", "restarts": 0, **adm}
         if self.kind == "paper":
             return {"search": "paper", "restarts": int(self.restarts),
                     "tol_x": float(self.tol_x or 0), "tol_f": float(self.tol_f or 0),
-                    "max_evals": int(self.max_evals or 0)}
+                    "max_evals": int(self.max_evals or 0), **adm}
         return {"search": "global", "restarts": int(self.polish),
                 "grid_per_axis": int(self.grid_per_axis),
                 "coarse_samples": int(self.coarse_samples), "tol_x": float(self.tol_x or 0),
-                "tol_f": float(self.tol_f or 0), "max_evals": int(self.max_evals or 0)}
+                "tol_f": float(self.tol_f or 0), "max_evals": int(self.max_evals or 0), **adm}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SearchOptions:
-        """Inverse of :meth:`to_dict` (the keys another kind does not use get their defaults)."""
+        """Inverse of :meth:`to_dict` (the keys another kind does not use get their defaults).
+
+        A model file without ``admissible`` was written before the admissible set existed, by
+        the literal published problem: it reads as ``Admissible(enabled=False)``.
+        """
         kind = data.get("search", "global")
+        adm = (Admissible.from_dict(data["admissible"]) if "admissible" in data
+               else Admissible(enabled=False))
         if kind == "none":
-            return cls(kind="none")
+            return cls(kind="none", admissible=adm)
         common = {k: data[k] for k in ("tol_x", "tol_f", "max_evals") if k in data}
         if kind == "paper":
-            return cls(kind="paper", restarts=int(data.get("restarts", 10)), **common)
+            return cls(kind="paper", restarts=int(data.get("restarts", 10)), admissible=adm,
+                       **common)
         return cls(kind=kind, polish=int(data.get("restarts", GLOBAL_POLISH)),
                    grid_per_axis=int(data.get("grid_per_axis", GLOBAL_GRID)),
-                   coarse_samples=int(data.get("coarse_samples", GLOBAL_SUBSAMPLE)), **common)
+                   coarse_samples=int(data.get("coarse_samples", GLOBAL_SUBSAMPLE)),
+                   admissible=adm, **common)
 
 
 #: Default (tol_x, tol_f, max_evals) of each search: ``fminsearch``'s for ``paper``.
@@ -382,7 +608,7 @@ def search_axes(
     options: SearchOptions | None = None,
     seed: int = 0,
 ) -> SearchResult:
-    """Find the axis pair that minimises a cost on one data set.
+    """Find the axis pair that minimises a cost on one data set, over the admissible set.
 
     Parameters
     ----------
@@ -404,12 +630,21 @@ def search_axes(
     seed : int
         Seed of the restart draws (``paper``) or of the covering's placement (``global``); the
         same seed gives the same result bit for bit.
+    admissible : Admissible
+        Set in ``options.admissible`` (default ``Admissible()``: ranges as shortest arcs, FE and
+        AA ranges at most 180°, θ2 at least 10° from 0° and 180°). ``Admissible(enabled=False)``:
+        the literal published problem, bit for bit as before the set existed, and no literal
+        minimum search.
 
     Returns
     -------
     SearchResult
+
+    Raises
+    ------
+    FitError
+        When no candidate has a finite cost, or none is admissible.
     """
-    from cmcfit.fitting.costs import Weights
     from cmcfit.fitting.kernels import TiltObjective
 
     if method not in OBJECTIVES:
@@ -418,29 +653,56 @@ def search_axes(
     if opts.kind not in SEARCHES:
         raise ValueError(f"Expected `search` in {SEARCHES}, got {opts.kind!r}")
     w = weights or Weights()
+    adm = opts.admissible
     t0 = time.perf_counter()
     R_ref_h = rotation_with_z(reference.fe_hand)
     R_ref_t = rotation_with_z(reference.aa_thumb)
-    f = TiltObjective(motion, R_ref_h, R_ref_t, w, method)
+    f = TiltObjective(motion, R_ref_h, R_ref_t, w, method, adm)
     rng = np.random.default_rng(seed)
     n_coarse = 0
+    coarse = None
+    pairs = None
     if opts.kind == "paper":
         runs = _paper_search(f, rng, restarts=opts.restarts, tol_x=opts.tol_x, tol_f=opts.tol_f,
                              max_evals=opts.max_evals)
     else:
-        coarse = TiltObjective(motion.subsample(opts.coarse_samples), R_ref_h, R_ref_t, w, method)
-        runs, n_coarse = _global_search(f, coarse, rng, R_ref_h, R_ref_t,
-                                        grid=opts.grid_per_axis, polish=opts.polish,
-                                        tol_x=opts.tol_x, tol_f=opts.tol_f,
-                                        max_evals=opts.max_evals)
+        coarse = TiltObjective(motion.subsample(opts.coarse_samples), R_ref_h, R_ref_t, w, method,
+                               adm)
+        runs, pairs = _global_search(f, coarse, rng, R_ref_h, R_ref_t, grid=opts.grid_per_axis,
+                                     polish=opts.polish, tol_x=opts.tol_x, tol_f=opts.tol_f,
+                                     max_evals=opts.max_evals)
+        n_coarse = int(pairs.shape[0])
     costs = np.array([r.cost for r in runs])
     best = runs[int(np.argmin(costs))]
     if not np.isfinite(best.cost) or best.cost >= BAD_COST:
         raise FitError(motion.source, "no candidate axes gave a finite cost (degenerate motion)")
+    literal = None
+    t_lit = 0.0
+    cost = best.cost
+    if adm.enabled:
+        t1 = time.perf_counter()
+        inadmissible = best.cost >= INFEASIBLE
+        if inadmissible:
+            cost = _plain_cost(motion, best.tilt, R_ref_h, R_ref_t, w, method)
+            log.warning("%s: no admissible axes found; the answer is the least inadmissible "
+                        "candidate (violation %.3g rad)", motion.source, best.cost - INFEASIBLE)
+        literal, extra = _literal_minimum(motion, f, coarse, best, cost, R_ref_h, R_ref_t, w,
+                                          method, adm, float(np.sqrt(2 * np.pi / opts.grid_per_axis)),
+                                          pairs)
+        t_lit = time.perf_counter() - t1
+        if extra and opts.kind == "global":  # the published search keeps its own restarts
+            runs = runs + extra
+            costs = np.array([r.cost for r in runs])
+            best = runs[int(np.argmin(costs))]
+            cost = best.cost
+            if literal is not None and literal.cost >= cost:
+                literal = None
+    zh_best = tilt_to_axis(best.tilt[:2], R_ref_h)
+    zt_best = tilt_to_axis(best.tilt[2:], R_ref_t)
     return SearchResult(
-        zh=tilt_to_axis(best.tilt[:2], R_ref_h),
-        zt=tilt_to_axis(best.tilt[2:], R_ref_t),
-        cost=best.cost,
+        zh=zh_best,
+        zt=zt_best,
+        cost=cost,
         restarts=tuple(runs),
         n_evals=int(f.n_evals),
         n_agree=int(np.sum(costs <= best.cost + AGREE_TOL)),
@@ -449,4 +711,9 @@ def search_axes(
         n_coarse=n_coarse,
         n_basins=_basins(runs, best.cost, R_ref_h, R_ref_t),
         elapsed_s=time.perf_counter() - t0,
+        admissible=adm,
+        feasibility=feasibility_of(motion, zh_best, zt_best),
+        optima=_optima(runs, R_ref_h, R_ref_t, adm.enabled),
+        literal=literal,
+        literal_time_s=t_lit,
     )
