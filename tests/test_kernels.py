@@ -201,3 +201,41 @@ def test_two_dof_rms_is_exact_when_theta2_is_constant():
     motion, zh, zt = _motion_from_angles(th, 5)
     got = kernels.costs_of(motion, np.r_[zh, zt][None], Weights(), method="recon2")[0]
     assert got == pytest.approx(0.0, abs=1e-5)
+
+
+_BITS_SCRIPT = """
+import hashlib, sys
+import numpy as np
+from cmcfit import simulate
+from cmcfit.fitting.costs import Weights
+from cmcfit.fitting.kernels import costs_of
+from cmcfit.fitting.motion import relative_motion
+rng = np.random.default_rng(3)
+trial, _ = simulate.simulate_repetition(simulate.random_hand(rng), rng,
+                                        simulate.PhantomOptions(n_samples=1500))
+motion = relative_motion(trial.markers[:, :6])
+axes = rng.normal(size=(500, 6))
+axes[:, :3] /= np.linalg.norm(axes[:, :3], axis=1, keepdims=True)
+axes[:, 3:] /= np.linalg.norm(axes[:, 3:], axis=1, keepdims=True)
+for method in ("anatomy", "recon3", "recon2"):
+    c = costs_of(motion, axes, Weights(), method)
+    print(method, hashlib.sha256(c.tobytes()).hexdigest())
+"""
+
+
+@pytest.mark.slow
+def test_kernels_compiled_fresh_and_loaded_from_the_cache_agree_bit_for_bit(tmp_path):
+    """A fresh clone compiles the kernels in its first process and loads them from numba's disk
+    cache in every later one (study workers included). Before the 2-DOF pass dropped the
+    ``reassoc`` flag, the two gave different last bits of the 2-DOF sums (and so different recon2
+    fits and rms_2dof_mm between a cold and a warm cache)."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
+    runs = [subprocess.run([sys.executable, "-c", _BITS_SCRIPT], env=env, capture_output=True,
+                           text=True, check=True).stdout for _ in range(2)]
+    assert any((tmp_path / "numba-cache").rglob("*.nbi"))  # the second run loaded the cache
+    assert runs[0].count("\n") == 3
+    assert runs[0] == runs[1]

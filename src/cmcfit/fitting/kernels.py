@@ -36,6 +36,11 @@ __all__ = [
 
 _FM = {"reassoc", "contract", "nsz"}
 _JIT: dict[str, Any] = {"cache": True, "fastmath": _FM, "error_model": "numpy", "nogil": True}
+#: The 2-DOF pass without ``reassoc``: with both ``reassoc`` and ``contract``, LLVM fused its
+#: sums differently when the kernel was compiled in the process and when it was loaded from
+#: numba's on-disk cache (the last bits of ``sse_2dof``, and so the recon2 search path, differed
+#: between a cold and a warm cache: tests/test_kernels.py checks they agree).
+_JIT_2DOF: dict[str, Any] = {**_JIT, "fastmath": {"contract", "nsz"}}
 
 # Cephes atan rational approximation on [−0.66, 0.66] (relative error ~1e-16)
 _P0 = -8.750608600031904122785e-1
@@ -312,7 +317,7 @@ def _solve_locations(N, S, G, T, B, h, sum_p, sum_pp):
     return x, sse
 
 
-@nb.njit(**_JIT)
+@nb.njit(**_JIT_2DOF)
 def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1):
     """Sums of the 2-DOF least squares: the model's rotation with θ2 fixed to its mean.
 
