@@ -317,9 +317,18 @@ def angles(
     -------
     JointAngles
         One row per sample of the trial; NaN where a marker was missing.
+
+    Raises
+    ------
+    InputError
+        If the protocol file gives a side other than the model's (a left model on a right
+        trial gives plausible-looking wrong angles), or the trial cannot be read.
     """
-    tr = _trial(trial)
     mm = resolve_map(marker_map)
+    if mm.side is not None and mm.side != model.side:
+        raise InputError(mm.source, f"protocol says side {mm.side!r} but the model is of a "
+                                    f"{model.side} hand: refusing angles of the wrong hand")
+    tr = _trial(trial)
     motion = relative_motion(mm.apply(tr), mirror=model.mirrored, source=tr.source,
                              min_samples=1)
     theta = np.full((tr.n_samples, 3), np.nan)

@@ -82,8 +82,50 @@ class _MapSpec(click.ParamType):
         return Path(value)
 
 
+class _Real(click.ParamType):
+    """A finite number in a range; the message names the flag (click adds it) and the range."""
+
+    name = "NUMBER"
+
+    def __init__(self, low: float | None = None, *, low_open: bool = False,
+                 high: float | None = None, high_open: bool = False) -> None:
+        self.low, self.low_open, self.high, self.high_open = low, low_open, high, high_open
+
+    def _range(self) -> str:
+        if self.low is not None and self.high is not None:
+            return (f" in {'(' if self.low_open else '['}{self.low:g}, {self.high:g}"
+                    f"{')' if self.high_open else ']'}")
+        if self.low is not None:
+            return f" {'>' if self.low_open else '>='} {self.low:g}"
+        if self.high is not None:
+            return f" {'<' if self.high_open else '<='} {self.high:g}"
+        return ""
+
+    def convert(self, value, param, ctx):
+        import math
+
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            v = float(value)
+        else:
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                self.fail(f"expected a finite number{self._range()}, got {value!r}", param, ctx)
+        ok = math.isfinite(v)
+        if ok and self.low is not None:
+            ok = v > self.low if self.low_open else v >= self.low
+        if ok and self.high is not None:
+            ok = v < self.high if self.high_open else v <= self.high
+        if not ok:
+            self.fail(f"expected a finite number{self._range()}, got {value!r}", param, ctx)
+        return v
+
+
 DIRECTION = _Direction()
 MAP_SPEC = _MapSpec()
+POSITIVE = _Real(0, low_open=True)
+NON_NEGATIVE = _Real(0)
+FINITE = _Real()
 
 _MAP_HELP = ("File labels of H1, H2, H3, T1, T2, T3 (LABEL#k picks the k-th of a repeated "
              "label), a built-in preset (preset:default, preset:vicon-right, preset:vicon-left) "
@@ -138,6 +180,8 @@ def _build(cls, options: dict[str, str], **values):
     except ValueError as exc:
         message = str(exc)
         hint = next((opt for name, opt in options.items() if f"`{name}`" in message), None)
+        for name, opt in options.items():  # the flag, not the Python parameter
+            message = message.replace(f"`{name}`", opt)
         raise click.BadParameter(message, param_hint=hint) from None
 
 
@@ -181,7 +225,8 @@ def cli(verbose: int) -> None:
                    "mirrored into the right-hand frame.")
 @_map_option
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
-              help="Model file to write (JSON).")
+              help="Model file to write (JSON); - for standard output (the summary then goes "
+                   "to standard error).")
 @click.option("--method", type=click.Choice(METHODS), default=METHODS[0], show_default=True,
               help="anatomy: the anatomy-based cost; constant: fixed in vitro axes (Cooney 1981, "
                    "or --constant-fe/--constant-aa); recon3/recon2: minimise the marker "
@@ -196,11 +241,11 @@ def cli(verbose: int) -> None:
 @_field_option("--restarts", type=click.IntRange(min=1), field=("SearchOptions", "restarts"),
                help="Restarts of the paper search.")
 @_seed_option
-@_field_option("--sigma-ps-deg", type=float, field=("Weights", "sigma_ps_deg"),
+@_field_option("--sigma-ps-deg", type=POSITIVE, field=("Weights", "sigma_ps_deg"),
                help="σ2 of the anatomy cost, degrees.")
-@_field_option("--mu-d-mm", type=float, field=("Weights", "mu_d_mm"),
+@_field_option("--mu-d-mm", type=FINITE, field=("Weights", "mu_d_mm"),
                help="µd of the anatomy cost, mm.")
-@_field_option("--sigma-d-mm", type=float, field=("Weights", "sigma_d_mm"),
+@_field_option("--sigma-d-mm", type=POSITIVE, field=("Weights", "sigma_d_mm"),
                help="σd of the anatomy cost, mm.")
 @click.option("--fe-reference", type=DIRECTION, default=None,
               help="Reference FE direction in the hand TCS (search hemisphere and sign).")
@@ -208,11 +253,11 @@ def cli(verbose: int) -> None:
               help="Reference AA direction in the thumb TCS (search hemisphere and sign).")
 @_field_option("--clip-static/--no-clip-static", field=("ConditioningOptions", "clip_static"),
                help="Clip static segments at the start and the end of each repetition.")
-@_field_option("--static-speed-mm-s", type=float,
+@_field_option("--static-speed-mm-s", type=POSITIVE,
                field=("ConditioningOptions", "static_speed_mm_s"),
                help="Thumb-marker speed in the hand frame under which a sample is static, "
                     "mm/s.")
-@_field_option("--static-min-s", type=float, field=("ConditioningOptions", "static_min_s"),
+@_field_option("--static-min-s", type=NON_NEGATIVE, field=("ConditioningOptions", "static_min_s"),
                help="Shortest static segment that is clipped, s.")
 @click.option("--report", "report_path", type=click.Path(path_type=Path), default=None,
               metavar="PAGE.html",
@@ -225,7 +270,6 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
         static_speed_mm_s, static_min_s, report_path, report_figures) -> None:
     """Fit the CMC joint model of one hand from one or two calibration repetitions."""
     from cmcfit.api import fit_hand as fit_api
-    from cmcfit.api import save_model
     from cmcfit.fitting.conditioning import ConditioningOptions
     from cmcfit.fitting.costs import Weights
     from cmcfit.fitting.search import SearchOptions
@@ -243,7 +287,17 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
     options = _build(SearchOptions, {"restarts": "--restarts", "search": "--search"},
                      kind=search, restarts=restarts)
     fe, aa = fe_reference, aa_reference
-    reference = None if fe is None and aa is None else reference_from(fe, aa)
+    reference = None
+    if fe is not None or aa is not None:  # the other direction: the protocol file's, if any
+        import numpy as np
+
+        from cmcfit.io import resolve_map
+
+        protocol = resolve_map(map_)
+        keep = [None if v is None else np.asarray(v, dtype=float)
+                for v in (protocol.fe_reference, protocol.aa_reference)]
+        reference = reference_from(fe if fe is not None else keep[0],
+                                   aa if aa is not None else keep[1])
     constant = None
     if constant_fe is not None or constant_aa is not None:
         if method != "constant":
@@ -251,28 +305,41 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
         constant = AxisReference(constant_fe if constant_fe is not None else COONEY.fe_hand,
                                  constant_aa if constant_aa is not None else COONEY.aa_thumb,
                                  name="user")
+    from cmcfit.outputs import Output, check_outputs, is_stdout, map_inputs, report_outputs
+
+    figures_dir = f"{report_path.stem}_figures" if report_path is not None and \
+        report_figures else None
+    outs = [Output(output, "-o", stdout_ok=True)] if output is not None else []
+    if report_path is not None:
+        outs += report_outputs(report_path, figures=figures_dir)
+    check_outputs(outs, [*trials, *map_inputs(map_)])  # before the fit: nothing is lost
+    to_stdout = is_stdout(output)
     result = fit_api(list(trials), side=side, marker_map=map_, weights=weights,
                      reference=reference, options=options, seed=seed,
                      conditioning=conditioning, method=method, constant_axes=constant)
+    if output is not None:  # the model first: a report cut short leaves the model
+        from cmcfit.io.results import json_bytes
+        from cmcfit.outputs import write_output
+
+        write_output(output, json_bytes(result.to_dict()))
     files = None
-    if report_path is not None:  # before the model file: a report that fails leaves nothing
+    if report_path is not None:
         from cmcfit.io import resolve_map
         from cmcfit.report import write_hand_report
 
         files = write_hand_report(result, list(trials), report_path,
                                   marker_map=resolve_map(map_),
                                   side=result.model.side, figures=report_figures)
-    if output is not None:
-        save_model(result, output)
     from cmcfit.summary import fit_summary_lines
 
     for line in fit_summary_lines(result):
-        click.echo(line)
-    if output is not None:
+        click.echo(line, err=to_stdout)
+    if output is not None and not to_stdout:
         click.echo(f"  wrote {output}")
     if files is not None:
         click.echo(f"  wrote {files.page} ({_mb(files.page_bytes)}; {files.plotly_js.name} "
-                   f"beside it{f', {len(files.figures)} figures' if files.figures else ''})")
+                   f"beside it{f', {len(files.figures)} figures' if files.figures else ''})",
+                   err=to_stdout)
 
 
 @cli.command()
@@ -280,7 +347,8 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
 @click.argument("trial", type=click.Path(path_type=Path))
 @_map_option
 @click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
-              help="Angles file to write: CSV (time_s, fe_deg, ps_deg, aa_deg) or .mot.")
+              help="Angles file to write: CSV (time_s, fe_deg, ps_deg, aa_deg) or .mot; - for "
+                   "standard output.")
 @click.option("--format", "fmt", type=click.Choice(["csv", "mot"]), default=None,
               help="csv, or mot: an OpenSim motion file of cmc_flexion, cmc_pronation, "
                    "cmc_abduction in degrees, for the `cmcfit export` model (default: mot for "
@@ -289,20 +357,27 @@ def angles(model, trial, map_, output, fmt) -> None:
     """Joint angles of any trial of a hand under its fitted MODEL."""
     from cmcfit.api import angles as angles_api
     from cmcfit.api import load_model
+    from cmcfit.outputs import Output, check_outputs, is_stdout, map_inputs, write_output
 
+    check_outputs([Output(output, "-o", stdout_ok=True)], [model, trial, *map_inputs(map_)])
     jm = load_model(model)
     ja = angles_api(jm, trial, marker_map=map_)
     if (fmt or ("mot" if output.suffix.lower() == ".mot" else "csv")) == "mot":
-        from cmcfit.export import write_mot
+        from cmcfit.export.mot import mot_text
 
-        write_mot(output, ja.time_s, ja.theta, source=str(trial))
+        name = "cmc_angles" if is_stdout(output) else (output.stem or "cmc_angles")
+        data = mot_text(ja.time_s, ja.theta, name=name, source=str(trial)).encode("utf-8")
     else:
-        ja.to_csv(output)
+        from cmcfit.io.results import angles_csv_bytes
+
+        data = angles_csv_bytes(ja.time_s, ja.degrees)
+    write_output(output, data)
     import numpy as np
 
     n_missing = int(np.sum(~np.isfinite(ja.theta[:, 0])))
-    click.echo(f"{trial}: {ja.theta.shape[0]} samples ({n_missing} NaN for missing markers); "
-               f"wrote {output}")
+    where = "to standard output" if is_stdout(output) else f"wrote {output}"
+    click.echo(f"{trial}: {_count(ja.theta.shape[0], 'sample')} ({n_missing} NaN for missing "
+               f"markers); {where}", err=is_stdout(output))
 
 
 @cli.command("export")
@@ -317,7 +392,14 @@ def export_command(model, fmt, output) -> None:
     """Export a fitted MODEL for OpenSim, MuJoCo or URDF tools (metres; coordinates
     cmc_flexion, cmc_pronation, cmc_abduction = the angles of `cmcfit angles`)."""
     from cmcfit.export import export_model
+    from cmcfit.outputs import Output, check_outputs
 
+    outs = [Output(output, "-o", folder=(fmt == "all"))]
+    if fmt == "all":
+        stem = model.stem
+        outs += [Output(output / f"{stem}{suffix}", f"{stem}{suffix} in -o")
+                 for suffix in (".osim", ".mjcf.xml", ".urdf")]
+    check_outputs(outs, [model])
     for path in export_model(model, fmt, output):
         click.echo(f"wrote {path}")
 
@@ -337,6 +419,8 @@ def markers(file, as_json, zero_gaps) -> None:
     from cmcfit.io import describe, read_trial
 
     info = describe(read_trial(file, zero_is_gap=zero_gaps))
+    if info.get("duration_s") is not None:  # 0.94, not 0.9399999999999995
+        info["duration_s"] = round(info["duration_s"], 6)
     if as_json:
         click.echo(json.dumps(info, allow_nan=False))
         return
@@ -368,12 +452,12 @@ def markers(file, as_json, zero_gaps) -> None:
 @click.option("--subjects", type=click.IntRange(min=1), default=1, show_default=True)
 @_field_option("--samples", type=click.IntRange(min=200), field=("PhantomOptions", "n_samples"),
                help="Samples per repetition.")
-@_field_option("--rate-hz", type=float, field=("PhantomOptions", "rate_hz"))
-@_field_option("--noise-mm", type=float, field=("PhantomOptions", "noise_mm"),
+@_field_option("--rate-hz", type=POSITIVE, field=("PhantomOptions", "rate_hz"))
+@_field_option("--noise-mm", type=NON_NEGATIVE, field=("PhantomOptions", "noise_mm"),
                help="SD of white marker noise, mm.")
-@_field_option("--sta-mm", type=float, field=("PhantomOptions", "sta_mm"),
+@_field_option("--sta-mm", type=NON_NEGATIVE, field=("PhantomOptions", "sta_mm"),
                help="SD of the smooth soft-tissue artifact, mm.")
-@_field_option("--gap-fraction", type=float, field=("PhantomOptions", "gap_fraction"),
+@_field_option("--gap-fraction", type=_Real(0, high=0.5, high_open=True), field=("PhantomOptions", "gap_fraction"),
                help="Share of samples lost to occlusion gaps.")
 @_seed_option
 @click.option("--format", "fmt", type=click.Choice(["trc", "c3d", "csv"]), default="trc",
@@ -390,8 +474,9 @@ def simulate(outdir, subjects, samples, rate_hz, noise_mm, sta_mm, gap_fraction,
                   gap_fraction=gap_fraction)
     truth = simulate_cohort(outdir, n_subjects=subjects, options=opts, seed=seed, fmt=fmt)
     n = len(truth["hands"])
-    click.echo(f"wrote {2 * n} trials of {n} hands ({subjects} subjects) and truth.json "
-               f"to {outdir}")
+    n_trials = sum(len(h["trials"]) for h in truth["hands"])
+    click.echo(f"wrote {_count(n_trials, 'trial')} of {_count(n, 'hand')} "
+               f"({_count(subjects, 'subject')}) and truth.json to {outdir}")
 
 
 @cli.command()
@@ -457,6 +542,11 @@ def _mb(n: int) -> str:
     return f"{n / 1e6:.1f} MB"
 
 
+def _count(n: int, noun: str) -> str:
+    """``1 subject``, ``2 subjects``."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 @cli.command()
 @click.argument("outdir", type=click.Path(path_type=Path))
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
@@ -464,8 +554,14 @@ def _mb(n: int) -> str:
 @_figures_option
 def report(outdir, output, figures) -> None:
     """Write the HTML report of a study OUTDIR (the output folder of `cmcfit study`)."""
+    from cmcfit.outputs import check_outputs, report_outputs
     from cmcfit.report import write_study_report
 
+    page = output if output is not None else outdir / "report.html"
+    inputs = [p for pattern in ("*.json", "*.csv", "*.md", "models/*.json")
+              for p in outdir.glob(pattern)] if outdir.is_dir() else []
+    check_outputs(report_outputs(page, figures="figures" if figures else None, what="-o"),
+                  inputs)
     files = write_study_report(outdir, output=output, figures=figures)
     _echo_report(files)
 

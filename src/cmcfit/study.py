@@ -5,8 +5,16 @@ approach, runs the tasks through a ``concurrent.futures`` executor — a process
 machine, or a Dask cluster's executor — and writes each finished model atomically as it arrives
 (``models/<subject>_<side>_<method>.json``); the approaches of one hand run as one job, which
 reads the hand's files once. A model file carries a fingerprint of what produced
-it, so a study that is stopped and started again skips what is done; ``force`` redoes it. A hand
-that fails is recorded with its error and the others go on.
+it — the content of the trial files, the marker map, the approach, the weights and search options,
+the seed and the cmcfit version — so a study that is stopped and started again skips what is
+done and refits what changed; ``force`` redoes it. A hand that fails is recorded with its error
+and the others go on.
+
+Before any fit runs, every trial file is checked and every output path too
+(:func:`cmcfit.outputs.check_outputs`); the output folder is locked (``.cmcfit-study.lock``
+holds the pid) so that a second study on it is refused while one runs, and a lock left by a
+process that died is taken over. Pool workers end when the study's process dies, even by
+``kill -9``.
 
 Seeds are derived from the manifest's seed, the subject, the side and the approach alone, so the
 results are the same for one worker, many workers or a cluster. The tables are built from the
@@ -21,7 +29,9 @@ import hashlib
 import json
 import logging
 import os
+import threading
 import time
+import uuid
 import zlib
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -32,6 +42,7 @@ import numpy as np
 
 from cmcfit.errors import CmcfitError, InputError
 from cmcfit.io import atomic_write_bytes
+from cmcfit.io._common import check_input_file
 from cmcfit.io.manifest import Manifest
 from cmcfit.io.markermap import MarkerMap
 from cmcfit.io.results import write_json
@@ -50,18 +61,55 @@ from cmcfit.tables import (
 )
 
 __all__ = [
+    "LOCK_NAME",
     "StudyResult",
     "Task",
     "TaskOutcome",
     "build_tables",
+    "content_hash",
     "run_hand",
     "run_study",
     "run_task",
+    "study_lock",
     "task_seed",
     "tasks_of",
 ]
 
 log = logging.getLogger(__name__)
+
+#: The lock file of an output folder while a study runs on it (it holds the pid).
+LOCK_NAME = ".cmcfit-study.lock"
+
+_HASHES: dict[tuple, str] = {}
+
+
+def content_hash(path: str | os.PathLike) -> str:
+    """SHA-256 of a file's content (hex); ``"missing"`` if it cannot be read.
+
+    Cached per process by (path, size, modification time, inode).
+    """
+    try:
+        st = os.stat(path)
+    except OSError:
+        return "missing"
+    key = (os.path.realpath(path), st.st_size, st.st_mtime_ns, st.st_ino)
+    if key not in _HASHES:
+        h = hashlib.sha256()
+        try:
+            with open(path, "rb") as handle:
+                for chunk in iter(lambda: handle.read(1 << 20), b""):
+                    h.update(chunk)
+        except OSError:
+            return "missing"
+        _HASHES[key] = h.hexdigest()
+    return _HASHES[key]
+
+
+def _version() -> str:
+    from cmcfit import __version__
+
+    return str(__version__)
+
 
 @dataclass(frozen=True)
 class Task:
@@ -80,18 +128,21 @@ class Task:
     def name(self) -> str:
         return f"{self.subject}_{self.side}_{self.method}"
 
+    def search_options(self) -> dict:
+        """The search options that run (``SearchOptions(kind=search).to_dict()``)."""
+        from cmcfit.fitting.search import SearchOptions
+
+        return SearchOptions(kind=self.search).to_dict()
+
     def fingerprint(self) -> str:
-        """What the result depends on: inputs (names, sizes), approach, weights, search, seed."""
-        sizes = []
-        for t in self.trials:
-            try:
-                sizes.append(os.path.getsize(t))
-            except OSError:
-                sizes.append(-1)
+        """What the result depends on: the trials' names and content (SHA-256), the map, the
+        approach, the weights, the search options, the seed, the schema and cmcfit's version."""
         key = json.dumps({
-            "trials": [Path(t).name for t in self.trials], "sizes": sizes,
+            "trials": [Path(t).name for t in self.trials],
+            "content": [content_hash(t) for t in self.trials],
             "map": self.marker_map.labels, "method": self.method, "weights": self.weights,
-            "search": self.search, "seed": self.seed, "schema": SCHEMA,
+            "search": self.search_options(), "seed": self.seed, "schema": SCHEMA,
+            "version": _version(),
         }, sort_keys=True)
         return hashlib.sha256(key.encode()).hexdigest()[:16]
 
@@ -156,6 +207,8 @@ def run_task(task: Task, trials: list | None = None) -> TaskOutcome:
                          fingerprint=task.fingerprint(), seed=task.seed,
                          wall_s=time.perf_counter() - t0, pid=os.getpid())
     model = replace(result, study=record, evaluation=None).to_dict()
+    model["study"]["cmcfit_version"] = _version()  # what ran (the weights and the search
+    model["study"]["search_options"] = task.search_options()  # options are in the model too)
     return TaskOutcome(task=task.name, model=model)
 
 
@@ -199,6 +252,121 @@ def _done_model(path: Path, task: Task) -> dict | None:
     return None
 
 
+def _watch_parent(parent: int) -> None:
+    while True:
+        time.sleep(0.25)
+        if os.getppid() != parent:  # the study's process is gone (even by kill -9)
+            os._exit(1)
+
+
+def _worker_init(parent: int) -> None:
+    """Make a pool worker end when the study's process dies: ``PR_SET_PDEATHSIG`` on Linux,
+    and everywhere a thread that watches the parent pid."""
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+    if os.getppid() != parent:  # died before the hook was set
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
+                     name="cmcfit-parent-watch").start()
+
+
+def _lock_pid(path: Path) -> int | None:
+    try:
+        return int(path.read_text(encoding="utf-8").split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+@contextmanager
+def study_lock(outdir: str | os.PathLike) -> Iterator[Path]:
+    """Hold the lock of a study output folder (``.cmcfit-study.lock`` with the pid).
+
+    Raises
+    ------
+    InputError
+        If a live process holds it (a study is running on the folder). A lock whose process is
+        dead is taken over, with a warning.
+    """
+    out = Path(outdir)
+    path = out / LOCK_NAME
+    me = os.getpid()
+    tmp = out / f".{LOCK_NAME}.{uuid.uuid4().hex[:12]}.tmp"
+    try:
+        tmp.write_text(f"{me}\n", encoding="utf-8")
+    except OSError as exc:
+        raise InputError(out, f"cannot write the study lock ({exc.strerror or exc})") from None
+    try:
+        for _ in range(3):
+            try:
+                os.link(tmp, path)  # atomic: fails if the lock exists; complete when seen
+                break
+            except FileExistsError:
+                pid = _lock_pid(path)
+                if pid is not None and pid != me and _alive(pid):
+                    raise InputError(out, f"another cmcfit study (pid {pid}) is running on this "
+                                          f"folder; wait for it to end (or remove {path} if "
+                                          "no study runs)") from None
+                log.warning("%s: taking over the lock of pid %s, which is no longer running",
+                            out, pid)
+                path.unlink(missing_ok=True)
+        else:
+            raise InputError(out, f"cannot take the study lock {path}")
+    finally:
+        tmp.unlink(missing_ok=True)
+    try:
+        yield path
+    finally:
+        if _lock_pid(path) == me:
+            path.unlink(missing_ok=True)
+
+
+def _check_trials(manifest: Manifest) -> None:
+    """Every trial file of a manifest exists and is a non-empty file, before any fit runs."""
+    problems = []
+    for h in manifest.hands:
+        for t in h.trials:
+            try:
+                check_input_file(t)
+            except InputError as exc:
+                problems.append(f"{h.subject} {h.side}: {exc}")
+    if problems:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise InputError(manifest.path, f"trial file problem before any fit: {problems[0]}{more}")
+
+
+def _check_study_outputs(manifest: Manifest, out: Path) -> None:
+    from cmcfit.outputs import Output, check_outputs
+
+    names = ["study.json", "failures.json", "hands.csv"]
+    for table in ("table2_axes", "table3_rom", "table4_repeatability", "summary"):
+        names += [f"{table}.csv", f"{table}.md"]
+    outs = [Output(out, "the output folder", folder=True),
+            Output(out / "models", "models/ in the output folder", folder=True)]
+    outs += [Output(out / n, f"{n} in the output folder") for n in names]
+    outs += [Output(_model_path(out, t), f"models/{t.name}.json in the output folder")
+             for t in tasks_of(manifest)]
+    inputs: list[Path] = [manifest.path, *(Path(t) for h in manifest.hands for t in h.trials)]
+    inputs += [Path(str(h.marker_map.source)) for h in manifest.hands
+               if h.marker_map.source and Path(str(h.marker_map.source)).is_file()]
+    check_outputs(outs, inputs)
+
+
 @contextmanager
 def _executor(workers: int | None, scheduler: str | None) -> Iterator[cf.Executor]:
     if scheduler:
@@ -219,7 +387,8 @@ def _executor(workers: int | None, scheduler: str | None) -> Iterator[cf.Executo
     n = workers or os.cpu_count() or 1
     # the platform's default start method (fork on Linux): "spawn" would need every caller's
     # script to guard its main module
-    with cf.ProcessPoolExecutor(max_workers=n) as ex:
+    with cf.ProcessPoolExecutor(max_workers=n, initializer=_worker_init,
+                                initargs=(os.getpid(),)) as ex:
         try:
             yield ex
         except BaseException:
@@ -260,15 +429,44 @@ def run_study(
     Returns
     -------
     StudyResult
+
+    Raises
+    ------
+    InputError
+        Before any fit runs: if a trial file is missing (or empty, or not a file), an output
+        path cannot be written or is an input, or another study is running on ``outdir``.
     """
     t0 = time.perf_counter()
     out = Path(outdir)
-    (out / "models").mkdir(parents=True, exist_ok=True)
+    _check_trials(manifest)
+    _check_study_outputs(manifest, out)
+    try:
+        (out / "models").mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(out, f"cannot create the output folder ({exc.strerror or exc})") \
+            from None
+    with study_lock(out):
+        return _run_locked(manifest, out, t0, workers=workers, scheduler=scheduler,
+                           force=force, on_done=on_done, on_start=on_start)
+
+
+def _run_locked(
+    manifest: Manifest,
+    out: Path,
+    t0: float,
+    *,
+    workers: int | None,
+    scheduler: str | None,
+    force: bool,
+    on_done: Callable[[str, TaskOutcome], None] | None,
+    on_start: Callable[[int, int], None] | None,
+) -> StudyResult:
     result = StudyResult(outdir=out)
     for stale in (out / "models").glob(".*.tmp"):  # a write cut short by a kill
         stale.unlink(missing_ok=True)
     write_json(out / "study.json", {
         "schema": "cmcfit.study/1",
+        "cmcfit_version": _version(),
         "manifest": str(manifest.path.resolve()),
         "methods": list(manifest.methods),
         "weights": manifest.weights,

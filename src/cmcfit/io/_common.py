@@ -310,14 +310,22 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     The bytes go to a new temporary file in the destination directory, which is flushed to disk
     and then renamed over ``path`` with :func:`os.replace`. On any failure the temporary file is
     removed and ``path`` is left as it was. A new file gets the usual permissions (0666 less the
-    umask); an existing file keeps its permission bits.
+    umask); an existing file keeps its permission bits. An existing file without any write
+    permission bit is read-only: it is refused, not replaced.
 
     Raises
     ------
     InputError
-        If the file cannot be written (missing directory, no permission, ``path`` a directory).
+        If the file cannot be written (missing directory, no permission, ``path`` a directory)
+        or is read-only.
     """
     path = Path(path)
+    try:
+        read_only = path.is_file() and not path.stat().st_mode & 0o222
+    except OSError:
+        read_only = False
+    if read_only:
+        raise InputError(path, "is read-only: refusing to replace it")
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
     try:
         mode = path.stat().st_mode & 0o7777 if path.is_file() else None

@@ -110,6 +110,10 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
         raise InputError(path, f"not valid TOML ({exc})") from None
     base = path.resolve().parent
     src = str(path)
+    unknown_top = set(data) - {"defaults", "hands"}
+    _expect(not unknown_top, src, f"unknown top-level key(s): "
+                                  f"{', '.join(f'[{k}]' for k in sorted(unknown_top))} "
+                                  "(expected [defaults] and [[hands]])")
     defaults = data.get("defaults", {})
     _expect(isinstance(defaults, dict), src, "[defaults] must be a table")
     unknown = set(defaults) - {"map", "methods", "weights", "search", "seed"}

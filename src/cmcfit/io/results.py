@@ -13,7 +13,7 @@ import numpy as np
 from cmcfit.errors import InputError
 from cmcfit.io._common import atomic_write_bytes, read_input_text
 
-__all__ = ["read_json", "write_angles_csv", "write_json"]
+__all__ = ["angles_csv_bytes", "json_bytes", "read_json", "write_angles_csv", "write_json"]
 
 
 def _clean(obj: Any) -> Any:
@@ -34,10 +34,14 @@ def _clean(obj: Any) -> Any:
     return obj
 
 
+def json_bytes(data: dict) -> bytes:
+    """A dictionary as indented JSON (UTF-8), as :func:`write_json` writes it."""
+    return (json.dumps(_clean(data), indent=2, allow_nan=False) + "\n").encode("utf-8")
+
+
 def write_json(path: str | os.PathLike, data: dict) -> None:
     """Write a dictionary as indented JSON, atomically."""
-    text = json.dumps(_clean(data), indent=2, allow_nan=False) + "\n"
-    atomic_write_bytes(Path(path), text.encode("utf-8"))
+    atomic_write_bytes(Path(path), json_bytes(data))
 
 
 def read_json(path: str | os.PathLike) -> dict:
@@ -53,7 +57,12 @@ def read_json(path: str | os.PathLike) -> dict:
 
 
 def write_angles_csv(path: str | os.PathLike, time_s: np.ndarray, theta_deg: np.ndarray) -> None:
-    """Write joint angles as CSV: ``time_s,fe_deg,ps_deg,aa_deg``, ``NaN`` where missing.
+    """Write joint angles as CSV, atomically (:func:`angles_csv_bytes`)."""
+    atomic_write_bytes(Path(path), angles_csv_bytes(time_s, theta_deg))
+
+
+def angles_csv_bytes(time_s: np.ndarray, theta_deg: np.ndarray) -> bytes:
+    """Joint angles as CSV: ``time_s,fe_deg,ps_deg,aa_deg``, ``NaN`` where missing.
 
     Parameters
     ----------
@@ -66,4 +75,4 @@ def write_angles_csv(path: str | os.PathLike, time_s: np.ndarray, theta_deg: np.
     for t, row in zip(time_s, theta_deg):
         cells = ["NaN" if not np.isfinite(v) else f"{v:.6f}" for v in row]
         lines.append(f"{t:.6f}," + ",".join(cells))
-    atomic_write_bytes(Path(path), ("\n".join(lines) + "\n").encode("utf-8"))
+    return ("\n".join(lines) + "\n").encode("utf-8")

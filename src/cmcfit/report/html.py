@@ -310,23 +310,39 @@ def render_page(data: dict, *, plotly_src: str = PLOTLY_JS) -> str:
     return "\n".join(parts)
 
 
-def _write_page(data: dict, page: Path, figures: Path | None, t0: float) -> ReportFiles:
-    try:
-        page.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(page, f"cannot create its folder ({exc.strerror or exc})") from None
-    js = write_plotly_js(page.parent)
-    text = render_page(data)
-    atomic_write_bytes(page, text.encode("utf-8"))
-    figs: list[Path] = []
-    if figures is not None:
-        from cmcfit.report.figures import write_figures
+def _write_page(data: dict, page: Path, figures: str | None, t0: float) -> ReportFiles:
+    """Write the page, plotly.js and the figures (folder ``figures`` beside the page) into a
+    temporary folder beside the page, then move them into place: an error or Ctrl-C on the
+    way leaves no partial report (:func:`cmcfit.outputs.staged_folder`)."""
+    from cmcfit.outputs import move_into_place, staged_folder
 
-        figs = write_figures(data, figures)
-    page_bytes = page.stat().st_size
-    total = page_bytes + js.stat().st_size + sum(p.stat().st_size for p in figs)
-    files = ReportFiles(page=page, plotly_js=js, figures=figs, page_bytes=page_bytes,
-                        total_bytes=total, elapsed_s=time.perf_counter() - t0)
+    folder = page.parent
+    for target in (page, folder / PLOTLY_JS):
+        try:
+            read_only = target.is_file() and not target.stat().st_mode & 0o222
+        except OSError:
+            read_only = False
+        if read_only:
+            raise InputError(target, "is read-only: refusing to replace it")
+    if figures is not None and (folder / figures).exists() and not (folder / figures).is_dir():
+        raise InputError(folder / figures, "is a file: the report's figures go in a folder there")
+    with staged_folder(page) as stage:
+        js = write_plotly_js(stage)
+        text = render_page(data).encode("utf-8")
+        (stage / page.name).write_bytes(text)
+        figs: list[Path] = []
+        if figures is not None:
+            from cmcfit.report.figures import write_figures
+
+            figs = write_figures(data, stage / figures)
+        page_bytes = len(text)
+        total = page_bytes + js.stat().st_size + sum(p.stat().st_size for p in figs)
+        moves = [(figures, folder / figures)] if figures is not None else []
+        move_into_place(stage, [*moves, (PLOTLY_JS, folder / PLOTLY_JS), (page.name, page)])
+    figs = [folder / p.relative_to(stage) for p in figs]
+    files = ReportFiles(page=page, plotly_js=folder / PLOTLY_JS, figures=figs,
+                        page_bytes=page_bytes, total_bytes=total,
+                        elapsed_s=time.perf_counter() - t0)
     log.info("report %s: %.1f MB page, %.1f MB with plotly.js and %d figures, %.1f s", page,
              page_bytes / 1e6, total / 1e6, len(figs), files.elapsed_s)
     return files
@@ -367,7 +383,7 @@ def write_study_report(
         raise InputError(out, "no such folder (expected the output folder of `cmcfit study`)")
     page = Path(output) if output is not None else out / "report.html"
     data = rdata.study_data(out, max_points=max_points)
-    return _write_page(data, page, page.parent / "figures" if figures else None, t0)
+    return _write_page(data, page, "figures" if figures else None, t0)
 
 
 def write_hand_report(
@@ -403,5 +419,4 @@ def write_hand_report(
     page = Path(path)
     data = rdata.single_hand_data(result, list(trials), marker_map or MarkerMap.default(),
                                   side=side)
-    figs = page.with_name(f"{page.stem}_figures") if figures else None
-    return _write_page(data, page, figs, t0)
+    return _write_page(data, page, f"{page.stem}_figures" if figures else None, t0)
