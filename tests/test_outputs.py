@@ -197,7 +197,8 @@ def test_outputs_are_checked_before_the_fit(hand, tmp_path):
 
 
 def test_a_failing_report_leaves_nothing_and_keeps_the_old_one(hand, tmp_path, monkeypatch):
-    """A report that failed in its figures used to leave the page and plotly.min.js behind."""
+    """A report cut short in its figures used to leave the new page, plotly.min.js and the
+    figures drawn so far (over the old report)."""
     from cmcfit.api import fit_hand
     from cmcfit.report import figures as rfigures
     from cmcfit.report import html, write_hand_report
@@ -209,12 +210,15 @@ def test_a_failing_report_leaves_nothing_and_keeps_the_old_one(hand, tmp_path, m
     assert files.page == page and (tmp_path / html.PLOTLY_JS).is_file()
     old = page.read_bytes()
 
-    def broken(*args, **kwargs):
+    def broken(data, folder, **kwargs):  # one figure drawn, then Ctrl-C
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        (Path(folder) / "axes_3d.png").write_bytes(b"partial")
         raise KeyboardInterrupt
 
     monkeypatch.setattr(rfigures, "write_figures", broken)
+    other = fit_hand(trials, marker_map=protocol, method="constant")  # another page
     with pytest.raises(KeyboardInterrupt):
-        write_hand_report(result, trials[:1], page, figures=True)
+        write_hand_report(other, trials, page, figures=True)
     assert page.read_bytes() == old
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plotly.min.js", "r.html"]
 

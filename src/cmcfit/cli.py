@@ -465,8 +465,10 @@ def markers(file, as_json, zero_gaps) -> None:
 def simulate(outdir, subjects, samples, rate_hz, noise_mm, sta_mm, gap_fraction, seed,
              fmt) -> None:
     """Write phantom calibration trials with a known ground truth (truth.json) to OUTDIR."""
+    from cmcfit.outputs import Output, check_outputs
     from cmcfit.simulate import PhantomOptions, simulate_cohort
 
+    check_outputs([Output(outdir, "OUTDIR", folder=True)], [])
     opts = _build(PhantomOptions, {"n_samples": "--samples", "rate_hz": "--rate-hz",
                                    "noise_mm": "--noise-mm", "sta_mm": "--sta-mm",
                                    "gap_fraction": "--gap-fraction"},
@@ -543,8 +545,9 @@ def _mb(n: int) -> str:
 
 
 def _count(n: int, noun: str) -> str:
-    """``1 subject``, ``2 subjects``."""
-    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+    from cmcfit.summary import count
+
+    return count(n, noun)
 
 
 @cli.command()
@@ -592,7 +595,11 @@ def demo(outdir, hands, samples, seed, workers, figures) -> None:
     tables, report.html, figures) to OUTDIR/study. A second run reuses the fits already done.
     """
     from cmcfit.demo import run_demo
+    from cmcfit.outputs import Output, check_outputs
 
+    check_outputs([Output(outdir, "OUTDIR", folder=True),
+                   Output(outdir / "phantom", "OUTDIR/phantom", folder=True),
+                   Output(outdir / "study", "OUTDIR/study", folder=True)], [])
     if hands % 2:
         raise click.BadParameter(f"each subject has two hands: expected an even number, got "
                                  f"{hands}", param_hint="--hands")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from cmcfit.summary import truth_lines
+from cmcfit.summary import count, truth_lines
 
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.study import TaskOutcome
@@ -95,7 +95,7 @@ def run_demo(
     root = Path(outdir)
     phantom, out = root / "phantom", root / "study"
     n_subjects = hands // 2
-    tell(f"Simulating {hands} hands ({n_subjects} subjects, two repetitions of the "
+    tell(f"Simulating {hands} hands ({count(n_subjects, 'subject')}, two repetitions of the "
          f"calibration movement each, {samples} samples) in {phantom} ...")
     truth = simulate_cohort(phantom, n_subjects=n_subjects,
                             options=PhantomOptions(n_samples=samples), seed=seed)

@@ -141,10 +141,14 @@ def check_outputs(outputs: Sequence[Output], inputs: Iterable[str | os.PathLike]
             if n_stdout > 1:
                 raise InputError(None, "only one output can be standard output ('-')")
             continue
+        if out.folder and path.exists() and not path.is_dir():
+            raise InputError(path, f"{out.what} is a file, not a folder")
         key = _key(path)
         if key in input_keys:
-            raise InputError(path, f"{out.what} is an input of the command "
-                                   f"({input_keys[key]}): refusing to overwrite it")
+            same = os.fspath(input_keys[key]) == os.fspath(path)
+            raise InputError(path, f"{out.what} is an input of the command"
+                                   f"{'' if same else f' ({input_keys[key]})'}: refusing to "
+                                   "overwrite it")
         if key in seen:
             raise InputError(path, f"{out.what} is also {seen[key].what}: give them "
                                    "different paths")

@@ -358,9 +358,9 @@ def _check_study_outputs(manifest: Manifest, out: Path) -> None:
         names += [f"{table}.csv", f"{table}.md"]
     outs = [Output(out, "the output folder", folder=True),
             Output(out / "models", "models/ in the output folder", folder=True)]
-    outs += [Output(out / n, f"{n} in the output folder") for n in names]
-    outs += [Output(_model_path(out, t), f"models/{t.name}.json in the output folder")
-             for t in tasks_of(manifest)]
+    outs += [Output(out / n, f"{n} in the output folder", make_parent=True) for n in names]
+    outs += [Output(_model_path(out, t), f"models/{t.name}.json in the output folder",
+                    make_parent=True) for t in tasks_of(manifest)]
     inputs: list[Path] = [manifest.path, *(Path(t) for h in manifest.hands for t in h.trials)]
     inputs += [Path(str(h.marker_map.source)) for h in manifest.hands
                if h.marker_map.source and Path(str(h.marker_map.source)).is_file()]

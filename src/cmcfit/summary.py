@@ -12,7 +12,12 @@ import numpy as np
 
 from cmcfit.model import FitResult
 
-__all__ = ["fit_summary_lines", "truth_lines"]
+__all__ = ["count", "fit_summary_lines", "truth_lines"]
+
+
+def count(n: int, noun: str) -> str:
+    """``1 subject``, ``2 subjects``: a count with its noun in the right number."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
 def _fmt_vec(v: np.ndarray) -> str:
@@ -33,7 +38,7 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
     basins = ", ".join(str(b) for b in opt.basins_within_1pct)
     lines = [
         (f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} "
-         f"samples from {len(reps)} repetition(s), {result.n_dropped} dropped for missing "
+         f"samples from {count(len(reps), 'repetition')}, {result.n_dropped} dropped for missing "
          "markers"),
         f"  FE axis (hand TCS):  {_fmt_vec(m.fe_axis)}",
         f"  AA axis (thumb TCS): {_fmt_vec(m.aa_axis)}",
@@ -82,7 +87,7 @@ def truth_lines(study_dir: Path, truth: dict, methods: Sequence[str]) -> list[st
     table = truth_comparison(models, true)
     names = [c["name"] for c in table["columns"]]
     ps_true = np.mean([h["rom_deg"]["ps"] for h in truth["hands"]])
-    lines = [(f"Against the truth ({len(true)} hands; mean over hands; true PS range "
+    lines = [(f"Against the truth ({count(len(true), 'hand')}; mean over hands; true PS range "
               f"{ps_true:.1f} deg):"),
              (f"  {'approach':<9} {'FE axis':>8} {'AA axis':>8} {'|d err|':>8} "
               f"{'|skew err|':>10} {'PS RoM':>7}"),
