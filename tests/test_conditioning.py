@@ -292,8 +292,8 @@ def test_cli_warning_lines(tmp_path):
 
 
 @pytest.mark.parametrize(("args", "match"), [
-    (["--static-speed-mm-s", "0"], "static_speed_mm_s` > 0"),
-    (["--static-min-s", "-1"], "static_min_s` >= 0"),
+    (["--static-speed-mm-s", "0"], "'--static-speed-mm-s': expected a finite number > 0"),
+    (["--static-min-s", "-1"], "'--static-min-s': expected a finite number >= 0"),
 ])
 def test_cli_bad_conditioning_options(two_reps, tmp_path, args, match):
     _, paths = two_reps
