@@ -397,7 +397,7 @@ def export_command(model, fmt, output) -> None:
     outs = [Output(output, "-o", folder=(fmt == "all"))]
     if fmt == "all":
         stem = model.stem
-        outs += [Output(output / f"{stem}{suffix}", f"{stem}{suffix} in -o")
+        outs += [Output(output / f"{stem}{suffix}", f"{stem}{suffix} in -o", make_parent=True)
                  for suffix in (".osim", ".mjcf.xml", ".urdf")]
     check_outputs(outs, [model])
     for path in export_model(model, fmt, output):
