@@ -22,8 +22,9 @@ NOT_RESULTS = {"elapsed_s", "search_time_s", "source"}
 #: from numba's cache and one compiled in the process may differ in the last bits.
 LAST_BITS = {"rms_2dof_mm"}
 #: Keys added to the model file since (additive: the exports' marker positions and angle ranges,
-#: the admissible set the search ran with, each repetition's feasibility facts and optima).
-ADDED = {"hand_markers_mm", "thumb_markers_mm", "angle_range_deg"}
+#: the admissible set the search ran with, each repetition's feasibility facts and optima, the
+#: verdict on the fit).
+ADDED = {"hand_markers_mm", "thumb_markers_mm", "angle_range_deg", "quality"}
 ADDED_NESTED = {"admissible", "feasibility", "optima"}
 
 

@@ -37,6 +37,7 @@ from cmcfit.fitting.conditioning import (
 from cmcfit.fitting.costs import Weights
 from cmcfit.fitting.fit import fit_hand as fit_motions
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
+from cmcfit.fitting.quality import QualityThresholds
 from cmcfit.fitting.search import SearchOptions
 from cmcfit.frames import mirror_lab, points_in_frame, tcs_from_markers
 from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
@@ -193,6 +194,7 @@ def fit_hand(
     constant_axes: AxisReference | None = None,
     search: SearchKind | None = None,
     restarts: int | None = None,
+    thresholds: QualityThresholds | None = None,
 ) -> FitResult:
     """Fit the CMC joint model of one hand from one or two repetitions.
 
@@ -210,7 +212,9 @@ def fit_hand(
         :data:`cmcfit.presets.DEFAULT`, the Cooney preset).
     options : SearchOptions, optional
         The search over axis directions (:func:`cmcfit.fitting.search.search_axes`); default
-        ``SearchOptions()``, the ``global`` search.
+        ``SearchOptions()``, the ``global`` search over the admissible set. Its ``admissible``
+        field sets the set (``Admissible(max_range_deg=..., singularity_margin_deg=...)``;
+        ``Admissible(enabled=False)`` is the literal published problem, docs/admissible.md).
     seed : int or numpy.random.Generator
         An int ``s``: repetition i searches with the seed sequence (s, i). A Generator: ``s`` is
         one draw from it, recorded in the model file (:func:`cmcfit.fitting.fit.hand_seed`).
@@ -224,11 +228,14 @@ def fit_hand(
     search, restarts : optional
         Shorthand for ``options=SearchOptions(kind=search, restarts=restarts)``; not with
         ``options``.
+    thresholds : QualityThresholds, optional
+        Thresholds of the verdict (default ``QualityThresholds()``, docs/admissible.md).
 
     Returns
     -------
     FitResult
-        ``repetitions[i].conditioning`` says what was clipped from repetition i, its range
+        ``quality`` is the verdict on the fit (``ok``, ``warning`` or ``unreliable`` and its
+        reasons). ``repetitions[i].conditioning`` says what was clipped from repetition i, its range
         of motion under the fitted model and any warnings
         (:meth:`cmcfit.fitting.conditioning.ConditioningReport.to_dict`).
 
@@ -249,7 +256,7 @@ def fit_hand(
     prepared = [_prepared(t, mm, side, conditioning) for t in read]
     result = fit_motions([m for m, _ in prepared], side=side, method=method, weights=weights,
                          reference=_reference(mm, reference), options=options, seed=seed,
-                         constant_axes=constant_axes or COONEY)
+                         constant_axes=constant_axes or COONEY, thresholds=thresholds)
     return _with_hand_markers(_with_conditioning(result, prepared), read, prepared, mm)
 
 

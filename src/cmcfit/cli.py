@@ -96,6 +96,7 @@ _OPTION_CLASSES = {
     "ConditioningOptions": "cmcfit.fitting.conditioning",
     "PhantomOptions": "cmcfit.simulate",
     "SearchOptions": "cmcfit.fitting.search",
+    "Admissible": "cmcfit.fitting.costs",
 }
 
 
@@ -110,13 +111,15 @@ def _field_default(cls_name: str, field_name: str):
 class _FieldOption(click.Option):
     """An option whose default is the default of a dataclass field (one source of truth)."""
 
-    def __init__(self, *args, field: tuple[str, str], **kwargs) -> None:
+    def __init__(self, *args, field: tuple[str, str], shown=None, **kwargs) -> None:
         self._field = field
+        self._shown = shown  # the field's default as the option spells it (e.g. True → "on")
         kwargs.setdefault("show_default", True)
         super().__init__(*args, **kwargs)
 
     def _resolve(self) -> None:
-        self.default = _field_default(*self._field)
+        value = _field_default(*self._field)
+        self.default = self._shown(value) if self._shown is not None else value
 
     def get_default(self, ctx, call=True):
         self._resolve()
@@ -220,14 +223,36 @@ def cli(verbose: int) -> None:
                    "offline) and its figures (PNG, SVG) in PAGE_figures/.")
 @click.option("--report-figures/--no-report-figures", default=True, show_default=True,
               help="With --report: also write the static figures.")
+@_field_option("--admissible", type=click.Choice(["on", "off"]),
+               field=("Admissible", "enabled"), shown=lambda v: "on" if v else "off",
+               help="on: search the admissible set (shortest-arc ranges, FE and AA ranges at "
+                    "most --max-range-deg, θ2 at least --singularity-margin-deg from 0° and "
+                    "180°); off: the literal published problem (docs/admissible.md).")
+@_field_option("--max-range-deg", type=float, field=("Admissible", "max_range_deg"),
+               help="Largest admissible FE or AA range, degrees.")
+@_field_option("--singularity-margin-deg", type=float,
+               field=("Admissible", "singularity_margin_deg"),
+               help="Smallest admissible distance of θ2 from 0° and 180°, degrees.")
+@click.option("--quality-thresholds", type=click.Path(path_type=Path), default=None,
+              metavar="FILE.toml",
+              help="Thresholds of the verdict: a TOML file with a [quality] table "
+                   "(docs/admissible.md; default: the built-in thresholds).")
+@click.option("--strict", is_flag=True,
+              help="Exit with code 3 and write nothing (no model, no report) when the verdict "
+                   "is unreliable.")
 def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, restarts, seed,
         sigma_ps_deg, mu_d_mm, sigma_d_mm, fe_reference, aa_reference, clip_static,
-        static_speed_mm_s, static_min_s, report_path, report_figures) -> None:
-    """Fit the CMC joint model of one hand from one or two calibration repetitions."""
+        static_speed_mm_s, static_min_s, report_path, report_figures, admissible, max_range_deg,
+        singularity_margin_deg, quality_thresholds, strict) -> None:
+    """Fit the CMC joint model of one hand from one or two calibration repetitions.
+
+    The verdict on the fit (ok, warning or unreliable, with its reasons) is printed first.
+    """
     from cmcfit.api import fit_hand as fit_api
     from cmcfit.api import save_model
     from cmcfit.fitting.conditioning import ConditioningOptions
-    from cmcfit.fitting.costs import Weights
+    from cmcfit.fitting.costs import Admissible, Weights
+    from cmcfit.fitting.quality import read_thresholds
     from cmcfit.fitting.search import SearchOptions
     from cmcfit.presets import COONEY, AxisReference, reference_from
 
@@ -240,8 +265,13 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
                                                 "static_min_s": "--static-min-s"},
                           clip_static=clip_static, static_speed_mm_s=static_speed_mm_s,
                           static_min_s=static_min_s)
+    adm = _build(Admissible, {"max_range_deg": "--max-range-deg",
+                              "singularity_margin_deg": "--singularity-margin-deg"},
+                 enabled=(admissible == "on"), max_range_deg=max_range_deg,
+                 singularity_margin_deg=singularity_margin_deg)
     options = _build(SearchOptions, {"restarts": "--restarts", "search": "--search"},
-                     kind=search, restarts=restarts)
+                     kind=search, restarts=restarts, admissible=adm)
+    thresholds = read_thresholds(quality_thresholds) if quality_thresholds is not None else None
     fe, aa = fe_reference, aa_reference
     reference = None if fe is None and aa is None else reference_from(fe, aa)
     constant = None
@@ -253,7 +283,16 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
                                  name="user")
     result = fit_api(list(trials), side=side, marker_map=map_, weights=weights,
                      reference=reference, options=options, seed=seed,
-                     conditioning=conditioning, method=method, constant_axes=constant)
+                     conditioning=conditioning, method=method, constant_axes=constant,
+                     thresholds=thresholds)
+    from cmcfit.summary import fit_summary_lines
+
+    if strict and result.quality is not None and result.quality.verdict == "unreliable":
+        for line in fit_summary_lines(result):
+            click.echo(line)
+        click.echo("cmcfit: the fit is unreliable and --strict was given: nothing written",
+                   err=True)
+        sys.exit(3)
     files = None
     if report_path is not None:  # before the model file: a report that fails leaves nothing
         from cmcfit.io import resolve_map
@@ -264,8 +303,6 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
                                   side=result.model.side, figures=report_figures)
     if output is not None:
         save_model(result, output)
-    from cmcfit.summary import fit_summary_lines
-
     for line in fit_summary_lines(result):
         click.echo(line)
     if output is not None:
@@ -445,6 +482,11 @@ def study(manifest, output, workers, scheduler, force) -> None:
                f"done, {len(result.failures)} failed, in {result.elapsed_s:.1f} s")
     for name, path in result.tables.items():
         click.echo(f"  {name}: {path}")
+    if result.tables:
+        from cmcfit.summary import study_verdict_lines
+
+        for line in study_verdict_lines(output, m.methods):
+            click.echo(line)
     if result.failures:
         click.echo(f"cmcfit: {len(result.failures)} fit(s) failed (also in "
                    f"{output / 'failures.json'}):", err=True)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from cmcfit.summary import truth_lines
+from cmcfit.summary import study_verdict_lines, truth_lines
 
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.study import TaskOutcome
@@ -124,6 +124,9 @@ def run_demo(
     files = write_study_report(out, figures=figures)
     tell("")
     for line in truth_lines(out, truth, manifest.methods):
+        tell(line)
+    tell("")
+    for line in study_verdict_lines(out, manifest.methods):
         tell(line)
     tell("")
     tell(f"Tables (CSV, Markdown) and models are in {out}/; the phantom's trials and "

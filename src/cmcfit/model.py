@@ -28,6 +28,7 @@ from cmcfit.results import (
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.fitting.costs import Evaluation, Weights
     from cmcfit.fitting.motion import RelativeMotion
+    from cmcfit.fitting.quality import Quality
     from cmcfit.presets import AxisReference
 
 __all__ = ["SCHEMA", "FitResult", "JointModel", "homogeneous"]
@@ -284,8 +285,11 @@ class FitResult:
         result read from a file.
     study : StudyRecord or None
         Where the model came from, for a model of a study.
-    quality : dict or None
-        Reserved for the verdict on the fit's trustworthiness (written only when set).
+    quality : Quality or None
+        The verdict on the fit's trustworthiness (:mod:`cmcfit.fitting.quality`,
+        docs/admissible.md): model file key ``quality`` = ``{verdict, reasons: [{code, value,
+        message, severity}]}``. Every fit sets it; None for a model file written before it
+        existed.
     angle_range_deg : dict of str to (float, float) or None
         [min, max] of each angle (``fe``, ``ps``, ``aa``) over the fitted samples, degrees: the
         coordinate ranges of the exported models (:mod:`cmcfit.export`).
@@ -308,7 +312,7 @@ class FitResult:
     elapsed_s: float = field(default=0.0, compare=False)
     evaluation: Evaluation | None = field(default=None, compare=False)
     study: StudyRecord | None = None
-    quality: dict[str, Any] | None = None
+    quality: Quality | None = None
     angle_range_deg: dict[str, tuple[float, float]] | None = None
 
     def to_dict(self) -> dict[str, Any]:
@@ -334,7 +338,7 @@ class FitResult:
             out["angle_range_deg"] = {k: [float(lo), float(hi)]
                                       for k, (lo, hi) in self.angle_range_deg.items()}
         if self.quality is not None:
-            out["quality"] = self.quality
+            out["quality"] = self.quality.to_dict()
         if self.study is not None:
             out.update(self.study.to_dict())
         return out
@@ -350,6 +354,7 @@ class FitResult:
             with :meth:`JointModel.from_dict`).
         """
         from cmcfit.fitting.costs import Weights
+        from cmcfit.fitting.quality import Quality
         from cmcfit.presets import AxisReference
 
         model = JointModel.from_dict(data, source=source)
@@ -371,7 +376,8 @@ class FitResult:
                 cross_validation=CrossValidation.from_dict(data["cross_validation"]),
                 elapsed_s=_float(data.get("elapsed_s", 0.0)),
                 study=StudyRecord.from_dict(data),
-                quality=data.get("quality"),
+                quality=(Quality.from_dict(data["quality"]) if data.get("quality") is not None
+                         else None),
                 angle_range_deg=_angle_ranges(data.get("angle_range_deg")),
             )
         except KeyError as exc:

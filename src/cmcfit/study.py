@@ -75,6 +75,8 @@ class Task:
     weights: dict
     search: SearchKind
     seed: int
+    admissible: dict = field(default_factory=dict)
+    quality: dict = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -92,6 +94,7 @@ class Task:
             "trials": [Path(t).name for t in self.trials], "sizes": sizes,
             "map": self.marker_map.labels, "method": self.method, "weights": self.weights,
             "search": self.search, "seed": self.seed, "schema": SCHEMA,
+            "admissible": self.admissible, "quality": self.quality,
         }, sort_keys=True)
         return hashlib.sha256(key.encode()).hexdigest()[:16]
 
@@ -106,7 +109,8 @@ def tasks_of(manifest: Manifest) -> list[Task]:
     """The tasks of a manifest, hands in manifest order, approaches in manifest order."""
     return [Task(subject=h.subject, side=h.side, method=m, trials=tuple(str(t) for t in h.trials),
                  marker_map=h.marker_map, weights=dict(manifest.weights), search=manifest.search,
-                 seed=task_seed(manifest.seed, h.subject, h.side, m))
+                 seed=task_seed(manifest.seed, h.subject, h.side, m),
+                 admissible=dict(manifest.admissible), quality=dict(manifest.quality))
             for h in manifest.hands for m in manifest.methods]
 
 
@@ -141,15 +145,18 @@ def run_task(task: Task, trials: list | None = None) -> TaskOutcome:
     caught and returned; anything else is a bug and propagates.
     """
     from cmcfit.api import fit_hand
-    from cmcfit.fitting.costs import Weights
+    from cmcfit.fitting.costs import Admissible, Weights
+    from cmcfit.fitting.quality import QualityThresholds
     from cmcfit.fitting.search import SearchOptions
 
     t0 = time.perf_counter()
     try:
         result = fit_hand(trials or list(task.trials), side=task.side,
                           marker_map=task.marker_map, weights=Weights(**task.weights),
-                          options=SearchOptions(kind=task.search), seed=task.seed,
-                          method=task.method)
+                          options=SearchOptions(kind=task.search,
+                                                admissible=Admissible(**task.admissible)),
+                          seed=task.seed, method=task.method,
+                          thresholds=QualityThresholds.from_dict(task.quality))
     except CmcfitError as exc:
         return TaskOutcome(task=task.name, error=str(exc))
     record = StudyRecord(subject=task.subject, trials=tuple(Path(t).name for t in task.trials),
@@ -274,6 +281,8 @@ def run_study(
         "weights": manifest.weights,
         "search": manifest.search,
         "seed": manifest.seed,
+        "admissible": manifest.admissible,
+        "quality": manifest.quality,
         "hands": [{"subject": h.subject, "side": h.side,
                    "trials": [str(t) for t in h.trials], "map": h.marker_map.labels}
                   for h in manifest.hands],
@@ -313,6 +322,7 @@ def run_study(
     elif failures_path.exists():
         failures_path.unlink()
     result.tables = build_tables(manifest, out)
+    _record_verdicts(out, manifest)
     result.elapsed_s = time.perf_counter() - t0
     return result
 
@@ -328,6 +338,23 @@ def _load_models(manifest: Manifest, out: Path) -> list[FitResult]:
         if data is not None:
             models.append(FitResult.from_dict(data, source=str(path)))
     return models
+
+
+def _record_verdicts(out: Path, manifest: Manifest) -> None:
+    """Add each model's verdict and the counts per approach to ``study.json`` (for the report
+    and scripts): ``verdicts`` (task name → verdict, reason codes) and ``verdict_counts``."""
+    from cmcfit.io.results import read_json
+    from cmcfit.tables import verdict_counts
+
+    models = _load_models(manifest, out)
+    spec = read_json(out / "study.json")
+    spec["verdicts"] = {
+        f"{m.study.subject}_{m.model.side}_{m.model.method}": {
+            "verdict": m.quality.verdict if m.quality is not None else "none",
+            "reasons": list(m.quality.codes) if m.quality is not None else []}
+        for m in models if m.study is not None}
+    spec["verdict_counts"] = verdict_counts(hand_rows(models), list(manifest.methods))
+    write_json(out / "study.json", spec)
 
 
 def build_tables(manifest: Manifest, outdir: str | os.PathLike) -> dict[str, Path]:
@@ -353,7 +380,9 @@ def build_tables(manifest: Manifest, outdir: str | os.PathLike) -> dict[str, Pat
     paths["table4_repeatability"] = write_table(
         out / "table4_repeatability", table4_repeatability(rows, methods),
         title="Table IV: repeatability between the two repetitions")
-    notes = ["", "Published (Chang & Pollard 2008, 48 hands):", ""]
+    from cmcfit.tables import VERDICT_NOTE
+
+    notes = ["", VERDICT_NOTE, "", "Published (Chang & Pollard 2008, 48 hands):", ""]
     notes += [f"- {k}: {v}" for k, v in PAPER.items()]
     paths["summary"] = write_table(out / "summary", summary_rows(rows, methods),
                                    title="Summary per approach", notes="\n".join(notes))

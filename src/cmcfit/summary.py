@@ -12,15 +12,59 @@ import numpy as np
 
 from cmcfit.model import FitResult
 
-__all__ = ["fit_summary_lines", "truth_lines"]
+__all__ = ["fit_summary_lines", "study_verdict_lines", "truth_lines", "verdict_count_lines",
+           "verdict_lines"]
 
 
 def _fmt_vec(v: np.ndarray) -> str:
     return "[" + ", ".join(f"{x:+.4f}" for x in v) + "]"
 
 
+def verdict_lines(result: FitResult) -> list[str]:
+    """The verdict on a fit and one line per reason (``warning`` and ``unreliable`` in
+    capitals, so that they are seen without reading the numbers)."""
+    q = result.quality
+    if q is None:
+        return ["  verdict: none (a model file written before verdicts existed)"]
+    if q.verdict == "ok":
+        return ["  verdict: ok"]
+    n = len(q.reasons)
+    lines = [(f"  verdict: {q.verdict.upper()} ({n} reason{'s' if n != 1 else ''}; "
+              "docs/admissible.md)")]
+    order = ("unreliable", "warning", "ok")
+    lines += [f"    {r.severity.upper()} {r.code}: {r.message}"
+              for r in sorted(q.reasons, key=lambda r: order.index(r.severity))]
+    return lines
+
+
+def verdict_count_lines(rows: list[dict], methods: Sequence[str]) -> list[str]:
+    """Per approach, how many hands are ok, flagged (warning) or unreliable (rows:
+    :func:`cmcfit.tables.hand_rows`), and how the tables treat them."""
+    from cmcfit.tables import VERDICT_NOTE, verdict_counts
+
+    counts = verdict_counts(rows, list(methods))
+    lines = ["Verdicts (hands per approach):"]
+    for method, c in counts.items():
+        extra = f", {c['none']} without a verdict" if c.get("none") else ""
+        lines.append(f"  {method:<9} {c['ok']} ok, {c['warning']} warning, "
+                     f"{c['unreliable']} unreliable{extra}")
+    lines.append(f"  {VERDICT_NOTE}")
+    return lines
+
+
+def study_verdict_lines(study_dir: Path, methods: Sequence[str]) -> list[str]:
+    """:func:`verdict_count_lines` of a study output folder (its ``models/``)."""
+    from cmcfit.io.results import read_json
+    from cmcfit.tables import hand_rows
+
+    models = [FitResult.from_dict(read_json(p), source=str(p))
+              for p in sorted((study_dir / "models").glob("*.json"))]
+    return verdict_count_lines(hand_rows(models), methods)
+
+
 def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
-    """Human summary of a fit: axes, separation, skew, ranges, cost, search, warnings."""
+    """Human summary of a fit: the verdict first, then axes, separation, skew, ranges, cost,
+    search, warnings."""
     from cmcfit.fitting.conditioning import describe  # light: numpy and fitting.motion only
 
     m = result.model
@@ -35,6 +79,7 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
         (f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} "
          f"samples from {len(reps)} repetition(s), {result.n_dropped} dropped for missing "
          "markers"),
+        *verdict_lines(result),
         f"  FE axis (hand TCS):  {_fmt_vec(m.fe_axis)}",
         f"  AA axis (thumb TCS): {_fmt_vec(m.aa_axis)}",
         f"  d = {m.d_mm:.2f} mm (AA axis {where} the FE axis), skew = {result.skew_deg:.1f} deg",

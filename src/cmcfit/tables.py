@@ -19,13 +19,20 @@ from cmcfit.stats import describe, fold_to_hemisphere, line_angle_deg, spherical
 __all__ = [
     "PAPER",
     "REPEATABILITY_THRESHOLDS",
+    "VERDICT_NOTE",
     "hand_rows",
     "methods_present",
     "summary_rows",
     "table2_axes",
     "table3_rom",
     "table4_repeatability",
+    "verdict_counts",
 ]
+
+#: How the tables treat flagged hands (docs/admissible.md, "Verdicts in a study").
+VERDICT_NOTE = ("Tables II-IV and the summary are over all hands, as in the paper, whatever "
+                "their verdict; the summary's n_warning and n_unreliable columns count the "
+                "hands flagged per approach (hands.csv: verdict and reasons of each).")
 
 #: Thresholds of Table IV: (quantity, unit, strict, loose).
 REPEATABILITY_THRESHOLDS = (("fe", "deg", 5.0, 10.0), ("aa", "deg", 5.0, 10.0),
@@ -61,7 +68,9 @@ def hand_rows(models: list[FitResult]) -> list[dict]:
                "rms_2dof_mm": m.rms_2dof_mm, "cost_total": m.cost["total"],
                "cost_ps": m.cost["ps"], "cost_rom": m.cost["rom"],
                "cost_d": m.cost["d"], "n_samples": m.n_samples,
-               "cv_choice": m.cross_validation.choice + 1}
+               "cv_choice": m.cross_validation.choice + 1,
+               "verdict": m.quality.verdict if m.quality is not None else "",
+               "reasons": ";".join(m.quality.codes) if m.quality is not None else ""}
         reps = m.repetitions
         for i, r in enumerate(reps[:2], start=1):
             for k, v in zip("xyz", r.fe_axis):
@@ -137,15 +146,33 @@ def table4_repeatability(rows: list[dict], methods: list[str]) -> list[dict]:
     return out
 
 
+def verdict_counts(rows: list[dict], methods: list[str]) -> dict[str, dict[str, int]]:
+    """Per approach: how many hands have each verdict (``ok``, ``warning``, ``unreliable``;
+    ``none`` for a model written before verdicts existed)."""
+    out: dict[str, dict[str, int]] = {}
+    for method in methods:
+        counts = {"ok": 0, "warning": 0, "unreliable": 0}
+        for r in rows:
+            if r["method"] == method:
+                v = r.get("verdict") or "none"
+                counts[v] = counts.get(v, 0) + 1
+        out[method] = counts
+    return out
+
+
 def summary_rows(rows: list[dict], methods: list[str]) -> list[dict]:
-    """Per approach: hands, share with the FE axis distal to the AA axis (d < 0), means."""
+    """Per approach: hands, how many were flagged (``warning``) or ``unreliable``, share with
+    the FE axis distal to the AA axis (d < 0), means (over all hands)."""
     out = []
     for method in methods:
         sel = [r for r in rows if r["method"] == method]
         d = np.array([r["d_mm"] for r in sel])
         skew = describe(np.array([r["skew_deg"] for r in sel]))
         dd = describe(d)
+        verdicts = [r.get("verdict", "") for r in sel]
         out.append({"method": method, "n": len(sel),
+                    "n_warning": verdicts.count("warning"),
+                    "n_unreliable": verdicts.count("unreliable"),
                     "fe_distal_share": float(np.mean(d < 0)),
                     "rms_mean_mm": float(np.mean([r["rms_mm"] for r in sel])),
                     "rms_2dof_mean_mm": float(np.mean([r["rms_2dof_mm"] for r in sel])),

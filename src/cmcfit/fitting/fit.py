@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -13,6 +13,7 @@ from cmcfit.fitting.costs import Evaluation, Weights, evaluate
 from cmcfit.fitting.kernels import cost_terms, costs_of
 from cmcfit.fitting.locate import residuals
 from cmcfit.fitting.motion import RelativeMotion, concatenate
+from cmcfit.fitting.quality import QualityThresholds, assess_fit
 from cmcfit.fitting.search import SearchOptions, SearchResult, search_axes
 from cmcfit.model import FitResult, JointModel, angle_ranges
 from cmcfit.names import METHODS, SIDES, Method, Side
@@ -99,8 +100,12 @@ def _measure(motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, reference: 
     return _Measured(ev, rms, rms2, _cost_of(objective, motion, ev.zh, ev.zt, w, arc))
 
 
-def _repetition(m: RelativeMotion, s: SearchResult, measured: _Measured) -> RepetitionFit:
+def _repetition(m: RelativeMotion, s: SearchResult, measured: _Measured,
+                constant: bool = False) -> RepetitionFit:
     ev = measured.ev
+    # the constant method does not search: its repetition's facts (arcs, θ2) are those of the
+    # given axes, for the verdict's range checks
+    feasibility = ev.feasibility if constant and s.feasibility is None else s.feasibility
     return RepetitionFit(
         source=m.source,
         n_samples=m.n,
@@ -118,7 +123,7 @@ def _repetition(m: RelativeMotion, s: SearchResult, measured: _Measured) -> Repe
         basins_within_1pct=int(s.n_basins),
         search_time_s=float(s.elapsed_s),
         restarts=tuple(s.restarts),
-        feasibility=s.feasibility,
+        feasibility=feasibility,
         literal_minimum=s.literal,
         optima=tuple(s.optima),
     )
@@ -134,6 +139,7 @@ def fit_hand(
     options: SearchOptions | None = None,
     seed: int | np.random.Generator = 0,
     constant_axes: AxisReference = COONEY,
+    thresholds: QualityThresholds | None = None,
 ) -> FitResult:
     """Fit one hand from one or two repetitions (docs/method.md, "Two repetitions").
 
@@ -162,10 +168,15 @@ def fit_hand(
         recorded as the fit's seed, so a fit is repeated exactly from that int.
     constant_axes : AxisReference
         The axes of the ``constant`` method (default: the Cooney et al. 1981 preset).
+    thresholds : QualityThresholds, optional
+        Thresholds of the verdict (:func:`cmcfit.fitting.quality.assess_fit`, docs/admissible.md).
 
     Returns
     -------
     FitResult
+        With :attr:`~cmcfit.model.FitResult.quality`, the verdict on the fit, computed from
+        the repetitions' search facts, the cross-validation and ``motions`` (the near-identity
+        check of two repetitions).
     """
     if method not in METHODS:
         raise ValueError(f"Expected `method` in {METHODS}, got {method!r}")
@@ -207,9 +218,9 @@ def fit_hand(
     model = JointModel.from_evaluation(ev, side=side, mirrored=everything.mirrored,
                                        method=method)
     reps = tuple(_repetition(m, s, _measure(m, s.zh, s.zt, reference, w, objective, whole=False,
-                                            arc=arc))
+                                            arc=arc), constant=(method == "constant"))
                  for m, s in zip(motions, fits))
-    return FitResult(
+    result = FitResult(
         model=model,
         rms_mm=final.rms_mm,
         rms_2dof_mm=final.rms_2dof_mm,
@@ -233,6 +244,7 @@ def fit_hand(
         evaluation=ev,
         angle_range_deg=angle_ranges(ev.theta),
     )
+    return replace(result, quality=assess_fit(result, list(motions), thresholds))
 
 
 def _constant_solution(motion: RelativeMotion, axes: AxisReference, w: Weights,

@@ -42,7 +42,7 @@ Codes (severity):
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -62,7 +62,9 @@ __all__ = [
     "RepetitionFacts",
     "assess",
     "assess_fit",
+    "read_thresholds",
     "repetition_difference_mm",
+    "thresholds_from",
 ]
 
 #: Verdicts, from best to worst.
@@ -143,7 +145,51 @@ class QualityThresholds:
         unknown = sorted(set(data) - names)
         if unknown:
             raise ValueError(f"Unknown quality thresholds: {', '.join(unknown)}")
-        return cls(**data)
+        for k, v in data.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise TypeError(f"Expected `{k}` a number, got {v!r}")
+        if "min_samples" in data and data["min_samples"] != int(data["min_samples"]):
+            raise ValueError(f"Expected `min_samples` an integer, got "
+                             f"{data['min_samples']!r}")
+        values: dict[str, Any] = {k: (int(v) if k == "min_samples" else float(v))
+                                  for k, v in data.items()}
+        return cls(**values)
+
+
+def thresholds_from(data: dict, source: str) -> QualityThresholds:
+    """Thresholds from a ``[quality]`` table (keys: the fields of :class:`QualityThresholds`,
+    any subset; the others keep their defaults); a bad key or value is an InputError naming
+    ``source``."""
+    from cmcfit.errors import InputError
+
+    if not isinstance(data, dict):
+        raise InputError(source, f"[quality] must be a table, got {data!r}")
+    try:
+        return QualityThresholds.from_dict(dict(data))
+    except (TypeError, ValueError) as exc:
+        raise InputError(source, f"[quality]: {exc}") from None
+
+
+def read_thresholds(path) -> QualityThresholds:
+    """Thresholds of the verdict from a TOML file with a ``[quality]`` table (docs/admissible.md),
+    e.g. ``min_range_deg = 15`` under ``[quality]``; every problem is an InputError naming the
+    file."""
+    import tomllib
+    from pathlib import Path
+
+    from cmcfit.errors import InputError
+    from cmcfit.io._common import read_input_text
+
+    text = read_input_text(Path(path))
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(path, f"not valid TOML ({exc})") from None
+    unknown = sorted(set(data) - {"quality"})
+    if unknown or "quality" not in data:
+        raise InputError(path, "expected one [quality] table of thresholds"
+                               + (f" (unknown: {', '.join(unknown)})" if unknown else ""))
+    return thresholds_from(data["quality"], str(path))
 
 
 @dataclass(frozen=True)
@@ -168,7 +214,8 @@ class Reason:
 
     @classmethod
     def from_dict(cls, data: dict) -> Reason:
-        return cls(code=str(data["code"]), value=float(data["value"]),
+        value = data["value"]
+        return cls(code=str(data["code"]), value=float("nan") if value is None else float(value),
                    message=str(data["message"]))
 
 
@@ -427,16 +474,25 @@ def assess_fit(result, motions: list[RelativeMotion] | None = None,
                thresholds: QualityThresholds | None = None) -> Quality:
     """The verdict on a :class:`~cmcfit.model.FitResult` (its ``repetitions``,
     ``cross_validation`` and the admissible set its search ran with); with the prepared
-    ``motions``, the near-identity check of two repetitions too."""
+    ``motions``, the near-identity check of two repetitions too.
+
+    The ``constant`` method searches nothing, so the codes about a search (``literal_degenerate``,
+    ``inadmissible``, ``on_boundary``, ``ambiguous``) do not apply to it; its verdict comes from
+    the ranges its axes give (``unidentified_dof``), the samples, the rms, the near-identity of
+    the repetitions and the cross-validation (``repetitions_disagree`` cannot occur: both
+    repetitions have the same axes).
+    """
     adm = result.optimizer.options.admissible
+    if result.model.method == "constant":
+        adm = Admissible(enabled=False)
     reps = [RepetitionFacts.from_repetition(r, adm) for r in result.repetitions]
     cv = result.cross_validation.cost
     diff = None
     if motions is not None and len(motions) == 2:
         diff = repetition_difference_mm(motions[0], motions[1])
+    final = result.evaluation.feasibility if result.evaluation is not None else None
     return assess(reps, cross_validation=None if cv is None or len(reps) < 2 else np.array(cv),
-                  difference_mm=diff, final=result.evaluation.feasibility,
-                  thresholds=thresholds)
+                  difference_mm=diff, final=final, thresholds=thresholds)
 
 
 def repetition_difference_mm(a: RelativeMotion, b: RelativeMotion, max_lag: int = 100) -> float:

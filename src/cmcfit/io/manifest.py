@@ -8,6 +8,10 @@ Layout (paths are relative to the manifest's folder)::
     weights = { sigma_ps_deg = 5.0, mu_d_mm = 5.0, sigma_d_mm = 5.0 }
     search = "global"               # or "paper"
     seed = 0
+    admissible = { enabled = true, max_range_deg = 180.0, singularity_margin_deg = 10.0 }
+
+    [quality]                       # optional: thresholds of the verdict (docs/admissible.md)
+    min_range_deg = 20.0
 
     [[hands]]
     subject = "S01"
@@ -73,6 +77,8 @@ class Manifest:
     weights: dict[str, float] = field(default_factory=dict)
     search: SearchKind = "global"
     seed: int = 0
+    admissible: dict[str, Any] = field(default_factory=dict)
+    quality: dict[str, Any] = field(default_factory=dict)
 
 
 def _map_from(value: Any, where: str, base: Path) -> MarkerMap:
@@ -112,7 +118,7 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
     src = str(path)
     defaults = data.get("defaults", {})
     _expect(isinstance(defaults, dict), src, "[defaults] must be a table")
-    unknown = set(defaults) - {"map", "methods", "weights", "search", "seed"}
+    unknown = set(defaults) - {"map", "methods", "weights", "search", "seed", "admissible"}
     _expect(not unknown, src, f"unknown key(s) in [defaults]: {', '.join(sorted(unknown))}")
     methods = tuple(defaults.get("methods", METHODS))
     _expect(len(methods) > 0 and all(m in METHODS for m in methods), src,
@@ -130,6 +136,23 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
     seed = defaults.get("seed", 0)
     _expect(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0, src,
             f"defaults.seed must be a non-negative integer, got {seed!r}")
+    admissible = defaults.get("admissible", {})
+    _expect(isinstance(admissible, dict), src, "defaults.admissible must be a table")
+    try:
+        from cmcfit.fitting.costs import Admissible
+
+        unknown = set(admissible) - {"enabled", "max_range_deg", "singularity_margin_deg"}
+        _expect(not unknown, src, f"unknown key(s) in defaults.admissible: "
+                                  f"{', '.join(sorted(unknown))}")
+        Admissible(**admissible)
+    except (TypeError, ValueError) as exc:
+        raise InputError(src, f"defaults.admissible: {exc}") from None
+    unknown = set(data) - {"defaults", "hands", "quality"}
+    _expect(not unknown, src, f"unknown table(s): {', '.join(sorted(unknown))}")
+    quality = data.get("quality", {})
+    from cmcfit.fitting.quality import thresholds_from
+
+    thresholds_from(quality, src)  # checked here, built by each task
     default_map = _map_from(defaults["map"], f"{src} [defaults].map", base) \
         if "map" in defaults else None
     hands_data = data.get("hands")
@@ -166,7 +189,8 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
         paths = tuple((base / t) if not Path(t).is_absolute() else Path(t) for t in trials)
         hands.append(HandSpec(subject=subject, side=cast(Side, side), trials=paths, marker_map=mm))
     return Manifest(path=path, hands=tuple(hands), methods=methods,
-                    weights={k: float(v) for k, v in weights.items()}, search=search, seed=seed)
+                    weights={k: float(v) for k, v in weights.items()}, search=search, seed=seed,
+                    admissible=dict(admissible), quality=dict(quality))
 
 
 def _toml_str(s: str) -> str:

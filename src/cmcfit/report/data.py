@@ -215,6 +215,14 @@ def _as_result(m: FitResult | dict, source: str) -> FitResult:
     return m if isinstance(m, FitResult) else FitResult.from_dict(m, source=source)
 
 
+def _verdict(m: FitResult) -> dict:
+    """The verdict on a model for the page: ``verdict`` (``none`` for a model file written
+    before verdicts existed) and ``reasons`` (code, severity, value, message)."""
+    if m.quality is None:
+        return {"verdict": "none", "reasons": []}
+    return _r(m.quality.to_dict(), 4)
+
+
 def _model_numbers(method: str, m: FitResult, truth: dict | None) -> list:
     jm, rom = m.model, m.rom_deg
     row = [method, _r(jm.fe_axis, 3), _r(jm.aa_axis, 3), jm.d_mm, m.skew_deg,
@@ -310,8 +318,8 @@ def hand_data(
         display start ``t0`` and step ``dt`` in s, ``fe``, ``ps``, ``aa`` in degrees, ``t2``
         (T2 in the hand TCS, mm, as x, y, z lists), ``clip`` (clipped time ranges) and ``ps_by``
         (θ2 under each approach)), ``envelope`` (convex hull of the θ1–θ3 samples, degrees),
-        ``geometry`` (markers at the reference pose and each approach's axes, hand TCS, mm)
-        and ``notes``.
+        ``geometry`` (markers at the reference pose and each approach's axes, hand TCS, mm),
+        ``verdicts`` (approach → verdict and reasons) and ``notes``.
 
     Raises
     ------
@@ -416,6 +424,7 @@ def hand_data(
         "geometry": geometry, "notes": notes,
         "summary": _r({"d_mm": first.model.d_mm, "skew_deg": first.skew_deg,
                        "rom_deg": first.rom_deg.to_dict(), "rms_mm": first.rms_mm}, 2),
+        "verdicts": {k: _verdict(m) for k, m in results.items()},
         "truth": None if truth is None else _r({
             "fe_axis": truth["fe_axis"], "aa_axis": truth["aa_axis"], "d_mm": truth["d_mm"],
             "skew_deg": truth["skew_deg"], "rom_deg": truth["rom_deg"]}, 4),
@@ -592,7 +601,8 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
     dict
         JSON-ready: ``kind`` ("study"), ``title``, ``meta``, ``methods``, ``colors``,
         ``tables`` (summary, Tables II–IV, every hand, and the truth comparison of a phantom
-        study), ``cohort`` (mean axes with cone half-angles, reference markers),
+        study), ``verdict_counts`` (approach → hands per verdict) and ``verdict_note`` (how
+        the tables treat flagged hands), ``cohort`` (mean axes with cone half-angles, reference markers),
         ``distributions`` and ``repeatability`` (values per approach and hand), ``hands`` (one
         :func:`hand_data` per hand, manifest order).
 
@@ -602,11 +612,13 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
         If the folder holds no ``study.json`` or no model of any hand.
     """
     from cmcfit.tables import (
+        VERDICT_NOTE,
         hand_rows,
         summary_rows,
         table2_axes,
         table3_rom,
         table4_repeatability,
+        verdict_counts,
     )
 
     out = Path(outdir)
@@ -686,6 +698,7 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
                  "version": _version()},
         "methods": methods, "colors": METHOD_COLORS,
         "tables": tables,
+        "verdict_counts": verdict_counts(rows, methods), "verdict_note": VERDICT_NOTE,
         "cohort": _cohort(hands, models, methods, table2),
         "distributions": {"quantities": [list(q) for q in DISTRIBUTIONS],
                           "series": _series(dist, [k for k, *_ in DISTRIBUTIONS]),

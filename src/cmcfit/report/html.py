@@ -147,6 +147,37 @@ def _cv_html(method: str, cv: dict) -> str:
 # --------------------------------------------------------------------------------------- page
 
 
+def _verdict_badge(v: dict) -> str:
+    verdict = str(v.get("verdict", "none"))
+    return (f'<span class="verdict verdict-{html.escape(verdict)}">'
+            f"{html.escape(verdict.upper() if verdict != 'ok' else verdict)}</span>")
+
+
+def _verdicts_html(verdicts: dict) -> str:
+    """Every approach's verdict and its reasons (a list; nothing for an ``ok``)."""
+    items = []
+    for method, v in verdicts.items():
+        reasons = "".join(
+            f'<li class="reason-{html.escape(r["severity"])}"><code>{html.escape(r["code"])}'
+            f"</code> ({html.escape(r['severity'])}): {html.escape(r['message'])}</li>"
+            for r in v.get("reasons", []))
+        items.append(f'<li data-method="{html.escape(method)}"><b>{html.escape(method)}</b>: '
+                     f"{_verdict_badge(v)}" + (f"<ul>{reasons}</ul>" if reasons else "")
+                     + "</li>")
+    return f'<ul class="verdicts">{"".join(items)}</ul>'
+
+
+def _verdict_counts_html(counts: dict, note: str) -> str:
+    cells = "".join(
+        f"<tr><th>{html.escape(m)}</th><td class=\"num\">{c.get('ok', 0)}</td>"
+        f"<td class=\"num\">{c.get('warning', 0)}</td>"
+        f"<td class=\"num\">{c.get('unreliable', 0)}</td></tr>" for m, c in counts.items())
+    return ('<table class="plain verdict-counts"><caption>Verdicts: hands per approach'
+            "</caption><thead><tr><th>approach</th><th>ok</th><th>warning</th>"
+            f"<th>unreliable</th></tr></thead><tbody>{cells}</tbody></table>"
+            f'<p class="note">{html.escape(note)}</p>')
+
+
 def _card(i: int, hand: dict, *, open_: bool) -> str:
     s = hand["summary"]
     rom = s.get("rom_deg") or {}
@@ -155,6 +186,7 @@ def _card(i: int, hand: dict, *, open_: bool) -> str:
             f"{_fmt(rom.get('aa'), 0)}° / PS {_fmt(rom.get('ps'), 0)}°, rms "
             f"{_fmt(s.get('rms_mm'), 2)} mm")
     notes = "".join(f'<p class="note">{html.escape(n)}</p>' for n in hand["notes"])
+    verdicts = hand.get("verdicts", {})
     mirrored = " (mirrored into the right-hand frame)" if hand.get("mirrored") else ""
     has_reps = bool(hand["reps"])
     reps = ", ".join(f"{html.escape(r['name'])}: {r['usable']} of {r['n']} samples usable"
@@ -180,10 +212,12 @@ def _card(i: int, hand: dict, *, open_: bool) -> str:
     return (
         f'<details class="card" id="hand-{html.escape(hand["key"])}" data-hand="{i}"'
         + (" open" if open_ else "") + ">"
-        f"<summary><b>{html.escape(hand['label'])}</b>{mirrored} — {html.escape(line)}"
-        "</summary>"
+        f"<summary><b>{html.escape(hand['label'])}</b>{mirrored} "
+        + _verdict_badge(verdicts.get(hand["primary"], {}))
+        + f" — {html.escape(line)}</summary>"
         f'<p class="meta">{reps}</p>{notes}'
-        "<h4>Model</h4>"
+        + "<h4>Verdict</h4>" + _verdicts_html(verdicts)
+        + "<h4>Model</h4>"
         + table_html(hand["numbers"], css="plain",
                      caption="Axes: FE in the hand TCS, AA in the thumb TCS; d > 0: AA axis "
                              "distal to the FE axis")
@@ -247,6 +281,8 @@ def render_page(data: dict, *, plotly_src: str = PLOTLY_JS) -> str:
                      "to the AA axis (d &lt; 0). Published (Chang &amp; Pollard 2008, 48 hands, "
                      "anatomy cost): d 4.6 ± 1.2 mm, skew 87 ± 17°, rms 2.4 mm; FE distal in 0 "
                      "% of hands (10 %, 35 %, 67 % with constant, recon3, recon2).</p>")
+    if data.get("verdict_counts"):
+        parts.append(_verdict_counts_html(data["verdict_counts"], data.get("verdict_note", "")))
     if "truth" in tables:
         parts.append(table_html(tables["truth"], caption=tables["truth"]["title"]))
     if data["kind"] == "hand":
