@@ -233,6 +233,12 @@ def test_study_data_holds_every_hand_and_table(study_out):
     ids = {t["id"] for t in data["tables"]}
     assert {"summary", "table2_axes", "table3_rom", "table4_repeatability", "hands",
             "truth"} <= ids
+    assert set(data["verdict_counts"]) == set(data["methods"])
+    assert sum(data["verdict_counts"]["anatomy"].values()) == 4
+    for hand in data["hands"]:
+        assert set(hand["verdicts"]) == set(data["methods"])
+        assert all(v["verdict"] in ("ok", "warning", "unreliable")
+                   for v in hand["verdicts"].values())
     for hand in data["hands"]:
         assert hand["primary"] == "anatomy" and len(hand["reps"]) == 2
         for rep in hand["reps"]:
@@ -487,6 +493,13 @@ def _check_page(page: Path, profile: Path, shot: Path, *, n_cards: int) -> dict:
         browser.screenshot(shot, clip={"x": 0, "y": 0, "width": 1400,
                                        "height": min(state["height"], 7000)})
         state["view3d_colours"] = _distinct_colours(png3d)
+        # the verdict is shown, visibly, on every hand card and in the cohort summary
+        state["verdict_badges"] = browser.evaluate(
+            "Array.from(document.querySelectorAll('details.card > summary .verdict'))"
+            ".filter(e => e.getBoundingClientRect().width > 0 && /^(ok|WARNING|UNRELIABLE)$/"
+            ".test(e.textContent)).length")
+        state["verdict_counts_rows"] = browser.evaluate(
+            "document.querySelectorAll('#summary table.verdict-counts tbody tr').length")
         state["browser_errors"] = browser.errors()
         return state
     finally:
@@ -520,6 +533,8 @@ def test_study_report_renders_in_chromium(study_out, tmp_path):
     assert state["tables"]["table-table4_repeatability"] == 4
     assert state["tables"]["table-hands"] == 16 and state["tables"]["table-truth"] == 4
     assert state["cards"] == 4
+    assert state["verdict_badges"] == 4, state["verdict_badges"]  # one on every card's header
+    assert state["verdict_counts_rows"] == 4  # the cohort summary's counts, one per approach
     assert shot.stat().st_size > 50_000
 
 

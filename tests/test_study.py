@@ -137,6 +137,21 @@ def test_outputs_and_tables(cohort):
     t4 = {r["method"]: r for r in read_table(ref / "table4_repeatability.csv")}
     assert float(t4["constant"]["fe_within_5deg"]) == 1.0
     assert "Published (Chang & Pollard 2008" in (ref / "summary.md").read_text()
+    # the verdicts: per hand in hands.csv, counted per approach in the summary and study.json
+    from cmcfit.fitting.quality import CODES, VERDICTS
+
+    assert all(r["verdict"] in VERDICTS for r in rows)
+    assert all(c in CODES for r in rows for c in filter(None, str(r["reasons"]).split(";")))
+    summary = {r["method"]: r for r in read_table(ref / "summary.csv")}
+    spec = json.loads((ref / "study.json").read_text())
+    for method in manifest.methods:
+        sel = [r for r in rows if r["method"] == method]
+        for v in ("warning", "unreliable"):
+            n = sum(r["verdict"] == v for r in sel)
+            assert int(summary[method][f"n_{v}"]) == n == spec["verdict_counts"][method][v]
+    assert len(spec["verdicts"]) == 24
+    assert spec["verdicts"]["S01_left_recon2"]["verdict"] in VERDICTS
+    assert "whatever their verdict" in (ref / "summary.md").read_text()
 
 
 @pytest.mark.slow

@@ -7,10 +7,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cmcfit.model import FitResult
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cmcfit.fitting.quality import Quality
 
 __all__ = ["fit_summary_lines", "study_verdict_lines", "truth_lines", "verdict_count_lines",
            "verdict_lines"]
@@ -20,10 +24,10 @@ def _fmt_vec(v: np.ndarray) -> str:
     return "[" + ", ".join(f"{x:+.4f}" for x in v) + "]"
 
 
-def verdict_lines(result: FitResult) -> list[str]:
-    """The verdict on a fit and one line per reason (``warning`` and ``unreliable`` in
-    capitals, so that they are seen without reading the numbers)."""
-    q = result.quality
+def verdict_lines(q: Quality | None) -> list[str]:
+    """The verdict on a fit (:attr:`FitResult.quality`) and one line per reason, the worst
+    first (``WARNING`` and ``UNRELIABLE`` in capitals, so that they are seen without reading
+    the numbers)."""
     if q is None:
         return ["  verdict: none (a model file written before verdicts existed)"]
     if q.verdict == "ok":
@@ -79,7 +83,7 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
         (f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} "
          f"samples from {len(reps)} repetition(s), {result.n_dropped} dropped for missing "
          "markers"),
-        *verdict_lines(result),
+        *verdict_lines(result.quality),
         f"  FE axis (hand TCS):  {_fmt_vec(m.fe_axis)}",
         f"  AA axis (thumb TCS): {_fmt_vec(m.aa_axis)}",
         f"  d = {m.d_mm:.2f} mm (AA axis {where} the FE axis), skew = {result.skew_deg:.1f} deg",
