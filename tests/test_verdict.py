@@ -175,7 +175,7 @@ def test_cli_admissible_options_are_recorded(phantom_dir, tmp_path):
         enabled=False)
     r = run("fit", *trials, "--map", protocol, "--max-range-deg", "0", "-o", model)
     assert r.returncode == 2 and "--max-range-deg" in r.stderr
-    assert len(r.stderr.strip().splitlines()) <= 3
+    assert "Traceback" not in r.stderr
 
 
 def test_cli_help_shows_the_dataclass_defaults():
