@@ -9,7 +9,9 @@ Start with :func:`fit_hand` (one hand from one or two calibration repetitions), 
 fitted model applied to any trial), :func:`save_model` / :func:`load_model`, and
 :func:`simulate_cohort` (phantom trials with a known truth). The options of a fit are
 :class:`SearchOptions`, :class:`Weights`, :class:`ConditioningOptions` and
-:class:`AxisReference`; its result is a :class:`FitResult`.
+:class:`AxisReference` (the admissible set the search runs over is an :class:`Admissible` in
+:class:`SearchOptions`); its result is a :class:`FitResult`, whose ``quality`` is the verdict on
+the fit (:class:`Quality`, thresholds :class:`QualityThresholds`).
 
 The names are imported on first use, so ``import cmcfit`` is cheap (the numerical core, numba
 and scipy load when a fit needs them).
@@ -24,6 +26,7 @@ __version__ = "0.1.0"
 
 #: Public name → module that defines it.
 _EXPORTS = {
+    "Admissible": "cmcfit.fitting.costs",
     "AxisReference": "cmcfit.presets",
     "CmcfitError": "cmcfit.errors",
     "ConditioningOptions": "cmcfit.fitting.conditioning",
@@ -36,6 +39,8 @@ _EXPORTS = {
     "MarkerMap": "cmcfit.io",
     "PhantomOptions": "cmcfit.simulate",
     "Prepared": "cmcfit.api",
+    "Quality": "cmcfit.fitting.quality",
+    "QualityThresholds": "cmcfit.fitting.quality",
     "RangeOfMotion": "cmcfit.results",
     "RepetitionFit": "cmcfit.results",
     "SearchDiagnostics": "cmcfit.results",
@@ -53,6 +58,7 @@ _EXPORTS = {
 }
 
 __all__ = [
+    "Admissible",
     "AxisReference",
     "CmcfitError",
     "ConditioningOptions",
@@ -65,6 +71,8 @@ __all__ = [
     "MarkerMap",
     "PhantomOptions",
     "Prepared",
+    "Quality",
+    "QualityThresholds",
     "RangeOfMotion",
     "RepetitionFit",
     "SearchDiagnostics",
@@ -85,7 +93,8 @@ if TYPE_CHECKING:  # pragma: no cover - what the lazy names are, for type checke
     from cmcfit.api import JointAngles, Prepared, angles, fit_hand, load_model, prepare, save_model
     from cmcfit.errors import CmcfitError, FitError, InputError
     from cmcfit.fitting.conditioning import ConditioningOptions
-    from cmcfit.fitting.costs import Weights
+    from cmcfit.fitting.costs import Admissible, Weights
+    from cmcfit.fitting.quality import Quality, QualityThresholds
     from cmcfit.fitting.search import SearchOptions
     from cmcfit.io import MarkerMap, Trial, read_trial, write_trial
     from cmcfit.model import FitResult, JointModel
