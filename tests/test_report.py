@@ -556,6 +556,7 @@ def test_hand_report_renders_in_chromium(phantom_dir, tmp_path):
     assert state["browser_errors"] == [] and state["errors"] == []
     assert all(p["drawn"] and p["svg"] > 0 for p in state["plots"]), state["plots"]
     assert state["view3d_colours"] > 200 and state["cards"] == 1
+    assert state["verdict_badges"] == 1  # the hand's verdict, beside its name
 
 
 @pytest.mark.slow
