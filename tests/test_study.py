@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -277,6 +278,9 @@ def test_killed_study_resumes_without_refitting(cohort, tmp_path):
     assert r.returncode == 0, r.stderr
     assert f"{len(done)} hand-approach fits already done" in r.stderr
     assert f"{24 - len(done)} fitted, {len(done)} already done" in r.stdout
+    assert "Verdicts (hands per approach):" in r.stdout  # the counts, over all 24 fits
+    assert all(re.search(rf"\n  {m} +\d+ ok, \d+ warning, \d+ unreliable", r.stdout)
+               for m in manifest.methods)
     for name, content in done.items():
         assert (models / name).read_bytes() == content  # not refitted
     assert not list(models.glob(".*.tmp"))  # a write cut short by the kill is cleaned up
