@@ -574,7 +574,7 @@ def _hand_table(rows: list[dict], methods: list[str]) -> dict:
     cols = [("subject", None), ("side", None), ("method", None), ("d_mm", 2),
             ("skew_deg", 1), ("rom_fe_deg", 1), ("rom_aa_deg", 1), ("rom_ps_deg", 1),
             ("rms_mm", 2), ("cost_total", 3), ("diff_fe_deg", 1), ("diff_aa_deg", 1),
-            ("cv_choice", 0), ("n_samples", 0)]
+            ("cv_choice", 0), ("n_samples", 0), ("verdict", None), ("reasons", None)]
     order = {m: i for i, m in enumerate(methods)}
     rows = sorted(rows, key=lambda r: order.get(r["method"], 99))
     return {"id": "hands", "title": "Every hand and approach", "source": "hands.csv",

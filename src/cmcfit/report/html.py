@@ -181,7 +181,7 @@ def _verdict_counts_html(counts: dict, note: str) -> str:
 def _card(i: int, hand: dict, *, open_: bool) -> str:
     s = hand["summary"]
     rom = s.get("rom_deg") or {}
-    line = (f"{hand['primary']}: d {_fmt(s.get('d_mm'), 2)} mm, skew "
+    line = (f"d {_fmt(s.get('d_mm'), 2)} mm, skew "
             f"{_fmt(s.get('skew_deg'), 1)}°, RoM FE {_fmt(rom.get('fe'), 0)}° / AA "
             f"{_fmt(rom.get('aa'), 0)}° / PS {_fmt(rom.get('ps'), 0)}°, rms "
             f"{_fmt(s.get('rms_mm'), 2)} mm")
@@ -212,9 +212,9 @@ def _card(i: int, hand: dict, *, open_: bool) -> str:
     return (
         f'<details class="card" id="hand-{html.escape(hand["key"])}" data-hand="{i}"'
         + (" open" if open_ else "") + ">"
-        f"<summary><b>{html.escape(hand['label'])}</b>{mirrored} "
-        + _verdict_badge(verdicts.get(hand["primary"], {}))
-        + f" — {html.escape(line)}</summary>"
+        f"<summary><b>{html.escape(hand['label'])}</b>{mirrored} — "
+        f"{html.escape(hand['primary'])} " + _verdict_badge(verdicts.get(hand["primary"], {}))
+        + f": {html.escape(line)}</summary>"
         f'<p class="meta">{reps}</p>{notes}'
         + "<h4>Verdict</h4>" + _verdicts_html(verdicts)
         + "<h4>Model</h4>"
