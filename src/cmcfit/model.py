@@ -24,6 +24,7 @@ from cmcfit.results import (
     SearchDiagnostics,
     StudyRecord,
 )
+from cmcfit.uncertainty import Uncertainty
 
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.fitting.costs import Evaluation, Weights
@@ -289,6 +290,9 @@ class FitResult:
     angle_range_deg : dict of str to (float, float) or None
         [min, max] of each angle (``fe``, ``ps``, ``aa``) over the fitted samples, degrees: the
         coordinate ranges of the exported models (:mod:`cmcfit.export`).
+    uncertainty : Uncertainty or None
+        The moving-block bootstrap of the fit (:mod:`cmcfit.uncertainty`), written only when
+        computed (model file key ``uncertainty``).
     """
 
     model: JointModel
@@ -310,6 +314,7 @@ class FitResult:
     study: StudyRecord | None = None
     quality: dict[str, Any] | None = None
     angle_range_deg: dict[str, tuple[float, float]] | None = None
+    uncertainty: Uncertainty | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The whole model file (schema ``cmcfit.model/1``)."""
@@ -335,6 +340,8 @@ class FitResult:
                                       for k, (lo, hi) in self.angle_range_deg.items()}
         if self.quality is not None:
             out["quality"] = self.quality
+        if self.uncertainty is not None:
+            out["uncertainty"] = self.uncertainty.to_dict()
         if self.study is not None:
             out.update(self.study.to_dict())
         return out
@@ -373,6 +380,8 @@ class FitResult:
                 study=StudyRecord.from_dict(data),
                 quality=data.get("quality"),
                 angle_range_deg=_angle_ranges(data.get("angle_range_deg")),
+                uncertainty=(Uncertainty.from_dict(data["uncertainty"])
+                             if "uncertainty" in data else None),
             )
         except KeyError as exc:
             raise InputError(source, f"model file lacks the key {exc.args[0]!r}") from None
