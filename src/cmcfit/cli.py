@@ -220,9 +220,16 @@ def cli(verbose: int) -> None:
                    "offline) and its figures (PNG, SVG) in PAGE_figures/.")
 @click.option("--report-figures/--no-report-figures", default=True, show_default=True,
               help="With --report: also write the static figures.")
+@click.option("--bootstrap", "bootstrap_n", type=click.IntRange(min=2), default=None,
+              metavar="N", help="Moving-block bootstrap of the fit with N replicates (200 is "
+                                "a sensible value): axis cones, intervals, other-basin share.")
+@click.option("--block-s", type=click.FloatRange(min=0, min_open=True), default=1.0,
+              show_default=True, help="With --bootstrap: block length, s.")
+@_workers_option
 def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, restarts, seed,
         sigma_ps_deg, mu_d_mm, sigma_d_mm, fe_reference, aa_reference, clip_static,
-        static_speed_mm_s, static_min_s, report_path, report_figures) -> None:
+        static_speed_mm_s, static_min_s, report_path, report_figures, bootstrap_n, block_s,
+        workers) -> None:
     """Fit the CMC joint model of one hand from one or two calibration repetitions."""
     from cmcfit.api import fit_hand as fit_api
     from cmcfit.api import save_model
@@ -254,6 +261,14 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
     result = fit_api(list(trials), side=side, marker_map=map_, weights=weights,
                      reference=reference, options=options, seed=seed,
                      conditioning=conditioning, method=method, constant_axes=constant)
+    if bootstrap_n is not None:
+        from dataclasses import replace
+
+        from cmcfit.uncertainty import bootstrap_trials
+
+        result = replace(result, uncertainty=bootstrap_trials(
+            result, list(trials), marker_map=map_, conditioning=conditioning, n=bootstrap_n,
+            block_s=block_s, seed=seed, workers=workers))
     files = None
     if report_path is not None:  # before the model file: a report that fails leaves nothing
         from cmcfit.io import resolve_map
@@ -268,6 +283,9 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
 
     for line in fit_summary_lines(result):
         click.echo(line)
+    if result.uncertainty is not None:
+        for line in result.uncertainty.summary_lines():
+            click.echo(line)
     if output is not None:
         click.echo(f"  wrote {output}")
     if files is not None:

@@ -27,13 +27,14 @@ import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.fitting.motion import RelativeMotion
     from cmcfit.model import FitResult
+    from cmcfit.names import Objective
 
 __all__ = [
     "AxisCone",
@@ -41,6 +42,7 @@ __all__ = [
     "axis_cone",
     "block_indices",
     "bootstrap",
+    "bootstrap_trials",
     "percentile_interval",
 ]
 
@@ -270,16 +272,16 @@ class Uncertainty:
         pct = f"{100 * self.level:g} %"
         r = self.rom_deg
         return [
-            f"  bootstrap: {self.n - self.n_failed} of {self.n} replicates ({self.start} "
-            f"start, blocks of {self.block_s:g} s), {self.elapsed_s:.1f} s",
-            f"    FE axis: {pct} cone {self.fe.half_angle_deg:.1f} deg about the bootstrap mean "
-            f"({self.fe.from_estimate_deg:.1f} deg from the estimate)",
-            f"    AA axis: {pct} cone {self.aa.half_angle_deg:.1f} deg about the bootstrap mean "
-            f"({self.aa.from_estimate_deg:.1f} deg from the estimate)",
-            f"    {pct} intervals: d {self.d_mm[0]:.2f} to {self.d_mm[1]:.2f} mm, skew "
-            f"{self.skew_deg[0]:.1f} to {self.skew_deg[1]:.1f} deg",
-            f"    RoM: FE {r['fe'][0]:.1f} to {r['fe'][1]:.1f}, AA {r['aa'][0]:.1f} to "
-            f"{r['aa'][1]:.1f}, PS {r['ps'][0]:.1f} to {r['ps'][1]:.1f} deg",
+            (f"  bootstrap: {self.n - self.n_failed} of {self.n} replicates ({self.start} "
+             f"start, blocks of {self.block_s:g} s), {self.elapsed_s:.1f} s"),
+            (f"    FE axis: {pct} cone {self.fe.half_angle_deg:.1f} deg about the bootstrap mean "
+             f"({self.fe.from_estimate_deg:.1f} deg from the estimate)"),
+            (f"    AA axis: {pct} cone {self.aa.half_angle_deg:.1f} deg about the bootstrap mean "
+             f"({self.aa.from_estimate_deg:.1f} deg from the estimate)"),
+            (f"    {pct} intervals: d {self.d_mm[0]:.2f} to {self.d_mm[1]:.2f} mm, skew "
+             f"{self.skew_deg[0]:.1f} to {self.skew_deg[1]:.1f} deg"),
+            (f"    RoM: FE {r['fe'][0]:.1f} to {r['fe'][1]:.1f}, AA {r['aa'][0]:.1f} to "
+             f"{r['aa'][1]:.1f}, PS {r['ps'][0]:.1f} to {r['ps'][1]:.1f} deg"),
             f"    replicates in a different basin: {100 * self.other_basin:.1f} %",
         ]
 
@@ -336,6 +338,7 @@ def _warm(motion, starts, method, weights, reference, options):
 
 def _replicate(job: _Job, b: int) -> np.ndarray:
     """One replicate: row of 12 numbers (zh 3, zt 3, d mm, skew deg, RoM fe aa ps deg, ok)."""
+    from cmcfit.errors import FitError
     from cmcfit.fitting.fit import repetition_seeds, signed_evaluation
     from cmcfit.fitting.kernels import costs_of
     from cmcfit.fitting.motion import concatenate
@@ -352,7 +355,7 @@ def _replicate(job: _Job, b: int) -> np.ndarray:
             seeds = repetition_seeds(int(rng.integers(2**63)), len(motions))
             answers = []
             for m, s in zip(motions, seeds):
-                r = search_axes(m, method=job.method, weights=job.weights,
+                r = search_axes(m, method=cast("Objective", job.method), weights=job.weights,
                                 reference=job.reference, options=job.options, seed=s)
                 answers.append((r.zh, r.zt))
         else:
@@ -365,7 +368,8 @@ def _replicate(job: _Job, b: int) -> np.ndarray:
             choice = int(np.argmin(cv))
         ev = signed_evaluation(concatenate(motions), *answers[choice], job.reference,
                                job.weights, arc=arc)
-    except Exception as exc:  # a degenerate resample: counted, not fatal
+    except (FitError, ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+        # a degenerate resample: counted, not fatal
         log.debug("bootstrap replicate %d failed: %s", b, exc)
         return np.full(12, np.nan)
     r1, r2, r3 = np.rad2deg(ev.ranges)
@@ -489,3 +493,37 @@ def bootstrap(
         fe_axes=zh, aa_axes=zt)
     log.info("bootstrap: %d replicates in %.1f s", n, out.elapsed_s)
     return out
+
+
+def bootstrap_trials(
+    result: FitResult,
+    trials: Sequence[Any],
+    *,
+    marker_map: Any = None,
+    conditioning: Any = None,
+    n: int = 200,
+    block_s: float = 1.0,
+    seed: int = 0,
+    workers: int | None = None,
+    executor: cf.Executor | None = None,
+) -> Uncertainty:
+    """:func:`bootstrap` of a fit of trial files (or :class:`~cmcfit.io.Trial` objects).
+
+    The trials are prepared again exactly as :func:`cmcfit.api.fit_hand` prepared them (same
+    marker map, side and conditioning), and each repetition's block is ``round(block_s ·
+    rate_hz)`` samples (at least 1).
+
+    Raises
+    ------
+    ValueError
+        If ``block_s`` is not positive or ``n`` < 2.
+    """
+    from cmcfit.api import _prepared, _trial
+
+    if not block_s > 0:
+        raise ValueError(f"Expected `block_s` > 0, got {block_s}")
+    read = [_trial(t) for t in trials]
+    motions = [_prepared(t, marker_map, result.model.side, conditioning)[0] for t in read]
+    blocks = [max(1, round(block_s * t.rate_hz)) for t in read]
+    return bootstrap(result, motions, n=n, block_samples=blocks, block_s=block_s, seed=seed,
+                     workers=workers, executor=executor)
