@@ -528,6 +528,35 @@ def demo(outdir, hands, samples, seed, workers, figures) -> None:
         sys.exit(1)
 
 
+@cli.command()
+@click.option("--quick", is_flag=True,
+              help="3 hands per level, 1500 samples per repetition (under 2 minutes).")
+@click.option("--hands", type=click.IntRange(min=1), default=None,
+              help="Hands per level (default 12, 3 with --quick).")
+@click.option("--samples", type=click.IntRange(min=200), default=None,
+              help="Samples per repetition (default 4500, 1500 with --quick).")
+@click.option("-o", "--output", type=click.Path(path_type=Path), default=Path("cmcfit-validation"),
+              show_default=True, help="Output folder: validation.md, the CSV tables, the figure.")
+@_seed_option
+@_workers_option
+@_figures_option
+def validate(quick, hands, samples, output, seed, workers, figures) -> None:
+    """Every approach on phantom cohorts at several artifact levels, against the truth."""
+    from cmcfit.validation import markdown_table, run_validation, write_validation
+
+    if output.exists() and not output.is_dir():
+        raise click.BadParameter(f"{output} exists and is not a folder",
+                                 param_hint="'-o' / '--output'")
+    result = run_validation(hands=hands or (3 if quick else 12),
+                            n_samples=samples or (1500 if quick else 4500), seed=seed,
+                            workers=workers)
+    files = write_validation(result, output, figures=figures)
+    click.echo(markdown_table(result.summary), nl=False)
+    click.echo(f"  {len(result.rows)} fits in {result.wall_s:.1f} s (CPU {result.cpu_s:.1f} s)")
+    for f in files:
+        click.echo(f"  wrote {f}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``cmcfit`` console script."""
     try:

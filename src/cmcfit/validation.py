@@ -1,0 +1,257 @@
+"""Validation against ground truth: every approach on phantom cohorts at several artifact levels
+(docs/validation.md; ``cmcfit validate``).
+
+Each level is a :class:`~cmcfit.simulate.PhantomOptions` (soft-tissue artifact, white noise,
+gaps); level ``exact`` has none of them, so its errors are the method's own bias. For every
+level the same hands are drawn (hand ``i`` from ``SeedSequence([seed, i])``), two repetitions are
+simulated, prepared as a file would be (static ends clipped), and every approach is fitted. The
+errors against the truth: the angle between the fitted and the true axis (lines, degrees), and
+fitted minus true d (mm), skew and ranges of motion (degrees). The true skew and ranges are those
+of the simulated joint angles (:func:`cmcfit.simulate.simulate_cohort`'s ``truth.json``).
+
+The hands run as tasks on a process pool (or any :class:`concurrent.futures.Executor`); each
+task's result depends only on its seed, so the table is the same for any number of workers.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import logging
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cmcfit.names import METHODS
+from cmcfit.simulate import PhantomOptions
+
+__all__ = ["COLUMNS", "LEVELS", "Level", "ValidationResult", "hand_errors", "run_validation",
+           "summary_rows", "write_validation"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Level:
+    """One artifact level of the validation: a name and its soft-tissue artifact, noise and gaps."""
+
+    name: str
+    sta_mm: float
+    noise_mm: float
+    gap_fraction: float
+
+    def options(self, n_samples: int) -> PhantomOptions:
+        return PhantomOptions(n_samples=n_samples, sta_mm=self.sta_mm, noise_mm=self.noise_mm,
+                              gap_fraction=self.gap_fraction)
+
+
+#: The levels: none (the method's bias), the phantom's default, and two harder ones (mm).
+LEVELS: tuple[Level, ...] = (
+    Level("exact", 0.0, 0.0, 0.0),
+    Level("default", 0.5, 0.2, 0.02),
+    Level("moderate", 1.0, 0.3, 0.02),
+    Level("hard", 2.0, 0.5, 0.02),
+)
+
+#: Per-hand columns of validation.csv.
+HAND_COLUMNS = ("level", "sta_mm", "noise_mm", "hand", "approach", "fe_axis_err_deg",
+                "aa_axis_err_deg", "d_err_mm", "skew_err_deg", "rom_fe_err_deg",
+                "rom_aa_err_deg", "rom_ps_err_deg", "rms_mm")
+
+#: Columns of the summary table (validation.md): per level and approach, over the hands.
+COLUMNS = ("level", "STA mm", "noise mm", "approach", "hands", "FE axis err mean deg",
+           "FE axis err max deg", "AA axis err mean deg", "AA axis err max deg",
+           "d err mean mm", "|d err| mean mm", "skew err mean deg", "|skew err| mean deg",
+           "RoM FE err mean deg", "RoM AA err mean deg", "RoM PS err mean deg")
+
+
+def _line_angle_deg(a, b) -> float:
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    c = abs(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return float(np.rad2deg(np.arccos(min(1.0, c))))
+
+
+def hand_errors(level: Level, hand_index: int, *, seed: int, n_samples: int,
+                methods: Sequence[str] = METHODS) -> list[dict]:
+    """Simulate one hand at one level, fit every approach, and its errors against the truth.
+
+    Returns
+    -------
+    list of dict
+        One row per approach, keys :data:`HAND_COLUMNS`.
+    """
+    from cmcfit.api import fit_hand
+    from cmcfit.io import MarkerMap
+    from cmcfit.simulate import _truth_entry, marker_map_for, random_hand, simulate_repetition
+
+    rng = np.random.default_rng(np.random.SeedSequence([seed, hand_index]))
+    hand = random_hand(rng)
+    trials, thetas = [], []
+    for r in range(2):
+        trial, theta = simulate_repetition(hand, rng, level.options(n_samples),
+                                           source=f"{level.name}-hand{hand_index}-rep{r + 1}")
+        trials.append(trial)
+        thetas.append(theta)
+    truth = _truth_entry(hand, "right", f"H{hand_index}", [t.source for t in trials], thetas)
+    mm = MarkerMap(labels=marker_map_for("right"))
+    rows = []
+    for method in methods:
+        fit = fit_hand(trials, side="right", marker_map=mm, method=method,  # type: ignore[arg-type]
+                       seed=hand_index)
+        rows.append({
+            "level": level.name, "sta_mm": level.sta_mm, "noise_mm": level.noise_mm,
+            "hand": hand_index, "approach": method,
+            "fe_axis_err_deg": _line_angle_deg(fit.model.fe_axis, truth["fe_axis"]),
+            "aa_axis_err_deg": _line_angle_deg(fit.model.aa_axis, truth["aa_axis"]),
+            "d_err_mm": fit.model.d_mm - truth["d_mm"],
+            "skew_err_deg": fit.skew_deg - truth["skew_deg"],
+            "rom_fe_err_deg": fit.rom_deg.fe - truth["rom_deg"]["fe"],
+            "rom_aa_err_deg": fit.rom_deg.aa - truth["rom_deg"]["aa"],
+            "rom_ps_err_deg": fit.rom_deg.ps - truth["rom_deg"]["ps"],
+            "rms_mm": fit.rms_mm,
+        })
+    return rows
+
+
+def _task(args: tuple) -> list[dict]:
+    level, i, seed, n_samples, methods = args
+    return hand_errors(level, i, seed=seed, n_samples=n_samples, methods=methods)
+
+
+@dataclass(frozen=True)
+class ValidationResult:
+    """Per-hand rows, the summary table and how long it took."""
+
+    rows: tuple[dict, ...]
+    summary: tuple[dict, ...]
+    hands: int
+    n_samples: int
+    seed: int
+    levels: tuple[Level, ...]
+    wall_s: float = field(default=0.0, compare=False)
+    cpu_s: float = field(default=0.0, compare=False)
+
+
+def summary_rows(rows: Sequence[dict]) -> list[dict]:
+    """The summary table: per level and approach, means (and maxima of the axis errors)."""
+    out = []
+    keys = []
+    for r in rows:
+        k = (r["level"], r["approach"])
+        if k not in keys:
+            keys.append(k)
+    for level, method in keys:
+        sel = [r for r in rows if r["level"] == level and r["approach"] == method]
+
+        def col(name: str, sel: list[dict] = sel) -> np.ndarray:
+            return np.array([r[name] for r in sel], dtype=float)
+
+        out.append(dict(zip(COLUMNS, (
+            level, sel[0]["sta_mm"], sel[0]["noise_mm"], method, len(sel),
+            col("fe_axis_err_deg").mean(), col("fe_axis_err_deg").max(),
+            col("aa_axis_err_deg").mean(), col("aa_axis_err_deg").max(),
+            col("d_err_mm").mean(), np.abs(col("d_err_mm")).mean(),
+            col("skew_err_deg").mean(), np.abs(col("skew_err_deg")).mean(),
+            col("rom_fe_err_deg").mean(), col("rom_aa_err_deg").mean(),
+            col("rom_ps_err_deg").mean()))))
+    return out
+
+
+def run_validation(*, hands: int = 12, n_samples: int = 4500, seed: int = 0,
+                   levels: Sequence[Level] = LEVELS, methods: Sequence[str] = METHODS,
+                   workers: int | None = None,
+                   executor: cf.Executor | None = None) -> ValidationResult:
+    """Every approach on ``hands`` phantom hands at each level (see the module docstring).
+
+    Parameters
+    ----------
+    hands : int
+        Hands per level (the same hands at every level).
+    n_samples : int
+        Samples per repetition (including 1 s of static pose at each end).
+    seed : int
+    levels : sequence of Level
+    methods : sequence of str
+        Approaches (default: all four).
+    workers : int, optional
+        Processes of the default pool (None: all cores; 1: run here).
+    executor : concurrent.futures.Executor, optional
+        Where the hands run instead of the default pool.
+    """
+    t0, c0 = time.perf_counter(), _cpu()
+    tasks = [(lv, i, int(seed), int(n_samples), tuple(methods)) for lv in levels
+             for i in range(hands)]
+    if executor is not None:
+        parts = list(executor.map(_task, tasks))
+    elif workers == 1:
+        parts = [_task(t) for t in tasks]
+    else:
+        with cf.ProcessPoolExecutor(max_workers=workers) as ex:
+            parts = list(ex.map(_task, tasks))
+    rows = tuple(r for p in parts for r in p)
+    return ValidationResult(rows=rows, summary=tuple(summary_rows(rows)), hands=hands,
+                            n_samples=n_samples, seed=seed, levels=tuple(levels),
+                            wall_s=time.perf_counter() - t0, cpu_s=_cpu() - c0)
+
+
+def _cpu() -> float:
+    """CPU time of this process and its finished children, s."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+def _fmt(v) -> str:
+    if isinstance(v, (float, np.floating)):
+        return f"{v:.2f}"
+    return str(v)
+
+
+def markdown_table(summary: Sequence[dict]) -> str:
+    """The summary as a Markdown table (columns :data:`COLUMNS`)."""
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    lines += ["| " + " | ".join(_fmt(r[c]) for c in COLUMNS) + " |" for r in summary]
+    return "\n".join(lines) + "\n"
+
+
+def write_validation(result: ValidationResult, outdir: str | os.PathLike, *,
+                     figures: bool = True) -> list[Path]:
+    """Write validation.csv (per hand), validation_summary.csv, validation.md and the figures.
+
+    Every file is written to a temporary name first and renamed, so a failure leaves no
+    half-written file.
+    """
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+
+    def csv_file(name: str, cols: Sequence[str], rows: Sequence[dict]) -> None:
+        tmp = out / f".{name}.tmp"
+        with tmp.open("w", newline="", encoding="utf-8") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(cols))
+            w.writeheader()
+            for r in rows:
+                w.writerow({c: (f"{r[c]:.6g}" if isinstance(r[c], float) else r[c])
+                            for c in cols})
+        tmp.replace(out / name)
+        written.append(out / name)
+
+    csv_file("validation.csv", HAND_COLUMNS, result.rows)
+    csv_file("validation_summary.csv", COLUMNS, result.summary)
+    md = (f"Validation against ground truth: {result.hands} phantom hands per level, "
+          f"{result.n_samples} samples per repetition, seed {result.seed}; errors are fitted "
+          f"minus true (axis errors: angle between lines). Wall {result.wall_s:.0f} s, CPU "
+          f"{result.cpu_s:.0f} s.\n\n" + markdown_table(result.summary))
+    tmp = out / ".validation.md.tmp"
+    tmp.write_text(md, encoding="utf-8")
+    tmp.replace(out / "validation.md")
+    written.append(out / "validation.md")
+    if figures:
+        from cmcfit.report.validation_figures import axis_error_figure
+
+        written.append(axis_error_figure(result.rows, out / "validation_axes.png"))
+    return written
