@@ -702,22 +702,44 @@ def single_hand_data(result: FitResult | dict, trials: Sequence[Trial | str | os
     result = _as_result(result, "the fitted hand")
     method = result.model.method
     hand = hand_data({method: result}, trials, marker_map, side=side)
+    u = result.uncertainty
     axes = [{"method": method, "axis": a, "n": 1,
              "point": hand["geometry"]["axes"][0][f"{a.lower()}_point"],
-             "dir": hand["geometry"]["axes"][0][f"{a.lower()}_dir"], "half_angle_deg": 0.0,
+             "dir": hand["geometry"]["axes"][0][f"{a.lower()}_dir"],
+             "half_angle_deg": 0.0 if u is None else _r(getattr(u, a.lower()).half_angle_deg, 2),
              "frame": "hand TCS"} for a in ("FE", "AA")]
+    if u is not None:  # the bootstrap cones (cmcfit.uncertainty), drawn about the estimate
+        for a in axes:
+            a["cone"] = f"bootstrap {100 * u.level:g} % cones"
     names = [Path(t.source if isinstance(t, Trial) else t).name for t in trials]
     return {
         "kind": "hand",
         "title": f"cmcfit: {hand['label']} ({method}), {' + '.join(names)}",
         "meta": {"trials": [str(getattr(t, "source", t)) for t in trials],
                  "version": _version(), "phantom": False},
-        "methods": [method], "colors": METHOD_COLORS, "tables": [],
+        "methods": [method], "colors": METHOD_COLORS,
+        "tables": [] if u is None else [_uncertainty_table(u)],
         "cohort": {"hand_markers": hand["geometry"]["hand_markers"],
                    "thumb_markers": hand["geometry"]["thumb_markers"], "means": axes},
         "distributions": None, "repeatability": None,
         "hands": [hand],
     }
+
+
+def _uncertainty_table(u: Any) -> dict:
+    """The bootstrap of one fit as a page table (cone half-angles and intervals)."""
+    rows = [("FE axis cone half-angle (deg)", u.fe.half_angle_deg, None),
+            ("AA axis cone half-angle (deg)", u.aa.half_angle_deg, None),
+            ("d (mm)", *u.d_mm), ("skew (deg)", *u.skew_deg),
+            *((f"RoM {k.upper()} (deg)", *u.rom_deg[k]) for k in ("fe", "aa", "ps")),
+            ("replicates in a different basin (share)", u.other_basin, None)]
+    pct = f"{100 * u.level:g} %"
+    return {"id": "uncertainty",
+            "title": f"Bootstrap ({u.n - u.n_failed} moving-block replicates, {u.block_s:g} s "
+                     f"blocks): {pct} cones and intervals",
+            "columns": [{"name": "quantity"}, {"name": f"value or {pct} low", "fmt": 2},
+                        {"name": f"{pct} high", "fmt": 2}],
+            "rows": [[q, _r(lo, 4), None if hi is None else _r(hi, 4)] for q, lo, hi in rows]}
 
 
 def _version() -> str:

@@ -170,7 +170,8 @@
       var shown = true;
       ms.forEach(function (m) {
         if (m.half_angle_deg > 0.05) {
-          var t = cone(m.point, m.dir, m.half_angle_deg, method + ': deviation cones (' +
+          var t = cone(m.point, m.dir, m.half_angle_deg, method + ': ' +
+                       (m.cone || 'deviation cones') + ' (' +
                        halves.join(', ') + ')', c, 'cone-' + method);
           t.showlegend = shown;
           t.hovertemplate = m.axis + ' cone, ' + method + ': ' + m.half_angle_deg.toFixed(1) +
