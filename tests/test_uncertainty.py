@@ -202,3 +202,32 @@ def test_cli_fit_bad_block_length(phantom_dir, tmp_path):
              "-o", tmp_path / "m.json")
     assert r.returncode == 2 and "--block-s" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "m.json").exists()
+
+
+@pytest.mark.slow
+def test_one_hand_report_draws_the_bootstrap_cones(phantom_dir):
+    from cmcfit.api import fit_hand as fit_files
+    from cmcfit.io import resolve_map
+    from cmcfit.report.data import single_hand_data
+    from cmcfit.report.html import render_page
+    from cmcfit.uncertainty import bootstrap_trials
+
+    out, truth = phantom_dir
+    hand = next(h for h in truth["hands"] if h["side"] == "right")
+    trials = [out / t for t in hand["trials"]]
+    mm = resolve_map(out / "protocol_right.toml")
+    result = fit_files(trials, marker_map=mm)
+    u = bootstrap_trials(result, trials, marker_map=mm, n=3, block_s=0.5)
+    assert u.block_samples == (50, 50)
+    data = single_hand_data(replace(result, uncertainty=u), trials, mm)
+    cones = {m["axis"]: m for m in data["cohort"]["means"]}
+    assert cones["FE"]["half_angle_deg"] == pytest.approx(u.fe.half_angle_deg, abs=0.01)
+    assert cones["AA"]["half_angle_deg"] == pytest.approx(u.aa.half_angle_deg, abs=0.01)
+    assert cones["AA"]["cone"] == "bootstrap 95 % cones"
+    assert [t["id"] for t in data["tables"]] == ["uncertainty"]
+    assert "Bootstrap (3 moving-block replicates" in render_page(data)
+    plain = single_hand_data(result, trials, mm)
+    assert plain["tables"] == [] and all(m["half_angle_deg"] == 0 for m in
+                                         plain["cohort"]["means"])
+    with pytest.raises(ValueError, match="block_s"):
+        bootstrap_trials(result, trials, marker_map=mm, n=3, block_s=0.0)
