@@ -231,3 +231,14 @@ def test_one_hand_report_draws_the_bootstrap_cones(phantom_dir):
                                          plain["cohort"]["means"])
     with pytest.raises(ValueError, match="block_s"):
         bootstrap_trials(result, trials, marker_map=mm, n=3, block_s=0.0)
+
+
+@pytest.mark.slow
+def test_bootstrap_of_the_constant_axes_moves_only_the_locations(fitted):
+    _, motions = fitted
+    const = fit_hand(motions, method="constant")
+    u = bootstrap(const, motions, n=4, block_samples=[100, 100], seed=1)
+    assert u.fe.half_angle_deg == pytest.approx(0.0, abs=1e-6)
+    assert u.aa.half_angle_deg == pytest.approx(0.0, abs=1e-6)
+    assert u.other_basin == 0.0
+    assert u.d_mm[0] < u.d_mm[1] and u.rom_deg["fe"][0] < u.rom_deg["fe"][1]

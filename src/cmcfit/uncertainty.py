@@ -205,7 +205,7 @@ class Uncertainty:
     other_basin : float
         Share of the replicates whose answer lies in a different basin from the estimate's
         (nearer, on both axes, to another distinct optimum of the fit's searches than to the
-        estimate, or more than ``SAME_BASIN_DEG`` from both).
+        estimate, or more than 3 · ``SAME_BASIN_DEG`` = 15° from the estimate on either axis).
     elapsed_s : float
         Wall time, s (not compared).
     fe_axes, aa_axes : ndarray, shape (n - n_failed, 3) or None
@@ -437,6 +437,11 @@ def bootstrap(
     Returns
     -------
     Uncertainty
+
+    Raises
+    ------
+    FitError
+        If fewer than two replicates could be refitted.
     """
     if n < 2:
         raise ValueError(f"Expected `n` >= 2 bootstrap replicates, got {n}")
@@ -474,7 +479,11 @@ def bootstrap(
     ok = table[:, 11] == 1.0
     good = table[ok]
     if good.shape[0] < 2:
-        raise ValueError(f"only {good.shape[0]} of {n} bootstrap replicates could be refitted")
+        from cmcfit.errors import FitError
+
+        source = " + ".join(m.source for m in motions)
+        raise FitError(source, f"only {good.shape[0]} of {n} bootstrap replicates could be "
+                               "refitted")
     fe = axis_cone(good[:, 0:3], m.fe_axis, level)
     aa = axis_cone(good[:, 3:6], m.aa_axis, level)
     zh = np.where((good[:, 0:3] @ m.fe_axis)[:, None] < 0, -good[:, 0:3], good[:, 0:3])
