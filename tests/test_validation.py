@@ -52,7 +52,7 @@ def test_files(small, tmp_path):
     files = write_validation(small, tmp_path / "v", figures=True)
     names = {f.name for f in files}
     assert names == {"validation.csv", "validation_summary.csv", "validation.md",
-                     "validation_axes.png"}
+                     "validation_axes.png", "validation_axes.svg"}
     with (tmp_path / "v" / "validation_summary.csv").open() as fh:
         header = next(csv.reader(fh))
     assert tuple(header) == COLUMNS

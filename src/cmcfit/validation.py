@@ -220,7 +220,8 @@ def markdown_table(summary: Sequence[dict]) -> str:
 
 def write_validation(result: ValidationResult, outdir: str | os.PathLike, *,
                      figures: bool = True) -> list[Path]:
-    """Write validation.csv (per hand), validation_summary.csv, validation.md and the figures.
+    """Write validation.csv (per hand), validation_summary.csv, validation.md and the figure
+    (validation_axes.png and .svg).
 
     Every file is written to a temporary name first and renamed, so a failure leaves no
     half-written file.
@@ -253,5 +254,5 @@ def write_validation(result: ValidationResult, outdir: str | os.PathLike, *,
     if figures:
         from cmcfit.report.validation_figures import axis_error_figure
 
-        written.append(axis_error_figure(result.rows, out / "validation_axes.png"))
+        written.extend(axis_error_figure(result.rows, out / "validation_axes.png"))
     return written

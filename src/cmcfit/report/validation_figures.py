@@ -1,6 +1,6 @@
 """The figure of ``cmcfit validate`` (matplotlib, Agg backend, imported only when drawn).
 
-``validation_axes.png``: per error (FE axis, AA axis, d, skew, RoM FE, RoM AA, RoM PS), one
+``validation_axes.png`` and ``.svg``: per error (FE axis, AA axis, d, skew, RoM FE, RoM AA, RoM PS), one
 panel; in each, every approach at every artifact level, one point per hand, with the mean.
 """
 
@@ -23,8 +23,9 @@ _PANELS = (("fe_axis_err_deg", "FE axis error (deg)"), ("aa_axis_err_deg", "AA a
            ("rom_ps_err_deg", "RoM PS error (deg)"))
 
 
-def axis_error_figure(rows: Sequence[dict], path: str | Path) -> Path:
-    """Draw the validation errors (rows of :func:`cmcfit.validation.hand_errors`) to a PNG."""
+def axis_error_figure(rows: Sequence[dict], path: str | Path) -> list[Path]:
+    """Draw the validation errors (rows of :func:`cmcfit.validation.hand_errors`) to ``path``
+    (PNG) and the same name with ``.svg``; returns both paths."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -51,9 +52,12 @@ def axis_error_figure(rows: Sequence[dict], path: str | Path) -> Path:
     axes[-1].set_xticks(range(len(levels)), levels)
     axes[-1].set_xlabel("artifact level")
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
     out = Path(path)
-    atomic_write_bytes(out, buf.getvalue())
-    return out
+    written = []
+    for target, fmt in ((out, "png"), (out.with_suffix(".svg"), "svg")):
+        buf = io.BytesIO()
+        fig.savefig(buf, format=fmt, dpi=110)
+        atomic_write_bytes(target, buf.getvalue())
+        written.append(target)
+    plt.close(fig)
+    return written
