@@ -285,10 +285,17 @@ def cli(verbose: int) -> None:
 @click.option("--strict", is_flag=True,
               help="Exit with code 3 and write nothing (no model, no report) when the verdict "
                    "is unreliable.")
+@click.option("--bootstrap", "bootstrap_n", type=click.IntRange(min=2), default=None,
+              metavar="N", help="Moving-block bootstrap of the fit with N replicates (200 is "
+                                "a sensible value): axis cones, intervals, other-basin share.")
+@click.option("--block-s", type=click.FloatRange(min=0, min_open=True), default=1.0,
+              show_default=True, help="With --bootstrap: block length, s.")
+@_workers_option
 def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, restarts, seed,
         sigma_ps_deg, mu_d_mm, sigma_d_mm, fe_reference, aa_reference, clip_static,
         static_speed_mm_s, static_min_s, report_path, report_figures, admissible, max_range_deg,
-        singularity_margin_deg, quality_thresholds, strict) -> None:
+        singularity_margin_deg, quality_thresholds, strict, bootstrap_n, block_s,
+        workers) -> None:
     """Fit the CMC joint model of one hand from one or two calibration repetitions.
 
     The verdict on the fit (ok, warning or unreliable, with its reasons) is printed first.
@@ -356,6 +363,14 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
         click.echo("cmcfit: the fit is unreliable and --strict was given: nothing written",
                    err=True)
         sys.exit(3)
+    if bootstrap_n is not None:
+        from dataclasses import replace
+
+        from cmcfit.uncertainty import bootstrap_trials
+
+        result = replace(result, uncertainty=bootstrap_trials(
+            result, list(trials), marker_map=map_, conditioning=conditioning, n=bootstrap_n,
+            block_s=block_s, seed=seed, workers=workers))
     if output is not None:  # the model first: a report cut short leaves the model
         from cmcfit.io.results import json_bytes
         from cmcfit.outputs import write_output
@@ -371,6 +386,9 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
                                   side=result.model.side, figures=report_figures)
     for line in fit_summary_lines(result):
         click.echo(line, err=to_stdout)
+    if result.uncertainty is not None:
+        for line in result.uncertainty.summary_lines():
+            click.echo(line, err=to_stdout)
     if output is not None and not to_stdout:
         click.echo(f"  wrote {output}")
     if files is not None:
@@ -653,6 +671,35 @@ def demo(outdir, hands, samples, seed, workers, figures) -> None:
                       figures=figures, say=say)
     if result.n_failed:
         sys.exit(1)
+
+
+@cli.command()
+@click.option("--quick", is_flag=True,
+              help="3 hands per level, 1500 samples per repetition (under 2 minutes).")
+@click.option("--hands", type=click.IntRange(min=1), default=None,
+              help="Hands per level (default 12, 3 with --quick).")
+@click.option("--samples", type=click.IntRange(min=200), default=None,
+              help="Samples per repetition (default 4500, 1500 with --quick).")
+@click.option("-o", "--output", type=click.Path(path_type=Path), default=Path("cmcfit-validation"),
+              show_default=True, help="Output folder: validation.md, the CSV tables, the figure.")
+@_seed_option
+@_workers_option
+@_figures_option
+def validate(quick, hands, samples, output, seed, workers, figures) -> None:
+    """Every approach on phantom cohorts at several artifact levels, against the truth."""
+    from cmcfit.validation import markdown_table, run_validation, write_validation
+
+    if output.exists() and not output.is_dir():
+        raise click.BadParameter(f"{output} exists and is not a folder",
+                                 param_hint="'-o' / '--output'")
+    result = run_validation(hands=hands or (3 if quick else 12),
+                            n_samples=samples or (1500 if quick else 4500), seed=seed,
+                            workers=workers)
+    files = write_validation(result, output, figures=figures)
+    click.echo(markdown_table(result.summary), nl=False)
+    click.echo(f"  {len(result.rows)} fits in {result.wall_s:.1f} s (CPU {result.cpu_s:.1f} s)")
+    for f in files:
+        click.echo(f"  wrote {f}")
 
 
 def main(argv: list[str] | None = None) -> None:
