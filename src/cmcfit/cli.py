@@ -233,7 +233,9 @@ def cli(verbose: int) -> None:
 @click.option("--method", type=click.Choice(METHODS), default=METHODS[0], show_default=True,
               help="anatomy: the anatomy-based cost; constant: fixed in vitro axes (Cooney 1981, "
                    "or --constant-fe/--constant-aa); recon3/recon2: minimise the marker "
-                   "reconstruction RMS of the 3-DOF / 2-DOF model.")
+                   "reconstruction RMS of the 3-DOF / 2-DOF model; anatomy-robust: the anatomy "
+                   "cost with trimmed ranges, MAD scale of θ2, Huber locations "
+                   "(docs/robust.md).")
 @click.option("--constant-fe", type=DIRECTION, default=None,
               help="FE axis (hand TCS) of --method constant.")
 @click.option("--constant-aa", type=DIRECTION, default=None,

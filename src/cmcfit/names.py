@@ -10,9 +10,11 @@ from typing import Literal, get_args
 
 __all__ = [
     "BAD_COST",
+    "COMPILED_OBJECTIVES",
     "INFEASIBLE",
     "METHODS",
     "OBJECTIVES",
+    "PAPER_METHODS",
     "SEARCHES",
     "SIDES",
     "STUDY_METHODS",
@@ -24,16 +26,23 @@ __all__ = [
 
 #: How the axes of a hand are found (Chang & Pollard 2008, §II-E and §III): ``anatomy`` the
 #: anatomy cost; ``constant`` fixed in vitro axes; ``recon3`` / ``recon2`` the marker
-#: reconstruction RMS of the 3-DOF / 2-DOF model.
-Method = Literal["anatomy", "constant", "recon3", "recon2"]
+#: reconstruction RMS of the 3-DOF / 2-DOF model; ``anatomy-robust`` the anatomy cost with
+#: trimmed ranges, a MAD scale of θ2 and a Huber location fit (docs/robust.md).
+Method = Literal["anatomy", "constant", "recon3", "recon2", "anatomy-robust"]
 METHODS: tuple[Method, ...] = get_args(Method)
+
+#: The published approaches (Chang & Pollard 2008): what the validation cohorts run by default.
+PAPER_METHODS: tuple[Method, ...] = ("anatomy", "constant", "recon3", "recon2")
 
 #: The methods in the order a study runs and tabulates them (the constant baseline first).
 STUDY_METHODS: tuple[Method, ...] = ("constant", "anatomy", "recon3", "recon2")
 
 #: What a search minimises: every method but ``constant`` (which does not search).
-Objective = Literal["anatomy", "recon3", "recon2"]
+Objective = Literal["anatomy", "recon3", "recon2", "anatomy-robust"]
 OBJECTIVES: tuple[Objective, ...] = get_args(Objective)
+
+#: The objectives the compiled kernel evaluates (``anatomy-robust`` runs the numpy reference).
+COMPILED_OBJECTIVES: tuple[Objective, ...] = ("anatomy", "recon3", "recon2")
 
 #: The searches over the axis directions (:func:`cmcfit.fitting.search.search_axes`);
 #: ``none`` is what a ``constant`` fit records.

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cmcfit.names import METHODS
+from cmcfit.names import PAPER_METHODS as METHODS
 from cmcfit.simulate import PhantomOptions
 
 __all__ = ["COLUMNS", "LEVELS", "Level", "ValidationResult", "hand_errors", "run_validation",

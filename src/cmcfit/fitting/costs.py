@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from cmcfit.fitting.locate import Locations, locate, locate_dense
+from cmcfit.fitting.locate import Locations, locate, locate_dense, physical_sign
 from cmcfit.fitting.motion import RelativeMotion
 from cmcfit.joint import dh_rotation, joint_angles
 from cmcfit.names import Objective
@@ -37,13 +37,17 @@ __all__ = [
     "Admissible",
     "Evaluation",
     "Feasibility",
+    "RobustOptions",
     "Weights",
     "anatomy_cost",
+    "anatomy_robust_cost",
     "angle_range",
     "arc_range",
     "evaluate",
     "recon2_cost",
     "recon3_cost",
+    "robust_terms",
+    "trimmed_arc",
     "two_dof_rms",
 ]
 
@@ -369,8 +373,212 @@ def recon2_cost(
     return two_dof_rms(motion, evaluate(motion, zh, zt, weights))
 
 
+# ------------------------------------------------------------------ the robust variant
+
+
+@dataclass(frozen=True)
+class RobustOptions:
+    """Settings of the robust anatomy cost (docs/robust.md).
+
+    Parameters
+    ----------
+    trim : float
+        Fraction of the samples trimmed at each end of the θ1 and θ3 arcs and of θ2's extremes,
+        in [0, 0.25) (default 0.01: the 1st–99th percentile spread).
+    scale : {"mad", "sd"}
+        Spread of θ2 in the PS term: 1.4826 · median absolute deviation from the median (equal to
+        the SD for normal data), or the plain SD.
+    huber_k : float
+        Huber threshold of the location fit, in multiples of the median marker residual norm
+        (> 0; ``inf``: ordinary least squares).
+    iterations : int
+        IRLS iterations of the location fit after the ordinary solution (>= 0).
+    """
+
+    trim: float = 0.01
+    scale: str = "mad"
+    huber_k: float = 2.0
+    iterations: int = 3
+
+    def __post_init__(self) -> None:
+        if not (0 <= self.trim < 0.25):
+            raise ValueError(f"Expected `trim` in [0, 0.25), got {self.trim}")
+        if self.scale not in ("mad", "sd"):
+            raise ValueError(f"Expected `scale` 'mad' or 'sd', got {self.scale!r}")
+        if not self.huber_k > 0:
+            raise ValueError(f"Expected `huber_k` > 0, got {self.huber_k}")
+        if int(self.iterations) < 0:
+            raise ValueError(f"Expected `iterations` >= 0, got {self.iterations}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def trimmed_arc(a: np.ndarray, trim: float) -> float:
+    """Trimmed spread of angles on the circle, radians.
+
+    The angles are unrolled along the shortest arc that holds them all (:func:`arc_range`: from
+    the sample after the largest gap, counter-clockwise), and the spread is the distance between
+    the ``trim`` and ``1 − trim`` quantiles along that arc (linear interpolation). With
+    ``trim=0`` it is :func:`arc_range` itself.
+
+    Parameters
+    ----------
+    a : ndarray, shape (n,)
+        Angles, radians.
+    trim : float
+        Fraction trimmed at each end, in [0, 0.5).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.radians(np.r_[np.linspace(-40.0, 40.0, 99), 150.0])
+    >>> round(float(np.degrees(trimmed_arc(a, 0.0))), 6), round(float(np.degrees(
+    ...     trimmed_arc(a, 0.01))), 3)
+    (190.0, 80.292)
+    """
+    s = np.sort(np.mod(np.asarray(a, dtype=float), 2 * np.pi))
+    if s.size == 0:
+        return 0.0
+    gaps = np.diff(np.r_[s, s[0] + 2 * np.pi])
+    start = s[(int(np.argmax(gaps)) + 1) % s.size]
+    u = np.mod(s - start, 2 * np.pi)
+    if trim == 0:
+        return float(u.max())
+    lo, hi = np.quantile(u, [trim, 1 - trim])
+    return float(hi - lo)
+
+
+def _spread(t2: np.ndarray, scale: str) -> float:
+    """Spread of θ2: the SD, or 1.4826 · MAD (radians)."""
+    if scale == "sd":
+        return float(np.sqrt(np.mean((t2 - t2.mean()) ** 2)))
+    return float(1.482602218505602 * np.median(np.abs(t2 - np.median(t2))))
+
+
+def locate_huber(motion: RelativeMotion, R_h: np.ndarray, theta1: np.ndarray,
+                 opts: RobustOptions) -> Locations:
+    """Location parameters by iteratively reweighted least squares with Huber weights.
+
+    The 13 unknowns of :func:`~cmcfit.fitting.locate.locate` (``ph``, ``d``, ``q1..q3``) solve
+    the weighted normal equations (a 13 × 13 system from O(N) weighted sums); each sample-marker
+    (k, i) has weight ``min(1, c / e_ki)``, ``e_ki`` its 3-D residual norm and ``c`` =
+    ``opts.huber_k`` times the median of the norms, updated ``opts.iterations`` times from the
+    ordinary solution (weights 1).
+
+    Returns
+    -------
+    Locations
+        ``sse`` is the unweighted sum of squared residuals at the robust solution.
+    """
+    N = motion.n
+    u1 = np.stack([-np.sin(theta1), np.cos(theta1), np.zeros(N)], axis=-1)
+    b = u1 @ R_h.T  # (N, 3)
+    y = np.asarray(motion.p, dtype=float) - motion.offset  # (N, 3, 3), centred for conditioning
+    R = motion.R
+    w = np.ones((N, 3))
+    bR = np.einsum("ni,nij->nj", b, R)  # b^T Rm, (N, 3)
+    by = np.einsum("ni,nmi->nm", b, y)  # b · y_i, (N, 3)
+    Rty = np.einsum("nji,nmj->nmi", R, y)  # Rm^T y_i, (N, 3, 3)
+    x: np.ndarray = np.zeros(13)
+    res = y
+    for it in range(int(opts.iterations) + 1):
+        if it > 0:
+            e = np.linalg.norm(res, axis=2)
+            c = opts.huber_k * float(np.median(e))
+            if not (np.isfinite(c) and c > 0):
+                break
+            w = np.minimum(1.0, c / np.maximum(e, 1e-300))
+        sw = w.sum()
+        A = np.zeros((13, 13))
+        r = np.zeros(13)
+        wk = w.sum(axis=1)
+        A[:3, :3] = sw * np.eye(3)
+        A[:3, 3] = A[3, :3] = wk @ b
+        A[3, 3] = sw
+        r[:3] = np.einsum("nm,nmi->i", w, y)
+        r[3] = float(np.sum(w * by))
+        for i in range(3):
+            sl = slice(4 + 3 * i, 7 + 3 * i)
+            A[:3, sl] = np.einsum("n,nij->ij", w[:, i], R)
+            A[sl, :3] = A[:3, sl].T
+            A[3, sl] = A[sl, 3] = w[:, i] @ bR
+            A[sl, sl] = w[:, i].sum() * np.eye(3)
+            r[sl] = w[:, i] @ Rty[:, i]
+        try:
+            x = np.asarray(np.linalg.solve(A, r), dtype=float)
+        except np.linalg.LinAlgError:
+            x = np.asarray(np.linalg.lstsq(A, r, rcond=None)[0], dtype=float)
+        q = x[4:].reshape(3, 3)
+        res = x[:3] + x[3] * b[:, None, :] + np.einsum("nij,mj->nmi", R, q) - y
+    p_hc, d, q = x[:3], float(x[3]), x[4:].reshape(3, 3)
+    c = y.mean(axis=1)
+    side = physical_sign(float(np.mean(np.einsum("ni,ni->n", b, c - p_hc))))
+    return Locations(p_h=p_hc + motion.offset, d=d, q=q, sse=float(np.sum(res**2)), n=N,
+                     side_sign=side)
+
+
+def robust_terms(
+    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | None = None,
+    options: RobustOptions | None = None,
+) -> dict:
+    """Terms of the robust anatomy cost of a candidate (docs/robust.md), numpy.
+
+    The published cost with three robust parts: the θ1 and θ3 ranges are trimmed arcs
+    (:func:`trimmed_arc`), the θ2 spread is ``1.4826 · MAD`` (:class:`RobustOptions`), and d
+    comes from the Huber location fit (:func:`locate_huber`).
+
+    Returns
+    -------
+    dict
+        ``total``, ``ps``, ``rom``, ``d`` (the terms), ``d_physical`` (mm), ``fe_arc``,
+        ``aa_arc`` (trimmed, radians), ``theta2_min``, ``theta2_max`` (the ``trim`` and
+        ``1 − trim`` quantiles of θ2, radians), for the admissible set
+        (:func:`robust_violation`).
+    """
+    w = weights or Weights()
+    o = options or RobustOptions()
+    zh = np.asarray(zh, dtype=float) / np.linalg.norm(zh)
+    zt = np.asarray(zt, dtype=float) / np.linalg.norm(zt)
+    theta, R_h, _ = joint_angles(motion.R, zh, zt)
+    sigma2 = np.deg2rad(w.sigma_ps_deg)
+    t2 = theta[:, 1]
+    ps = _spread(t2, o.scale) ** 2 / (2 * sigma2**2)
+    r1 = trimmed_arc(theta[:, 0], o.trim)
+    r3 = trimmed_arc(theta[:, 2], o.trim)
+    rom = r3 / r1 if r1 > 0 else np.inf
+    plain = o.iterations == 0 or not np.isfinite(o.huber_k)
+    loc = locate(motion, R_h, theta[:, 0]) if plain else locate_huber(motion, R_h, theta[:, 0], o)
+    dterm = float((loc.d_physical - w.mu_d_mm) ** 2 / (2 * w.sigma_d_mm**2))
+    t2lo, t2hi = (np.quantile(t2, [o.trim, 1 - o.trim]) if o.trim > 0
+                  else (float(t2.min()), float(t2.max())))
+    return {"total": float(ps + rom + dterm), "ps": float(ps), "rom": float(rom), "d": dterm,
+            "d_physical": float(loc.d_physical), "fe_arc": r1, "aa_arc": r3,
+            "theta2_min": float(t2lo), "theta2_max": float(t2hi)}
+
+
+def robust_violation(terms: dict, adm: Admissible) -> float:
+    """How far the trimmed facts of :func:`robust_terms` lie outside the admissible set (radians,
+    0 inside; the sum of the excesses, as for the plain cost)."""
+    if not adm.enabled:
+        return 0.0
+    lim = np.deg2rad(adm.max_range_deg)
+    margin = np.deg2rad(adm.singularity_margin_deg)
+    return float(max(terms["fe_arc"] - lim, 0.0) + max(terms["aa_arc"] - lim, 0.0)
+                 + max(margin - terms["theta2_min"], 0.0)
+                 + max(terms["theta2_max"] - (np.pi - margin), 0.0))
+
+
+def anatomy_robust_cost(
+    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | None = None
+) -> float:
+    """The robust anatomy cost of a candidate (default :class:`RobustOptions`; no constraint)."""
+    return robust_terms(motion, zh, zt, weights)["total"]
+
+
 #: Costs by method name; each has the signature ``cost(motion, zh, zt, weights) -> float``.
 COSTS: dict[Objective, Callable[..., float]] = {
+    "anatomy-robust": anatomy_robust_cost,
     "anatomy": anatomy_cost,
     "recon3": recon3_cost,
     "recon2": recon2_cost,

@@ -9,7 +9,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from cmcfit.fitting.costs import Evaluation, Weights, evaluate
+from cmcfit.fitting.costs import Evaluation, Weights, evaluate, robust_terms
 from cmcfit.fitting.kernels import cost_terms, costs_of
 from cmcfit.fitting.locate import residuals
 from cmcfit.fitting.motion import RelativeMotion, concatenate
@@ -69,7 +69,10 @@ def repetition_seeds(seed: int, n: int) -> list[int]:
 
 def _cost_of(method: str, motion: RelativeMotion, zh, zt, w: Weights, arc: bool = True) -> float:
     """A method's cost by the kernel: the search's own numbers, and single-threaded, so the same
-    bits in any process (a threaded BLAS under the dense reference would not guarantee that)."""
+    bits in any process (a threaded BLAS under the dense reference would not guarantee that).
+    ``anatomy-robust`` has no kernel: its numpy cost (always with shortest-arc ranges)."""
+    if method == "anatomy-robust":
+        return float(robust_terms(motion, zh, zt, w)["total"])
     return float(costs_of(motion, np.concatenate([zh, zt])[None], w, method, arc=arc)[0])
 
 
@@ -152,10 +155,11 @@ def fit_hand(
     motions : list of RelativeMotion
         One or two prepared repetitions of the same hand (mirrored already for a left hand).
     side : {"right", "left"}
-    method : {"anatomy", "constant", "recon3", "recon2"}
+    method : {"anatomy", "constant", "recon3", "recon2", "anatomy-robust"}
         ``anatomy``: minimise the anatomy cost; ``constant``: no search, the axes of
         ``constant_axes``; ``recon3`` / ``recon2``: minimise the marker reconstruction RMS of the
-        3-DOF model / of the 2-DOF model (θ2 fixed to its mean). Whatever the method, the reported
+        3-DOF model / of the 2-DOF model (θ2 fixed to its mean); ``anatomy-robust``: the anatomy
+        cost with trimmed ranges, a MAD scale of θ2 and a Huber location fit (docs/robust.md). Whatever the method, the reported
         angles, RoM, locations and cost terms are those of the 3-DOF model at the axes found.
     weights : Weights, optional
     reference : AxisReference

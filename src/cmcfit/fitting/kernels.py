@@ -23,7 +23,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from cmcfit.names import BAD_COST, INFEASIBLE, OBJECTIVES
+from cmcfit.names import BAD_COST, COMPILED_OBJECTIVES, INFEASIBLE
 
 __all__ = [
     "KERNEL_FIELDS",
@@ -69,7 +69,7 @@ KERNEL_FIELDS = ("total", "ps", "rom", "d", "d_physical", "sse", "n", "sse_2dof"
 
 #: Which cost :func:`batch_costs` returns: the anatomy cost, or the reconstruction RMS (mm) of the
 #: 3-DOF model or of the 2-DOF model (θ2 fixed to its mean).
-METHOD_CODES: dict[str, int] = {name: code for code, name in enumerate(OBJECTIVES)}  # 0, 1, 2
+METHOD_CODES: dict[str, int] = {name: code for code, name in enumerate(COMPILED_OBJECTIVES)}
 
 
 @nb.njit(inline="always", **_JIT)

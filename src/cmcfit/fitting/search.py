@@ -34,7 +34,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cmcfit.errors import FitError
-from cmcfit.fitting.costs import Admissible, Feasibility, Weights
+from cmcfit.fitting.costs import (
+    Admissible,
+    Feasibility,
+    RobustOptions,
+    Weights,
+    robust_terms,
+    robust_violation,
+)
 from cmcfit.joint import rotation_with_z
 from cmcfit.names import (
     BAD_COST,
@@ -57,6 +64,7 @@ __all__ = [
     "LiteralMinimum",
     "Optimum",
     "Restart",
+    "RobustTiltObjective",
     "SearchOptions",
     "SearchResult",
     "axis_to_tilt",
@@ -492,6 +500,50 @@ def _plain_cost(motion, tilt, R_ref_h, R_ref_t, w: Weights, method: str) -> floa
     return float(costs_of(motion, axes[None], w, method)[0])
 
 
+class RobustTiltObjective:
+    """The robust anatomy cost (:func:`cmcfit.fitting.costs.robust_terms`, numpy) as a search
+    objective of the 4-D tilt, with the interface of :class:`cmcfit.fitting.kernels.TiltObjective`.
+
+    With an enabled :class:`Admissible`, a candidate whose trimmed facts (trimmed FE and AA arcs,
+    the ``trim`` quantiles of θ2) lie outside the set gets ``INFEASIBLE`` plus its violation, as
+    for the plain cost. There is no literal problem for this cost: ``best_literal_tilt`` and
+    ``last_literal`` stay None.
+    """
+
+    def __init__(self, motion, R_ref_h, R_ref_t, weights, admissible=None,
+                 options: RobustOptions | None = None) -> None:
+        self.motion = motion
+        self.R_ref_h = np.asarray(R_ref_h, dtype=float)
+        self.R_ref_t = np.asarray(R_ref_t, dtype=float)
+        self.weights = weights
+        self.admissible = admissible or Admissible(enabled=False)
+        self.options = options or RobustOptions()
+        self.n_evals = 0
+        self.best_literal = np.inf
+        self.best_literal_tilt: np.ndarray | None = None
+        self.last_literal: np.ndarray | None = None
+
+    def _one(self, tilt: np.ndarray) -> float:
+        zh = tilt_to_axis(tilt[:2], self.R_ref_h)
+        zt = tilt_to_axis(tilt[2:], self.R_ref_t)
+        try:
+            t = robust_terms(self.motion, zh, zt, self.weights, self.options)
+        except (FloatingPointError, np.linalg.LinAlgError, ValueError):
+            return BAD_COST
+        v = robust_violation(t, self.admissible)
+        if v > 0:
+            return INFEASIBLE + v
+        return float(t["total"]) if np.isfinite(t["total"]) else BAD_COST
+
+    def batch(self, tilts: np.ndarray) -> np.ndarray:
+        tilts = np.asarray(tilts, dtype=float).reshape(-1, 4)
+        self.n_evals += tilts.shape[0]
+        return np.array([self._one(t) for t in tilts])
+
+    def __call__(self, tilt: np.ndarray) -> float:
+        return float(self.batch(tilt)[0])
+
+
 @dataclass(frozen=True)
 class SearchOptions:
     """How the axis directions are searched: the one record of it, run and written as is.
@@ -614,8 +666,9 @@ def search_axes(
     ----------
     motion : RelativeMotion
         Prepared data.
-    method : {"anatomy", "recon3", "recon2"}
-        Cost name, a key of :data:`cmcfit.fitting.costs.COSTS`.
+    method : {"anatomy", "recon3", "recon2", "anatomy-robust"}
+        Cost name, a key of :data:`cmcfit.fitting.costs.COSTS`. ``anatomy-robust`` runs the numpy
+        reference (:class:`RobustTiltObjective`, docs/robust.md) and has no literal minimum.
     weights : Weights, optional
         Anatomy cost weights.
     reference : AxisReference
@@ -657,7 +710,14 @@ def search_axes(
     t0 = time.perf_counter()
     R_ref_h = rotation_with_z(reference.fe_hand)
     R_ref_t = rotation_with_z(reference.aa_thumb)
-    f = TiltObjective(motion, R_ref_h, R_ref_t, w, method, adm)
+    robust = method == "anatomy-robust"
+
+    def objective(m: RelativeMotion) -> Any:
+        if robust:
+            return RobustTiltObjective(m, R_ref_h, R_ref_t, w, adm)
+        return TiltObjective(m, R_ref_h, R_ref_t, w, method, adm)
+
+    f = objective(motion)
     rng = np.random.default_rng(seed)
     n_coarse = 0
     coarse = None
@@ -666,8 +726,7 @@ def search_axes(
         runs = _paper_search(f, rng, restarts=opts.restarts, tol_x=opts.tol_x, tol_f=opts.tol_f,
                              max_evals=opts.max_evals)
     else:
-        coarse = TiltObjective(motion.subsample(opts.coarse_samples), R_ref_h, R_ref_t, w, method,
-                               adm)
+        coarse = objective(motion.subsample(opts.coarse_samples))
         runs, pairs = _global_search(f, coarse, rng, R_ref_h, R_ref_t, grid=opts.grid_per_axis,
                                      polish=opts.polish, tol_x=opts.tol_x, tol_f=opts.tol_f,
                                      max_evals=opts.max_evals)
@@ -679,7 +738,11 @@ def search_axes(
     literal = None
     t_lit = 0.0
     cost = best.cost
-    if adm.enabled:
+    if adm.enabled and robust and best.cost >= INFEASIBLE:
+        log.warning("%s: no admissible axes found for the robust cost; the answer is the least "
+                    "inadmissible candidate", motion.source)
+        cost = f.__class__(motion, R_ref_h, R_ref_t, w, Admissible(enabled=False))(best.tilt)
+    elif adm.enabled and not robust:
         t1 = time.perf_counter()
         inadmissible = best.cost >= INFEASIBLE
         if inadmissible:
