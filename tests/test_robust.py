@@ -182,3 +182,9 @@ def test_cli_method_anatomy_robust(phantom_dir, tmp_path):
                           hand["trials"]), "--method", "anatomy-robustish"],
                          capture_output=True, text=True, timeout=600, check=False)
     assert bad.returncode == 2 and "anatomy-robust" in bad.stderr
+    boot = subprocess.run([sys.executable, "-m", "cmcfit", "fit", *(out / t for t in
+                           hand["trials"]), "--map", out / "protocol_right.toml", "--method",
+                           "anatomy-robust", "--bootstrap", "10", "-o", tmp_path / "b.json"],
+                          capture_output=True, text=True, timeout=600, check=False)
+    assert boot.returncode == 2 and "--bootstrap does not run" in boot.stderr
+    assert "Traceback" not in boot.stderr and not (tmp_path / "b.json").exists()

@@ -311,6 +311,9 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
 
     if len(trials) > 2:
         raise click.UsageError(f"expected one or two repetitions, got {len(trials)}")
+    if method == "anatomy-robust" and bootstrap_n is not None:
+        raise click.UsageError("--bootstrap does not run with --method anatomy-robust (its cost "
+                               "has no compiled kernel yet; docs/robust.md)")
     weights = _build(Weights, {"sigma_ps_deg": "--sigma-ps-deg", "mu_d_mm": "--mu-d-mm",
                                "sigma_d_mm": "--sigma-d-mm"},
                      sigma_ps_deg=sigma_ps_deg, mu_d_mm=mu_d_mm, sigma_d_mm=sigma_d_mm)

@@ -66,6 +66,7 @@ METHOD_COLORS = {
     "anatomy": "#1f77b4",
     "recon3": "#d62728",
     "recon2": "#ff7f0e",
+    "anatomy-robust": "#9467bd",
     "truth": "#2ca02c",
 }
 
