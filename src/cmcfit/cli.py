@@ -233,7 +233,9 @@ def cli(verbose: int) -> None:
 @click.option("--method", type=click.Choice(METHODS), default=METHODS[0], show_default=True,
               help="anatomy: the anatomy-based cost; constant: fixed in vitro axes (Cooney 1981, "
                    "or --constant-fe/--constant-aa); recon3/recon2: minimise the marker "
-                   "reconstruction RMS of the 3-DOF / 2-DOF model.")
+                   "reconstruction RMS of the 3-DOF / 2-DOF model; anatomy-robust: the anatomy "
+                   "cost with trimmed ranges, MAD scale of θ2, Huber locations "
+                   "(docs/robust.md).")
 @click.option("--constant-fe", type=DIRECTION, default=None,
               help="FE axis (hand TCS) of --method constant.")
 @click.option("--constant-aa", type=DIRECTION, default=None,
@@ -309,6 +311,9 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
 
     if len(trials) > 2:
         raise click.UsageError(f"expected one or two repetitions, got {len(trials)}")
+    if method == "anatomy-robust" and bootstrap_n is not None:
+        raise click.UsageError("--bootstrap does not run with --method anatomy-robust (its cost "
+                               "has no compiled kernel yet; docs/robust.md)")
     weights = _build(Weights, {"sigma_ps_deg": "--sigma-ps-deg", "mu_d_mm": "--mu-d-mm",
                                "sigma_d_mm": "--sigma-d-mm"},
                      sigma_ps_deg=sigma_ps_deg, mu_d_mm=mu_d_mm, sigma_d_mm=sigma_d_mm)
