@@ -512,10 +512,10 @@ def summary_markdown(result: SensitivityResult, ranges: Ranges, seed: int, start
     hands = sorted({(r["subject"], r["side"]) for r in rows})
     lines = [f"# Sensitivity to the weights: {len(hands)} hands x {len(result.weights)} draws",
              "",
-             f"Latin hypercube, seed {seed}: sigma_ps_deg {ranges.sigma_ps_deg[0]:g}-"
+             (f"Latin hypercube, seed {seed}: sigma_ps_deg {ranges.sigma_ps_deg[0]:g}-"
              f"{ranges.sigma_ps_deg[1]:g}, mu_d_mm {ranges.mu_d_mm[0]:g}-"
              f"{ranges.mu_d_mm[1]:g}, sigma_d_mm {ranges.sigma_d_mm[0]:g}-"
-             f"{ranges.sigma_d_mm[1]:g}; {start} start; {len(rows)} refits.", "",
+             f"{ranges.sigma_d_mm[1]:g}; {start} start; {len(rows)} refits."), "",
              "Spearman rank correlation of each output with each weight (all hands and draws):",
              "", "| output | " + " | ".join(WEIGHTS) + " | median | 5-95 % |",
              "|---|" + "---|" * (len(WEIGHTS) + 2)]
