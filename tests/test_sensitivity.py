@@ -109,6 +109,9 @@ def test_binned_dependence_means_per_equal_count_bin():
     b = binned_dependence(x, 2 * x, bins=4)
     np.testing.assert_allclose(b[:, 0], [2, 7, 12, 17])
     np.testing.assert_allclose(b[:, 1], [4, 14, 24, 34])
+    # two hands per draw: both rows of a draw fall in its bin
+    b = binned_dependence(np.repeat(x, 2), np.tile([0.0, 1.0], 20), bins=4)
+    np.testing.assert_allclose(b[:, 1], 0.5)
 
 
 # ------------------------------------------------------------------------------- the refits

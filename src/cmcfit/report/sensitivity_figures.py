@@ -3,7 +3,7 @@ only when drawn).
 
 ``report/sensitivity_pdp.png``: one row per output (FE and AA axis angle from the nominal fit,
 d, skew, the three RoMs), one column per weight (σ2, µd, σd). Each panel is the partial
-dependence of the output on that weight: the draws binned by the weight (ten equal-count bins),
+dependence of the output on that weight: the draws binned by the weight (ten bins of as many draws each),
 and in each bin the mean over the hands and over the other weights' draws (a Latin hypercube
 draws the weights independently, so this is the average over the others), with the 10th–90th
 percentile band of the hands' values.
@@ -31,16 +31,21 @@ _BINS = 10
 
 
 def binned_dependence(x: np.ndarray, y: np.ndarray, bins: int = _BINS) -> np.ndarray:
-    """Equal-count bins of ``x``: rows (bin centre, mean, 10th, 90th percentile of ``y``).
+    """Equal-count bins of the distinct values of ``x`` (the draws; the hands of one draw share
+    its value and so its bin): rows (bin centre, mean, 10th, 90th percentile of ``y``).
 
     Returns
     -------
     ndarray, shape (n_bins, 4)
     """
-    order = np.argsort(x, kind="stable")
-    parts = [p for p in np.array_split(order, min(bins, max(len(x), 1))) if p.size]
-    return np.array([[x[p].mean(), y[p].mean(), *np.quantile(y[p], [0.1, 0.9])]
-                     for p in parts])
+    values = np.unique(x)
+    out = []
+    for part in np.array_split(values, min(bins, max(values.size, 1))):
+        if part.size == 0:
+            continue
+        sel = (x >= part[0]) & (x <= part[-1])
+        out.append([part.mean(), y[sel].mean(), *np.quantile(y[sel], [0.1, 0.9])])
+    return np.array(out)
 
 
 def partial_dependence_figure(rows: Sequence[dict], path: str | Path) -> Path:
