@@ -33,7 +33,7 @@ import logging
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -368,8 +368,6 @@ def run_sensitivity(
     for t in tasks_of(manifest):
         if (t.subject, t.side) not in seen:
             seen.add((t.subject, t.side))
-            from dataclasses import replace
-
             tasks.append(replace(t, method="anatomy",
                                  seed=_anatomy_seed(manifest, t.subject, t.side)))
     result = SensitivityResult(outdir=out, weights=weights)
