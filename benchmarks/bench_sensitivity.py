@@ -53,6 +53,8 @@ def main() -> None:
           f"wall {r.wall_s:.1f} s, CPU {r.cpu_s:.1f} s")
 
     # warm against cold on a few hands and draws (the cold run is the whole search per draw)
+    if a.check_hands < 1 or a.check_draws < 1:
+        return
     sub = replace(manifest, hands=manifest.hands[:a.check_hands])
     w = run_sensitivity(sub, root / "check-warm", draws=a.check_draws, workers=a.workers)
     t0 = time.perf_counter()
