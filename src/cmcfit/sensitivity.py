@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from cmcfit.errors import CmcfitError, InputError
+from cmcfit.executors import cpu_time_s
 
 __all__ = [
     "OUTPUTS",
@@ -282,20 +283,11 @@ def _fingerprint(task: Any, w: Sequence[float], start: str) -> str:
 
 
 def _read_done(path: Path, fingerprint: str) -> dict | None:
-    if not path.is_file():
-        return None
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    if isinstance(data, dict) and data.get("fingerprint") == fingerprint:
-        return data
-    return None
+    """A result written by an earlier run with this fingerprint, or None (recompute it)."""
+    from cmcfit.study import read_json_dict
 
-
-def _cpu_s() -> float:
-    t = os.times()
-    return t.user + t.system + t.children_user + t.children_system
+    data = read_json_dict(path)
+    return data if data is not None and data.get("fingerprint") == fingerprint else None
 
 
 def run_sensitivity(
@@ -351,7 +343,7 @@ def run_sensitivity(
         raise ValueError(f"Expected `draws` >= 2, got {draws}")
     if start not in ("warm", "cold"):
         raise ValueError(f"Expected `start` 'warm' or 'cold', got {start!r}")
-    t0, c0 = time.perf_counter(), _cpu_s()
+    t0, c0 = time.perf_counter(), cpu_time_s()
     out = Path(outdir)
     _check_trials(manifest)
     if out.exists() and not out.is_dir():
@@ -429,7 +421,7 @@ def run_sensitivity(
                 on_done(n_done, total)
     result.rows = _collect(out, tasks, weights, start)
     result.wall_s = time.perf_counter() - t0
-    result.cpu_s = _cpu_s() - c0
+    result.cpu_s = cpu_time_s() - c0
     log.info("sensitivity: %d refits (%d reused) in %.1f s", result.refitted, result.skipped,
              result.wall_s)
     return result

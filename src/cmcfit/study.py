@@ -247,15 +247,22 @@ def _model_path(outdir: Path, task: Task) -> Path:
     return outdir / "models" / f"{task.name}.json"
 
 
-def _done_model(path: Path, task: Task) -> dict | None:
-    """The model file of a finished task, or None if it is missing, unreadable or stale."""
+def read_json_dict(path: Path) -> dict | None:
+    """A JSON object written by an earlier run, or None if it is missing or unreadable (a
+    result to recompute, not an error)."""
     if not path.is_file():
         return None
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    if isinstance(data, dict) and data.get("study", {}).get("fingerprint") == task.fingerprint():
+    return data if isinstance(data, dict) else None
+
+
+def _done_model(path: Path, task: Task) -> dict | None:
+    """The model file of a finished task, or None if it is missing, unreadable or stale."""
+    data = read_json_dict(path)
+    if data is not None and data.get("study", {}).get("fingerprint") == task.fingerprint():
         return data
     return None
 

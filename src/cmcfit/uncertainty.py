@@ -31,6 +31,8 @@ from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 
+from cmcfit.executors import map_jobs
+
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.fitting.motion import RelativeMotion
     from cmcfit.model import FitResult
@@ -468,13 +470,7 @@ def bootstrap(
     jobs = [_Job(tuple(motions), tuple(int(k) for k in block_samples), int(seed), c,
                  m.method, result.weights, result.reference, opts, constant, tuple(starts),
                  start) for c in chunks]
-    if executor is not None:
-        rows = list(executor.map(_run_chunk, jobs))
-    elif workers == 1:
-        rows = [_run_chunk(j) for j in jobs]
-    else:
-        with cf.ProcessPoolExecutor(max_workers=workers) as ex:
-            rows = list(ex.map(_run_chunk, jobs))
+    rows = map_jobs(_run_chunk, jobs, executor=executor, workers=workers)
     table = np.vstack(rows)
     ok = table[:, 11] == 1.0
     good = table[ok]

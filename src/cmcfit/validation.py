@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cmcfit.executors import cpu_time_s, map_jobs
 from cmcfit.names import PAPER_METHODS as METHODS
 from cmcfit.simulate import PhantomOptions
 
@@ -183,26 +184,14 @@ def run_validation(*, hands: int = 12, n_samples: int = 4500, seed: int = 0,
     executor : concurrent.futures.Executor, optional
         Where the hands run instead of the default pool.
     """
-    t0, c0 = time.perf_counter(), _cpu()
+    t0, c0 = time.perf_counter(), cpu_time_s()
     tasks = [(lv, i, int(seed), int(n_samples), tuple(methods)) for lv in levels
              for i in range(hands)]
-    if executor is not None:
-        parts = list(executor.map(_task, tasks))
-    elif workers == 1:
-        parts = [_task(t) for t in tasks]
-    else:
-        with cf.ProcessPoolExecutor(max_workers=workers) as ex:
-            parts = list(ex.map(_task, tasks))
+    parts = map_jobs(_task, tasks, executor=executor, workers=workers)
     rows = tuple(r for p in parts for r in p)
     return ValidationResult(rows=rows, summary=tuple(summary_rows(rows)), hands=hands,
                             n_samples=n_samples, seed=seed, levels=tuple(levels),
-                            wall_s=time.perf_counter() - t0, cpu_s=_cpu() - c0)
-
-
-def _cpu() -> float:
-    """CPU time of this process and its finished children, s."""
-    t = os.times()
-    return t.user + t.system + t.children_user + t.children_system
+                            wall_s=time.perf_counter() - t0, cpu_s=cpu_time_s() - c0)
 
 
 def _fmt(v) -> str:
