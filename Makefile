@@ -5,19 +5,27 @@ VENV      ?= .venv
 BIN       := $(VENV)/bin
 DEMO_ARGS ?=
 
-.PHONY: demo test lint venv clean
+.PHONY: demo test lint venv warmup clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
+# Each set-up ends with `cmcfit warmup`: the kernels are compiled here (about half a minute,
+# once per cmcfit version and kernel source), not silently in the first fit.
 $(VENV)/.installed: $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e .
+	$(BIN)/cmcfit warmup
 	touch $@
 
 $(VENV)/.installed-test: $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[test]"
+	$(BIN)/cmcfit warmup
 	touch $@
+
+# Compile the kernels again (after editing src/cmcfit/fitting/kernels.py, say)
+warmup: $(VENV)/.installed
+	$(BIN)/cmcfit warmup
 
 venv: $(VENV)/.installed
 

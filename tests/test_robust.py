@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from cmcfit.fitting import kernels
 from cmcfit.fitting.costs import (
     COSTS,
     Admissible,
@@ -184,7 +185,71 @@ def test_cli_method_anatomy_robust(phantom_dir, tmp_path):
     assert bad.returncode == 2 and "anatomy-robust" in bad.stderr
     boot = subprocess.run([sys.executable, "-m", "cmcfit", "fit", *(out / t for t in
                            hand["trials"]), "--map", out / "protocol_right.toml", "--method",
-                           "anatomy-robust", "--bootstrap", "10", "-o", tmp_path / "b.json"],
+                           "anatomy-robust", "--search", "paper", "--restarts", "1",
+                           "--bootstrap", "4", "-o", tmp_path / "b.json"],
                           capture_output=True, text=True, timeout=600, check=False)
-    assert boot.returncode == 2 and "--bootstrap does not run" in boot.stderr
-    assert "Traceback" not in boot.stderr and not (tmp_path / "b.json").exists()
+    assert boot.returncode == 0, boot.stderr
+    assert json.loads((tmp_path / "b.json").read_text())["method"] == "anatomy-robust"
+
+
+# ------------------------------------------------------------------ the compiled robust cost
+
+
+@pytest.mark.parametrize("options", [RobustOptions(), PLAIN, RobustOptions(trim=0.05, iterations=1),
+                                     RobustOptions(scale="sd", huber_k=1.5)],
+                         ids=["default", "plain", "trim5", "sd"])
+@pytest.mark.parametrize("spiked", [False, True], ids=["clean", "spiked"])
+def test_the_kernel_equals_the_numpy_reference(phantom, options, spiked):
+    """Every term and admissible fact of the robust cost, kernel against numpy, to 1e-9."""
+    hand, markers = phantom
+    m = relative_motion(_spiked(markers) if spiked else markers)
+    rng = np.random.default_rng(3)
+    axes = [(hand.model.fe_axis, hand.model.aa_axis)] + [
+        (rng.normal(size=3), rng.normal(size=3)) for _ in range(25)]
+    for zh, zt in axes:
+        ref = robust_terms(m, zh, zt, None, options)
+        got = kernels.robust_cost_terms(m, zh, zt, None, options)
+        assert got.keys() == ref.keys()
+        for k, v in ref.items():
+            assert got[k] == pytest.approx(v, rel=1e-9, abs=1e-9), k
+
+
+def test_the_compiled_objective_equals_the_numpy_objective(phantom):
+    hand, markers = phantom
+    m = relative_motion(_spiked(markers))
+    R_h, R_t = rotation_with_z(hand.model.fe_axis), rotation_with_z(hand.model.aa_axis)
+    tilts = np.random.default_rng(4).uniform(-1.2, 1.2, (40, 4))
+    for adm in (Admissible(), Admissible(max_range_deg=60.0), Admissible(enabled=False)):
+        fast = RobustTiltObjective(m, R_h, R_t, None, adm)
+        ref = RobustTiltObjective(m, R_h, R_t, None, adm, compiled=False)
+        np.testing.assert_allclose(fast.batch(tilts), ref.batch(tilts), rtol=1e-9, atol=1e-9)
+        assert fast.n_evals == ref.n_evals == 40
+
+
+@pytest.mark.parametrize("n, spread_deg", [(500, 350.0), (500, 359.5), (7, 40.0), (1, 0.0),
+                                           (400, 120.0)])
+def test_the_kernel_trimmed_arc_equals_the_reference(n, spread_deg):
+    """Both ways of finding the largest gap: from the half-bins (a gap above 2.5°) and from the
+    sorted samples (none that wide)."""
+    rng = np.random.default_rng(n)
+    a = np.radians(rng.uniform(-spread_deg / 2, spread_deg / 2, n) + 70.0)
+    a = np.arctan2(np.sin(a), np.cos(a))
+    counts1 = np.empty(72, dtype=np.int64)
+    counts3 = np.empty(72, dtype=np.int64)
+    bins = np.empty((4, 144))
+    kernels._histograms(a, a, counts1, bins[0], bins[1], counts3, bins[2], bins[3])
+    for trim in (0.0, 0.01, 0.1):
+        got = kernels._trimmed_arc_kernel(a, bins[0], bins[1], np.empty(n), np.empty(n), trim,
+                                          1 - trim)
+        assert got == pytest.approx(trimmed_arc(a, trim), rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 10, 1001, 4000])
+def test_order_statistics_equal_numpy(n):
+    rng = np.random.default_rng(n)
+    for x in (rng.normal(size=n), np.round(rng.normal(size=n), 1), np.full(n, 2.5),
+              np.r_[rng.normal(size=n - 1), 1e6] if n > 1 else np.ones(1)):
+        buf = np.empty(n)
+        assert kernels._median(x, n, buf) == np.median(x)
+        lo, hi = kernels._quantiles(x, n, 0.01, 0.99, buf)
+        assert (lo, hi) == pytest.approx(tuple(np.quantile(x, [0.01, 0.99])), rel=1e-15)

@@ -35,6 +35,11 @@ class _DeferredHandler(logging.Handler):
         self.records: list[logging.LogRecord] = []
 
     def emit(self, record: logging.LogRecord) -> None:
+        if getattr(record, "cmcfit_now", False):  # progress that cannot wait (kernel compile)
+            target = logging.StreamHandler(sys.stderr)
+            target.setFormatter(logging.Formatter(_FORMAT))
+            target.handle(record)
+            return
         self.records.append(record)
 
     def finish(self, show: bool) -> None:
@@ -311,9 +316,6 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
 
     if len(trials) > 2:
         raise click.UsageError(f"expected one or two repetitions, got {len(trials)}")
-    if method == "anatomy-robust" and bootstrap_n is not None:
-        raise click.UsageError("--bootstrap does not run with --method anatomy-robust (its cost "
-                               "has no compiled kernel yet; docs/robust.md)")
     weights = _build(Weights, {"sigma_ps_deg": "--sigma-ps-deg", "mu_d_mm": "--mu-d-mm",
                                "sigma_d_mm": "--sigma-d-mm"},
                      sigma_ps_deg=sigma_ps_deg, mu_d_mm=mu_d_mm, sigma_d_mm=sigma_d_mm)
@@ -767,6 +769,16 @@ def sensitivity(manifest, draws, output, sigma_ps, mu_d, sigma_d, start, seed, w
         click.echo(f"  wrote {f}")
     if result.failures:
         sys.exit(1)
+
+
+@cli.command()
+def warmup() -> None:
+    """Compile the kernels into the cache (once per installation; a later run only loads them)."""
+    from cmcfit.fitting.warmup import warmup as run_warmup
+
+    report = run_warmup()
+    what = "loaded" if report.was_warm else "compiled"
+    click.echo(f"kernels {what} in {report.seconds:.1f} s ({report.cache_dir})")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -41,7 +41,8 @@ STUDY_METHODS: tuple[Method, ...] = ("constant", "anatomy", "recon3", "recon2")
 Objective = Literal["anatomy", "recon3", "recon2", "anatomy-robust"]
 OBJECTIVES: tuple[Objective, ...] = get_args(Objective)
 
-#: The objectives the compiled kernel evaluates (``anatomy-robust`` runs the numpy reference).
+#: The objectives the compiled anatomy kernel evaluates (``anatomy-robust`` has its own,
+#: :class:`cmcfit.fitting.kernels.RobustTiltKernel`).
 COMPILED_OBJECTIVES: tuple[Objective, ...] = ("anatomy", "recon3", "recon2")
 
 #: The searches over the axis directions (:func:`cmcfit.fitting.search.search_axes`);

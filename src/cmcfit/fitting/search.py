@@ -501,8 +501,12 @@ def _plain_cost(motion, tilt, R_ref_h, R_ref_t, w: Weights, method: str) -> floa
 
 
 class RobustTiltObjective:
-    """The robust anatomy cost (:func:`cmcfit.fitting.costs.robust_terms`, numpy) as a search
-    objective of the 4-D tilt, with the interface of :class:`cmcfit.fitting.kernels.TiltObjective`.
+    """The robust anatomy cost (docs/robust.md) as a search objective of the 4-D tilt, with the
+    interface of :class:`cmcfit.fitting.kernels.TiltObjective`.
+
+    By default the compiled kernel (:class:`cmcfit.fitting.kernels.RobustTiltKernel`) evaluates
+    it; ``compiled=False`` runs the numpy reference (:func:`cmcfit.fitting.costs.robust_terms`),
+    which it equals to 1e-9 (tests/test_robust.py).
 
     With an enabled :class:`Admissible`, a candidate whose trimmed facts (trimmed FE and AA arcs,
     the ``trim`` quantiles of θ2) lie outside the set gets ``INFEASIBLE`` plus its violation, as
@@ -511,7 +515,7 @@ class RobustTiltObjective:
     """
 
     def __init__(self, motion, R_ref_h, R_ref_t, weights, admissible=None,
-                 options: RobustOptions | None = None) -> None:
+                 options: RobustOptions | None = None, *, compiled: bool = True) -> None:
         self.motion = motion
         self.R_ref_h = np.asarray(R_ref_h, dtype=float)
         self.R_ref_t = np.asarray(R_ref_t, dtype=float)
@@ -522,6 +526,12 @@ class RobustTiltObjective:
         self.best_literal = np.inf
         self.best_literal_tilt: np.ndarray | None = None
         self.last_literal: np.ndarray | None = None
+        self._kernel = None
+        if compiled:
+            from cmcfit.fitting.kernels import RobustTiltKernel
+
+            self._kernel = RobustTiltKernel(motion, self.R_ref_h, self.R_ref_t, weights,
+                                            self.admissible, self.options)
 
     def _one(self, tilt: np.ndarray) -> float:
         zh = tilt_to_axis(tilt[:2], self.R_ref_h)
@@ -538,6 +548,8 @@ class RobustTiltObjective:
     def batch(self, tilts: np.ndarray) -> np.ndarray:
         tilts = np.asarray(tilts, dtype=float).reshape(-1, 4)
         self.n_evals += tilts.shape[0]
+        if self._kernel is not None:
+            return self._kernel.batch(tilts)
         return np.array([self._one(t) for t in tilts])
 
     def __call__(self, tilt: np.ndarray) -> float:
@@ -667,8 +679,9 @@ def search_axes(
     motion : RelativeMotion
         Prepared data.
     method : {"anatomy", "recon3", "recon2", "anatomy-robust"}
-        Cost name, a key of :data:`cmcfit.fitting.costs.COSTS`. ``anatomy-robust`` runs the numpy
-        reference (:class:`RobustTiltObjective`, docs/robust.md) and has no literal minimum.
+        Cost name, a key of :data:`cmcfit.fitting.costs.COSTS`. ``anatomy-robust`` runs its
+        compiled kernel (:class:`RobustTiltObjective`, docs/robust.md) and has no literal
+        minimum.
     weights : Weights, optional
         Anatomy cost weights.
     reference : AxisReference

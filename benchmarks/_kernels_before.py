@@ -1,0 +1,793 @@
+"""A copy of the kernels as they were before the fused histogram pass (the benchmarks' baseline:
+benchmarks/bench_kernels.py times it against cmcfit.fitting.kernels in the same process).
+
+The compiled hot loop: the cost of candidate axis pairs, one at a time or in batches.
+
+Everything a search evaluates thousands of times lives here, compiled with numba (cached on disk,
+so a command pays the compile time once per installation). The plain numpy implementation in
+:mod:`cmcfit.fitting.costs` is the reference these kernels are tested against (to 1e-9).
+
+Per sample the kernel needs five dot products of ``Rm(k)`` with the candidate frames and three
+arctangents — written out here as a branch-free Cephes-style ``atan2`` so that the loop
+vectorises — then O(N) sums: the 5° histograms of θ1 and θ3 (with the extremes of each 2.5°
+half-bin, from which both the mode-centred ranges and the shortest arcs follow exactly), the mean,
+variance and extremes of θ2, and the u1-weighted sums of the location least squares, reduced to a
+4 × 4 solve.
+
+The data are laid out structure-of-arrays: ``Rs`` is ``Rm`` as (9, N) with row ``3 i + j`` holding
+``Rm[:, i, j]``; ``Ps`` is the centred ``Σ_i pmi(k)`` as (3, N).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numba as nb
+import numpy as np
+
+from cmcfit.names import BAD_COST, COMPILED_OBJECTIVES, INFEASIBLE
+
+__all__ = [
+    "KERNEL_FIELDS",
+    "METHOD_CODES",
+    "atan2_fast",
+    "batch_costs",
+    "candidate_cost",
+    "frame_from_z",
+]
+
+_FM = {"reassoc", "contract", "nsz"}
+_JIT: dict[str, Any] = {"cache": True, "fastmath": _FM, "error_model": "numpy", "nogil": True}
+#: The 2-DOF pass without ``reassoc``: with both ``reassoc`` and ``contract``, LLVM fused its
+#: sums differently when the kernel was compiled in the process and when it was loaded from
+#: numba's on-disk cache (the last bits of ``sse_2dof``, and so the recon2 search path, differed
+#: between a cold and a warm cache: tests/test_kernels.py checks they agree).
+_JIT_2DOF: dict[str, Any] = {**_JIT, "fastmath": {"contract", "nsz"}}
+
+# Cephes atan rational approximation on [−0.66, 0.66] (relative error ~1e-16)
+_P0 = -8.750608600031904122785e-1
+_P1 = -1.615753718733365076637e1
+_P2 = -7.500855792314704667340e1
+_P3 = -1.228866684490136173410e2
+_P4 = -6.485021904942025371773e1
+_Q0 = 2.485846490142306297962e1
+_Q1 = 1.650270098316988542046e2
+_Q2 = 4.328810604912902668951e2
+_Q3 = 4.853903996359136964868e2
+_Q4 = 1.945506571482613964425e2
+_MOREBITS = 6.123233995736765886130e-17
+_PIO4 = math.pi / 4
+_PIO2 = math.pi / 2
+_PI = math.pi
+_TWO_PI = 2 * math.pi
+_BIN = math.radians(5.0)
+_HALF = _BIN / 2
+_NBINS = 72
+
+#: Names of the values :func:`candidate_cost` returns, in order.
+KERNEL_FIELDS = ("total", "ps", "rom", "d", "d_physical", "sse", "n", "sse_2dof", "total_literal",
+                 "fe_arc", "aa_arc", "fe_mode_range", "aa_mode_range", "t2_min", "t2_max")
+
+
+#: Which cost :func:`batch_costs` returns: the anatomy cost, or the reconstruction RMS (mm) of the
+#: 3-DOF model or of the 2-DOF model (θ2 fixed to its mean).
+METHOD_CODES: dict[str, int] = {name: code for code, name in enumerate(COMPILED_OBJECTIVES)}
+
+
+@nb.njit(inline="always", **_JIT)
+def atan2_fast(y: float, x: float) -> float:
+    """atan2(y, x) in (−π, π], accurate to a few ulp, without branches (vectorisable)."""
+    ax = abs(x)
+    ay = abs(y)
+    mx = max(ax, ay)
+    mn = min(ax, ay)
+    t = mn / mx if mx > 0 else 0.0
+    big = t > 0.66
+    u = (t - 1.0) / (t + 1.0) if big else t
+    z = u * u
+    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
+    q = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
+    a = u * (z * p / q) + u
+    a = a + (_PIO4 + 0.5 * _MOREBITS) if big else a
+    a = (_PIO2 - a) + _MOREBITS if ay > ax else a
+    a = (_PI - a) + 2 * _MOREBITS if x < 0 else a
+    return -a if y < 0 else a
+
+
+@nb.njit(inline="always", **_JIT)
+def _wrap(a: float) -> float:
+    """Wrap a difference of two angles of (−π, π] (so a ∈ (−2π, 2π)) to (−π, π]."""
+    a = a - _TWO_PI if a > _PI else a
+    return a + _TWO_PI if a <= -_PI else a
+
+
+@nb.njit(**_JIT)
+def frame_from_z(z: np.ndarray) -> np.ndarray:
+    """Same as :func:`cmcfit.joint.rotation_with_z`: a rotation (3, 3) with third column z."""
+    n = math.sqrt(z[0] * z[0] + z[1] * z[1] + z[2] * z[2])
+    z0, z1, z2 = z[0] / n, z[1] / n, z[2] / n
+    if abs(z0) < 0.9:
+        h0, h1, h2 = 1.0, 0.0, 0.0
+    else:
+        h0, h1, h2 = 0.0, 1.0, 0.0
+    dot = h0 * z0 + h1 * z1 + h2 * z2
+    x0, x1, x2 = h0 - z0 * dot, h1 - z1 * dot, h2 - z2 * dot
+    nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
+    y0 = z1 * x2 - z2 * x1
+    y1 = z2 * x0 - z0 * x2
+    y2 = z0 * x1 - z1 * x0
+    out = np.empty((3, 3))
+    out[0, 0], out[1, 0], out[2, 0] = x0, x1, x2
+    out[0, 1], out[1, 1], out[2, 1] = y0, y1, y2
+    out[0, 2], out[1, 2], out[2, 2] = z0, z1, z2
+    return out
+
+
+@nb.njit(**_JIT)
+def _angles(Rs, C, t1, t2, t3, s1, c1):
+    """Per-sample angles and sin/cos of θ1 (a vectorised loop).
+
+    The coefficients are copied to locals first: read from ``C`` inside the loop, they could alias
+    the outputs, and the loop would neither hoist them nor vectorise.
+    """
+    N = Rs.shape[1]
+    c00, c01, c02, c03, c04, c05, c06, c07, c08 = (C[0, 0], C[0, 1], C[0, 2], C[0, 3], C[0, 4], C[0, 5], C[0, 6], C[0, 7], C[0, 8])
+    c10, c11, c12, c13, c14, c15, c16, c17, c18 = (C[1, 0], C[1, 1], C[1, 2], C[1, 3], C[1, 4], C[1, 5], C[1, 6], C[1, 7], C[1, 8])
+    c20, c21, c22, c23, c24, c25, c26, c27, c28 = (C[2, 0], C[2, 1], C[2, 2], C[2, 3], C[2, 4], C[2, 5], C[2, 6], C[2, 7], C[2, 8])
+    c30, c31, c32, c33, c34, c35, c36, c37, c38 = (C[3, 0], C[3, 1], C[3, 2], C[3, 3], C[3, 4], C[3, 5], C[3, 6], C[3, 7], C[3, 8])
+    c40, c41, c42, c43, c44, c45, c46, c47, c48 = (C[4, 0], C[4, 1], C[4, 2], C[4, 3], C[4, 4], C[4, 5], C[4, 6], C[4, 7], C[4, 8])
+    for k in range(N):
+        r0 = Rs[0, k]
+        r1 = Rs[1, k]
+        r2 = Rs[2, k]
+        r3 = Rs[3, k]
+        r4 = Rs[4, k]
+        r5 = Rs[5, k]
+        r6 = Rs[6, k]
+        r7 = Rs[7, k]
+        r8 = Rs[8, k]
+        rj33 = (c00 * r0 + c01 * r1 + c02 * r2 + c03 * r3 + c04 * r4
+               + c05 * r5 + c06 * r6 + c07 * r7 + c08 * r8)
+        a13 = (c10 * r0 + c11 * r1 + c12 * r2 + c13 * r3 + c14 * r4
+               + c15 * r5 + c16 * r6 + c17 * r7 + c18 * r8)
+        a23 = (c20 * r0 + c21 * r1 + c22 * r2 + c23 * r3 + c24 * r4
+               + c25 * r5 + c26 * r6 + c27 * r7 + c28 * r8)
+        a31 = (c30 * r0 + c31 * r1 + c32 * r2 + c33 * r3 + c34 * r4
+               + c35 * r5 + c36 * r6 + c37 * r7 + c38 * r8)
+        a32 = (c40 * r0 + c41 * r1 + c42 * r2 + c43 * r3 + c44 * r4
+               + c45 * r5 + c46 * r6 + c47 * r7 + c48 * r8)
+        rho = math.sqrt(a13 * a13 + a23 * a23)
+        t2[k] = atan2_fast(rho, rj33)
+        t1[k] = atan2_fast(a23, a13)
+        t3[k] = atan2_fast(a32, -a31)
+        inv = 1.0 / rho if rho > 0 else 0.0
+        # sin θ1 and cos θ1; at θ2 = 0 or π atan2 gives θ1 = 0, so (0, 1)
+        s1[k] = a23 * inv
+        c1[k] = a13 * inv if rho > 0 else 1.0
+
+
+@nb.njit(**_JIT)
+def _histogram(t: np.ndarray, counts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    """5° bins of angles in (−π, π] (``counts``, 72) and the smallest and largest angle of each
+    2.5° half-bin (``lo``, ``hi``, 144; ±inf when empty).
+
+    The half-bins are what make both ranges exact without another pass over the samples: the cut
+    of the mode-centred range (mode ± π, the mode a bin centre) is a half-bin boundary, and a gap
+    between the samples wider than 2.5° always runs from one half-bin to another.
+    """
+    counts[:] = 0
+    lo[:] = np.inf
+    hi[:] = -np.inf
+    for k in range(t.shape[0]):
+        a = t[k]
+        j = math.floor((a + _PI) / _HALF)
+        j = min(max(j, 0), 2 * _NBINS - 1)
+        counts[j >> 1] += 1
+        lo[j] = min(lo[j], a)
+        hi[j] = max(hi[j], a)
+
+
+@nb.njit(**_JIT)
+def _mode_of(counts: np.ndarray) -> float:
+    """Centre of the most populated 5° bin (ties to the lowest), like joint.mode_5deg."""
+    best = 0
+    for i in range(1, _NBINS):
+        if counts[i] > counts[best]:
+            best = i
+    return -_PI + (best + 0.5) * _BIN
+
+
+@nb.njit(**_JIT)
+def _arc_from_bins(lo: np.ndarray, hi: np.ndarray) -> float:
+    """Shortest arc holding all binned angles: 2π minus the largest gap between occupied
+    half-bins (see :func:`_histogram`), radians.
+
+    Exact whenever the largest gap between the samples exceeds one half-bin (2.5°), since such a
+    gap cannot lie inside a half-bin; otherwise (arc ≥ 357.5°) an upper bound at most 2.5° too
+    long, 2π when every half-bin is occupied.
+    """
+    first = -1
+    last = -1
+    gap = 0.0
+    for i in range(2 * _NBINS):
+        if lo[i] <= hi[i]:
+            if first < 0:
+                first = i
+            else:
+                gap = max(gap, lo[i] - hi[last])
+            last = i
+    if first < 0:
+        return 0.0
+    gap = max(gap, lo[first] + _TWO_PI - hi[last])
+    return _TWO_PI - gap
+
+
+@nb.njit(**_JIT)
+def _mode_range_from_bins(lo: np.ndarray, hi: np.ndarray, m: float) -> float:
+    """max − min of the angles after the shift by ``m`` and the wrap to (−π, π], from the
+    half-bins: each half-bin lies on one side of the cut at m ± π, so the wrapped shift is
+    monotone inside it and its extremes are those of its own extremes (the same floating-point
+    operations as a pass over the samples)."""
+    a_lo = np.inf
+    a_hi = -np.inf
+    for i in range(2 * _NBINS):
+        if lo[i] <= hi[i]:
+            x = _wrap(lo[i] - m)
+            y = _wrap(hi[i] - m)
+            a_lo = min(a_lo, min(x, y))
+            a_hi = max(a_hi, max(x, y))
+    return a_hi - a_lo
+
+
+@nb.njit(**_JIT)
+def _solve4(A: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Gaussian elimination with partial pivoting; least-norm fallback when singular."""
+    M = A.copy()
+    b = r.copy()
+    n = 4
+    ok = True
+    for c in range(n):
+        p = c
+        for i in range(c + 1, n):
+            if abs(M[i, c]) > abs(M[p, c]):
+                p = i
+        if abs(M[p, c]) < 1e-12 * (abs(M[0, 0]) + abs(M[3, 3]) + 1e-300):
+            ok = False
+            break
+        if p != c:
+            for j in range(n):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+            b[c], b[p] = b[p], b[c]
+        for i in range(c + 1, n):
+            f = M[i, c] / M[c, c]
+            for j in range(c, n):
+                M[i, j] -= f * M[c, j]
+            b[i] -= f * b[c]
+    if not ok:
+        return np.linalg.lstsq(A, r)[0]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, n):
+            s -= M[i, j] * x[j]
+        x[i] = s / M[i, i]
+    return x
+
+
+@nb.njit(**_JIT)
+def _solve_locations(N, S, G, T, B, h, sum_p, sum_pp):
+    """Location least squares from its sums; returns (ph, d) as x (4,) and the SSE.
+
+    ``S`` = Σ R(k) (3, 3), ``G`` = Σ b(k)^T R(k) (3,), row i of ``T`` = Σ R(k)^T p̃i(k), ``B`` =
+    Σ b(k), ``h`` = Σ b(k) · Σ_i p̃i(k), with R the thumb orientation the model reproduces (the
+    measured Rm for 3 DOF) and p̃ the centred markers. The qi are eliminated (4 × 4 solve).
+    """
+    T_sum = np.zeros(3)
+    for i in range(3):
+        for j in range(3):
+            T_sum[j] += T[i, j]
+    A = np.empty((4, 4))
+    r = np.empty(4)
+    SG = np.zeros(3)
+    ST = np.zeros(3)
+    for i in range(3):
+        for j in range(3):
+            SG[i] += S[i, j] * G[j]
+            ST[i] += S[i, j] * T_sum[j]
+    for i in range(3):
+        for j in range(3):
+            ss_ij = 0.0
+            for k in range(3):
+                ss_ij += S[i, k] * S[j, k]
+            A[i, j] = (3.0 * N if i == j else 0.0) - 3.0 * ss_ij / N
+        A[i, 3] = 3.0 * B[i] - 3.0 * SG[i] / N
+        A[3, i] = A[i, 3]
+        r[i] = sum_p[i] - ST[i] / N
+    GG = G[0] * G[0] + G[1] * G[1] + G[2] * G[2]
+    A[3, 3] = 3.0 * N - 3.0 * GG / N
+    r[3] = h - (G[0] * T_sum[0] + G[1] * T_sum[1] + G[2] * T_sum[2]) / N
+    x = _solve4(A, r)
+    d = x[3]
+    # q_i = (T_i − S^T ph − G^T d) / N; SSE = Σ|y|² − x^T A^T y
+    qT = 0.0
+    for i in range(3):
+        for j in range(3):
+            srt = S[0, j] * x[0] + S[1, j] * x[1] + S[2, j] * x[2]
+            qT += (T[i, j] - srt - d * G[j]) / N * T[i, j]
+    sse = sum_pp - (x[0] * sum_p[0] + x[1] * sum_p[1] + x[2] * sum_p[2] + d * h + qT)
+    return x, sse
+
+
+@nb.njit(**_JIT_2DOF)
+def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1):
+    """Sums of the 2-DOF least squares: the model's rotation with θ2 fixed to its mean.
+
+    ``R2(k) = Rh Rz(θ1) Ry(m2) Rz(θ3) Rt``; with ``J = Rz(θ1) Ry(m2) Rz(θ3)``, Σ R2 = Rh (Σ J) Rt,
+    Σ b^T R2 = (Σ sin θ3, Σ cos θ3, 0) Rt and Σ R2^T p̃i = Rt^T Σ J^T (Rh^T p̃i). cos θ3 and sin θ3
+    come from Rj31, Rj32 (no trigonometry per sample). Returns (S, G, T).
+    """
+    N = Rs.shape[1]
+    cm = math.cos(m2)
+    sm = math.sin(m2)
+    c30, c31, c32, c33, c34, c35, c36, c37, c38 = (C[3, 0], C[3, 1], C[3, 2], C[3, 3], C[3, 4],
+                                                   C[3, 5], C[3, 6], C[3, 7], C[3, 8])
+    c40, c41, c42, c43, c44, c45, c46, c47, c48 = (C[4, 0], C[4, 1], C[4, 2], C[4, 3], C[4, 4],
+                                                   C[4, 5], C[4, 6], C[4, 7], C[4, 8])
+    h00, h10, h20 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
+    h01, h11, h21 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
+    h02, h12, h22 = Rh[0, 2], Rh[1, 2], Rh[2, 2]
+    j00 = j01 = j02 = j10 = j11 = j12 = j20 = j21 = 0.0
+    ss3 = sc3 = 0.0
+    t00 = t01 = t02 = t10 = t11 = t12 = t20 = t21 = t22 = 0.0
+    for k in range(N):
+        r0 = Rs[0, k]
+        r1 = Rs[1, k]
+        r2 = Rs[2, k]
+        r3 = Rs[3, k]
+        r4 = Rs[4, k]
+        r5 = Rs[5, k]
+        r6 = Rs[6, k]
+        r7 = Rs[7, k]
+        r8 = Rs[8, k]
+        a31 = (c30 * r0 + c31 * r1 + c32 * r2 + c33 * r3 + c34 * r4 + c35 * r5 + c36 * r6
+               + c37 * r7 + c38 * r8)
+        a32 = (c40 * r0 + c41 * r1 + c42 * r2 + c43 * r3 + c44 * r4 + c45 * r5 + c46 * r6
+               + c47 * r7 + c48 * r8)
+        rho = math.sqrt(a31 * a31 + a32 * a32)
+        inv = 1.0 / rho if rho > 0 else 0.0
+        c3 = -a31 * inv if rho > 0 else 1.0
+        s3 = a32 * inv
+        c = c1[k]
+        s = s1[k]
+        e00 = c * cm * c3 - s * s3
+        e01 = -c * cm * s3 - s * c3
+        e02 = c * sm
+        e10 = s * cm * c3 + c * s3
+        e11 = -s * cm * s3 + c * c3
+        e12 = s * sm
+        e20 = -sm * c3
+        e21 = sm * s3
+        j00 += e00
+        j01 += e01
+        j02 += e02
+        j10 += e10
+        j11 += e11
+        j12 += e12
+        j20 += e20
+        j21 += e21
+        ss3 += s3
+        sc3 += c3
+        # J^T (Rh^T p̃i) for the three markers
+        for i in range(3):
+            p0 = P9[3 * i, k]
+            p1 = P9[3 * i + 1, k]
+            p2 = P9[3 * i + 2, k]
+            v0 = h00 * p0 + h10 * p1 + h20 * p2
+            v1 = h01 * p0 + h11 * p1 + h21 * p2
+            v2 = h02 * p0 + h12 * p1 + h22 * p2
+            w0 = e00 * v0 + e10 * v1 + e20 * v2
+            w1 = e01 * v0 + e11 * v1 + e21 * v2
+            w2 = e02 * v0 + e12 * v1 + cm * v2
+            if i == 0:
+                t00 += w0
+                t01 += w1
+                t02 += w2
+            elif i == 1:
+                t10 += w0
+                t11 += w1
+                t12 += w2
+            else:
+                t20 += w0
+                t21 += w1
+                t22 += w2
+    SJ = np.empty((3, 3))
+    SJ[0, 0], SJ[0, 1], SJ[0, 2] = j00, j01, j02
+    SJ[1, 0], SJ[1, 1], SJ[1, 2] = j10, j11, j12
+    SJ[2, 0], SJ[2, 1], SJ[2, 2] = j20, j21, cm * N
+    Tp = np.empty((3, 3))
+    Tp[0, 0], Tp[0, 1], Tp[0, 2] = t00, t01, t02
+    Tp[1, 0], Tp[1, 1], Tp[1, 2] = t10, t11, t12
+    Tp[2, 0], Tp[2, 1], Tp[2, 2] = t20, t21, t22
+    S = Rh @ SJ @ Rtt.T
+    G = np.empty(3)
+    for j in range(3):
+        G[j] = ss3 * Rtt[j, 0] + sc3 * Rtt[j, 1]
+    T = Tp @ Rtt.T  # row i: (Rt^T Tp_i)^T = Tp_i Rt
+    return S, G, T
+
+
+@nb.njit(**_JIT)
+def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, sigma_d,
+                   two_dof, work, counts, arc=True):
+    """Anatomy cost terms and location summary of one candidate.
+
+    Parameters
+    ----------
+    Rs : ndarray, shape (9, N)
+        ``Rm`` structure-of-arrays.
+    Ps : ndarray, shape (3, N)
+        Centred ``Σ_i pmi(k)``, mm.
+    P9 : ndarray, shape (9, N)
+        Centred thumb markers, row ``3 i + j`` = coordinate j of marker i, mm (2-DOF only).
+    sum_R, sum_p, sum_Rtp, sum_pp
+        The per-trial sums of :class:`cmcfit.fitting.motion.RelativeMotion`.
+    zh, zt : ndarray, shape (3,)
+        Candidate axes (hand TCS, thumb TCS).
+    sigma2 : float
+        σ2, radians.
+    mu_d, sigma_d : float
+        µd, σd, mm.
+    two_dof : bool
+        Also compute the SSE of the 2-DOF model (θ2 fixed to its mean), a second pass.
+    work : ndarray, shape (5, N)
+        Scratch space.
+    counts : ndarray of int64, shape (72,)
+        Scratch space.
+    arc : bool
+        Ranges of θ1 and θ3 in the RoM term as the shortest arc holding all samples (True), or
+        as max − min after the shift by the 5° mode (False: the literal published cost).
+
+    Returns
+    -------
+    ndarray, shape (15,)
+        See :data:`KERNEL_FIELDS`: total, ps, rom, d terms (ranges as ``arc`` says); physical d
+        (mm); SSE of the 3-DOF model (mm²); N; SSE of the 2-DOF model (mm², NaN unless
+        ``two_dof``); the literal total (mode-centred ranges); the shortest arcs of θ1 and θ3
+        and their mode-centred ranges (radians); smallest and largest θ2 (radians).
+    """
+    N = Rs.shape[1]
+    Rh = frame_from_z(zh)
+    Rtt = frame_from_z(zt)  # Rt^T: columns xt', yt', zt
+    C = np.empty((5, 9))
+    for i in range(3):
+        for j in range(3):
+            C[0, 3 * i + j] = Rh[i, 2] * Rtt[j, 2]
+            C[1, 3 * i + j] = Rh[i, 0] * Rtt[j, 2]
+            C[2, 3 * i + j] = Rh[i, 1] * Rtt[j, 2]
+            C[3, 3 * i + j] = Rh[i, 2] * Rtt[j, 0]
+            C[4, 3 * i + j] = Rh[i, 2] * Rtt[j, 1]
+    t1 = work[0]
+    t2 = work[1]
+    t3 = work[2]
+    s1 = work[3]
+    c1 = work[4]
+    _angles(Rs, C, t1, t2, t3, s1, c1)
+
+    # PS term: variance of θ2 (two passes), and its extremes for the admissible set
+    m2 = 0.0
+    for k in range(N):
+        m2 += t2[k]
+    m2 /= N
+    t2lo = np.inf
+    t2hi = -np.inf
+    for k in range(N):
+        t2lo = min(t2lo, t2[k])
+        t2hi = max(t2hi, t2[k])
+    v2 = 0.0
+    for k in range(N):
+        e = t2[k] - m2
+        v2 += e * e
+    v2 /= N
+    ps = v2 / (2.0 * sigma2 * sigma2)
+
+    # RoM term: ranges after the canonical shift (literal), and the shortest arcs from the bins
+    lo = np.empty(2 * _NBINS)
+    hi = np.empty(2 * _NBINS)
+    _histogram(t1, counts, lo, hi)
+    m1 = _mode_of(counts)
+    a1 = _arc_from_bins(lo, hi)
+    r1 = _mode_range_from_bins(lo, hi, m1)
+    _histogram(t3, counts, lo, hi)
+    m3 = _mode_of(counts)
+    a3 = _arc_from_bins(lo, hi)
+    r3 = _mode_range_from_bins(lo, hi, m3)
+    rom_lit = r3 / r1 if r1 > 0 else np.inf
+    if arc:
+        rom = a3 / a1 if a1 > 0 else np.inf
+    else:
+        rom = rom_lit
+
+    # location least squares: u1-weighted sums (b = Rh u1 is the same before and after the shift)
+    Ms = np.zeros(9)
+    Mc = np.zeros(9)
+    ss = 0.0
+    sc = 0.0
+    hs0 = 0.0
+    hs1 = 0.0
+    hs2 = 0.0
+    hc0 = 0.0
+    hc1 = 0.0
+    hc2 = 0.0
+    for k in range(N):
+        s = s1[k]
+        c = c1[k]
+        ss += s
+        sc += c
+        hs0 += s * Ps[0, k]
+        hs1 += s * Ps[1, k]
+        hs2 += s * Ps[2, k]
+        hc0 += c * Ps[0, k]
+        hc1 += c * Ps[1, k]
+        hc2 += c * Ps[2, k]
+    for j in range(9):
+        accs = 0.0
+        accc = 0.0
+        row = Rs[j]
+        for k in range(N):
+            accs += s1[k] * row[k]
+            accc += c1[k] * row[k]
+        Ms[j] = accs
+        Mc[j] = accc
+    B = np.empty(3)
+    G = np.empty(3)
+    for i in range(3):
+        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
+    for j in range(3):
+        g = 0.0
+        for i in range(3):
+            g += -Rh[i, 0] * Ms[3 * i + j] + Rh[i, 1] * Mc[3 * i + j]
+        G[j] = g
+    h = (-(Rh[0, 0] * hs0 + Rh[1, 0] * hs1 + Rh[2, 0] * hs2)
+         + (Rh[0, 1] * hc0 + Rh[1, 1] * hc1 + Rh[2, 1] * hc2))
+    x, sse = _solve_locations(N, sum_R, G, sum_Rtp, B, h, sum_p, sum_pp)
+    d = x[3]
+    side = h / 3.0 - (B[0] * x[0] + B[1] * x[1] + B[2] * x[2])
+    d_phys = d if side >= 0 else -d
+    dterm = (d_phys - mu_d) ** 2 / (2.0 * sigma_d * sigma_d)
+    sse2 = np.nan
+    if two_dof:
+        S2, G2, T2 = _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1)
+        sse2 = _solve_locations(N, S2, G2, T2, B, h, sum_p, sum_pp)[1]
+    out = np.empty(15)
+    out[0] = ps + rom + dterm
+    out[1] = ps
+    out[2] = rom
+    out[3] = dterm
+    out[4] = d_phys
+    out[5] = sse
+    out[6] = N
+    out[7] = sse2
+    out[8] = ps + rom_lit + dterm
+    out[9] = a1
+    out[10] = a3
+    out[11] = r1
+    out[12] = r3
+    out[13] = t2lo
+    out[14] = t2hi
+    return out
+
+
+@nb.njit(inline="always", **_JIT)
+def _pick(res, method, N):
+    if method == 0:
+        return res[0]
+    sse = res[5] if method == 1 else res[7]
+    return math.sqrt(max(sse, 0.0) / (3.0 * N))
+
+
+@nb.njit(inline="always", **_JIT)
+def _violation(res, max_range, margin):
+    """How far a candidate lies outside the admissible set (radians, 0 inside).
+
+    The sum of the excess of the θ1 and θ3 arcs over ``max_range`` and of the θ2 extremes' excess
+    into the ``margin`` next to 0 and π.
+    """
+    v = max(res[9] - max_range, 0.0) + max(res[10] - max_range, 0.0)
+    v += max(margin - res[13], 0.0) + max(res[14] - (_PI - margin), 0.0)
+    return v
+
+
+@nb.njit(inline="always", **_JIT)
+def _objective(res, method, N, admissible, max_range, margin):
+    """The value a search minimises: the cost inside the admissible set, and outside it
+    ``INFEASIBLE`` plus the violation (so every infeasible candidate ranks above every feasible
+    one, nearer ones first); without ``admissible``, the cost."""
+    if admissible:
+        v = _violation(res, max_range, margin)
+        if v > 0:
+            return INFEASIBLE + v
+    return _pick(res, method, N)
+
+
+@nb.njit(**_JIT)
+def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, sigma_d, method,
+                arc=True):
+    """Costs of many candidates in one call.
+
+    Parameters
+    ----------
+    axes : ndarray, shape (M, 6)
+        Rows ``(zh, zt)``: FE axis in the hand TCS, AA axis in the thumb TCS.
+    method : int
+        A value of :data:`METHOD_CODES`: 0 anatomy cost, 1 3-DOF reconstruction RMS (mm), 2 2-DOF
+        reconstruction RMS (mm).
+    arc : bool
+        Ranges as shortest arcs (True) or mode-centred (False); see :func:`candidate_cost`.
+    (others as :func:`candidate_cost`)
+
+    Returns
+    -------
+    ndarray, shape (M,)
+        The cost of each candidate (non-finite costs are returned as they are; no constraint).
+    """
+    M = axes.shape[0]
+    N = Rs.shape[1]
+    work = np.empty((5, N))
+    counts = np.zeros(_NBINS, dtype=np.int64)
+    out = np.empty(M)
+    for m in range(M):
+        res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes[m, :3], axes[m, 3:],
+                             sigma2, mu_d, sigma_d, method == 2, work, counts, arc)
+        out[m] = _pick(res, method, N)
+    return out
+
+
+@nb.njit(**_JIT)
+def single_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, sigma_d,
+                two_dof, arc):
+    """:func:`candidate_cost` of one candidate with its own scratch space (what
+    :func:`cost_terms` calls)."""
+    N = Rs.shape[1]
+    work = np.empty((5, N))
+    counts = np.zeros(_NBINS, dtype=np.int64)
+    return candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
+                          sigma_d, two_dof, work, counts, arc)
+
+
+# ------------------------------------------------------------------------ Python-side wrappers
+
+
+def motion_arrays(motion) -> tuple:
+    """The arrays of a :class:`~cmcfit.fitting.motion.RelativeMotion` the kernels take, in order."""
+    return (motion.R_soa, motion.p_sum_soa, motion.p_soa, motion.sum_R, motion.sum_p,
+            motion.sum_Rtp, float(motion.sum_pp))
+
+
+def cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights, *, two_dof: bool = False,
+               arc: bool = True) -> dict:
+    """Anatomy cost terms and feasibility facts of one candidate by the kernel.
+
+    Keys are :data:`KERNEL_FIELDS` (ranges and θ2 extremes in radians); ``arc`` as in
+    :func:`candidate_cost`.
+    """
+    res = single_cost(*motion_arrays(motion), np.asarray(zh, dtype=float),
+                      np.asarray(zt, dtype=float), math.radians(weights.sigma_ps_deg),
+                      float(weights.mu_d_mm), float(weights.sigma_d_mm), bool(two_dof),
+                      bool(arc))
+    return dict(zip(KERNEL_FIELDS, (float(v) for v in res)))
+
+
+def costs_of(motion, axes: np.ndarray, weights, method: str = "anatomy", *,
+             arc: bool = True) -> np.ndarray:
+    """Costs of candidates ``axes`` (M, 6) = rows (zh, zt), by the kernel; shape (M,).
+
+    No constraint is applied (the cross-validation evaluates one repetition's answer on the
+    other); ``arc`` chooses the ranges as in :func:`candidate_cost`.
+    """
+    axes = np.ascontiguousarray(axes, dtype=float).reshape(-1, 6)
+    return batch_costs(*motion_arrays(motion), axes, math.radians(weights.sigma_ps_deg),
+                       float(weights.mu_d_mm), float(weights.sigma_d_mm), METHOD_CODES[method],
+                       arc)
+
+
+@nb.njit(inline="always", **_JIT)
+def _tilt_axis(x: float, y: float, R_ref: np.ndarray, out: np.ndarray) -> None:
+    """Axis for a tilt (x, y) about ``R_ref`` (see :func:`cmcfit.fitting.search.tilt_to_axis`)."""
+    a = math.sqrt(x * x + y * y)
+    sinc = math.sin(a) / a if a > 0 else 1.0
+    v0 = y * sinc
+    v1 = -x * sinc
+    v2 = math.cos(a)
+    for i in range(3):
+        out[i] = R_ref[i, 0] * v0 + R_ref[i, 1] * v1 + R_ref[i, 2] * v2
+
+
+@nb.njit(**_JIT)
+def batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, R_ref_t, sigma2,
+                     mu_d, sigma_d, method, work, counts, admissible, max_range, margin, literal):
+    """Search objective of candidates given as tilts (M, 4) about the reference frames; (M,).
+
+    With ``admissible``, ranges are shortest arcs and a candidate outside the admissible set
+    (θ1 or θ3 arc above ``max_range``, or a θ2 within ``margin`` of 0 or π; radians) gets
+    ``INFEASIBLE`` plus its violation; without, the literal published cost (mode-centred ranges,
+    no constraint). ``literal`` (M,) receives the literal cost of every candidate either way.
+    ``work`` (5, N) and ``counts`` (72,) int64 are scratch space, passed in so that a search
+    calling this once per candidate allocates nothing.
+    """
+    M = tilts.shape[0]
+    N = Rs.shape[1]
+    zh = np.empty(3)
+    zt = np.empty(3)
+    out = np.empty(M)
+    for m in range(M):
+        _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
+        _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
+        res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
+                             sigma_d, method == 2, work, counts, admissible)
+        out[m] = _objective(res, method, N, admissible, max_range, margin)
+        literal[m] = res[8] if method == 0 else _pick(res, method, N)
+    return out
+
+
+class TiltObjective:
+    """A search objective as a function of the 4-D tilt, with its arrays and scratch space bound
+    once.
+
+    Parameters
+    ----------
+    motion : RelativeMotion
+    R_ref_h, R_ref_t : ndarray, shape (3, 3)
+        Frames whose third columns are the reference directions.
+    weights : Weights
+    method : {"anatomy", "recon3", "recon2"}
+    admissible : Admissible, optional
+        The admissible set (:class:`cmcfit.fitting.costs.Admissible`); None or disabled: the
+        literal published cost, unconstrained.
+    literal : bool
+        Minimise the literal cost (mode-centred ranges, no constraint) whatever ``admissible``
+        says (what the search of the literal minimum uses).
+
+    Calling it with one tilt (4,) gives a float; :meth:`batch` takes (M, 4). ``n_evals`` counts
+    every candidate evaluated; ``best_literal`` is the lowest literal cost seen and
+    ``best_literal_tilt`` where (None before any evaluation); ``last_literal`` holds the literal
+    costs of the last batch of more than one candidate (a covering).
+    """
+
+    def __init__(self, motion, R_ref_h, R_ref_t, weights, method: str = "anatomy",
+                 admissible=None, *, literal: bool = False) -> None:
+        self.arrays = motion_arrays(motion)
+        self.R_ref_h = np.ascontiguousarray(R_ref_h, dtype=float)
+        self.R_ref_t = np.ascontiguousarray(R_ref_t, dtype=float)
+        on = bool(admissible is not None and admissible.enabled and not literal)
+        self.admissible = on
+        max_range = math.radians(admissible.max_range_deg) if on else 0.0
+        margin = math.radians(admissible.singularity_margin_deg) if on else 0.0
+        self.params = (math.radians(weights.sigma_ps_deg), float(weights.mu_d_mm),
+                       float(weights.sigma_d_mm), METHOD_CODES[method])
+        self.constraint = (on, max_range, margin)
+        self.work = np.empty((5, motion.n))
+        self.counts = np.zeros(_NBINS, dtype=np.int64)
+        self.n_evals = 0
+        self.best_literal = math.inf
+        self.best_literal_tilt: np.ndarray | None = None
+        self.last_literal: np.ndarray | None = None
+
+    def batch(self, tilts: np.ndarray) -> np.ndarray:
+        tilts = np.ascontiguousarray(tilts, dtype=float).reshape(-1, 4)
+        self.n_evals += tilts.shape[0]
+        lit = np.empty(tilts.shape[0])
+        out = batch_tilt_costs(*self.arrays, tilts, self.R_ref_h, self.R_ref_t, *self.params,
+                               self.work, self.counts, *self.constraint, lit)
+        if lit.shape[0] > 1:
+            self.last_literal = lit
+        i = 0 if lit.shape[0] == 1 else int(np.argmin(np.where(np.isfinite(lit), lit, np.inf)))
+        if lit[i] < self.best_literal:
+            self.best_literal = float(lit[i])
+            self.best_literal_tilt = tilts[i].copy()
+        return out
+
+    def __call__(self, tilt: np.ndarray) -> float:
+        v = float(self.batch(tilt)[0])
+        return v if math.isfinite(v) else BAD_COST

@@ -1,0 +1,147 @@
+"""The kernels against the previous anatomy kernel and the numpy robust reference, in one process.
+
+Run: ``python benchmarks/bench_kernels.py [--rounds 5] [--seeds 5]``. One thread. Prints:
+
+- µs per anatomy evaluation (batches of 3000 random tilts over the admissible set on a 4500-sample
+  phantom repetition) for ``cmcfit.fitting.kernels`` and for the copy of the kernels before the
+  fused histogram pass (``benchmarks/_kernels_before.py``), batches interleaved, min and median;
+- the same objective values: the largest relative difference over every benchmark phantom set,
+  method and admissible setting (0 means bit for bit), and the optima of ``search_axes`` with
+  either kernel;
+- µs per robust evaluation by the kernel and ms by the numpy reference, and the largest relative
+  difference of the kernel's robust cost from the reference on random candidates;
+- search time per repetition (median over seeds) for ``anatomy`` (and its literal-minimum
+  search) and ``anatomy-robust``, and their ratio.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _kernels_before as before
+from _phantoms import PHANTOM_SETS, phantom_repetitions
+
+from cmcfit.fitting import kernels
+from cmcfit.fitting.costs import Admissible, Weights, robust_terms
+from cmcfit.fitting.search import search_axes
+
+
+def _per_eval_us(f, tilts) -> float:
+    t = time.perf_counter()
+    f.batch(tilts)
+    return (time.perf_counter() - t) / tilts.shape[0] * 1e6
+
+
+def anatomy_speed(m, rounds: int) -> None:
+    w = Weights()
+    tilts = np.random.default_rng(0).uniform(-1.5, 1.5, (3000, 4))
+    new = kernels.TiltObjective(m, np.eye(3), np.eye(3), w, "anatomy", Admissible())
+    old = before.TiltObjective(m, np.eye(3), np.eye(3), w, "anatomy", Admissible())
+    new.batch(tilts[:5])
+    old.batch(tilts[:5])
+    t_new, t_old = [], []
+    for _ in range(rounds):
+        t_old.append(_per_eval_us(old, tilts))
+        t_new.append(_per_eval_us(new, tilts))
+    print(f"anatomy µs/evaluation on {m.n} samples, {rounds} interleaved batches of 3000: "
+          f"now min {min(t_new):.1f} median {np.median(t_new):.1f}; before min {min(t_old):.1f} "
+          f"median {np.median(t_old):.1f}")
+
+
+def same_answers(n_samples: int) -> None:
+    w = Weights()
+    tilts = np.random.default_rng(1).uniform(-1.5, 1.5, (2000, 4))
+    worst = 0.0
+    worst_opt = 0.0
+    for opts in PHANTOM_SETS.values():
+        for rep in phantom_repetitions(100, n_samples, reps=2, **opts):
+            for method in kernels.METHOD_CODES:
+                for adm in (Admissible(), None):
+                    a = kernels.TiltObjective(rep, np.eye(3), np.eye(3), w, method, adm)
+                    b = before.TiltObjective(rep, np.eye(3), np.eye(3), w, method, adm)
+                    x, y = a.batch(tilts), b.batch(tilts)
+                    ok = np.isfinite(y) & (y != 0)
+                    worst = max(worst, float(np.max(np.abs(x[ok] - y[ok]) / np.abs(y[ok]))))
+                    assert np.array_equal(np.isfinite(x), np.isfinite(y))
+            s_new = search_axes(rep, seed=3)
+            saved = kernels.batch_tilt_costs
+            kernels.batch_tilt_costs = before.batch_tilt_costs
+            try:
+                s_old = search_axes(rep, seed=3)
+            finally:
+                kernels.batch_tilt_costs = saved
+            worst_opt = max(worst_opt, abs(s_new.cost - s_old.cost),
+                            float(np.max(np.abs(s_new.zh - s_old.zh))),
+                            float(np.max(np.abs(s_new.zt - s_old.zt))))
+    print(f"objective values, now against before, over {len(PHANTOM_SETS)} phantom sets x 2 "
+          f"repetitions x 3 methods x admissible on/off x 2000 tilts: largest relative "
+          f"difference {worst:.3g}; search optima (cost, axes) differ by at most {worst_opt:.3g}")
+
+
+def robust_speed(m, rounds: int) -> None:
+    w = Weights()
+    rng = np.random.default_rng(2)
+    axes = [(rng.normal(size=3), rng.normal(size=3)) for _ in range(40)]
+    worst = 0.0
+    for zh, zt in axes:
+        ref = robust_terms(m, zh, zt, w)["total"]
+        got = kernels.robust_cost_terms(m, zh, zt, w)["total"]
+        worst = max(worst, abs(got - ref) / abs(ref))
+    tilts = np.random.default_rng(0).uniform(-1.5, 1.5, (300, 4))
+    f = kernels.RobustTiltKernel(m, np.eye(3), np.eye(3), w, Admissible())
+    f.batch(tilts[:2])
+    t_k = [_per_eval_us(f, tilts) for _ in range(rounds)]
+    t_n = []
+    for zh, zt in axes[:10]:
+        t = time.perf_counter()
+        robust_terms(m, zh, zt, w)
+        t_n.append((time.perf_counter() - t) * 1e3)
+    print(f"robust per evaluation on {m.n} samples: kernel min {min(t_k):.0f} median "
+          f"{np.median(t_k):.0f} µs; numpy reference median {np.median(t_n):.2f} ms; kernel "
+          f"against reference: largest relative difference {worst:.2g} over {len(axes)} "
+          f"candidates")
+
+
+def search_speed(m, seeds: int) -> None:
+    plain, lit, robust = [], [], []
+    for s in range(seeds):
+        r = search_axes(m, seed=s)
+        plain.append(r.elapsed_s)
+        lit.append(r.literal_time_s)
+        t = time.perf_counter()
+        search_axes(m, method="anatomy-robust", seed=s)
+        robust.append(time.perf_counter() - t)
+    p, q = float(np.median(plain)), float(np.median(robust))
+    print(f"search per repetition ({m.n} samples, median of {seeds} seeds, interleaved): anatomy "
+          f"{p:.2f} s (literal-minimum search {np.median(lit):.2f} s, "
+          f"{np.median(lit) / p:.0%}), anatomy-robust {q:.2f} s ({q / p:.1f}x)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--check-samples", type=int, default=1500,
+                    help="samples per repetition of the same-answers check")
+    args = ap.parse_args()
+    m = phantom_repetitions(11, 4500)[0]
+    anatomy_speed(m, args.rounds)
+    robust_speed(m, args.rounds)
+    search_speed(m, args.seeds)
+    same_answers(args.check_samples)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,201 @@
+"""Whole-process timings: first and second fit after set-up, ``cmcfit fit`` against a numpy
+implementation of the same search, and the demo with the share of each step.
+
+Run: ``python benchmarks/bench_process.py [--runs 3] [--demo 12,48] [--numpy-runs 1]``. Every
+figure is a fresh interpreter (``python -m cmcfit``) of whatever cmcfit the interpreter imports
+(set ``PYTHONPATH`` to time another checkout). Prints:
+
+- **set-up**: ``cmcfit warmup`` in an empty cache directory (``CMCFIT_CACHE_DIR``), then the
+  first and the second ``cmcfit fit`` of two 4500-sample phantom repetitions in that cache;
+- **fit against numpy**: ``cmcfit fit`` of one repetition (median of ``--runs``) against the same
+  command with the compiled objectives replaced by the plain numpy costs
+  (``cmcfit.fitting.costs.evaluate``, the reference the kernels are tested against; same search,
+  same file, start-up included), and the ratio;
+- **demo**: ``cmcfit demo --hands H`` wall time, and its shares: simulation, the study (split into
+  the searches and the rest of the fits — prepare, cross-validation, locations and angles — by
+  the model files' ``search_time_s`` and ``elapsed_s``), the report; with the sha256 of the
+  study's tables (the check that the answers did not move).
+
+A checkout without ``cmcfit warmup`` (before it existed) gets its first fit in an empty
+``NUMBA_CACHE_DIR`` instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+PY = sys.executable
+
+#: What ``--numpy-run`` executes: the CLI with the kernels' objectives replaced by numpy.
+_NUMPY_RUN = r'''
+import sys
+import numpy as np
+from cmcfit.fitting import costs, kernels
+from cmcfit.fitting.search import tilt_to_axis
+from cmcfit.names import BAD_COST, INFEASIBLE
+
+
+class NumpyTiltObjective:
+    """kernels.TiltObjective with costs.evaluate (anatomy only)."""
+
+    def __init__(self, motion, R_ref_h, R_ref_t, weights, method="anatomy", admissible=None, *,
+                 literal=False):
+        assert method == "anatomy"
+        self.motion, self.R_h, self.R_t, self.w = motion, R_ref_h, R_ref_t, weights
+        self.adm = admissible if (admissible is not None and admissible.enabled
+                                  and not literal) else None
+        self.n_evals = 0
+        self.best_literal = np.inf
+        self.best_literal_tilt = None
+        self.last_literal = None
+
+    def _one(self, tilt):
+        zh = tilt_to_axis(tilt[:2], self.R_h)
+        zt = tilt_to_axis(tilt[2:], self.R_t)
+        ev = costs.evaluate(self.motion, zh, zt, self.w, arc=self.adm is not None)
+        lit = costs._terms(ev.theta, ev.loc, self.w, arc=False)["total"]
+        value = ev.total
+        if self.adm is not None:
+            v = ev.feasibility.violations(self.adm)
+            if v:
+                value = INFEASIBLE + sum(v.values())
+        return value, lit
+
+    def batch(self, tilts):
+        tilts = np.asarray(tilts, dtype=float).reshape(-1, 4)
+        self.n_evals += tilts.shape[0]
+        pairs = [self._one(t) for t in tilts]
+        out = np.array([p[0] for p in pairs])
+        lit = np.array([p[1] for p in pairs])
+        if lit.shape[0] > 1:
+            self.last_literal = lit
+        i = 0 if lit.shape[0] == 1 else int(np.argmin(np.where(np.isfinite(lit), lit, np.inf)))
+        if lit[i] < self.best_literal:
+            self.best_literal, self.best_literal_tilt = float(lit[i]), tilts[i].copy()
+        return out
+
+    def __call__(self, tilt):
+        v = float(self.batch(tilt)[0])
+        return v if np.isfinite(v) else BAD_COST
+
+
+kernels.TiltObjective = NumpyTiltObjective
+from cmcfit.cli import main
+main(sys.argv[1:])
+'''
+
+
+def _run(cmd: list, env: dict | None = None) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, env=env)
+    return time.perf_counter() - t0
+
+
+def _has_warmup() -> bool:
+    r = subprocess.run([PY, "-m", "cmcfit", "warmup", "--help"], capture_output=True,
+                       check=False)
+    return r.returncode == 0
+
+
+def setup_fits(data: Path, runs: int) -> None:
+    fit = [PY, "-m", "cmcfit", "fit", str(data / "S01_right_rep1.trc"),
+           str(data / "S01_right_rep2.trc"), "--map", str(data / "protocol_right.toml")]
+    with tempfile.TemporaryDirectory() as cache:
+        if _has_warmup():
+            env = dict(os.environ, CMCFIT_CACHE_DIR=cache)
+            env.pop("NUMBA_CACHE_DIR", None)
+            warm = _run([PY, "-m", "cmcfit", "warmup"], env)
+            label = f"cmcfit warmup {warm:.1f} s; then"
+        else:
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+            label = "no warmup command (empty NUMBA_CACHE_DIR);"
+        times = [_run(fit + ["-o", str(Path(cache) / f"m{i}.json")], env) for i in range(runs)]
+    print(f"set-up: {label} fits {', '.join(f'{t:.2f}' for t in times)} s "
+          f"(first / second {times[0] / times[1]:.2f})")
+
+
+def fit_against_numpy(data: Path, runs: int, numpy_runs: int) -> None:
+    args = ["fit", str(data / "S01_right_rep1.trc"), "--map", str(data / "protocol_right.toml")]
+    _run([PY, "-m", "cmcfit", *args])  # warm the caches
+    kernel = [_run([PY, "-m", "cmcfit", *args]) for _ in range(runs)]
+    with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False) as fh:
+        fh.write(_NUMPY_RUN)
+    try:
+        plain = [_run([PY, fh.name, *args]) for _ in range(numpy_runs)]
+    finally:
+        os.unlink(fh.name)
+    k, n = statistics.median(kernel), statistics.median(plain)
+    print(f"cmcfit fit, one 4500-sample repetition, whole process: {k:.2f} s (median of {runs}: "
+          f"{', '.join(f'{t:.2f}' for t in kernel)}); numpy implementation {n:.1f} s; "
+          f"ratio {k / n:.3f}")
+
+
+def demo(hands: int, workdir: Path) -> None:
+    out = workdir / f"demo{hands}"
+    cmd = [PY, "-m", "cmcfit", "demo", str(out), "--hands", str(hands)]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    marks: dict[str, float] = {}
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        now = time.perf_counter() - t0
+        if line.startswith("Fitting them"):
+            marks["study"] = now
+        elif line.startswith("Writing the report"):
+            marks["report"] = now
+    proc.wait()
+    wall = time.perf_counter() - t0
+    if proc.returncode:
+        raise SystemExit(f"demo failed ({proc.returncode})")
+    fit_s = search_s = 0.0
+    for p in (out / "study" / "models").glob("*.json"):
+        d = json.loads(p.read_text())
+        fit_s += float(d.get("elapsed_s", 0.0))
+        search_s += sum(float(r.get("search_time_s", 0.0)) for r in d.get("repetitions", []))
+    study = marks["report"] - marks["study"]
+    share = search_s / fit_s if fit_s else 0.0
+    h = hashlib.sha256()
+    for p in sorted((out / "study").iterdir()):
+        if p.suffix in (".csv", ".md"):
+            h.update(p.name.encode() + p.read_bytes())
+    print(f"demo {hands} hands: {wall:.1f} s wall = simulate {marks['study']:.1f} s + study "
+          f"{study:.1f} s (searches {share:.0%} of the fits' time, the rest of the fits "
+          f"{1 - share:.0%}: prepare, cross-validation, locations, angles) + report "
+          f"{wall - marks['report']:.1f} s; fits {fit_s:.0f} s summed over the workers; "
+          f"tables sha256 {h.hexdigest()[:16]}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--numpy-runs", type=int, default=1)
+    ap.add_argument("--demo", default="12,48", help="hand counts of the demo runs ('' for none)")
+    ap.add_argument("--skip", default="", help="comma list of setup,numpy to skip")
+    args = ap.parse_args()
+    where = subprocess.run([PY, "-c", "import cmcfit; print(cmcfit.__file__)"], check=True,
+                           capture_output=True, text=True).stdout.strip()
+    print(f"cmcfit from {where}")
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "phantom"
+        subprocess.run([PY, "-m", "cmcfit", "simulate", str(data), "--samples", "4500",
+                        "--seed", "1"], check=True, capture_output=True)
+        skip = set(filter(None, args.skip.split(",")))
+        if "setup" not in skip:
+            setup_fits(data, max(args.runs, 2))
+        if "numpy" not in skip:
+            fit_against_numpy(data, args.runs, args.numpy_runs)
+        for hands in filter(None, args.demo.split(",")):
+            demo(int(hands), Path(tmp))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,106 @@
+"""Compiling the kernels once: the cache directory, the first-run line, ``cmcfit warmup``."""
+
+from __future__ import annotations
+
+import logging
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import cmcfit
+from cmcfit.fitting import warmup
+
+
+def test_the_cache_directory_is_keyed_by_version_and_source(monkeypatch, tmp_path):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("CMCFIT_CACHE_DIR", str(tmp_path))
+    d = warmup.kernel_cache_dir()
+    assert d.parent == tmp_path / cmcfit.__version__
+    assert d.name.startswith("numba-") and d.name.endswith(warmup._source_key())
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "nb"))
+    assert warmup.kernel_cache_dir().parent == tmp_path / "nb"
+
+
+def test_the_user_cache_directory(monkeypatch, tmp_path):
+    monkeypatch.delenv("CMCFIT_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    if sys.platform.startswith("linux"):
+        assert warmup._user_cache_root() == tmp_path / "cmcfit"
+
+
+def test_a_cold_cache_says_so_once_and_warms_up(monkeypatch, caplog):
+    calls = []
+    monkeypatch.setattr(warmup, "_checked", False)
+    monkeypatch.setattr(warmup, "is_warm", lambda: False)
+    monkeypatch.setattr(warmup, "warmup", lambda: calls.append(1))
+    with caplog.at_level(logging.WARNING, logger="cmcfit.fitting.warmup"):
+        warmup.ensure_compiled()
+        warmup.ensure_compiled()
+    lines = [r for r in caplog.records if "compiling the kernels" in r.getMessage()]
+    assert len(lines) == 1 and calls == [1]
+    assert "first run only, about" in lines[0].getMessage()
+    assert getattr(lines[0], "cmcfit_now", False)  # shown at once by the CLI
+
+
+def test_a_warm_cache_says_nothing(monkeypatch, caplog):
+    monkeypatch.setattr(warmup, "_checked", False)
+    monkeypatch.setattr(warmup, "is_warm", lambda: True)
+    monkeypatch.setattr(warmup, "warmup", lambda: pytest.fail("warmed up on a warm cache"))
+    with caplog.at_level(logging.DEBUG):
+        warmup.ensure_compiled()
+    assert not caplog.records
+
+
+_MISSES = """
+import numba
+from cmcfit.api import simulate_cohort, fit_hand
+from cmcfit.simulate import PhantomOptions
+from cmcfit.fitting import kernels
+import sys, pathlib
+out = pathlib.Path(sys.argv[1])
+cohort = simulate_cohort(out, n_subjects=1, seed=2, options=PhantomOptions(n_samples=600))
+hand = cohort["hands"][0]
+for method in ("anatomy", "recon2", "anatomy-robust"):
+    fit_hand([out / t for t in hand["trials"]], marker_map=out / f"protocol_{hand['side']}.toml",
+             method=method)
+misses = {name: sum(f.stats.cache_misses.values()) for name in dir(kernels)
+          if isinstance(f := getattr(kernels, name), numba.core.registry.CPUDispatcher)}
+print(sum(misses.values()), {k: v for k, v in misses.items() if v})
+"""
+
+
+@pytest.mark.slow
+def test_warmup_compiles_every_specialization_a_fit_uses(tmp_path):
+    """After ``cmcfit warmup`` in an empty cache, fits of every method compile nothing; the
+    first process on a cold cache says so on stderr, once; ``warmup`` on a warm cache loads."""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["CMCFIT_CACHE_DIR"] = str(tmp_path / "cache")
+    first = subprocess.run([sys.executable, "-m", "cmcfit", "warmup"], env=env,
+                           capture_output=True, text=True, check=True)
+    assert first.stdout.startswith("kernels compiled in ")
+    assert first.stderr.count("compiling the kernels (first run only") == 0
+    again = subprocess.run([sys.executable, "-m", "cmcfit", "warmup"], env=env,
+                           capture_output=True, text=True, check=True)
+    assert again.stdout.startswith("kernels loaded in ")
+    r = subprocess.run([sys.executable, "-c", _MISSES, str(tmp_path / "data")], env=env,
+                       capture_output=True, text=True, check=True)
+    assert r.stdout.split()[0] == "0", r.stdout
+    assert any(Path(env["CMCFIT_CACHE_DIR"]).rglob("warm-*.json"))
+
+
+@pytest.mark.slow
+def test_the_first_fit_on_a_cold_cache_says_it_compiles(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["CMCFIT_CACHE_DIR"] = str(tmp_path / "cache")
+    data = tmp_path / "data"
+    subprocess.run([sys.executable, "-m", "cmcfit", "simulate", data, "--samples", "400"],
+                   env=env, check=True, capture_output=True)
+    fit = [sys.executable, "-m", "cmcfit", "fit", data / "S01_right_rep1.trc", "--map",
+           data / "protocol_right.toml", "--search", "paper", "--restarts", "1"]
+    cold = subprocess.run(fit, env=env, capture_output=True, text=True, check=True)
+    assert cold.stderr.count("compiling the kernels (first run only, about") == 1
+    warm = subprocess.run(fit, env=env, capture_output=True, text=True, check=True)
+    assert "compiling" not in warm.stderr
