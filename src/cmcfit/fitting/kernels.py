@@ -530,15 +530,16 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
     ps = v2 / (2.0 * sigma2 * sigma2)
 
     # RoM term: ranges after the canonical shift (literal), and the shortest arcs from the bins
-    bins = np.empty((4, 2 * _NBINS))
-    counts3 = np.empty(_NBINS, dtype=np.int64)
-    _histograms(t1, t3, counts, bins[0], bins[1], counts3, bins[2], bins[3])
+    lo = np.empty(2 * _NBINS)
+    hi = np.empty(2 * _NBINS)
+    _histogram(t1, counts, lo, hi)
     m1 = _mode_of(counts)
-    a1 = _arc_from_bins(bins[0], bins[1])
-    r1 = _mode_range_from_bins(bins[0], bins[1], m1)
-    m3 = _mode_of(counts3)
-    a3 = _arc_from_bins(bins[2], bins[3])
-    r3 = _mode_range_from_bins(bins[2], bins[3], m3)
+    a1 = _arc_from_bins(lo, hi)
+    r1 = _mode_range_from_bins(lo, hi, m1)
+    _histogram(t3, counts, lo, hi)
+    m3 = _mode_of(counts)
+    a3 = _arc_from_bins(lo, hi)
+    r3 = _mode_range_from_bins(lo, hi, m3)
     rom_lit = r3 / r1 if r1 > 0 else np.inf
     if arc:
         rom = a3 / a1 if a1 > 0 else np.inf
@@ -879,27 +880,40 @@ def _ranks(x, n, ks, out, buf):
     counts = np.zeros(B, dtype=np.int64)
     for i in range(n):
         counts[max(min(int((x[i] - mn) * scale), B - 1), 0)] += 1
-    done = np.zeros(ks.shape[0], dtype=np.bool_)
-    for r in range(ks.shape[0]):
-        if done[r]:
-            continue
+    # the bucket of each wanted rank, and the count below it
+    nk = ks.shape[0]
+    bk = np.empty(nk, dtype=np.int64)
+    below_k = np.empty(nk, dtype=np.int64)
+    want = np.zeros(B, dtype=np.bool_)
+    for r in range(nk):
         k = ks[r]
         below = 0
         b = 0
         while b < B - 1 and below + counts[b] <= k:
             below += counts[b]
             b += 1
-        m = 0
-        for i in range(n):
-            v = x[i]
+        bk[r] = b
+        below_k[r] = below
+        want[b] = True
+    # one pass gathers the values of every wanted bucket, then each bucket is sorted apart
+    m = 0
+    for i in range(n):
+        v = x[i]
+        if want[max(min(int((v - mn) * scale), B - 1), 0)]:
+            buf[m] = v
+            m += 1
+    sub = buf[:m]
+    for r in range(nk):
+        b = bk[r]
+        vals = np.empty(counts[b])
+        q = 0
+        for i in range(m):
+            v = sub[i]
             if max(min(int((v - mn) * scale), B - 1), 0) == b:
-                buf[m] = v
-                m += 1
-        srt = np.sort(buf[:m])
-        for q in range(r, ks.shape[0]):
-            if not done[q] and below <= ks[q] < below + m:
-                out[q] = srt[ks[q] - below]
-                done[q] = True
+                vals[q] = v
+                q += 1
+        vals.sort()
+        out[r] = vals[ks[r] - below_k[r]]
 
 
 @nb.njit(inline="always", **_JIT)
@@ -1199,6 +1213,57 @@ def _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r):
 
 
 @nb.njit(**_JIT)
+def _downweight(Rs, P9, s1, c1, Rh, E, c_huber, A, r):
+    """Turn the unweighted normal equations ``A``, ``r`` (:func:`_ordinary_normal`) into the
+    Huber-weighted ones (:func:`_weighted_normal`) by taking ``1 − w`` of the terms of the
+    sample-markers whose weight ``w = c / e`` is below 1 (the few beyond the threshold)."""
+    N = Rs.shape[1]
+    x0, x1, x2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
+    y0, y1, y2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
+    for m in range(3):
+        o = 4 + 3 * m
+        for k in range(N):
+            e = E[m, k]
+            if not e > c_huber:
+                continue
+            v = 1.0 - c_huber / max(e, 1e-300)
+            s = s1[k]
+            cc = c1[k]
+            b0 = -s * x0 + cc * y0
+            b1 = -s * x1 + cc * y1
+            b2 = -s * x2 + cc * y2
+            p0 = P9[3 * m, k]
+            p1 = P9[3 * m + 1, k]
+            p2 = P9[3 * m + 2, k]
+            for i in range(3):
+                A[i, i] -= v
+                A[o + i, o + i] -= v
+            A[3, 3] -= v
+            A[0, 3] -= v * b0
+            A[1, 3] -= v * b1
+            A[2, 3] -= v * b2
+            A[3, 0] -= v * b0
+            A[3, 1] -= v * b1
+            A[3, 2] -= v * b2
+            for j in range(3):
+                rj0 = Rs[j, k]
+                rj1 = Rs[3 + j, k]
+                rj2 = Rs[6 + j, k]
+                for i in range(3):
+                    rij = Rs[3 * i + j, k]
+                    A[i, o + j] -= v * rij
+                    A[o + j, i] -= v * rij
+                bR = b0 * rj0 + b1 * rj1 + b2 * rj2
+                A[3, o + j] -= v * bR
+                A[o + j, 3] -= v * bR
+                r[o + j] -= v * (rj0 * p0 + rj1 * p1 + rj2 * p2)
+            r[0] -= v * p0
+            r[1] -= v * p1
+            r[2] -= v * p2
+            r[3] -= v * (b0 * p0 + b1 * p1 + b2 * p2)
+
+
+@nb.njit(**_JIT)
 def _residual_norms(Rs, P9, s1, c1, Rh, x, E):
     """``E[m, k]`` = |ph + d b(k) + Rm(k) qm − pm(k)| for the solution ``x`` (13,), mm."""
     N = Rs.shape[1]
@@ -1313,6 +1378,8 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
     A = np.empty((13, 13))
     r = np.empty(13)
     _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r)
+    A0 = A
+    r0 = r
     x = _solve_dense(A, r)
     robust = iterations > 0 and math.isfinite(huber_k)
     if robust:
@@ -1321,8 +1388,10 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
             c = huber_k * _median(E.ravel(), 3 * N, buf)
             if not (math.isfinite(c) and c > 0):
                 break
-            _weighted_normal(Rs, P9, s1, c1, Rh, E, c, A, r)
-            x = _solve_dense(A, r)
+            Aw = A0.copy()
+            rw = r0.copy()
+            _downweight(Rs, P9, s1, c1, Rh, E, c, Aw, rw)
+            x = _solve_dense(Aw, rw)
     # physical sign: mean_k b(k) · (c(k) − ph), c the centroid of the thumb markers
     x0, x1, x2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
     y0, y1, y2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
