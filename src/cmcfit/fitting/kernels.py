@@ -1340,8 +1340,26 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
 
     # PS term: the spread of θ2, and its trimmed extremes for the admissible set
     u = W[0]
-    if mad:
+    if mad and trim > 0:  # the median and the trim quantiles of θ2 in one selection
+        v_lo = trim * (N - 1)
+        v_hi = q_hi * (N - 1)
+        k_lo = math.floor(v_lo)
+        k_hi = math.floor(v_hi)
+        ks = np.empty(6, dtype=np.int64)
+        ks[0] = (N - 1) >> 1
+        ks[1] = N >> 1
+        ks[2] = k_lo
+        ks[3] = min(k_lo + 1, N - 1)
+        ks[4] = k_hi
+        ks[5] = min(k_hi + 1, N - 1)
+        st = np.empty(6)
+        _ranks(t2, N, ks, st, buf)
+        med = st[1] if N & 1 else (st[0] + st[1]) / 2.0
+        t2lo = _lerp(st[2], st[3], v_lo - k_lo)
+        t2hi = _lerp(st[4], st[5], v_hi - k_hi)
+    elif mad:
         med = _median(t2, N, buf)
+    if mad:
         for k in range(N):
             u[k] = abs(t2[k] - med)
         spread = _MAD_TO_SD * _median(u, N, buf)
@@ -1356,7 +1374,9 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
             v2 += e * e
         spread = math.sqrt(v2 / N)
     ps = spread * spread / (2.0 * sigma2 * sigma2)
-    if trim > 0:
+    if mad and trim > 0:
+        pass  # done with the median
+    elif trim > 0:
         t2lo, t2hi = _quantiles(t2, N, trim, q_hi, buf)
     else:
         t2lo = np.inf
