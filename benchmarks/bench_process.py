@@ -126,16 +126,21 @@ def setup_fits(data: Path, runs: int) -> None:
 def fit_against_numpy(data: Path, runs: int, numpy_runs: int) -> None:
     args = ["fit", str(data / "S01_right_rep1.trc"), "--map", str(data / "protocol_right.toml")]
     _run([PY, "-m", "cmcfit", *args])  # warm the caches
-    kernel = [_run([PY, "-m", "cmcfit", *args]) for _ in range(runs)]
     with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False) as fh:
         fh.write(_NUMPY_RUN)
-    try:
-        plain = [_run([PY, fh.name, *args]) for _ in range(numpy_runs)]
+    kernel, plain = [], []
+    try:  # interleaved, so that both see the same load
+        for i in range(max(runs, numpy_runs)):
+            if i < runs:
+                kernel.append(_run([PY, "-m", "cmcfit", *args]))
+            if i < numpy_runs:
+                plain.append(_run([PY, fh.name, *args]))
     finally:
         os.unlink(fh.name)
     k, n = statistics.median(kernel), statistics.median(plain)
     print(f"cmcfit fit, one 4500-sample repetition, whole process: {k:.2f} s (median of {runs}: "
-          f"{', '.join(f'{t:.2f}' for t in kernel)}); numpy implementation {n:.1f} s; "
+          f"{', '.join(f'{t:.2f}' for t in kernel)}); numpy implementation {n:.1f} s (median "
+          f"of {numpy_runs}, interleaved); "
           f"ratio {k / n:.3f}")
 
 

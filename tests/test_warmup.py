@@ -56,12 +56,12 @@ def test_a_warm_cache_says_nothing(monkeypatch, caplog):
 
 _MISSES = """
 import numba
-from cmcfit.api import simulate_cohort, fit_hand
+from cmcfit import simulate_cohort, fit_hand
 from cmcfit.simulate import PhantomOptions
 from cmcfit.fitting import kernels
 import sys, pathlib
 out = pathlib.Path(sys.argv[1])
-cohort = simulate_cohort(out, n_subjects=1, seed=2, options=PhantomOptions(n_samples=600))
+cohort = simulate_cohort(out, n_subjects=1, seed=2, options=PhantomOptions(n_samples=900))
 hand = cohort["hands"][0]
 for method in ("anatomy", "recon2", "anatomy-robust"):
     fit_hand([out / t for t in hand["trials"]], marker_map=out / f"protocol_{hand['side']}.toml",

@@ -1045,117 +1045,6 @@ def _solve_dense(A, r):
 
 
 @nb.njit(**_JIT)
-def _weighted_normal(Rs, P9, s1, c1, Rh, E, c_huber, A, r):
-    """The weighted normal equations of the 13 location unknowns (ph, d, q1..q3) with the Huber
-    weights ``min(1, c / e)`` of the residual norms ``E`` (3, N) of each sample and thumb marker
-    (``locate_huber``'s system)."""
-    N = Rs.shape[1]
-    A[:, :] = 0.0
-    r[:] = 0.0
-    x0, x1, x2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
-    y0, y1, y2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
-    sw_all = 0.0
-    bsum0 = 0.0
-    bsum1 = 0.0
-    bsum2 = 0.0
-    ys0 = 0.0
-    ys1 = 0.0
-    ys2 = 0.0
-    by_all = 0.0
-    for m in range(3):
-        sw = 0.0
-        wb0 = 0.0
-        wb1 = 0.0
-        wb2 = 0.0
-        R00 = R01 = R02 = R10 = R11 = R12 = R20 = R21 = R22 = 0.0
-        bR0 = bR1 = bR2 = 0.0
-        wy0 = wy1 = wy2 = 0.0
-        wby = 0.0
-        ry0 = ry1 = ry2 = 0.0
-        Em = E[m]
-        Y0 = P9[3 * m]
-        Y1 = P9[3 * m + 1]
-        Y2 = P9[3 * m + 2]
-        for k in range(N):
-            w = min(1.0, c_huber / max(Em[k], 1e-300))
-            s = s1[k]
-            c = c1[k]
-            b0 = -s * x0 + c * y0
-            b1 = -s * x1 + c * y1
-            b2 = -s * x2 + c * y2
-            r0 = Rs[0, k]
-            r1 = Rs[1, k]
-            r2 = Rs[2, k]
-            r3 = Rs[3, k]
-            r4 = Rs[4, k]
-            r5 = Rs[5, k]
-            r6 = Rs[6, k]
-            r7 = Rs[7, k]
-            r8 = Rs[8, k]
-            p0 = Y0[k]
-            p1 = Y1[k]
-            p2 = Y2[k]
-            sw += w
-            wb0 += w * b0
-            wb1 += w * b1
-            wb2 += w * b2
-            R00 += w * r0
-            R01 += w * r1
-            R02 += w * r2
-            R10 += w * r3
-            R11 += w * r4
-            R12 += w * r5
-            R20 += w * r6
-            R21 += w * r7
-            R22 += w * r8
-            bR0 += w * (b0 * r0 + b1 * r3 + b2 * r6)
-            bR1 += w * (b0 * r1 + b1 * r4 + b2 * r7)
-            bR2 += w * (b0 * r2 + b1 * r5 + b2 * r8)
-            wy0 += w * p0
-            wy1 += w * p1
-            wy2 += w * p2
-            wby += w * (b0 * p0 + b1 * p1 + b2 * p2)
-            ry0 += w * (r0 * p0 + r3 * p1 + r6 * p2)
-            ry1 += w * (r1 * p0 + r4 * p1 + r7 * p2)
-            ry2 += w * (r2 * p0 + r5 * p1 + r8 * p2)
-        sw_all += sw
-        bsum0 += wb0
-        bsum1 += wb1
-        bsum2 += wb2
-        ys0 += wy0
-        ys1 += wy1
-        ys2 += wy2
-        by_all += wby
-        o = 4 + 3 * m
-        SR = ((R00, R01, R02), (R10, R11, R12), (R20, R21, R22))
-        for i in range(3):
-            for j in range(3):
-                A[i, o + j] = SR[i][j]
-                A[o + j, i] = SR[i][j]
-        A[3, o] = bR0
-        A[3, o + 1] = bR1
-        A[3, o + 2] = bR2
-        A[o, 3] = bR0
-        A[o + 1, 3] = bR1
-        A[o + 2, 3] = bR2
-        for j in range(3):
-            A[o + j, o + j] = sw
-        r[o] = ry0
-        r[o + 1] = ry1
-        r[o + 2] = ry2
-    for i in range(3):
-        A[i, i] = sw_all
-    A[0, 3] = A[3, 0] = bsum0
-    A[1, 3] = A[3, 1] = bsum1
-    A[2, 3] = A[3, 2] = bsum2
-    A[3, 3] = sw_all
-    r[0] = ys0
-    r[1] = ys1
-    r[2] = ys2
-    r[3] = by_all
-
-
-@nb.njit(**_JIT)
 def _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r):
     """The unweighted normal equations of the 13 location unknowns, from the per-trial sums and
     the three u1-weighted ones (``Σ b``, ``Σ b^T Rm``, ``Σ b · Σ_i p̃i``)."""
@@ -1215,7 +1104,7 @@ def _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r):
 @nb.njit(**_JIT)
 def _downweight(Rs, P9, s1, c1, Rh, E, c_huber, A, r):
     """Turn the unweighted normal equations ``A``, ``r`` (:func:`_ordinary_normal`) into the
-    Huber-weighted ones (:func:`_weighted_normal`) by taking ``1 − w`` of the terms of the
+    Huber-weighted ones (``locate_huber``'s system) by taking ``1 − w`` of the terms of the
     sample-markers whose weight ``w = c / e`` is below 1 (the few beyond the threshold)."""
     N = Rs.shape[1]
     x0, x1, x2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
