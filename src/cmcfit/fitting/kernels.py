@@ -1,8 +1,11 @@
 """The compiled hot loop: the cost of candidate axis pairs, one at a time or in batches.
 
-Everything a search evaluates thousands of times lives here, compiled with numba (cached on disk,
-so a command pays the compile time once per installation). The plain numpy implementation in
-:mod:`cmcfit.fitting.costs` is the reference these kernels are tested against (to 1e-9).
+Everything a search evaluates thousands of times lives here, compiled with numba and cached on
+disk in cmcfit's versioned cache directory (:mod:`cmcfit.fitting.warmup`: the set-up compiles
+them with ``cmcfit warmup``, so a command only loads them). The plain numpy implementation in
+:mod:`cmcfit.fitting.costs` is the reference these kernels are tested against (to 1e-9): the
+anatomy cost and the two reconstruction costs (:func:`candidate_cost`) and, at the end of this
+module, the robust anatomy cost (:func:`robust_candidate_cost`, docs/robust.md).
 
 Per sample the kernel needs five dot products of ``Rm(k)`` with the candidate frames and three
 arctangents — written out here as a branch-free Cephes-style ``atan2`` so that the loop
