@@ -1,5 +1,6 @@
-"""A copy of the kernels as they were before the fused histogram pass (the benchmarks' baseline:
-benchmarks/bench_kernels.py times it against cmcfit.fitting.kernels in the same process).
+"""A copy of the kernels of commit f3c08ae, before the robust kernel and the cache directory (the
+baseline of benchmarks/bench_kernels.py, which times it against cmcfit.fitting.kernels in the
+same process and checks that both give the same values).
 
 The compiled hot loop: the cost of candidate axis pairs, one at a time or in batches.
 

@@ -4,7 +4,8 @@ Run: ``python benchmarks/bench_kernels.py [--rounds 5] [--seeds 5]``. One thread
 
 - µs per anatomy evaluation (batches of 3000 random tilts over the admissible set on a 4500-sample
   phantom repetition) for ``cmcfit.fitting.kernels`` and for the copy of the kernels before the
-  fused histogram pass (``benchmarks/_kernels_before.py``), batches interleaved, min and median;
+  robust kernel and the cache directory (``benchmarks/_kernels_before.py``, commit f3c08ae),
+  batches interleaved, min and median;
 - the same objective values: the largest relative difference over every benchmark phantom set,
   method and admissible setting (0 means bit for bit), and the optima of ``search_axes`` with
   either kernel;
