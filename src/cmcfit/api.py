@@ -33,13 +33,14 @@ from cmcfit.fitting.conditioning import (
     ConditioningReport,
     check_rom,
     condition,
+    segment_checks,
 )
 from cmcfit.fitting.costs import Weights
 from cmcfit.fitting.fit import fit_hand as fit_motions
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
-from cmcfit.fitting.quality import QualityThresholds
+from cmcfit.fitting.quality import QualityThresholds, segment_reasons
 from cmcfit.fitting.search import SearchOptions
-from cmcfit.frames import mirror_lab, points_in_frame, tcs_from_markers
+from cmcfit.frames import hand_tcs, mirror_lab, points_in_frame
 from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
 from cmcfit.io.results import read_json, write_angles_csv, write_json
 from cmcfit.model import FitResult, JointModel
@@ -157,12 +158,19 @@ def _prepared(
     marker_map: MarkerMap | str | os.PathLike | None,
     side: str | None,
     conditioning: ConditioningOptions | None,
+    thresholds: QualityThresholds | None = None,
 ) -> tuple[RelativeMotion, ConditioningReport]:
     mm = resolve_map(marker_map)
     side = resolve_side(side, mm)
     tr = _trial(trial)
-    whole = relative_motion(mm.apply(tr), mirror=(side == "left"), source=tr.source)
+    markers = mm.apply(tr)
+    whole = relative_motion(markers, mirror=(side == "left"), source=tr.source,
+                            h3_side=mm.h3_side)
     motion, report = condition(whole, tr.rate_hz, conditioning)
+    th = thresholds or QualityThresholds()
+    report = replace(report, segments=segment_checks(markers, whole, tr.rate_hz,
+                                                     max_turn_deg=th.max_turn_deg,
+                                                     source=tr.source))
     for line in report.warnings:
         logger.warning("%s: %s", tr.source, line)
     return motion, report
@@ -253,11 +261,17 @@ def fit_hand(
     mm = resolve_map(marker_map)
     side = resolve_side(side, mm)
     read = [_trial(t) for t in trials]
-    prepared = [_prepared(t, mm, side, conditioning) for t in read]
+    prepared = [_prepared(t, mm, side, conditioning, thresholds) for t in read]
     result = fit_motions([m for m, _ in prepared], side=side, method=method, weights=weights,
                          reference=_reference(mm, reference), options=options, seed=seed,
                          constant_axes=constant_axes or COONEY, thresholds=thresholds)
-    return _with_hand_markers(_with_conditioning(result, prepared), read, prepared, mm)
+    result = _with_conditioning(result, prepared)
+    if result.quality is not None:
+        extra = segment_reasons([r.segments for _, r in prepared if r.segments is not None],
+                                thresholds, borrowed=mm.borrowed())
+        if extra:
+            result = replace(result, quality=result.quality.with_reasons(extra))
+    return _with_hand_markers(result, read, prepared, mm)
 
 
 def _with_hand_markers(
@@ -273,7 +287,7 @@ def _with_hand_markers(
         m = mm.apply(tr)[report.start:report.stop][motion.keep, :3]
         if motion.mirrored:
             m = mirror_lab(m)
-        R, o, _ = tcs_from_markers(m[:, 0], m[:, 1], m[:, 2])
+        R, o, _ = hand_tcs(m[:, 0], m[:, 1], m[:, 2], h3_side=mm.h3_side)
         parts.append(points_in_frame(R, o, m))
     H = np.concatenate(parts).mean(axis=0)
     return replace(result, model=replace(result.model, hand_markers_mm=H))
@@ -337,7 +351,7 @@ def angles(
                                     f"{model.side} hand: refusing angles of the wrong hand")
     tr = _trial(trial)
     motion = relative_motion(mm.apply(tr), mirror=model.mirrored, source=tr.source,
-                             min_samples=1)
+                             min_samples=1, h3_side=mm.h3_side)
     theta = np.full((tr.n_samples, 3), np.nan)
     theta[motion.keep] = model.angles(motion)
     return JointAngles(time_s=np.asarray(tr.time_s), theta=theta, source=tr.source)

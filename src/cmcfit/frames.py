@@ -23,6 +23,7 @@ __all__ = [
     "cluster_reference",
     "fit_rigid",
     "fitted_axis_markers",
+    "hand_tcs",
     "mirror_lab",
     "points_in_frame",
     "relative_pose",
@@ -84,6 +85,51 @@ def tcs_from_markers(
     R = np.stack([x, y, z], axis=-1)
     R[~ok] = np.nan
     return R, p1.copy(), ok
+
+
+#: Sides of the H1–H2 line on which a marker set may put H3 (:func:`hand_tcs`).
+H3_SIDES: tuple[str, ...] = ("radial", "ulnar")
+
+
+def hand_tcs(
+    h1: np.ndarray, h2: np.ndarray, h3: np.ndarray, *, h3_side: str = "radial"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The hand TCS of the documented convention: x distal, y radial, z dorsal (right hand).
+
+    The three-marker rule (:func:`tcs_from_markers`) gives y toward H3; the standard protocol
+    puts H3 radial of the H1–H2 line (the 2nd metacarpal's head beside the 3rd's), so y is
+    radial and z dorsal. A marker set whose H3 sits ulnar of the line (``h3_side="ulnar"``,
+    e.g. the Heidelberg set: H1 = CMC2, H2 = MP2, H3 = MP3) gives the frame turned 180° about
+    x; here it is turned back, so that the convention holds for every protocol.
+
+    Parameters
+    ----------
+    h1, h2, h3 : ndarray, shape (n_samples, 3)
+        Hand markers, lab frame (mirrored already for a left hand), mm.
+    h3_side : {"radial", "ulnar"}
+        Where H3 sits relative to the H1–H2 line.
+
+    Returns
+    -------
+    R_lab_hand, origin, ok
+        As :func:`tcs_from_markers`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> R, _, _ = hand_tcs(np.zeros((1, 3)), np.array([[2.0, 0, 0]]), np.array([[1.0, -1, 0]]),
+    ...                    h3_side="ulnar")
+    >>> R[0].round(6).tolist()
+    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    """
+    if h3_side not in H3_SIDES:
+        raise ValueError(f"Expected `h3_side` in {H3_SIDES}, got {h3_side!r}")
+    R, o, ok = tcs_from_markers(h1, h2, h3)
+    if h3_side == "ulnar":
+        R = R.copy()
+        R[..., 1] *= -1.0
+        R[..., 2] *= -1.0
+    return R, o, ok
 
 
 def relative_pose(

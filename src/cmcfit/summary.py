@@ -41,8 +41,10 @@ def verdict_lines(q: Quality | None) -> list[str]:
     lines = [(f"  verdict: {q.verdict.upper()} ({n} reason{'s' if n != 1 else ''}; "
               "docs/admissible.md)")]
     order = ("unreliable", "warning", "ok")
-    lines += [f"    {r.severity.upper()} {r.code}: {r.message}"
-              for r in sorted(q.reasons, key=lambda r: order.index(r.severity))]
+    for r in sorted(q.reasons, key=lambda r: order.index(r.severity)):
+        lines.append(f"    {r.severity.upper()} {r.code}: {r.message}")
+        if r.advice:
+            lines.append(f"      advice: {r.advice}")
     return lines
 
 

@@ -48,6 +48,7 @@ __all__ = [
     "condition",
     "describe",
     "orientation_spread_deg",
+    "segment_checks",
     "static_bounds",
     "thumb_speed",
 ]
@@ -162,6 +163,7 @@ class ConditioningReport:
     options: ConditioningOptions = field(default_factory=ConditioningOptions)
     rom_deg: dict | None = None
     warnings: tuple[str, ...] = ()
+    segments: dict | None = None
 
     @property
     def clipped_start(self) -> int:
@@ -189,6 +191,8 @@ class ConditioningReport:
         }
         if self.rom_deg is not None:
             out["rom_deg"] = {k: float(v) for k, v in self.rom_deg.items()}
+        if self.segments is not None:
+            out["segments"] = self.segments
         return out
 
     def summary(self) -> str:
@@ -466,3 +470,108 @@ def check_rom(
             f"under the fitted model (under {limit:g} deg the axes are poorly determined)"
         )
     return replace(report, rom_deg=rom_deg, warnings=tuple(warnings))
+
+
+#: Marker names of each segment's three axis markers, in the protocol's order.
+_SEGMENTS = {"hand": ("H1", "H2", "H3"), "thumb": ("T1", "T2", "T3")}
+
+
+def _turns_deg(R: np.ndarray) -> np.ndarray:
+    """Angle between consecutive rotations of a sequence, degrees, shape (n - 1,)."""
+    rel = np.einsum("nji,njk->nik", R[:-1], R[1:])
+    cos = (np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def segment_checks(
+    markers: np.ndarray,
+    motion: RelativeMotion,
+    rate_hz: float,
+    *,
+    max_turn_deg: float = 30.0,
+    source: str = "<memory>",
+) -> dict:
+    """How rigid and well-conditioned each segment is, and where the thumb frame jumps.
+
+    Parameters
+    ----------
+    markers : ndarray, shape (n_samples, 6, 3)
+        H1, H2, H3, T1, T2, T3 of the whole trial, lab frame, mm, NaN for gaps.
+    motion : RelativeMotion
+        The whole trial's relative motion (``motion.keep`` spans every trial sample).
+    rate_hz : float
+        Sampling rate, Hz.
+    max_turn_deg : float
+        A turn of the thumb TCS in the hand TCS above this between consecutive samples is a
+        jump, degrees.
+    source : str
+        The trial (kept in the result).
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``source``; ``spread_mm`` {segment: {"H1–H2": mm, ...}}, the 5th–95th
+        percentile spread of each inter-marker distance after a :data:`SMOOTH_S` moving mean
+        (white marker noise averages out, a marker on another bone does not); ``triangle_deg``
+        {segment: degrees}, the median over samples of the triangle's smallest angle;
+        ``roll_deg_per_mm`` {segment: degrees}, how far 1 mm of marker noise normal to the
+        plane turns the frame (atan(1 mm / the third marker's median distance from the line
+        of the first two)); ``jumps``: ``count``, ``n`` (consecutive sample pairs looked at),
+        ``max_deg``, ``threshold_deg`` and ``ranges`` [[first, last, t_s], ...] (trial sample
+        indices from 0, and the time of the first).
+    """
+    m = np.asarray(markers, dtype=float)
+    window = max(1, round(SMOOTH_S * rate_hz))
+    spread: dict = {}
+    triangle: dict = {}
+    roll: dict = {}
+    for seg, names in _SEGMENTS.items():
+        base = 0 if seg == "hand" else 3
+        P = m[:, base:base + 3]
+        ok = np.all(np.isfinite(P), axis=(1, 2))
+        pairs = {}
+        for a, b in ((0, 1), (0, 2), (1, 2)):
+            d = np.linalg.norm(P[:, a] - P[:, b], axis=1)
+            d = _moving_mean(d[:, None], window)[:, 0]
+            d = d[np.isfinite(d)]
+            if d.size:
+                lo, hi = np.percentile(d, [5.0, 95.0])
+                pairs[f"{names[a]}–{names[b]}"] = float(hi - lo)
+        spread[seg] = pairs
+        Q = P[ok]
+        if len(Q):
+            angs = []
+            for k in range(3):
+                u = Q[:, (k + 1) % 3] - Q[:, k]
+                v = Q[:, (k + 2) % 3] - Q[:, k]
+                c = np.einsum("ni,ni->n", u, v) / (np.linalg.norm(u, axis=1)
+                                                   * np.linalg.norm(v, axis=1))
+                angs.append(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+            triangle[seg] = float(np.median(np.min(angs, axis=0)))
+            x = Q[:, 1] - Q[:, 0]
+            x /= np.linalg.norm(x, axis=1)[:, None]
+            w = Q[:, 2] - Q[:, 0]
+            h = np.linalg.norm(w - np.einsum("ni,ni->n", w, x)[:, None] * x, axis=1)
+            roll[seg] = float(np.degrees(np.arctan(1.0 / max(float(np.median(h)), 1e-9))))
+        else:
+            triangle[seg] = float("nan")
+            roll[seg] = float("nan")
+    index = np.flatnonzero(motion.keep)
+    adjacent = np.flatnonzero(np.diff(index) == 1)
+    turns = _turns_deg(np.asarray(motion.R, dtype=float))[adjacent] if len(index) > 1 else \
+        np.zeros(0)
+    big = adjacent[turns > max_turn_deg]
+    ranges: list[list] = []
+    for k in big:
+        first, last = int(index[k]), int(index[k + 1])
+        if ranges and first - ranges[-1][1] <= max(1, round(0.1 * rate_hz)):
+            ranges[-1][1] = last
+        else:
+            ranges.append([first, last, first / rate_hz])
+    jumps = {"count": int(big.size), "n": int(adjacent.size),
+             "max_deg": float(turns.max()) if turns.size else 0.0,
+             "threshold_deg": float(max_turn_deg), "ranges": ranges}
+    if big.size:
+        logger.info("%s: %d thumb-frame jumps above %g deg", source, big.size, max_turn_deg)
+    return {"source": source, "spread_mm": spread, "triangle_deg": triangle,
+            "roll_deg_per_mm": roll, "jumps": jumps}

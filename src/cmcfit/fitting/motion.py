@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cmcfit.errors import FitError
-from cmcfit.frames import mirror_lab, points_in_frame, relative_pose, tcs_from_markers
+from cmcfit.frames import hand_tcs, mirror_lab, points_in_frame, relative_pose, tcs_from_markers
 
 __all__ = ["MIN_SAMPLES", "RelativeMotion", "concatenate", "relative_motion"]
 
@@ -133,6 +133,7 @@ def relative_motion(
     mirror: bool = False,
     source: str = "<memory>",
     min_samples: int = MIN_SAMPLES,
+    h3_side: str = "radial",
 ) -> RelativeMotion:
     """Prepare one repetition from the six protocol markers.
 
@@ -146,6 +147,9 @@ def relative_motion(
         Name of the data for messages.
     min_samples : int
         Fewest usable samples accepted (a fit needs ``MIN_SAMPLES``; applying a model, one).
+    h3_side : {"radial", "ulnar"}
+        Where H3 sits relative to the H1–H2 line (:func:`cmcfit.frames.hand_tcs`): the hand
+        TCS is x distal, y radial, z dorsal either way.
 
     Returns
     -------
@@ -163,7 +167,7 @@ def relative_motion(
     if mirror:
         m = mirror_lab(m)
     present = np.all(np.isfinite(m), axis=(1, 2))
-    R_lab_hand, o_hand, ok_h = tcs_from_markers(m[:, 0], m[:, 1], m[:, 2])
+    R_lab_hand, o_hand, ok_h = hand_tcs(m[:, 0], m[:, 1], m[:, 2], h3_side=h3_side)
     R_lab_thumb, o_thumb, ok_t = tcs_from_markers(m[:, 3], m[:, 4], m[:, 5])
     keep = present & ok_h & ok_t
     n = int(keep.sum())

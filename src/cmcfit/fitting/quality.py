@@ -37,6 +37,33 @@ Codes (severity):
     Fewer than ``min_samples`` usable samples in a repetition; value: the count.
 ``high_rms`` (warning)
     Marker reconstruction rms above ``max_rms_mm`` (the paper reports 2.4 mm); value: the rms.
+``very_high_rms`` (unreliable)
+    Marker reconstruction rms above ``unreliable_rms_mm`` (about 4× the paper's): not a thumb
+    CMC motion under this map; value: the rms.
+``single_repetition`` (warning)
+    One repetition: nothing cross-checks the answer; value: 1.
+``on_prior`` (warning)
+    A parameter sits on its prior: the d term of the cost is below ``prior_cost`` and d within
+    ``prior_d_mm`` of µd; value: |d − µd|, mm.
+``frame_convention`` (unreliable)
+    The FE axis's location is not radial and palmar of the hand markers, or the thumb markers
+    are not radial of them, in the hand TCS (x distal, y radial, z dorsal): a wrong ``--side``,
+    H2/H3 swapped or H3 on the other side of the H1–H2 line; value: the location's y, mm.
+``thumb_marker_order`` (warning)
+    T2 sits farther from T1 than T3 does (the protocol's T3 is the distal ulnar marker, on the
+    diagonal): T2/T3 swapped?; value: the difference, mm.
+``non_rigid_segment`` (warning)
+    An inter-marker distance of a segment spreads by more than ``max_spread_mm``, or the map
+    puts a marker on another bone; value: the largest spread, mm.
+``thin_triangle`` (warning) / ``degenerate_triangle`` (unreliable)
+    A segment's smallest triangle angle (median over the samples) below ``thin_triangle_deg``
+    / ``degenerate_triangle_deg``: its frame rolls with marker noise; value: the angle, degrees.
+``frame_jumps`` (warning) / ``many_frame_jumps`` (unreliable)
+    The thumb frame turns by more than ``max_turn_deg`` between consecutive samples (label
+    swaps, flips) in some / more than ``max_turn_share`` of the samples; value: the count.
+
+Every reason carries an ``advice`` sentence: what to do about it, with its numbers. The table
+of every code, its severity, threshold and advice is in docs/verdict.md.
 """
 
 from __future__ import annotations
@@ -62,6 +89,9 @@ __all__ = [
     "RepetitionFacts",
     "assess",
     "assess_fit",
+    "frame_reasons",
+    "prior_reasons",
+    "segment_reasons",
     "read_thresholds",
     "repetition_difference_mm",
     "thresholds_from",
@@ -82,7 +112,20 @@ CODES: dict[str, str] = {
     "identical_repetitions": "unreliable",
     "few_samples": "warning",
     "high_rms": "warning",
+    "very_high_rms": "unreliable",
+    "single_repetition": "warning",
+    "on_prior": "warning",
+    "frame_convention": "unreliable",
+    "thumb_marker_order": "warning",
+    "non_rigid_segment": "warning",
+    "thin_triangle": "warning",
+    "degenerate_triangle": "unreliable",
+    "frame_jumps": "warning",
+    "many_frame_jumps": "unreliable",
 }
+
+#: What to record to identify both axes (the advice of the range reasons).
+RECORD = "record a circumduction covering FE and AA, at least 20° each"
 
 
 @dataclass(frozen=True)
@@ -115,6 +158,20 @@ class QualityThresholds:
     literal_rel : float
         A degenerate literal minimum counts when below the admissible one by more than this
         fraction.
+    unreliable_rms_mm : float
+        Marker reconstruction rms above which the fit is unreliable, mm (about 4× the paper's).
+    prior_d_mm, prior_cost : float
+        d within ``prior_d_mm`` of µd (mm) with a d term of the cost below ``prior_cost``: d is
+        the prior's, not the data's.
+    max_spread_mm : float
+        Largest spread (5th to 95th percentile) of an inter-marker distance of a segment, mm.
+    thin_triangle_deg, degenerate_triangle_deg : float
+        Smallest triangle angle of a segment (median over the samples) under which its frame is
+        ill-conditioned (warning) or degenerate (unreliable), degrees.
+    max_turn_deg : float
+        Largest turn of the thumb frame in the hand frame between consecutive samples, degrees.
+    max_turn_share : float
+        Share of the samples with such jumps above which the trial is unreliable.
     """
 
     boundary_deg: float = 0.5
@@ -128,6 +185,14 @@ class QualityThresholds:
     min_samples: int = 500
     max_rms_mm: float = 6.0
     literal_rel: float = 1e-6
+    unreliable_rms_mm: float = 10.0
+    prior_d_mm: float = 0.1
+    prior_cost: float = 1e-4
+    max_spread_mm: float = 4.0
+    thin_triangle_deg: float = 10.0
+    degenerate_triangle_deg: float = 3.0
+    max_turn_deg: float = 30.0
+    max_turn_share: float = 0.01
 
     def __post_init__(self) -> None:
         for name, v in asdict(self).items():
@@ -135,6 +200,9 @@ class QualityThresholds:
                 raise ValueError(f"Expected `{name}` >= 0, got {v}")
         if self.cv_ratio < 1:
             raise ValueError(f"Expected `cv_ratio` >= 1, got {self.cv_ratio}")
+        if self.unreliable_rms_mm < self.max_rms_mm:
+            raise ValueError(f"Expected `unreliable_rms_mm` >= `max_rms_mm` "
+                             f"({self.max_rms_mm}), got {self.unreliable_rms_mm}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -194,11 +262,13 @@ def read_thresholds(path) -> QualityThresholds:
 
 @dataclass(frozen=True)
 class Reason:
-    """One reason of a verdict: a code of :data:`CODES`, its number and a sentence."""
+    """One reason of a verdict: a code of :data:`CODES`, its number, a sentence and what to do
+    about it (``advice``, model file key ``advice``; empty in model files written before)."""
 
     code: str
     value: float
     message: str
+    advice: str = ""
 
     def __post_init__(self) -> None:
         if self.code not in CODES:
@@ -210,13 +280,13 @@ class Reason:
 
     def to_dict(self) -> dict:
         return {"code": self.code, "value": float(self.value), "message": self.message,
-                "severity": self.severity}
+                "severity": self.severity, "advice": self.advice}
 
     @classmethod
     def from_dict(cls, data: dict) -> Reason:
         value = data["value"]
         return cls(code=str(data["code"]), value=float("nan") if value is None else float(value),
-                   message=str(data["message"]))
+                   message=str(data["message"]), advice=str(data.get("advice", "")))
 
 
 @dataclass(frozen=True)
@@ -238,6 +308,10 @@ class Quality:
     @property
     def codes(self) -> tuple[str, ...]:
         return tuple(r.code for r in self.reasons)
+
+    def with_reasons(self, extra: list[Reason]) -> Quality:
+        """This verdict with more reasons (the worst severity of all)."""
+        return Quality.of([*self.reasons, *extra])
 
     def to_dict(self) -> dict:
         return {"verdict": self.verdict, "reasons": [r.to_dict() for r in self.reasons]}
@@ -342,7 +416,9 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                           f"{who}the literal published cost has a lower minimum ({lit.cost:.4f} "
                           f"vs {r.cost:.4f}, {pct:.1f} % lower) at FE {_fmt_axis(lit.zh)}, AA "
                           f"{_fmt_axis(lit.zt)} (RoM FE {lit.rom_deg['fe']:.0f}°, AA "
-                          f"{lit.rom_deg['aa']:.0f}°), rejected: {lit.reason}"))
+                          f"{lit.rom_deg['aa']:.0f}°), rejected: {lit.reason}",
+                          f"{who}nothing to change in this fit (the admissible answer is the one "
+                          f"reported); to make the literal problem agree too, {RECORD}"))
     f = r.feasibility
     if f is not None and r.admissible.enabled and not f.admissible(r.admissible):
         dist = f.boundary_distance_deg(r.admissible)
@@ -352,7 +428,10 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                           f"{who}no admissible axes: the least inadmissible answer violates "
                           f"{viol} (FE range {np.rad2deg(f.fe_arc):.1f}°, AA range "
                           f"{np.rad2deg(f.aa_arc):.1f}°, θ2 {np.rad2deg(f.theta2_min):.1f}–"
-                          f"{np.rad2deg(f.theta2_max):.1f}°): the data do not fit the joint model"))
+                          f"{np.rad2deg(f.theta2_max):.1f}°): the data do not fit the joint model",
+                          f"{who}check --map and --side against `cmcfit markers FILE`, look for "
+                          "label swaps (frame_jumps) and markers off the metacarpals "
+                          f"(non_rigid_segment); then {RECORD}"))
     elif f is not None and r.admissible.enabled:
         dist = f.boundary_distance_deg(r.admissible)
         if dist < th.boundary_deg:
@@ -373,7 +452,10 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
             out.append(Reason("on_boundary", dist,
                               f"{who}the answer sits on the admissible boundary ("
                               f"{'; '.join(which)}): the cost would go lower outside the set, "
-                              "so these data do not determine the axes"))
+                              "so these data do not determine the axes",
+                              f"{who}{RECORD} (this one moved FE over "
+                              f"{np.rad2deg(f.fe_arc):.0f}°, AA over {np.rad2deg(f.aa_arc):.0f}°, "
+                              "and isolated FE or AA movements reach the boundary)"))
     for cost, zh, zt in r.others:
         if cost <= r.cost + th.ambiguity_rel * abs(r.cost):
             ang = max(_line_deg(zh, r.zh), _line_deg(zt, r.zt))
@@ -382,21 +464,40 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                                   f"{who}another basin costs {cost:.4f} against {r.cost:.4f} "
                                   f"({100 * (cost - r.cost) / abs(r.cost):.2f} % more) with axes "
                                   f"{ang:.1f}° away: FE {_fmt_axis(r.zh)} / {_fmt_axis(zh)}, AA "
-                                  f"{_fmt_axis(r.zt)} / {_fmt_axis(zt)}"))
+                                  f"{_fmt_axis(r.zt)} / {_fmt_axis(zt)}",
+                                  f"{who}do not use either basin's axes alone: {RECORD}, or add "
+                                  "a second repetition so that the cross-validation decides"))
                 break
     for dof, name in (("fe", "FE"), ("aa", "AA")):
         v = r.rom_deg.get(dof)
         if v is not None and v < th.min_range_deg:
             out.append(Reason("unidentified_dof", float(v),
                               f"{who}{name} moved over {v:.1f}° only (< {th.min_range_deg:g}°): "
-                              f"too little to identify the {name} axis"))
+                              f"too little to identify the {name} axis",
+                              f"{who}record a movement with more {name}: a circumduction "
+                              f"covering FE and AA, at least {max(th.min_range_deg, 20):g}° each "
+                              f"({name} moved {v:.0f}° here)"))
     if r.n_samples < th.min_samples:
         out.append(Reason("few_samples", float(r.n_samples),
-                          f"{who}{r.n_samples} usable samples (< {th.min_samples})"))
-    if r.rms_mm > th.max_rms_mm:
+                          f"{who}{r.n_samples} usable samples (< {th.min_samples})",
+                          f"{who}record longer or fill the gaps: at least {th.min_samples} "
+                          f"samples with all six markers ({r.n_samples} here)"))
+    if r.rms_mm > th.unreliable_rms_mm:
+        out.append(Reason("very_high_rms", float(r.rms_mm),
+                          f"{who}marker reconstruction rms {r.rms_mm:.2f} mm (> "
+                          f"{th.unreliable_rms_mm:g} mm, {r.rms_mm / 2.4:.0f}× the paper's "
+                          "2.4 mm): the markers do not move like a thumb on a hand",
+                          f"{who}check --map against `cmcfit markers FILE`: H1–H3 on the "
+                          "dorsum of the 2nd/3rd metacarpals, T1–T3 on the thumb metacarpal "
+                          "of the same hand, and --side"))
+    elif r.rms_mm > th.max_rms_mm:
         out.append(Reason("high_rms", float(r.rms_mm),
                           f"{who}marker reconstruction rms {r.rms_mm:.2f} mm (> "
-                          f"{th.max_rms_mm:g} mm; the paper reports 2.4 mm)"))
+                          f"{th.max_rms_mm:g} mm; the paper reports 2.4 mm)",
+                          f"{who}check the labels (frame_jumps) and the markers' bones "
+                          "(non_rigid_segment): a marker on skin that slides, or on another "
+                          "bone, raises the rms; a thumb on a moving hand needs all six "
+                          "markers tracked"))
     return out
 
 
@@ -444,17 +545,27 @@ def assess(
     if two:
         a, b = repetitions
         fe_ang, aa_ang = _line_deg(a.zh, b.zh), _line_deg(a.zt, b.zt)
+        # the repetition to drop first: the one whose solution fits the other worse
+        drop = 0
+        if cross_validation is not None:
+            cvm = np.asarray(cross_validation, dtype=float)
+            drop = 0 if cvm[0, 1] >= cvm[1, 0] else 1
         if difference_mm is not None and difference_mm < th.identical_mm:
             reasons.append(Reason("identical_repetitions", float(difference_mm),
                                   f"the two repetitions' thumb markers differ by "
                                   f"{difference_mm:.3f} mm rms (< {th.identical_mm:g} mm): one "
-                                  "movement given twice, so the cross-validation says nothing"))
+                                  "movement given twice, so the cross-validation says nothing",
+                                  "give two separate recordings of the calibration movement (not "
+                                  "one file, or one take, twice)"))
         elif fe_ang > th.fe_disagree_deg or aa_ang > th.aa_disagree_deg:
             reasons.append(Reason("repetitions_disagree", max(fe_ang, aa_ang),
                                   f"the repetitions' axes disagree: FE {fe_ang:.1f}° apart "
                                   f"(limit {th.fe_disagree_deg:g}°), AA {aa_ang:.1f}° apart "
                                   f"(limit {th.aa_disagree_deg:g}°): FE {_fmt_axis(a.zh)} / "
-                                  f"{_fmt_axis(b.zh)}, AA {_fmt_axis(a.zt)} / {_fmt_axis(b.zt)}"))
+                                  f"{_fmt_axis(b.zh)}, AA {_fmt_axis(a.zt)} / {_fmt_axis(b.zt)}",
+                                  f"fit each repetition alone and drop repetition {drop + 1} if "
+                                  "its verdict is worse; check that both use the same map, side "
+                                  f"and movement ({RECORD})"))
         if cross_validation is not None:
             cv = np.asarray(cross_validation, dtype=float)
             ratios = [cv[i, 1 - i] / cv[1 - i, 1 - i] for i in range(2)
@@ -466,7 +577,15 @@ def assess(
                                       f"repetition {i + 1}'s solution costs {cv[i, j]:.2f} on "
                                       f"repetition {j + 1}, whose own solution costs "
                                       f"{cv[j, j]:.2f} ({max(ratios):.2f}×): the repetitions do "
-                                      "not look like one joint"))
+                                      "not look like one joint",
+                                      f"fit each repetition alone; if repetition {i + 1}'s verdict "
+                                      f"is worse, drop it; check that both use the same map and "
+                                      "side"))
+    if not two:
+        reasons.append(Reason("single_repetition", 1.0,
+                              "one repetition: nothing cross-checks the answer",
+                              "record and fit a second repetition of the calibration movement "
+                              "(cmcfit fit REP1 REP2)"))
     return Quality.of(reasons)
 
 
@@ -491,8 +610,168 @@ def assess_fit(result, motions: list[RelativeMotion] | None = None,
     if motions is not None and len(motions) == 2:
         diff = repetition_difference_mm(motions[0], motions[1])
     final = result.evaluation.feasibility if result.evaluation is not None else None
-    return assess(reps, cross_validation=None if cv is None or len(reps) < 2 else np.array(cv),
-                  difference_mm=diff, final=final, thresholds=thresholds)
+    q = assess(reps, cross_validation=None if cv is None or len(reps) < 2 else np.array(cv),
+               difference_mm=diff, final=final, thresholds=thresholds)
+    extra: list[Reason] = []
+    if motions:
+        thumb = np.concatenate([np.asarray(m.p, dtype=float) for m in motions])
+        extra += frame_reasons(result.model.p_h, thumb, mirrored=result.model.mirrored)
+    if result.model.method in ("anatomy", "anatomy-robust"):
+        extra += prior_reasons(result.model.d_mm, result.cost.get("d", float("nan")),
+                               result.weights.mu_d_mm, thresholds)
+    return q.with_reasons(extra) if extra else q
+
+
+def frame_reasons(fe_location_mm: np.ndarray, thumb_markers_mm: np.ndarray, *,
+                  mirrored: bool = False) -> list[Reason]:
+    """Check the hand TCS convention (x distal, y radial, z dorsal, right-hand frame after
+    mirroring; docs/conventions.md) from the data: a thumb's CMC joint lies radial and palmar
+    of the hand markers, and the thumb markers radial of them.
+
+    Parameters
+    ----------
+    fe_location_mm : ndarray, shape (3,)
+        The FE axis's location ``A_h[:3, 3]`` in the hand TCS, mm.
+    thumb_markers_mm : ndarray, shape (n, 3, 3)
+        T1, T2, T3 in the hand TCS, mm (``RelativeMotion.p``).
+    mirrored : bool
+        The lab was mirrored (``--side left``): named in the message.
+
+    Returns
+    -------
+    list of Reason
+        ``frame_convention`` when the location is not at y > 0, z < 0 or the thumb markers' mean
+        not at y > 0, with the likely cause; ``thumb_marker_order`` when T2 sits farther from
+        T1 than T3 (median distances).
+    """
+    loc = np.asarray(fe_location_mm, dtype=float)
+    p = np.asarray(thumb_markers_mm, dtype=float).reshape(-1, 3, 3)
+    out: list[Reason] = []
+    y, z = float(loc[1]), float(loc[2])
+    thumb_y = float(np.mean(p[:, :, 1]))
+    side = "left (mirrored)" if mirrored else "right"
+    if y <= 0 or z >= 0 or thumb_y <= 0:
+        if y <= 0 and z >= 0:
+            cause = ("the hand frame is turned 180° about its x axis: H3 lies on the other side "
+                     "of the H1–H2 line than the protocol's (radial) one")
+            advice = ("check H2 and H3 (H2/H3 swapped?); a marker set whose H3 sits ulnar of "
+                      "the H1–H2 line needs `h3_side = \"ulnar\"` in its protocol file")
+        elif y > 0 and z >= 0:
+            cause = (f"the hand frame is mirrored: the hand was fitted as a {side} hand and is "
+                     "probably the other one")
+            advice = ("check --side (or the protocol file's side): fit it with --side "
+                      f"{'right' if mirrored else 'left'}")
+        elif y <= 0 and z < 0:
+            cause = ("the hand frame is mirrored and turned: wrong --side and H3 on the other "
+                     "side of the H1–H2 line")
+            advice = ("check --side and H2/H3 (or `h3_side` in the protocol file)")
+        else:
+            cause = "the thumb markers lie ulnar of the hand markers"
+            advice = ("check that T1–T3 are the thumb's markers and H1–H3 the hand's "
+                      "(`cmcfit markers FILE`), and --side")
+        out.append(Reason("frame_convention", y,
+                          f"the FE axis lies at y = {y:+.1f} mm, z = {z:+.1f} mm and the thumb "
+                          f"markers at y = {thumb_y:+.1f} mm in the hand TCS, where a thumb's "
+                          "CMC joint lies radial and palmar (y > 0, z < 0) and the thumb radial "
+                          f"(y > 0): {cause}; every axis, angle and export is in a wrong frame",
+                          advice))
+    d12 = float(np.median(np.linalg.norm(p[:, 1] - p[:, 0], axis=1)))
+    d13 = float(np.median(np.linalg.norm(p[:, 2] - p[:, 0], axis=1)))
+    if d12 > d13:
+        out.append(Reason("thumb_marker_order", d12 - d13,
+                          f"T2 sits {d12:.1f} mm from T1 and T3 {d13:.1f} mm: the protocol's T3 "
+                          "(distal ulnar) is on the diagonal from T1 and so the farther one",
+                          "check T2 and T3 (T2 distal radial, T3 distal ulnar on the thumb "
+                          "metacarpal): swapped, they turn the thumb frame and the AA axis's "
+                          "sign"))
+    return out
+
+
+def prior_reasons(d_mm: float, cost_d: float, mu_d_mm: float,
+                  thresholds: QualityThresholds | None = None) -> list[Reason]:
+    """``on_prior`` when d sits on its prior: the cost's d term below ``prior_cost`` and |d|
+    within ``prior_d_mm`` of µd (mm)."""
+    th = thresholds or QualityThresholds()
+    off = abs(abs(float(d_mm)) - float(mu_d_mm))
+    if np.isfinite(cost_d) and cost_d < th.prior_cost and off < th.prior_d_mm:
+        return [Reason("on_prior", off,
+                       f"d = {abs(d_mm):.2f} mm is the prior µd = {mu_d_mm:g} mm (d term of the "
+                       f"cost {cost_d:.1e}): the data do not pull d, the prior sets it, and a "
+                       "bootstrap interval of d then reflects the prior's pull, not the data",
+                       f"report d as not determined by this trial; {RECORD} to identify it")]
+    return []
+
+
+def segment_reasons(checks: list[dict], thresholds: QualityThresholds | None = None,
+                    borrowed: list[str] | None = None) -> list[Reason]:
+    """Reasons from the segment checks of each repetition (the ``segments`` entry of its
+    conditioning report, :func:`cmcfit.fitting.conditioning.segment_checks`).
+
+    Parameters
+    ----------
+    checks : list of dict
+        One per repetition: ``source``, ``spread_mm`` {segment: {pair: mm}},
+        ``triangle_deg`` {segment: degrees}, ``roll_deg_per_mm`` {segment: degrees},
+        ``jumps`` {``count``, ``n``, ``ranges`` [[first, last, t_s], ...], ``max_deg``}.
+    thresholds : QualityThresholds, optional
+    borrowed : list of str, optional
+        The marker map's messages about markers on another bone
+        (:meth:`cmcfit.io.markermap.MarkerMap.borrowed`).
+
+    Returns
+    -------
+    list of Reason
+    """
+    th = thresholds or QualityThresholds()
+    two = len(checks) == 2
+    out: list[Reason] = []
+    for i, c in enumerate(checks):
+        who = f"repetition {i + 1} ({c['source']}): " if two else ""
+        for seg, pairs in c["spread_mm"].items():
+            if not pairs:
+                continue
+            pair, worst = max(pairs.items(), key=lambda kv: kv[1])
+            on_bone = [b for b in (borrowed or []) if b.startswith(f"the {seg} segment")]
+            if worst > th.max_spread_mm or on_bone:
+                effect = ("the 'metacarpal' frame follows the joint beyond it, which passes "
+                          "into PS and tilts the AA axis" if seg == "thumb" else
+                          "the hand frame moves with the fingers, which passes into every axis")
+                advice = (f"{who}put all three thumb markers on the thumb metacarpal (base, "
+                          "head radial, head ulnar), or keep the MCP joint still during the "
+                          "calibration" if seg == "thumb" else
+                          f"{who}put the hand markers on bony landmarks of the 2nd and 3rd "
+                          "metacarpals and keep the fingers still during the calibration")
+                why = f" ({on_bone[0].removeprefix(f'the {seg} segment ')})" if on_bone else ""
+                out.append(Reason("non_rigid_segment", float(worst),
+                                  f"{who}the {seg} segment is not rigid: the distance {pair} "
+                                  f"spreads by {worst:.1f} mm over the trial (limit "
+                                  f"{th.max_spread_mm:g} mm){why}; {effect}", advice))
+        for seg, ang in c["triangle_deg"].items():
+            roll = c["roll_deg_per_mm"][seg]
+            if ang < th.thin_triangle_deg:
+                code = "degenerate_triangle" if ang < th.degenerate_triangle_deg else \
+                    "thin_triangle"
+                out.append(Reason(code, float(ang),
+                                  f"{who}the {seg} markers are nearly collinear: smallest "
+                                  f"triangle angle {ang:.1f}° (limit {th.thin_triangle_deg:g}°; "
+                                  f"{th.degenerate_triangle_deg:g}° degenerate), so 1 mm of "
+                                  f"marker noise rolls the {seg} frame by {roll:.1f}°",
+                                  f"{who}move the third {seg} marker away from the line of the "
+                                  "other two (at least 10 mm off it, a smallest angle of "
+                                  f"{th.thin_triangle_deg:g}° or more)"))
+        j = c["jumps"]
+        if j["count"]:
+            many = j["count"] > th.max_turn_share * max(j["n"], 1)
+            spans = ", ".join(f"{a}–{b} ({t:.2f} s)" for a, b, t in j["ranges"][:6])
+            more = f" and {len(j['ranges']) - 6} more" if len(j["ranges"]) > 6 else ""
+            out.append(Reason("many_frame_jumps" if many else "frame_jumps", float(j["count"]),
+                              f"{who}the thumb frame turns by more than {th.max_turn_deg:g}° "
+                              f"between consecutive samples {j['count']} times (up to "
+                              f"{j['max_deg']:.0f}°) at samples {spans}{more}: label swaps or a "
+                              "flipping marker triangle",
+                              f"{who}re-label the markers at samples {spans}{more} in the "
+                              "capture software (or cut them out), then fit again"))
+    return out
 
 
 def repetition_difference_mm(a: RelativeMotion, b: RelativeMotion, max_lag: int = 100) -> float:

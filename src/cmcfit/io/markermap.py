@@ -7,6 +7,7 @@ says, for each protocol name, the label in the file. It comes from the command l
 the hand and the reference directions used to sign the reported axes::
 
     side = "left"                 # optional: "right" or "left"
+    h3_side = "radial"            # optional: "radial" (the protocol's) or "ulnar"
 
     [markers]                     # protocol name = label in the marker file
     H1 = "RMC3B"
@@ -20,7 +21,9 @@ the hand and the reference directions used to sign the reported axes::
     fe_axis = [0.0, 0.0, 1.0]     # FE reference direction, hand technical frame
     aa_axis = [0.0, 1.0, 0.0]     # AA reference direction, thumb technical frame
 
-Protocol names not given map to themselves (H1 → "H1", ...).
+Protocol names not given map to themselves (H1 → "H1", ...). ``h3_side`` says on which side of
+the H1–H2 line the marker set puts H3; the hand TCS is x distal, y radial, z dorsal either way
+(:func:`cmcfit.frames.hand_tcs`). The ``qualisys-heidelberg`` preset has it ``ulnar``.
 
 Segments of three or more markers (clusters) and where markers sit, also in the protocol file::
 
@@ -84,7 +87,7 @@ import numpy as np
 from cmcfit.errors import InputError
 from cmcfit.io.trial import SEGMENT_MARKERS, Trial, label_list
 
-__all__ = ["PRESETS", "PRESET_BONES", "SEGMENT_SLOTS", "SIDES", "MarkerMap", "resolve_map"]
+__all__ = ["PRESETS", "PRESET_BONES", "PRESET_H3_SIDE", "SEGMENT_SLOTS", "SIDES", "MarkerMap", "resolve_map"]
 
 logger = logging.getLogger(__name__)
 
@@ -122,6 +125,9 @@ PRESETS: dict[str, tuple[dict[str, str], str | None, str]] = {
     ),
 }
 
+#: Presets whose H3 sits ulnar of the H1–H2 line (every other: radial, the protocol's).
+PRESET_H3_SIDE: dict[str, str] = {"qualisys-heidelberg": "ulnar"}
+
 _FIRST_MC = "thumb metacarpal"
 #: Where each preset's markers sit: (file label → bone, segment → the bones it should use).
 PRESET_BONES: dict[str, tuple[dict[str, str], dict[str, tuple[str, ...]]]] = {
@@ -151,7 +157,7 @@ PRESET_BONES: dict[str, tuple[dict[str, str], dict[str, tuple[str, ...]]]] = {
         {"hand": ("second metacarpal", "third metacarpal"), "thumb": (_FIRST_MC,)},
     ),
 }
-_TOP_LEVEL_KEYS = {"markers", "side", "reference", "name", "description", "segments", "bones"}
+_TOP_LEVEL_KEYS = {"markers", "side", "h3_side", "reference", "name", "description", "segments", "bones"}
 _REFERENCE_KEYS = {"fe_axis": "fe_reference", "aa_axis": "aa_reference"}
 
 
@@ -292,6 +298,8 @@ class MarkerMap:
     segment_bones : dict of str to tuple of str
         Optional: segment → the bones its markers should sit on; a marker on another bone
         (per ``bones``) is warned about (:meth:`borrowed`).
+    h3_side : {"radial", "ulnar"}
+        On which side of the H1–H2 line H3 sits (:func:`cmcfit.frames.hand_tcs`).
     """
 
     labels: dict[str, str] = field(default_factory=dict)
@@ -302,8 +310,15 @@ class MarkerMap:
     segments: dict[str, tuple[str, ...]] = field(default_factory=dict)
     bones: dict[str, str] = field(default_factory=dict)
     segment_bones: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    h3_side: str = "radial"
 
     def __post_init__(self) -> None:
+        from cmcfit.frames import H3_SIDES
+
+        if not isinstance(self.h3_side, str) or self.h3_side.strip().lower() not in H3_SIDES:
+            raise InputError(self.source, f"h3_side must be 'radial' or 'ulnar', got "
+                                          f"{self.h3_side!r}")
+        object.__setattr__(self, "h3_side", self.h3_side.strip().lower())
         segments = _check_segments(self.source, dict(self.segments))
         labels = dict(self.labels)
         for segment, names in SEGMENT_SLOTS.items():
@@ -334,7 +349,7 @@ class MarkerMap:
 
     def __hash__(self) -> int:
         return hash((tuple(self.labels.items()), self.side, self.fe_reference, self.aa_reference,
-                     tuple(self.segments.items()), tuple(self.bones.items())))
+                     tuple(self.segments.items()), tuple(self.bones.items()), self.h3_side))
 
     # -- constructors -------------------------------------------------------------------------
 
@@ -363,7 +378,7 @@ class MarkerMap:
         labels, side, _ = PRESETS[key]
         bones, segment_bones = PRESET_BONES.get(key, ({}, {}))
         return cls(dict(labels), side=side, source=f"{_PRESET_PREFIX}{key}", bones=dict(bones),
-                   segment_bones=dict(segment_bones))
+                   segment_bones=dict(segment_bones), h3_side=PRESET_H3_SIDE.get(key, "radial"))
 
     @classmethod
     def from_string(cls, text: str) -> MarkerMap:
@@ -456,6 +471,7 @@ class MarkerMap:
             segments=segments,
             bones=bones,
             segment_bones=segment_bones,
+            h3_side=doc.get("h3_side", "radial"),
         )
 
     # -- use ----------------------------------------------------------------------------------

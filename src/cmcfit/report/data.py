@@ -175,13 +175,14 @@ def _trial(t: Trial | str | os.PathLike) -> Trial:
 
 def _measured(trial: Trial, mm: MarkerMap, mirrored: bool) -> dict:
     """Relative motion of one repetition, and the marker geometry in the segment frames."""
-    from cmcfit.frames import mirror_lab, points_in_frame, tcs_from_markers
+    from cmcfit.frames import hand_tcs, mirror_lab, points_in_frame
 
     markers = mm.apply(trial)
-    motion = relative_motion(markers, mirror=mirrored, source=trial.source, min_samples=1)
+    motion = relative_motion(markers, mirror=mirrored, source=trial.source, min_samples=1,
+                             h3_side=mm.h3_side)
     m = mirror_lab(markers) if mirrored else markers
     k = motion.keep
-    R_lab_hand, o_hand, _ = tcs_from_markers(m[k, 0], m[k, 1], m[k, 2])
+    R_lab_hand, o_hand, _ = hand_tcs(m[k, 0], m[k, 1], m[k, 2], h3_side=mm.h3_side)
     hand = points_in_frame(R_lab_hand, o_hand, m[k, 0:3]).mean(axis=0)
     rel = motion.p - motion.p[:, :1, :]  # T1..T3 relative to T1 (the thumb TCS origin)
     q = np.einsum("nji,nmj->nmi", motion.R, rel).mean(axis=0)  # in the thumb TCS

@@ -1,0 +1,84 @@
+"""Real trials and deliberate mistakes through ``cmcfit fit``: the verdict, reasons and advice.
+
+Run: ``python benchmarks/lab_mistakes.py [OUT.md]`` (a few minutes: about a dozen ``cmcfit fit``
+processes). Cases: the four Heidelberg trials (tests/data/heidelberg/, ``preset:qualisys-heidelberg``)
+one at a time and as pairs; a phantom right hand (``cmcfit simulate --subjects 1 --seed 0``) fitted
+as it is, with ``--side left``, with H2/H3 swapped, with T2/T3 swapped; six foot markers of a gait
+C3D (tests/data/c3d/Sample01/Eb015pi.c3d) mapped to H1-T3. Each row: the case, the exit code, the
+verdict and reason lines exactly as printed (everything up to the first blank line of the output),
+and the FE axis location ``A_h[:3, 3]`` (hand TCS, mm) of the written model.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+HD = ROOT / "tests" / "data" / "heidelberg"
+C3D = ROOT / "tests" / "data" / "c3d" / "Sample01" / "Eb015pi.c3d"
+HMAP = "preset:qualisys-heidelberg"
+RIGHT = dict(H1="RMC3B", H2="RMC3H", H3="RMC2H", T1="RTMCB", T2="RTMCH", T3="RTMCU")
+
+
+def _inline(m: dict[str, str]) -> str:
+    return ",".join(f"{k}={v}" for k, v in m.items())
+
+
+def cases(ph: Path) -> list[tuple[str, list[str]]]:
+    h = {n: str(HD / f"Thumb_{n}.csv") for n in ("abduction_trial0", "abduction_trial1",
+                                                  "flexion_trial0", "flexion_trial1")}
+    reps = [str(ph / "S01_right_rep1.trc"), str(ph / "S01_right_rep2.trc")]
+    swap_h = dict(RIGHT, H2=RIGHT["H3"], H3=RIGHT["H2"])
+    swap_t = dict(RIGHT, T2=RIGHT["T3"], T3=RIGHT["T2"])
+    foot = "H1=RFT1,H2=RFT2,H3=RFT3,T1=LFT1,T2=LFT2,T3=LFT3"
+    out = [(f"heidelberg {n.replace('_trial', ' ')}", [p, "--map", HMAP]) for n, p in h.items()]
+    out += [("heidelberg abduction 0+1", [h["abduction_trial0"], h["abduction_trial1"], "--map", HMAP]),
+            ("heidelberg flexion 0+1", [h["flexion_trial0"], h["flexion_trial1"], "--map", HMAP]),
+            ("phantom right, as is", [*reps, "--side", "right", "--map", _inline(RIGHT)]),
+            ("phantom right, --side left", [*reps, "--side", "left", "--map", _inline(RIGHT)]),
+            ("phantom right, H2/H3 swapped", [*reps, "--side", "right", "--map", _inline(swap_h)]),
+            ("phantom right, T2/T3 swapped", [*reps, "--side", "right", "--map", _inline(swap_t)]),
+            ("gait C3D foot markers", [str(C3D), "--map", foot])]
+    return out
+
+
+def compact(text: str) -> list[str]:
+    """The verdict, reason, advice and warning lines of a ``cmcfit fit`` output."""
+    keep = ("verdict:", "UNRELIABLE ", "WARNING ", "advice:", "warning:", "error:", "cmcfit:")
+    return [ln.strip() for ln in text.splitlines()
+            if ln.strip().startswith(keep) and not ln.startswith("WARNING cmcfit.")]
+
+
+def main(argv: list[str]) -> None:
+    rows = ["| case | exit | printed (verdict, reasons, advice) | FE axis location y, z mm |",
+            "| --- | --- | --- | --- |"]
+    with tempfile.TemporaryDirectory() as tmp:
+        ph = Path(tmp) / "phantom"
+        subprocess.run([sys.executable, "-m", "cmcfit", "simulate", str(ph), "--subjects", "1",
+                        "--seed", "0"], check=True, capture_output=True)
+        for k, (name, args) in enumerate(cases(ph)):
+            model = Path(tmp) / f"{k}.json"
+            run = subprocess.run([sys.executable, "-m", "cmcfit", "fit", *args, "-o", str(model)],
+                                 capture_output=True, text=True)
+            text = (run.stdout + run.stderr).strip()
+            head = "\n".join(compact(text))
+            loc = "-"
+            if model.exists():
+                res = json.loads(model.read_text(encoding="utf-8"))
+                ah = res["A_h"]
+                loc = f"{ah[1][3]:+.1f}, {ah[2][3]:+.1f}"
+            cell = head.replace("|", "\\|").replace("\n", "<br>")
+            rows.append(f"| {name} | {run.returncode} | {cell} | {loc} |")
+            print(f"=== {name} (exit {run.returncode}, loc {loc})\n{text}\n", flush=True)
+    table = "\n".join(rows) + "\n"
+    if len(argv) > 1:
+        Path(argv[1]).write_text(table, encoding="utf-8")
+    print(table)
+
+
+if __name__ == "__main__":
+    main(sys.argv)
