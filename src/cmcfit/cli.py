@@ -413,7 +413,10 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
               help="csv, or mot: an OpenSim motion file of cmc_flexion, cmc_pronation, "
                    "cmc_abduction in degrees, for the `cmcfit export` model (default: mot for "
                    "an .mot output, else csv).")
-def angles(model, trial, map_, output, fmt) -> None:
+@click.option("--margin-deg", type=click.FloatRange(min=0), default=5.0, show_default=True,
+              help="Flag a sample more than this outside the model's calibrated range of a DOF, "
+                   "degrees (the CSV's flags column).")
+def angles(model, trial, map_, output, fmt, margin_deg) -> None:
     """Joint angles of any trial of a hand under its fitted MODEL."""
     from cmcfit.api import angles as angles_api
     from cmcfit.api import load_model
@@ -422,6 +425,10 @@ def angles(model, trial, map_, output, fmt) -> None:
     check_outputs([Output(output, "-o", stdout_ok=True)], [model, trial, *map_inputs(map_)])
     jm = load_model(model)
     ja = angles_api(jm, trial, marker_map=map_)
+    from cmcfit.angle_flags import check_angles
+    from cmcfit.io.results import read_json
+
+    check = check_angles(read_json(model), ja.theta, margin_deg=margin_deg)
     if (fmt or ("mot" if output.suffix.lower() == ".mot" else "csv")) == "mot":
         from cmcfit.export.mot import mot_text
 
@@ -430,7 +437,7 @@ def angles(model, trial, map_, output, fmt) -> None:
     else:
         from cmcfit.io.results import angles_csv_bytes
 
-        data = angles_csv_bytes(ja.time_s, ja.degrees)
+        data = angles_csv_bytes(ja.time_s, ja.degrees, flags=check.flags)
     write_output(output, data)
     import numpy as np
 
@@ -438,6 +445,8 @@ def angles(model, trial, map_, output, fmt) -> None:
     where = "to standard output" if is_stdout(output) else f"wrote {output}"
     click.echo(f"{trial}: {_count(ja.theta.shape[0], 'sample')} ({n_missing} NaN for missing "
                f"markers); {where}", err=is_stdout(output))
+    for line in check.lines():
+        click.echo(line, err=is_stdout(output))
 
 
 @cli.command("export")
@@ -448,7 +457,10 @@ def angles(model, trial, map_, output, fmt) -> None:
                    "folder -o.")
 @click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
               metavar="FILE|DIR", help="The file to write (a folder for --format all).")
-def export_command(model, fmt, output) -> None:
+@click.option("--allow-unreliable", is_flag=True,
+              help="Export a model whose verdict is unreliable (refused otherwise: exit 3, "
+                   "nothing written).")
+def export_command(model, fmt, output, allow_unreliable) -> None:
     """Export a fitted MODEL for OpenSim, MuJoCo or URDF tools (metres; coordinates
     cmc_flexion, cmc_pronation, cmc_abduction = the angles of `cmcfit angles`)."""
     from cmcfit.export import export_model
@@ -460,8 +472,12 @@ def export_command(model, fmt, output) -> None:
         outs += [Output(output / f"{stem}{suffix}", f"{stem}{suffix} in -o", make_parent=True)
                  for suffix in (".osim", ".mjcf.xml", ".urdf")]
     check_outputs(outs, [model])
-    for path in export_model(model, fmt, output):
+    from cmcfit.export import export_verdict_lines
+
+    for path in export_model(model, fmt, output, allow_unreliable=allow_unreliable):
         click.echo(f"wrote {path}")
+    for line in export_verdict_lines(model):
+        click.echo(line, err=True)
 
 
 @cli.command()
@@ -787,7 +803,7 @@ def main(argv: list[str] | None = None) -> None:
     except CmcfitError as exc:
         _deferred.finish(show=False)
         click.echo(f"cmcfit: error: {exc}", err=True)
-        sys.exit(2)
+        sys.exit(exc.exit_code)
     except KeyboardInterrupt:
         _deferred.finish(show=True)
         click.echo("Interrupted.", err=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["CmcfitError", "FitError", "InputError", "one_line"]
+__all__ = ["CmcfitError", "FitError", "InputError", "UnreliableError", "one_line"]
 
 #: Characters that would break a message over lines, and how a message shows them.
 _LINE_BREAKS = str.maketrans({
@@ -26,6 +26,9 @@ def one_line(text: str) -> str:
 
 class CmcfitError(Exception):
     """Base class of the errors a user can cause."""
+
+    #: Exit code of the command line for this error.
+    exit_code = 2
 
 
 class InputError(CmcfitError):
@@ -49,3 +52,10 @@ class InputError(CmcfitError):
 
 class FitError(InputError):
     """Data that reads fine but cannot give a joint model (too few samples, degenerate motion)."""
+
+
+class UnreliableError(InputError):
+    """A model whose verdict is ``unreliable`` given where only a trusted one goes (an export
+    without ``allow_unreliable``); the command line exits with code 3."""
+
+    exit_code = 3

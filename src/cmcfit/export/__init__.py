@@ -13,7 +13,7 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
-from cmcfit.errors import InputError
+from cmcfit.errors import InputError, UnreliableError
 from cmcfit.export.chain import (
     BODIES,
     COORDINATES,
@@ -39,6 +39,8 @@ __all__ = [
     "chain_from_dict",
     "chain_from_file",
     "export_model",
+    "export_verdict_lines",
+    "verdict_comment",
     "mjcf_text",
     "mot_text",
     "osim_text",
@@ -57,7 +59,57 @@ FORMATS: dict[str, tuple[str, Callable[[Chain], str]]] = {
 }
 
 
-def export_model(model: str | os.PathLike, fmt: str, output: str | os.PathLike) -> list[Path]:
+def _quality(model: str | os.PathLike) -> dict | None:
+    from cmcfit.io.results import read_json
+
+    try:
+        q = read_json(model).get("quality")
+    except (InputError, AttributeError):
+        return None
+    return q if isinstance(q, dict) else None
+
+
+def verdict_comment(quality: dict | None) -> str:
+    """The verdict and reasons of a model file's ``quality`` as an XML comment (every export
+    format is XML), one line per reason; ``--`` is written ``- -`` (XML comments cannot hold
+    it)."""
+    if not quality:
+        lines = ["cmcfit verdict: none (a model file written before verdicts existed)"]
+    else:
+        lines = [f"cmcfit verdict: {quality.get('verdict')}"]
+        for r in quality.get("reasons", []):
+            lines.append(f"  {str(r.get('severity', '')).upper()} {r.get('code')}: "
+                         f"{r.get('message')}")
+            if r.get("advice"):
+                lines.append(f"    advice: {r['advice']}")
+    text = "\n".join(lines)
+    while "--" in text:
+        text = text.replace("--", "- -")
+    return f"<!--\n{text}\n-->\n"
+
+
+def _with_comment(text: str, comment: str) -> str:
+    """``text`` (an XML document) with ``comment`` after its XML declaration, if any."""
+    if text.startswith("<?xml"):
+        end = text.index("?>") + 2
+        rest = text[end:].lstrip("\n")
+        return text[:end] + "\n" + comment + rest
+    return comment + text
+
+
+def export_verdict_lines(model: str | os.PathLike) -> list[str]:
+    """What ``cmcfit export`` prints before it writes: the model's verdict when it is not ``ok``
+    (with its reason codes)."""
+    q = _quality(model)
+    if not q or q.get("verdict") == "ok":
+        return []
+    codes = ", ".join(dict.fromkeys(str(r.get("code")) for r in q.get("reasons", [])))
+    return [f"cmcfit: the model's verdict is {str(q.get('verdict')).upper()} ({codes}); the "
+            "exported files record it"]
+
+
+def export_model(model: str | os.PathLike, fmt: str, output: str | os.PathLike, *,
+                 allow_unreliable: bool = False) -> list[Path]:
     """Export a model file to one format, or to all of them.
 
     Parameters
@@ -69,6 +121,12 @@ def export_model(model: str | os.PathLike, fmt: str, output: str | os.PathLike) 
         The file to write; for ``all``, a folder (created if missing) that gets
         ``STEM.osim``, ``STEM.mjcf.xml`` and ``STEM.urdf``, STEM the model file's stem.
 
+    allow_unreliable : bool
+        Export a model whose verdict is ``unreliable`` (refused otherwise).
+
+    Every file written records the model's verdict, reasons and advice in an XML comment
+    (:func:`verdict_comment`).
+
     Returns
     -------
     list of Path
@@ -79,16 +137,27 @@ def export_model(model: str | os.PathLike, fmt: str, output: str | os.PathLike) 
     InputError
         If the model file cannot be read or lacks what an export needs, or ``output`` cannot be
         written. Nothing is left behind then.
+    UnreliableError
+        If the model's verdict is ``unreliable`` and ``allow_unreliable`` is not given; nothing
+        is written.
     """
     if fmt != "all" and fmt not in FORMATS:
         raise ValueError(f"Expected `fmt` in {sorted(FORMATS)} or 'all', got {fmt!r}")
     chain = chain_from_file(model)
+    quality = _quality(model)
+    if quality and quality.get("verdict") == "unreliable" and not allow_unreliable:
+        codes = ", ".join(dict.fromkeys(str(r.get("code")) for r in quality.get("reasons", [])))
+        raise UnreliableError(model, f"the model's verdict is unreliable ({codes}): nothing "
+                                     "exported (--allow-unreliable exports it anyway, with the "
+                                     "verdict recorded in every file)")
+    comment = verdict_comment(quality)
     out = Path(output)
     if fmt == "all":
         if out.exists() and not out.is_dir():
             raise InputError(out, "is a file: --format all writes into a folder")
         stem = Path(model).stem
-        todo = [(out / f"{stem}{suffix}", text(chain)) for suffix, text in FORMATS.values()]
+        todo = [(out / f"{stem}{suffix}", _with_comment(text(chain), comment))
+                for suffix, text in FORMATS.values()]
         made = not out.exists()
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -97,7 +166,7 @@ def export_model(model: str | os.PathLike, fmt: str, output: str | os.PathLike) 
     else:
         if out.is_dir():
             raise InputError(out, "is a folder: give a file name (or use --format all)")
-        todo = [(out, FORMATS[fmt][1](chain))]
+        todo = [(out, _with_comment(FORMATS[fmt][1](chain), comment))]
         made = False
     written: list[Path] = []
     new: list[Path] = []

@@ -61,7 +61,8 @@ def write_angles_csv(path: str | os.PathLike, time_s: np.ndarray, theta_deg: np.
     atomic_write_bytes(Path(path), angles_csv_bytes(time_s, theta_deg))
 
 
-def angles_csv_bytes(time_s: np.ndarray, theta_deg: np.ndarray) -> bytes:
+def angles_csv_bytes(time_s: np.ndarray, theta_deg: np.ndarray,
+                     flags: list[str] | None = None) -> bytes:
     """Joint angles as CSV: ``time_s,fe_deg,ps_deg,aa_deg``, ``NaN`` where missing.
 
     Parameters
@@ -70,9 +71,14 @@ def angles_csv_bytes(time_s: np.ndarray, theta_deg: np.ndarray) -> bytes:
         Sample times, s.
     theta_deg : ndarray, shape (n, 3)
         (θ1 FE, θ2 PS, θ3 AA), degrees, NaN where markers were missing.
+    flags : list of str, optional
+        One per sample (:func:`cmcfit.angle_flags.flag_angles`): adds a ``flags`` column, empty
+        where the sample is clean.
     """
-    lines = ["time_s,fe_deg,ps_deg,aa_deg"]
-    for t, row in zip(time_s, theta_deg):
+    lines = ["time_s,fe_deg,ps_deg,aa_deg" + (",flags" if flags is not None else "")]
+    for k, (t, row) in enumerate(zip(time_s, theta_deg)):
         cells = ["NaN" if not np.isfinite(v) else f"{v:.6f}" for v in row]
+        if flags is not None:
+            cells.append(flags[k])
         lines.append(f"{t:.6f}," + ",".join(cells))
     return ("\n".join(lines) + "\n").encode("utf-8")
