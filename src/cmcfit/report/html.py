@@ -159,12 +159,37 @@ def _verdicts_html(verdicts: dict) -> str:
     for method, v in verdicts.items():
         reasons = "".join(
             f'<li class="reason-{html.escape(r["severity"])}"><code>{html.escape(r["code"])}'
-            f"</code> ({html.escape(r['severity'])}): {html.escape(r['message'])}</li>"
+            f"</code> ({html.escape(r['severity'])}): {html.escape(r['message'])}"
+            + (f'<br><span class="advice"><i>What to do:</i> {html.escape(r["advice"])}</span>'
+               if r.get("advice") else "") + "</li>"
             for r in v.get("reasons", []))
         items.append(f'<li data-method="{html.escape(method)}"><b>{html.escape(method)}</b>: '
                      f"{_verdict_badge(v)}" + (f"<ul>{reasons}</ul>" if reasons else "")
                      + "</li>")
     return f'<ul class="verdicts">{"".join(items)}</ul>'
+
+
+def _verdict_section(data: dict) -> str:
+    """The first section of a report: the verdict of each hand's primary approach with its
+    reasons and advice (a study: the hands whose verdict is not ``ok``, and the counts)."""
+    hands = data.get("hands", [])
+    out = ['<section id="verdict"><h2>Verdict</h2>']
+    if data["kind"] == "hand" and hands:
+        hand = hands[0]
+        out.append(_verdicts_html({hand["primary"]: hand.get("verdicts", {}).get(
+            hand["primary"], {})}))
+    else:
+        doubted = [h for h in hands
+                   if h.get("verdicts", {}).get(h["primary"], {}).get("verdict") != "ok"]
+        out.append(f'<p class="note">{len(hands) - len(doubted)} of {len(hands)} hands get '
+                   f"<b>ok</b> with their primary approach"
+                   + ("; the others, with their reasons and what to do:" if doubted else ".")
+                   + "</p>")
+        for h in doubted:
+            out.append(f"<h4>{html.escape(h['label'])}</h4>"
+                       + _verdicts_html({h["primary"]: h["verdicts"][h["primary"]]}))
+    out.append("</section>")
+    return "".join(out)
 
 
 def _verdict_counts_html(counts: dict, note: str) -> str:
@@ -264,7 +289,7 @@ def render_page(data: dict, *, plotly_src: str = PLOTLY_JS) -> str:
     facts.append(f"cmcfit {html.escape(meta['version'])}, written "
                  f"{time.strftime('%Y-%m-%d %H:%M')}")
     parts.append(f'<p class="meta">{"; ".join(facts)}</p>')
-    nav = [("summary", "Summary"), ("axes", "3-D axes")]
+    nav = [("verdict", "Verdict"), ("summary", "Summary"), ("axes", "3-D axes")]
     if data["kind"] == "study":
         nav += [("distributions", "Distributions"), ("tables", "Tables II–IV"),
                 ("repeatability", "Repeatability"), ("hands", "Hands")]
@@ -273,6 +298,7 @@ def render_page(data: dict, *, plotly_src: str = PLOTLY_JS) -> str:
     parts.append("<nav>" + " · ".join(f'<a href="#{k}">{v}</a>' for k, v in nav) + "</nav>")
     parts.append("</header><main>")
 
+    parts.append(_verdict_section(data))  # first, above any table or plot
     parts.append('<section id="summary"><h2>Summary</h2>')
     if "summary" in tables:
         t = tables["summary"]
