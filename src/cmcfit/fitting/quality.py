@@ -172,6 +172,8 @@ class QualityThresholds:
         Largest turn of the thumb frame in the hand frame between consecutive samples, degrees.
     max_turn_share : float
         Share of the samples with such jumps above which the trial is unreliable.
+    marker_order_mm : float
+        T2 farther from T1 than T3 by more than this (mm): T2/T3 swapped?
     """
 
     boundary_deg: float = 0.5
@@ -193,6 +195,7 @@ class QualityThresholds:
     degenerate_triangle_deg: float = 3.0
     max_turn_deg: float = 30.0
     max_turn_share: float = 0.01
+    marker_order_mm: float = 2.0
 
     def __post_init__(self) -> None:
         for name, v in asdict(self).items():
@@ -465,8 +468,9 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                                   f"({100 * (cost - r.cost) / abs(r.cost):.2f} % more) with axes "
                                   f"{ang:.1f}° away: FE {_fmt_axis(r.zh)} / {_fmt_axis(zh)}, AA "
                                   f"{_fmt_axis(r.zt)} / {_fmt_axis(zt)}",
-                                  f"{who}do not use either basin's axes alone: {RECORD}, or add "
-                                  "a second repetition so that the cross-validation decides"))
+                                  f"{who}do not use either basin's axes alone: {RECORD}"
+                                  + ("" if label else ", or add a second repetition so that "
+                                     "the cross-validation decides")))
                 break
     for dof, name in (("fe", "FE"), ("aa", "AA")):
         v = r.rom_deg.get(dof)
@@ -615,7 +619,8 @@ def assess_fit(result, motions: list[RelativeMotion] | None = None,
     extra: list[Reason] = []
     if motions:
         thumb = np.concatenate([np.asarray(m.p, dtype=float) for m in motions])
-        extra += frame_reasons(result.model.p_h, thumb, mirrored=result.model.mirrored)
+        extra += frame_reasons(result.model.p_h, thumb, mirrored=result.model.mirrored,
+                               thresholds=thresholds)
     if result.model.method in ("anatomy", "anatomy-robust"):
         extra += prior_reasons(result.model.d_mm, result.cost.get("d", float("nan")),
                                result.weights.mu_d_mm, thresholds)
@@ -623,7 +628,8 @@ def assess_fit(result, motions: list[RelativeMotion] | None = None,
 
 
 def frame_reasons(fe_location_mm: np.ndarray, thumb_markers_mm: np.ndarray, *,
-                  mirrored: bool = False) -> list[Reason]:
+                  mirrored: bool = False,
+                  thresholds: QualityThresholds | None = None) -> list[Reason]:
     """Check the hand TCS convention (x distal, y radial, z dorsal, right-hand frame after
     mirroring; docs/conventions.md) from the data: a thumb's CMC joint lies radial and palmar
     of the hand markers, and the thumb markers radial of them.
@@ -636,14 +642,17 @@ def frame_reasons(fe_location_mm: np.ndarray, thumb_markers_mm: np.ndarray, *,
         T1, T2, T3 in the hand TCS, mm (``RelativeMotion.p``).
     mirrored : bool
         The lab was mirrored (``--side left``): named in the message.
+    thresholds : QualityThresholds, optional
+        ``marker_order_mm``: by how much T2 must sit farther from T1 than T3.
 
     Returns
     -------
     list of Reason
         ``frame_convention`` when the location is not at y > 0, z < 0 or the thumb markers' mean
         not at y > 0, with the likely cause; ``thumb_marker_order`` when T2 sits farther from
-        T1 than T3 (median distances).
+        T1 than T3 by more than ``marker_order_mm`` (median distances).
     """
+    th = thresholds or QualityThresholds()
     loc = np.asarray(fe_location_mm, dtype=float)
     p = np.asarray(thumb_markers_mm, dtype=float).reshape(-1, 3, 3)
     out: list[Reason] = []
@@ -677,7 +686,7 @@ def frame_reasons(fe_location_mm: np.ndarray, thumb_markers_mm: np.ndarray, *,
                           advice))
     d12 = float(np.median(np.linalg.norm(p[:, 1] - p[:, 0], axis=1)))
     d13 = float(np.median(np.linalg.norm(p[:, 2] - p[:, 0], axis=1)))
-    if d12 > d13:
+    if d12 > d13 + th.marker_order_mm:
         out.append(Reason("thumb_marker_order", d12 - d13,
                           f"T2 sits {d12:.1f} mm from T1 and T3 {d13:.1f} mm: the protocol's T3 "
                           "(distal ulnar) is on the diagonal from T1 and so the farther one",
