@@ -23,9 +23,9 @@ NOT_RESULTS = {"elapsed_s", "search_time_s", "source"}
 LAST_BITS = {"rms_2dof_mm"}
 #: Keys added to the model file since (additive: the exports' marker positions and angle ranges,
 #: the admissible set the search ran with, each repetition's feasibility facts and optima, the
-#: verdict on the fit).
+#: verdict on the fit, each repetition's segment checks in its conditioning report).
 ADDED = {"hand_markers_mm", "thumb_markers_mm", "angle_range_deg", "quality"}
-ADDED_NESTED = {"admissible", "feasibility", "optima"}
+ADDED_NESTED = {"admissible", "feasibility", "optima", "segments"}
 
 
 def _without_added(obj):
