@@ -26,6 +26,17 @@ from cmcfit.fitting.quality import (
 )
 from cmcfit.fitting.search import LiteralMinimum
 
+_assess = assess
+
+
+def assess(reps, **kw):  # noqa: F811
+    """:func:`~cmcfit.fitting.quality.assess` without the ``single_repetition`` reason of a
+    one-repetition fit (tested in test_labtrial.py), so that each code is seen alone here."""
+    q = _assess(reps, **kw)
+    if len(reps) != 1:
+        return q
+    return Quality.of([r for r in q.reasons if r.code != "single_repetition"])
+
 D = np.deg2rad
 ZH = np.array([0.0, 0.0, 1.0])
 ZT = np.array([0.0, 1.0, 0.0])

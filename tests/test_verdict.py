@@ -204,7 +204,9 @@ def test_cli_quality_thresholds_file(phantom_dir, tmp_path):
 @pytest.mark.slow
 def test_cli_on_heidelberg_prints_the_verdict_and_strict_exits_3(tmp_path):
     """abduction 0 has no admissible axes (docs/admissible.md, "Real trials"): unreliable, so
-    --strict exits 3 and writes neither the model nor the report; flexion 1 is ok."""
+    --strict exits 3 and writes neither the model nor the report; flexion 1 is a warning (one
+    repetition, d on its prior, a thumb segment that is not rigid and nearly collinear), so
+    --strict writes it."""
     model, page = tmp_path / "m.json", tmp_path / "r.html"
     r = run("fit", HEIDELBERG / "Thumb_abduction_trial0.csv", "--map",
             "preset:qualisys-heidelberg", "--strict", "-o", model, "--report", page,
@@ -218,5 +220,7 @@ def test_cli_on_heidelberg_prints_the_verdict_and_strict_exits_3(tmp_path):
     r = run("fit", HEIDELBERG / "Thumb_flexion_trial1.csv", "--map",
             "preset:qualisys-heidelberg", "--strict", "-o", model)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.splitlines()[1] == "  verdict: ok"
-    assert json.loads(model.read_text())["quality"] == {"verdict": "ok", "reasons": []}
+    assert r.stdout.splitlines()[1].startswith("  verdict: WARNING")
+    q = json.loads(model.read_text())["quality"]
+    assert q["verdict"] == "warning" and {r["code"] for r in q["reasons"]} == {
+        "single_repetition", "on_prior", "non_rigid_segment", "thin_triangle"}

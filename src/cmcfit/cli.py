@@ -519,6 +519,8 @@ def markers(file, as_json, zero_gaps) -> None:
                    "(--no-zero-gaps keeps them)")
     for proposal in info["proposed_maps"]:
         click.echo(f"proposed map: --map {proposal['map']}  ({proposal['description']})")
+        if proposal.get("frame"):
+            click.echo(f"  frame: {proposal['frame']}")
         for warning in proposal["warnings"]:
             click.echo(f"  warning: {warning}")
 

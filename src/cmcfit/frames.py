@@ -23,6 +23,7 @@ __all__ = [
     "cluster_reference",
     "fit_rigid",
     "fitted_axis_markers",
+    "frame_statement",
     "hand_tcs",
     "mirror_lab",
     "points_in_frame",
@@ -119,7 +120,7 @@ def hand_tcs(
     >>> import numpy as np
     >>> R, _, _ = hand_tcs(np.zeros((1, 3)), np.array([[2.0, 0, 0]]), np.array([[1.0, -1, 0]]),
     ...                    h3_side="ulnar")
-    >>> R[0].round(6).tolist()
+    >>> (R[0].round(6) + 0.0).tolist()
     [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     """
     if h3_side not in H3_SIDES:
@@ -130,6 +131,50 @@ def hand_tcs(
         R[..., 1] *= -1.0
         R[..., 2] *= -1.0
     return R, o, ok
+
+
+def frame_statement(markers: np.ndarray, *, h3_side: str = "radial", side: str = "right",
+                    labels: tuple[str, ...] = ("H1", "H2", "H3")) -> str:
+    """What hand frame a marker map gives on a trial, and whether the data agree with the
+    convention (x distal, y radial, z dorsal): a thumb lies radial and palmar of the hand.
+
+    Parameters
+    ----------
+    markers : ndarray, shape (n_samples, 6, 3)
+        H1, H2, H3, T1, T2, T3 as the map picks them, lab frame, mm (not mirrored).
+    h3_side : {"radial", "ulnar"}
+        The map's side of H3 (:func:`hand_tcs`).
+    side : {"right", "left"}
+        The hand (a left hand is mirrored first).
+    labels : tuple of str
+        The file labels of H1, H2, H3, for the sentence.
+
+    Returns
+    -------
+    str
+        One sentence, e.g. ``"hand TCS x CMC2→MP2 (distal), MP3 ulnar of that line: the thumb
+        markers lie at y = +35.1, z = -33.0 mm, radial and palmar as documented"``.
+    """
+    m = np.asarray(markers, dtype=float)
+    if side == "left":
+        m = mirror_lab(m)
+    R, o, ok = hand_tcs(m[:, 0], m[:, 1], m[:, 2], h3_side=h3_side)
+    ok &= np.all(np.isfinite(m[:, 3:]), axis=(1, 2))
+    head = (f"hand TCS ({side} hand) x {labels[0]}→{labels[1]} (distal), {labels[2]} "
+            f"{h3_side} of that line")
+    if not ok.any():
+        return head + ": no sample has all six markers to check it"
+    p = points_in_frame(R[ok], o[ok], m[ok, 3:]).reshape(-1, 3).mean(axis=0)
+    where = f"the thumb markers lie at y = {p[1]:+.1f}, z = {p[2]:+.1f} mm"
+    if p[1] > 0 and p[2] < 0:
+        return f"{head}: {where}, radial and palmar as documented"
+    if p[1] <= 0 and p[2] >= 0:
+        why = "ulnar and dorsal: H3 is on the other side (H2/H3 swapped, or h3_side)"
+    elif p[2] >= 0:
+        why = "dorsal: a mirrored frame (check --side)"
+    else:
+        why = "ulnar: check --side and H2/H3"
+    return f"{head}: {where}, {why}, not the documented frame"
 
 
 def relative_pose(

@@ -233,4 +233,5 @@ def test_markers_text_with_repeated_labels_and_presets(tmp_path):
                                    side="left")
     write_trial(tmp_path / "left.trc", trial)
     r = _run("markers", tmp_path / "left.trc")
-    assert r.stdout.splitlines()[-1].startswith("proposed map: --map preset:vicon-left  (left hand")
+    assert r.stdout.splitlines()[-2].startswith("proposed map: --map preset:vicon-left  (left hand")
+    assert r.stdout.splitlines()[-1].startswith("  frame: hand TCS (left hand) x LMC3B→LMC3H")

@@ -89,12 +89,13 @@ def verdict_comment(quality: dict | None) -> str:
 
 
 def _with_comment(text: str, comment: str) -> str:
-    """``text`` (an XML document) with ``comment`` after its XML declaration, if any."""
-    if text.startswith("<?xml"):
-        end = text.index("?>") + 2
-        rest = text[end:].lstrip("\n")
-        return text[:end] + "\n" + comment + rest
-    return comment + text
+    """``text`` (an XML document) with ``comment`` before its root element (after the XML
+    declaration and the comments that open the file)."""
+    end = text.index("?>") + 2 if text.startswith("<?xml") else 0
+    while text[end:].lstrip().startswith("<!--"):
+        end = text.index("-->", end) + 3
+    head, rest = text[:end], text[end:].lstrip("\n")
+    return head + ("\n" if head else "") + comment + rest
 
 
 def export_verdict_lines(model: str | os.PathLike) -> list[str]:

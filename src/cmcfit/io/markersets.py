@@ -30,12 +30,16 @@ class Proposal:
         What applying the map would warn about (borrowed markers).
     description : str
         The preset's one-line description.
+    frame : str
+        The hand frame the map gives on the trial, checked against the convention
+        (:func:`cmcfit.frames.frame_statement`); empty if not computed.
     """
 
     preset: str
     labels: dict[str, str]
     warnings: tuple[str, ...]
     description: str
+    frame: str = ""
 
     @property
     def option(self) -> str:
@@ -53,6 +57,7 @@ class Proposal:
             "labels": dict(self.labels),
             "warnings": list(self.warnings),
             "description": self.description,
+            "frame": self.frame,
         }
 
 
@@ -64,6 +69,18 @@ def _find(trial: Trial, label: str) -> str | None:
         return None
     prefixed = [s for s in trial.labels if s.endswith(":" + label)]
     return prefixed[0] if len(prefixed) == 1 and trial.labels.count(prefixed[0]) == 1 else None
+
+
+def _frame(trial: Trial, found: dict[str, str], mm: MarkerMap) -> str:
+    from cmcfit.frames import frame_statement
+
+    m = MarkerMap(dict(found), h3_side=mm.h3_side)
+    try:
+        markers = trial.markers[:, m.indices(trial), :]
+    except Exception:  # a label the map cannot resolve: the proposal says nothing of the frame
+        return ""
+    return frame_statement(markers, h3_side=mm.h3_side, side=mm.side or "right",
+                           labels=tuple(found[k] for k in ("H1", "H2", "H3")))
 
 
 def propose(trial: Trial) -> list[Proposal]:
@@ -88,5 +105,6 @@ def propose(trial: Trial) -> list[Proposal]:
             found[key] = hit
         else:
             mm = MarkerMap.preset(name)
-            out.append(Proposal(name, found, tuple(mm.borrowed()), description))
+            out.append(Proposal(name, found, tuple(mm.borrowed()), description,
+                                _frame(trial, found, mm)))
     return out
