@@ -21,7 +21,8 @@ ROOT = Path(__file__).resolve().parent.parent
 HD = ROOT / "tests" / "data" / "heidelberg"
 C3D = ROOT / "tests" / "data" / "c3d" / "Sample01" / "Eb015pi.c3d"
 HMAP = "preset:qualisys-heidelberg"
-RIGHT = dict(H1="RMC3B", H2="RMC3H", H3="RMC2H", T1="RTMCB", T2="RTMCH", T3="RTMCU")
+RIGHT = {"H1": "RMC3B", "H2": "RMC3H", "H3": "RMC2H", "T1": "RTMCB", "T2": "RTMCH",
+         "T3": "RTMCU"}
 
 
 def _inline(m: dict[str, str]) -> str:
@@ -63,7 +64,7 @@ def main(argv: list[str]) -> None:
         for k, (name, args) in enumerate(cases(ph)):
             model = Path(tmp) / f"{k}.json"
             run = subprocess.run([sys.executable, "-m", "cmcfit", "fit", *args, "-o", str(model)],
-                                 capture_output=True, text=True)
+                                 capture_output=True, text=True, check=False)
             text = (run.stdout + run.stderr).strip()
             head = "\n".join(compact(text))
             loc = "-"

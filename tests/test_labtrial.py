@@ -50,8 +50,8 @@ def test_hand_tcs_turns_an_ulnar_h3_back_into_the_convention():
     rng = np.random.default_rng(0)
     h1, h2 = rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
     h3 = rng.normal(size=(5, 3))
-    R, o, ok = tcs_from_markers(h1, h2, h3)
-    Ru, ou, oku = hand_tcs(h1, h2, h3, h3_side="ulnar")
+    R, _, ok = tcs_from_markers(h1, h2, h3)
+    Ru, _, oku = hand_tcs(h1, h2, h3, h3_side="ulnar")
     assert np.allclose(Ru[..., 0], R[..., 0]) and np.allclose(Ru[..., 1:], -R[..., 1:])
     assert np.allclose(np.linalg.det(Ru), 1.0) and np.array_equal(ok, oku)
     Rr, _, _ = hand_tcs(h1, h2, h3)
@@ -172,9 +172,9 @@ def test_every_heidelberg_fit_says_the_thumb_is_not_rigid(name):
 
 
 def _facts(**kw) -> RepetitionFacts:
-    base = dict(source="r", cost=1.0, zh=np.array([0.0, 0, 1]), zt=np.array([0.0, 1, 0]),
-                feasibility=None, rom_deg={"fe": 60.0, "aa": 40.0, "ps": 10.0}, n_samples=1000,
-                rms_mm=2.0)
+    base = {"source": "r", "cost": 1.0, "zh": np.array([0.0, 0, 1]),
+            "zt": np.array([0.0, 1, 0]), "feasibility": None,
+            "rom_deg": {"fe": 60.0, "aa": 40.0, "ps": 10.0}, "n_samples": 1000, "rms_mm": 2.0}
     base.update(kw)
     return RepetitionFacts(**base)
 

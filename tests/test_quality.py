@@ -29,7 +29,7 @@ from cmcfit.fitting.search import LiteralMinimum
 _assess = assess
 
 
-def assess(reps, **kw):  # noqa: F811
+def assess(reps, **kw):
     """:func:`~cmcfit.fitting.quality.assess` without the ``single_repetition`` reason of a
     one-repetition fit (tested in test_labtrial.py), so that each code is seen alone here."""
     q = _assess(reps, **kw)

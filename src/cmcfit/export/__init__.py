@@ -40,11 +40,11 @@ __all__ = [
     "chain_from_file",
     "export_model",
     "export_verdict_lines",
-    "verdict_comment",
     "mjcf_text",
     "mot_text",
     "osim_text",
     "urdf_text",
+    "verdict_comment",
     "write_mjcf",
     "write_mot",
     "write_osim",
@@ -99,14 +99,14 @@ def _with_comment(text: str, comment: str) -> str:
 
 
 def export_verdict_lines(model: str | os.PathLike) -> list[str]:
-    """What ``cmcfit export`` prints before it writes: the model's verdict when it is not ``ok``
-    (with its reason codes)."""
+    """What ``cmcfit export`` prints once it has written: the model's verdict when it is not
+    ``ok`` (with its reason codes)."""
     q = _quality(model)
     if not q or q.get("verdict") == "ok":
         return []
     codes = ", ".join(dict.fromkeys(str(r.get("code")) for r in q.get("reasons", [])))
-    return [f"cmcfit: the model's verdict is {str(q.get('verdict')).upper()} ({codes}); the "
-            "exported files record it"]
+    return [(f"cmcfit: the model's verdict is {str(q.get('verdict')).upper()} ({codes}); the "
+             "exported files record it")]
 
 
 def export_model(model: str | os.PathLike, fmt: str, output: str | os.PathLike, *,

@@ -91,9 +91,9 @@ __all__ = [
     "assess_fit",
     "frame_reasons",
     "prior_reasons",
-    "segment_reasons",
     "read_thresholds",
     "repetition_difference_mm",
+    "segment_reasons",
     "thresholds_from",
 ]
 

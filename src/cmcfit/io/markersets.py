@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from cmcfit.errors import InputError
 from cmcfit.io.markermap import PRESETS, MarkerMap
 from cmcfit.io.trial import SEGMENT_MARKERS, Trial
 
@@ -77,7 +78,7 @@ def _frame(trial: Trial, found: dict[str, str], mm: MarkerMap) -> str:
     m = MarkerMap(dict(found), h3_side=mm.h3_side)
     try:
         markers = trial.markers[:, m.indices(trial), :]
-    except Exception:  # a label the map cannot resolve: the proposal says nothing of the frame
+    except InputError:  # a label the map cannot resolve: the proposal says nothing of the frame
         return ""
     return frame_statement(markers, h3_side=mm.h3_side, side=mm.side or "right",
                            labels=tuple(found[k] for k in ("H1", "H2", "H3")))
