@@ -54,10 +54,10 @@ def test_fit_and_angles_commands(phantom_dir, tmp_path):
     r = run("angles", model, trial, "--map", out / "protocol_left.toml", "-o", angles)
     assert r.returncode == 0, r.stderr
     lines = angles.read_text().splitlines()
-    assert lines[0] == "time_s,fe_deg,ps_deg,aa_deg"
+    assert lines[0] == "time_s,fe_deg,ps_deg,aa_deg,flags"
     tr = read_trial(trial)
     assert len(lines) - 1 == tr.n_samples
-    rows = np.array([[float(x) for x in line.split(",")] for line in lines[1:]])
+    rows = np.array([[float(x) for x in line.split(",")[:4]] for line in lines[1:]])
     gaps = (~np.isfinite(tr.markers[:, :6])).any(axis=(1, 2))
     assert np.all(np.isnan(rows[gaps, 1])) and np.all(np.isfinite(rows[~gaps, 1:]))
     # the model's angles on the fitted data span what the model file reports (both repetitions

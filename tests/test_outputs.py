@@ -172,7 +172,7 @@ def test_angles_to_standard_output_csv_and_mot(hand, model_file, tmp_path):
     r = run("angles", model_file, trials[0], "--map", protocol, "-o", "-", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
-    assert lines[0] == "time_s,fe_deg,ps_deg,aa_deg" and len(lines) > 100
+    assert lines[0] == "time_s,fe_deg,ps_deg,aa_deg,flags" and len(lines) > 100
     assert "samples" in r.stderr
     r = run("angles", model_file, trials[0], "--map", protocol, "-o", "-", "--format", "mot",
             cwd=tmp_path)

@@ -79,6 +79,11 @@ class _MapSpec(click.ParamType):
             return value
         if value.strip().lower().startswith("preset:") or "=" in value:
             return value
+        from cmcfit.names import PRESET_NAMES
+
+        if value.strip().lower() in PRESET_NAMES and not Path(value).exists():
+            self.fail(f"{value!r} is a preset: write --map preset:{value.strip().lower()}",
+                      param, ctx)
         return Path(value)
 
 
@@ -127,9 +132,15 @@ POSITIVE = _Real(0, low_open=True)
 NON_NEGATIVE = _Real(0)
 FINITE = _Real()
 
-_MAP_HELP = ("File labels of H1, H2, H3, T1, T2, T3 (LABEL#k picks the k-th of a repeated "
-             "label), a built-in preset (preset:default, preset:vicon-right, preset:vicon-left) "
-             "or a TOML marker-protocol file.")
+def _map_help() -> str:
+    from cmcfit.names import PRESET_NAMES
+
+    presets = ", ".join(f"preset:{n}" for n in PRESET_NAMES)
+    return ("File labels of H1, H2, H3, T1, T2, T3 (LABEL#k picks the k-th of a repeated "
+            f"label), a built-in preset ({presets}) or a TOML marker-protocol file.")
+
+
+_MAP_HELP = _map_help()
 
 #: Where the options' defaults live: dataclass → its module (imported when a default is needed,
 #: so that ``cmcfit --help`` does not load numpy).
@@ -396,6 +407,8 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
             click.echo(line, err=to_stdout)
     if output is not None and not to_stdout:
         click.echo(f"  wrote {output}")
+    if output is None:
+        click.echo("  no -o given: the model was not written (-o MODEL.json keeps it)")
     if files is not None:
         click.echo(f"  wrote {files.page} ({_mb(files.page_bytes)}; {files.plotly_js.name} "
                    f"beside it{f', {len(files.figures)} figures' if files.figures else ''})",

@@ -15,6 +15,7 @@ __all__ = [
     "METHODS",
     "OBJECTIVES",
     "PAPER_METHODS",
+    "PRESET_NAMES",
     "SEARCHES",
     "SIDES",
     "STUDY_METHODS",
@@ -52,6 +53,10 @@ SEARCHES: tuple[SearchKind, ...] = ("global", "paper")
 #: Hand sides; a left hand is mirrored into the right-hand frame.
 Side = Literal["right", "left"]
 SIDES: tuple[Side, ...] = get_args(Side)
+
+#: The built-in marker maps (``--map preset:NAME``, :data:`cmcfit.io.markermap.PRESETS`, whose
+#: keys are these, in this order): the one list the help and the README quote.
+PRESET_NAMES: tuple[str, ...] = ("default", "vicon-right", "vicon-left", "qualisys-heidelberg")
 
 #: The cost that stands for "no valid value" (degenerate candidate), for the searches.
 BAD_COST = 1e10

@@ -156,6 +156,9 @@ def export_model(model: str | os.PathLike, fmt: str, output: str | os.PathLike, 
     if fmt == "all":
         if out.exists() and not out.is_dir():
             raise InputError(out, "is a file: --format all writes into a folder")
+        if not out.exists() and out.name.lower().endswith((".osim", ".xml", ".urdf", ".json")):
+            raise InputError(out, "looks like a file name: --format all writes three files "
+                                  "into a folder (give a folder, or --format osim|mjcf|urdf)")
         stem = Path(model).stem
         todo = [(out / f"{stem}{suffix}", _with_comment(text(chain), comment))
                 for suffix, text in FORMATS.values()]

@@ -748,7 +748,8 @@ def search_axes(
         if inadmissible:
             cost = _plain_cost(motion, best.tilt, R_ref_h, R_ref_t, w, method)
             log.warning("%s: no admissible axes found; the answer is the least inadmissible "
-                        "candidate (violation %.3g rad)", motion.source, best.cost - INFEASIBLE)
+                        "candidate (violation %.3g°)", motion.source,
+                        np.rad2deg(best.cost - INFEASIBLE))
         literal, extra = _literal_minimum(motion, f, coarse, best, cost, R_ref_h, R_ref_t, w,
                                           method, adm, float(np.sqrt(2 * np.pi / opts.grid_per_axis)),
                                           pairs)

@@ -87,7 +87,7 @@ import numpy as np
 from cmcfit.errors import InputError
 from cmcfit.io.trial import SEGMENT_MARKERS, Trial, label_list
 
-__all__ = ["PRESETS", "PRESET_BONES", "PRESET_H3_SIDE", "SEGMENT_SLOTS", "SIDES", "MarkerMap", "resolve_map"]
+__all__ = ["PRESETS", "PRESET_BONES", "PRESET_H3_SIDE", "preset_names", "SEGMENT_SLOTS", "SIDES", "MarkerMap", "resolve_map"]
 
 logger = logging.getLogger(__name__)
 
@@ -127,6 +127,15 @@ PRESETS: dict[str, tuple[dict[str, str], str | None, str]] = {
 
 #: Presets whose H3 sits ulnar of the H1–H2 line (every other: radial, the protocol's).
 PRESET_H3_SIDE: dict[str, str] = {"qualisys-heidelberg": "ulnar"}
+
+def _check_preset_names() -> None:
+    from cmcfit.names import PRESET_NAMES
+
+    if tuple(PRESETS) != PRESET_NAMES:  # pragma: no cover - a programming error
+        raise AssertionError(f"PRESETS {tuple(PRESETS)} != names.PRESET_NAMES {PRESET_NAMES}")
+
+
+_check_preset_names()
 
 _FIRST_MC = "thumb metacarpal"
 #: Where each preset's markers sit: (file label → bone, segment → the bones it should use).
@@ -625,7 +634,8 @@ def _resolve(trial: Trial, name: str, label: str) -> int:
     raise InputError(
         trial.source,
         f"protocol marker {name} is mapped to label {label!r}, which is not in the "
-        f"file (labels: {label_list(trial.labels)})",
+        f"file (labels: {label_list(trial.labels)}; `cmcfit markers {trial.source}` lists "
+        "them with a proposed map)",
     )
 
 
@@ -660,8 +670,18 @@ def resolve_map(spec: MarkerMap | str | os.PathLike | None) -> MarkerMap:
         return MarkerMap.from_toml(text)
     if "=" in text:
         return MarkerMap.from_string(text)
+    if text.lower() in PRESETS:
+        raise InputError(_MAP_SOURCE, f"{spec!r} is a preset: write --map preset:{text.lower()}")
     raise InputError(
         _MAP_SOURCE,
         f"{spec!r} is neither NAME=LABEL pairs (H1=RMC3B,...), a preset:NAME "
         f"({', '.join(PRESETS)}) nor a .toml file",
     )
+
+
+def preset_names(prefix: str = _PRESET_PREFIX) -> str:
+    """Every built-in preset as ``--map`` writes it, comma-separated (the one list the help
+    and the docs quote): ``"preset:default, preset:vicon-right, ..."``."""
+    from cmcfit.names import PRESET_NAMES
+
+    return ", ".join(f"{prefix}{name}" for name in PRESET_NAMES)
