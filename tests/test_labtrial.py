@@ -15,7 +15,7 @@ from cmcfit.angle_flags import check_angles, flag_angles, flag_counts
 from cmcfit.cli import main
 from cmcfit.errors import InputError, UnreliableError
 from cmcfit.export import export_model, verdict_comment
-from cmcfit.fitting.conditioning import segment_checks
+from cmcfit.fitting.conditioning import drop_flips, segment_checks
 from cmcfit.fitting.motion import relative_motion
 from cmcfit.fitting.quality import (
     CODES,
@@ -26,7 +26,7 @@ from cmcfit.fitting.quality import (
     prior_reasons,
     segment_reasons,
 )
-from cmcfit.frames import hand_tcs, tcs_from_markers
+from cmcfit.frames import frame_statement, hand_tcs, tcs_from_markers
 from cmcfit.io import MarkerMap, resolve_map
 
 HEIDELBERG = "preset:qualisys-heidelberg"
@@ -103,6 +103,23 @@ def test_thumb_marker_order():
     assert r.code == "thumb_marker_order" and "T2 and T3" in r.advice
 
 
+def test_markers_states_the_frame_of_a_proposed_map(phantom_dir, capsys):
+    data, truth = phantom_dir
+    hand = next(h for h in truth["hands"] if h["side"] == "right")
+    main(["markers", str(data / hand["trials"][0])])
+    out = capsys.readouterr().out
+    assert ("frame: hand TCS (right hand) x RMC3B→RMC3H (distal), RMC2H radial of that line: "
+            "the thumb markers lie at y = +") in out and "radial and palmar as documented" in out
+    tr = cmcfit.io.read_trial(data / hand["trials"][0])
+    m = resolve_map(_inline(RIGHT)).apply(tr)
+    assert "H2/H3 swapped" in frame_statement(m[:, [0, 2, 1, 3, 4, 5]])
+    assert "check --side" in frame_statement(m, side="left")
+    tr = heidelberg_trial("Thumb_flexion_trial1")
+    ulnar = frame_statement(resolve_map(HEIDELBERG).apply(tr), h3_side="ulnar")
+    assert "as documented" in ulnar
+    assert "not the documented frame" in frame_statement(resolve_map(HEIDELBERG).apply(tr))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("side, swap", [("left", None), ("right", ("H2", "H3"))])
 def test_phantom_mistakes_are_unreliable(phantom_dir, side, swap):
@@ -135,6 +152,12 @@ def test_segment_checks_name_the_heidelberg_jumps():
     assert "frame_jumps" in codes and "non_rigid_segment" in codes and "thin_triangle" in codes
     jumps = next(r for r in reasons if r.code == "frame_jumps")
     assert "558–559" in jumps.message and "re-label" in jumps.advice
+    # the frame flips at 558 and flips back at 757: the run between is dropped from the fit
+    assert [r[:2] for r in c["jumps"]["dropped"]] == [[559, 757]]
+    assert c["jumps"]["n_dropped"] == 199 and "199 samples were dropped" in jumps.message
+    kept = drop_flips(whole, c)
+    assert kept.n == whole.n - 199 and not kept.keep[559:758].any() and kept.keep[558]
+    assert drop_flips(kept, {"jumps": {"dropped": []}}) is kept
 
 
 def test_segment_reasons_refuse_many_jumps():
@@ -226,8 +249,10 @@ def test_docs_table_lists_every_code():
 def test_fit_prints_the_advice(tmp_path, capsys):
     trial = heidelberg_trial("Thumb_flexion_trial1").source
     main(["fit", trial, "--map", HEIDELBERG, "-o", str(tmp_path / "m.json")])
-    out = capsys.readouterr().out
+    cap = capsys.readouterr()
+    out = cap.out
     assert "WARNING single_repetition" in out and "      advice: record and fit a second" in out
+    assert cap.err.count("sits on the thumb proximal phalanx") == 1  # each warning once
 
 
 # ---------------------------------------------------------------------------- 5. angle flags
@@ -297,3 +322,35 @@ def test_hand_report_starts_with_the_verdict(tmp_path):
     first = page.index('<section id="verdict">')
     assert first < page.index('<section id="summary">') and first < page.index("data-plot")
     assert "What to do:" in page[first:page.index('<section id="summary">')]
+
+
+# ------------------------------------------------------------------------------ 7. first steps
+
+
+def test_first_steps(tmp_path, capsys):
+    from pathlib import Path
+
+    from cmcfit.names import PRESET_NAMES
+
+    trial = heidelberg_trial("Thumb_flexion_trial1").source
+    with pytest.raises(SystemExit) as exc:
+        main(["fit", trial, "--map", "qualisys-heidelberg"])
+    assert exc.value.code == 2
+    assert "is a preset: write --map preset:qualisys-heidelberg" in capsys.readouterr().err
+    with pytest.raises(InputError, match="`cmcfit markers .*` lists them"):
+        cmcfit.fit_hand([heidelberg_trial("Thumb_flexion_trial1")], marker_map="H1=NOPE")
+    main(["fit", trial, "--map", HEIDELBERG])
+    assert "no -o given: the model was not written" in capsys.readouterr().out
+    from click.testing import CliRunner
+
+    from cmcfit.cli import cli
+
+    help_text = " ".join(CliRunner().invoke(cli, ["fit", "--help"]).output.split())
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text("utf-8")
+    for name in PRESET_NAMES:
+        assert f"preset:{name}" in help_text and f"preset:{name}" in readme
+    model = tmp_path / "m.json"
+    model.write_text(json.dumps(_heidelberg_fit("Thumb_flexion_trial1").to_dict()))
+    with pytest.raises(InputError, match="looks like a file name: --format all writes"):
+        export_model(model, "all", tmp_path / "x.osim")
+    assert not (tmp_path / "x.osim").exists()

@@ -33,6 +33,7 @@ from cmcfit.fitting.conditioning import (
     ConditioningReport,
     check_rom,
     condition,
+    drop_flips,
     segment_checks,
 )
 from cmcfit.fitting.costs import Weights
@@ -166,11 +167,11 @@ def _prepared(
     markers = mm.apply(tr)
     whole = relative_motion(markers, mirror=(side == "left"), source=tr.source,
                             h3_side=mm.h3_side)
-    motion, report = condition(whole, tr.rate_hz, conditioning)
     th = thresholds or QualityThresholds()
-    report = replace(report, segments=segment_checks(markers, whole, tr.rate_hz,
-                                                     max_turn_deg=th.max_turn_deg,
-                                                     source=tr.source))
+    checks = segment_checks(markers, whole, tr.rate_hz, max_turn_deg=th.max_turn_deg,
+                            source=tr.source)
+    motion, report = condition(drop_flips(whole, checks), tr.rate_hz, conditioning)
+    report = replace(report, segments=checks)
     for line in report.warnings:
         logger.warning("%s: %s", tr.source, line)
     return motion, report

@@ -42,8 +42,12 @@ class _DeferredHandler(logging.Handler):
         if show and records:
             target = logging.StreamHandler(sys.stderr)
             target.setFormatter(logging.Formatter(_FORMAT))
-            for record in records:
-                target.handle(record)
+            seen: set[tuple[str, str]] = set()
+            for record in records:  # each warning once, however often the library logged it
+                key = (record.name, record.getMessage())
+                if key not in seen:
+                    seen.add(key)
+                    target.handle(record)
 
 
 _deferred = _DeferredHandler()

@@ -47,6 +47,7 @@ __all__ = [
     "check_rom",
     "condition",
     "describe",
+    "drop_flips",
     "orientation_spread_deg",
     "segment_checks",
     "static_bounds",
@@ -568,10 +569,69 @@ def segment_checks(
             ranges[-1][1] = last
         else:
             ranges.append([first, last, first / rate_hz])
+    flips = _flipped_segments(np.asarray(motion.R, dtype=float), index, adjacent, turns,
+                              max_turn_deg)
     jumps = {"count": int(big.size), "n": int(adjacent.size),
              "max_deg": float(turns.max()) if turns.size else 0.0,
-             "threshold_deg": float(max_turn_deg), "ranges": ranges}
+             "threshold_deg": float(max_turn_deg), "ranges": ranges,
+             "dropped": [[a, b, a / rate_hz, b / rate_hz] for a, b in flips],
+             "n_dropped": int(sum(int(np.count_nonzero((index >= a) & (index <= b)))
+                                  for a, b in flips))}
     if big.size:
         logger.info("%s: %d thumb-frame jumps above %g deg", source, big.size, max_turn_deg)
     return {"source": source, "spread_mm": spread, "triangle_deg": triangle,
             "roll_deg_per_mm": roll, "jumps": jumps}
+
+
+def _flipped_segments(R: np.ndarray, index: np.ndarray, adjacent: np.ndarray,
+                      turns: np.ndarray, max_turn_deg: float) -> list[tuple[int, int]]:
+    """Runs of samples between a jump out and a jump back: the thumb frame before the first
+    jump and after the second agree within ``max_turn_deg`` (a triangle that flipped, or two
+    labels swapped for a while). Each run is (first, last) trial sample, inclusive, and holds
+    less than half of the samples; later jumps are tried up to three ahead."""
+    jumps = [int(k) for k in adjacent[turns > max_turn_deg]]  # R[k] → R[k + 1] jumps
+    out: list[tuple[int, int]] = []
+    i = 0
+    while i < len(jumps):
+        a = jumps[i]
+        for j in range(i + 1, min(i + 4, len(jumps))):
+            b = jumps[j]
+            rel = R[a].T @ R[b + 1]
+            ang = np.degrees(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0)))
+            if ang < max_turn_deg and (b - a) < len(index) / 2:
+                out.append((int(index[a + 1]), int(index[b])))
+                i = j
+                break
+        i += 1
+    return out
+
+
+def drop_flips(motion: RelativeMotion, checks: dict) -> RelativeMotion:
+    """The motion without the samples of the flipped runs that :func:`segment_checks` found
+    (``checks["jumps"]["dropped"]``, trial samples, inclusive); unchanged when there are none.
+
+    Parameters
+    ----------
+    motion : RelativeMotion
+        The whole trial (``motion.keep`` spans every trial sample).
+    checks : dict
+        :func:`segment_checks` of the same trial.
+
+    Returns
+    -------
+    RelativeMotion
+        The dropped samples count as gaps (``keep`` False).
+    """
+    runs = checks["jumps"].get("dropped") or []
+    if not runs:
+        return motion
+    index = np.flatnonzero(motion.keep)
+    out = np.zeros(index.size, dtype=bool)
+    for a, b, *_ in runs:
+        out |= (index >= a) & (index <= b)
+    keep = motion.keep.copy()
+    keep[index[out]] = False
+    logger.warning("%s: dropped %d samples in %d flipped run(s) of the thumb frame", motion.source,
+                   int(out.sum()), len(runs))
+    return RelativeMotion.from_arrays(motion.R[~out], motion.p[~out], keep, source=motion.source,
+                                      mirrored=motion.mirrored)

@@ -60,7 +60,8 @@ Codes (severity):
     / ``degenerate_triangle_deg``: its frame rolls with marker noise; value: the angle, degrees.
 ``frame_jumps`` (warning) / ``many_frame_jumps`` (unreliable)
     The thumb frame turns by more than ``max_turn_deg`` between consecutive samples (label
-    swaps, flips) in some / more than ``max_turn_share`` of the samples; value: the count.
+    swaps, flips) in some / more than ``max_turn_share`` of the samples, or the flipped runs
+    dropped from the fit hold more than a quarter of them; value: the count.
 
 Every reason carries an ``advice`` sentence: what to do about it, with its numbers. The table
 of every code, its severity, threshold and advice is in docs/verdict.md.
@@ -770,14 +771,22 @@ def segment_reasons(checks: list[dict], thresholds: QualityThresholds | None = N
                                   f"{th.thin_triangle_deg:g}° or more)"))
         j = c["jumps"]
         if j["count"]:
-            many = j["count"] > th.max_turn_share * max(j["n"], 1)
+            dropped = j.get("dropped") or []
+            n_drop = int(j.get("n_dropped", 0))
+            many = (j["count"] > th.max_turn_share * max(j["n"], 1)
+                    or n_drop > 0.25 * max(j["n"], 1))
             spans = ", ".join(f"{a}–{b} ({t:.2f} s)" for a, b, t in j["ranges"][:6])
             more = f" and {len(j['ranges']) - 6} more" if len(j["ranges"]) > 6 else ""
+            gone = ""
+            if dropped:
+                runs = ", ".join(f"{a}–{b} ({ta:.2f}–{tb:.2f} s)" for a, b, ta, tb in dropped)
+                gone = (f"; the thumb frame between a jump and the jump back, samples {runs}, "
+                        f"is flipped: those {n_drop} samples were dropped from the fit")
             out.append(Reason("many_frame_jumps" if many else "frame_jumps", float(j["count"]),
                               f"{who}the thumb frame turns by more than {th.max_turn_deg:g}° "
                               f"between consecutive samples {j['count']} times (up to "
                               f"{j['max_deg']:.0f}°) at samples {spans}{more}: label swaps or a "
-                              "flipping marker triangle",
+                              f"flipping marker triangle{gone}",
                               f"{who}re-label the markers at samples {spans}{more} in the "
                               "capture software (or cut them out), then fit again"))
     return out
