@@ -22,6 +22,7 @@ from cmcfit.fitting.quality import (
     QualityThresholds,
     RepetitionFacts,
     assess,
+    bootstrap_prior_reasons,
     frame_reasons,
     prior_reasons,
     segment_reasons,
@@ -225,6 +226,11 @@ def test_d_on_its_prior():
     assert r.code == "on_prior" and "µd = 5 mm" in r.message
     assert prior_reasons(4.5, 3.9e-6, 5.0) == [] and prior_reasons(4.99, 0.01, 5.0) == []
     assert "on_prior" in _heidelberg_fit("Thumb_flexion_trial1").quality.codes
+    # the bootstrap's "d 4.96 to 5.10 mm" of a fit with cost d = 0.0000 is the prior's
+    (r,) = bootstrap_prior_reasons((4.96, 5.10), 5.0, 5.0, 3.9e-6)
+    assert r.code == "on_prior" and "4.96 to 5.10 mm" in r.message and "not the data's" in r.message
+    assert bootstrap_prior_reasons((3.0, 5.5), 5.0, 5.0, 3.9e-6) == []  # wide: the data's
+    assert bootstrap_prior_reasons((4.96, 5.10), 5.0, 5.0, 0.01) == []  # the data pull d
 
 
 # ---------------------------------------------------------------------- 4. advice, the docs table

@@ -391,6 +391,12 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
         result = replace(result, uncertainty=bootstrap_trials(
             result, list(trials), marker_map=map_, conditioning=conditioning, n=bootstrap_n,
             block_s=block_s, seed=seed, workers=workers))
+        from cmcfit.fitting.quality import bootstrap_prior_reasons
+
+        extra = bootstrap_prior_reasons(result.uncertainty.d_mm, result.weights.mu_d_mm,
+                                        result.weights.sigma_d_mm, result.cost["d"], thresholds)
+        if extra and result.quality is not None:
+            result = replace(result, quality=result.quality.with_reasons(extra))
     if output is not None:  # the model first: a report cut short leaves the model
         from cmcfit.io.results import json_bytes
         from cmcfit.outputs import write_output
