@@ -87,7 +87,7 @@ import numpy as np
 from cmcfit.errors import InputError
 from cmcfit.io.trial import SEGMENT_MARKERS, Trial, label_list
 
-__all__ = ["PRESETS", "PRESET_BONES", "PRESET_H3_SIDE", "preset_names", "SEGMENT_SLOTS", "SIDES", "MarkerMap", "resolve_map"]
+__all__ = ["PRESETS", "PRESET_BONES", "PRESET_H3_SIDE", "SEGMENT_SLOTS", "SIDES", "MarkerMap", "preset_names", "resolve_map"]
 
 logger = logging.getLogger(__name__)
 
