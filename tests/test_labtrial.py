@@ -150,8 +150,12 @@ def test_segment_checks_name_the_heidelberg_jumps():
     assert c["triangle_deg"]["thumb"] < 10  # CMC1, MP1, IP nearly collinear
     reasons = segment_reasons([c], borrowed=mm.borrowed())
     codes = [r.code for r in reasons]
-    assert "frame_jumps" in codes and "non_rigid_segment" in codes and "thin_triangle" in codes
-    jumps = next(r for r in reasons if r.code == "frame_jumps")
+    # 199 of 839 samples in a flipped run: too many to trust the rest
+    assert "many_frame_jumps" in codes and "non_rigid_segment" in codes
+    assert "thin_triangle" in codes
+    jumps = next(r for r in reasons if r.code == "many_frame_jumps")
+    few = segment_reasons([c], QualityThresholds(max_dropped_share=0.5))
+    assert "frame_jumps" in [r.code for r in few]
     assert "558–559" in jumps.message and "re-label" in jumps.advice
     # the frame flips at 558 and flips back at 757: the run between is dropped from the fit
     assert [r[:2] for r in c["jumps"]["dropped"]] == [[559, 757]]

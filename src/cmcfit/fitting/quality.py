@@ -61,7 +61,7 @@ Codes (severity):
 ``frame_jumps`` (warning) / ``many_frame_jumps`` (unreliable)
     The thumb frame turns by more than ``max_turn_deg`` between consecutive samples (label
     swaps, flips) in some / more than ``max_turn_share`` of the samples, or the flipped runs
-    dropped from the fit hold more than a quarter of them; value: the count.
+    dropped from the fit hold more than ``max_dropped_share`` of them; value: the count.
 
 Every reason carries an ``advice`` sentence: what to do about it, with its numbers. The table
 of every code, its severity, threshold and advice is in docs/verdict.md.
@@ -174,6 +174,9 @@ class QualityThresholds:
         Largest turn of the thumb frame in the hand frame between consecutive samples, degrees.
     max_turn_share : float
         Share of the samples with such jumps above which the trial is unreliable.
+    max_dropped_share : float
+        Share of the samples in flipped runs (dropped from the fit) above which the trial is
+        unreliable.
     marker_order_mm : float
         T2 farther from T1 than T3 by more than this (mm): T2/T3 swapped?
     """
@@ -197,6 +200,7 @@ class QualityThresholds:
     degenerate_triangle_deg: float = 3.0
     max_turn_deg: float = 30.0
     max_turn_share: float = 0.01
+    max_dropped_share: float = 0.1
     marker_order_mm: float = 2.0
 
     def __post_init__(self) -> None:
@@ -807,7 +811,7 @@ def segment_reasons(checks: list[dict], thresholds: QualityThresholds | None = N
             dropped = j.get("dropped") or []
             n_drop = int(j.get("n_dropped", 0))
             many = (j["count"] > th.max_turn_share * max(j["n"], 1)
-                    or n_drop > 0.25 * max(j["n"], 1))
+                    or n_drop > th.max_dropped_share * max(j["n"], 1))
             spans = ", ".join(f"{a}–{b} ({t:.2f} s)" for a, b, t in j["ranges"][:6])
             more = f" and {len(j['ranges']) - 6} more" if len(j["ranges"]) > 6 else ""
             gone = ""
