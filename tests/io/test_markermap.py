@@ -257,7 +257,8 @@ def test_trial_selectors_and_find():
 
 def test_long_label_lists_are_shortened():
     trial = _trial([f"M{i}" for i in range(300)], n=1)
-    with pytest.raises(InputError, match=r"labels: M0, M1, .*, M23, \.\.\. \(300 in all\)\)$"):
+    with pytest.raises(InputError, match=r"labels: M0, M1, .*, M23, \.\.\. \(300 in all\); "
+                                         r"`cmcfit markers .*` lists them with a proposed map\)$"):
         MarkerMap.default().apply(trial)
 
 
