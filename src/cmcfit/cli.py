@@ -388,12 +388,13 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
 
         from cmcfit.uncertainty import bootstrap_trials
 
-        result = replace(result, uncertainty=bootstrap_trials(
+        unc = bootstrap_trials(
             result, list(trials), marker_map=map_, conditioning=conditioning, n=bootstrap_n,
-            block_s=block_s, seed=seed, workers=workers))
+            block_s=block_s, seed=seed, workers=workers)
+        result = replace(result, uncertainty=unc)
         from cmcfit.fitting.quality import bootstrap_prior_reasons
 
-        extra = bootstrap_prior_reasons(result.uncertainty.d_mm, result.weights.mu_d_mm,
+        extra = bootstrap_prior_reasons(unc.d_mm, result.weights.mu_d_mm,
                                         result.weights.sigma_d_mm, result.cost["d"], thresholds)
         if extra and result.quality is not None:
             result = replace(result, quality=result.quality.with_reasons(extra))
