@@ -1,7 +1,8 @@
 """Real trials and deliberate mistakes through ``cmcfit fit``: the verdict, reasons and advice.
 
-Run: ``python benchmarks/lab_mistakes.py [OUT.md]`` (a few minutes: about a dozen ``cmcfit fit``
-processes). Cases: the four Heidelberg trials (tests/data/heidelberg/, ``preset:qualisys-heidelberg``)
+Run: ``python benchmarks/lab_mistakes.py [OUT.md] [--docs]`` (a few minutes: about a dozen
+``cmcfit fit`` processes); ``--docs`` also writes the short table (verdict and reason codes) into
+docs/verdict.md between its ``lab-mistakes`` markers. Cases: the four Heidelberg trials (tests/data/heidelberg/, ``preset:qualisys-heidelberg``)
 one at a time and as pairs; a phantom right hand (``cmcfit simulate --subjects 1 --seed 0``) fitted
 as it is, with ``--side left``, with H2/H3 swapped, with T2/T3 swapped; six foot markers of a gait
 C3D (tests/data/c3d/Sample01/Eb015pi.c3d) mapped to H1-T3. Each row: the case, the exit code, the
@@ -12,6 +13,7 @@ and the FE axis location ``A_h[:3, 3]`` (hand TCS, mm) of the written model.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import tempfile
@@ -21,6 +23,8 @@ ROOT = Path(__file__).resolve().parent.parent
 HD = ROOT / "tests" / "data" / "heidelberg"
 C3D = ROOT / "tests" / "data" / "c3d" / "Sample01" / "Eb015pi.c3d"
 HMAP = "preset:qualisys-heidelberg"
+DOC = ROOT / "docs" / "verdict.md"
+BEGIN, END = "<!-- lab-mistakes: begin -->", "<!-- lab-mistakes: end -->"
 RIGHT = {"H1": "RMC3B", "H2": "RMC3H", "H3": "RMC2H", "T1": "RTMCB", "T2": "RTMCH",
          "T3": "RTMCU"}
 
@@ -54,9 +58,18 @@ def compact(text: str) -> list[str]:
             if ln.strip().startswith(keep) and not ln.startswith("WARNING cmcfit.")]
 
 
+def codes(lines: list[str]) -> tuple[str, str]:
+    """The verdict and the reason codes (in printed order) of :func:`compact` lines."""
+    verdict = lines[0].removeprefix("verdict: ").split(" (")[0] if lines else "-"
+    found = [m.group(2) for ln in lines if (m := re.match(r"(UNRELIABLE|WARNING) (\w+):", ln))]
+    return verdict, ", ".join(dict.fromkeys(found)) or "-"
+
+
 def main(argv: list[str]) -> None:
     rows = ["| case | exit | printed (verdict, reasons, advice) | FE axis location y, z mm |",
             "| --- | --- | --- | --- |"]
+    short = ["| case | exit | verdict | reasons | FE axis location y, z (mm, hand TCS) |",
+             "| --- | --- | --- | --- | --- |"]
     with tempfile.TemporaryDirectory() as tmp:
         ph = Path(tmp) / "phantom"
         subprocess.run([sys.executable, "-m", "cmcfit", "simulate", str(ph), "--subjects", "1",
@@ -74,11 +87,22 @@ def main(argv: list[str]) -> None:
                 loc = f"{ah[1][3]:+.1f}, {ah[2][3]:+.1f}"
             cell = head.replace("|", "\\|").replace("\n", "<br>")
             rows.append(f"| {name} | {run.returncode} | {cell} | {loc} |")
+            verdict, found = codes(compact(text))
+            short.append(f"| {name} | {run.returncode} | {verdict} | {found} | {loc} |")
             print(f"=== {name} (exit {run.returncode}, loc {loc})\n{text}\n", flush=True)
     table = "\n".join(rows) + "\n"
-    if len(argv) > 1:
-        Path(argv[1]).write_text(table, encoding="utf-8")
+    paths = [a for a in argv[1:] if not a.startswith("--")]
+    if paths:
+        Path(paths[0]).write_text(table, encoding="utf-8")
     print(table)
+    print("\n".join(short))
+    if "--docs" in argv:
+        text = DOC.read_text(encoding="utf-8")
+        head, rest = text.split(BEGIN, 1)
+        _, tail = rest.split(END, 1)
+        DOC.write_text(head + BEGIN + "\n" + "\n".join(short) + "\n" + END + tail,
+                       encoding="utf-8")
+        print(f"wrote the table into {DOC}")
 
 
 if __name__ == "__main__":

@@ -336,6 +336,10 @@ def test_report_files_are_offline_and_small(study_out):
     for table in ("table-summary", "table-table2_axes", "table-table3_rom",
                   "table-table4_repeatability", "table-truth", "table-hands"):
         assert f'id="{table}"' in page
+    # the verdict is the first section, above every table and plot
+    first = page.index('<section id="verdict">')
+    assert first < page.index('<section id="summary">') < page.index("data-plot")
+    assert "hands get <b>ok</b> with their primary approach" in page[first:]
 
 
 @pytest.mark.slow
