@@ -67,6 +67,9 @@ def test_protocol_file_says_where_h3_sits(tmp_path):
     p = tmp_path / "p.toml"
     p.write_text('h3_side = "ulnar"\n[markers]\nH1 = "A"\n', encoding="utf-8")
     assert resolve_map(p).h3_side == "ulnar"
+    assert resolve_map("H1=CMC2,H2=MP2,H3=MP3,h3_side=ulnar").h3_side == "ulnar"
+    with pytest.raises(InputError, match="h3_side must be 'radial' or 'ulnar', got 'up' in"):
+        resolve_map("H1=CMC2,h3_side=up")
     p.write_text('h3_side = "palmar"\n[markers]\nH1 = "A"\n', encoding="utf-8")
     with pytest.raises(InputError, match="p.toml: h3_side must be 'radial' or 'ulnar'"):
         resolve_map(p)
@@ -256,13 +259,18 @@ def test_docs_table_lists_every_code():
     assert rows == dict(CODES)
 
 
-def test_fit_prints_the_advice(tmp_path, capsys):
+def test_fit_prints_the_advice(tmp_path):
+    import subprocess
+    import sys
+
     trial = heidelberg_trial("Thumb_flexion_trial1").source
-    main(["fit", trial, "--map", HEIDELBERG, "-o", str(tmp_path / "m.json")])
-    cap = capsys.readouterr()
-    out = cap.out
-    assert "WARNING single_repetition" in out and "      advice: record and fit a second" in out
-    assert cap.err.count("sits on the thumb proximal phalanx") == 1  # each warning once
+    r = subprocess.run([sys.executable, "-m", "cmcfit", "fit", trial, "--map", HEIDELBERG, "-o",
+                        str(tmp_path / "m.json")], capture_output=True, text=True, check=False,
+                       cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "WARNING single_repetition" in r.stdout
+    assert "      advice: record and fit a second" in r.stdout
+    assert r.stderr.count("sits on the thumb proximal phalanx") == 1  # each warning once
 
 
 # ---------------------------------------------------------------------------- 5. angle flags

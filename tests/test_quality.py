@@ -264,12 +264,19 @@ def test_real_trials_are_admissible_or_say_so(names):
         assert q.verdict == "unreliable"
 
 
-def test_real_abduction_trial_sits_on_the_boundary():
-    """The issue's case: an isolated abduction trial whose admissible minimum has FE range 180°."""
-    res, q = _real_fit((TRIALS[1],))
-    f = res.repetitions[0].feasibility
-    assert np.rad2deg(f.fe_arc) == pytest.approx(180.0, abs=0.05)
-    assert "on_boundary" in q.codes and q.verdict == "unreliable"
+def test_real_abduction_trial_is_refused():
+    """An isolated abduction trial whose admissible minimum sat on the boundary (FE range 180°)
+    while the thumb frame was flipped over samples 525–794: that run is dropped, and a trial
+    that loses more than a tenth of its samples so is unreliable (on_boundary itself is tested
+    on constructed inputs above)."""
+    res = api.fit_hand([heidelberg_trial(TRIALS[1])], marker_map="preset:qualisys-heidelberg")
+    q = res.quality
+    assert "many_frame_jumps" in q.codes and q.verdict == "unreliable"
+    assert "frame_convention" not in q.codes
+    # the inline map does not say that H3 = MP3 sits ulnar: the frame check names it
+    _, q = _real_fit((TRIALS[1],))
+    assert "frame_convention" in q.codes
+    assert res.repetitions[0].conditioning["segments"]["jumps"]["n_dropped"] == 270
     assert res.rom_deg.fe <= 180.0 + 1e-6
 
 

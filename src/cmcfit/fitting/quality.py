@@ -670,7 +670,8 @@ def frame_reasons(fe_location_mm: np.ndarray, thumb_markers_mm: np.ndarray, *,
             cause = ("the hand frame is turned 180° about its x axis: H3 lies on the other side "
                      "of the H1–H2 line than the protocol's (radial) one")
             advice = ("check H2 and H3 (H2/H3 swapped?); a marker set whose H3 sits ulnar of "
-                      "the H1–H2 line needs `h3_side = \"ulnar\"` in its protocol file")
+                      "the H1–H2 line needs `h3_side = \"ulnar\"` in its protocol file (or "
+                      "`h3_side=ulnar` in an inline --map)")
         elif y > 0 and z >= 0:
             cause = (f"the hand frame is mirrored: the hand was fitted as a {side} hand and is "
                      "probably the other one")

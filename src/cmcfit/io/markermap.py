@@ -395,6 +395,7 @@ class MarkerMap:
 
         Pairs are separated by commas, white space around names and labels is ignored, and
         protocol names may be written in any case. Names not given map to themselves.
+        ``h3_side=ulnar`` (or ``radial``) says where H3 sits, as in a protocol file.
 
         Raises
         ------
@@ -405,6 +406,7 @@ class MarkerMap:
         if not isinstance(text, str) or not text.strip():
             raise InputError(_MAP_SOURCE, f"empty marker map {text!r}; expected H1=LABEL,...")
         labels: dict[str, str] = {}
+        h3_side = "radial"
         for pair in text.split(","):
             if not pair.strip():
                 continue
@@ -414,6 +416,9 @@ class MarkerMap:
                 raise InputError(
                     _MAP_SOURCE, f"malformed pair {pair.strip()!r} in {text!r}; expected NAME=LABEL"
                 )
+            if name.lower() == "h3_side":
+                h3_side = label
+                continue
             key = name.upper()
             if key not in SEGMENT_MARKERS:
                 raise InputError(
@@ -427,7 +432,7 @@ class MarkerMap:
         if not labels:
             raise InputError(_MAP_SOURCE, f"empty marker map {text!r}; expected H1=LABEL,...")
         try:
-            return cls(labels, source=_MAP_SOURCE)
+            return cls(labels, source=_MAP_SOURCE, h3_side=h3_side)
         except InputError as exc:
             raise InputError(_MAP_SOURCE, f"{exc.reason} in {text!r}") from None
 
