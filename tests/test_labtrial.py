@@ -236,7 +236,9 @@ def test_d_on_its_prior():
     # the bootstrap's "d 4.96 to 5.10 mm" of a fit with cost d = 0.0000 is the prior's
     (r,) = bootstrap_prior_reasons((4.96, 5.10), 5.0, 5.0, 3.9e-6)
     assert r.code == "on_prior" and "4.96 to 5.10 mm" in r.message and "not the data's" in r.message
+    assert bootstrap_prior_reasons((4.96, 4.99), 5.0, 5.0, 3.9e-6)  # what flexion 1 gives
     assert bootstrap_prior_reasons((3.0, 5.5), 5.0, 5.0, 3.9e-6) == []  # wide: the data's
+    assert bootstrap_prior_reasons((4.5, 4.6), 5.0, 5.0, 3.9e-6) == []  # away from µd
     assert bootstrap_prior_reasons((4.96, 5.10), 5.0, 5.0, 0.01) == []  # the data pull d
 
 

@@ -39,7 +39,7 @@ def verdict_lines(q: Quality | None) -> list[str]:
         return ["  verdict: ok"]
     n = len(q.reasons)
     lines = [(f"  verdict: {q.verdict.upper()} ({n} reason{'s' if n != 1 else ''}; "
-              "docs/admissible.md)")]
+              "docs/verdict.md)")]
     order = ("unreliable", "warning", "ok")
     for r in sorted(q.reasons, key=lambda r: order.index(r.severity)):
         lines.append(f"    {r.severity.upper()} {r.code}: {r.message}")

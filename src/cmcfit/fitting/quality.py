@@ -721,9 +721,10 @@ def prior_reasons(d_mm: float, cost_d: float, mu_d_mm: float,
 def bootstrap_prior_reasons(d_interval_mm: tuple[float, float], mu_d_mm: float,
                             sigma_d_mm: float, cost_d: float,
                             thresholds: QualityThresholds | None = None) -> list[Reason]:
-    """``on_prior`` for a bootstrap interval of d that the prior explains: it holds µd, the
-    fit's d term is below ``prior_cost``, and it is narrower than a tenth of σd (the data
-    would have to pin d to a tenth of the prior's own width, with no pull on it).
+    """``on_prior`` for a bootstrap interval of d that the prior explains: it holds µd (within
+    ``prior_d_mm``), the fit's d term is below ``prior_cost``, and it is narrower than a tenth
+    of σd (the data would have to pin d to a tenth of the prior's own width, with no pull on
+    it).
 
     Parameters
     ----------
@@ -739,10 +740,11 @@ def bootstrap_prior_reasons(d_interval_mm: tuple[float, float], mu_d_mm: float,
     lo, hi = (float(v) for v in d_interval_mm)
     if not (np.isfinite(lo) and np.isfinite(hi) and np.isfinite(cost_d)):
         return []
-    if lo <= mu_d_mm <= hi and cost_d < th.prior_cost and hi - lo < 0.1 * sigma_d_mm:
+    near = lo - th.prior_d_mm <= mu_d_mm <= hi + th.prior_d_mm
+    if near and cost_d < th.prior_cost and hi - lo < 0.1 * sigma_d_mm:
         return [Reason("on_prior", hi - lo,
-                       f"the bootstrap interval of d, {lo:.2f} to {hi:.2f} mm, holds the prior "
-                       f"µd = {mu_d_mm:g} mm and is {hi - lo:.2f} mm wide (σd = "
+                       f"the bootstrap interval of d, {lo:.2f} to {hi:.2f} mm, sits on the "
+                       f"prior µd = {mu_d_mm:g} mm and is {hi - lo:.2f} mm wide (σd = "
                        f"{sigma_d_mm:g} mm) with no pull of the data on d: it is the prior's "
                        "interval, not the data's",
                        f"do not quote this interval as the uncertainty of d; {RECORD} to "
