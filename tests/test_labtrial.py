@@ -197,6 +197,10 @@ def test_every_heidelberg_fit_says_the_thumb_is_not_rigid(name):
     assert thumb and thumb[0].value > 4.0 and "proximal phalanx" in thumb[0].message
     assert "segments" in r.repetitions[0].conditioning
     assert all(x.advice for x in r.quality.reasons)  # 4. advice on every reason
+    if name == "Thumb_flexion_trial0":
+        from cmcfit.summary import fit_summary_lines
+
+        assert "199 in flipped runs of the thumb frame" in fit_summary_lines(r)[0]
 
 
 # ----------------------------------------------------------------------- 3. severity, priors

@@ -86,10 +86,14 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
     opt = result.optimizer
     agree = ", ".join(f"{r.restarts_agreeing}/{len(r.restarts)}" for r in reps)
     basins = ", ".join(str(b) for b in opt.basins_within_1pct)
+    flipped = sum(int(((r.conditioning or {}).get("segments") or {}).get("jumps", {})
+                      .get("n_dropped", 0)) for r in reps)
+    why = ("for missing markers" if not flipped else
+           f"({result.n_dropped - flipped} for missing markers, {flipped} in flipped runs of the "
+           "thumb frame)")
     lines = [
         (f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} "
-         f"samples from {count(len(reps), 'repetition')}, {result.n_dropped} dropped for missing "
-         "markers"),
+         f"samples from {count(len(reps), 'repetition')}, {result.n_dropped} dropped {why}"),
         *verdict_lines(result.quality),
         f"  FE axis (hand TCS):  {_fmt_vec(m.fe_axis)}",
         f"  AA axis (thumb TCS): {_fmt_vec(m.aa_axis)}",
