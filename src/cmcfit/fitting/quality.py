@@ -295,7 +295,7 @@ class Reason:
     def from_dict(cls, data: dict) -> Reason:
         value = data["value"]
         return cls(code=str(data["code"]), value=float("nan") if value is None else float(value),
-                   message=str(data["message"]), advice=str(data.get("advice", "")))
+                   message=str(data["message"]), advice=str(data.get("advice") or ""))
 
 
 @dataclass(frozen=True)
