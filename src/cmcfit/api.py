@@ -44,13 +44,14 @@ from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
 from cmcfit.io.results import read_json, write_angles_csv, write_json
 from cmcfit.model import FitResult, JointModel
 from cmcfit.names import SIDES, Method, SearchKind, Side
-from cmcfit.presets import COONEY, DEFAULT, AxisReference
+from cmcfit.presets import COONEY, DEFAULT, AxisReference, reference_from
 
 __all__ = [
     "ConditioningOptions",
     "JointAngles",
     "Prepared",
     "angles",
+    "axis_reference",
     "fit_hand",
     "load_model",
     "prepare",
@@ -168,9 +169,41 @@ def _prepared(
     return motion, report
 
 
-def _reference(mm: MarkerMap, reference: AxisReference | None) -> AxisReference:
+def axis_reference(
+    marker_map: MarkerMap | str | os.PathLike | None = None,
+    reference: AxisReference | None = None,
+    *,
+    fe: np.ndarray | Sequence[float] | None = None,
+    aa: np.ndarray | Sequence[float] | None = None,
+) -> AxisReference:
+    """The axis reference of a fit (hemisphere centres and reported signs, docs/conventions.md).
+
+    Parameters
+    ----------
+    marker_map : MarkerMap, ``--map`` string, protocol TOML path, or None
+    reference : AxisReference, optional
+        Used as it is when given.
+    fe, aa : array_like, shape (3,), optional
+        A user's FE direction (hand TCS) and AA direction (thumb TCS); the other one is the
+        protocol file's, else :data:`cmcfit.presets.DEFAULT`'s (the reference is named
+        ``custom``).
+
+    Returns
+    -------
+    AxisReference
+        ``reference``; else the user's directions; else the protocol file's ``[reference]``
+        directions (the missing one from the default); else :data:`~cmcfit.presets.DEFAULT`.
+    """
     if reference is not None:
+        if fe is not None or aa is not None:
+            raise ValueError("Give `reference` or `fe`/`aa`, not both")
         return reference
+    mm = resolve_map(marker_map)
+    if fe is not None or aa is not None:
+        keep = [None if v is None else np.asarray(v, dtype=float)
+                for v in (mm.fe_reference, mm.aa_reference)]
+        return reference_from(fe if fe is not None else keep[0],
+                              aa if aa is not None else keep[1])
     if mm.fe_reference is None and mm.aa_reference is None:
         return DEFAULT
     return AxisReference(
@@ -255,7 +288,7 @@ def fit_hand(
     read = [_trial(t) for t in trials]
     prepared = [_prepared(t, mm, side, conditioning) for t in read]
     result = fit_motions([m for m, _ in prepared], side=side, method=method, weights=weights,
-                         reference=_reference(mm, reference), options=options, seed=seed,
+                         reference=axis_reference(mm, reference), options=options, seed=seed,
                          constant_axes=constant_axes or COONEY, thresholds=thresholds)
     return _with_hand_markers(_with_conditioning(result, prepared), read, prepared, mm)
 

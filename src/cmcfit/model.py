@@ -23,8 +23,8 @@ from cmcfit.results import (
     RepetitionFit,
     SearchDiagnostics,
     StudyRecord,
+    Uncertainty,
 )
-from cmcfit.uncertainty import Uncertainty
 
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.fitting.costs import Evaluation, Weights

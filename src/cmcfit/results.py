@@ -8,7 +8,7 @@ Boundary units: mm and degrees.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,13 +18,19 @@ from cmcfit.fitting.costs import Feasibility
 from cmcfit.fitting.search import LiteralMinimum, Optimum, Restart, SearchOptions
 
 __all__ = [
+    "LEVEL",
+    "AxisCone",
     "CrossValidation",
     "Objective",
     "RangeOfMotion",
     "RepetitionFit",
     "SearchDiagnostics",
     "StudyRecord",
+    "Uncertainty",
 ]
+
+#: Coverage of the bootstrap's cones and intervals.
+LEVEL = 0.95
 
 
 def _float(v: Any) -> float:
@@ -343,3 +349,156 @@ class StudyRecord:
         return cls(subject=str(data["subject"]), trials=tuple(str(t) for t in data["trials"]),
                    fingerprint=str(study["fingerprint"]), seed=int(study["seed"]),
                    wall_s=_float(study.get("wall_s", 0.0)), pid=int(study.get("pid", 0)))
+
+
+def _line_angle_deg(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Angle between lines (sign-free), degrees; u (..., 3), v (3,)."""
+    return np.rad2deg(np.arccos(np.clip(np.abs(u @ v), 0.0, 1.0)))
+
+
+@dataclass(frozen=True)
+class AxisCone:
+    """Spherical mean and cone of bootstrap axes.
+
+    Attributes
+    ----------
+    mean : tuple of float
+        Spherical mean direction of the bootstrap axes, each first signed into the hemisphere of
+        the estimate (unit; the frame of the axis: hand TCS for FE, thumb TCS for AA).
+    half_angle_deg : float
+        The ``level`` quantile of the angles between the bootstrap axes and ``mean``, degrees:
+        the cone about ``mean`` holding that share of the bootstrap axes.
+    from_estimate_deg : float
+        Angle between ``mean`` and the estimate, degrees.
+    """
+
+    mean: tuple[float, float, float]
+    half_angle_deg: float
+    from_estimate_deg: float
+
+    def contains(self, axis: np.ndarray) -> bool:
+        """Whether the line ``axis`` (either sign) lies inside the cone."""
+        a = np.asarray(axis, dtype=float)
+        return bool(_line_angle_deg(a / np.linalg.norm(a), np.asarray(self.mean))
+                    <= self.half_angle_deg)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"mean": [float(v) for v in self.mean],
+                "half_angle_deg": float(self.half_angle_deg),
+                "from_estimate_deg": float(self.from_estimate_deg)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> AxisCone:
+        """Inverse of :meth:`to_dict`."""
+        m = [float(v) for v in data["mean"]]
+        return cls(mean=(m[0], m[1], m[2]), half_angle_deg=float(data["half_angle_deg"]),
+                   from_estimate_deg=float(data["from_estimate_deg"]))
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """The bootstrap of one fit (model file key ``uncertainty``).
+
+    Attributes
+    ----------
+    n : int
+        Replicates drawn.
+    n_failed : int
+        Replicates whose refit failed (no finite cost); left out of every figure below.
+    block_s : float
+        Block length, s.
+    block_samples : tuple of int
+        Block length of each repetition, samples.
+    seed : int
+    start : {"warm", "cold"}
+        How each replicate was refitted (see the module docstring).
+    level : float
+        Coverage of the cones and intervals.
+    fe, aa : AxisCone
+        FE axis (hand TCS) and AA axis (thumb TCS).
+    d_mm, skew_deg : tuple of float
+        Percentile intervals of the FE–AA separation (physical sign), mm, and of the skew, deg.
+    rom_deg : dict of str to tuple of float
+        Percentile intervals of the ranges of motion ``fe``, ``aa``, ``ps``, degrees.
+    other_basin : float
+        Share of the replicates whose answer lies in a different basin from the estimate's
+        (nearer, on both axes, to another distinct optimum of the fit's searches than to the
+        estimate, or more than 3 · ``SAME_BASIN_DEG`` = 15° from the estimate on either axis).
+    elapsed_s : float
+        Wall time, s (not compared).
+    fe_axes, aa_axes : ndarray, shape (n - n_failed, 3) or None
+        The replicates' axes (signed to the estimate); not written to the model file.
+    """
+
+    n: int
+    n_failed: int
+    block_s: float
+    block_samples: tuple[int, ...]
+    seed: int
+    start: str
+    level: float
+    fe: AxisCone
+    aa: AxisCone
+    d_mm: tuple[float, float]
+    skew_deg: tuple[float, float]
+    rom_deg: dict[str, tuple[float, float]]
+    other_basin: float
+    elapsed_s: float = field(default=0.0, compare=False)
+    fe_axes: np.ndarray | None = field(default=None, compare=False, repr=False)
+    aa_axes: np.ndarray | None = field(default=None, compare=False, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The model file's ``uncertainty`` section (mm, degrees)."""
+        return {
+            "method": "moving-block bootstrap",
+            "n": int(self.n),
+            "n_failed": int(self.n_failed),
+            "block_s": float(self.block_s),
+            "block_samples": [int(b) for b in self.block_samples],
+            "seed": int(self.seed),
+            "start": self.start,
+            "level": float(self.level),
+            "fe_axis": self.fe.to_dict(),
+            "aa_axis": self.aa.to_dict(),
+            "d_mm": [float(v) for v in self.d_mm],
+            "skew_deg": [float(v) for v in self.skew_deg],
+            "rom_deg": {k: [float(lo), float(hi)] for k, (lo, hi) in self.rom_deg.items()},
+            "other_basin": float(self.other_basin),
+            "elapsed_s": float(self.elapsed_s),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Uncertainty:
+        """Inverse of :meth:`to_dict` (without the replicates' axes)."""
+
+        def pair(v: Sequence) -> tuple[float, float]:
+            return (_float(v[0]), _float(v[1]))
+
+        return cls(n=int(data["n"]), n_failed=int(data["n_failed"]),
+                   block_s=float(data["block_s"]),
+                   block_samples=tuple(int(b) for b in data["block_samples"]),
+                   seed=int(data["seed"]), start=str(data["start"]),
+                   level=float(data["level"]), fe=AxisCone.from_dict(data["fe_axis"]),
+                   aa=AxisCone.from_dict(data["aa_axis"]), d_mm=pair(data["d_mm"]),
+                   skew_deg=pair(data["skew_deg"]),
+                   rom_deg={str(k): pair(v) for k, v in data["rom_deg"].items()},
+                   other_basin=float(data["other_basin"]),
+                   elapsed_s=_float(data.get("elapsed_s", 0.0)))
+
+    def summary_lines(self) -> list[str]:
+        """Terminal lines for ``cmcfit fit --bootstrap``."""
+        pct = f"{100 * self.level:g} %"
+        r = self.rom_deg
+        return [
+            (f"  bootstrap: {self.n - self.n_failed} of {self.n} replicates ({self.start} "
+             f"start, blocks of {self.block_s:g} s), {self.elapsed_s:.1f} s"),
+            (f"    FE axis: {pct} cone {self.fe.half_angle_deg:.1f} deg about the bootstrap mean "
+             f"({self.fe.from_estimate_deg:.1f} deg from the estimate)"),
+            (f"    AA axis: {pct} cone {self.aa.half_angle_deg:.1f} deg about the bootstrap mean "
+             f"({self.aa.from_estimate_deg:.1f} deg from the estimate)"),
+            (f"    {pct} intervals: d {self.d_mm[0]:.2f} to {self.d_mm[1]:.2f} mm, skew "
+             f"{self.skew_deg[0]:.1f} to {self.skew_deg[1]:.1f} deg"),
+            (f"    RoM: FE {r['fe'][0]:.1f} to {r['fe'][1]:.1f}, AA {r['aa'][0]:.1f} to "
+             f"{r['aa'][1]:.1f}, PS {r['ps'][0]:.1f} to {r['ps'][1]:.1f} deg"),
+            f"    replicates in a different basin: {100 * self.other_basin:.1f} %",
+        ]

@@ -145,6 +145,7 @@ def _nominal(task: Any) -> dict:
     from cmcfit.api import fit_hand
     from cmcfit.fitting.costs import Admissible, Weights
     from cmcfit.fitting.quality import QualityThresholds
+    from cmcfit.fitting.refit import Start
     from cmcfit.fitting.search import SearchOptions
 
     t0 = time.perf_counter()
@@ -157,8 +158,9 @@ def _nominal(task: Any) -> dict:
                      thresholds=QualityThresholds.from_dict(task.quality))
     except CmcfitError as exc:
         return {"error": str(exc)}
-    starts = [[[[float(v) for v in o.zh], [float(v) for v in o.zt]] for o in rep.optima]
-              or [[list(rep.fe_axis), list(rep.aa_axis)]] for rep in r.repetitions]
+    warm = Start.from_fit(r.repetitions).warm or ()
+    starts = [[[[float(v) for v in zh], [float(v) for v in zt]] for zh, zt in rep]
+              for rep in warm]
     return {"fe_axis": [float(v) for v in r.model.fe_axis],
             "aa_axis": [float(v) for v in r.model.aa_axis], "d_mm": float(r.model.d_mm),
             "skew_deg": float(r.skew_deg),
@@ -170,44 +172,28 @@ def _nominal(task: Any) -> dict:
 
 
 def _prepare(task: Any) -> tuple[list, Any, Any]:
-    from cmcfit.api import _prepared, _reference, _trial
+    from cmcfit.api import axis_reference, prepare
     from cmcfit.fitting.costs import Admissible
     from cmcfit.fitting.search import SearchOptions
 
-    motions = [_prepared(_trial(t), task.marker_map, task.side, None)[0] for t in task.trials]
+    motions = [prepare(t, marker_map=task.marker_map, side=task.side).motion
+               for t in task.trials]
     opts = SearchOptions(kind=task.search, admissible=Admissible(**task.admissible))
-    return motions, _reference(task.marker_map, None), opts
+    return motions, axis_reference(task.marker_map), opts
 
 
 def _refit(job: _Job, motions: list, reference: Any, opts: Any, weights: Any) -> dict:
     """One draw's refit of one hand: the row of ``sensitivity.csv`` (without hand and draw)."""
     from cmcfit.fitting.costs import Feasibility
-    from cmcfit.fitting.fit import repetition_seeds, signed_evaluation
-    from cmcfit.fitting.kernels import costs_of
-    from cmcfit.fitting.motion import concatenate
-    from cmcfit.fitting.search import search_axes
+    from cmcfit.fitting.refit import Start, refit
     from cmcfit.stats import line_angle_deg
-    from cmcfit.uncertainty import _warm
 
     adm = opts.admissible
-    if job.start == "cold":
-        answers = [(r.zh, r.zt) for r in (
-            search_axes(m, method="anatomy", weights=weights, reference=reference,
-                        options=opts, seed=s)
-            for m, s in zip(motions, repetition_seeds(job.task.seed, len(motions))))]
-    else:
-        answers = [_warm(m, st, "anatomy", weights, reference, opts)[:2]
-                   for m, st in zip(motions, job.starts)]
-    choice = 0
-    if len(motions) == 2:
-        cv = [float(costs_of(motions[1 - i], np.concatenate(answers[i])[None], weights,
-                             "anatomy", arc=adm.enabled)[0]) for i in range(2)]
-        bad = [adm.enabled and not Feasibility.of_angles(
-            signed_evaluation(m, *a, reference, weights, arc=True).theta).admissible(adm)
-            for m, a in zip(motions, answers)]
-        choice = min(range(2), key=lambda i: (bad[i], cv[i]))
-    ev = signed_evaluation(concatenate(motions), *answers[choice], reference, weights,
-                           arc=adm.enabled)
+    start = (Start.from_seed(job.task.seed, len(motions)) if job.start == "cold"
+             else Start(warm=job.starts))
+    found = refit(motions, start, method="anatomy", weights=weights, reference=reference,
+                  options=opts)
+    ev, choice = found.evaluation, found.choice
     fe_rom, ps_rom, aa_rom = (float(v) for v in np.rad2deg(ev.ranges))
     viol = Feasibility.of_angles(ev.theta).violations(adm) if adm.enabled else {}
     return {
@@ -337,7 +323,7 @@ def run_sensitivity(
         study or sensitivity run on it.
     """
     from cmcfit.io.results import write_json
-    from cmcfit.study import _check_trials, _executor, study_lock, tasks_of
+    from cmcfit.study import check_trials, open_executor, study_lock, tasks_of
 
     if draws < 2:
         raise ValueError(f"Expected `draws` >= 2, got {draws}")
@@ -345,7 +331,7 @@ def run_sensitivity(
         raise ValueError(f"Expected `start` 'warm' or 'cold', got {start!r}")
     t0, c0 = time.perf_counter(), cpu_time_s()
     out = Path(outdir)
-    _check_trials(manifest)
+    check_trials(manifest)
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
     try:
@@ -363,7 +349,7 @@ def run_sensitivity(
             tasks.append(replace(t, method="anatomy",
                                  seed=_anatomy_seed(manifest, t.subject, t.side)))
     result = SensitivityResult(outdir=out, weights=weights)
-    with study_lock(out), _executor(workers, scheduler) as ex:
+    with study_lock(out), open_executor(workers, scheduler) as ex:
         # 1. the nominal fits (resumed by the study task's fingerprint)
         nominal: dict[str, dict] = {}
         todo = []

@@ -385,8 +385,11 @@ def marker_map_for(side: str) -> dict[str, str]:
     return {k: prefix + v for k, v in VICON_LABELS.items()}
 
 
-def _truth_entry(hand: PhantomHand, side: str, subject: str, trials: list[str],
-                 thetas: list[np.ndarray]) -> dict:
+def truth_entry(hand: PhantomHand, side: str, subject: str, trials: list[str],
+                thetas: list[np.ndarray]) -> dict:
+    """The ``truth.json`` entry of one phantom hand: its true model (mirrored for a left hand),
+    subject, side, trial names and the ranges of the true angles ``thetas`` (radians, one
+    (n_samples, 3) array per trial)."""
     model = replace(hand.model, side=side, mirrored=(side == "left"))
     theta = np.concatenate(thetas)
     out = model.to_dict()
@@ -448,7 +451,7 @@ def simulate_cohort(
                 write_trial(out / name, trial)
                 names.append(name)
                 thetas.append(theta)
-            hands.append(_truth_entry(hand, side, subject, names, thetas))
+            hands.append(truth_entry(hand, side, subject, names, thetas))
     for side in sides:
         lines = [f'side = "{side}"', "", "[markers]"]
         lines += [f'{k} = "{v}"' for k, v in marker_map_for(side).items()]

@@ -351,7 +351,7 @@ def study_lock(outdir: str | os.PathLike) -> Iterator[Path]:
             path.unlink(missing_ok=True)
 
 
-def _check_trials(manifest: Manifest) -> None:
+def check_trials(manifest: Manifest) -> None:
     """Every trial file of a manifest exists and is a non-empty file, before any fit runs."""
     problems = []
     for h in manifest.hands:
@@ -383,7 +383,10 @@ def _check_study_outputs(manifest: Manifest, out: Path) -> None:
 
 
 @contextmanager
-def _executor(workers: int | None, scheduler: str | None) -> Iterator[cf.Executor]:
+def open_executor(workers: int | None, scheduler: str | None) -> Iterator[cf.Executor]:
+    """The executor of a study's work: a client of the Dask ``scheduler`` (``tcp://host:port``),
+    else a local process pool of ``workers`` (None: all cores) whose workers end with this
+    process; closed on leaving the block."""
     if scheduler:
         try:
             from distributed import Client
@@ -453,7 +456,7 @@ def run_study(
     """
     t0 = time.perf_counter()
     out = Path(outdir)
-    _check_trials(manifest)
+    check_trials(manifest)
     _check_study_outputs(manifest, out)
     try:
         (out / "models").mkdir(parents=True, exist_ok=True)
@@ -509,7 +512,7 @@ def _run_locked(
         jobs: dict[tuple[str, str], list[Task]] = {}
         for t in pending:
             jobs.setdefault((t.subject, t.side), []).append(t)
-        with _executor(workers, scheduler) as ex:
+        with open_executor(workers, scheduler) as ex:
             futures = {ex.submit(run_hand, tuple(ts)): ts for ts in jobs.values()}
             for fut in cf.as_completed(futures):
                 for task, outcome in zip(futures[fut], fut.result()):

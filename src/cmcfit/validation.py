@@ -88,7 +88,7 @@ def hand_errors(level: Level, hand_index: int, *, seed: int, n_samples: int,
     """
     from cmcfit.api import fit_hand
     from cmcfit.io import MarkerMap
-    from cmcfit.simulate import _truth_entry, marker_map_for, random_hand, simulate_repetition
+    from cmcfit.simulate import marker_map_for, random_hand, simulate_repetition, truth_entry
 
     rng = np.random.default_rng(np.random.SeedSequence([seed, hand_index]))
     hand = random_hand(rng)
@@ -98,7 +98,7 @@ def hand_errors(level: Level, hand_index: int, *, seed: int, n_samples: int,
                                            source=f"{level.name}-hand{hand_index}-rep{r + 1}")
         trials.append(trial)
         thetas.append(theta)
-    truth = _truth_entry(hand, "right", f"H{hand_index}", [t.source for t in trials], thetas)
+    truth = truth_entry(hand, "right", f"H{hand_index}", [t.source for t in trials], thetas)
     mm = MarkerMap(labels=marker_map_for("right"))
     rows = []
     for method in methods:

@@ -9,12 +9,20 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from cmcfit.fitting.costs import Evaluation, Weights, evaluate, robust_terms
-from cmcfit.fitting.kernels import cost_terms, costs_of
+from cmcfit.fitting.costs import Evaluation, Weights
+from cmcfit.fitting.kernels import cost_terms
 from cmcfit.fitting.locate import residuals
-from cmcfit.fitting.motion import RelativeMotion, concatenate
+from cmcfit.fitting.motion import RelativeMotion
 from cmcfit.fitting.quality import QualityThresholds, assess_fit
-from cmcfit.fitting.search import SearchOptions, SearchResult, search_axes
+from cmcfit.fitting.refit import (
+    Start,
+    cost_of,
+    hand_seed,
+    refit,
+    repetition_seeds,
+    signed_evaluation,
+)
+from cmcfit.fitting.search import SearchOptions, SearchResult
 from cmcfit.model import FitResult, JointModel, angle_ranges
 from cmcfit.names import METHODS, SIDES, Method, Side
 from cmcfit.presets import COONEY, DEFAULT, AxisReference
@@ -26,54 +34,10 @@ from cmcfit.results import (
     SearchDiagnostics,
 )
 
+#: ``hand_seed``, ``repetition_seeds`` and ``signed_evaluation`` live in :mod:`cmcfit.fitting.refit`.
 __all__ = ["fit_hand", "hand_seed", "repetition_seeds", "signed_evaluation"]
 
 log = logging.getLogger(__name__)
-
-
-def signed_evaluation(
-    motion: RelativeMotion,
-    zh: np.ndarray,
-    zt: np.ndarray,
-    reference: AxisReference = DEFAULT,
-    weights: Weights | None = None,
-    *,
-    arc: bool = True,
-) -> Evaluation:
-    """Evaluate axes after signing them into the reference hemispheres (docs/conventions.md);
-    ``arc`` as in :func:`cmcfit.fitting.costs.evaluate`."""
-    zh = np.asarray(zh, dtype=float)
-    zt = np.asarray(zt, dtype=float)
-    zh = zh if zh @ reference.fe_hand >= 0 else -zh
-    zt = zt if zt @ reference.aa_thumb >= 0 else -zt
-    return evaluate(motion, zh, zt, weights, arc=arc)
-
-
-def hand_seed(seed: int | np.random.Generator) -> int:
-    """The integer seed of a fit: ``seed`` itself, or one draw from a Generator.
-
-    A :class:`numpy.random.Generator` gives ``int(seed.integers(2**63))`` (one draw, so the
-    Generator advances and the same Generator state gives the same fit).
-    """
-    if isinstance(seed, np.random.Generator):
-        return int(seed.integers(2**63))
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"Expected `seed` an int or a numpy Generator, got {type(seed).__name__}")
-    return int(seed)
-
-
-def repetition_seeds(seed: int, n: int) -> list[int]:
-    """Seeds of the searches of repetitions 0..n-1: the seed sequence (seed, i), one word each."""
-    return [int(np.random.SeedSequence([seed, i]).generate_state(1)[0]) for i in range(n)]
-
-
-def _cost_of(method: str, motion: RelativeMotion, zh, zt, w: Weights, arc: bool = True) -> float:
-    """A method's cost by the kernel: the search's own numbers, and single-threaded, so the same
-    bits in any process (a threaded BLAS under the dense reference would not guarantee that).
-    ``anatomy-robust`` has no kernel: its numpy cost (always with shortest-arc ranges)."""
-    if method == "anatomy-robust":
-        return float(robust_terms(motion, zh, zt, w)["total"])
-    return float(costs_of(motion, np.concatenate([zh, zt])[None], w, method, arc=arc)[0])
 
 
 @dataclass(frozen=True)
@@ -96,11 +60,18 @@ def _measure(motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, reference: 
     ev = signed_evaluation(motion, zh, zt, reference, w, arc=arc)
     if not whole:
         return _Measured(ev, ev.rms_mm, float("nan"), float("nan"))
+    return _whole(ev, motion, w, objective, arc)
+
+
+def _whole(ev: Evaluation, motion: RelativeMotion, w: Weights, objective: str,
+           arc: bool) -> _Measured:
+    """The final model's numbers beyond the evaluation: the explicit-residual RMS, the 2-DOF RMS
+    and the objective by the kernel."""
     res = residuals(motion, ev.R_h, ev.theta[:, 0], ev.loc)
     rms = float(np.sqrt(np.sum(res**2) / (3 * motion.n)))
     sse2 = cost_terms(motion, ev.zh, ev.zt, w, two_dof=True)["sse_2dof"]
     rms2 = float(np.sqrt(max(sse2, 0.0) / (3 * motion.n)))
-    return _Measured(ev, rms, rms2, _cost_of(objective, motion, ev.zh, ev.zt, w, arc))
+    return _Measured(ev, rms, rms2, cost_of(objective, motion, ev.zh, ev.zt, w, arc))
 
 
 def _repetition(m: RelativeMotion, s: SearchResult, measured: _Measured,
@@ -195,29 +166,12 @@ def fit_hand(
     arc = adm.enabled
     base_seed = hand_seed(seed)
     t0 = time.perf_counter()
-    fits = []
-    objective = "anatomy" if method == "constant" else method
-    for m, rep_seed in zip(motions, repetition_seeds(base_seed, len(motions))):
-        if method == "constant":
-            fits.append(_constant_solution(m, constant_axes, w, rep_seed, arc))
-        else:
-            fits.append(search_axes(m, method=method, weights=w, reference=reference,
-                                    options=opts, seed=rep_seed))
-        log.info("%s: repetition %d cost %.6g (%d of %d restarts agree)", m.source,
-                 len(fits), fits[-1].cost, fits[-1].n_agree, len(fits[-1].restarts))
-    n = len(motions)
-    cv = np.array([[_cost_of(objective, motions[j], s.zh, s.zt, w, arc) for j in range(n)]
-                   for s in fits])
-    choice = 0
-    if n == 2:
-        # over the admissible set, a repetition's inadmissible answer (no admissible axes found
-        # on its data) is not chosen over an admissible one
-        bad = [bool(adm.enabled and s.feasibility is not None
-                    and not s.feasibility.admissible(adm)) for s in fits]
-        choice = min(range(2), key=lambda i: (bad[i], cv[i, 1 - i]))
-    everything = concatenate(list(motions))
-    final = _measure(everything, fits[choice].zh, fits[choice].zt, reference, w, objective,
-                     whole=True, arc=arc)
+    seeds = tuple(repetition_seeds(base_seed, len(motions)))
+    start = Start(seeds=seeds, axes=constant_axes) if method == "constant" else Start(seeds=seeds)
+    found = refit(motions, start, method=method, weights=w, reference=reference, options=opts)
+    fits, cv, choice, objective = found.answers, found.cv, found.choice, found.objective
+    everything = found.motion
+    final = _whole(found.evaluation, everything, w, objective, arc)
     ev = final.ev
     model = JointModel.from_evaluation(ev, side=side, mirrored=everything.mirrored,
                                        method=method)
@@ -250,11 +204,3 @@ def fit_hand(
     )
     return replace(result, quality=assess_fit(result, list(motions), thresholds))
 
-
-def _constant_solution(motion: RelativeMotion, axes: AxisReference, w: Weights,
-                       seed: int, arc: bool = True) -> SearchResult:
-    """The ``constant`` method's "search": the given axes, with their anatomy cost."""
-    t0 = time.perf_counter()
-    cost = _cost_of("anatomy", motion, axes.fe_hand, axes.aa_thumb, w, arc)
-    return SearchResult(zh=axes.fe_hand, zt=axes.aa_thumb, cost=cost, restarts=(), n_evals=1,
-                        n_agree=1, search="none", seed=seed, elapsed_s=time.perf_counter() - t0)

@@ -70,6 +70,7 @@ __all__ = [
     "axis_to_tilt",
     "feasibility_of",
     "hemisphere_tilts",
+    "polish_tilt",
     "search_axes",
     "tilt_to_axis",
 ]
@@ -372,7 +373,7 @@ def _global_search(f, coarse, rng, R_ref_h, R_ref_t, *, grid, polish, tol_x, tol
     costs = coarse.batch(pairs)
     spacing = float(np.sqrt(2 * np.pi / grid))
     cells = _distinct(pairs, costs, R_ref_h, R_ref_t, polish, 1.5 * spacing)
-    runs = [_polish(f, pairs[i], spacing / 2, tol_x=tol_x, tol_f=tol_f, max_evals=max_evals)
+    runs = [polish_tilt(f, pairs[i], spacing / 2, tol_x=tol_x, tol_f=tol_f, max_evals=max_evals)
             for i in cells]
     return runs, pairs
 
@@ -383,7 +384,10 @@ POLISH_ROUNDS = 2
 POLISH_RESTART_STEP = 0.05
 
 
-def _polish(f, x0, step, *, tol_x, tol_f, max_evals) -> Restart:
+def polish_tilt(f, x0, step, *, tol_x, tol_f, max_evals) -> Restart:
+    """Nelder–Mead from the tilt ``x0`` (shape (4,), radians) with an initial simplex of edge
+    ``step``, restarted once from where it stopped if that improved the cost (POLISH_ROUNDS);
+    ``f`` maps a tilt to the cost. Returns the :class:`Restart` (start, best tilt, cost)."""
     x, fx, n_evals, ok = np.asarray(x0, dtype=float), np.inf, 0, True
     for _ in range(POLISH_ROUNDS):
         res = _nelder_mead(f, x, tol_x=tol_x, tol_f=tol_f, max_evals=max_evals, step=step)
@@ -462,7 +466,7 @@ def _literal_minimum(motion, f, coarse, best: Restart, best_cost: float, R_ref_h
     if f.best_literal_tilt is not None:
         starts.append((f.best_literal_tilt, POLISH_RESTART_STEP))
     starts.append((best.tilt, POLISH_RESTART_STEP))
-    runs = [_polish(lit, x0, step, tol_x=1e-6, tol_f=1e-9, max_evals=2000) for x0, step in starts]
+    runs = [polish_tilt(lit, x0, step, tol_x=1e-6, tol_f=1e-9, max_evals=2000) for x0, step in starts]
     found = min(runs, key=lambda r: r.cost)
     extra = []
     again = f(found.tilt)

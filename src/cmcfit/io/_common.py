@@ -18,6 +18,7 @@ the bottom, the format modules above them, :mod:`cmcfit.io.formats` (the suffix 
 from __future__ import annotations
 
 import logging
+import math
 import os
 import uuid
 from pathlib import Path
@@ -37,6 +38,7 @@ __all__ = [
     "check_has_data",
     "check_input_file",
     "parse_number",
+    "rate_from_times",
     "read_input_bytes",
     "read_input_text",
     "to_mm",
@@ -351,3 +353,34 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         if isinstance(exc, OSError):
             raise InputError(path, f"cannot write file ({exc.strerror or exc})") from None
         raise
+
+
+def rate_from_times(
+    path: Path, time_s: np.ndarray, *, hint: str = "no '# rate_hz:' line"
+) -> float:
+    """Sampling rate, Hz, from sample times, s: 1 / the mean of the steps near the median.
+
+    The median is the lower one for an even number of steps, so that it is one of the steps.
+
+    Raises
+    ------
+    InputError
+        If there is one sample only, or the times do not increase (``hint`` says why the rate
+        had to come from the times), or the steps give no finite rate.
+    """
+    if len(time_s) < 2:
+        raise InputError(path, f"one sample and {hint}: cannot tell the rate")
+    steps = np.sort(np.diff(time_s))
+    step = float(steps[(len(steps) - 1) // 2])
+    if not step > 0:
+        raise InputError(
+            path, f"the time column does not increase (median step {step:g} s): rate unknown"
+        )
+    # The mean of the steps near the median is less affected by the rounding of printed times
+    # than the median itself, and still ignores dropped rows.
+    with np.errstate(over="ignore", invalid="ignore"):
+        step = float(np.mean(steps[np.abs(steps - step) <= 0.01 * step]))
+    rate = 1.0 / step if step > 0 else math.inf
+    if not math.isfinite(rate) or rate <= 0:
+        raise InputError(path, f"the time column gives no usable rate (step {step:g} s)")
+    return rate

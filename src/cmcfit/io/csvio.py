@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from cmcfit.errors import InputError
+from cmcfit.io._common import rate_from_times
 from cmcfit.io.motive import is_motive, read_motive_text
 from cmcfit.io.trial import Trial, printable
 
@@ -248,37 +249,6 @@ def read_csv(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
         units,
     )
     return check_has_data(trial)
-
-
-def rate_from_times(
-    path: Path, time_s: np.ndarray, *, hint: str = "no '# rate_hz:' line"
-) -> float:
-    """Sampling rate, Hz, from sample times, s: 1 / the mean of the steps near the median.
-
-    The median is the lower one for an even number of steps, so that it is one of the steps.
-
-    Raises
-    ------
-    InputError
-        If there is one sample only, or the times do not increase (``hint`` says why the rate
-        had to come from the times), or the steps give no finite rate.
-    """
-    if len(time_s) < 2:
-        raise InputError(path, f"one sample and {hint}: cannot tell the rate")
-    steps = np.sort(np.diff(time_s))
-    step = float(steps[(len(steps) - 1) // 2])
-    if not step > 0:
-        raise InputError(
-            path, f"the time column does not increase (median step {step:g} s): rate unknown"
-        )
-    # The mean of the steps near the median is less affected by the rounding of printed times
-    # than the median itself, and still ignores dropped rows.
-    with np.errstate(over="ignore", invalid="ignore"):
-        step = float(np.mean(steps[np.abs(steps - step) <= 0.01 * step]))
-    rate = 1.0 / step if step > 0 else math.inf
-    if not math.isfinite(rate) or rate <= 0:
-        raise InputError(path, f"the time column gives no usable rate (step {step:g} s)")
-    return rate
 
 
 def _check_labels(path: Path, labels: tuple[str, ...]) -> None:

@@ -190,7 +190,7 @@ def read_motive_text(path: Path, text: str, lines: list[str], *, zero_is_gap: bo
     if rate_hz is None:
         if time_s is None:
             raise InputError(path, "Motive CSV with no frame rate and no Time column")
-        from cmcfit.io.csvio import rate_from_times
+        from cmcfit.io._common import rate_from_times
 
         rate_hz = rate_from_times(path, time_s, hint="no frame rate in the Motive header")
     trial = Trial(

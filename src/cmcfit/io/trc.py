@@ -207,7 +207,7 @@ def read_trc(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
     n_zero = zero_gaps(path, markers) if zero_is_gap else 0
     markers = to_mm(path, markers, mm_per_unit)
     if rate_hz is None:
-        from cmcfit.io.csvio import rate_from_times
+        from cmcfit.io._common import rate_from_times
 
         rate_hz = rate_from_times(path, time_s, hint="no DataRate in the TRC header")
         logger.warning(
