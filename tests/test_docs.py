@@ -46,8 +46,7 @@ def test_docstrings_name_only_files_of_the_repository():
                 encoding="utf-8")):
             cited.add((path.relative_to(ROOT).as_posix(), ref.rstrip(".")))
         assert "design.md" not in path.read_text(encoding="utf-8"), path
-    missing = sorted((src, ref) for src, ref in cited if not (ROOT / ref).is_file()
-                     and ref != "docs/admissible.md")  # written on another branch
+    missing = sorted((src, ref) for src, ref in cited if not (ROOT / ref).is_file())
     assert not missing
 
 

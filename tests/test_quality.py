@@ -1,4 +1,4 @@
-"""The verdict (cmcfit.fitting.quality): every reason code on constructed inputs, and where it
+"""The verdict (cmcfit.fitting.verdict): every reason code on constructed inputs, and where it
 arises on phantom and real data (the Heidelberg trials in tests/data/heidelberg/)."""
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from cmcfit import api, simulate
 from cmcfit.fitting.costs import Admissible, Feasibility
 from cmcfit.fitting.fit import fit_hand
 from cmcfit.fitting.motion import relative_motion
-from cmcfit.fitting.quality import (
+from cmcfit.fitting.search import LiteralMinimum
+from cmcfit.fitting.verdict import (
     CODES,
     Quality,
     QualityThresholds,
@@ -24,7 +25,6 @@ from cmcfit.fitting.quality import (
     assess_fit,
     repetition_difference_mm,
 )
-from cmcfit.fitting.search import LiteralMinimum
 
 D = np.deg2rad
 ZH = np.array([0.0, 0.0, 1.0])

@@ -139,7 +139,7 @@ def test_outputs_and_tables(cohort):
     assert float(t4["constant"]["fe_within_5deg"]) == 1.0
     assert "Published (Chang & Pollard 2008" in (ref / "summary.md").read_text()
     # the verdicts: per hand in hands.csv, counted per approach in the summary and study.json
-    from cmcfit.fitting.quality import CODES, VERDICTS
+    from cmcfit.fitting.verdict import CODES, VERDICTS
 
     assert all(r["verdict"] in VERDICTS for r in rows)
     assert all(c in CODES for r in rows for c in filter(None, str(r["reasons"]).split(";")))

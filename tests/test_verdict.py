@@ -15,15 +15,15 @@ import pytest
 import cmcfit
 from cmcfit.errors import InputError
 from cmcfit.fitting.costs import Admissible
-from cmcfit.fitting.quality import (
+from cmcfit.fitting.verdict import (
     CODES,
     VERDICTS,
     Quality,
     QualityThresholds,
     Reason,
-    read_thresholds,
 )
 from cmcfit.io.manifest import read_manifest
+from cmcfit.io.thresholds import read_thresholds
 from cmcfit.model import FitResult
 from cmcfit.study import tasks_of
 from cmcfit.summary import verdict_count_lines, verdict_lines

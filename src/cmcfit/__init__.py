@@ -39,8 +39,8 @@ _EXPORTS = {
     "MarkerMap": "cmcfit.io",
     "PhantomOptions": "cmcfit.simulate",
     "Prepared": "cmcfit.api",
-    "Quality": "cmcfit.fitting.quality",
-    "QualityThresholds": "cmcfit.fitting.quality",
+    "Quality": "cmcfit.fitting.verdict",
+    "QualityThresholds": "cmcfit.fitting.verdict",
     "RangeOfMotion": "cmcfit.results",
     "RepetitionFit": "cmcfit.results",
     "SearchDiagnostics": "cmcfit.results",
@@ -94,8 +94,8 @@ if TYPE_CHECKING:  # pragma: no cover - what the lazy names are, for type checke
     from cmcfit.errors import CmcfitError, FitError, InputError
     from cmcfit.fitting.conditioning import ConditioningOptions
     from cmcfit.fitting.costs import Admissible, Weights
-    from cmcfit.fitting.quality import Quality, QualityThresholds
     from cmcfit.fitting.search import SearchOptions
+    from cmcfit.fitting.verdict import Quality, QualityThresholds
     from cmcfit.io import MarkerMap, Trial, read_trial, write_trial
     from cmcfit.model import FitResult, JointModel
     from cmcfit.presets import AxisReference

@@ -37,8 +37,8 @@ from cmcfit.fitting.conditioning import (
 from cmcfit.fitting.costs import Weights
 from cmcfit.fitting.fit import fit_hand as fit_motions
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
-from cmcfit.fitting.quality import QualityThresholds
 from cmcfit.fitting.search import SearchOptions
+from cmcfit.fitting.verdict import QualityThresholds
 from cmcfit.frames import mirror_lab, points_in_frame, tcs_from_markers
 from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
 from cmcfit.io.results import read_json, write_angles_csv, write_json
@@ -262,7 +262,7 @@ def fit_hand(
         Shorthand for ``options=SearchOptions(kind=search, restarts=restarts)``; not with
         ``options``.
     thresholds : QualityThresholds, optional
-        Thresholds of the verdict (default ``QualityThresholds()``, docs/admissible.md).
+        Thresholds of the verdict (default ``QualityThresholds()``, docs/verdict.md).
 
     Returns
     -------

@@ -283,7 +283,7 @@ def cli(verbose: int) -> None:
 @click.option("--quality-thresholds", type=click.Path(path_type=Path), default=None,
               metavar="FILE.toml",
               help="Thresholds of the verdict: a TOML file with a [quality] table "
-                   "(docs/admissible.md; default: the built-in thresholds).")
+                   "(docs/verdict.md; default: the built-in thresholds).")
 @click.option("--strict", is_flag=True,
               help="Exit with code 3 and write nothing (no model, no report) when the verdict "
                    "is unreliable.")
@@ -305,8 +305,8 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
     from cmcfit.api import fit_hand as fit_api
     from cmcfit.fitting.conditioning import ConditioningOptions
     from cmcfit.fitting.costs import Admissible, Weights
-    from cmcfit.fitting.quality import read_thresholds
     from cmcfit.fitting.search import SearchOptions
+    from cmcfit.io.thresholds import read_thresholds
     from cmcfit.presets import COONEY, AxisReference, reference_from
 
     if len(trials) > 2:

@@ -19,17 +19,18 @@ from cmcfit.names import SIDES
 from cmcfit.results import (
     CrossValidation,
     Objective,
+    Quality,
     RangeOfMotion,
     RepetitionFit,
     SearchDiagnostics,
     StudyRecord,
     Uncertainty,
+    Weights,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
-    from cmcfit.fitting.costs import Evaluation, Weights
+    from cmcfit.fitting.costs import Evaluation
     from cmcfit.fitting.motion import RelativeMotion
-    from cmcfit.fitting.quality import Quality
     from cmcfit.presets import AxisReference
 
 __all__ = ["SCHEMA", "FitResult", "JointModel", "homogeneous"]
@@ -287,8 +288,8 @@ class FitResult:
     study : StudyRecord or None
         Where the model came from, for a model of a study.
     quality : Quality or None
-        The verdict on the fit's trustworthiness (:mod:`cmcfit.fitting.quality`,
-        docs/admissible.md): model file key ``quality`` = ``{verdict, reasons: [{code, value,
+        The verdict on the fit's trustworthiness (:mod:`cmcfit.fitting.verdict`,
+        docs/verdict.md): model file key ``quality`` = ``{verdict, reasons: [{code, value,
         message, severity}]}``. Every fit sets it; None for a model file written before it
         existed.
     angle_range_deg : dict of str to (float, float) or None
@@ -360,8 +361,6 @@ class FitResult:
             If a key is missing or malformed (a file with only the kinematic keys is read
             with :meth:`JointModel.from_dict`).
         """
-        from cmcfit.fitting.costs import Weights
-        from cmcfit.fitting.quality import Quality
         from cmcfit.presets import AxisReference
 
         model = JointModel.from_dict(data, source=source)

@@ -1,32 +1,51 @@
-"""The parts of a fit result: per repetition, the search's diagnostics, the cross-validation.
+"""The value types of a fit, in one module at the bottom of the package: the anatomy cost's
+weights, the admissible set, the search's options and results, the verdict's types, the parts
+of a fit result (per repetition, the search's diagnostics, the cross-validation) and the
+bootstrap's.
 
-Each is a frozen dataclass with ``to_dict`` (the keys of the model file, schema
-``cmcfit.model/1``, see docs/method.md) and ``from_dict`` (its inverse), so that a model file
-reads back into the objects that wrote it (:meth:`cmcfit.model.FitResult.from_dict`).
-Boundary units: mm and degrees.
+Each is a frozen dataclass; those written to the model file (schema ``cmcfit.model/1``, see
+docs/method.md) have ``to_dict`` (its keys) and ``from_dict`` (the inverse), so that a model file
+reads back into the objects that wrote it (:meth:`cmcfit.model.FitResult.from_dict`). Boundary
+units: mm and degrees; radians inside. This module imports numpy and :mod:`cmcfit.names` only,
+so every other module can import it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
-from cmcfit.fitting.costs import Feasibility
-from cmcfit.fitting.search import LiteralMinimum, Optimum, Restart, SearchOptions
+from cmcfit.names import SEARCHES, SearchKind
 
 __all__ = [
+    "CODES",
+    "GLOBAL_GRID",
+    "GLOBAL_POLISH",
+    "GLOBAL_SUBSAMPLE",
     "LEVEL",
+    "VERDICTS",
+    "Admissible",
     "AxisCone",
     "CrossValidation",
+    "Feasibility",
+    "LiteralMinimum",
     "Objective",
+    "Optimum",
+    "Quality",
+    "QualityThresholds",
     "RangeOfMotion",
+    "Reason",
     "RepetitionFit",
+    "Restart",
     "SearchDiagnostics",
+    "SearchOptions",
+    "SearchResult",
     "StudyRecord",
     "Uncertainty",
+    "Weights",
 ]
 
 #: Coverage of the bootstrap's cones and intervals.
@@ -47,19 +66,569 @@ def _terms(d: Mapping[str, Any]) -> dict[str, float]:
 
 
 @dataclass(frozen=True)
+class Weights:
+    """Tuning parameters of the anatomy cost (the paper's values are the defaults).
+
+    Parameters
+    ----------
+    sigma_ps_deg : float
+        σ2, expected spread of the PS angle, degrees (> 0).
+    mu_d_mm : float
+        µd, expected FE–AA separation, mm (positive: AA axis distal).
+    sigma_d_mm : float
+        σd, expected variation of the separation, mm (> 0).
+    """
+
+    sigma_ps_deg: float = 5.0
+    mu_d_mm: float = 5.0
+    sigma_d_mm: float = 5.0
+
+    def __post_init__(self) -> None:
+        for name in ("sigma_ps_deg", "sigma_d_mm"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"Expected `{name}` > 0, got {v}")
+        if not np.isfinite(self.mu_d_mm):
+            raise ValueError(f"Expected a finite `mu_d_mm`, got {self.mu_d_mm}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Admissible:
+    """The anatomically admissible set the searches minimise over (docs/admissible.md).
+
+    A candidate is admissible when the shortest arcs holding θ1 (FE) and θ3 (AA) are each at
+    most ``max_range_deg`` and every sample's θ2 is at least ``singularity_margin_deg`` from 0°
+    and 180°. Inside the set the cost is the published one; the searches rank every
+    inadmissible candidate above every admissible one. ``enabled=False`` is the literal
+    published problem: mode-centred ranges, no constraint.
+
+    Parameters
+    ----------
+    enabled : bool
+    max_range_deg : float
+        Largest FE or AA range, degrees, in (0, 360].
+    singularity_margin_deg : float
+        Smallest distance of θ2 from 0° and 180°, degrees, in [0, 90).
+    """
+
+    enabled: bool = True
+    max_range_deg: float = 180.0
+    singularity_margin_deg: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.max_range_deg) and 0 < self.max_range_deg <= 360):
+            raise ValueError(f"Expected `max_range_deg` in (0, 360], got {self.max_range_deg}")
+        m = self.singularity_margin_deg
+        if not (np.isfinite(m) and 0 <= m < 90):
+            raise ValueError(f"Expected `singularity_margin_deg` in [0, 90), got {m}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Admissible:
+        return cls(**{k: data[k] for k in ("enabled", "max_range_deg", "singularity_margin_deg")
+                      if k in data})
+
+
+def _radians_of(deg: float) -> float:
+    """The float ``r`` nearest ``deg2rad(deg)`` with ``rad2deg(r) == deg`` exactly (a conversion
+    back and forth can be one or two ulps off); ``deg2rad(deg)`` when none is that close."""
+    r = float(np.deg2rad(deg))
+    for candidate in (r, *(np.nextafter(r, s * np.inf) for s in (1, -1))):
+        c = float(candidate)
+        for _ in range(3):
+            if float(np.rad2deg(c)) == deg:
+                return c
+            c = float(np.nextafter(c, np.inf if float(np.rad2deg(c)) < deg else -np.inf))
+    return r
+
+
+@dataclass(frozen=True)
+class Feasibility:
+    """The facts about one candidate that decide whether it is admissible (radians).
+
+    Attributes
+    ----------
+    fe_arc, aa_arc : float
+        Shortest arcs holding all θ1 and all θ3 samples.
+    fe_mode_range, aa_mode_range : float
+        The published mode-centred ranges of θ1 and θ3.
+    theta2_min, theta2_max : float
+        Extremes of θ2 over the samples, in [0, π].
+    """
+
+    fe_arc: float
+    aa_arc: float
+    fe_mode_range: float
+    aa_mode_range: float
+    theta2_min: float
+    theta2_max: float
+
+    def violations(self, adm: Admissible) -> dict[str, float]:
+        """The constraints this candidate violates and by how much (radians); empty if none."""
+        lim = np.deg2rad(adm.max_range_deg)
+        margin = np.deg2rad(adm.singularity_margin_deg)
+        out = {
+            "fe_range": self.fe_arc - lim,
+            "aa_range": self.aa_arc - lim,
+            "theta2_low": margin - self.theta2_min,
+            "theta2_high": self.theta2_max - (np.pi - margin),
+        }
+        return {k: float(v) for k, v in out.items() if v > 0}
+
+    def admissible(self, adm: Admissible) -> bool:
+        """Inside the admissible set (always True when ``adm`` is disabled)."""
+        return (not adm.enabled) or not self.violations(adm)
+
+    def boundary_distance_deg(self, adm: Admissible) -> float:
+        """Smallest distance to the admissible set's boundary, degrees (negative outside)."""
+        lim = adm.max_range_deg
+        margin = adm.singularity_margin_deg
+        d = [lim - np.rad2deg(self.fe_arc), lim - np.rad2deg(self.aa_arc),
+             np.rad2deg(self.theta2_min) - margin, 180.0 - margin - np.rad2deg(self.theta2_max)]
+        return float(min(d))
+
+    def to_dict(self) -> dict:
+        """Degrees, for a model file."""
+        return {k + "_deg": float(np.rad2deg(v)) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Feasibility:
+        """Inverse of :meth:`to_dict`: the radians that :meth:`to_dict` writes back as the same
+        degrees, bit for bit (so a model file reads back into an equal result)."""
+        return cls(**{k: _radians_of(float(data[k + "_deg"])) for k in cls.__dataclass_fields__})
+
+
+#: Defaults of the global search (measured in benchmarks/bench_search.py).
+GLOBAL_GRID = 80  # directions per axis, 80² pairs
+GLOBAL_SUBSAMPLE = 750  # samples the covering is evaluated on
+GLOBAL_POLISH = 6  # distinct cells polished on all samples
+
+
+@dataclass(frozen=True)
+class SearchOptions:
+    """How the axis directions are searched: the one record of it, run and written as is.
+
+    The model file's ``optimizer`` section is :meth:`to_dict` (with the search's diagnostics),
+    so what is written is what ran.
+
+    Parameters
+    ----------
+    kind : {"global", "paper", "none"}
+        ``global``: cover all axis pairs, polish the best distinct cells; ``paper``: random
+        Nelder–Mead restarts as published (Chang & Pollard 2008, §II-E); ``none``: no search (what
+        the ``constant`` method records).
+    restarts : int
+        Random restarts of the ``paper`` search (>= 1).
+    grid_per_axis : int
+        Directions per axis of the ``global`` covering (``grid_per_axis``² pairs).
+    coarse_samples : int
+        Most samples the covering is evaluated on (an even subsample).
+    polish : int
+        Distinct cells of the covering polished on all samples (``global``).
+    tol_x, tol_f : float, optional
+        Nelder–Mead tolerances (radians of tilt; cost). Default: 1e-4 and 1e-4 (``fminsearch``)
+        for ``paper``, 1e-6 and 1e-9 for ``global``.
+    max_evals : int, optional
+        Evaluations per Nelder–Mead run. Default: 200 · 4 (``fminsearch``) for ``paper``, 2000
+        for ``global``.
+    admissible : Admissible
+        The set the search minimises over and how ranges are measured (default: shortest arcs,
+        FE and AA ranges at most 180°, θ2 at least 10° from 0° and 180°; docs/admissible.md).
+        ``Admissible(enabled=False)`` is the literal published problem. For ``kind="none"`` it
+        says how the reported ranges are measured.
+
+    The defaults of ``tol_x``, ``tol_f`` and ``max_evals`` are filled in at construction from
+    ``kind``; :func:`dataclasses.replace` keeps them, so change ``kind`` by building anew.
+    """
+
+    kind: SearchKind = "global"
+    restarts: int = 10
+    grid_per_axis: int = GLOBAL_GRID
+    coarse_samples: int = GLOBAL_SUBSAMPLE
+    polish: int = GLOBAL_POLISH
+    tol_x: float | None = None
+    tol_f: float | None = None
+    max_evals: int | None = None
+    admissible: Admissible = field(default_factory=Admissible)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.admissible, Admissible):
+            raise TypeError(f"Expected `admissible` an Admissible, got "
+                            f"{type(self.admissible).__name__}")
+        if self.kind not in (*SEARCHES, "none"):
+            raise ValueError(f"Expected `search` in {SEARCHES}, got {self.kind!r}")
+        for name in ("restarts", "grid_per_axis", "coarse_samples", "polish"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"Expected `{name}` >= 1, got {getattr(self, name)}")
+        defaults = _TOLERANCES.get(self.kind)
+        if defaults is not None:
+            for name, value in zip(("tol_x", "tol_f", "max_evals"), defaults):
+                if getattr(self, name) is None:
+                    object.__setattr__(self, name, value)
+        for name in ("tol_x", "tol_f", "max_evals"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise ValueError(f"Expected `{name}` > 0, got {v}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The options that the search of this kind uses (model file ``optimizer`` keys)."""
+        adm = {"admissible": self.admissible.to_dict()}
+        if self.kind == "none":
+            return {"search": "none", "restarts": 0, **adm}
+        if self.kind == "paper":
+            return {"search": "paper", "restarts": int(self.restarts),
+                    "tol_x": float(self.tol_x or 0), "tol_f": float(self.tol_f or 0),
+                    "max_evals": int(self.max_evals or 0), **adm}
+        return {"search": "global", "restarts": int(self.polish),
+                "grid_per_axis": int(self.grid_per_axis),
+                "coarse_samples": int(self.coarse_samples), "tol_x": float(self.tol_x or 0),
+                "tol_f": float(self.tol_f or 0), "max_evals": int(self.max_evals or 0), **adm}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SearchOptions:
+        """Inverse of :meth:`to_dict` (the keys another kind does not use get their defaults).
+
+        A model file without ``admissible`` was written before the admissible set existed, by
+        the literal published problem: it reads as ``Admissible(enabled=False)``.
+        """
+        kind = data.get("search", "global")
+        adm = (Admissible.from_dict(data["admissible"]) if "admissible" in data
+               else Admissible(enabled=False))
+        if kind == "none":
+            return cls(kind="none", admissible=adm)
+        common = {k: data[k] for k in ("tol_x", "tol_f", "max_evals") if k in data}
+        if kind == "paper":
+            return cls(kind="paper", restarts=int(data.get("restarts", 10)), admissible=adm,
+                       **common)
+        return cls(kind=kind, polish=int(data.get("restarts", GLOBAL_POLISH)),
+                   grid_per_axis=int(data.get("grid_per_axis", GLOBAL_GRID)),
+                   coarse_samples=int(data.get("coarse_samples", GLOBAL_SUBSAMPLE)),
+                   admissible=adm, **common)
+
+
+#: Default (tol_x, tol_f, max_evals) of each search: ``fminsearch``'s for ``paper``.
+_TOLERANCES: dict[str, tuple[float, float, int]] = {"paper": (1e-4, 1e-4, 200 * 4),
+                                                     "global": (1e-6, 1e-9, 2000)}
+
+
+@dataclass(frozen=True)
+class Restart:
+    """One Nelder–Mead run: where it started, where it stopped, what it cost."""
+
+    start: np.ndarray
+    tilt: np.ndarray
+    cost: float
+    n_evals: int
+    converged: bool
+
+    def to_dict(self) -> dict:
+        return {
+            "start": [float(v) for v in self.start],
+            "tilt": [float(v) for v in self.tilt],
+            "cost": float(self.cost),
+            "evaluations": int(self.n_evals),
+            "converged": bool(self.converged),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Restart:
+        """Inverse of :meth:`to_dict`."""
+        return cls(start=np.asarray(data["start"], dtype=float),
+                   tilt=np.asarray(data["tilt"], dtype=float), cost=_float(data["cost"]),
+                   n_evals=int(data["evaluations"]), converged=bool(data["converged"]))
+
+
+@dataclass(frozen=True)
+class Optimum:
+    """A distinct optimum a search polished: its cost and axes (unit, sign as found)."""
+
+    cost: float
+    zh: np.ndarray
+    zt: np.ndarray
+
+    def to_dict(self) -> dict:
+        return {"cost": float(self.cost), "fe_axis": [float(v) for v in self.zh],
+                "aa_axis": [float(v) for v in self.zt]}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Optimum:
+        """Inverse of :meth:`to_dict`."""
+        return cls(cost=_float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
+                   zt=np.asarray(data["aa_axis"], dtype=float))
+
+
+@dataclass(frozen=True)
+class LiteralMinimum:
+    """The literal published problem's minimum found next to an admissible search, when it is
+    lower than the admissible answer (the published cost would have chosen it).
+
+    Attributes
+    ----------
+    cost : float
+        Literal cost (mode-centred ranges).
+    zh, zt : ndarray, shape (3,)
+        Its axes (FE in the hand TCS, AA in the thumb TCS).
+    rom_deg : dict
+        ``fe``, ``aa``, ``ps``: its ranges as the published cost measures them (mode-centred),
+        degrees.
+    feasibility : Feasibility
+        Its arcs and θ2 extremes.
+    violations : dict
+        Constraint name → excess, degrees (``fe_range``, ``aa_range``, ``theta2_low``,
+        ``theta2_high``); empty when it is admissible and only the range definition differs.
+    below_by : float
+        Admissible cost minus literal cost (> 0).
+    reason : str
+        One sentence: why it was rejected.
+    """
+
+    cost: float
+    zh: np.ndarray
+    zt: np.ndarray
+    rom_deg: dict
+    feasibility: Feasibility
+    violations: dict
+    below_by: float
+    reason: str
+
+    @property
+    def degenerate(self) -> bool:
+        """Outside the admissible set, or its mode-centred range cut inside the data."""
+        f = self.feasibility
+        return bool(self.violations) or abs(f.fe_mode_range - f.fe_arc) > 1e-9 \
+            or abs(f.aa_mode_range - f.aa_arc) > 1e-9
+
+    def to_dict(self) -> dict:
+        return {"cost": float(self.cost), "fe_axis": [float(v) for v in self.zh],
+                "aa_axis": [float(v) for v in self.zt], "rom_deg": dict(self.rom_deg),
+                "feasibility": self.feasibility.to_dict(), "violations_deg": dict(self.violations),
+                "below_by": float(self.below_by), "reason": self.reason,
+                "degenerate": self.degenerate}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> LiteralMinimum:
+        """Inverse of :meth:`to_dict`."""
+        return cls(cost=float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
+                   zt=np.asarray(data["aa_axis"], dtype=float), rom_deg=dict(data["rom_deg"]),
+                   feasibility=Feasibility.from_dict(data["feasibility"]),
+                   violations=dict(data["violations_deg"]), below_by=float(data["below_by"]),
+                   reason=str(data["reason"]))
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """Best axes of a search and its diagnostics.
+
+    Attributes
+    ----------
+    zh : ndarray, shape (3,)
+        FE axis in the hand TCS (unit; sign as found).
+    zt : ndarray, shape (3,)
+        AA axis in the thumb TCS (unit; sign as found).
+    cost : float
+        Best cost (over the admissible set when it is enabled; when no admissible candidate was
+        found, the cost at the least inadmissible one, see :attr:`feasibility`).
+    restarts : tuple of Restart
+    n_evals : int
+        Cost evaluations over all restarts.
+    n_agree : int
+        Restarts (or polished cells) within ``AGREE_TOL`` of the best cost.
+    search : str
+        Which search ran.
+    seed : int
+    n_coarse : int
+        Candidates of the ``global`` search's covering (on the subsample).
+    n_basins : int
+        Distinct optima found within 1 % of the best cost.
+    admissible : Admissible
+        The set searched over (disabled: the literal published problem).
+    feasibility : Feasibility or None
+        Arcs, mode-centred ranges and θ2 extremes at the answer (all samples).
+    optima : tuple of Optimum
+        The distinct polished optima (more than ``BASIN_ANGLE`` apart), best first, admissible
+        ones only when the set is enabled.
+    literal : LiteralMinimum or None
+        The literal minimum found when it is below the answer (admissible searches only).
+    literal_time_s : float
+        Time spent searching the literal minimum, seconds.
+    """
+
+    zh: np.ndarray
+    zt: np.ndarray
+    cost: float
+    restarts: tuple[Restart, ...]
+    n_evals: int
+    n_agree: int
+    search: str
+    seed: int
+    n_coarse: int = 0
+    n_basins: int = 1
+    elapsed_s: float = field(default=0.0, compare=False)
+    admissible: Admissible = field(default_factory=Admissible)
+    feasibility: Feasibility | None = None
+    optima: tuple[Optimum, ...] = ()
+    literal: LiteralMinimum | None = None
+    literal_time_s: float = field(default=0.0, compare=False)
+
+
+#: Verdicts, from best to worst.
+VERDICTS = ("ok", "warning", "unreliable")
+
+
+#: Every reason code and its severity.
+CODES: dict[str, str] = {
+    "literal_degenerate": "warning",
+    "inadmissible": "unreliable",
+    "on_boundary": "unreliable",
+    "ambiguous": "warning",
+    "unidentified_dof": "unreliable",
+    "repetitions_disagree": "warning",
+    "cv_mismatch": "warning",
+    "identical_repetitions": "unreliable",
+    "few_samples": "warning",
+    "high_rms": "warning",
+}
+
+
+@dataclass(frozen=True)
+class QualityThresholds:
+    """Thresholds of the verdict (docs/verdict.md). Units are in the names.
+
+    Parameters
+    ----------
+    boundary_deg : float
+        An answer closer than this to the admissible boundary is on it, degrees.
+    ambiguity_rel : float
+        A basin whose cost is within this fraction of the best cost competes with it.
+    ambiguity_deg : float
+        ... and is a different answer when either axis is more than this away, degrees.
+    min_range_deg : float
+        An FE or AA range below this does not identify the axis, degrees.
+    fe_disagree_deg, aa_disagree_deg : float
+        The repetitions' FE (AA) axes disagree above this angle, degrees. The AA axis is the
+        less well determined one (on 48 phantom hands its repetitions differ by 12.7° on average,
+        the FE axis's by 4.1°), hence the larger default.
+    cv_ratio : float
+        Cross-validation mismatch: a solution's cost on the other repetition above this many
+        times that repetition's own cost.
+    identical_mm : float
+        Repetitions whose thumb-marker trajectories differ by less (rms, mm) are one movement.
+    min_samples : int
+        Fewest usable samples per repetition without a warning.
+    max_rms_mm : float
+        Largest marker reconstruction rms without a warning, mm (paper: 2.4).
+    literal_rel : float
+        A degenerate literal minimum counts when below the admissible one by more than this
+        fraction.
+    """
+
+    boundary_deg: float = 0.5
+    ambiguity_rel: float = 0.01
+    ambiguity_deg: float = 5.0
+    min_range_deg: float = 20.0
+    fe_disagree_deg: float = 20.0
+    aa_disagree_deg: float = 35.0
+    cv_ratio: float = 1.5
+    identical_mm: float = 1.0
+    min_samples: int = 500
+    max_rms_mm: float = 6.0
+    literal_rel: float = 1e-6
+
+    def __post_init__(self) -> None:
+        for name, v in asdict(self).items():
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"Expected `{name}` >= 0, got {v}")
+        if self.cv_ratio < 1:
+            raise ValueError(f"Expected `cv_ratio` >= 1, got {self.cv_ratio}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> QualityThresholds:
+        names = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"Unknown quality thresholds: {', '.join(unknown)}")
+        for k, v in data.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise TypeError(f"Expected `{k}` a number, got {v!r}")
+        if "min_samples" in data and data["min_samples"] != int(data["min_samples"]):
+            raise ValueError(f"Expected `min_samples` an integer, got "
+                             f"{data['min_samples']!r}")
+        values: dict[str, Any] = {k: (int(v) if k == "min_samples" else float(v))
+                                  for k, v in data.items()}
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class Reason:
+    """One reason of a verdict: a code of :data:`CODES`, its number and a sentence."""
+
+    code: str
+    value: float
+    message: str
+
+    def __post_init__(self) -> None:
+        if self.code not in CODES:
+            raise ValueError(f"Unknown reason code {self.code!r}")
+
+    @property
+    def severity(self) -> str:
+        return CODES[self.code]
+
+    def to_dict(self) -> dict:
+        return {"code": self.code, "value": float(self.value), "message": self.message,
+                "severity": self.severity}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Reason:
+        value = data["value"]
+        return cls(code=str(data["code"]), value=float("nan") if value is None else float(value),
+                   message=str(data["message"]))
+
+
+@dataclass(frozen=True)
+class Quality:
+    """A verdict and its reasons (the worst reason's severity, ``ok`` without reasons)."""
+
+    verdict: str
+    reasons: tuple[Reason, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.verdict not in VERDICTS:
+            raise ValueError(f"Expected a verdict in {VERDICTS}, got {self.verdict!r}")
+
+    @classmethod
+    def of(cls, reasons: list[Reason]) -> Quality:
+        worst = max((VERDICTS.index(r.severity) for r in reasons), default=0)
+        return cls(VERDICTS[worst], tuple(reasons))
+
+    @property
+    def codes(self) -> tuple[str, ...]:
+        return tuple(r.code for r in self.reasons)
+
+    def to_dict(self) -> dict:
+        return {"verdict": self.verdict, "reasons": [r.to_dict() for r in self.reasons]}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Quality:
+        return cls(verdict=str(data["verdict"]),
+                   reasons=tuple(Reason.from_dict(r) for r in data.get("reasons", [])))
+
+
+@dataclass(frozen=True)
 class RangeOfMotion:
     """Range (max − min) of each joint angle over the samples, degrees."""
 
     fe: float
     aa: float
     ps: float
-
-    @classmethod
-    def of(cls, theta: np.ndarray) -> RangeOfMotion:
-        """Ranges of joint angles ``theta`` (n, 3) = (θ1 FE, θ2 PS, θ3 AA), radians."""
-        return cls(fe=float(np.rad2deg(np.ptp(theta[:, 0]))),
-                   aa=float(np.rad2deg(np.ptp(theta[:, 2]))),
-                   ps=float(np.rad2deg(np.ptp(theta[:, 1]))))
 
     def to_dict(self) -> dict[str, float]:
         return {"fe": float(self.fe), "aa": float(self.aa), "ps": float(self.ps)}
@@ -128,8 +697,6 @@ class RepetitionFit:
         What conditioning did to the repetition
         (:meth:`cmcfit.fitting.conditioning.ConditioningReport.to_dict`, with the range of motion
         under the fitted model).
-    quality : dict, optional
-        Reserved for the verdict on the fit's trustworthiness (written only when set).
     feasibility : Feasibility, optional
         The solution's shortest arcs, mode-centred ranges and θ2 extremes on this repetition
         (docs/admissible.md); written when the search measured them.
@@ -157,7 +724,6 @@ class RepetitionFit:
     search_time_s: float = field(compare=False)
     restarts: tuple[Restart, ...] = field(compare=False)
     conditioning: dict[str, Any] | None = None
-    quality: dict[str, Any] | None = None
     feasibility: Feasibility | None = None
     literal_minimum: LiteralMinimum | None = None
     optima: tuple[Optimum, ...] = field(default=(), compare=False)
@@ -189,8 +755,6 @@ class RepetitionFit:
             out["optima"] = [o.to_dict() for o in self.optima]
         if self.conditioning is not None:
             out["conditioning"] = self.conditioning
-        if self.quality is not None:
-            out["quality"] = self.quality
         return out
 
     @classmethod
@@ -213,7 +777,6 @@ class RepetitionFit:
             search_time_s=_float(data.get("search_time_s", 0.0)),
             restarts=tuple(Restart.from_dict(r) for r in data.get("restarts", ())),
             conditioning=data.get("conditioning"),
-            quality=data.get("quality"),
             feasibility=(Feasibility.from_dict(data["feasibility"]) if "feasibility" in data
                          else None),
             literal_minimum=(LiteralMinimum.from_dict(data["literal_minimum"])

@@ -144,9 +144,9 @@ def _nominal(task: Any) -> dict:
     each repetition's distinct search optima (the warm starts), or ``{"error": ...}``."""
     from cmcfit.api import fit_hand
     from cmcfit.fitting.costs import Admissible, Weights
-    from cmcfit.fitting.quality import QualityThresholds
     from cmcfit.fitting.refit import Start
     from cmcfit.fitting.search import SearchOptions
+    from cmcfit.fitting.verdict import QualityThresholds
 
     t0 = time.perf_counter()
     try:
@@ -184,7 +184,6 @@ def _prepare(task: Any) -> tuple[list, Any, Any]:
 
 def _refit(job: _Job, motions: list, reference: Any, opts: Any, weights: Any) -> dict:
     """One draw's refit of one hand: the row of ``sensitivity.csv`` (without hand and draw)."""
-    from cmcfit.fitting.costs import Feasibility
     from cmcfit.fitting.refit import Start, refit
     from cmcfit.stats import line_angle_deg
 
@@ -195,7 +194,7 @@ def _refit(job: _Job, motions: list, reference: Any, opts: Any, weights: Any) ->
                   options=opts)
     ev, choice = found.evaluation, found.choice
     fe_rom, ps_rom, aa_rom = (float(v) for v in np.rad2deg(ev.ranges))
-    viol = Feasibility.of_angles(ev.theta).violations(adm) if adm.enabled else {}
+    viol = ev.feasibility.violations(adm) if adm.enabled else {}
     return {
         "fe_from_nominal_deg": float(line_angle_deg(ev.zh, np.asarray(job.nominal_axes[0]))),
         "aa_from_nominal_deg": float(line_angle_deg(ev.zt, np.asarray(job.nominal_axes[1]))),

@@ -198,8 +198,8 @@ def run_task(task: Task, trials: list | None = None) -> TaskOutcome:
     """
     from cmcfit.api import fit_hand
     from cmcfit.fitting.costs import Admissible, Weights
-    from cmcfit.fitting.quality import QualityThresholds
     from cmcfit.fitting.search import SearchOptions
+    from cmcfit.fitting.verdict import QualityThresholds
 
     t0 = time.perf_counter()
     try:

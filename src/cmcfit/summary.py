@@ -14,7 +14,7 @@ import numpy as np
 from cmcfit.model import FitResult
 
 if TYPE_CHECKING:  # pragma: no cover
-    from cmcfit.fitting.quality import Quality
+    from cmcfit.results import Quality
 
 __all__ = ["count", "fit_summary_lines", "study_verdict_lines", "truth_lines", "verdict_count_lines",
            "verdict_lines"]
@@ -39,7 +39,7 @@ def verdict_lines(q: Quality | None) -> list[str]:
         return ["  verdict: ok"]
     n = len(q.reasons)
     lines = [(f"  verdict: {q.verdict.upper()} ({n} reason{'s' if n != 1 else ''}; "
-              "docs/admissible.md)")]
+              "docs/verdict.md)")]
     order = ("unreliable", "warning", "ok")
     lines += [f"    {r.severity.upper()} {r.code}: {r.message}"
               for r in sorted(q.reasons, key=lambda r: order.index(r.severity))]

@@ -29,7 +29,7 @@ __all__ = [
     "verdict_counts",
 ]
 
-#: How the tables treat flagged hands (docs/admissible.md, "Verdicts in a study").
+#: How the tables treat flagged hands (docs/verdict.md, "Verdicts in a study").
 VERDICT_NOTE = ("Tables II-IV and the summary are over all hands, as in the paper, whatever "
                 "their verdict; the summary's n_warning and n_unreliable columns count the "
                 "hands flagged per approach (hands.csv: verdict and reasons of each).")

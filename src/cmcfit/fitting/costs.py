@@ -31,6 +31,7 @@ from cmcfit.fitting.locate import Locations, locate, locate_dense, physical_sign
 from cmcfit.fitting.motion import RelativeMotion
 from cmcfit.joint import dh_rotation, joint_angles
 from cmcfit.names import Objective
+from cmcfit.results import Admissible, Feasibility, Weights
 
 __all__ = [
     "COSTS",
@@ -44,6 +45,7 @@ __all__ = [
     "angle_range",
     "arc_range",
     "evaluate",
+    "feasibility_of_angles",
     "recon2_cost",
     "recon3_cost",
     "robust_terms",
@@ -52,39 +54,20 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class Weights:
-    """Tuning parameters of the anatomy cost (the paper's values are the defaults).
-
-    Parameters
-    ----------
-    sigma_ps_deg : float
-        σ2, expected spread of the PS angle, degrees (> 0).
-    mu_d_mm : float
-        µd, expected FE–AA separation, mm (positive: AA axis distal).
-    sigma_d_mm : float
-        σd, expected variation of the separation, mm (> 0).
-    """
-
-    sigma_ps_deg: float = 5.0
-    mu_d_mm: float = 5.0
-    sigma_d_mm: float = 5.0
-
-    def __post_init__(self) -> None:
-        for name in ("sigma_ps_deg", "sigma_d_mm"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"Expected `{name}` > 0, got {v}")
-        if not np.isfinite(self.mu_d_mm):
-            raise ValueError(f"Expected a finite `mu_d_mm`, got {self.mu_d_mm}")
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-
 def angle_range(a: np.ndarray) -> float:
     """max − min of an angle sequence, radians (the angles are already canonical)."""
     return float(np.max(a) - np.min(a))
+
+
+def feasibility_of_angles(theta: np.ndarray) -> Feasibility:
+    """The admissibility facts of canonical angles, shape (n_samples, 3), radians (θ1, θ3
+    shifted by their 5° modes): shortest arcs and mode-centred ranges of θ1 and θ3, θ2's
+    extremes."""
+    return Feasibility(fe_arc=arc_range(theta[:, 0]), aa_arc=arc_range(theta[:, 2]),
+                       fe_mode_range=angle_range(theta[:, 0]),
+                       aa_mode_range=angle_range(theta[:, 2]),
+                       theta2_min=float(np.min(theta[:, 1])),
+                       theta2_max=float(np.max(theta[:, 1])))
 
 
 def arc_range(a: np.ndarray) -> float:
@@ -114,127 +97,6 @@ def arc_range(a: np.ndarray) -> float:
     wrap = s[0] + 2 * np.pi - s[-1]
     gap = max(float(gaps.max()) if gaps.size else 0.0, float(wrap))
     return float(2 * np.pi - gap)
-
-
-@dataclass(frozen=True)
-class Admissible:
-    """The anatomically admissible set the searches minimise over (docs/admissible.md).
-
-    A candidate is admissible when the shortest arcs holding θ1 (FE) and θ3 (AA) are each at
-    most ``max_range_deg`` and every sample's θ2 is at least ``singularity_margin_deg`` from 0°
-    and 180°. Inside the set the cost is the published one; the searches rank every
-    inadmissible candidate above every admissible one. ``enabled=False`` is the literal
-    published problem: mode-centred ranges, no constraint.
-
-    Parameters
-    ----------
-    enabled : bool
-    max_range_deg : float
-        Largest FE or AA range, degrees, in (0, 360].
-    singularity_margin_deg : float
-        Smallest distance of θ2 from 0° and 180°, degrees, in [0, 90).
-    """
-
-    enabled: bool = True
-    max_range_deg: float = 180.0
-    singularity_margin_deg: float = 10.0
-
-    def __post_init__(self) -> None:
-        if not (np.isfinite(self.max_range_deg) and 0 < self.max_range_deg <= 360):
-            raise ValueError(f"Expected `max_range_deg` in (0, 360], got {self.max_range_deg}")
-        m = self.singularity_margin_deg
-        if not (np.isfinite(m) and 0 <= m < 90):
-            raise ValueError(f"Expected `singularity_margin_deg` in [0, 90), got {m}")
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Admissible:
-        return cls(**{k: data[k] for k in ("enabled", "max_range_deg", "singularity_margin_deg")
-                      if k in data})
-
-
-def _radians_of(deg: float) -> float:
-    """The float ``r`` nearest ``deg2rad(deg)`` with ``rad2deg(r) == deg`` exactly (a conversion
-    back and forth can be one or two ulps off); ``deg2rad(deg)`` when none is that close."""
-    r = float(np.deg2rad(deg))
-    for candidate in (r, *(np.nextafter(r, s * np.inf) for s in (1, -1))):
-        c = float(candidate)
-        for _ in range(3):
-            if float(np.rad2deg(c)) == deg:
-                return c
-            c = float(np.nextafter(c, np.inf if float(np.rad2deg(c)) < deg else -np.inf))
-    return r
-
-
-#: The literal published problem (mode-centred ranges, no constraint).
-LITERAL = Admissible(enabled=False)
-
-
-@dataclass(frozen=True)
-class Feasibility:
-    """The facts about one candidate that decide whether it is admissible (radians).
-
-    Attributes
-    ----------
-    fe_arc, aa_arc : float
-        Shortest arcs holding all θ1 and all θ3 samples.
-    fe_mode_range, aa_mode_range : float
-        The published mode-centred ranges of θ1 and θ3.
-    theta2_min, theta2_max : float
-        Extremes of θ2 over the samples, in [0, π].
-    """
-
-    fe_arc: float
-    aa_arc: float
-    fe_mode_range: float
-    aa_mode_range: float
-    theta2_min: float
-    theta2_max: float
-
-    def violations(self, adm: Admissible) -> dict[str, float]:
-        """The constraints this candidate violates and by how much (radians); empty if none."""
-        lim = np.deg2rad(adm.max_range_deg)
-        margin = np.deg2rad(adm.singularity_margin_deg)
-        out = {
-            "fe_range": self.fe_arc - lim,
-            "aa_range": self.aa_arc - lim,
-            "theta2_low": margin - self.theta2_min,
-            "theta2_high": self.theta2_max - (np.pi - margin),
-        }
-        return {k: float(v) for k, v in out.items() if v > 0}
-
-    def admissible(self, adm: Admissible) -> bool:
-        """Inside the admissible set (always True when ``adm`` is disabled)."""
-        return (not adm.enabled) or not self.violations(adm)
-
-    def boundary_distance_deg(self, adm: Admissible) -> float:
-        """Smallest distance to the admissible set's boundary, degrees (negative outside)."""
-        lim = adm.max_range_deg
-        margin = adm.singularity_margin_deg
-        d = [lim - np.rad2deg(self.fe_arc), lim - np.rad2deg(self.aa_arc),
-             np.rad2deg(self.theta2_min) - margin, 180.0 - margin - np.rad2deg(self.theta2_max)]
-        return float(min(d))
-
-    def to_dict(self) -> dict:
-        """Degrees, for a model file."""
-        return {k + "_deg": float(np.rad2deg(v)) for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Feasibility:
-        """Inverse of :meth:`to_dict`: the radians that :meth:`to_dict` writes back as the same
-        degrees, bit for bit (so a model file reads back into an equal result)."""
-        return cls(**{k: _radians_of(float(data[k + "_deg"])) for k in cls.__dataclass_fields__})
-
-    @classmethod
-    def of_angles(cls, theta: np.ndarray) -> Feasibility:
-        """Facts of canonical angles (n, 3), radians (θ1, θ3 shifted by their 5° modes)."""
-        return cls(fe_arc=arc_range(theta[:, 0]), aa_arc=arc_range(theta[:, 2]),
-                   fe_mode_range=angle_range(theta[:, 0]),
-                   aa_mode_range=angle_range(theta[:, 2]),
-                   theta2_min=float(np.min(theta[:, 1])),
-                   theta2_max=float(np.max(theta[:, 1])))
 
 
 @dataclass(frozen=True)
@@ -272,7 +134,7 @@ class Evaluation:
     @property
     def feasibility(self) -> Feasibility:
         """Arcs, mode-centred ranges and θ2 extremes of this candidate."""
-        return Feasibility.of_angles(self.theta)
+        return feasibility_of_angles(self.theta)
 
     @property
     def ranges(self) -> tuple[float, float, float]:

@@ -13,7 +13,6 @@ from cmcfit.fitting.costs import Evaluation, Weights
 from cmcfit.fitting.kernels import cost_terms
 from cmcfit.fitting.locate import residuals
 from cmcfit.fitting.motion import RelativeMotion
-from cmcfit.fitting.quality import QualityThresholds, assess_fit
 from cmcfit.fitting.refit import (
     Start,
     cost_of,
@@ -23,6 +22,7 @@ from cmcfit.fitting.refit import (
     signed_evaluation,
 )
 from cmcfit.fitting.search import SearchOptions, SearchResult
+from cmcfit.fitting.verdict import QualityThresholds, assess_fit
 from cmcfit.model import FitResult, JointModel, angle_ranges
 from cmcfit.names import METHODS, SIDES, Method, Side
 from cmcfit.presets import COONEY, DEFAULT, AxisReference
@@ -144,7 +144,7 @@ def fit_hand(
     constant_axes : AxisReference
         The axes of the ``constant`` method (default: the Cooney et al. 1981 preset).
     thresholds : QualityThresholds, optional
-        Thresholds of the verdict (:func:`cmcfit.fitting.quality.assess_fit`, docs/admissible.md).
+        Thresholds of the verdict (:func:`cmcfit.fitting.verdict.assess_fit`, docs/verdict.md).
 
     Returns
     -------

@@ -28,20 +28,12 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cmcfit.errors import FitError
-from cmcfit.fitting.costs import (
-    Admissible,
-    Feasibility,
-    RobustOptions,
-    Weights,
-    robust_terms,
-    robust_violation,
-)
+from cmcfit.fitting.costs import RobustOptions, robust_terms, robust_violation
 from cmcfit.joint import rotation_with_z
 from cmcfit.names import (
     BAD_COST,
@@ -50,9 +42,18 @@ from cmcfit.names import (
     OBJECTIVES,
     SEARCHES,
     Objective,
-    SearchKind,
 )
 from cmcfit.presets import DEFAULT, AxisReference
+from cmcfit.results import (
+    Admissible,
+    Feasibility,
+    LiteralMinimum,
+    Optimum,
+    Restart,
+    SearchOptions,
+    SearchResult,
+    Weights,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.fitting.motion import RelativeMotion
@@ -117,171 +118,6 @@ def axis_to_tilt(axis: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
     if s < 1e-15:
         return np.array([0.0, 0.0]) if v[2] > 0 else np.array([np.pi, 0.0])
     return a * np.array([-v[1], v[0]]) / s
-
-
-@dataclass(frozen=True)
-class Restart:
-    """One Nelder–Mead run: where it started, where it stopped, what it cost."""
-
-    start: np.ndarray
-    tilt: np.ndarray
-    cost: float
-    n_evals: int
-    converged: bool
-
-    def to_dict(self) -> dict:
-        return {
-            "start": [float(v) for v in self.start],
-            "tilt": [float(v) for v in self.tilt],
-            "cost": float(self.cost),
-            "evaluations": int(self.n_evals),
-            "converged": bool(self.converged),
-        }
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> Restart:
-        """Inverse of :meth:`to_dict`."""
-        return cls(start=np.asarray(data["start"], dtype=float),
-                   tilt=np.asarray(data["tilt"], dtype=float), cost=_float(data["cost"]),
-                   n_evals=int(data["evaluations"]), converged=bool(data["converged"]))
-
-
-def _float(v: Any) -> float:
-    """A JSON number back to float (a model file writes NaN and infinities as null)."""
-    return float("nan") if v is None else float(v)
-
-
-@dataclass(frozen=True)
-class Optimum:
-    """A distinct optimum a search polished: its cost and axes (unit, sign as found)."""
-
-    cost: float
-    zh: np.ndarray
-    zt: np.ndarray
-
-    def to_dict(self) -> dict:
-        return {"cost": float(self.cost), "fe_axis": [float(v) for v in self.zh],
-                "aa_axis": [float(v) for v in self.zt]}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Optimum:
-        """Inverse of :meth:`to_dict`."""
-        return cls(cost=_float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
-                   zt=np.asarray(data["aa_axis"], dtype=float))
-
-
-@dataclass(frozen=True)
-class LiteralMinimum:
-    """The literal published problem's minimum found next to an admissible search, when it is
-    lower than the admissible answer (the published cost would have chosen it).
-
-    Attributes
-    ----------
-    cost : float
-        Literal cost (mode-centred ranges).
-    zh, zt : ndarray, shape (3,)
-        Its axes (FE in the hand TCS, AA in the thumb TCS).
-    rom_deg : dict
-        ``fe``, ``aa``, ``ps``: its ranges as the published cost measures them (mode-centred),
-        degrees.
-    feasibility : Feasibility
-        Its arcs and θ2 extremes.
-    violations : dict
-        Constraint name → excess, degrees (``fe_range``, ``aa_range``, ``theta2_low``,
-        ``theta2_high``); empty when it is admissible and only the range definition differs.
-    below_by : float
-        Admissible cost minus literal cost (> 0).
-    reason : str
-        One sentence: why it was rejected.
-    """
-
-    cost: float
-    zh: np.ndarray
-    zt: np.ndarray
-    rom_deg: dict
-    feasibility: Feasibility
-    violations: dict
-    below_by: float
-    reason: str
-
-    @property
-    def degenerate(self) -> bool:
-        """Outside the admissible set, or its mode-centred range cut inside the data."""
-        f = self.feasibility
-        return bool(self.violations) or abs(f.fe_mode_range - f.fe_arc) > 1e-9 \
-            or abs(f.aa_mode_range - f.aa_arc) > 1e-9
-
-    def to_dict(self) -> dict:
-        return {"cost": float(self.cost), "fe_axis": [float(v) for v in self.zh],
-                "aa_axis": [float(v) for v in self.zt], "rom_deg": dict(self.rom_deg),
-                "feasibility": self.feasibility.to_dict(), "violations_deg": dict(self.violations),
-                "below_by": float(self.below_by), "reason": self.reason,
-                "degenerate": self.degenerate}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> LiteralMinimum:
-        """Inverse of :meth:`to_dict`."""
-        return cls(cost=float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
-                   zt=np.asarray(data["aa_axis"], dtype=float), rom_deg=dict(data["rom_deg"]),
-                   feasibility=Feasibility.from_dict(data["feasibility"]),
-                   violations=dict(data["violations_deg"]), below_by=float(data["below_by"]),
-                   reason=str(data["reason"]))
-
-
-@dataclass(frozen=True)
-class SearchResult:
-    """Best axes of a search and its diagnostics.
-
-    Attributes
-    ----------
-    zh : ndarray, shape (3,)
-        FE axis in the hand TCS (unit; sign as found).
-    zt : ndarray, shape (3,)
-        AA axis in the thumb TCS (unit; sign as found).
-    cost : float
-        Best cost (over the admissible set when it is enabled; when no admissible candidate was
-        found, the cost at the least inadmissible one, see :attr:`feasibility`).
-    restarts : tuple of Restart
-    n_evals : int
-        Cost evaluations over all restarts.
-    n_agree : int
-        Restarts (or polished cells) within ``AGREE_TOL`` of the best cost.
-    search : str
-        Which search ran.
-    seed : int
-    n_coarse : int
-        Candidates of the ``global`` search's covering (on the subsample).
-    n_basins : int
-        Distinct optima found within 1 % of the best cost.
-    admissible : Admissible
-        The set searched over (disabled: the literal published problem).
-    feasibility : Feasibility or None
-        Arcs, mode-centred ranges and θ2 extremes at the answer (all samples).
-    optima : tuple of Optimum
-        The distinct polished optima (more than ``BASIN_ANGLE`` apart), best first, admissible
-        ones only when the set is enabled.
-    literal : LiteralMinimum or None
-        The literal minimum found when it is below the answer (admissible searches only).
-    literal_time_s : float
-        Time spent searching the literal minimum, seconds.
-    """
-
-    zh: np.ndarray
-    zt: np.ndarray
-    cost: float
-    restarts: tuple[Restart, ...]
-    n_evals: int
-    n_agree: int
-    search: str
-    seed: int
-    n_coarse: int = 0
-    n_basins: int = 1
-    elapsed_s: float = field(default=0.0, compare=False)
-    admissible: Admissible = field(default_factory=Admissible)
-    feasibility: Feasibility | None = None
-    optima: tuple[Optimum, ...] = ()
-    literal: LiteralMinimum | None = None
-    literal_time_s: float = field(default=0.0, compare=False)
 
 
 def _disc(rng: np.random.Generator) -> np.ndarray:
@@ -358,10 +194,6 @@ def _distinct(tilts, costs, R_ref_h, R_ref_t, k: int, min_angle: float) -> list[
     return _apart(tilts, order[np.isfinite(costs[order])], R_ref_h, R_ref_t, min_angle, k)
 
 
-#: Defaults of the global search (measured in benchmarks/bench_search.py).
-GLOBAL_GRID = 80  # directions per axis, 80² pairs
-GLOBAL_SUBSAMPLE = 750  # samples the covering is evaluated on
-GLOBAL_POLISH = 6  # distinct cells polished on all samples
 BASIN_ANGLE = np.deg2rad(2.0)  # polished optima closer than this on both axes are one basin
 
 
@@ -546,113 +378,6 @@ class RobustTiltObjective:
 
     def __call__(self, tilt: np.ndarray) -> float:
         return float(self.batch(tilt)[0])
-
-
-@dataclass(frozen=True)
-class SearchOptions:
-    """How the axis directions are searched: the one record of it, run and written as is.
-
-    The model file's ``optimizer`` section is :meth:`to_dict` (with the search's diagnostics),
-    so what is written is what ran.
-
-    Parameters
-    ----------
-    kind : {"global", "paper", "none"}
-        ``global``: cover all axis pairs, polish the best distinct cells; ``paper``: random
-        Nelder–Mead restarts as published (Chang & Pollard 2008, §II-E); ``none``: no search (what
-        the ``constant`` method records).
-    restarts : int
-        Random restarts of the ``paper`` search (>= 1).
-    grid_per_axis : int
-        Directions per axis of the ``global`` covering (``grid_per_axis``² pairs).
-    coarse_samples : int
-        Most samples the covering is evaluated on (an even subsample).
-    polish : int
-        Distinct cells of the covering polished on all samples (``global``).
-    tol_x, tol_f : float, optional
-        Nelder–Mead tolerances (radians of tilt; cost). Default: 1e-4 and 1e-4 (``fminsearch``)
-        for ``paper``, 1e-6 and 1e-9 for ``global``.
-    max_evals : int, optional
-        Evaluations per Nelder–Mead run. Default: 200 · 4 (``fminsearch``) for ``paper``, 2000
-        for ``global``.
-    admissible : Admissible
-        The set the search minimises over and how ranges are measured (default: shortest arcs,
-        FE and AA ranges at most 180°, θ2 at least 10° from 0° and 180°; docs/admissible.md).
-        ``Admissible(enabled=False)`` is the literal published problem. For ``kind="none"`` it
-        says how the reported ranges are measured.
-
-    The defaults of ``tol_x``, ``tol_f`` and ``max_evals`` are filled in at construction from
-    ``kind``; :func:`dataclasses.replace` keeps them, so change ``kind`` by building anew.
-    """
-
-    kind: SearchKind = "global"
-    restarts: int = 10
-    grid_per_axis: int = GLOBAL_GRID
-    coarse_samples: int = GLOBAL_SUBSAMPLE
-    polish: int = GLOBAL_POLISH
-    tol_x: float | None = None
-    tol_f: float | None = None
-    max_evals: int | None = None
-    admissible: Admissible = field(default_factory=Admissible)
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.admissible, Admissible):
-            raise TypeError(f"Expected `admissible` an Admissible, got "
-                            f"{type(self.admissible).__name__}")
-        if self.kind not in (*SEARCHES, "none"):
-            raise ValueError(f"Expected `search` in {SEARCHES}, got {self.kind!r}")
-        for name in ("restarts", "grid_per_axis", "coarse_samples", "polish"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"Expected `{name}` >= 1, got {getattr(self, name)}")
-        defaults = _TOLERANCES.get(self.kind)
-        if defaults is not None:
-            for name, value in zip(("tol_x", "tol_f", "max_evals"), defaults):
-                if getattr(self, name) is None:
-                    object.__setattr__(self, name, value)
-        for name in ("tol_x", "tol_f", "max_evals"):
-            v = getattr(self, name)
-            if v is not None and not (np.isfinite(v) and v > 0):
-                raise ValueError(f"Expected `{name}` > 0, got {v}")
-
-    def to_dict(self) -> dict[str, Any]:
-        """The options that the search of this kind uses (model file ``optimizer`` keys)."""
-        adm = {"admissible": self.admissible.to_dict()}
-        if self.kind == "none":
-            return {"search": "none", "restarts": 0, **adm}
-        if self.kind == "paper":
-            return {"search": "paper", "restarts": int(self.restarts),
-                    "tol_x": float(self.tol_x or 0), "tol_f": float(self.tol_f or 0),
-                    "max_evals": int(self.max_evals or 0), **adm}
-        return {"search": "global", "restarts": int(self.polish),
-                "grid_per_axis": int(self.grid_per_axis),
-                "coarse_samples": int(self.coarse_samples), "tol_x": float(self.tol_x or 0),
-                "tol_f": float(self.tol_f or 0), "max_evals": int(self.max_evals or 0), **adm}
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> SearchOptions:
-        """Inverse of :meth:`to_dict` (the keys another kind does not use get their defaults).
-
-        A model file without ``admissible`` was written before the admissible set existed, by
-        the literal published problem: it reads as ``Admissible(enabled=False)``.
-        """
-        kind = data.get("search", "global")
-        adm = (Admissible.from_dict(data["admissible"]) if "admissible" in data
-               else Admissible(enabled=False))
-        if kind == "none":
-            return cls(kind="none", admissible=adm)
-        common = {k: data[k] for k in ("tol_x", "tol_f", "max_evals") if k in data}
-        if kind == "paper":
-            return cls(kind="paper", restarts=int(data.get("restarts", 10)), admissible=adm,
-                       **common)
-        return cls(kind=kind, polish=int(data.get("restarts", GLOBAL_POLISH)),
-                   grid_per_axis=int(data.get("grid_per_axis", GLOBAL_GRID)),
-                   coarse_samples=int(data.get("coarse_samples", GLOBAL_SUBSAMPLE)),
-                   admissible=adm, **common)
-
-
-#: Default (tol_x, tol_f, max_evals) of each search: ``fminsearch``'s for ``paper``.
-_TOLERANCES: dict[str, tuple[float, float, int]] = {"paper": (1e-4, 1e-4, 200 * 4),
-                                                     "global": (1e-6, 1e-9, 2000)}
 
 
 def search_axes(

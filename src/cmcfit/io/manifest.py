@@ -10,7 +10,7 @@ Layout (paths are relative to the manifest's folder)::
     seed = 0
     admissible = { enabled = true, max_range_deg = 180.0, singularity_margin_deg = 10.0 }
 
-    [quality]                       # optional: thresholds of the verdict (docs/admissible.md)
+    [quality]                       # optional: thresholds of the verdict (docs/verdict.md)
     min_range_deg = 20.0
 
     [[hands]]
@@ -152,7 +152,7 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
     except (TypeError, ValueError) as exc:
         raise InputError(src, f"defaults.admissible: {exc}") from None
     quality = data.get("quality", {})
-    from cmcfit.fitting.quality import thresholds_from
+    from cmcfit.io.thresholds import thresholds_from
 
     thresholds_from(quality, src)  # checked here, built by each task
     default_map = _map_from(defaults["map"], f"{src} [defaults].map", base) \

@@ -151,10 +151,6 @@ class Trial:
         """
         return self.markers[:, self.find(label), :]
 
-    def select(self, labels: list[str] | tuple[str, ...]) -> np.ndarray:
-        """Positions of the given markers, shape (n_samples, len(labels), 3), lab frame, mm."""
-        return np.stack([self.marker(lab) for lab in labels], axis=1)
-
 
 def printable(label: str) -> str:
     """``label`` with every character that is not printable (control characters, line

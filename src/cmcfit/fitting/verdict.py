@@ -1,12 +1,12 @@
 """A verdict on a fit: is the answer trustworthy? Pure functions of plain, typed inputs.
 
 :func:`assess` takes the facts of each repetition's search (:class:`RepetitionFacts`, built from a
-:class:`~cmcfit.fitting.search.SearchResult` by :meth:`RepetitionFacts.from_search`), the
+fit's :class:`~cmcfit.results.RepetitionFit` by :meth:`RepetitionFacts.from_repetition`), the
 two-fold cross-validation matrix and a near-identity measure of the two repetitions' data
 (:func:`repetition_difference_mm`), and returns a :class:`Quality`: a verdict ``ok``, ``warning``
 or ``unreliable`` and the reasons for it, each a :class:`Reason` with a code, a number and a
 sentence. The codes, what they measure and their thresholds (:class:`QualityThresholds`) are in
-docs/admissible.md.
+docs/verdict.md.
 
 Codes (severity):
 
@@ -41,17 +41,25 @@ Codes (severity):
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cmcfit.fitting.costs import Admissible, Feasibility
+from cmcfit.results import (
+    CODES,
+    VERDICTS,
+    Admissible,
+    Feasibility,
+    LiteralMinimum,
+    Quality,
+    QualityThresholds,
+    Reason,
+    RepetitionFit,
+)
 
 if TYPE_CHECKING:
     from cmcfit.fitting.motion import RelativeMotion
-    from cmcfit.fitting.search import LiteralMinimum, SearchResult
-    from cmcfit.results import RepetitionFit
 
 __all__ = [
     "CODES",
@@ -62,190 +70,8 @@ __all__ = [
     "RepetitionFacts",
     "assess",
     "assess_fit",
-    "read_thresholds",
     "repetition_difference_mm",
-    "thresholds_from",
 ]
-
-#: Verdicts, from best to worst.
-VERDICTS = ("ok", "warning", "unreliable")
-
-#: Every reason code and its severity.
-CODES: dict[str, str] = {
-    "literal_degenerate": "warning",
-    "inadmissible": "unreliable",
-    "on_boundary": "unreliable",
-    "ambiguous": "warning",
-    "unidentified_dof": "unreliable",
-    "repetitions_disagree": "warning",
-    "cv_mismatch": "warning",
-    "identical_repetitions": "unreliable",
-    "few_samples": "warning",
-    "high_rms": "warning",
-}
-
-
-@dataclass(frozen=True)
-class QualityThresholds:
-    """Thresholds of the verdict (docs/admissible.md). Units are in the names.
-
-    Parameters
-    ----------
-    boundary_deg : float
-        An answer closer than this to the admissible boundary is on it, degrees.
-    ambiguity_rel : float
-        A basin whose cost is within this fraction of the best cost competes with it.
-    ambiguity_deg : float
-        ... and is a different answer when either axis is more than this away, degrees.
-    min_range_deg : float
-        An FE or AA range below this does not identify the axis, degrees.
-    fe_disagree_deg, aa_disagree_deg : float
-        The repetitions' FE (AA) axes disagree above this angle, degrees. The AA axis is the
-        less well determined one (on 48 phantom hands its repetitions differ by 12.7° on average,
-        the FE axis's by 4.1°), hence the larger default.
-    cv_ratio : float
-        Cross-validation mismatch: a solution's cost on the other repetition above this many
-        times that repetition's own cost.
-    identical_mm : float
-        Repetitions whose thumb-marker trajectories differ by less (rms, mm) are one movement.
-    min_samples : int
-        Fewest usable samples per repetition without a warning.
-    max_rms_mm : float
-        Largest marker reconstruction rms without a warning, mm (paper: 2.4).
-    literal_rel : float
-        A degenerate literal minimum counts when below the admissible one by more than this
-        fraction.
-    """
-
-    boundary_deg: float = 0.5
-    ambiguity_rel: float = 0.01
-    ambiguity_deg: float = 5.0
-    min_range_deg: float = 20.0
-    fe_disagree_deg: float = 20.0
-    aa_disagree_deg: float = 35.0
-    cv_ratio: float = 1.5
-    identical_mm: float = 1.0
-    min_samples: int = 500
-    max_rms_mm: float = 6.0
-    literal_rel: float = 1e-6
-
-    def __post_init__(self) -> None:
-        for name, v in asdict(self).items():
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"Expected `{name}` >= 0, got {v}")
-        if self.cv_ratio < 1:
-            raise ValueError(f"Expected `cv_ratio` >= 1, got {self.cv_ratio}")
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> QualityThresholds:
-        names = set(cls.__dataclass_fields__)
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f"Unknown quality thresholds: {', '.join(unknown)}")
-        for k, v in data.items():
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise TypeError(f"Expected `{k}` a number, got {v!r}")
-        if "min_samples" in data and data["min_samples"] != int(data["min_samples"]):
-            raise ValueError(f"Expected `min_samples` an integer, got "
-                             f"{data['min_samples']!r}")
-        values: dict[str, Any] = {k: (int(v) if k == "min_samples" else float(v))
-                                  for k, v in data.items()}
-        return cls(**values)
-
-
-def thresholds_from(data: dict, source: str) -> QualityThresholds:
-    """Thresholds from a ``[quality]`` table (keys: the fields of :class:`QualityThresholds`,
-    any subset; the others keep their defaults); a bad key or value is an InputError naming
-    ``source``."""
-    from cmcfit.errors import InputError
-
-    if not isinstance(data, dict):
-        raise InputError(source, f"[quality] must be a table, got {data!r}")
-    try:
-        return QualityThresholds.from_dict(dict(data))
-    except (TypeError, ValueError) as exc:
-        raise InputError(source, f"[quality]: {exc}") from None
-
-
-def read_thresholds(path) -> QualityThresholds:
-    """Thresholds of the verdict from a TOML file with a ``[quality]`` table (docs/admissible.md),
-    e.g. ``min_range_deg = 15`` under ``[quality]``; every problem is an InputError naming the
-    file."""
-    import tomllib
-    from pathlib import Path
-
-    from cmcfit.errors import InputError
-    from cmcfit.io._common import read_input_text
-
-    text = read_input_text(Path(path))
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(path, f"not valid TOML ({exc})") from None
-    unknown = sorted(set(data) - {"quality"})
-    if unknown or "quality" not in data:
-        raise InputError(path, "expected one [quality] table of thresholds"
-                               + (f" (unknown: {', '.join(unknown)})" if unknown else ""))
-    return thresholds_from(data["quality"], str(path))
-
-
-@dataclass(frozen=True)
-class Reason:
-    """One reason of a verdict: a code of :data:`CODES`, its number and a sentence."""
-
-    code: str
-    value: float
-    message: str
-
-    def __post_init__(self) -> None:
-        if self.code not in CODES:
-            raise ValueError(f"Unknown reason code {self.code!r}")
-
-    @property
-    def severity(self) -> str:
-        return CODES[self.code]
-
-    def to_dict(self) -> dict:
-        return {"code": self.code, "value": float(self.value), "message": self.message,
-                "severity": self.severity}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Reason:
-        value = data["value"]
-        return cls(code=str(data["code"]), value=float("nan") if value is None else float(value),
-                   message=str(data["message"]))
-
-
-@dataclass(frozen=True)
-class Quality:
-    """A verdict and its reasons (the worst reason's severity, ``ok`` without reasons)."""
-
-    verdict: str
-    reasons: tuple[Reason, ...] = ()
-
-    def __post_init__(self) -> None:
-        if self.verdict not in VERDICTS:
-            raise ValueError(f"Expected a verdict in {VERDICTS}, got {self.verdict!r}")
-
-    @classmethod
-    def of(cls, reasons: list[Reason]) -> Quality:
-        worst = max((VERDICTS.index(r.severity) for r in reasons), default=0)
-        return cls(VERDICTS[worst], tuple(reasons))
-
-    @property
-    def codes(self) -> tuple[str, ...]:
-        return tuple(r.code for r in self.reasons)
-
-    def to_dict(self) -> dict:
-        return {"verdict": self.verdict, "reasons": [r.to_dict() for r in self.reasons]}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Quality:
-        return cls(verdict=str(data["verdict"]),
-                   reasons=tuple(Reason.from_dict(r) for r in data.get("reasons", [])))
 
 
 @dataclass(frozen=True)
@@ -287,20 +113,6 @@ class RepetitionFacts:
     others: tuple = ()
     literal: LiteralMinimum | None = None
     admissible: Admissible = field(default_factory=Admissible)
-
-    @classmethod
-    def from_search(cls, s: SearchResult, *, source: str, n_samples: int, rms_mm: float,
-                    rom_deg: dict | None = None) -> RepetitionFacts:
-        """Facts of a search result; ``rom_deg`` defaults to the arcs of its feasibility."""
-        f = s.feasibility
-        if rom_deg is None and f is not None:
-            rom_deg = {"fe": float(np.rad2deg(f.fe_arc)), "aa": float(np.rad2deg(f.aa_arc)),
-                       "ps": float(np.rad2deg(f.theta2_max - f.theta2_min))}
-        others = tuple((o.cost, o.zh, o.zt) for o in s.optima[1:])
-        return cls(source=source, cost=s.cost, zh=s.zh, zt=s.zt, feasibility=f,
-                   rom_deg=rom_deg or {}, n_samples=n_samples, rms_mm=rms_mm, others=others,
-                   literal=s.literal, admissible=s.admissible)
-
 
     @classmethod
     def from_repetition(cls, rep: RepetitionFit, admissible: Admissible) -> RepetitionFacts:
