@@ -135,3 +135,21 @@ def test_the_checks_see_a_cycle_and_a_private_import():
 def test_graph_reads_the_package(module):
     graph, _ = import_graph()
     assert graph[module]
+
+
+def command_body_lines() -> dict[str, int]:
+    """Lines of each command's body (docstring included) in the ``cmcfit.cli`` package."""
+    out = {}
+    for path in sorted((PACKAGE / "cli").glob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in tree.body:
+            if isinstance(node, ast.FunctionDef) and any(
+                    "command" in ast.unparse(d) for d in node.decorator_list):
+                out[f"{path.stem}.{node.name}"] = node.end_lineno - node.body[0].lineno + 1
+    return out
+
+
+def test_every_command_is_thin():
+    lines = command_body_lines()
+    assert len(lines) == 10
+    assert max(lines.values()) <= 40, lines

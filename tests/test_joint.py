@@ -327,3 +327,11 @@ def test_rotation_with_z_is_proper_with_third_column_z(v):
 def test_rotation_with_z_normalises_its_input():
     R = rotation_with_z(np.array([0.0, 0.0, 5.0]))
     np.testing.assert_allclose(R, np.eye(3), atol=1e-15)
+
+
+def test_the_cooney_constant_is_cooney_axes_bit_for_bit():
+    from cmcfit.presets import COONEY, AxisReference, cooney_axes
+
+    computed = AxisReference(*cooney_axes())
+    assert np.array_equal(COONEY.fe_hand, computed.fe_hand)
+    assert np.array_equal(COONEY.aa_thumb, computed.aa_thumb)

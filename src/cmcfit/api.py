@@ -173,8 +173,8 @@ def axis_reference(
     marker_map: MarkerMap | str | os.PathLike | None = None,
     reference: AxisReference | None = None,
     *,
-    fe: np.ndarray | Sequence[float] | None = None,
-    aa: np.ndarray | Sequence[float] | None = None,
+    fe: np.ndarray | list[float] | None = None,
+    aa: np.ndarray | list[float] | None = None,
 ) -> AxisReference:
     """The axis reference of a fit (hemisphere centres and reported signs, docs/conventions.md).
 

@@ -115,7 +115,10 @@ def cooney_axes(
 
 
 #: Constant in vitro axes after Cooney et al. (1981), the default reference.
-COONEY = AxisReference(*cooney_axes(), name="cooney1981")
+#: The numbers are ``cooney_axes()`` at its defaults, written out so that importing the presets
+#: does not import scipy (tests/test_joint.py holds the two equal, bit for bit).
+COONEY = AxisReference(np.array([-0.46980094799245015, -0.5874114284592254, -0.6589650089199633]),
+                       np.array([0.0, -1.0, 0.0]), name="cooney1981")
 
 #: The reference used when none is given.
 DEFAULT = COONEY

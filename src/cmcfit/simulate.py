@@ -30,6 +30,7 @@ from cmcfit.frames import mirror_lab, tcs_from_markers
 from cmcfit.io.trial import SEGMENT_MARKERS, Trial
 from cmcfit.joint import dh_rotation, dh_translation, rot_y, wrap_angle
 from cmcfit.model import JointModel
+from cmcfit.options import PhantomOptions
 
 __all__ = [
     "EXTRA_LABELS",
@@ -53,58 +54,6 @@ EXTRA_LABELS = ("THTIP", "WRU")
 _H_MARKERS = np.array([[0.0, 0.0, 0.0], [60.0, 0.0, 0.0], [57.0, 20.0, 0.0]])
 _P_H = np.array([-5.0, 25.0, -18.0])
 _M_DIR = np.array([0.55, 0.55, -0.63])
-
-
-@dataclass(frozen=True)
-class PhantomOptions:
-    """What goes into a simulated repetition.
-
-    Parameters
-    ----------
-    n_samples : int
-        Samples per repetition, including the static poses.
-    rate_hz : float
-        Sampling rate, Hz.
-    noise_mm : float
-        SD of white marker noise per coordinate, mm.
-    sta_mm : float
-        Amplitude (SD) of the smooth soft-tissue artifact per marker and coordinate, mm.
-    gap_fraction : float
-        Share of samples lost to occlusion gaps (of any of the six markers).
-    static_s : float
-        Duration of the static pose at each end, s.
-    ps_sd_deg : float
-        SD of the PS angle about the skew, degrees.
-    hand_motion : bool
-        Move the whole hand in the lab during the trial.
-    """
-
-    n_samples: int = 4500
-    rate_hz: float = 100.0
-    noise_mm: float = 0.2
-    sta_mm: float = 0.5
-    gap_fraction: float = 0.02
-    static_s: float = 1.0
-    ps_sd_deg: float = 2.5
-    hand_motion: bool = True
-
-    def __post_init__(self) -> None:
-        if self.n_samples < 200:
-            raise ValueError(f"Expected `n_samples` >= 200, got {self.n_samples}")
-        if not self.rate_hz > 0:
-            raise ValueError(f"Expected `rate_hz` > 0, got {self.rate_hz}")
-        for name in ("noise_mm", "sta_mm", "gap_fraction", "static_s", "ps_sd_deg"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"Expected `{name}` >= 0, got {getattr(self, name)}")
-        if self.gap_fraction >= 0.5:
-            raise ValueError(f"Expected `gap_fraction` < 0.5, got {self.gap_fraction}")
-
-    @classmethod
-    def noiseless(cls, **kw: object) -> PhantomOptions:
-        """Exact kinematics: no noise, no artifact, no gaps (hand still moves in the lab)."""
-        base: dict[str, object] = {"noise_mm": 0.0, "sta_mm": 0.0, "gap_fraction": 0.0}
-        base.update(kw)
-        return cls(**base)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ from cmcfit.stats import line_angle_deg
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.fitting.motion import RelativeMotion
     from cmcfit.model import FitResult
-    from cmcfit.names import Method
+    from cmcfit.names import Method, Side
 
 __all__ = [
     "AxisCone",
@@ -264,7 +264,7 @@ def bootstrap(
     opts = result.optimizer.options
     if result.model.method != "constant" and opts.kind == "none":
         opts = SearchOptions(admissible=opts.admissible)
-    starts = Start.from_fit(result.repetitions).warm
+    starts = Start.from_fit(result.repetitions).warm or ()
     m = result.model
     constant = AxisReference(m.fe_axis, m.aa_axis, name="fit")
     chunks = [tuple(range(i, min(i + CHUNK, n))) for i in range(0, n, CHUNK)]
@@ -328,7 +328,7 @@ def bootstrap_trials(
 
     if not block_s > 0:
         raise ValueError(f"Expected `block_s` > 0, got {block_s}")
-    prepared = [prepare(t, marker_map=marker_map, side=result.model.side,
+    prepared = [prepare(t, marker_map=marker_map, side=cast("Side", result.model.side),
                         conditioning=conditioning) for t in trials]
     motions = [p.motion for p in prepared]
     blocks = [max(1, round(block_s * p.report.rate_hz)) for p in prepared]

@@ -33,13 +33,13 @@ Examples
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from cmcfit.errors import FitError
 from cmcfit.fitting.motion import MIN_SAMPLES, RelativeMotion
+from cmcfit.options import ConditioningOptions
 
 __all__ = [
     "ConditioningOptions",
@@ -62,65 +62,6 @@ DIFF_HALF_S = 0.15
 MIN_BURST_S = 0.1
 #: Window of the moving average of the orientations before their spread is taken, s.
 SPREAD_SMOOTH_S = 0.25
-
-
-@dataclass(frozen=True)
-class ConditioningOptions:
-    """How a repetition is conditioned before a fit.
-
-    Parameters
-    ----------
-    clip_static : bool
-        Clip static segments at the start and the end.
-    static_speed_mm_s : float
-        Thumb-marker speed in the hand TCS under which a sample is static, mm/s (> 0).
-    static_min_s : float
-        Shortest static run that is clipped, s (>= 0).
-    min_rom_deg : float
-        FE or AA range of motion under which a fit gets a warning, degrees.
-    min_samples : int
-        Usable samples under which a fit gets a warning.
-    min_spread_deg : float
-        Orientation spread of the thumb in the hand under which the motion is degenerate (a
-        :class:`~cmcfit.errors.FitError`), degrees.
-
-    Raises
-    ------
-    ValueError
-        If a threshold is not a finite number in its range.
-    """
-
-    clip_static: bool = True
-    static_speed_mm_s: float = 20.0
-    static_min_s: float = 0.5
-    min_rom_deg: float = 10.0
-    min_samples: int = 500
-    min_spread_deg: float = 1.0
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.static_speed_mm_s) and self.static_speed_mm_s > 0):
-            raise ValueError(
-                f"Expected `static_speed_mm_s` > 0, got {self.static_speed_mm_s}"
-            )
-        if not (math.isfinite(self.static_min_s) and self.static_min_s >= 0):
-            raise ValueError(f"Expected `static_min_s` >= 0, got {self.static_min_s}")
-        for name in ("min_rom_deg", "min_spread_deg"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"Expected `{name}` >= 0, got {value}")
-        if self.min_samples < 0:
-            raise ValueError(f"Expected `min_samples` >= 0, got {self.min_samples}")
-
-    def to_dict(self) -> dict:
-        """The options, JSON-ready."""
-        return {
-            "clip_static": bool(self.clip_static),
-            "static_speed_mm_s": float(self.static_speed_mm_s),
-            "static_min_s": float(self.static_min_s),
-            "min_rom_deg": float(self.min_rom_deg),
-            "min_samples": int(self.min_samples),
-            "min_spread_deg": float(self.min_spread_deg),
-        }
 
 
 @dataclass(frozen=True)

@@ -122,6 +122,7 @@ def warm_polish(
     (``search="warm"``, ``restarts`` the polishes, ``feasibility`` of its axes on ``motion``)."""
     R_h = rotation_with_z(reference.fe_hand)
     R_t = rotation_with_z(reference.aa_thumb)
+    f: TiltObjective | RobustTiltObjective
     if method == "anatomy-robust":
         f = RobustTiltObjective(motion, R_h, R_t, weights, options.admissible)
     else:

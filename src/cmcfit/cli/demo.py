@@ -1,0 +1,46 @@
+"""`cmcfit demo`."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from cmcfit.cli.params import figures_option, seed_option, workers_option
+
+__all__ = ["demo"]
+
+
+@click.command()
+@click.argument("outdir", type=click.Path(path_type=Path), default=Path("cmcfit-demo"))
+@click.option("--hands", type=click.IntRange(min=2), default=12, show_default=True,
+              help="Hands to simulate, two per subject (48 is the paper's cohort).")
+@click.option("--samples", type=click.IntRange(min=200), default=4500, show_default=True,
+              help="Samples per repetition.")
+@seed_option
+@workers_option
+@figures_option
+def demo(outdir, hands, samples, seed, workers, figures) -> None:
+    """Simulate a phantom cohort, fit it with all four approaches, and write the report.
+
+    The phantom (trials, truth.json, study.toml) goes to OUTDIR/phantom, the study (models,
+    tables, report.html, figures) to OUTDIR/study. A second run reuses the fits already done.
+    """
+    from cmcfit.demo import run_demo
+    from cmcfit.outputs import Output, check_outputs
+
+    check_outputs([Output(outdir, "OUTDIR", folder=True),
+                   Output(outdir / "phantom", "OUTDIR/phantom", folder=True),
+                   Output(outdir / "study", "OUTDIR/study", folder=True)], [])
+    if hands % 2:
+        raise click.BadParameter(f"each subject has two hands: expected an even number, got "
+                                 f"{hands}", param_hint="--hands")
+
+    def say(line: str, progress: bool) -> None:
+        click.echo(line, err=progress)
+
+    result = run_demo(outdir, hands=hands, samples=samples, seed=seed, workers=workers,
+                      figures=figures, say=say)
+    if result.n_failed:
+        sys.exit(1)

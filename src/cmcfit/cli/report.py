@@ -1,0 +1,30 @@
+"""`cmcfit report`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from cmcfit.cli.params import echo_report, figures_option
+
+__all__ = ["report"]
+
+
+@click.command()
+@click.argument("outdir", type=click.Path(path_type=Path))
+@click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
+              metavar="PAGE.html", help="The page to write (default OUTDIR/report.html).")
+@figures_option
+def report(outdir, output, figures) -> None:
+    """Write the HTML report of a study OUTDIR (the output folder of `cmcfit study`)."""
+    from cmcfit.outputs import check_outputs, report_outputs
+    from cmcfit.report import write_study_report
+
+    page = output if output is not None else outdir / "report.html"
+    inputs = [p for pattern in ("*.json", "*.csv", "*.md", "models/*.json")
+              for p in outdir.glob(pattern)] if outdir.is_dir() else []
+    check_outputs(report_outputs(page, figures="figures" if figures else None, what="-o"),
+                  inputs)
+    files = write_study_report(outdir, output=output, figures=figures)
+    echo_report(files)

@@ -1,0 +1,63 @@
+"""`cmcfit sensitivity`."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from cmcfit.cli.params import figures_option, range_pair, seed_option, workers_option
+
+__all__ = ["sensitivity"]
+
+
+@click.command()
+@click.argument("manifest", type=click.Path(path_type=Path))
+@click.option("--draws", type=click.IntRange(min=2), default=500, show_default=True,
+              help="Latin hypercube draws of the weights.")
+@click.option("-o", "--output", type=click.Path(path_type=Path),
+              default=Path("cmcfit-sensitivity"), show_default=True,
+              help="Output folder: sensitivity.csv, correlations, breaks.csv, summary.md, "
+                   "report/; nominal/ and draws/ (what a rerun resumes from).")
+@click.option("--sigma-ps-deg", "sigma_ps", default="2,10", show_default=True,
+              callback=range_pair, metavar="LO,HI", help="Range of sigma_2, degrees.")
+@click.option("--mu-d-mm", "mu_d", default="2,8", show_default=True, callback=range_pair,
+              metavar="LO,HI", help="Range of mu_d, mm.")
+@click.option("--sigma-d-mm", "sigma_d", default="2,10", show_default=True,
+              callback=range_pair, metavar="LO,HI", help="Range of sigma_d, mm.")
+@click.option("--start", type=click.Choice(["warm", "cold"]), default="warm",
+              show_default=True,
+              help="Refit from the nominal fit's optima, or by the whole search.")
+@seed_option
+@workers_option
+@click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
+              help="Run on a Dask cluster instead (needs cmcfit[cluster]).")
+@figures_option
+def sensitivity(manifest, draws, output, sigma_ps, mu_d, sigma_d, start, seed, workers,
+                scheduler, figures) -> None:
+    """Refit every hand of a study manifest (anatomy approach) for Latin hypercube draws of
+    the weights; rank correlations, partial dependence plots, ordering breaks."""
+    from cmcfit.io.manifest import read_manifest
+    from cmcfit.sensitivity import Ranges, run_sensitivity, summary_markdown, write_outputs
+
+    try:
+        ranges = Ranges(sigma_ps_deg=sigma_ps, mu_d_mm=mu_d, sigma_d_mm=sigma_d)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from None
+    m = read_manifest(manifest)
+
+    def on_done(n_done: int, n_total: int) -> None:
+        click.echo(f"[{n_done}/{n_total}] refits", err=True)
+
+    result = run_sensitivity(m, output, draws=draws, ranges=ranges, seed=seed, start=start,
+                             workers=workers, scheduler=scheduler, on_done=on_done)
+    files = write_outputs(result, ranges, seed, start, figures=figures)
+    click.echo(summary_markdown(result, ranges, seed, start), nl=False)
+    click.echo(f"{result.refitted} refitted, {result.skipped} already done, "
+               f"{len(result.failures)} failed, in {result.wall_s:.1f} s "
+               f"(CPU {result.cpu_s:.1f} s)")
+    for f in files:
+        click.echo(f"  wrote {f}")
+    if result.failures:
+        sys.exit(1)

@@ -1,0 +1,156 @@
+"""What ``cmcfit fit`` does, as one function a notebook can call: fit trial files, apply the
+``--strict`` policy, run the bootstrap, and write the model file and the report.
+
+:func:`fit_to_files` checks every output path before the fit (so nothing is lost), merges the
+user's reference directions with the protocol file's, refuses to write anything when
+``strict`` and the verdict is ``unreliable``, and writes the model before the report (a report
+cut short leaves the model).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cmcfit.api import axis_reference, fit_hand
+from cmcfit.io import MarkerMap, Trial, resolve_map
+from cmcfit.io.results import json_bytes
+from cmcfit.model import FitResult
+from cmcfit.names import Method, Side
+from cmcfit.options import ConditioningOptions, SearchOptions, Weights
+from cmcfit.outputs import Output, check_outputs, map_inputs, report_outputs, write_output
+from cmcfit.presets import COONEY, AxisReference
+from cmcfit.results import QualityThresholds
+from cmcfit.summary import fit_summary_lines
+
+__all__ = ["FitRun", "fit_to_files"]
+
+
+@dataclass(frozen=True)
+class FitRun:
+    """What :func:`fit_to_files` did.
+
+    Attributes
+    ----------
+    result : FitResult
+        The fit (with its bootstrap when one ran).
+    refused : bool
+        ``strict`` and the verdict is ``unreliable``: nothing was written.
+    output : Path or None
+        The model file written (``-`` for standard output), or None.
+    report : ReportFiles or None
+        The report written (:class:`cmcfit.report.ReportFiles`), or None.
+    """
+
+    result: FitResult
+    refused: bool = False
+    output: Path | None = None
+    report: Any = None
+
+    def summary_lines(self) -> list[str]:
+        """The terminal summary: the verdict and the numbers, then the bootstrap's lines."""
+        lines = fit_summary_lines(self.result)
+        if self.result.uncertainty is not None:
+            lines += self.result.uncertainty.summary_lines()
+        return lines
+
+
+def fit_to_files(
+    trials: Sequence[Trial | str | os.PathLike],
+    *,
+    output: str | os.PathLike | None = None,
+    report: str | os.PathLike | None = None,
+    report_figures: bool = True,
+    strict: bool = False,
+    bootstrap: int | None = None,
+    block_s: float = 1.0,
+    workers: int | None = None,
+    side: Side | None = None,
+    marker_map: MarkerMap | str | os.PathLike | None = None,
+    method: Method = "anatomy",
+    weights: Weights | None = None,
+    options: SearchOptions | None = None,
+    conditioning: ConditioningOptions | None = None,
+    thresholds: QualityThresholds | None = None,
+    seed: int = 0,
+    fe_reference: np.ndarray | None = None,
+    aa_reference: np.ndarray | None = None,
+    constant_fe: np.ndarray | None = None,
+    constant_aa: np.ndarray | None = None,
+) -> FitRun:
+    """Fit one hand and write its model file and report (what ``cmcfit fit`` does).
+
+    Parameters
+    ----------
+    trials : sequence of Trial or path
+        One or two calibration repetitions.
+    output : path, optional
+        Model file (JSON); ``-`` for standard output.
+    report : path, optional
+        HTML report page (its figures in ``<stem>_figures/`` with ``report_figures``).
+    strict : bool
+        Write nothing when the verdict is ``unreliable`` (``FitRun.refused``).
+    bootstrap : int, optional
+        Replicates of a moving-block bootstrap (blocks of ``block_s`` seconds, on ``workers``
+        processes), kept in the model file.
+    fe_reference, aa_reference : ndarray, shape (3,), optional
+        A user's reference FE direction (hand TCS) and AA direction (thumb TCS); the other one
+        is the protocol file's (:func:`cmcfit.api.axis_reference`).
+    constant_fe, constant_aa : ndarray, shape (3,), optional
+        Axes of the ``constant`` method (the other one: :data:`cmcfit.presets.COONEY`'s).
+    side, marker_map, method, weights, options, conditioning, thresholds, seed
+        As in :func:`cmcfit.api.fit_hand`.
+
+    Returns
+    -------
+    FitRun
+
+    Raises
+    ------
+    InputError
+        If an output cannot be written (checked before the fit), a file cannot be read.
+    FitError
+        If the hand cannot be fitted.
+    """
+    reference = None
+    if fe_reference is not None or aa_reference is not None:
+        reference = axis_reference(marker_map, fe=fe_reference, aa=aa_reference)
+    constant = None
+    if constant_fe is not None or constant_aa is not None:
+        constant = AxisReference(constant_fe if constant_fe is not None else COONEY.fe_hand,
+                                 constant_aa if constant_aa is not None else COONEY.aa_thumb,
+                                 name="user")
+    page = Path(report) if report is not None else None
+    figures_dir = f"{page.stem}_figures" if page is not None and report_figures else None
+    outs = [Output(Path(output), "-o", stdout_ok=True)] if output is not None else []
+    if page is not None:
+        outs += report_outputs(page, figures=figures_dir)
+    inputs = [t for t in trials if not isinstance(t, Trial)]
+    check_outputs(outs, [*inputs, *map_inputs(marker_map)])  # before the fit: nothing is lost
+    result = fit_hand(list(trials), side=side, marker_map=marker_map, weights=weights,
+                      reference=reference, options=options, seed=seed,
+                      conditioning=conditioning, method=method, constant_axes=constant,
+                      thresholds=thresholds)
+    if strict and result.quality is not None and result.quality.verdict == "unreliable":
+        return FitRun(result, refused=True)
+    if bootstrap is not None:
+        from cmcfit.uncertainty import bootstrap_trials
+
+        result = replace(result, uncertainty=bootstrap_trials(
+            result, list(trials), marker_map=marker_map, conditioning=conditioning,
+            n=bootstrap, block_s=block_s, seed=seed, workers=workers))
+    if output is not None:  # the model first: a report cut short leaves the model
+        write_output(output, json_bytes(result.to_dict()))
+    files = None
+    if page is not None:
+        from cmcfit.report import write_hand_report
+
+        files = write_hand_report(result, list(trials), page, marker_map=resolve_map(marker_map),
+                                  side=result.model.side, figures=report_figures)
+    return FitRun(result, output=None if output is None else Path(output), report=files)
+
