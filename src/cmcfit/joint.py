@@ -9,6 +9,11 @@ The measured pose of the thumb TCS in the hand TCS is modelled as ``Am(k) = Ah �
 θ1 is flexion–extension about the FE axis ``zh`` (z of ``Rh``, fixed in the hand), θ2 the rotation
 about the PS axis (the common perpendicular of the two axes), θ3 abduction–adduction about the AA
 axis ``zt`` (z of ``Rt^T``, fixed in the metacarpal). Angles are radians.
+
+Frame names state their direction (``R_<to>_<from>``, docs/conventions.md): ``Rm`` is
+``R_handTCS_thumbTCS``, ``Rh`` is ``R_handTCS_handFCS`` (the hand FCS in the hand TCS), ``Rj`` is
+``R_handFCS_thumbFCS`` and ``Rt`` is ``R_thumbFCS_thumbTCS`` (the thumb TCS in the thumb FCS), so
+``Rm = Rh · Rj · Rt`` chains neighbours that cancel.
 """
 
 from __future__ import annotations
@@ -137,11 +142,12 @@ def extract_angles(
     Parameters
     ----------
     R_hand_thumb : ndarray, shape (n_samples, 3, 3)
-        Measured thumb TCS orientation in the hand TCS, ``Rm``.
+        Measured thumb TCS orientation in the hand TCS, ``Rm`` (``R_handTCS_thumbTCS``).
     R_h : ndarray, shape (3, 3)
-        Hand FCS in the hand TCS (third column = FE axis ``zh``).
+        ``R_handTCS_handFCS``: hand FCS in the hand TCS (third column = FE axis ``zh``).
     R_t : ndarray, shape (3, 3)
-        Thumb TCS in the thumb FCS (third row = AA axis ``zt`` in the thumb TCS).
+        ``R_thumbFCS_thumbTCS``: thumb TCS in the thumb FCS (third row = AA axis ``zt`` in the
+        thumb TCS).
 
     Returns
     -------
@@ -232,9 +238,10 @@ def forward(
     theta : ndarray, shape (n_samples, 3)
         Joint angles, radians.
     R_h, p_h : ndarray, shapes (3, 3), (3,)
-        Hand FCS in the hand TCS (``Ah``), mm.
+        ``Ah`` = hand FCS in the hand TCS (``R_handTCS_handFCS``; origin in the hand TCS, mm).
     R_t, p_t : ndarray, shapes (3, 3), (3,)
-        Thumb TCS in the thumb FCS (``At``), mm.
+        ``At`` = thumb TCS in the thumb FCS (``R_thumbFCS_thumbTCS``; origin in the thumb FCS,
+        mm).
     d : float
         Directed distance from the FE to the AA axis along the PS axis (the DH parameter), mm.
 

@@ -50,14 +50,21 @@ def homogeneous(R: np.ndarray, p: np.ndarray) -> np.ndarray:
 class JointModel:
     """The 13 fixed numbers of a CMC joint model, and what they are for.
 
+    The two fixed transforms point in opposite directions (as in the paper, ``Am = Ah · Aj ·
+    At``): ``R_h``/``p_h`` map hand-FCS coordinates to hand-TCS coordinates (``R_handTCS_handFCS``,
+    the pose of the hand FCS in the hand TCS), ``R_t``/``p_t`` map thumb-TCS coordinates to
+    thumb-FCS coordinates (``R_thumbFCS_thumbTCS``, the pose of the thumb TCS in the thumb FCS).
+
     Attributes
     ----------
     R_h : ndarray, shape (3, 3)
-        Hand FCS in the hand TCS; its third column is the FE axis ``zh``.
+        ``R_handTCS_handFCS``: hand FCS in the hand TCS; its third column is the FE axis ``zh``
+        (hand TCS).
     p_h : ndarray, shape (3,)
         Hand FCS origin (a point of the FE axis) in the hand TCS, mm.
     R_t : ndarray, shape (3, 3)
-        Thumb TCS in the thumb FCS; its third row is the AA axis ``zt`` in the thumb TCS.
+        ``R_thumbFCS_thumbTCS``: thumb TCS in the thumb FCS; its third row is the AA axis ``zt``
+        in the thumb TCS.
     p_t : ndarray, shape (3,)
         Thumb TCS origin (marker T1) in the thumb FCS, mm.
     dh_d_mm : float

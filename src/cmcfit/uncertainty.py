@@ -10,7 +10,8 @@ that are far too narrow; blocks of about one second keep the within-block depend
 Every replicate is refitted by the fit's own search, warm-started: each repetition's polish
 starts from the distinct optima its search found (:attr:`RepetitionFit.optima`), on the
 resampled data, over the same admissible set; cross-validation then picks a repetition's answer
-as :func:`cmcfit.fitting.fit.fit_hand` does, and the final numbers are computed on the
+by the fit's own rule (:func:`cmcfit.fitting.refit.refit`, which
+:func:`cmcfit.fitting.fit.fit_hand` runs too), and the final numbers are computed on the
 resampled repetitions together. ``start="cold"`` runs the whole search instead
 (benchmarks/bench_bootstrap.py measures how often the two agree).
 

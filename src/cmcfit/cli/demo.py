@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from cmcfit.cli.params import figures_option, seed_option, workers_option
+from cmcfit.cli.params import field_option, figures_option, seed_option, workers_option
 
 __all__ = ["demo"]
 
@@ -16,8 +16,8 @@ __all__ = ["demo"]
 @click.argument("outdir", type=click.Path(path_type=Path), default=Path("cmcfit-demo"))
 @click.option("--hands", type=click.IntRange(min=2), default=12, show_default=True,
               help="Hands to simulate, two per subject (48 is the paper's cohort).")
-@click.option("--samples", type=click.IntRange(min=200), default=4500, show_default=True,
-              help="Samples per repetition.")
+@field_option("--samples", type=click.IntRange(min=200), field=("PhantomOptions", "n_samples"),
+               help="Samples per repetition.")
 @seed_option
 @workers_option
 @figures_option

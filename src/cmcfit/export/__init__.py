@@ -4,7 +4,9 @@ joint, and OpenSim motion files (``.mot``) of its angles (docs/export.md).
 Every format holds the same chain (:mod:`cmcfit.export.chain`): the fitted model exactly, in
 metres, with the coordinates ``cmc_flexion`` (θ1), ``cmc_pronation`` (θ2) and ``cmc_abduction``
 (θ3) equal to the angles ``cmcfit angles`` reports, and a left hand exported as a left hand.
-Writing needs no simulator; the loaders are only needed to read the files.
+Writing needs no simulator; the loaders are only needed to read the files. The chain's frames
+are named by direction (``A_handTCS_handFCS`` = ``Ah``, ``A_thumbFCS_thumbTCS`` = ``At``; see
+:mod:`cmcfit.export.chain`).
 """
 
 from __future__ import annotations

@@ -12,6 +12,11 @@ A fitted model ``Am(k) = Ah · Aj(k) · At`` with ``Aj = Rz(θ1) · Trans(0, d, 
                 └─ cmc_abduction: hinge about z (the AA axis), θ3
                    thumb_metacarpal (the thumb TCS, at ``At`` from the AA joint frame; T1..T3)
 
+Frames state their direction (``A_<to>_<from>``): ``Ah`` is ``A_handTCS_handFCS`` (the FE joint
+frame in the hand body), ``Aj(k)`` is ``A_handFCS_thumbFCS`` and ``At`` is
+``A_thumbFCS_thumbTCS`` (the thumb body in the AA joint frame), so a body's pose in its parent is
+the product of the transforms between them, neighbours cancelling.
+
 The coordinates are exactly θ1, θ2, θ3 as ``cmcfit angles`` reports them, in radians, under the
 names of :data:`COORDINATES` in every format: no offset to add.
 
