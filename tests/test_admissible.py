@@ -120,6 +120,7 @@ def test_kernel_arcs_and_facts_match_the_reference(seed, n, spread):
         assert k["total"] == pytest.approx(ev.total, rel=TOL)
 
 
+@pytest.mark.slow
 def test_kernel_arcs_when_samples_fill_the_circle():
     """θ1 all the way round: the kernel's arc is within one half-bin of 360°, never below the
     exact arc (both far outside the admissible set)."""
@@ -238,6 +239,7 @@ def _hard_phantom():
     return relative_motion(trial.markers[:, :6], source=trial.source)
 
 
+@pytest.mark.slow
 def test_search_over_the_set_rejects_the_degenerate_literal_minimum():
     motion = _hard_phantom()
     res = search_axes(motion, seed=0)

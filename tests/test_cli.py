@@ -26,6 +26,7 @@ def run(*args, cwd=None):
                           text=True, cwd=cwd, timeout=600)
 
 
+@pytest.mark.slow
 def test_fit_and_angles_commands(phantom_dir, tmp_path):
     out, truth = phantom_dir
     hand = next(h for h in truth["hands"] if h["side"] == "left")
@@ -197,6 +198,7 @@ def test_bad_model_file(phantom_dir, tmp_path):
     assert not (tmp_path / "a.csv").exists()
 
 
+@pytest.mark.slow
 def test_input_files_are_not_modified(phantom_dir, tmp_path):
     out, truth = phantom_dir
     hand = truth["hands"][0]

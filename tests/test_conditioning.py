@@ -282,6 +282,7 @@ def test_cli_summary_and_options(two_reps, tmp_path):
     assert data["repetitions"][0]["conditioning"]["kept"] == [0, 1500]
 
 
+@pytest.mark.slow
 def test_cli_warning_lines(tmp_path):
     trial = _phantom(7, n_samples=600)
     write_trial(tmp_path / "short.trc", trial)

@@ -86,6 +86,7 @@ def test_rigid_lab_move_leaves_relative_motion_unchanged(q, t):
     np.testing.assert_allclose(moved.p, base.p, atol=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("search", SEARCHES)
 @settings(max_examples=5, deadline=None, database=None)
 @given(q=quaternion, t=translation)

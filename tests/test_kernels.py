@@ -73,6 +73,7 @@ def test_kernel_matches_reference_on_random_inputs(seed, n):
     _assert_match(motion, zh, zt, w)
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), where=st.sampled_from(["pi1", "pi3", "zero2", "pi2"]))
 def test_kernel_matches_reference_near_singular_angles(seed, where):

@@ -63,6 +63,7 @@ def test_fit_refuses_an_output_that_is_an_input(hand, tmp_path):
     assert b.read_bytes() == before
 
 
+@pytest.mark.slow
 def test_angles_refuses_an_output_that_is_its_trial(hand, model_file, tmp_path):
     """`angles m.json a.trc -o a.trc` used to replace the trial with its angles."""
     trials, protocol, _ = hand
@@ -75,6 +76,7 @@ def test_angles_refuses_an_output_that_is_its_trial(hand, model_file, tmp_path):
     assert r.returncode == 2 and "is an input" in r.stderr
 
 
+@pytest.mark.slow
 def test_an_output_through_a_symlink_or_another_spelling_is_still_the_input(hand, tmp_path):
     """A symlink to the input, or ``dir/../a.trc``, used to pass as a different file."""
     trials, protocol, _ = hand
@@ -137,6 +139,7 @@ def test_check_outputs_rules(tmp_path):
                    Output(Path("-"), "-o", stdout_ok=True)], [src])
 
 
+@pytest.mark.slow
 def test_export_and_report_refuse_their_inputs(model_file, tmp_path):
     """`export m.json -o m.json` used to write the OpenSim model over the model file."""
     m = _copy(model_file, tmp_path / "m.json")
@@ -155,6 +158,7 @@ def test_export_and_report_refuse_their_inputs(model_file, tmp_path):
 # ---------------------------------------------------------------------- 6: standard output
 
 
+@pytest.mark.slow
 def test_fit_to_standard_output_writes_only_the_model_there(hand, tmp_path):
     """`-o -` used to write a file named "-" in the working folder."""
     trials, protocol, _ = hand
@@ -166,6 +170,7 @@ def test_fit_to_standard_output_writes_only_the_model_there(hand, tmp_path):
     assert not (tmp_path / "-").exists()
 
 
+@pytest.mark.slow
 def test_angles_to_standard_output_csv_and_mot(hand, model_file, tmp_path):
     """`angles ... -o -` used to write a file named "-"; now CSV (or .mot) on stdout."""
     trials, protocol, _ = hand
@@ -279,6 +284,7 @@ def test_angles_refuses_a_model_of_the_other_side(hand, model_file, tmp_path):
 # ------------------------------------------------------------------- 9: partial references
 
 
+@pytest.mark.slow
 def test_one_reference_flag_keeps_the_protocol_files_other_axis(hand, tmp_path):
     """`--fe-reference` alone used to replace the protocol file's aa_axis by the default."""
     trials, protocol, _ = hand
@@ -320,6 +326,7 @@ def test_a_bad_number_names_the_flag_and_what_is_allowed(hand, flag, value, allo
     assert flag.lstrip("-").replace("-", "_") not in r.stderr  # not the Python name
 
 
+@pytest.mark.slow
 def test_simulate_range_and_plural(tmp_path):
     """`simulate --subjects 1` used to print "(1 subjects)"; --gap-fraction 0.7 named the
     Python parameter `gap_fraction`."""

@@ -70,6 +70,7 @@ def test_phantom_is_plausible():
     assert len(trial.labels) == 8
 
 
+@pytest.mark.slow
 def test_fit_reaches_cost_of_true_axes_on_every_repetition(phantom_dir):
     out, truth = phantom_dir
     for hand in truth["hands"]:

@@ -156,6 +156,7 @@ def test_manifest_admissible_and_quality(phantom_dir, tmp_path):
         p.unlink()
 
 
+@pytest.mark.slow
 def test_cli_admissible_options_are_recorded(phantom_dir, tmp_path):
     trials, protocol = _hand(phantom_dir)
     model = tmp_path / "m.json"
@@ -186,6 +187,7 @@ def test_cli_help_shows_the_dataclass_defaults():
     assert "--strict" in text and "--quality-thresholds" in text
 
 
+@pytest.mark.slow
 def test_cli_quality_thresholds_file(phantom_dir, tmp_path):
     trials, protocol = _hand(phantom_dir)
     q = tmp_path / "q.toml"

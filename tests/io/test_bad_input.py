@@ -124,6 +124,7 @@ for arg in sys.argv[1:]:
 """
 
 
+@pytest.mark.slow
 def test_cli_one_line_exit_2(tmp_path):
     """Every case through ``cmcfit fit`` and ``cmcfit markers --json`` (one interpreter runs
     all the commands, each through the console-script entry point ``cmcfit.cli.main``)."""

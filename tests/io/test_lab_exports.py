@@ -46,6 +46,7 @@ def test_heidelberg_read_as_it_is(path):
     np.testing.assert_array_equal(trial.markers[0].ravel(), [float(c) for c in first[2:]])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("movement", ["abduction", "flexion"])
 def test_heidelberg_fit_native_equals_fit_after_trc_conversion(tmp_path, movement):
     """Same numbers read natively as after converting the trials to TRC."""
