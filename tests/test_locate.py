@@ -111,6 +111,7 @@ def _exact_problem(seed: int):
     return RelativeMotion.from_arrays(R, p), R_h, theta, p_h, d, q_true
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None, database=None)
 @given(st.integers(0, 2**32 - 1))
 def test_locate_recovers_exact_synthetic_model(seed):

@@ -159,6 +159,7 @@ def test_phantom_hand_is_ok():
     assert q.verdict == "ok", q.to_dict()
 
 
+@pytest.mark.slow
 def test_phantom_trials_of_two_different_hands_disagree():
     """One repetition of a right hand and one of a left hand, both read as right hands."""
     rng = np.random.default_rng(31)
@@ -174,6 +175,7 @@ def test_phantom_trials_of_two_different_hands_disagree():
     assert not {"repetitions_disagree", "cv_mismatch"} & set(q.codes)
 
 
+@pytest.mark.slow
 def test_phantom_identical_and_near_identical_repetitions():
     m = _phantom_motions(41, reps=1)[0]
     q = assess_fit(fit_hand([m, m], seed=1), [m, m])
@@ -205,6 +207,7 @@ def test_phantom_with_few_samples():
     assert "few_samples" in q.codes
 
 
+@pytest.mark.slow
 def test_phantom_degenerate_literal_minimum_is_reported():
     from test_admissible import _hard_phantom
 
