@@ -17,7 +17,7 @@ from cmcfit.errors import InputError, UnreliableError
 from cmcfit.export import export_model, verdict_comment
 from cmcfit.fitting.conditioning import drop_flips, segment_checks
 from cmcfit.fitting.motion import relative_motion
-from cmcfit.fitting.quality import (
+from cmcfit.fitting.verdict import (
     CODES,
     QualityThresholds,
     RepetitionFacts,

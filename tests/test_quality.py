@@ -1,4 +1,4 @@
-"""The verdict (cmcfit.fitting.quality): every reason code on constructed inputs, and where it
+"""The verdict (cmcfit.fitting.verdict): every reason code on constructed inputs, and where it
 arises on phantom and real data (the Heidelberg trials in tests/data/heidelberg/)."""
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from cmcfit import api, simulate
 from cmcfit.fitting.costs import Admissible, Feasibility
 from cmcfit.fitting.fit import fit_hand
 from cmcfit.fitting.motion import relative_motion
-from cmcfit.fitting.quality import (
+from cmcfit.fitting.search import LiteralMinimum
+from cmcfit.fitting.verdict import (
     CODES,
     Quality,
     QualityThresholds,
@@ -24,18 +25,18 @@ from cmcfit.fitting.quality import (
     assess_fit,
     repetition_difference_mm,
 )
-from cmcfit.fitting.search import LiteralMinimum
 
 _assess = assess
 
 
 def assess(reps, **kw):
-    """:func:`~cmcfit.fitting.quality.assess` without the ``single_repetition`` reason of a
+    """:func:`~cmcfit.fitting.verdict.assess` without the ``single_repetition`` reason of a
     one-repetition fit (tested in test_labtrial.py), so that each code is seen alone here."""
     q = _assess(reps, **kw)
     if len(reps) != 1:
         return q
     return Quality.of([r for r in q.reasons if r.code != "single_repetition"])
+
 
 D = np.deg2rad
 ZH = np.array([0.0, 0.0, 1.0])
@@ -170,6 +171,7 @@ def test_phantom_hand_is_ok():
     assert q.verdict == "ok", q.to_dict()
 
 
+@pytest.mark.slow
 def test_phantom_trials_of_two_different_hands_disagree():
     """One repetition of a right hand and one of a left hand, both read as right hands."""
     rng = np.random.default_rng(31)
@@ -185,6 +187,7 @@ def test_phantom_trials_of_two_different_hands_disagree():
     assert not {"repetitions_disagree", "cv_mismatch"} & set(q.codes)
 
 
+@pytest.mark.slow
 def test_phantom_identical_and_near_identical_repetitions():
     m = _phantom_motions(41, reps=1)[0]
     q = assess_fit(fit_hand([m, m], seed=1), [m, m])
@@ -216,6 +219,7 @@ def test_phantom_with_few_samples():
     assert "few_samples" in q.codes
 
 
+@pytest.mark.slow
 def test_phantom_degenerate_literal_minimum_is_reported():
     from test_admissible import _hard_phantom
 

@@ -15,15 +15,15 @@ import pytest
 import cmcfit
 from cmcfit.errors import InputError
 from cmcfit.fitting.costs import Admissible
-from cmcfit.fitting.quality import (
+from cmcfit.fitting.verdict import (
     CODES,
     VERDICTS,
     Quality,
     QualityThresholds,
     Reason,
-    read_thresholds,
 )
 from cmcfit.io.manifest import read_manifest
+from cmcfit.io.thresholds import read_thresholds
 from cmcfit.model import FitResult
 from cmcfit.study import tasks_of
 from cmcfit.summary import verdict_count_lines, verdict_lines
@@ -156,6 +156,7 @@ def test_manifest_admissible_and_quality(phantom_dir, tmp_path):
         p.unlink()
 
 
+@pytest.mark.slow
 def test_cli_admissible_options_are_recorded(phantom_dir, tmp_path):
     trials, protocol = _hand(phantom_dir)
     model = tmp_path / "m.json"
@@ -186,6 +187,7 @@ def test_cli_help_shows_the_dataclass_defaults():
     assert "--strict" in text and "--quality-thresholds" in text
 
 
+@pytest.mark.slow
 def test_cli_quality_thresholds_file(phantom_dir, tmp_path):
     trials, protocol = _hand(phantom_dir)
     q = tmp_path / "q.toml"

@@ -19,17 +19,18 @@ from cmcfit.names import SIDES
 from cmcfit.results import (
     CrossValidation,
     Objective,
+    Quality,
     RangeOfMotion,
     RepetitionFit,
     SearchDiagnostics,
     StudyRecord,
+    Uncertainty,
+    Weights,
 )
-from cmcfit.uncertainty import Uncertainty
 
 if TYPE_CHECKING:  # pragma: no cover
-    from cmcfit.fitting.costs import Evaluation, Weights
+    from cmcfit.fitting.costs import Evaluation
     from cmcfit.fitting.motion import RelativeMotion
-    from cmcfit.fitting.quality import Quality
     from cmcfit.presets import AxisReference
 
 __all__ = ["SCHEMA", "FitResult", "JointModel", "homogeneous"]
@@ -49,14 +50,21 @@ def homogeneous(R: np.ndarray, p: np.ndarray) -> np.ndarray:
 class JointModel:
     """The 13 fixed numbers of a CMC joint model, and what they are for.
 
+    The two fixed transforms point in opposite directions (as in the paper, ``Am = Ah · Aj ·
+    At``): ``R_h``/``p_h`` map hand-FCS coordinates to hand-TCS coordinates (``R_handTCS_handFCS``,
+    the pose of the hand FCS in the hand TCS), ``R_t``/``p_t`` map thumb-TCS coordinates to
+    thumb-FCS coordinates (``R_thumbFCS_thumbTCS``, the pose of the thumb TCS in the thumb FCS).
+
     Attributes
     ----------
     R_h : ndarray, shape (3, 3)
-        Hand FCS in the hand TCS; its third column is the FE axis ``zh``.
+        ``R_handTCS_handFCS``: hand FCS in the hand TCS; its third column is the FE axis ``zh``
+        (hand TCS).
     p_h : ndarray, shape (3,)
         Hand FCS origin (a point of the FE axis) in the hand TCS, mm.
     R_t : ndarray, shape (3, 3)
-        Thumb TCS in the thumb FCS; its third row is the AA axis ``zt`` in the thumb TCS.
+        ``R_thumbFCS_thumbTCS``: thumb TCS in the thumb FCS; its third row is the AA axis ``zt``
+        in the thumb TCS.
     p_t : ndarray, shape (3,)
         Thumb TCS origin (marker T1) in the thumb FCS, mm.
     dh_d_mm : float
@@ -287,8 +295,8 @@ class FitResult:
     study : StudyRecord or None
         Where the model came from, for a model of a study.
     quality : Quality or None
-        The verdict on the fit's trustworthiness (:mod:`cmcfit.fitting.quality`,
-        docs/admissible.md): model file key ``quality`` = ``{verdict, reasons: [{code, value,
+        The verdict on the fit's trustworthiness (:mod:`cmcfit.fitting.verdict`,
+        docs/verdict.md): model file key ``quality`` = ``{verdict, reasons: [{code, value,
         message, severity}]}``. Every fit sets it; None for a model file written before it
         existed.
     angle_range_deg : dict of str to (float, float) or None
@@ -360,8 +368,6 @@ class FitResult:
             If a key is missing or malformed (a file with only the kinematic keys is read
             with :meth:`JointModel.from_dict`).
         """
-        from cmcfit.fitting.costs import Weights
-        from cmcfit.fitting.quality import Quality
         from cmcfit.presets import AxisReference
 
         model = JointModel.from_dict(data, source=source)

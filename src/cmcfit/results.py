@@ -1,30 +1,63 @@
-"""The parts of a fit result: per repetition, the search's diagnostics, the cross-validation.
+"""The value types of a fit, in one module at the bottom of the package: the anatomy cost's
+weights, the admissible set, the search's options and results, the verdict's types, the parts
+of a fit result (per repetition, the search's diagnostics, the cross-validation) and the
+bootstrap's.
 
-Each is a frozen dataclass with ``to_dict`` (the keys of the model file, schema
-``cmcfit.model/1``, see docs/method.md) and ``from_dict`` (its inverse), so that a model file
-reads back into the objects that wrote it (:meth:`cmcfit.model.FitResult.from_dict`).
-Boundary units: mm and degrees.
+Each is a frozen dataclass; those written to the model file (schema ``cmcfit.model/1``, see
+docs/method.md) have ``to_dict`` (its keys) and ``from_dict`` (the inverse), so that a model file
+reads back into the objects that wrote it (:meth:`cmcfit.model.FitResult.from_dict`). Boundary
+units: mm and degrees; radians inside. This module imports numpy and :mod:`cmcfit.options` (the
+settings, with :mod:`cmcfit.names`) only, so every other module can import it; it hands the
+settings on (``Weights``, ``Admissible``, ``SearchOptions``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
-from cmcfit.fitting.costs import Feasibility
-from cmcfit.fitting.search import LiteralMinimum, Optimum, Restart, SearchOptions
+from cmcfit.options import (
+    GLOBAL_GRID,
+    GLOBAL_POLISH,
+    GLOBAL_SUBSAMPLE,
+    Admissible,
+    SearchOptions,
+    Weights,
+)
 
 __all__ = [
+    "CODES",
+    "GLOBAL_GRID",
+    "GLOBAL_POLISH",
+    "GLOBAL_SUBSAMPLE",
+    "LEVEL",
+    "VERDICTS",
+    "Admissible",
+    "AxisCone",
     "CrossValidation",
+    "Feasibility",
+    "LiteralMinimum",
     "Objective",
+    "Optimum",
+    "Quality",
+    "QualityThresholds",
     "RangeOfMotion",
+    "Reason",
     "RepetitionFit",
+    "Restart",
     "SearchDiagnostics",
+    "SearchOptions",
+    "SearchResult",
     "StudyRecord",
+    "Uncertainty",
+    "Weights",
 ]
+
+#: Coverage of the bootstrap's cones and intervals.
+LEVEL = 0.95
 
 
 def _float(v: Any) -> float:
@@ -40,6 +73,428 @@ def _terms(d: Mapping[str, Any]) -> dict[str, float]:
     return {str(k): _float(v) for k, v in d.items()}
 
 
+def _radians_of(deg: float) -> float:
+    """The float ``r`` nearest ``deg2rad(deg)`` with ``rad2deg(r) == deg`` exactly (a conversion
+    back and forth can be one or two ulps off); ``deg2rad(deg)`` when none is that close."""
+    r = float(np.deg2rad(deg))
+    for candidate in (r, *(np.nextafter(r, s * np.inf) for s in (1, -1))):
+        c = float(candidate)
+        for _ in range(3):
+            if float(np.rad2deg(c)) == deg:
+                return c
+            c = float(np.nextafter(c, np.inf if float(np.rad2deg(c)) < deg else -np.inf))
+    return r
+
+
+@dataclass(frozen=True)
+class Feasibility:
+    """The facts about one candidate that decide whether it is admissible (radians).
+
+    Attributes
+    ----------
+    fe_arc, aa_arc : float
+        Shortest arcs holding all θ1 and all θ3 samples.
+    fe_mode_range, aa_mode_range : float
+        The published mode-centred ranges of θ1 and θ3.
+    theta2_min, theta2_max : float
+        Extremes of θ2 over the samples, in [0, π].
+    """
+
+    fe_arc: float
+    aa_arc: float
+    fe_mode_range: float
+    aa_mode_range: float
+    theta2_min: float
+    theta2_max: float
+
+    def violations(self, adm: Admissible) -> dict[str, float]:
+        """The constraints this candidate violates and by how much (radians); empty if none."""
+        lim = np.deg2rad(adm.max_range_deg)
+        margin = np.deg2rad(adm.singularity_margin_deg)
+        out = {
+            "fe_range": self.fe_arc - lim,
+            "aa_range": self.aa_arc - lim,
+            "theta2_low": margin - self.theta2_min,
+            "theta2_high": self.theta2_max - (np.pi - margin),
+        }
+        return {k: float(v) for k, v in out.items() if v > 0}
+
+    def admissible(self, adm: Admissible) -> bool:
+        """Inside the admissible set (always True when ``adm`` is disabled)."""
+        return (not adm.enabled) or not self.violations(adm)
+
+    def boundary_distance_deg(self, adm: Admissible) -> float:
+        """Smallest distance to the admissible set's boundary, degrees (negative outside)."""
+        lim = adm.max_range_deg
+        margin = adm.singularity_margin_deg
+        d = [lim - np.rad2deg(self.fe_arc), lim - np.rad2deg(self.aa_arc),
+             np.rad2deg(self.theta2_min) - margin, 180.0 - margin - np.rad2deg(self.theta2_max)]
+        return float(min(d))
+
+    def to_dict(self) -> dict:
+        """Degrees, for a model file."""
+        return {k + "_deg": float(np.rad2deg(v)) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Feasibility:
+        """Inverse of :meth:`to_dict`: the radians that :meth:`to_dict` writes back as the same
+        degrees, bit for bit (so a model file reads back into an equal result)."""
+        return cls(**{k: _radians_of(float(data[k + "_deg"])) for k in cls.__dataclass_fields__})
+
+
+@dataclass(frozen=True)
+class Restart:
+    """One Nelder–Mead run: where it started, where it stopped, what it cost."""
+
+    start: np.ndarray
+    tilt: np.ndarray
+    cost: float
+    n_evals: int
+    converged: bool
+
+    def to_dict(self) -> dict:
+        return {
+            "start": [float(v) for v in self.start],
+            "tilt": [float(v) for v in self.tilt],
+            "cost": float(self.cost),
+            "evaluations": int(self.n_evals),
+            "converged": bool(self.converged),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Restart:
+        """Inverse of :meth:`to_dict`."""
+        return cls(start=np.asarray(data["start"], dtype=float),
+                   tilt=np.asarray(data["tilt"], dtype=float), cost=_float(data["cost"]),
+                   n_evals=int(data["evaluations"]), converged=bool(data["converged"]))
+
+
+@dataclass(frozen=True)
+class Optimum:
+    """A distinct optimum a search polished: its cost and axes (unit, sign as found)."""
+
+    cost: float
+    zh: np.ndarray
+    zt: np.ndarray
+
+    def to_dict(self) -> dict:
+        return {"cost": float(self.cost), "fe_axis": [float(v) for v in self.zh],
+                "aa_axis": [float(v) for v in self.zt]}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Optimum:
+        """Inverse of :meth:`to_dict`."""
+        return cls(cost=_float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
+                   zt=np.asarray(data["aa_axis"], dtype=float))
+
+
+@dataclass(frozen=True)
+class LiteralMinimum:
+    """The literal published problem's minimum found next to an admissible search, when it is
+    lower than the admissible answer (the published cost would have chosen it).
+
+    Attributes
+    ----------
+    cost : float
+        Literal cost (mode-centred ranges).
+    zh, zt : ndarray, shape (3,)
+        Its axes (FE in the hand TCS, AA in the thumb TCS).
+    rom_deg : dict
+        ``fe``, ``aa``, ``ps``: its ranges as the published cost measures them (mode-centred),
+        degrees.
+    feasibility : Feasibility
+        Its arcs and θ2 extremes.
+    violations : dict
+        Constraint name → excess, degrees (``fe_range``, ``aa_range``, ``theta2_low``,
+        ``theta2_high``); empty when it is admissible and only the range definition differs.
+    below_by : float
+        Admissible cost minus literal cost (> 0).
+    reason : str
+        One sentence: why it was rejected.
+    """
+
+    cost: float
+    zh: np.ndarray
+    zt: np.ndarray
+    rom_deg: dict
+    feasibility: Feasibility
+    violations: dict
+    below_by: float
+    reason: str
+
+    @property
+    def degenerate(self) -> bool:
+        """Outside the admissible set, or its mode-centred range cut inside the data."""
+        f = self.feasibility
+        return bool(self.violations) or abs(f.fe_mode_range - f.fe_arc) > 1e-9 \
+            or abs(f.aa_mode_range - f.aa_arc) > 1e-9
+
+    def to_dict(self) -> dict:
+        return {"cost": float(self.cost), "fe_axis": [float(v) for v in self.zh],
+                "aa_axis": [float(v) for v in self.zt], "rom_deg": dict(self.rom_deg),
+                "feasibility": self.feasibility.to_dict(), "violations_deg": dict(self.violations),
+                "below_by": float(self.below_by), "reason": self.reason,
+                "degenerate": self.degenerate}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> LiteralMinimum:
+        """Inverse of :meth:`to_dict`."""
+        return cls(cost=float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
+                   zt=np.asarray(data["aa_axis"], dtype=float), rom_deg=dict(data["rom_deg"]),
+                   feasibility=Feasibility.from_dict(data["feasibility"]),
+                   violations=dict(data["violations_deg"]), below_by=float(data["below_by"]),
+                   reason=str(data["reason"]))
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """Best axes of a search and its diagnostics.
+
+    Attributes
+    ----------
+    zh : ndarray, shape (3,)
+        FE axis in the hand TCS (unit; sign as found).
+    zt : ndarray, shape (3,)
+        AA axis in the thumb TCS (unit; sign as found).
+    cost : float
+        Best cost (over the admissible set when it is enabled; when no admissible candidate was
+        found, the cost at the least inadmissible one, see :attr:`feasibility`).
+    restarts : tuple of Restart
+    n_evals : int
+        Cost evaluations over all restarts.
+    n_agree : int
+        Restarts (or polished cells) within ``AGREE_TOL`` of the best cost.
+    search : str
+        Which search ran.
+    seed : int
+    n_coarse : int
+        Candidates of the ``global`` search's covering (on the subsample).
+    n_basins : int
+        Distinct optima found within 1 % of the best cost.
+    admissible : Admissible
+        The set searched over (disabled: the literal published problem).
+    feasibility : Feasibility or None
+        Arcs, mode-centred ranges and θ2 extremes at the answer (all samples).
+    optima : tuple of Optimum
+        The distinct polished optima (more than ``BASIN_ANGLE`` apart), best first, admissible
+        ones only when the set is enabled.
+    literal : LiteralMinimum or None
+        The literal minimum found when it is below the answer (admissible searches only).
+    literal_time_s : float
+        Time spent searching the literal minimum, seconds.
+    """
+
+    zh: np.ndarray
+    zt: np.ndarray
+    cost: float
+    restarts: tuple[Restart, ...]
+    n_evals: int
+    n_agree: int
+    search: str
+    seed: int
+    n_coarse: int = 0
+    n_basins: int = 1
+    elapsed_s: float = field(default=0.0, compare=False)
+    admissible: Admissible = field(default_factory=Admissible)
+    feasibility: Feasibility | None = None
+    optima: tuple[Optimum, ...] = ()
+    literal: LiteralMinimum | None = None
+    literal_time_s: float = field(default=0.0, compare=False)
+
+
+#: Verdicts, from best to worst.
+VERDICTS = ("ok", "warning", "unreliable")
+
+#: Every reason code and its severity.
+CODES: dict[str, str] = {
+    "literal_degenerate": "warning",
+    "inadmissible": "unreliable",
+    "on_boundary": "unreliable",
+    "ambiguous": "warning",
+    "unidentified_dof": "unreliable",
+    "repetitions_disagree": "warning",
+    "cv_mismatch": "warning",
+    "identical_repetitions": "unreliable",
+    "few_samples": "warning",
+    "high_rms": "warning",
+    "very_high_rms": "unreliable",
+    "single_repetition": "warning",
+    "on_prior": "warning",
+    "frame_convention": "unreliable",
+    "thumb_marker_order": "warning",
+    "non_rigid_segment": "warning",
+    "thin_triangle": "warning",
+    "degenerate_triangle": "unreliable",
+    "frame_jumps": "warning",
+    "many_frame_jumps": "unreliable",
+}
+
+
+@dataclass(frozen=True)
+class QualityThresholds:
+    """Thresholds of the verdict (docs/verdict.md). Units are in the names.
+
+    Parameters
+    ----------
+    boundary_deg : float
+        An answer closer than this to the admissible boundary is on it, degrees.
+    ambiguity_rel : float
+        A basin whose cost is within this fraction of the best cost competes with it.
+    ambiguity_deg : float
+        ... and is a different answer when either axis is more than this away, degrees.
+    min_range_deg : float
+        An FE or AA range below this does not identify the axis, degrees.
+    fe_disagree_deg, aa_disagree_deg : float
+        The repetitions' FE (AA) axes disagree above this angle, degrees. The AA axis is the
+        less well determined one (on 48 phantom hands its repetitions differ by 12.7° on average,
+        the FE axis's by 4.1°), hence the larger default.
+    cv_ratio : float
+        Cross-validation mismatch: a solution's cost on the other repetition above this many
+        times that repetition's own cost.
+    identical_mm : float
+        Repetitions whose thumb-marker trajectories differ by less (rms, mm) are one movement.
+    min_samples : int
+        Fewest usable samples per repetition without a warning.
+    max_rms_mm : float
+        Largest marker reconstruction rms without a warning, mm (paper: 2.4).
+    literal_rel : float
+        A degenerate literal minimum counts when below the admissible one by more than this
+        fraction.
+    unreliable_rms_mm : float
+        Marker reconstruction rms above which the fit is unreliable, mm (about 4× the paper's).
+    prior_d_mm, prior_cost : float
+        d within ``prior_d_mm`` of µd (mm) with a d term of the cost below ``prior_cost``: d is
+        the prior's, not the data's.
+    max_spread_mm : float
+        Largest spread (5th to 95th percentile) of an inter-marker distance of a segment, mm.
+    thin_triangle_deg, degenerate_triangle_deg : float
+        Smallest triangle angle of a segment (median over the samples) under which its frame is
+        ill-conditioned (warning) or degenerate (unreliable), degrees.
+    max_turn_deg : float
+        Largest turn of the thumb frame in the hand frame between consecutive samples, degrees.
+    max_turn_share : float
+        Share of the samples with such jumps above which the trial is unreliable.
+    max_dropped_share : float
+        Share of the samples in flipped runs (dropped from the fit) above which the trial is
+        unreliable.
+    marker_order_mm : float
+        T2 farther from T1 than T3 by more than this (mm): T2/T3 swapped?
+    """
+
+    boundary_deg: float = 0.5
+    ambiguity_rel: float = 0.01
+    ambiguity_deg: float = 5.0
+    min_range_deg: float = 20.0
+    fe_disagree_deg: float = 20.0
+    aa_disagree_deg: float = 35.0
+    cv_ratio: float = 1.5
+    identical_mm: float = 1.0
+    min_samples: int = 500
+    max_rms_mm: float = 6.0
+    literal_rel: float = 1e-6
+    unreliable_rms_mm: float = 10.0
+    prior_d_mm: float = 0.1
+    prior_cost: float = 1e-4
+    max_spread_mm: float = 4.0
+    thin_triangle_deg: float = 10.0
+    degenerate_triangle_deg: float = 3.0
+    max_turn_deg: float = 30.0
+    max_turn_share: float = 0.01
+    max_dropped_share: float = 0.1
+    marker_order_mm: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name, v in asdict(self).items():
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"Expected `{name}` >= 0, got {v}")
+        if self.cv_ratio < 1:
+            raise ValueError(f"Expected `cv_ratio` >= 1, got {self.cv_ratio}")
+        if self.unreliable_rms_mm < self.max_rms_mm:
+            raise ValueError(f"Expected `unreliable_rms_mm` >= `max_rms_mm` "
+                             f"({self.max_rms_mm}), got {self.unreliable_rms_mm}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> QualityThresholds:
+        names = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"Unknown quality thresholds: {', '.join(unknown)}")
+        for k, v in data.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise TypeError(f"Expected `{k}` a number, got {v!r}")
+        if "min_samples" in data and data["min_samples"] != int(data["min_samples"]):
+            raise ValueError(f"Expected `min_samples` an integer, got "
+                             f"{data['min_samples']!r}")
+        values: dict[str, Any] = {k: (int(v) if k == "min_samples" else float(v))
+                                  for k, v in data.items()}
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class Reason:
+    """One reason of a verdict: a code of :data:`CODES`, its number, a sentence and what to do
+    about it (``advice``, model file key ``advice``; empty in model files written before)."""
+
+    code: str
+    value: float
+    message: str
+    advice: str = ""
+
+    def __post_init__(self) -> None:
+        if self.code not in CODES:
+            raise ValueError(f"Unknown reason code {self.code!r}")
+
+    @property
+    def severity(self) -> str:
+        return CODES[self.code]
+
+    def to_dict(self) -> dict:
+        return {"code": self.code, "value": float(self.value), "message": self.message,
+                "severity": self.severity, "advice": self.advice}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Reason:
+        value = data["value"]
+        return cls(code=str(data["code"]), value=float("nan") if value is None else float(value),
+                   message=str(data["message"]), advice=str(data.get("advice") or ""))
+
+
+@dataclass(frozen=True)
+class Quality:
+    """A verdict and its reasons (the worst reason's severity, ``ok`` without reasons)."""
+
+    verdict: str
+    reasons: tuple[Reason, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.verdict not in VERDICTS:
+            raise ValueError(f"Expected a verdict in {VERDICTS}, got {self.verdict!r}")
+
+    @classmethod
+    def of(cls, reasons: list[Reason]) -> Quality:
+        worst = max((VERDICTS.index(r.severity) for r in reasons), default=0)
+        return cls(VERDICTS[worst], tuple(reasons))
+
+    @property
+    def codes(self) -> tuple[str, ...]:
+        return tuple(r.code for r in self.reasons)
+
+    def with_reasons(self, extra: list[Reason]) -> Quality:
+        """This verdict with more reasons (the worst severity of all)."""
+        return Quality.of([*self.reasons, *extra])
+
+    def to_dict(self) -> dict:
+        return {"verdict": self.verdict, "reasons": [r.to_dict() for r in self.reasons]}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Quality:
+        return cls(verdict=str(data["verdict"]),
+                   reasons=tuple(Reason.from_dict(r) for r in data.get("reasons", [])))
+
+
 @dataclass(frozen=True)
 class RangeOfMotion:
     """Range (max − min) of each joint angle over the samples, degrees."""
@@ -47,13 +502,6 @@ class RangeOfMotion:
     fe: float
     aa: float
     ps: float
-
-    @classmethod
-    def of(cls, theta: np.ndarray) -> RangeOfMotion:
-        """Ranges of joint angles ``theta`` (n, 3) = (θ1 FE, θ2 PS, θ3 AA), radians."""
-        return cls(fe=float(np.rad2deg(np.ptp(theta[:, 0]))),
-                   aa=float(np.rad2deg(np.ptp(theta[:, 2]))),
-                   ps=float(np.rad2deg(np.ptp(theta[:, 1]))))
 
     def to_dict(self) -> dict[str, float]:
         return {"fe": float(self.fe), "aa": float(self.aa), "ps": float(self.ps)}
@@ -122,8 +570,6 @@ class RepetitionFit:
         What conditioning did to the repetition
         (:meth:`cmcfit.fitting.conditioning.ConditioningReport.to_dict`, with the range of motion
         under the fitted model).
-    quality : dict, optional
-        Reserved for the verdict on the fit's trustworthiness (written only when set).
     feasibility : Feasibility, optional
         The solution's shortest arcs, mode-centred ranges and θ2 extremes on this repetition
         (docs/admissible.md); written when the search measured them.
@@ -151,7 +597,6 @@ class RepetitionFit:
     search_time_s: float = field(compare=False)
     restarts: tuple[Restart, ...] = field(compare=False)
     conditioning: dict[str, Any] | None = None
-    quality: dict[str, Any] | None = None
     feasibility: Feasibility | None = None
     literal_minimum: LiteralMinimum | None = None
     optima: tuple[Optimum, ...] = field(default=(), compare=False)
@@ -183,8 +628,6 @@ class RepetitionFit:
             out["optima"] = [o.to_dict() for o in self.optima]
         if self.conditioning is not None:
             out["conditioning"] = self.conditioning
-        if self.quality is not None:
-            out["quality"] = self.quality
         return out
 
     @classmethod
@@ -207,7 +650,6 @@ class RepetitionFit:
             search_time_s=_float(data.get("search_time_s", 0.0)),
             restarts=tuple(Restart.from_dict(r) for r in data.get("restarts", ())),
             conditioning=data.get("conditioning"),
-            quality=data.get("quality"),
             feasibility=(Feasibility.from_dict(data["feasibility"]) if "feasibility" in data
                          else None),
             literal_minimum=(LiteralMinimum.from_dict(data["literal_minimum"])
@@ -343,3 +785,156 @@ class StudyRecord:
         return cls(subject=str(data["subject"]), trials=tuple(str(t) for t in data["trials"]),
                    fingerprint=str(study["fingerprint"]), seed=int(study["seed"]),
                    wall_s=_float(study.get("wall_s", 0.0)), pid=int(study.get("pid", 0)))
+
+
+def _line_angle_deg(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Angle between lines (sign-free), degrees; u (..., 3), v (3,)."""
+    return np.rad2deg(np.arccos(np.clip(np.abs(u @ v), 0.0, 1.0)))
+
+
+@dataclass(frozen=True)
+class AxisCone:
+    """Spherical mean and cone of bootstrap axes.
+
+    Attributes
+    ----------
+    mean : tuple of float
+        Spherical mean direction of the bootstrap axes, each first signed into the hemisphere of
+        the estimate (unit; the frame of the axis: hand TCS for FE, thumb TCS for AA).
+    half_angle_deg : float
+        The ``level`` quantile of the angles between the bootstrap axes and ``mean``, degrees:
+        the cone about ``mean`` holding that share of the bootstrap axes.
+    from_estimate_deg : float
+        Angle between ``mean`` and the estimate, degrees.
+    """
+
+    mean: tuple[float, float, float]
+    half_angle_deg: float
+    from_estimate_deg: float
+
+    def contains(self, axis: np.ndarray) -> bool:
+        """Whether the line ``axis`` (either sign) lies inside the cone."""
+        a = np.asarray(axis, dtype=float)
+        return bool(_line_angle_deg(a / np.linalg.norm(a), np.asarray(self.mean))
+                    <= self.half_angle_deg)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"mean": [float(v) for v in self.mean],
+                "half_angle_deg": float(self.half_angle_deg),
+                "from_estimate_deg": float(self.from_estimate_deg)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> AxisCone:
+        """Inverse of :meth:`to_dict`."""
+        m = [float(v) for v in data["mean"]]
+        return cls(mean=(m[0], m[1], m[2]), half_angle_deg=float(data["half_angle_deg"]),
+                   from_estimate_deg=float(data["from_estimate_deg"]))
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """The bootstrap of one fit (model file key ``uncertainty``).
+
+    Attributes
+    ----------
+    n : int
+        Replicates drawn.
+    n_failed : int
+        Replicates whose refit failed (no finite cost); left out of every figure below.
+    block_s : float
+        Block length, s.
+    block_samples : tuple of int
+        Block length of each repetition, samples.
+    seed : int
+    start : {"warm", "cold"}
+        How each replicate was refitted (see the module docstring).
+    level : float
+        Coverage of the cones and intervals.
+    fe, aa : AxisCone
+        FE axis (hand TCS) and AA axis (thumb TCS).
+    d_mm, skew_deg : tuple of float
+        Percentile intervals of the FE–AA separation (physical sign), mm, and of the skew, deg.
+    rom_deg : dict of str to tuple of float
+        Percentile intervals of the ranges of motion ``fe``, ``aa``, ``ps``, degrees.
+    other_basin : float
+        Share of the replicates whose answer lies in a different basin from the estimate's
+        (nearer, on both axes, to another distinct optimum of the fit's searches than to the
+        estimate, or more than 3 · ``SAME_BASIN_DEG`` = 15° from the estimate on either axis).
+    elapsed_s : float
+        Wall time, s (not compared).
+    fe_axes, aa_axes : ndarray, shape (n - n_failed, 3) or None
+        The replicates' axes (signed to the estimate); not written to the model file.
+    """
+
+    n: int
+    n_failed: int
+    block_s: float
+    block_samples: tuple[int, ...]
+    seed: int
+    start: str
+    level: float
+    fe: AxisCone
+    aa: AxisCone
+    d_mm: tuple[float, float]
+    skew_deg: tuple[float, float]
+    rom_deg: dict[str, tuple[float, float]]
+    other_basin: float
+    elapsed_s: float = field(default=0.0, compare=False)
+    fe_axes: np.ndarray | None = field(default=None, compare=False, repr=False)
+    aa_axes: np.ndarray | None = field(default=None, compare=False, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The model file's ``uncertainty`` section (mm, degrees)."""
+        return {
+            "method": "moving-block bootstrap",
+            "n": int(self.n),
+            "n_failed": int(self.n_failed),
+            "block_s": float(self.block_s),
+            "block_samples": [int(b) for b in self.block_samples],
+            "seed": int(self.seed),
+            "start": self.start,
+            "level": float(self.level),
+            "fe_axis": self.fe.to_dict(),
+            "aa_axis": self.aa.to_dict(),
+            "d_mm": [float(v) for v in self.d_mm],
+            "skew_deg": [float(v) for v in self.skew_deg],
+            "rom_deg": {k: [float(lo), float(hi)] for k, (lo, hi) in self.rom_deg.items()},
+            "other_basin": float(self.other_basin),
+            "elapsed_s": float(self.elapsed_s),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Uncertainty:
+        """Inverse of :meth:`to_dict` (without the replicates' axes)."""
+
+        def pair(v: Sequence) -> tuple[float, float]:
+            return (_float(v[0]), _float(v[1]))
+
+        return cls(n=int(data["n"]), n_failed=int(data["n_failed"]),
+                   block_s=float(data["block_s"]),
+                   block_samples=tuple(int(b) for b in data["block_samples"]),
+                   seed=int(data["seed"]), start=str(data["start"]),
+                   level=float(data["level"]), fe=AxisCone.from_dict(data["fe_axis"]),
+                   aa=AxisCone.from_dict(data["aa_axis"]), d_mm=pair(data["d_mm"]),
+                   skew_deg=pair(data["skew_deg"]),
+                   rom_deg={str(k): pair(v) for k, v in data["rom_deg"].items()},
+                   other_basin=float(data["other_basin"]),
+                   elapsed_s=_float(data.get("elapsed_s", 0.0)))
+
+    def summary_lines(self) -> list[str]:
+        """Terminal lines for ``cmcfit fit --bootstrap``."""
+        pct = f"{100 * self.level:g} %"
+        r = self.rom_deg
+        return [
+            (f"  bootstrap: {self.n - self.n_failed} of {self.n} replicates ({self.start} "
+             f"start, blocks of {self.block_s:g} s), {self.elapsed_s:.1f} s"),
+            (f"    FE axis: {pct} cone {self.fe.half_angle_deg:.1f} deg about the bootstrap mean "
+             f"({self.fe.from_estimate_deg:.1f} deg from the estimate)"),
+            (f"    AA axis: {pct} cone {self.aa.half_angle_deg:.1f} deg about the bootstrap mean "
+             f"({self.aa.from_estimate_deg:.1f} deg from the estimate)"),
+            (f"    {pct} intervals: d {self.d_mm[0]:.2f} to {self.d_mm[1]:.2f} mm, skew "
+             f"{self.skew_deg[0]:.1f} to {self.skew_deg[1]:.1f} deg"),
+            (f"    RoM: FE {r['fe'][0]:.1f} to {r['fe'][1]:.1f}, AA {r['aa'][0]:.1f} to "
+             f"{r['aa'][1]:.1f}, PS {r['ps'][0]:.1f} to {r['ps'][1]:.1f} deg"),
+            f"    replicates in a different basin: {100 * self.other_basin:.1f} %",
+        ]

@@ -14,7 +14,7 @@ import numpy as np
 from cmcfit.model import FitResult
 
 if TYPE_CHECKING:  # pragma: no cover
-    from cmcfit.fitting.quality import Quality
+    from cmcfit.results import Quality
 
 __all__ = ["count", "fit_summary_lines", "study_verdict_lines", "truth_lines", "verdict_count_lines",
            "verdict_lines"]
