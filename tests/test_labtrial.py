@@ -225,6 +225,19 @@ def test_rms_far_above_the_paper_is_unreliable():
         QualityThresholds(unreliable_rms_mm=5.0)
 
 
+def test_advice_names_the_repetition_to_drop():
+    far = {"zh": np.array([1.0, 0, 0]), "zt": np.array([0.0, 0, 1])}  # 90° from _facts()
+    cv = np.array([[1.0, 2.0], [9.0, 1.0]])  # repetition 2's solution fits repetition 1 worse
+    q = assess([_facts(**far), _facts()], cross_validation=cv)
+    advice = {r.code: r.advice for r in q.reasons}
+    assert advice["repetitions_disagree"].startswith("drop repetition 2 (its solution costs 9.00×")
+    assert advice["cv_mismatch"].startswith("drop repetition 2")
+    q = assess([_facts(**far, rms_mm=193.0), _facts()], cross_validation=cv)
+    advice = {r.code: r.advice for r in q.reasons}
+    assert advice["repetitions_disagree"].startswith(
+        "drop repetition 1 (its own search is unreliable: very_high_rms)")
+
+
 def test_one_repetition_is_a_warning():
     q = assess([_facts()])
     assert q.verdict == "warning" and q.codes == ("single_repetition",)

@@ -307,8 +307,10 @@ def assess(
         raise ValueError(f"Expected one or two repetitions, got {len(repetitions)}")
     two = len(repetitions) == 2
     reasons: list[Reason] = []
+    own: list[list[Reason]] = []
     for i, r in enumerate(repetitions):
-        reasons += _repetition_reasons(i, r, th, two)
+        own.append(_repetition_reasons(i, r, th, two))
+        reasons += own[-1]
     adm = repetitions[0].admissible
     if two and final is not None and adm.enabled and not final.admissible(adm):
         viol = ", ".join(f"{k} by {np.rad2deg(v):.1f}°" for k, v in final.violations(adm).items())
@@ -319,11 +321,7 @@ def assess(
     if two:
         a, b = repetitions
         fe_ang, aa_ang = _line_deg(a.zh, b.zh), _line_deg(a.zt, b.zt)
-        # the repetition to drop first: the one whose solution fits the other worse
-        drop = 0
-        if cross_validation is not None:
-            cvm = np.asarray(cross_validation, dtype=float)
-            drop = 0 if cvm[0, 1] >= cvm[1, 0] else 1
+        drop, drop_why = _repetition_to_drop(own, cross_validation)
         if difference_mm is not None and difference_mm < th.identical_mm:
             reasons.append(Reason("identical_repetitions", float(difference_mm),
                                   f"the two repetitions' thumb markers differ by "
@@ -337,9 +335,9 @@ def assess(
                                   f"(limit {th.fe_disagree_deg:g}°), AA {aa_ang:.1f}° apart "
                                   f"(limit {th.aa_disagree_deg:g}°): FE {_fmt_axis(a.zh)} / "
                                   f"{_fmt_axis(b.zh)}, AA {_fmt_axis(a.zt)} / {_fmt_axis(b.zt)}",
-                                  f"fit each repetition alone and drop repetition {drop + 1} if "
-                                  "its verdict is worse; check that both use the same map, side "
-                                  f"and movement ({RECORD})"))
+                                  f"drop repetition {drop + 1} ({drop_why}) and fit the other "
+                                  "alone, or record both again with the same map, side and "
+                                  f"movement ({RECORD})"))
         if cross_validation is not None:
             cv = np.asarray(cross_validation, dtype=float)
             ratios = [cv[i, 1 - i] / cv[1 - i, 1 - i] for i in range(2)
@@ -352,15 +350,40 @@ def assess(
                                       f"repetition {j + 1}, whose own solution costs "
                                       f"{cv[j, j]:.2f} ({max(ratios):.2f}×): the repetitions do "
                                       "not look like one joint",
-                                      f"fit each repetition alone; if repetition {i + 1}'s verdict "
-                                      f"is worse, drop it; check that both use the same map and "
-                                      "side"))
+                                      f"drop repetition {drop + 1} ({drop_why}) and fit the "
+                                      "other alone; check that both use the same map and side"))
     if not two:
         reasons.append(Reason("single_repetition", 1.0,
                               "one repetition: nothing cross-checks the answer",
                               "record and fit a second repetition of the calibration movement "
                               "(cmcfit fit REP1 REP2)"))
     return Quality.of(reasons)
+
+
+def _repetition_to_drop(own: list[list[Reason]],
+                        cross_validation: np.ndarray | None) -> tuple[int, str]:
+    """Which of two repetitions to drop first, and why: the one whose own search has the worse
+    reasons (worst severity, then how many); on a tie, the one whose solution fits the other's
+    data worse relative to that repetition's own solution (the cross-validation ratio)."""
+    def score(rs: list[Reason]) -> tuple[int, int]:
+        worst = max((VERDICTS.index(r.severity) for r in rs), default=0)
+        return worst, sum(VERDICTS.index(r.severity) == worst for r in rs) if rs else 0
+
+    a, b = score(own[0]), score(own[1])
+    if a != b:
+        i = 0 if a > b else 1
+        worst = VERDICTS[max(a, b)[0]]
+        codes = ", ".join(dict.fromkeys(r.code for r in own[i] if r.severity == worst))
+        return i, f"its own search is {worst}: {codes}"
+    if cross_validation is not None:
+        cv = np.asarray(cross_validation, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratios = [cv[k, 1 - k] / cv[1 - k, 1 - k] for k in range(2)]
+        if all(np.isfinite(ratios)):
+            i = int(np.argmax(ratios))
+            return i, (f"its solution costs {ratios[i]:.2f}× the other's own on the other's "
+                       "data")
+    return 1, "no repetition is worse on its own: the later one"
 
 
 def assess_fit(result, motions: list[RelativeMotion] | None = None,
