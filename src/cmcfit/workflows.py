@@ -53,10 +53,13 @@ class FitRun:
     report: Any = None
 
     def summary_lines(self) -> list[str]:
-        """The terminal summary: the verdict and the numbers, then the bootstrap's lines."""
+        """The terminal summary: the verdict and the numbers, then the bootstrap's lines (and
+        that nothing was written when no model file was asked for)."""
         lines = fit_summary_lines(self.result)
         if self.result.uncertainty is not None:
             lines += self.result.uncertainty.summary_lines()
+        if self.output is None and not self.refused:
+            lines.append("  no -o given: the model was not written (-o MODEL.json keeps it)")
         return lines
 
 
@@ -139,11 +142,17 @@ def fit_to_files(
     if strict and result.quality is not None and result.quality.verdict == "unreliable":
         return FitRun(result, refused=True)
     if bootstrap is not None:
+        from cmcfit.fitting.verdict import bootstrap_prior_reasons
         from cmcfit.uncertainty import bootstrap_trials
 
-        result = replace(result, uncertainty=bootstrap_trials(
-            result, list(trials), marker_map=marker_map, conditioning=conditioning,
-            n=bootstrap, block_s=block_s, seed=seed, workers=workers))
+        unc = bootstrap_trials(result, list(trials), marker_map=marker_map,
+                               conditioning=conditioning, n=bootstrap, block_s=block_s,
+                               seed=seed, workers=workers)
+        result = replace(result, uncertainty=unc)
+        extra = bootstrap_prior_reasons(unc.d_mm, result.weights.mu_d_mm,
+                                        result.weights.sigma_d_mm, result.cost["d"], thresholds)
+        if extra and result.quality is not None:  # a d interval that is the prior's
+            result = replace(result, quality=result.quality.with_reasons(extra))
     if output is not None:  # the model first: a report cut short leaves the model
         write_output(output, json_bytes(result.to_dict()))
     files = None

@@ -22,7 +22,10 @@ __all__ = ["angles"]
               help="csv, or mot: an OpenSim motion file of cmc_flexion, cmc_pronation, "
                    "cmc_abduction in degrees, for the `cmcfit export` model (default: mot for "
                    "an .mot output, else csv).")
-def angles(model, trial, map_, output, fmt) -> None:
+@click.option("--margin-deg", type=click.FloatRange(min=0), default=5.0, show_default=True,
+              help="Flag a sample more than this outside the model's calibrated range of a DOF, "
+                   "degrees (the CSV's flags column).")
+def angles(model, trial, map_, output, fmt, margin_deg) -> None:
     """Joint angles of any trial of a hand under its fitted MODEL."""
     from cmcfit.api import angles as angles_api
     from cmcfit.api import load_model
@@ -31,6 +34,10 @@ def angles(model, trial, map_, output, fmt) -> None:
     check_outputs([Output(output, "-o", stdout_ok=True)], [model, trial, *map_inputs(map_)])
     jm = load_model(model)
     ja = angles_api(jm, trial, marker_map=map_)
+    from cmcfit.angle_flags import check_angles
+    from cmcfit.io.results import read_json
+
+    check = check_angles(read_json(model), ja.theta, margin_deg=margin_deg)
     if (fmt or ("mot" if output.suffix.lower() == ".mot" else "csv")) == "mot":
         from cmcfit.export.mot import mot_text
 
@@ -39,7 +46,7 @@ def angles(model, trial, map_, output, fmt) -> None:
     else:
         from cmcfit.io.results import angles_csv_bytes
 
-        data = angles_csv_bytes(ja.time_s, ja.degrees)
+        data = angles_csv_bytes(ja.time_s, ja.degrees, flags=check.flags)
     write_output(output, data)
     import numpy as np
 
@@ -47,3 +54,5 @@ def angles(model, trial, map_, output, fmt) -> None:
     where = "to standard output" if is_stdout(output) else f"wrote {output}"
     click.echo(f"{trial}: {count(ja.theta.shape[0], 'sample')} ({n_missing} NaN for missing "
                f"markers); {where}", err=is_stdout(output))
+    for line in check.lines():
+        click.echo(line, err=is_stdout(output))

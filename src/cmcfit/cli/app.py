@@ -47,8 +47,12 @@ class _DeferredHandler(logging.Handler):
         if show and records:
             target = logging.StreamHandler(sys.stderr)
             target.setFormatter(logging.Formatter(_FORMAT))
-            for record in records:
-                target.handle(record)
+            seen: set[tuple[str, str]] = set()
+            for record in records:  # each warning once, however often the library logged it
+                key = (record.name, record.getMessage())
+                if key not in seen:
+                    seen.add(key)
+                    target.handle(record)
 
 
 _deferred = _DeferredHandler()
@@ -91,7 +95,7 @@ def main(argv: list[str] | None = None) -> None:
     except CmcfitError as exc:
         _deferred.finish(show=False)
         click.echo(f"cmcfit: error: {exc}", err=True)
-        sys.exit(2)
+        sys.exit(exc.exit_code)
     except KeyboardInterrupt:
         _deferred.finish(show=True)
         click.echo("Interrupted.", err=True)

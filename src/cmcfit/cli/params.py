@@ -62,6 +62,11 @@ class MapSpec(click.ParamType):
             return value
         if value.strip().lower().startswith("preset:") or "=" in value:
             return value
+        from cmcfit.names import PRESET_NAMES
+
+        if value.strip().lower() in PRESET_NAMES and not Path(value).exists():
+            self.fail(f"{value!r} is a preset: write --map preset:{value.strip().lower()}",
+                      param, ctx)
         return Path(value)
 
 
@@ -110,9 +115,15 @@ POSITIVE = Real(0, low_open=True)
 NON_NEGATIVE = Real(0)
 FINITE = Real()
 
-MAP_HELP = ("File labels of H1, H2, H3, T1, T2, T3 (LABEL#k picks the k-th of a repeated "
-             "label), a built-in preset (preset:default, preset:vicon-right, preset:vicon-left) "
-             "or a TOML marker-protocol file.")
+def _map_help() -> str:
+    from cmcfit.names import PRESET_NAMES
+
+    presets = ", ".join(f"preset:{n}" for n in PRESET_NAMES)
+    return ("File labels of H1, H2, H3, T1, T2, T3 (LABEL#k picks the k-th of a repeated "
+            f"label), a built-in preset ({presets}) or a TOML marker-protocol file.")
+
+
+MAP_HELP = _map_help()
 
 #: Where the options' defaults live: dataclass → its module (imported when a default is needed,
 #: so that ``cmcfit --help`` does not load numpy).
