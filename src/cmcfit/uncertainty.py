@@ -26,7 +26,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, cast
 
@@ -212,6 +212,7 @@ def bootstrap(
     executor: cf.Executor | None = None,
     workers: int | None = 1,
     level: float = LEVEL,
+    on_done: Callable[[int, int], None] | None = None,
 ) -> Uncertainty:
     """Moving-block bootstrap of a fit (see the module docstring).
 
@@ -239,6 +240,8 @@ def bootstrap(
         Processes of the default pool (None: all cores).
     level : float
         Coverage of the cones and intervals.
+    on_done : callable, optional
+        ``on_done(n_done, n_total)`` as each chunk of replicates is refitted (for progress).
 
     Returns
     -------
@@ -272,7 +275,8 @@ def bootstrap(
     jobs = [_Job(tuple(motions), tuple(int(k) for k in block_samples), int(seed), c,
                  m.method, result.weights, result.reference, opts, constant, starts,
                  start) for c in chunks]
-    rows = map_jobs(_run_chunk, jobs, executor=executor, workers=workers)
+    rows = map_jobs(_run_chunk, jobs, executor=executor, workers=workers,
+                    on_done=on_done)
     table = np.vstack(rows)
     ok = table[:, 11] == 1.0
     good = table[ok]
@@ -313,6 +317,7 @@ def bootstrap_trials(
     seed: int = 0,
     workers: int | None = None,
     executor: cf.Executor | None = None,
+    on_done: Callable[[int, int], None] | None = None,
 ) -> Uncertainty:
     """:func:`bootstrap` of a fit of trial files (or :class:`~cmcfit.io.Trial` objects).
 
@@ -334,4 +339,4 @@ def bootstrap_trials(
     motions = [p.motion for p in prepared]
     blocks = [max(1, round(block_s * p.report.rate_hz)) for p in prepared]
     return bootstrap(result, motions, n=n, block_samples=blocks, block_s=block_s, seed=seed,
-                     workers=workers, executor=executor)
+                     workers=workers, executor=executor, on_done=on_done)

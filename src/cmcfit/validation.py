@@ -20,7 +20,7 @@ import csv
 import logging
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -166,7 +166,8 @@ def summary_rows(rows: Sequence[dict]) -> list[dict]:
 def run_validation(*, hands: int = 12, n_samples: int = 4500, seed: int = 0,
                    levels: Sequence[Level] = LEVELS, methods: Sequence[str] = METHODS,
                    workers: int | None = None,
-                   executor: cf.Executor | None = None) -> ValidationResult:
+                   executor: cf.Executor | None = None,
+                   on_done: Callable[[int, int], None] | None = None) -> ValidationResult:
     """Every approach on ``hands`` phantom hands at each level (see the module docstring).
 
     Parameters
@@ -183,11 +184,13 @@ def run_validation(*, hands: int = 12, n_samples: int = 4500, seed: int = 0,
         Processes of the default pool (None: all cores; 1: run here).
     executor : concurrent.futures.Executor, optional
         Where the hands run instead of the default pool.
+    on_done : callable, optional
+        ``on_done(n_done, n_total)`` as each hand of a level is done (for progress).
     """
     t0, c0 = time.perf_counter(), cpu_time_s()
     tasks = [(lv, i, int(seed), int(n_samples), tuple(methods)) for lv in levels
              for i in range(hands)]
-    parts = map_jobs(_task, tasks, executor=executor, workers=workers)
+    parts = map_jobs(_task, tasks, executor=executor, workers=workers, on_done=on_done)
     rows = tuple(r for p in parts for r in p)
     return ValidationResult(rows=rows, summary=tuple(summary_rows(rows)), hands=hands,
                             n_samples=n_samples, seed=seed, levels=tuple(levels),

@@ -10,7 +10,7 @@ cut short leaves the model).
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -85,6 +85,7 @@ def fit_to_files(
     aa_reference: np.ndarray | None = None,
     constant_fe: np.ndarray | None = None,
     constant_aa: np.ndarray | None = None,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> FitRun:
     """Fit one hand and write its model file and report (what ``cmcfit fit`` does).
 
@@ -108,6 +109,8 @@ def fit_to_files(
         Axes of the ``constant`` method (the other one: :data:`cmcfit.presets.COONEY`'s).
     side, marker_map, method, weights, options, conditioning, thresholds, seed
         As in :func:`cmcfit.api.fit_hand`.
+    on_progress : callable, optional
+        ``on_progress(n_done, n_total)`` as the bootstrap's chunks of replicates finish.
 
     Returns
     -------
@@ -147,7 +150,7 @@ def fit_to_files(
 
         unc = bootstrap_trials(result, list(trials), marker_map=marker_map,
                                conditioning=conditioning, n=bootstrap, block_s=block_s,
-                               seed=seed, workers=workers)
+                               seed=seed, workers=workers, on_done=on_progress)
         result = replace(result, uncertainty=unc)
         extra = bootstrap_prior_reasons(unc.d_mm, result.weights.mu_d_mm,
                                         result.weights.sigma_d_mm, result.cost["d"], thresholds)

@@ -19,6 +19,7 @@ from cmcfit.cli.params import (
     seed_option,
     workers_option,
 )
+from cmcfit.cli.progress import progress
 from cmcfit.names import METHODS, SEARCHES, SIDES
 
 __all__ = ["fit"]
@@ -125,7 +126,8 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
                        block_s=block_s, workers=workers, side=side, marker_map=map_,
                        method=method, thresholds=thresholds, seed=seed, fe_reference=fe_reference,
                        aa_reference=aa_reference, constant_fe=constant_fe,
-                       constant_aa=constant_aa, **settings)
+                       constant_aa=constant_aa, on_progress=progress("bootstrap", "chunk"),
+                       **settings)
     to_stdout = is_stdout(output)
     for line in run.summary_lines():
         click.echo(line, err=to_stdout)

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from cmcfit.cli.params import figures_option, range_pair, seed_option, workers_option
+from cmcfit.cli.progress import progress
 
 __all__ = ["sensitivity"]
 
@@ -47,11 +48,9 @@ def sensitivity(manifest, draws, output, sigma_ps, mu_d, sigma_d, start, seed, w
         raise click.BadParameter(str(exc)) from None
     m = read_manifest(manifest)
 
-    def on_done(n_done: int, n_total: int) -> None:
-        click.echo(f"[{n_done}/{n_total}] refits", err=True)
-
     result = run_sensitivity(m, output, draws=draws, ranges=ranges, seed=seed, start=start,
-                             workers=workers, scheduler=scheduler, on_done=on_done)
+                             workers=workers, scheduler=scheduler,
+                             on_done=progress("sensitivity", "chunk"))
     files = write_outputs(result, ranges, seed, start, figures=figures)
     click.echo(summary_markdown(result, ranges, seed, start), nl=False)
     click.echo(f"{result.refitted} refitted, {result.skipped} already done, "

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from cmcfit.cli.params import figures_option, seed_option, workers_option
+from cmcfit.cli.progress import progress
 
 __all__ = ["validate"]
 
@@ -32,7 +33,7 @@ def validate(quick, hands, samples, output, seed, workers, figures) -> None:
                                  param_hint="'-o' / '--output'")
     result = run_validation(hands=hands or (3 if quick else 12),
                             n_samples=samples or (1500 if quick else 4500), seed=seed,
-                            workers=workers)
+                            workers=workers, on_done=progress("validate", "hand"))
     files = write_validation(result, output, figures=figures)
     click.echo(markdown_table(result.summary), nl=False)
     click.echo(f"  {len(result.rows)} fits in {result.wall_s:.1f} s (CPU {result.cpu_s:.1f} s)")
