@@ -1,4 +1,4 @@
-"""The verdict (cmcfit.fitting.quality): every reason code on constructed inputs, and where it
+"""The verdict (cmcfit.fitting.verdict): every reason code on constructed inputs, and where it
 arises on phantom and real data (the Heidelberg trials in tests/data/heidelberg/)."""
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from cmcfit import api, simulate
 from cmcfit.fitting.costs import Admissible, Feasibility
 from cmcfit.fitting.fit import fit_hand
 from cmcfit.fitting.motion import relative_motion
-from cmcfit.fitting.quality import (
+from cmcfit.fitting.search import LiteralMinimum
+from cmcfit.fitting.verdict import (
     CODES,
     Quality,
     QualityThresholds,
@@ -24,7 +25,18 @@ from cmcfit.fitting.quality import (
     assess_fit,
     repetition_difference_mm,
 )
-from cmcfit.fitting.search import LiteralMinimum
+
+_assess = assess
+
+
+def assess(reps, **kw):
+    """:func:`~cmcfit.fitting.verdict.assess` without the ``single_repetition`` reason of a
+    one-repetition fit (tested in test_labtrial.py), so that each code is seen alone here."""
+    q = _assess(reps, **kw)
+    if len(reps) != 1:
+        return q
+    return Quality.of([r for r in q.reasons if r.code != "single_repetition"])
+
 
 D = np.deg2rad
 ZH = np.array([0.0, 0.0, 1.0])
@@ -159,6 +171,7 @@ def test_phantom_hand_is_ok():
     assert q.verdict == "ok", q.to_dict()
 
 
+@pytest.mark.slow
 def test_phantom_trials_of_two_different_hands_disagree():
     """One repetition of a right hand and one of a left hand, both read as right hands."""
     rng = np.random.default_rng(31)
@@ -174,6 +187,7 @@ def test_phantom_trials_of_two_different_hands_disagree():
     assert not {"repetitions_disagree", "cv_mismatch"} & set(q.codes)
 
 
+@pytest.mark.slow
 def test_phantom_identical_and_near_identical_repetitions():
     m = _phantom_motions(41, reps=1)[0]
     q = assess_fit(fit_hand([m, m], seed=1), [m, m])
@@ -205,6 +219,7 @@ def test_phantom_with_few_samples():
     assert "few_samples" in q.codes
 
 
+@pytest.mark.slow
 def test_phantom_degenerate_literal_minimum_is_reported():
     from test_admissible import _hard_phantom
 
@@ -253,12 +268,19 @@ def test_real_trials_are_admissible_or_say_so(names):
         assert q.verdict == "unreliable"
 
 
-def test_real_abduction_trial_sits_on_the_boundary():
-    """The issue's case: an isolated abduction trial whose admissible minimum has FE range 180°."""
-    res, q = _real_fit((TRIALS[1],))
-    f = res.repetitions[0].feasibility
-    assert np.rad2deg(f.fe_arc) == pytest.approx(180.0, abs=0.05)
-    assert "on_boundary" in q.codes and q.verdict == "unreliable"
+def test_real_abduction_trial_is_refused():
+    """An isolated abduction trial whose admissible minimum sat on the boundary (FE range 180°)
+    while the thumb frame was flipped over samples 525–794: that run is dropped, and a trial
+    that loses more than a tenth of its samples so is unreliable (on_boundary itself is tested
+    on constructed inputs above)."""
+    res = api.fit_hand([heidelberg_trial(TRIALS[1])], marker_map="preset:qualisys-heidelberg")
+    q = res.quality
+    assert "many_frame_jumps" in q.codes and q.verdict == "unreliable"
+    assert "frame_convention" not in q.codes
+    # the inline map does not say that H3 = MP3 sits ulnar: the frame check names it
+    _, q = _real_fit((TRIALS[1],))
+    assert "frame_convention" in q.codes
+    assert res.repetitions[0].conditioning["segments"]["jumps"]["n_dropped"] == 270
     assert res.rom_deg.fe <= 180.0 + 1e-6
 
 

@@ -124,6 +124,7 @@ for arg in sys.argv[1:]:
 """
 
 
+@pytest.mark.slow
 def test_cli_one_line_exit_2(tmp_path):
     """Every case through ``cmcfit fit`` and ``cmcfit markers --json`` (one interpreter runs
     all the commands, each through the console-script entry point ``cmcfit.cli.main``)."""
@@ -233,4 +234,5 @@ def test_markers_text_with_repeated_labels_and_presets(tmp_path):
                                    side="left")
     write_trial(tmp_path / "left.trc", trial)
     r = _run("markers", tmp_path / "left.trc")
-    assert r.stdout.splitlines()[-1].startswith("proposed map: --map preset:vicon-left  (left hand")
+    assert r.stdout.splitlines()[-2].startswith("proposed map: --map preset:vicon-left  (left hand")
+    assert r.stdout.splitlines()[-1].startswith("  frame: hand TCS (left hand) x LMC3B→LMC3H")
