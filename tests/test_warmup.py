@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 import cmcfit
-from cmcfit.fitting import warmup
+from cmcfit.fitting import kernel_cache as warmup
 
 
 def test_the_cache_directory_is_keyed_by_version_and_source(monkeypatch, tmp_path):
@@ -35,10 +35,9 @@ def test_a_cold_cache_says_so_once_and_warms_up(monkeypatch, caplog):
     calls = []
     monkeypatch.setattr(warmup, "_checked", False)
     monkeypatch.setattr(warmup, "is_warm", lambda: False)
-    monkeypatch.setattr(warmup, "warmup", lambda: calls.append(1))
-    with caplog.at_level(logging.WARNING, logger="cmcfit.fitting.warmup"):
-        warmup.ensure_compiled()
-        warmup.ensure_compiled()
+    with caplog.at_level(logging.WARNING, logger="cmcfit.fitting.kernel_cache"):
+        warmup.ensure_compiled(lambda: calls.append(1))
+        warmup.ensure_compiled(lambda: calls.append(1))
     lines = [r for r in caplog.records if "compiling the kernels" in r.getMessage()]
     assert len(lines) == 1 and calls == [1]
     assert "first run only, about" in lines[0].getMessage()
@@ -48,9 +47,8 @@ def test_a_cold_cache_says_so_once_and_warms_up(monkeypatch, caplog):
 def test_a_warm_cache_says_nothing(monkeypatch, caplog):
     monkeypatch.setattr(warmup, "_checked", False)
     monkeypatch.setattr(warmup, "is_warm", lambda: True)
-    monkeypatch.setattr(warmup, "warmup", lambda: pytest.fail("warmed up on a warm cache"))
     with caplog.at_level(logging.DEBUG):
-        warmup.ensure_compiled()
+        warmup.ensure_compiled(lambda: pytest.fail("warmed up on a warm cache"))
     assert not caplog.records
 
 

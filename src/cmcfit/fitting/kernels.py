@@ -26,7 +26,8 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from cmcfit.fitting.warmup import ensure_compiled, install_cache_locator
+from cmcfit.fitting import kernel_cache
+from cmcfit.fitting.kernel_cache import install_cache_locator
 from cmcfit.names import BAD_COST, COMPILED_OBJECTIVES, INFEASIBLE
 
 # before the first @njit: the kernels cache in cmcfit's versioned cache directory
@@ -1450,3 +1451,65 @@ class RobustTiltKernel:
 
     def __call__(self, tilt: np.ndarray) -> float:
         return float(self.batch(tilt)[0])
+
+
+def _tiny_motion():
+    from cmcfit.fitting.motion import RelativeMotion
+
+    k = np.arange(60.0)
+    a = 0.02 * k
+    c, s = np.cos(a), np.sin(a)
+    R = np.zeros((60, 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
+    p = np.stack([np.stack([c, s, 0 * k], -1) * (10.0 + i) for i in range(3)], axis=1)
+    return RelativeMotion.from_arrays(R, p + np.array([1.0, 2.0, 3.0]))
+
+
+def compile_all() -> dict[str, float]:
+    """Call every entry point with every specialization the library uses (compiling them, or
+    loading them from the cache); seconds per entry point."""
+    import time
+
+    from cmcfit.fitting.costs import Admissible, Weights
+
+    m = _tiny_motion()
+    sub = m.subsample(30)
+    w = Weights()
+    eye = np.eye(3)
+    tilts = np.array([[0.1, 0.2, 0.3, 0.4], [0.0, 0.0, 0.0, 0.0]])
+    axes = np.array([[0.1, 0.2, 0.97, 0.3, -0.1, 0.9]])
+    calls = {
+        "batch_tilt_costs": lambda: [
+            TiltObjective(mm, eye, eye, w, method, adm, literal=lit).batch(tilts)
+            for mm in (m, sub) for method in METHOD_CODES
+            for adm in (None, Admissible()) for lit in (False, True)],
+        "batch_costs": lambda: [costs_of(m, axes, w, method, arc=arc)
+                                for method in METHOD_CODES for arc in (False, True)],
+        "single_cost": lambda: [cost_terms(m, axes[0, :3], axes[0, 3:], w,
+                                                   two_dof=t, arc=a)
+                                for t in (False, True) for a in (False, True)],
+        "batch_robust_tilt_costs": lambda: [
+            RobustTiltKernel(mm, eye, eye, w, adm).batch(tilts)
+            for mm in (m, sub) for adm in (None, Admissible())],
+        "single_robust_cost": lambda: robust_cost_terms(m, axes[0, :3], axes[0, 3:], w),
+    }
+    entries = {}
+    for name, call in calls.items():
+        t = time.perf_counter()
+        call()
+        entries[name] = time.perf_counter() - t
+    return entries
+
+
+def ensure_compiled() -> None:
+    """The first kernel call of a process compiles everything when the cache is cold, with
+    notice (:func:`cmcfit.fitting.kernel_cache.ensure_compiled`)."""
+    kernel_cache.ensure_compiled(_warm_up)
+
+
+def _warm_up() -> None:
+    import time
+
+    t0 = time.perf_counter()
+    entries = compile_all()
+    kernel_cache.mark_warm(time.perf_counter() - t0, entries)

@@ -1,0 +1,183 @@
+"""Where the compiled kernels are cached, and whether that cache is warm for this machine.
+
+The kernels of :mod:`cmcfit.fitting.kernels` are compiled by numba on first use and cached on
+disk. cmcfit puts that cache in a per-user directory keyed by the cmcfit version, the numba and
+Python versions and a hash of the kernel source (:func:`kernel_cache_dir`), not beside the source
+file: a new checkout or a reinstall of the same version finds the kernels already compiled, and
+two versions never overwrite each other's cache.
+
+:func:`cmcfit.fitting.warmup.warmup` compiles every specialization the library calls (what
+``cmcfit warmup`` and the set-up command run) and leaves a marker for this machine's CPU in the
+cache directory (:func:`mark_warm`). The first kernel call of a process checks the marker
+(:func:`ensure_compiled`): when the cache is cold it logs one line, ``compiling the kernels (first
+run only, about N s)``, and compiles everything, so that a command never compiles silently and
+never compiles twice. This module imports no kernel (the kernels import it).
+
+Where the cache lives:
+
+- ``CMCFIT_CACHE_DIR`` if set, else the user cache directory (``$XDG_CACHE_HOME`` or
+  ``~/.cache`` on Linux, ``~/Library/Caches`` on macOS, ``%LOCALAPPDATA%`` on Windows), then
+  ``cmcfit/<version>/numba-<numba version>-py<major><minor>-<source hash>``;
+- when ``NUMBA_CACHE_DIR`` is set, numba's own rule (that directory) wins;
+- when the directory cannot be written, numba's default (``__pycache__`` beside the source) and
+  no marker: the kernels then compile lazily as numba does.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+__all__ = [
+    "COMPILE_ESTIMATE_S",
+    "ensure_compiled",
+    "install_cache_locator",
+    "is_warm",
+    "kernel_cache_dir",
+    "mark_warm",
+]
+
+log = logging.getLogger(__name__)
+
+#: Seconds :func:`warmup` takes on a cold cache (2-core machine, measured with
+#: ``cmcfit warmup``); the figure the first-run line quotes.
+COMPILE_ESTIMATE_S = 25
+
+_HERE = Path(__file__).resolve().parent
+_KERNELS = _HERE / "kernels.py"
+#: Files whose content decides what the kernels compile to (the kernels read constants of names).
+_SOURCES = (_KERNELS, _HERE.parent / "names.py")
+
+
+def _source_key() -> str:
+    h = hashlib.sha256()
+    for path in _SOURCES:
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _user_cache_root() -> Path:
+    env = os.environ.get("CMCFIT_CACHE_DIR")
+    if env:
+        return Path(env)
+    home = Path.home()
+    if sys.platform == "win32":
+        base = Path(os.environ.get("LOCALAPPDATA") or home / "AppData" / "Local")
+    elif sys.platform == "darwin":
+        base = home / "Library" / "Caches"
+    else:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or home / ".cache")
+    return base / "cmcfit"
+
+
+def kernel_cache_dir() -> Path:
+    """The directory the compiled kernels (and the warm marker) live in.
+
+    ``NUMBA_CACHE_DIR`` when set (numba then places the kernels there itself), else
+    ``<user cache>/cmcfit/<version>/numba-<numba>-py<major><minor>-<hash of the kernel source>``
+    (see the module docstring).
+    """
+    import numba
+
+    from cmcfit import __version__
+
+    leaf = (f"numba-{numba.__version__}-py{sys.version_info[0]}{sys.version_info[1]}-"
+            f"{_source_key()}")
+    numba_dir = os.environ.get("NUMBA_CACHE_DIR")
+    if numba_dir:
+        return Path(numba_dir) / f"cmcfit-{__version__}-{leaf}"
+    return _user_cache_root() / __version__ / leaf
+
+
+def install_cache_locator() -> None:
+    """Make numba cache the functions of :mod:`cmcfit.fitting.kernels` in
+    :func:`kernel_cache_dir` (called by that module before it defines its kernels).
+
+    The locator answers only for the kernels' source file and only when ``NUMBA_CACHE_DIR`` is
+    unset and the directory can be written; otherwise numba's own locators decide.
+    """
+    from numba.core import caching
+
+    if any(getattr(c, "_cmcfit", False) for c in caching.CacheImpl._locator_classes):
+        return
+    cache_dir = str(kernel_cache_dir())
+    kernels_file = os.path.normcase(str(_KERNELS))
+
+    class _KernelCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):
+        _cmcfit = True
+
+        def __init__(self, py_func, py_file):
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            self._cache_path = cache_dir
+
+        def get_cache_path(self):
+            return self._cache_path
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            from numba.core import config
+
+            if config.CACHE_DIR or os.path.normcase(os.path.abspath(py_file)) != kernels_file:
+                return None
+            return super().from_function(py_func, py_file)
+
+    caching.CacheImpl._locator_classes.insert(0, _KernelCacheLocator)
+
+
+def _marker() -> Path:
+    """The warm marker of this machine's CPU (numba keys its cache entries by the same tuple)."""
+    from numba.core.registry import cpu_target
+
+    magic = repr(cpu_target.target_context.codegen().magic_tuple())
+    return kernel_cache_dir() / f"warm-{hashlib.sha256(magic.encode()).hexdigest()[:12]}.json"
+
+
+def is_warm() -> bool:
+    """Whether :func:`warmup` has compiled the kernels into the current cache for this CPU."""
+    return _marker().is_file()
+
+
+def mark_warm(seconds: float, entries: dict[str, float]) -> None:
+    """Leave the warm marker of this CPU (what :func:`is_warm` looks for); a read-only cache
+    directory is not an error (numba then compiles lazily, as it does anyway)."""
+    try:
+        marker = _marker()
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.write_text(json.dumps({"seconds": seconds, "entries": entries}, indent=1) + "\n",
+                          encoding="utf-8")
+    except OSError as exc:
+        log.debug("could not write the warm marker: %s", exc)
+
+
+_checked = False
+
+
+def ensure_compiled(compile_all: Callable[[], object]) -> None:
+    """On the first kernel call of a process: when the cache is cold, log one line and run
+    ``compile_all`` (every specialization), then mark the cache warm; otherwise nothing."""
+    global _checked
+    if _checked:
+        return
+    _checked = True
+    try:
+        cold = not is_warm() and os.access(_writable_parent(kernel_cache_dir()), os.W_OK)
+    except OSError:
+        return
+    if cold:
+        log.warning("compiling the kernels (first run only, about %d s)", COMPILE_ESTIMATE_S,
+                    extra={"cmcfit_now": True})
+        compile_all()
+
+
+def _writable_parent(path: Path) -> Path:
+    """The nearest existing ancestor of ``path`` (whether it can be written says whether the
+    cache can be made)."""
+    while not path.exists() and path.parent != path:
+        path = path.parent
+    return path
