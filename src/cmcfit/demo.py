@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from cmcfit.options import PhantomOptions
 from cmcfit.summary import count, study_verdict_lines, truth_lines
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -50,7 +51,7 @@ def run_demo(
     outdir: str | os.PathLike,
     *,
     hands: int = 12,
-    samples: int = 4500,
+    samples: int = PhantomOptions.n_samples,
     seed: int = 0,
     workers: int | None = None,
     figures: bool = True,

@@ -11,19 +11,27 @@ a default (``cmcfit fit --help``) loads no numerical library.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from cmcfit.names import SEARCHES, SearchKind
 
 __all__ = [
+    "ADMISSIBLE_FIELDS",
     "GLOBAL_GRID",
     "GLOBAL_POLISH",
     "GLOBAL_SUBSAMPLE",
+    "MIN_SAMPLES",
+    "QUICK_VALIDATION",
+    "WEIGHT_FIELDS",
     "Admissible",
+    "BootstrapOptions",
     "ConditioningOptions",
     "PhantomOptions",
+    "Ranges",
     "SearchOptions",
+    "SensitivityOptions",
+    "ValidationOptions",
     "Weights",
 ]
 
@@ -54,8 +62,17 @@ class Weights:
         if not math.isfinite(self.mu_d_mm):
             raise ValueError(f"Expected a finite `mu_d_mm`, got {self.mu_d_mm}")
 
+    @property
+    def sigma_ps_rad(self) -> float:
+        """σ2 in radians, as the cost uses it (the one conversion of the weights)."""
+        return math.radians(self.sigma_ps_deg)
+
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+#: The weights' names (σ2 deg, µd mm, σd mm), in the order of :class:`Weights`' fields.
+WEIGHT_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(Weights))
 
 
 @dataclass(frozen=True)
@@ -88,13 +105,38 @@ class Admissible:
         if not (math.isfinite(m) and 0 <= m < 90):
             raise ValueError(f"Expected `singularity_margin_deg` in [0, 90), got {m}")
 
+    def excesses(self, fe_arc: float, aa_arc: float, theta2_min: float,
+                 theta2_max: float) -> dict[str, float]:
+        """How far a candidate's facts lie beyond each bound (radians; > 0 outside): the one
+        test of the set in Python (the compiled search has its own, in the kernels).
+
+        Parameters
+        ----------
+        fe_arc, aa_arc : float
+            Ranges of θ1 and θ3, radians.
+        theta2_min, theta2_max : float
+            Extremes of θ2, radians, in [0, π].
+
+        Returns
+        -------
+        dict
+            ``fe_range``, ``aa_range``, ``theta2_low``, ``theta2_high`` → excess, radians.
+        """
+        lim = math.radians(self.max_range_deg)
+        margin = math.radians(self.singularity_margin_deg)
+        return {"fe_range": fe_arc - lim, "aa_range": aa_arc - lim,
+                "theta2_low": margin - theta2_min, "theta2_high": theta2_max - (math.pi - margin)}
+
     def to_dict(self) -> dict:
         return asdict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> Admissible:
-        return cls(**{k: data[k] for k in ("enabled", "max_range_deg", "singularity_margin_deg")
-                      if k in data})
+        return cls(**{k: data[k] for k in ADMISSIBLE_FIELDS if k in data})
+
+
+#: The admissible set's settings, in the order of :class:`Admissible`'s fields.
+ADMISSIBLE_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(Admissible))
 
 
 #: Defaults of the global search (measured in benchmarks/bench_search.py).
@@ -210,6 +252,10 @@ _TOLERANCES: dict[str, tuple[float, float, int]] = {"paper": (1e-4, 1e-4, 200 * 
                                                      "global": (1e-6, 1e-9, 2000)}
 
 
+#: Usable samples per repetition under which a fit gets a warning (conditioning and verdict).
+MIN_SAMPLES = 500
+
+
 @dataclass(frozen=True)
 class ConditioningOptions:
     """How a repetition is conditioned before a fit.
@@ -240,7 +286,7 @@ class ConditioningOptions:
     static_speed_mm_s: float = 20.0
     static_min_s: float = 0.5
     min_rom_deg: float = 10.0
-    min_samples: int = 500
+    min_samples: int = MIN_SAMPLES
     min_spread_deg: float = 1.0
 
     def __post_init__(self) -> None:
@@ -319,3 +365,90 @@ class PhantomOptions:
         base: dict[str, object] = {"noise_mm": 0.0, "sta_mm": 0.0, "gap_fraction": 0.0}
         base.update(kw)
         return cls(**base)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class BootstrapOptions:
+    """How the moving-block bootstrap of a fit resamples (docs/method.md).
+
+    Parameters
+    ----------
+    block_s : float
+        Block length, s (> 0); each repetition's block is ``round(block_s · rate_hz)`` samples.
+    """
+
+    block_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.block_s) and self.block_s > 0):
+            raise ValueError(f"Expected `block_s` > 0, got {self.block_s}")
+
+
+@dataclass(frozen=True)
+class Ranges:
+    """Ranges the weights are drawn from by the sensitivity (uniform over each, Latin
+    hypercube); one field per weight of :class:`Weights`.
+
+    Parameters
+    ----------
+    sigma_ps_deg, mu_d_mm, sigma_d_mm : tuple of float
+        (low, high) of σ2 (degrees, > 0), µd (mm) and σd (mm, > 0); low < high.
+    """
+
+    sigma_ps_deg: tuple[float, float] = (2.0, 10.0)
+    mu_d_mm: tuple[float, float] = (2.0, 8.0)
+    sigma_d_mm: tuple[float, float] = (2.0, 10.0)
+
+    def __post_init__(self) -> None:
+        for name in WEIGHT_FIELDS:
+            lo, hi = (float(v) for v in getattr(self, name))
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ValueError(f"Expected `{name}` as (low, high) with low < high, got "
+                                 f"{getattr(self, name)}")
+            if name != "mu_d_mm" and lo <= 0:
+                raise ValueError(f"Expected `{name}` > 0, got low {lo}")
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {k: [float(v) for v in getattr(self, k)] for k in WEIGHT_FIELDS}
+
+
+@dataclass(frozen=True)
+class SensitivityOptions:
+    """How many draws of the weights the sensitivity refits, and from where.
+
+    Parameters
+    ----------
+    draws : int
+        Latin hypercube draws of the weights (>= 2).
+    start : {"warm", "cold"}
+        Refit from the nominal fit's optima, or by the whole search.
+    """
+
+    draws: int = 500
+    start: str = "warm"
+
+    def __post_init__(self) -> None:
+        if self.draws < 2:
+            raise ValueError(f"Expected `draws` >= 2, got {self.draws}")
+        if self.start not in ("warm", "cold"):
+            raise ValueError(f"Expected `start` 'warm' or 'cold', got {self.start!r}")
+
+
+@dataclass(frozen=True)
+class ValidationOptions:
+    """The phantom cohorts of ``cmcfit validate``.
+
+    Parameters
+    ----------
+    hands : int
+        Hands per artifact level.
+    n_samples : int
+        Samples per repetition (default: :class:`PhantomOptions`' ``n_samples``).
+    """
+
+    hands: int = 12
+    n_samples: int = PhantomOptions.n_samples
+
+
+#: ``cmcfit validate --quick``: a small cohort (under 2 minutes).
+QUICK_VALIDATION = ValidationOptions(hands=3, n_samples=1500)

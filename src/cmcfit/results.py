@@ -23,6 +23,7 @@ from cmcfit.options import (
     GLOBAL_GRID,
     GLOBAL_POLISH,
     GLOBAL_SUBSAMPLE,
+    MIN_SAMPLES,
     Admissible,
     SearchOptions,
     Weights,
@@ -109,14 +110,7 @@ class Feasibility:
 
     def violations(self, adm: Admissible) -> dict[str, float]:
         """The constraints this candidate violates and by how much (radians); empty if none."""
-        lim = np.deg2rad(adm.max_range_deg)
-        margin = np.deg2rad(adm.singularity_margin_deg)
-        out = {
-            "fe_range": self.fe_arc - lim,
-            "aa_range": self.aa_arc - lim,
-            "theta2_low": margin - self.theta2_min,
-            "theta2_high": self.theta2_max - (np.pi - margin),
-        }
+        out = adm.excesses(self.fe_arc, self.aa_arc, self.theta2_min, self.theta2_max)
         return {k: float(v) for k, v in out.items() if v > 0}
 
     def admissible(self, adm: Admissible) -> bool:
@@ -361,7 +355,7 @@ class QualityThresholds:
     aa_disagree_deg: float = 35.0
     cv_ratio: float = 1.5
     identical_mm: float = 1.0
-    min_samples: int = 500
+    min_samples: int = MIN_SAMPLES
     max_rms_mm: float = 6.0
     literal_rel: float = 1e-6
 

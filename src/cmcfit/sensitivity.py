@@ -41,6 +41,7 @@ import numpy as np
 
 from cmcfit.errors import CmcfitError, InputError
 from cmcfit.executors import cpu_time_s
+from cmcfit.options import WEIGHT_FIELDS, Ranges, SensitivityOptions
 
 __all__ = [
     "OUTPUTS",
@@ -58,43 +59,18 @@ log = logging.getLogger(__name__)
 
 #: Draws per executor task (fixed, so the chunks do not depend on the worker count).
 CHUNK = 20
-#: The weights drawn, in the order of the hypercube's columns.
-WEIGHTS = ("sigma_ps_deg", "mu_d_mm", "sigma_d_mm")
+#: The weights drawn, in the order of the hypercube's columns (:class:`Weights`' fields).
+WEIGHTS = WEIGHT_FIELDS
 #: The outputs correlated with the weights (columns of ``sensitivity.csv``).
 OUTPUTS = ("fe_from_nominal_deg", "aa_from_nominal_deg", "d_mm", "skew_deg", "rom_fe_deg",
            "rom_aa_deg", "rom_ps_deg", "cost_total")
+#: The default ranges of the weights.
+RANGES = Ranges()
 #: The anatomical orderings a refit may break (name → description).
 BREAKS = {"aa_gt_fe": "AA RoM > FE RoM", "ps_gt_aa": "PS RoM > AA RoM", "d_negative": "d < 0"}
 
 
-@dataclass(frozen=True)
-class Ranges:
-    """Ranges the weights are drawn from (uniform over each, Latin hypercube).
-
-    Parameters
-    ----------
-    sigma_ps_deg, mu_d_mm, sigma_d_mm : tuple of float
-        (low, high) of σ2 (degrees, > 0), µd (mm) and σd (mm, > 0); low < high.
-    """
-
-    sigma_ps_deg: tuple[float, float] = (2.0, 10.0)
-    mu_d_mm: tuple[float, float] = (2.0, 8.0)
-    sigma_d_mm: tuple[float, float] = (2.0, 10.0)
-
-    def __post_init__(self) -> None:
-        for name in WEIGHTS:
-            lo, hi = (float(v) for v in getattr(self, name))
-            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-                raise ValueError(f"Expected `{name}` as (low, high) with low < high, got "
-                                 f"{getattr(self, name)}")
-            if name != "mu_d_mm" and lo <= 0:
-                raise ValueError(f"Expected `{name}` > 0, got low {lo}")
-
-    def to_dict(self) -> dict[str, list[float]]:
-        return {k: [float(v) for v in getattr(self, k)] for k in WEIGHTS}
-
-
-def draw_weights(n: int, ranges: Ranges = Ranges(), seed: int = 0) -> np.ndarray:
+def draw_weights(n: int, ranges: Ranges = RANGES, seed: int = 0) -> np.ndarray:
     """Latin hypercube draws of the weights.
 
     Parameters
@@ -221,7 +197,7 @@ def _run_job(job: _Job) -> list[tuple[int, dict | None, str | None]]:
         return [(i, None, str(exc)) for i, _ in job.draws]
     out: list[tuple[int, dict | None, str | None]] = []
     for i, w in job.draws:
-        weights = Weights(sigma_ps_deg=w[0], mu_d_mm=w[1], sigma_d_mm=w[2])
+        weights = Weights(**dict(zip(WEIGHTS, w)))
         try:
             out.append((i, _refit(job, motions, reference, opts, weights), None))
         except CmcfitError as exc:
@@ -279,10 +255,10 @@ def run_sensitivity(
     manifest: Any,
     outdir: str | os.PathLike,
     *,
-    draws: int = 500,
-    ranges: Ranges = Ranges(),
+    draws: int = SensitivityOptions.draws,
+    ranges: Ranges = RANGES,
     seed: int = 0,
-    start: str = "warm",
+    start: str = SensitivityOptions.start,
     workers: int | None = None,
     scheduler: str | None = None,
     on_done: Callable[[int, int], None] | None = None,
@@ -324,10 +300,7 @@ def run_sensitivity(
     from cmcfit.io.results import write_json
     from cmcfit.study import check_trials, open_executor, study_lock, tasks_of
 
-    if draws < 2:
-        raise ValueError(f"Expected `draws` >= 2, got {draws}")
-    if start not in ("warm", "cold"):
-        raise ValueError(f"Expected `start` 'warm' or 'cold', got {start!r}")
+    SensitivityOptions(draws=draws, start=start)  # checked
     t0, c0 = time.perf_counter(), cpu_time_s()
     out = Path(outdir)
     check_trials(manifest)
@@ -431,8 +404,7 @@ def _collect(out: Path, tasks: list, weights: np.ndarray, start: str) -> list[di
             if data is None:
                 continue
             rows.append({"subject": t.subject, "side": t.side, "draw": i,
-                         "sigma_ps_deg": float(w[0]), "mu_d_mm": float(w[1]),
-                         "sigma_d_mm": float(w[2]), **data["row"]})
+                         **{k: float(v) for k, v in zip(WEIGHTS, w)}, **data["row"]})
     return rows
 
 

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any, Literal, cast
 import numpy as np
 
 from cmcfit.executors import map_jobs
+from cmcfit.options import BootstrapOptions
 from cmcfit.results import LEVEL, AxisCone, Uncertainty
 from cmcfit.stats import line_angle_deg
 
@@ -206,7 +207,7 @@ def bootstrap(
     *,
     n: int = 200,
     block_samples: Sequence[int],
-    block_s: float = 1.0,
+    block_s: float = BootstrapOptions.block_s,
     seed: int = 0,
     start: Start = "warm",
     executor: cf.Executor | None = None,
@@ -309,7 +310,7 @@ def bootstrap_trials(
     marker_map: Any = None,
     conditioning: Any = None,
     n: int = 200,
-    block_s: float = 1.0,
+    block_s: float = BootstrapOptions.block_s,
     seed: int = 0,
     workers: int | None = None,
     executor: cf.Executor | None = None,
@@ -327,8 +328,7 @@ def bootstrap_trials(
     """
     from cmcfit.api import prepare
 
-    if not block_s > 0:
-        raise ValueError(f"Expected `block_s` > 0, got {block_s}")
+    BootstrapOptions(block_s=block_s)  # checked
     prepared = [prepare(t, marker_map=marker_map, side=cast("Side", result.model.side),
                         conditioning=conditioning) for t in trials]
     motions = [p.motion for p in prepared]

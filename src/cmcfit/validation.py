@@ -28,6 +28,7 @@ import numpy as np
 
 from cmcfit.executors import cpu_time_s, map_jobs
 from cmcfit.names import PAPER_METHODS as METHODS
+from cmcfit.options import ValidationOptions
 from cmcfit.simulate import PhantomOptions
 
 __all__ = ["COLUMNS", "LEVELS", "Level", "ValidationResult", "hand_errors", "run_validation",
@@ -163,7 +164,8 @@ def summary_rows(rows: Sequence[dict]) -> list[dict]:
     return out
 
 
-def run_validation(*, hands: int = 12, n_samples: int = 4500, seed: int = 0,
+def run_validation(*, hands: int = ValidationOptions.hands,
+                   n_samples: int = ValidationOptions.n_samples, seed: int = 0,
                    levels: Sequence[Level] = LEVELS, methods: Sequence[str] = METHODS,
                    workers: int | None = None,
                    executor: cf.Executor | None = None) -> ValidationResult:

@@ -22,7 +22,7 @@ from cmcfit.io import MarkerMap, Trial, resolve_map
 from cmcfit.io.results import json_bytes
 from cmcfit.model import FitResult
 from cmcfit.names import Method, Side
-from cmcfit.options import ConditioningOptions, SearchOptions, Weights
+from cmcfit.options import BootstrapOptions, ConditioningOptions, SearchOptions, Weights
 from cmcfit.outputs import Output, check_outputs, map_inputs, report_outputs, write_output
 from cmcfit.presets import COONEY, AxisReference
 from cmcfit.results import QualityThresholds
@@ -68,7 +68,7 @@ def fit_to_files(
     report_figures: bool = True,
     strict: bool = False,
     bootstrap: int | None = None,
-    block_s: float = 1.0,
+    block_s: float = BootstrapOptions.block_s,
     workers: int | None = None,
     side: Side | None = None,
     marker_map: MarkerMap | str | os.PathLike | None = None,

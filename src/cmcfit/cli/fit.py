@@ -93,8 +93,8 @@ __all__ = ["fit"]
 @click.option("--bootstrap", "bootstrap_n", type=click.IntRange(min=2), default=None,
               metavar="N", help="Moving-block bootstrap of the fit with N replicates (200 is "
                                 "a sensible value): axis cones, intervals, other-basin share.")
-@click.option("--block-s", type=click.FloatRange(min=0, min_open=True), default=1.0,
-              show_default=True, help="With --bootstrap: block length, s.")
+@field_option("--block-s", type=click.FloatRange(min=0, min_open=True),
+              field=("BootstrapOptions", "block_s"), help="With --bootstrap: block length, s.")
 @workers_option
 def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, restarts, seed,
         sigma_ps_deg, mu_d_mm, sigma_d_mm, fe_reference, aa_reference, clip_static,

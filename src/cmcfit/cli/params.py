@@ -122,6 +122,9 @@ OPTION_CLASSES = {
     "PhantomOptions": "cmcfit.options",
     "SearchOptions": "cmcfit.options",
     "Admissible": "cmcfit.options",
+    "BootstrapOptions": "cmcfit.options",
+    "Ranges": "cmcfit.options",
+    "SensitivityOptions": "cmcfit.options",
 }
 
 
@@ -208,6 +211,11 @@ def echo_report(files) -> None:
         click.echo(f"  {len(files.figures)} figures (PNG and SVG) in "
                    f"{files.page.parent / 'figures'}")
     click.echo(f"  {mb(files.total_bytes)} in all, in {files.elapsed_s:.1f} s")
+
+
+def shown_pair(pair) -> str:
+    """A (low, high) default as ``LO,HI`` (the form :func:`range_pair` reads)."""
+    return ",".join(f"{v:g}" for v in pair)
 
 
 def range_pair(ctx, param, value):

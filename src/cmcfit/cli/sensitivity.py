@@ -7,27 +7,34 @@ from pathlib import Path
 
 import click
 
-from cmcfit.cli.params import figures_option, range_pair, seed_option, workers_option
+from cmcfit.cli.params import (
+    field_option,
+    figures_option,
+    range_pair,
+    seed_option,
+    shown_pair,
+    workers_option,
+)
 
 __all__ = ["sensitivity"]
 
 
 @click.command()
 @click.argument("manifest", type=click.Path(path_type=Path))
-@click.option("--draws", type=click.IntRange(min=2), default=500, show_default=True,
+@field_option("--draws", type=click.IntRange(min=2), field=("SensitivityOptions", "draws"),
               help="Latin hypercube draws of the weights.")
 @click.option("-o", "--output", type=click.Path(path_type=Path),
               default=Path("cmcfit-sensitivity"), show_default=True,
               help="Output folder: sensitivity.csv, correlations, breaks.csv, summary.md, "
                    "report/; nominal/ and draws/ (what a rerun resumes from).")
-@click.option("--sigma-ps-deg", "sigma_ps", default="2,10", show_default=True,
+@field_option("--sigma-ps-deg", "sigma_ps", field=("Ranges", "sigma_ps_deg"), shown=shown_pair,
               callback=range_pair, metavar="LO,HI", help="Range of sigma_2, degrees.")
-@click.option("--mu-d-mm", "mu_d", default="2,8", show_default=True, callback=range_pair,
-              metavar="LO,HI", help="Range of mu_d, mm.")
-@click.option("--sigma-d-mm", "sigma_d", default="2,10", show_default=True,
+@field_option("--mu-d-mm", "mu_d", field=("Ranges", "mu_d_mm"), shown=shown_pair,
+              callback=range_pair, metavar="LO,HI", help="Range of mu_d, mm.")
+@field_option("--sigma-d-mm", "sigma_d", field=("Ranges", "sigma_d_mm"), shown=shown_pair,
               callback=range_pair, metavar="LO,HI", help="Range of sigma_d, mm.")
-@click.option("--start", type=click.Choice(["warm", "cold"]), default="warm",
-              show_default=True,
+@field_option("--start", type=click.Choice(["warm", "cold"]),
+              field=("SensitivityOptions", "start"),
               help="Refit from the nominal fit's optima, or by the whole search.")
 @seed_option
 @workers_option

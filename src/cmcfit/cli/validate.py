@@ -7,17 +7,21 @@ from pathlib import Path
 import click
 
 from cmcfit.cli.params import figures_option, seed_option, workers_option
+from cmcfit.options import QUICK_VALIDATION, ValidationOptions
 
 __all__ = ["validate"]
 
 
 @click.command()
 @click.option("--quick", is_flag=True,
-              help="3 hands per level, 1500 samples per repetition (under 2 minutes).")
+              help=f"{QUICK_VALIDATION.hands} hands per level, {QUICK_VALIDATION.n_samples} "
+                   "samples per repetition (under 2 minutes).")
 @click.option("--hands", type=click.IntRange(min=1), default=None,
-              help="Hands per level (default 12, 3 with --quick).")
+              help=f"Hands per level (default {ValidationOptions.hands}, "
+                   f"{QUICK_VALIDATION.hands} with --quick).")
 @click.option("--samples", type=click.IntRange(min=200), default=None,
-              help="Samples per repetition (default 4500, 1500 with --quick).")
+              help=f"Samples per repetition (default {ValidationOptions.n_samples}, "
+                   f"{QUICK_VALIDATION.n_samples} with --quick).")
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=Path("cmcfit-validation"),
               show_default=True, help="Output folder: validation.md, the CSV tables, the figure.")
 @seed_option
@@ -30,9 +34,9 @@ def validate(quick, hands, samples, output, seed, workers, figures) -> None:
     if output.exists() and not output.is_dir():
         raise click.BadParameter(f"{output} exists and is not a folder",
                                  param_hint="'-o' / '--output'")
-    result = run_validation(hands=hands or (3 if quick else 12),
-                            n_samples=samples or (1500 if quick else 4500), seed=seed,
-                            workers=workers)
+    base = QUICK_VALIDATION if quick else ValidationOptions()
+    result = run_validation(hands=hands or base.hands, n_samples=samples or base.n_samples,
+                            seed=seed, workers=workers)
     files = write_validation(result, output, figures=figures)
     click.echo(markdown_table(result.summary), nl=False)
     click.echo(f"  {len(result.rows)} fits in {result.wall_s:.1f} s (CPU {result.cpu_s:.1f} s)")

@@ -159,7 +159,7 @@ class Evaluation:
 
 
 def _terms(theta: np.ndarray, loc: Locations, w: Weights, arc: bool = True) -> dict:
-    sigma2 = np.deg2rad(w.sigma_ps_deg)
+    sigma2 = w.sigma_ps_rad
     t2 = theta[:, 1]
     ps = float(np.mean((t2 - t2.mean()) ** 2) / (2 * sigma2**2))
     rng = arc_range if arc else angle_range
@@ -403,7 +403,7 @@ def robust_terms(
     zh = np.asarray(zh, dtype=float) / np.linalg.norm(zh)
     zt = np.asarray(zt, dtype=float) / np.linalg.norm(zt)
     theta, R_h, _ = joint_angles(motion.R, zh, zt)
-    sigma2 = np.deg2rad(w.sigma_ps_deg)
+    sigma2 = w.sigma_ps_rad
     t2 = theta[:, 1]
     ps = _spread(t2, o.scale) ** 2 / (2 * sigma2**2)
     r1 = trimmed_arc(theta[:, 0], o.trim)
@@ -424,11 +424,9 @@ def robust_violation(terms: dict, adm: Admissible) -> float:
     0 inside; the sum of the excesses, as for the plain cost)."""
     if not adm.enabled:
         return 0.0
-    lim = np.deg2rad(adm.max_range_deg)
-    margin = np.deg2rad(adm.singularity_margin_deg)
-    return float(max(terms["fe_arc"] - lim, 0.0) + max(terms["aa_arc"] - lim, 0.0)
-                 + max(margin - terms["theta2_min"], 0.0)
-                 + max(terms["theta2_max"] - (np.pi - margin), 0.0))
+    excess = adm.excesses(terms["fe_arc"], terms["aa_arc"], terms["theta2_min"],
+                          terms["theta2_max"])
+    return float(sum(max(v, 0.0) for v in excess.values()))
 
 
 def anatomy_robust_cost(

@@ -35,12 +35,12 @@ from cmcfit.errors import InputError
 from cmcfit.io._common import atomic_write_bytes, read_input_text
 from cmcfit.io.markermap import MarkerMap, resolve_map
 from cmcfit.names import SEARCHES, SIDES, STUDY_METHODS, Method, SearchKind, Side
+from cmcfit.options import ADMISSIBLE_FIELDS, WEIGHT_FIELDS
 
 __all__ = ["METHODS", "HandSpec", "Manifest", "read_manifest", "write_manifest"]
 
 #: Approaches a study can run, in the order the tables list them.
 METHODS: tuple[Method, ...] = STUDY_METHODS
-_WEIGHT_KEYS = ("sigma_ps_deg", "mu_d_mm", "sigma_d_mm")
 
 
 @dataclass(frozen=True)
@@ -129,8 +129,8 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
             f"defaults.methods must be a list of {', '.join(METHODS)}, got {list(methods)!r}")
     _expect(len(set(methods)) == len(methods), src, "defaults.methods repeats a method")
     weights = defaults.get("weights", {})
-    _expect(isinstance(weights, dict) and set(weights) <= set(_WEIGHT_KEYS), src,
-            f"defaults.weights may hold {', '.join(_WEIGHT_KEYS)}, got {weights!r}")
+    _expect(isinstance(weights, dict) and set(weights) <= set(WEIGHT_FIELDS), src,
+            f"defaults.weights may hold {', '.join(WEIGHT_FIELDS)}, got {weights!r}")
     for k, v in weights.items():
         _expect(isinstance(v, (int, float)) and not isinstance(v, bool), src,
                 f"defaults.weights.{k} must be a number, got {v!r}")
@@ -145,7 +145,7 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
     try:
         from cmcfit.fitting.costs import Admissible
 
-        unknown = set(admissible) - {"enabled", "max_range_deg", "singularity_margin_deg"}
+        unknown = set(admissible) - set(ADMISSIBLE_FIELDS)
         _expect(not unknown, src, f"unknown key(s) in defaults.admissible: "
                                   f"{', '.join(sorted(unknown))}")
         Admissible(**admissible)
