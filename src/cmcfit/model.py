@@ -26,6 +26,7 @@ from cmcfit.results import (
     StudyRecord,
     Uncertainty,
     Weights,
+    json_float,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -374,11 +375,11 @@ class FitResult:
         try:
             return cls(
                 model=model,
-                rms_mm=_float(data["rms_mm"]),
-                rms_2dof_mm=_float(data.get("rms_2dof_mm")),
-                skew_deg=_float(data["skew_deg"]),
+                rms_mm=json_float(data["rms_mm"]),
+                rms_2dof_mm=json_float(data.get("rms_2dof_mm")),
+                skew_deg=json_float(data["skew_deg"]),
                 rom_deg=RangeOfMotion.from_dict(data["rom_deg"]),
-                cost={str(k): _float(v) for k, v in data["cost"].items()},
+                cost={str(k): json_float(v) for k, v in data["cost"].items()},
                 objective=Objective.from_dict(data["objective"]),
                 weights=Weights(**data["weights"]),
                 reference=AxisReference.from_dict(data["reference"]),
@@ -387,7 +388,7 @@ class FitResult:
                 optimizer=SearchDiagnostics.from_dict(data["optimizer"]),
                 repetitions=tuple(RepetitionFit.from_dict(r) for r in data["repetitions"]),
                 cross_validation=CrossValidation.from_dict(data["cross_validation"]),
-                elapsed_s=_float(data.get("elapsed_s", 0.0)),
+                elapsed_s=json_float(data.get("elapsed_s", 0.0)),
                 study=StudyRecord.from_dict(data),
                 quality=(Quality.from_dict(data["quality"]) if data.get("quality") is not None
                          else None),
@@ -436,7 +437,7 @@ def _without_timings(obj: Any) -> Any:
 def _angle_ranges(data: Any) -> dict[str, tuple[float, float]] | None:
     if data is None:
         return None
-    return {str(k): (_float(lo), _float(hi)) for k, (lo, hi) in data.items()}
+    return {str(k): (json_float(lo), json_float(hi)) for k, (lo, hi) in data.items()}
 
 
 def angle_ranges(theta: np.ndarray) -> dict[str, tuple[float, float]]:
@@ -446,6 +447,3 @@ def angle_ranges(theta: np.ndarray) -> dict[str, tuple[float, float]]:
             for k, j in (("fe", 0), ("ps", 1), ("aa", 2))}
 
 
-def _float(v: Any) -> float:
-    """A JSON number back to float (NaN and infinities are written as null)."""
-    return float("nan") if v is None else float(v)

@@ -11,6 +11,7 @@ from typing import Literal, get_args
 __all__ = [
     "BAD_COST",
     "COMPILED_OBJECTIVES",
+    "EXPORT_SUFFIXES",
     "INFEASIBLE",
     "METHODS",
     "OBJECTIVES",
@@ -52,6 +53,9 @@ SEARCHES: tuple[SearchKind, ...] = ("global", "paper")
 #: Hand sides; a left hand is mirrored into the right-hand frame.
 Side = Literal["right", "left"]
 SIDES: tuple[Side, ...] = get_args(Side)
+
+#: Model export formats → the file suffix ``cmcfit export --format all`` gives each.
+EXPORT_SUFFIXES: dict[str, str] = {"osim": ".osim", "mjcf": ".mjcf.xml", "urdf": ".urdf"}
 
 #: The cost that stands for "no valid value" (degenerate candidate), for the searches.
 BAD_COST = 1e10

@@ -28,6 +28,7 @@ from cmcfit.options import (
     SearchOptions,
     Weights,
 )
+from cmcfit.stats import line_angle_deg
 
 __all__ = [
     "CODES",
@@ -35,6 +36,8 @@ __all__ = [
     "GLOBAL_POLISH",
     "GLOBAL_SUBSAMPLE",
     "LEVEL",
+    "STUDY_SCHEMA",
+    "TRUTH_SCHEMA",
     "VERDICTS",
     "Admissible",
     "AxisCone",
@@ -55,23 +58,29 @@ __all__ = [
     "StudyRecord",
     "Uncertainty",
     "Weights",
+    "json_float",
 ]
+
+#: Schema of a study folder's ``study.json``.
+STUDY_SCHEMA = "cmcfit.study/1"
+#: Schema of a phantom cohort's ``truth.json``.
+TRUTH_SCHEMA = "cmcfit.truth/1"
 
 #: Coverage of the bootstrap's cones and intervals.
 LEVEL = 0.95
 
 
-def _float(v: Any) -> float:
+def json_float(v: Any) -> float:
     """A JSON number back to float (NaN and infinities are written as null)."""
     return float("nan") if v is None else float(v)
 
 
 def _floats(v: Any) -> tuple[float, ...]:
-    return tuple(_float(x) for x in v)
+    return tuple(json_float(x) for x in v)
 
 
 def _terms(d: Mapping[str, Any]) -> dict[str, float]:
-    return {str(k): _float(v) for k, v in d.items()}
+    return {str(k): json_float(v) for k, v in d.items()}
 
 
 def _radians_of(deg: float) -> float:
@@ -159,7 +168,7 @@ class Restart:
     def from_dict(cls, data: dict[str, Any]) -> Restart:
         """Inverse of :meth:`to_dict`."""
         return cls(start=np.asarray(data["start"], dtype=float),
-                   tilt=np.asarray(data["tilt"], dtype=float), cost=_float(data["cost"]),
+                   tilt=np.asarray(data["tilt"], dtype=float), cost=json_float(data["cost"]),
                    n_evals=int(data["evaluations"]), converged=bool(data["converged"]))
 
 
@@ -178,7 +187,7 @@ class Optimum:
     @classmethod
     def from_dict(cls, data: dict) -> Optimum:
         """Inverse of :meth:`to_dict`."""
-        return cls(cost=_float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
+        return cls(cost=json_float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
                    zt=np.asarray(data["aa_axis"], dtype=float))
 
 
@@ -409,7 +418,7 @@ class Reason:
     @classmethod
     def from_dict(cls, data: dict) -> Reason:
         value = data["value"]
-        return cls(code=str(data["code"]), value=float("nan") if value is None else float(value),
+        return cls(code=str(data["code"]), value=json_float(value),
                    message=str(data["message"]))
 
 
@@ -462,7 +471,7 @@ class RangeOfMotion:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> RangeOfMotion:
-        return cls(fe=_float(data["fe"]), aa=_float(data["aa"]), ps=_float(data["ps"]))
+        return cls(fe=json_float(data["fe"]), aa=json_float(data["aa"]), ps=json_float(data["ps"]))
 
 
 @dataclass(frozen=True)
@@ -478,7 +487,7 @@ class Objective:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Objective:
-        return cls(name=str(data["name"]), value=_float(data["value"]))
+        return cls(name=str(data["name"]), value=json_float(data["value"]))
 
 
 @dataclass(frozen=True)
@@ -585,16 +594,16 @@ class RepetitionFit:
             n_dropped=int(data["n_dropped"]),
             fe_axis=_floats(data["fe_axis"]),
             aa_axis=_floats(data["aa_axis"]),
-            d_mm=_float(data["d_mm"]),
-            skew_deg=_float(data["skew_deg"]),
+            d_mm=json_float(data["d_mm"]),
+            skew_deg=json_float(data["skew_deg"]),
             cost=_terms(data["cost"]),
-            search_cost=_float(data["search_cost"]),
-            rms_mm=_float(data["rms_mm"]),
+            search_cost=json_float(data["search_cost"]),
+            rms_mm=json_float(data["rms_mm"]),
             seed=int(data["seed"]),
             evaluations=int(data["evaluations"]),
             restarts_agreeing=int(data["restarts_agreeing"]),
             basins_within_1pct=int(data["basins_within_1pct"]),
-            search_time_s=_float(data.get("search_time_s", 0.0)),
+            search_time_s=json_float(data.get("search_time_s", 0.0)),
             restarts=tuple(Restart.from_dict(r) for r in data.get("restarts", ())),
             conditioning=data.get("conditioning"),
             feasibility=(Feasibility.from_dict(data["feasibility"]) if "feasibility" in data
@@ -731,12 +740,7 @@ class StudyRecord:
             return None
         return cls(subject=str(data["subject"]), trials=tuple(str(t) for t in data["trials"]),
                    fingerprint=str(study["fingerprint"]), seed=int(study["seed"]),
-                   wall_s=_float(study.get("wall_s", 0.0)), pid=int(study.get("pid", 0)))
-
-
-def _line_angle_deg(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Angle between lines (sign-free), degrees; u (..., 3), v (3,)."""
-    return np.rad2deg(np.arccos(np.clip(np.abs(u @ v), 0.0, 1.0)))
+                   wall_s=json_float(study.get("wall_s", 0.0)), pid=int(study.get("pid", 0)))
 
 
 @dataclass(frozen=True)
@@ -762,7 +766,7 @@ class AxisCone:
     def contains(self, axis: np.ndarray) -> bool:
         """Whether the line ``axis`` (either sign) lies inside the cone."""
         a = np.asarray(axis, dtype=float)
-        return bool(_line_angle_deg(a / np.linalg.norm(a), np.asarray(self.mean))
+        return bool(line_angle_deg(a, np.asarray(self.mean))
                     <= self.half_angle_deg)
 
     def to_dict(self) -> dict[str, Any]:
@@ -855,7 +859,7 @@ class Uncertainty:
         """Inverse of :meth:`to_dict` (without the replicates' axes)."""
 
         def pair(v: Sequence) -> tuple[float, float]:
-            return (_float(v[0]), _float(v[1]))
+            return (json_float(v[0]), json_float(v[1]))
 
         return cls(n=int(data["n"]), n_failed=int(data["n_failed"]),
                    block_s=float(data["block_s"]),
@@ -866,7 +870,7 @@ class Uncertainty:
                    skew_deg=pair(data["skew_deg"]),
                    rom_deg={str(k): pair(v) for k, v in data["rom_deg"].items()},
                    other_basin=float(data["other_basin"]),
-                   elapsed_s=_float(data.get("elapsed_s", 0.0)))
+                   elapsed_s=json_float(data.get("elapsed_s", 0.0)))
 
     def summary_lines(self) -> list[str]:
         """Terminal lines for ``cmcfit fit --bootstrap``."""

@@ -31,6 +31,7 @@ from cmcfit.io.trial import SEGMENT_MARKERS, Trial
 from cmcfit.joint import dh_rotation, dh_translation, rot_y, wrap_angle
 from cmcfit.model import JointModel
 from cmcfit.options import PhantomOptions
+from cmcfit.results import TRUTH_SCHEMA
 
 __all__ = [
     "EXTRA_LABELS",
@@ -406,7 +407,7 @@ def simulate_cohort(
         lines += [f'{k} = "{v}"' for k, v in marker_map_for(side).items()]
         _atomic_text(out / f"protocol_{side}.toml", "\n".join(lines) + "\n")
     truth = {
-        "schema": "cmcfit.truth/1",
+        "schema": TRUTH_SCHEMA,
         "seed": int(seed),
         "options": {k: getattr(options, k) for k in options.__dataclass_fields__},
         "hands": hands,

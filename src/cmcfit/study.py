@@ -49,7 +49,7 @@ from cmcfit.io.results import write_json
 from cmcfit.io.tables import write_table
 from cmcfit.model import SCHEMA, FitResult
 from cmcfit.names import Method, SearchKind, Side
-from cmcfit.results import StudyRecord
+from cmcfit.results import STUDY_SCHEMA, StudyRecord
 from cmcfit.tables import (
     PAPER,
     hand_rows,
@@ -483,7 +483,7 @@ def _run_locked(
     for stale in (out / "models").glob(".*.tmp"):  # a write cut short by a kill
         stale.unlink(missing_ok=True)
     write_json(out / "study.json", {
-        "schema": "cmcfit.study/1",
+        "schema": STUDY_SCHEMA,
         "cmcfit_version": _version(),
         "manifest": str(manifest.path.resolve()),
         "methods": list(manifest.methods),

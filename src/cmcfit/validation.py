@@ -30,6 +30,7 @@ from cmcfit.executors import cpu_time_s, map_jobs
 from cmcfit.names import PAPER_METHODS as METHODS
 from cmcfit.options import ValidationOptions
 from cmcfit.simulate import PhantomOptions
+from cmcfit.stats import line_angle_deg
 
 __all__ = ["COLUMNS", "LEVELS", "Level", "ValidationResult", "hand_errors", "run_validation",
            "summary_rows", "write_validation"]
@@ -71,13 +72,6 @@ COLUMNS = ("level", "STA mm", "noise mm", "approach", "hands", "FE axis err mean
            "RoM FE err mean deg", "RoM AA err mean deg", "RoM PS err mean deg")
 
 
-def _line_angle_deg(a, b) -> float:
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    c = abs(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b))
-    return float(np.rad2deg(np.arccos(min(1.0, c))))
-
-
 def hand_errors(level: Level, hand_index: int, *, seed: int, n_samples: int,
                 methods: Sequence[str] = METHODS) -> list[dict]:
     """Simulate one hand at one level, fit every approach, and its errors against the truth.
@@ -108,8 +102,8 @@ def hand_errors(level: Level, hand_index: int, *, seed: int, n_samples: int,
         rows.append({
             "level": level.name, "sta_mm": level.sta_mm, "noise_mm": level.noise_mm,
             "hand": hand_index, "approach": method,
-            "fe_axis_err_deg": _line_angle_deg(fit.model.fe_axis, truth["fe_axis"]),
-            "aa_axis_err_deg": _line_angle_deg(fit.model.aa_axis, truth["aa_axis"]),
+            "fe_axis_err_deg": float(line_angle_deg(fit.model.fe_axis, truth["fe_axis"])),
+            "aa_axis_err_deg": float(line_angle_deg(fit.model.aa_axis, truth["aa_axis"])),
             "d_err_mm": fit.model.d_mm - truth["d_mm"],
             "skew_err_deg": fit.skew_deg - truth["skew_deg"],
             "rom_fe_err_deg": fit.rom_deg.fe - truth["rom_deg"]["fe"],

@@ -6,12 +6,14 @@ from pathlib import Path
 
 import click
 
+from cmcfit.names import EXPORT_SUFFIXES
+
 __all__ = ["export_command"]
 
 
 @click.command("export")
 @click.argument("model", type=click.Path(path_type=Path))
-@click.option("--format", "fmt", type=click.Choice(["osim", "mjcf", "urdf", "all"]),
+@click.option("--format", "fmt", type=click.Choice([*EXPORT_SUFFIXES, "all"]),
               required=True,
               help="osim: OpenSim model; mjcf: MuJoCo XML; urdf: URDF; all: the three into the "
                    "folder -o.")
@@ -27,7 +29,7 @@ def export_command(model, fmt, output) -> None:
     if fmt == "all":
         stem = model.stem
         outs += [Output(output / f"{stem}{suffix}", f"{stem}{suffix} in -o", make_parent=True)
-                 for suffix in (".osim", ".mjcf.xml", ".urdf")]
+                 for suffix in EXPORT_SUFFIXES.values()]
     check_outputs(outs, [model])
     for path in export_model(model, fmt, output):
         click.echo(f"wrote {path}")

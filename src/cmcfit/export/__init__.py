@@ -30,6 +30,7 @@ from cmcfit.export.mot import mot_text, write_mot
 from cmcfit.export.osim import osim_text, write_osim
 from cmcfit.export.urdf import urdf_text, write_urdf
 from cmcfit.io import atomic_write_bytes
+from cmcfit.names import EXPORT_SUFFIXES
 
 __all__ = [
     "BODIES",
@@ -53,9 +54,8 @@ __all__ = [
 
 #: Model formats: name → (file suffix used by ``--format all``, text of a chain).
 FORMATS: dict[str, tuple[str, Callable[[Chain], str]]] = {
-    "osim": (".osim", osim_text),
-    "mjcf": (".mjcf.xml", mjcf_text),
-    "urdf": (".urdf", urdf_text),
+    name: (EXPORT_SUFFIXES[name], text)
+    for name, text in (("osim", osim_text), ("mjcf", mjcf_text), ("urdf", urdf_text))
 }
 
 

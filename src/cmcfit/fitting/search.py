@@ -54,6 +54,7 @@ from cmcfit.results import (
     SearchResult,
     Weights,
 )
+from cmcfit.stats import line_angle_deg
 
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.fitting.motion import RelativeMotion
@@ -164,11 +165,6 @@ def hemisphere_tilts(n: int, rng: np.random.Generator | None = None) -> np.ndarr
     return np.column_stack([a * np.cos(phi), a * np.sin(phi)])
 
 
-def _line_angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Angle between lines (sign-free), radians; u (..., 3), v (3,)."""
-    return np.arccos(np.clip(np.abs(u @ v), 0.0, 1.0))
-
-
 def _axes_of(tilts: np.ndarray, R_ref_h, R_ref_t) -> tuple[np.ndarray, np.ndarray]:
     tilts = np.asarray(tilts, dtype=float).reshape(-1, 4)
     return tilt_to_axis(tilts[:, :2], R_ref_h), tilt_to_axis(tilts[:, 2:], R_ref_t)
@@ -180,8 +176,8 @@ def _apart(tilts, order, R_ref_h, R_ref_t, min_angle: float, k: int | None = Non
     zh, zt = _axes_of(tilts, R_ref_h, R_ref_t)
     chosen: list[int] = []
     for i in order:
-        if all(_line_angle(zh[j], zh[i]) > min_angle or _line_angle(zt[j], zt[i]) > min_angle
-               for j in chosen):
+        if all(np.deg2rad(line_angle_deg(zh[j], zh[i])) > min_angle
+               or np.deg2rad(line_angle_deg(zt[j], zt[i])) > min_angle for j in chosen):
             chosen.append(int(i))
             if len(chosen) == k:
                 break

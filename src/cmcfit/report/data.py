@@ -36,6 +36,7 @@ from cmcfit.io import MarkerMap, Trial, read_trial
 from cmcfit.io.results import read_json
 from cmcfit.joint import dh_rotation
 from cmcfit.model import FitResult, JointModel
+from cmcfit.results import TRUTH_SCHEMA
 from cmcfit.stats import fold_to_hemisphere, line_angle_deg, spherical_mean
 
 __all__ = [
@@ -467,7 +468,7 @@ def _read_truth(manifest: Path) -> dict[str, dict]:
     except InputError as exc:
         log.warning("report: truth left out: %s", exc)
         return {}
-    if data.get("schema") != "cmcfit.truth/1":
+    if data.get("schema") != TRUTH_SCHEMA:
         return {}
     return {f"{h['subject']}_{h['side']}": h for h in data.get("hands", [])}
 
