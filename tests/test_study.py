@@ -72,6 +72,8 @@ HAND = '[[hands]]\nsubject = "S01"\nside = "right"\ntrials = ["a.trc"]\n'
     ("", "file is empty"),
     ("[defaults]\nmethods = ['anatomy', 'magic']\n" + HAND, "defaults.methods must be"),
     ("[defaults]\nweights = { sigma = 1 }\n" + HAND, "defaults.weights may hold"),
+    ("[defaults]\nweights = { sigma_ps_deg = 0 }\n" + HAND,
+     "defaults.weights: Expected `sigma_ps_deg` > 0"),
     ("[defaults]\nsearch = 'fast'\n" + HAND, "defaults.search must be"),
     (HAND.replace('"right"', '"middle"'), "side must be 'right' or 'left'"),
     (HAND + HAND, "S01 right appears twice"),

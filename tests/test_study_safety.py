@@ -21,6 +21,7 @@ import pytest
 import cmcfit
 from cmcfit.errors import InputError
 from cmcfit.io.manifest import read_manifest
+from cmcfit.options import Weights
 from cmcfit.simulate import PhantomOptions, simulate_cohort
 from cmcfit.study import LOCK_NAME, run_study, tasks_of
 
@@ -79,7 +80,7 @@ def test_fingerprint_follows_content_version_and_search(tmp_path, data, monkeypa
     monkeypatch.undo()
     assert task.fingerprint() == edited
     assert replace(task, search="paper").fingerprint() != edited
-    assert replace(task, weights={"mu_d_mm": 4.0}).fingerprint() != edited
+    assert replace(task, weights=Weights(mu_d_mm=4.0)).fingerprint() != edited
 
 
 def test_an_edited_trial_is_refitted(tmp_path, data):

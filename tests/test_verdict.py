@@ -25,6 +25,7 @@ from cmcfit.fitting.verdict import (
 from cmcfit.io.manifest import read_manifest
 from cmcfit.io.thresholds import read_thresholds
 from cmcfit.model import FitResult
+from cmcfit.options import changed_fields
 from cmcfit.study import tasks_of
 from cmcfit.summary import verdict_count_lines, verdict_lines
 from cmcfit.tables import hand_rows, summary_rows, verdict_counts
@@ -140,9 +141,11 @@ def test_manifest_admissible_and_quality(phantom_dir, tmp_path):
     p.write_text(edited)
     try:
         m = read_manifest(p)
-        assert m.admissible == {"max_range_deg": 170.0} and m.quality == {"min_range_deg": 15.0}
+        assert m.admissible == Admissible(max_range_deg=170.0)
+        assert m.quality == QualityThresholds(min_range_deg=15.0)
+        assert changed_fields(m.quality) == {"min_range_deg": 15.0}
         t0, t = tasks_of(m0)[0], tasks_of(m)[0]
-        assert t.admissible == {"max_range_deg": 170.0}
+        assert t.admissible == Admissible(max_range_deg=170.0)
         assert t.fingerprint() != t0.fingerprint()  # another set: the fit is redone
         for bad, words in (("admissible = { max_range_deg = 0.0 }", "max_range_deg"),
                            ("admissible = { top = 1 }", "top")):

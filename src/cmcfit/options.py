@@ -11,7 +11,7 @@ a default (``cmcfit fit --help``) loads no numerical library.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import Any
 
 from cmcfit.names import SEARCHES, SearchKind
@@ -33,7 +33,21 @@ __all__ = [
     "SensitivityOptions",
     "ValidationOptions",
     "Weights",
+    "changed_fields",
 ]
+
+
+def changed_fields(settings: Any) -> dict[str, Any]:
+    """The fields of a settings dataclass whose values differ from their defaults, by name:
+    what a manifest spelled out, as a study's fingerprints and ``study.json`` record it.
+
+    Examples
+    --------
+    >>> changed_fields(Weights(mu_d_mm=4.0))
+    {'mu_d_mm': 4.0}
+    """
+    return {f.name: getattr(settings, f.name) for f in fields(settings)
+            if f.default is MISSING or getattr(settings, f.name) != f.default}
 
 
 @dataclass(frozen=True)

@@ -719,6 +719,11 @@ class StudyRecord:
         Wall time of the task, s (not compared).
     pid : int
         Process that ran it (not compared).
+    cmcfit_version : str
+        The version that ran it ("" when not recorded).
+    search_options : dict or None
+        The search options that ran, as :meth:`SearchOptions.to_dict` writes them (the
+        weights and the search options are in the model too).
     """
 
     subject: str
@@ -727,11 +732,17 @@ class StudyRecord:
     seed: int
     wall_s: float = field(default=0.0, compare=False)
     pid: int = field(default=0, compare=False)
+    cmcfit_version: str = ""
+    search_options: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"subject": self.subject, "trials": list(self.trials),
-                "study": {"fingerprint": self.fingerprint, "seed": int(self.seed),
-                          "wall_s": float(self.wall_s), "pid": int(self.pid)}}
+        study: dict[str, Any] = {"fingerprint": self.fingerprint, "seed": int(self.seed),
+                                 "wall_s": float(self.wall_s), "pid": int(self.pid)}
+        if self.cmcfit_version:
+            study["cmcfit_version"] = self.cmcfit_version
+        if self.search_options is not None:
+            study["search_options"] = self.search_options
+        return {"subject": self.subject, "trials": list(self.trials), "study": study}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> StudyRecord | None:
@@ -740,7 +751,10 @@ class StudyRecord:
             return None
         return cls(subject=str(data["subject"]), trials=tuple(str(t) for t in data["trials"]),
                    fingerprint=str(study["fingerprint"]), seed=int(study["seed"]),
-                   wall_s=json_float(study.get("wall_s", 0.0)), pid=int(study.get("pid", 0)))
+                   wall_s=json_float(study.get("wall_s", 0.0)), pid=int(study.get("pid", 0)),
+                   cmcfit_version=str(study.get("cmcfit_version", "")),
+                   search_options=(dict(study["search_options"]) if "search_options" in study
+                                   else None))
 
 
 @dataclass(frozen=True)

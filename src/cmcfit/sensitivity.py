@@ -41,7 +41,7 @@ import numpy as np
 
 from cmcfit.errors import CmcfitError, InputError
 from cmcfit.executors import cpu_time_s
-from cmcfit.options import WEIGHT_FIELDS, Ranges, SensitivityOptions
+from cmcfit.options import WEIGHT_FIELDS, Ranges, SensitivityOptions, changed_fields
 
 __all__ = [
     "OUTPUTS",
@@ -119,19 +119,13 @@ def _nominal(task: Any) -> dict:
     """The nominal fit of a hand (the manifest's weights): its axes, numbers and verdict, and
     each repetition's distinct search optima (the warm starts), or ``{"error": ...}``."""
     from cmcfit.api import fit_hand
-    from cmcfit.fitting.costs import Admissible, Weights
     from cmcfit.fitting.refit import Start
-    from cmcfit.fitting.search import SearchOptions
-    from cmcfit.fitting.verdict import QualityThresholds
 
     t0 = time.perf_counter()
     try:
         r = fit_hand(list(task.trials), side=task.side, marker_map=task.marker_map,
-                     weights=Weights(**task.weights),
-                     options=SearchOptions(kind=task.search,
-                                           admissible=Admissible(**task.admissible)),
-                     seed=task.seed, method="anatomy",
-                     thresholds=QualityThresholds.from_dict(task.quality))
+                     weights=task.weights, options=task.options, seed=task.seed,
+                     method="anatomy", thresholds=task.quality)
     except CmcfitError as exc:
         return {"error": str(exc)}
     warm = Start.from_fit(r.repetitions).warm or ()
@@ -143,19 +137,16 @@ def _nominal(task: Any) -> dict:
             "rom_deg": {"fe": r.rom_deg.fe, "aa": r.rom_deg.aa, "ps": r.rom_deg.ps},
             "cost_total": float(r.cost["total"]),
             "verdict": r.quality.verdict if r.quality is not None else "",
-            "weights": dict(task.weights), "seed": int(task.seed), "starts": starts,
+            "weights": changed_fields(task.weights), "seed": int(task.seed), "starts": starts,
             "wall_s": time.perf_counter() - t0}
 
 
 def _prepare(task: Any) -> tuple[list, Any, Any]:
     from cmcfit.api import axis_reference, prepare
-    from cmcfit.fitting.costs import Admissible
-    from cmcfit.fitting.search import SearchOptions
 
     motions = [prepare(t, marker_map=task.marker_map, side=task.side).motion
                for t in task.trials]
-    opts = SearchOptions(kind=task.search, admissible=Admissible(**task.admissible))
-    return motions, axis_reference(task.marker_map), opts
+    return motions, axis_reference(task.marker_map), task.options
 
 
 def _refit(job: _Job, motions: list, reference: Any, opts: Any, weights: Any) -> dict:

@@ -49,7 +49,8 @@ from cmcfit.io.results import write_json
 from cmcfit.io.tables import write_table
 from cmcfit.model import SCHEMA, FitResult
 from cmcfit.names import Method, SearchKind, Side
-from cmcfit.results import STUDY_SCHEMA, StudyRecord
+from cmcfit.options import Admissible, SearchOptions, Weights, changed_fields
+from cmcfit.results import STUDY_SCHEMA, QualityThresholds, StudyRecord
 from cmcfit.tables import (
     PAPER,
     hand_rows,
@@ -113,40 +114,59 @@ def _version() -> str:
 
 @dataclass(frozen=True)
 class Task:
-    """One hand fitted with one approach (picklable; runs in any worker)."""
+    """One hand fitted with one approach (picklable; runs in any worker).
+
+    Attributes
+    ----------
+    subject : str
+    side : {"right", "left"}
+    method : str
+    trials : tuple of str
+        The repetitions' files.
+    marker_map : MarkerMap
+    weights : Weights
+    search : {"global", "paper"}
+    seed : int
+    admissible : Admissible
+    quality : QualityThresholds
+    """
 
     subject: str
     side: Side
     method: Method
     trials: tuple[str, ...]
     marker_map: MarkerMap
-    weights: dict
+    weights: Weights
     search: SearchKind
     seed: int
-    admissible: dict = field(default_factory=dict)
-    quality: dict = field(default_factory=dict)
+    admissible: Admissible = field(default_factory=Admissible)
+    quality: QualityThresholds = field(default_factory=QualityThresholds)
 
     @property
     def name(self) -> str:
         return f"{self.subject}_{self.side}_{self.method}"
 
-    def search_options(self) -> dict:
-        """The search options that run (with the admissible set), as the model file records
-        them."""
-        from cmcfit.fitting.costs import Admissible
-        from cmcfit.fitting.search import SearchOptions
+    @property
+    def hand(self) -> str:
+        """``<subject>_<side>``."""
+        return f"{self.subject}_{self.side}"
 
-        return SearchOptions(kind=self.search, admissible=Admissible(**self.admissible)).to_dict()
+    @property
+    def options(self) -> SearchOptions:
+        """The search options that run (with the admissible set)."""
+        return SearchOptions(kind=self.search, admissible=self.admissible)
 
     def fingerprint(self) -> str:
         """What the result depends on: the trials' names and content (SHA-256), the map, the
-        approach, the weights, the search options, the seed, the schema and cmcfit's version."""
+        approach, the weights, the search options, the seed, the schema and cmcfit's version
+        (the weights and thresholds by the values that differ from the defaults)."""
         key = json.dumps({
             "trials": [Path(t).name for t in self.trials],
             "content": [content_hash(t) for t in self.trials],
-            "map": self.marker_map.labels, "method": self.method, "weights": self.weights,
-            "search": self.search_options(), "seed": self.seed, "schema": SCHEMA,
-            "version": _version(), "quality": self.quality,
+            "map": self.marker_map.labels, "method": self.method,
+            "weights": changed_fields(self.weights), "search": self.options.to_dict(),
+            "seed": self.seed, "schema": SCHEMA, "version": _version(),
+            "quality": changed_fields(self.quality),
         }, sort_keys=True)
         return hashlib.sha256(key.encode()).hexdigest()[:16]
 
@@ -160,33 +180,35 @@ def task_seed(base_seed: int, subject: str, side: str, method: str) -> int:
 def tasks_of(manifest: Manifest) -> list[Task]:
     """The tasks of a manifest, hands in manifest order, approaches in manifest order."""
     return [Task(subject=h.subject, side=h.side, method=m, trials=tuple(str(t) for t in h.trials),
-                 marker_map=h.marker_map, weights=dict(manifest.weights), search=manifest.search,
+                 marker_map=h.marker_map, weights=manifest.weights, search=manifest.search,
                  seed=task_seed(manifest.seed, h.subject, h.side, m),
-                 admissible=dict(manifest.admissible), quality=dict(manifest.quality))
+                 admissible=manifest.admissible, quality=manifest.quality)
             for h in manifest.hands for m in manifest.methods]
 
 
 @dataclass(frozen=True)
 class TaskOutcome:
-    """What one task gave: the model file's dictionary, or the one-line error of a user error.
+    """What one task gave: the fit with its study record, or the one-line error of a user
+    error.
 
     Attributes
     ----------
     task : str
         The task's name (``<subject>_<side>_<method>``).
-    model : dict or None
-        ``FitResult.to_dict()`` with the study record, when the fit succeeded.
+    result : FitResult or None
+        The fit (with :attr:`~cmcfit.model.FitResult.study`, without the evaluation), when it
+        succeeded: what the model file holds.
     error : str or None
         Why it failed, otherwise.
     """
 
     task: str
-    model: dict | None = None
+    result: FitResult | None = None
     error: str | None = None
 
     @property
     def ok(self) -> bool:
-        return self.model is not None
+        return self.result is not None
 
 
 def run_task(task: Task, trials: list | None = None) -> TaskOutcome:
@@ -197,27 +219,19 @@ def run_task(task: Task, trials: list | None = None) -> TaskOutcome:
     caught and returned; anything else is a bug and propagates.
     """
     from cmcfit.api import fit_hand
-    from cmcfit.fitting.costs import Admissible, Weights
-    from cmcfit.fitting.search import SearchOptions
-    from cmcfit.fitting.verdict import QualityThresholds
 
     t0 = time.perf_counter()
     try:
         result = fit_hand(trials or list(task.trials), side=task.side,
-                          marker_map=task.marker_map, weights=Weights(**task.weights),
-                          options=SearchOptions(kind=task.search,
-                                                admissible=Admissible(**task.admissible)),
-                          seed=task.seed, method=task.method,
-                          thresholds=QualityThresholds.from_dict(task.quality))
+                          marker_map=task.marker_map, weights=task.weights, options=task.options,
+                          seed=task.seed, method=task.method, thresholds=task.quality)
     except CmcfitError as exc:
         return TaskOutcome(task=task.name, error=str(exc))
     record = StudyRecord(subject=task.subject, trials=tuple(Path(t).name for t in task.trials),
                          fingerprint=task.fingerprint(), seed=task.seed,
-                         wall_s=time.perf_counter() - t0, pid=os.getpid())
-    model = replace(result, study=record, evaluation=None).to_dict()
-    model["study"]["cmcfit_version"] = _version()  # what ran (the weights and the search
-    model["study"]["search_options"] = task.search_options()  # options are in the model too)
-    return TaskOutcome(task=task.name, model=model)
+                         wall_s=time.perf_counter() - t0, pid=os.getpid(),
+                         cmcfit_version=_version(), search_options=task.options.to_dict())
+    return TaskOutcome(task=task.name, result=replace(result, study=record, evaluation=None))
 
 
 def run_hand(tasks: tuple[Task, ...]) -> list[TaskOutcome]:
@@ -487,11 +501,11 @@ def _run_locked(
         "cmcfit_version": _version(),
         "manifest": str(manifest.path.resolve()),
         "methods": list(manifest.methods),
-        "weights": manifest.weights,
+        "weights": changed_fields(manifest.weights),
         "search": manifest.search,
         "seed": manifest.seed,
-        "admissible": manifest.admissible,
-        "quality": manifest.quality,
+        "admissible": changed_fields(manifest.admissible),
+        "quality": changed_fields(manifest.quality),
         "hands": [{"subject": h.subject, "side": h.side,
                    "trials": [str(t) for t in h.trials], "map": h.marker_map.labels}
                   for h in manifest.hands],
@@ -516,8 +530,8 @@ def _run_locked(
             futures = {ex.submit(run_hand, tuple(ts)): ts for ts in jobs.values()}
             for fut in cf.as_completed(futures):
                 for task, outcome in zip(futures[fut], fut.result()):
-                    if outcome.model is not None:
-                        write_json(_model_path(out, task), outcome.model)
+                    if outcome.result is not None:
+                        write_json(_model_path(out, task), outcome.result.to_dict())
                         result.fitted.append(task.name)
                     else:
                         result.failures[task.name] = str(outcome.error)

@@ -35,7 +35,8 @@ from cmcfit.errors import InputError
 from cmcfit.io._common import atomic_write_bytes, read_input_text
 from cmcfit.io.markermap import MarkerMap, resolve_map
 from cmcfit.names import SEARCHES, SIDES, STUDY_METHODS, Method, SearchKind, Side
-from cmcfit.options import ADMISSIBLE_FIELDS, WEIGHT_FIELDS
+from cmcfit.options import ADMISSIBLE_FIELDS, WEIGHT_FIELDS, Admissible, Weights
+from cmcfit.results import QualityThresholds
 
 __all__ = ["METHODS", "HandSpec", "Manifest", "read_manifest", "write_manifest"]
 
@@ -69,16 +70,18 @@ class HandSpec:
 
 @dataclass(frozen=True)
 class Manifest:
-    """A parsed ``study.toml``."""
+    """A parsed ``study.toml``: its hands and the settings every hand is fitted with (the
+    defaults where the manifest says nothing; :func:`cmcfit.options.changed_fields` gives what
+    it spelled out)."""
 
     path: Path
     hands: tuple[HandSpec, ...]
     methods: tuple[Method, ...] = METHODS
-    weights: dict[str, float] = field(default_factory=dict)
+    weights: Weights = field(default_factory=Weights)
     search: SearchKind = "global"
     seed: int = 0
-    admissible: dict[str, Any] = field(default_factory=dict)
-    quality: dict[str, Any] = field(default_factory=dict)
+    admissible: Admissible = field(default_factory=Admissible)
+    quality: QualityThresholds = field(default_factory=QualityThresholds)
 
 
 def _map_from(value: Any, where: str, base: Path) -> MarkerMap:
@@ -134,6 +137,10 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
     for k, v in weights.items():
         _expect(isinstance(v, (int, float)) and not isinstance(v, bool), src,
                 f"defaults.weights.{k} must be a number, got {v!r}")
+    try:
+        cost_weights = Weights(**{k: float(v) for k, v in weights.items()})
+    except ValueError as exc:
+        raise InputError(src, f"defaults.weights: {exc}") from None
     search = defaults.get("search", "global")
     _expect(search in SEARCHES, src,
             f"defaults.search must be 'global' or 'paper', got {search!r}")
@@ -143,18 +150,16 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
     admissible = defaults.get("admissible", {})
     _expect(isinstance(admissible, dict), src, "defaults.admissible must be a table")
     try:
-        from cmcfit.fitting.costs import Admissible
-
         unknown = set(admissible) - set(ADMISSIBLE_FIELDS)
         _expect(not unknown, src, f"unknown key(s) in defaults.admissible: "
                                   f"{', '.join(sorted(unknown))}")
-        Admissible(**admissible)
+        admissible_set = Admissible(**admissible)
     except (TypeError, ValueError) as exc:
         raise InputError(src, f"defaults.admissible: {exc}") from None
     quality = data.get("quality", {})
     from cmcfit.io.thresholds import thresholds_from
 
-    thresholds_from(quality, src)  # checked here, built by each task
+    thresholds = thresholds_from(quality, src)
     default_map = _map_from(defaults["map"], f"{src} [defaults].map", base) \
         if "map" in defaults else None
     hands_data = data.get("hands")
@@ -191,8 +196,8 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
         paths = tuple((base / t) if not Path(t).is_absolute() else Path(t) for t in trials)
         hands.append(HandSpec(subject=subject, side=cast(Side, side), trials=paths, marker_map=mm))
     return Manifest(path=path, hands=tuple(hands), methods=methods,
-                    weights={k: float(v) for k, v in weights.items()}, search=search, seed=seed,
-                    admissible=dict(admissible), quality=dict(quality))
+                    weights=cost_weights, search=search, seed=seed, admissible=admissible_set,
+                    quality=thresholds)
 
 
 def _toml_str(s: str) -> str:
