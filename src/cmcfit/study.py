@@ -51,15 +51,8 @@ from cmcfit.model import SCHEMA, FitResult
 from cmcfit.names import Method, SearchKind, Side
 from cmcfit.options import Admissible, SearchOptions, Weights, changed_fields
 from cmcfit.results import STUDY_SCHEMA, QualityThresholds, StudyRecord
-from cmcfit.tables import (
-    PAPER,
-    hand_rows,
-    methods_present,
-    summary_rows,
-    table2_axes,
-    table3_rom,
-    table4_repeatability,
-)
+from cmcfit.studyfolder import HANDS_TABLE, TABLES, StudyFolder
+from cmcfit.tables import PAPER, TABLE_BUILDERS, VERDICT_NOTE, hand_rows, methods_present
 
 __all__ = [
     "LOCK_NAME",
@@ -258,7 +251,7 @@ class StudyResult:
 
 
 def _model_path(outdir: Path, task: Task) -> Path:
-    return outdir / "models" / f"{task.name}.json"
+    return StudyFolder(outdir).model_named(task.name)
 
 
 def read_json_dict(path: Path) -> dict | None:
@@ -382,12 +375,11 @@ def check_trials(manifest: Manifest) -> None:
 def _check_study_outputs(manifest: Manifest, out: Path) -> None:
     from cmcfit.outputs import Output, check_outputs
 
-    names = ["study.json", "failures.json", "hands.csv"]
-    for table in ("table2_axes", "table3_rom", "table4_repeatability", "summary"):
-        names += [f"{table}.csv", f"{table}.md"]
+    folder = StudyFolder(out)
     outs = [Output(out, "the output folder", folder=True),
-            Output(out / "models", "models/ in the output folder", folder=True)]
-    outs += [Output(out / n, f"{n} in the output folder", make_parent=True) for n in names]
+            Output(folder.models, "models/ in the output folder", folder=True)]
+    outs += [Output(p, f"{p.name} in the output folder", make_parent=True)
+             for p in folder.files()]
     outs += [Output(_model_path(out, t), f"models/{t.name}.json in the output folder",
                     make_parent=True) for t in tasks_of(manifest)]
     inputs: list[Path] = [manifest.path, *(Path(t) for h in manifest.hands for t in h.trials)]
@@ -473,7 +465,7 @@ def run_study(
     check_trials(manifest)
     _check_study_outputs(manifest, out)
     try:
-        (out / "models").mkdir(parents=True, exist_ok=True)
+        StudyFolder(out).models.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(out, f"cannot create the output folder ({exc.strerror or exc})") \
             from None
@@ -494,9 +486,10 @@ def _run_locked(
     on_start: Callable[[int, int], None] | None,
 ) -> StudyResult:
     result = StudyResult(outdir=out)
-    for stale in (out / "models").glob(".*.tmp"):  # a write cut short by a kill
+    folder = StudyFolder(out)
+    for stale in folder.models.glob(".*.tmp"):  # a write cut short by a kill
         stale.unlink(missing_ok=True)
-    write_json(out / "study.json", {
+    write_json(folder.spec, {
         "schema": STUDY_SCHEMA,
         "cmcfit_version": _version(),
         "manifest": str(manifest.path.resolve()),
@@ -538,7 +531,7 @@ def _run_locked(
                         log.warning("%s failed: %s", task.name, outcome.error)
                     if on_done is not None:
                         on_done(task.name, outcome)
-    failures_path = out / "failures.json"
+    failures_path = folder.failures
     if result.failures:
         atomic_write_bytes(failures_path, (json.dumps(result.failures, indent=2, sort_keys=True)
                                            + "\n").encode("utf-8"))
@@ -570,14 +563,15 @@ def _record_verdicts(out: Path, manifest: Manifest) -> None:
     from cmcfit.tables import verdict_counts
 
     models = _load_models(manifest, out)
-    spec = read_json(out / "study.json")
+    spec_path = StudyFolder(out).spec
+    spec = read_json(spec_path)
     spec["verdicts"] = {
         f"{m.study.subject}_{m.model.side}_{m.model.method}": {
             "verdict": m.quality.verdict if m.quality is not None else "none",
             "reasons": list(m.quality.codes) if m.quality is not None else []}
         for m in models if m.study is not None}
     spec["verdict_counts"] = verdict_counts(hand_rows(models), list(manifest.methods))
-    write_json(out / "study.json", spec)
+    write_json(spec_path, spec)
 
 
 def build_tables(manifest: Manifest, outdir: str | os.PathLike) -> dict[str, Path]:
@@ -588,25 +582,17 @@ def build_tables(manifest: Manifest, outdir: str | os.PathLike) -> dict[str, Pat
     dict
         Table name → CSV path.
     """
-    out = Path(outdir)
-    rows = hand_rows(_load_models(manifest, out))
+    folder = StudyFolder(outdir)
+    rows = hand_rows(_load_models(manifest, folder.root))
     paths: dict[str, Path] = {}
     if not rows:
         return paths
     methods = methods_present(manifest.methods, rows)
-    paths["hands"] = write_table(out / "hands", rows, markdown=False)
-    paths["table2_axes"] = write_table(
-        out / "table2_axes", table2_axes(rows, methods),
-        title="Table II: axis directions (spherical means, deviations of the hands)")
-    paths["table3_rom"] = write_table(out / "table3_rom", table3_rom(rows, methods),
-                                      title="Table III: range of motion, degrees")
-    paths["table4_repeatability"] = write_table(
-        out / "table4_repeatability", table4_repeatability(rows, methods),
-        title="Table IV: repeatability between the two repetitions")
-    from cmcfit.tables import VERDICT_NOTE
-
+    paths[HANDS_TABLE] = write_table(folder.table(HANDS_TABLE), rows, markdown=False)
     notes = ["", VERDICT_NOTE, "", "Published (Chang & Pollard 2008, 48 hands):", ""]
     notes += [f"- {k}: {v}" for k, v in PAPER.items()]
-    paths["summary"] = write_table(out / "summary", summary_rows(rows, methods),
-                                   title="Summary per approach", notes="\n".join(notes))
+    for stem, title in TABLES.items():
+        paths[stem] = write_table(folder.table(stem), TABLE_BUILDERS[stem](rows, methods),
+                                  title=title,
+                                  notes="\n".join(notes) if stem == "summary" else None)
     return paths

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cmcfit.model import FitResult
+from cmcfit.studyfolder import StudyFolder
 
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.results import Quality
@@ -67,7 +68,7 @@ def study_verdict_lines(study_dir: Path, methods: Sequence[str]) -> list[str]:
     from cmcfit.tables import hand_rows
 
     models = [FitResult.from_dict(read_json(p), source=str(p))
-              for p in sorted((study_dir / "models").glob("*.json"))]
+              for p in sorted(StudyFolder(study_dir).models.glob("*.json"))]
     return verdict_count_lines(hand_rows(models), methods)
 
 
@@ -128,9 +129,10 @@ def truth_lines(study_dir: Path, truth: dict, methods: Sequence[str]) -> list[st
 
     models: dict[str, dict[str, FitResult]] = {}
     true = {f"{h['subject']}_{h['side']}": h for h in truth["hands"]}
-    for key in true:
+    folder = StudyFolder(study_dir)
+    for key, h in true.items():
         for m in methods:
-            p = study_dir / "models" / f"{key}_{m}.json"
+            p = folder.model(h["subject"], h["side"], m)
             if p.is_file():
                 models.setdefault(key, {})[m] = FitResult.from_dict(read_json(p), source=str(p))
     table = truth_comparison(models, true)

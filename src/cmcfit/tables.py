@@ -19,6 +19,7 @@ from cmcfit.stats import describe, fold_to_hemisphere, line_angle_deg, spherical
 __all__ = [
     "PAPER",
     "REPEATABILITY_THRESHOLDS",
+    "TABLE_BUILDERS",
     "VERDICT_NOTE",
     "hand_rows",
     "methods_present",
@@ -180,3 +181,8 @@ def summary_rows(rows: list[dict], methods: list[str]) -> list[dict]:
                     "skew_mean_deg": skew["mean"], "skew_sd_deg": skew["sd"],
                     "cost_mean": float(np.mean([r["cost_total"] for r in sel]))})
     return out
+
+
+#: The function that builds each table of :data:`cmcfit.studyfolder.TABLES` from the rows.
+TABLE_BUILDERS = {"table2_axes": table2_axes, "table3_rom": table3_rom,
+                  "table4_repeatability": table4_repeatability, "summary": summary_rows}

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import click
 
 from cmcfit.cli.params import workers_option
+from cmcfit.studyfolder import StudyFolder
 
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.study import TaskOutcome
@@ -48,7 +49,7 @@ def study(manifest, output, workers, scheduler, force) -> None:
             click.echo(line)
     if result.failures:
         click.echo(f"cmcfit: {len(result.failures)} fit(s) failed (also in "
-                   f"{output / 'failures.json'}):", err=True)
+                   f"{StudyFolder(output).failures}):", err=True)
         for name, err in sorted(result.failures.items()):
             click.echo(f"  {name}: {err}", err=True)
         sys.exit(1)

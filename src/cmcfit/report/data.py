@@ -89,12 +89,8 @@ REPEATABILITY = (
     ("diff_skew_deg", "|skew1 − skew2|", "deg"),
 )
 
-_TABLES = (
-    ("summary", "Summary per approach"),
-    ("table2_axes", "Table II: axis directions (spherical means, deviations of the hands)"),
-    ("table3_rom", "Table III: range of motion, degrees"),
-    ("table4_repeatability", "Table IV: repeatability between the two repetitions"),
-)
+#: The study's tables in the order the page shows them (the summary first).
+_TABLE_ORDER = ("summary", "table2_axes", "table3_rom", "table4_repeatability")
 
 
 # ------------------------------------------------------------------------------------ helpers
@@ -613,18 +609,12 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
     InputError
         If the folder holds no ``study.json`` or no model of any hand.
     """
-    from cmcfit.tables import (
-        VERDICT_NOTE,
-        hand_rows,
-        summary_rows,
-        table2_axes,
-        table3_rom,
-        table4_repeatability,
-        verdict_counts,
-    )
+    from cmcfit.studyfolder import TABLES, StudyFolder
+    from cmcfit.tables import TABLE_BUILDERS, VERDICT_NOTE, hand_rows, verdict_counts
 
     out = Path(outdir)
-    spec_path = out / "study.json"
+    folder = StudyFolder(out)
+    spec_path = folder.spec
     if not spec_path.is_file():
         raise InputError(out, "not a study output (no study.json); run `cmcfit study` first")
     spec = read_json(spec_path)
@@ -638,11 +628,11 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
         key = f"{h['subject']}_{h['side']}"
         by_method = {}
         for method in methods:
-            p = out / "models" / f"{key}_{method}.json"
+            p = folder.model(h["subject"], h["side"], method)
             if p.is_file():
                 by_method[method] = FitResult.from_dict(read_json(p), source=str(p))
         if not by_method:
-            log.warning("report: no model of %s in %s", key, out / "models")
+            log.warning("report: no model of %s in %s", key, folder.models)
             continue
         models[key] = by_method
         all_models.extend(by_method.values())
@@ -650,15 +640,13 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
                                subject=h["subject"], side=h["side"], truth=truth.get(key),
                                max_points=max_points))
     if not hands:
-        raise InputError(out / "models", "no fitted hand to report (the study has no models)")
+        raise InputError(folder.models, "no fitted hand to report (the study has no models)")
     methods = [m for m in methods if any(m in by for by in models.values())]
     # the tables are built from the model files by the study's own functions (the same numbers
     # as the CSV and Markdown files of the study)
     rows = hand_rows(all_models)
-    builders = {"summary": summary_rows, "table2_axes": table2_axes, "table3_rom": table3_rom,
-                "table4_repeatability": table4_repeatability}
-    tables = [t for t in (_dict_table(builders[stem](rows, methods), title, stem)
-                          for stem, title in _TABLES) if t is not None]
+    tables = [t for t in (_dict_table(TABLE_BUILDERS[stem](rows, methods), TABLES[stem], stem)
+                          for stem in _TABLE_ORDER) if t is not None]
     tables.append(_hand_table(rows, methods))
     if truth:
         tables.append(truth_comparison(models, truth))
