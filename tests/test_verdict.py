@@ -102,8 +102,8 @@ def test_hand_rows_and_summary_count_the_verdicts(fits):
     models[2] = replace(models[2], quality=Quality.of([Reason("on_boundary", 0.1, "y"),
                                                        Reason("high_rms", 7.0, "x")]))
     rows = hand_rows(models)
-    assert rows[1]["verdict"] == "warning" and rows[1]["reasons"] == "high_rms"
-    assert rows[2]["verdict"] == "unreliable" and rows[2]["reasons"] == "on_boundary;high_rms"
+    assert rows[1].verdict == "warning" and rows[1].reasons == "high_rms"
+    assert rows[2].verdict == "unreliable" and rows[2].reasons == "on_boundary;high_rms"
     methods = [m.model.method for m in models]
     counts = verdict_counts(rows, methods)
     assert counts["anatomy"]["warning"] == 1 and counts["recon3"]["unreliable"] == 1

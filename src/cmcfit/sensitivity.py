@@ -134,7 +134,7 @@ def _nominal(task: Any) -> dict:
     return {"fe_axis": [float(v) for v in r.model.fe_axis],
             "aa_axis": [float(v) for v in r.model.aa_axis], "d_mm": float(r.model.d_mm),
             "skew_deg": float(r.skew_deg),
-            "rom_deg": {"fe": r.rom_deg.fe, "aa": r.rom_deg.aa, "ps": r.rom_deg.ps},
+            "rom_deg": r.rom_deg.to_dict(),
             "cost_total": float(r.cost["total"]),
             "verdict": r.quality.verdict if r.quality is not None else "",
             "weights": changed_fields(task.weights), "seed": int(task.seed), "starts": starts,
@@ -152,7 +152,9 @@ def _prepare(task: Any) -> tuple[list, Any, Any]:
 def _refit(job: _Job, motions: list, reference: Any, opts: Any, weights: Any) -> dict:
     """One draw's refit of one hand: the row of ``sensitivity.csv`` (without hand and draw)."""
     from cmcfit.fitting.refit import Start, refit
+    from cmcfit.results import RangeOfMotion
     from cmcfit.stats import line_angle_deg
+    from cmcfit.tables import axis_columns, rom_columns
 
     adm = opts.admissible
     start = (Start.from_seed(job.task.seed, len(motions)) if job.start == "cold"
@@ -160,19 +162,17 @@ def _refit(job: _Job, motions: list, reference: Any, opts: Any, weights: Any) ->
     found = refit(motions, start, method="anatomy", weights=weights, reference=reference,
                   options=opts)
     ev, choice = found.evaluation, found.choice
-    fe_rom, ps_rom, aa_rom = (float(v) for v in np.rad2deg(ev.ranges))
     viol = ev.feasibility.violations(adm) if adm.enabled else {}
     return {
         "fe_from_nominal_deg": float(line_angle_deg(ev.zh, np.asarray(job.nominal_axes[0]))),
         "aa_from_nominal_deg": float(line_angle_deg(ev.zt, np.asarray(job.nominal_axes[1]))),
         "d_mm": float(ev.loc.d_physical),
         "skew_deg": float(np.rad2deg(ev.theta[:, 1].mean())),
-        "rom_fe_deg": fe_rom, "rom_aa_deg": aa_rom, "rom_ps_deg": ps_rom,
+        **rom_columns(RangeOfMotion.of_ranges(ev.ranges)),
         "cost_total": float(ev.total),
         **{f"cost_{k}": float(v) for k, v in ev.terms.items()},
         "cv_choice": choice + 1,
-        "fe_x": float(ev.zh[0]), "fe_y": float(ev.zh[1]), "fe_z": float(ev.zh[2]),
-        "aa_x": float(ev.zt[0]), "aa_y": float(ev.zt[1]), "aa_z": float(ev.zt[2]),
+        **{k: float(v) for k, v in axis_columns(ev.zh, ev.zt).items()},
         "verdict": "admissible" if not viol else "inadmissible",
         "violations": ";".join(sorted(viol)),
     }

@@ -588,7 +588,8 @@ def build_tables(manifest: Manifest, outdir: str | os.PathLike) -> dict[str, Pat
     if not rows:
         return paths
     methods = methods_present(manifest.methods, rows)
-    paths[HANDS_TABLE] = write_table(folder.table(HANDS_TABLE), rows, markdown=False)
+    paths[HANDS_TABLE] = write_table(folder.table(HANDS_TABLE), [r.to_dict() for r in rows],
+                                     markdown=False)
     notes = ["", VERDICT_NOTE, "", "Published (Chang & Pollard 2008, 48 hands):", ""]
     notes += [f"- {k}: {v}" for k, v in PAPER.items()]
     for stem, title in TABLES.items():

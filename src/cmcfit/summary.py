@@ -16,6 +16,7 @@ from cmcfit.studyfolder import StudyFolder
 
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.results import Quality
+    from cmcfit.tables import HandRow
 
 __all__ = ["count", "fit_summary_lines", "study_verdict_lines", "truth_lines", "verdict_count_lines",
            "verdict_lines"]
@@ -47,7 +48,7 @@ def verdict_lines(q: Quality | None) -> list[str]:
     return lines
 
 
-def verdict_count_lines(rows: list[dict], methods: Sequence[str]) -> list[str]:
+def verdict_count_lines(rows: list[HandRow], methods: Sequence[str]) -> list[str]:
     """Per approach, how many hands are ok, flagged (warning) or unreliable (rows:
     :func:`cmcfit.tables.hand_rows`), and how the tables treat them."""
     from cmcfit.tables import VERDICT_NOTE, verdict_counts

@@ -9,11 +9,14 @@ the same functions without the study's orchestration.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
 from cmcfit.model import FitResult
 from cmcfit.presets import COONEY
+from cmcfit.results import RangeOfMotion
 from cmcfit.stats import describe, fold_to_hemisphere, line_angle_deg, spherical_mean
 
 __all__ = [
@@ -21,8 +24,11 @@ __all__ = [
     "REPEATABILITY_THRESHOLDS",
     "TABLE_BUILDERS",
     "VERDICT_NOTE",
+    "HandRow",
+    "axis_columns",
     "hand_rows",
     "methods_present",
+    "rom_columns",
     "summary_rows",
     "table2_axes",
     "table3_rom",
@@ -52,35 +58,93 @@ PAPER = {
 }
 
 
-def hand_rows(models: list[FitResult]) -> list[dict]:
-    """One row per hand and approach (``hands.csv``); the models are of a study (with
-    :attr:`~cmcfit.model.FitResult.study`)."""
-    rows = []
-    for m in models:
+def axis_columns(fe: Sequence[float] | np.ndarray, aa: Sequence[float] | np.ndarray,
+                 prefix: str = "") -> dict[str, float]:
+    """The columns of two axes: ``fe_x`` … ``aa_z`` (with ``prefix``, e.g. ``rep1_``)."""
+    return {f"{prefix}{name}_{k}": v for name, axis in (("fe", fe), ("aa", aa))
+            for k, v in zip("xyz", axis)}
+
+
+def rom_columns(rom: RangeOfMotion) -> dict[str, float]:
+    """The columns of a range of motion: ``rom_fe_deg``, ``rom_aa_deg``, ``rom_ps_deg``."""
+    return {"rom_fe_deg": rom.fe, "rom_aa_deg": rom.aa, "rom_ps_deg": rom.ps}
+
+
+@dataclass(frozen=True)
+class HandRow:
+    """One hand fitted with one approach: the one definition of the columns of ``hands.csv``
+    (the fields, in order), which the tables, the report and the summaries read.
+
+    Axes are unit vectors (FE in the hand TCS, AA in the thumb TCS); the ``rep1_`` and
+    ``rep2_`` columns are those of each repetition fitted alone, the ``diff_`` columns how far
+    the two repetitions are apart (None, and not written, for a hand with fewer repetitions).
+    """
+
+    subject: str
+    side: str
+    method: str
+    fe_x: float
+    fe_y: float
+    fe_z: float
+    aa_x: float
+    aa_y: float
+    aa_z: float
+    d_mm: float
+    skew_deg: float
+    rom_fe_deg: float
+    rom_aa_deg: float
+    rom_ps_deg: float
+    rms_mm: float
+    rms_2dof_mm: float
+    cost_total: float
+    cost_ps: float
+    cost_rom: float
+    cost_d: float
+    n_samples: int
+    cv_choice: int
+    verdict: str
+    reasons: str
+    rep1_fe_x: float | None = None
+    rep1_fe_y: float | None = None
+    rep1_fe_z: float | None = None
+    rep1_aa_x: float | None = None
+    rep1_aa_y: float | None = None
+    rep1_aa_z: float | None = None
+    rep1_d_mm: float | None = None
+    rep1_skew_deg: float | None = None
+    rep1_cost_total: float | None = None
+    rep2_fe_x: float | None = None
+    rep2_fe_y: float | None = None
+    rep2_fe_z: float | None = None
+    rep2_aa_x: float | None = None
+    rep2_aa_y: float | None = None
+    rep2_aa_z: float | None = None
+    rep2_d_mm: float | None = None
+    rep2_skew_deg: float | None = None
+    rep2_cost_total: float | None = None
+    diff_fe_deg: float | None = None
+    diff_aa_deg: float | None = None
+    diff_skew_deg: float | None = None
+    diff_d_mm: float | None = None
+
+    @classmethod
+    def from_result(cls, m: FitResult) -> HandRow:
+        """The row of a fitted hand (of a study: with :attr:`~cmcfit.model.FitResult.study`)."""
         jm = m.model
-        fe, aa = jm.fe_axis, jm.aa_axis
-        subject = m.study.subject if m.study is not None else ""
-        row = {"subject": subject, "side": jm.side, "method": jm.method,
-               "fe_x": fe[0], "fe_y": fe[1], "fe_z": fe[2],
-               "aa_x": aa[0], "aa_y": aa[1], "aa_z": aa[2],
-               "d_mm": jm.d_mm, "skew_deg": m.skew_deg,
-               "rom_fe_deg": m.rom_deg.fe, "rom_aa_deg": m.rom_deg.aa,
-               "rom_ps_deg": m.rom_deg.ps, "rms_mm": m.rms_mm,
-               "rms_2dof_mm": m.rms_2dof_mm, "cost_total": m.cost["total"],
-               "cost_ps": m.cost["ps"], "cost_rom": m.cost["rom"],
-               "cost_d": m.cost["d"], "n_samples": m.n_samples,
-               "cv_choice": m.cross_validation.choice + 1,
-               "verdict": m.quality.verdict if m.quality is not None else "",
-               "reasons": ";".join(m.quality.codes) if m.quality is not None else ""}
+        row: dict[str, Any] = {
+            "subject": m.study.subject if m.study is not None else "", "side": jm.side,
+            "method": jm.method, **axis_columns(jm.fe_axis, jm.aa_axis), "d_mm": jm.d_mm,
+            "skew_deg": m.skew_deg, **rom_columns(m.rom_deg), "rms_mm": m.rms_mm,
+            "rms_2dof_mm": m.rms_2dof_mm, "cost_total": m.cost["total"],
+            "cost_ps": m.cost["ps"], "cost_rom": m.cost["rom"], "cost_d": m.cost["d"],
+            "n_samples": m.n_samples, "cv_choice": m.cross_validation.choice + 1,
+            "verdict": m.quality.verdict if m.quality is not None else "",
+            "reasons": ";".join(m.quality.codes) if m.quality is not None else ""}
         reps = m.repetitions
         for i, r in enumerate(reps[:2], start=1):
-            for k, v in zip("xyz", r.fe_axis):
-                row[f"rep{i}_fe_{k}"] = v
-            for k, v in zip("xyz", r.aa_axis):
-                row[f"rep{i}_aa_{k}"] = v
-            row[f"rep{i}_d_mm"] = r.d_mm
-            row[f"rep{i}_skew_deg"] = r.skew_deg
-            row[f"rep{i}_cost_total"] = r.cost["total"]
+            row |= axis_columns(r.fe_axis, r.aa_axis, prefix=f"rep{i}_")
+            row |= {f"rep{i}_d_mm": r.d_mm, f"rep{i}_skew_deg": r.skew_deg,
+                    f"rep{i}_cost_total": r.cost["total"]}
         if len(reps) == 2:
             a, b = reps
             row["diff_fe_deg"] = float(line_angle_deg(np.asarray(a.fe_axis),
@@ -89,25 +153,43 @@ def hand_rows(models: list[FitResult]) -> list[dict]:
                                                       np.asarray(b.aa_axis)))
             row["diff_skew_deg"] = abs(a.skew_deg - b.skew_deg)
             row["diff_d_mm"] = abs(a.d_mm - b.d_mm)
-        rows.append(row)
-    return rows
+        return cls(**row)
+
+    @property
+    def repeatable(self) -> bool:
+        """Both repetitions were fitted (the ``diff_`` columns are set)."""
+        return self.diff_fe_deg is not None
+
+    def axis(self, name: str) -> np.ndarray:
+        """The ``fe`` or ``aa`` axis, shape (3,)."""
+        return np.array([getattr(self, f"{name}_{k}") for k in "xyz"])
+
+    def to_dict(self) -> dict[str, Any]:
+        """The row of ``hands.csv`` (the repetitions' columns only where they are set)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        return {k: v for k, v in out.items()
+                if v is not None or not k.startswith(("rep1_", "rep2_", "diff_"))}
 
 
-def methods_present(methods: Sequence[str], rows: list[dict]) -> list[str]:
+def hand_rows(models: list[FitResult]) -> list[HandRow]:
+    """One row per hand and approach (``hands.csv``); the models are of a study (with
+    :attr:`~cmcfit.model.FitResult.study`)."""
+    return [HandRow.from_result(m) for m in models]
+
+
+def methods_present(methods: Sequence[str], rows: list[HandRow]) -> list[str]:
     """The approaches of ``methods`` that have a row, in that order."""
-    have = {r["method"] for r in rows}
+    have = {r.method for r in rows}
     return [m for m in methods if m in have]
 
 
-def table2_axes(rows: list[dict], methods: list[str]) -> list[dict]:
+def table2_axes(rows: list[HandRow], methods: list[str]) -> list[dict]:
     """Per approach and axis: the spherical mean, its angle to the constant preset, deviations."""
     out = []
     for method in methods:
-        sel = [r for r in rows if r["method"] == method]
+        sel = [r for r in rows if r.method == method]
         for axis, ref in (("FE", COONEY.fe_hand), ("AA", COONEY.aa_thumb)):
-            k = axis.lower()
-            v = fold_to_hemisphere(np.array([[r[f"{k}_x"], r[f"{k}_y"], r[f"{k}_z"]]
-                                             for r in sel]), ref)
+            v = fold_to_hemisphere(np.array([r.axis(axis.lower()) for r in sel]), ref)
             mean = spherical_mean(v)
             dev = line_angle_deg(v, mean)
             out.append({"method": method, "axis": axis, "n": len(sel),
@@ -118,28 +200,28 @@ def table2_axes(rows: list[dict], methods: list[str]) -> list[dict]:
     return out
 
 
-def table3_rom(rows: list[dict], methods: list[str]) -> list[dict]:
+def table3_rom(rows: list[HandRow], methods: list[str]) -> list[dict]:
     """Per approach: FE, AA, PS range of motion (mean, SD, min, max), degrees."""
     out = []
     for method in methods:
-        sel = [r for r in rows if r["method"] == method]
+        sel = [r for r in rows if r.method == method]
         row: dict = {"method": method, "n": len(sel)}
         for dof in ("fe", "aa", "ps"):
-            s = describe(np.array([r[f"rom_{dof}_deg"] for r in sel]))
+            s = describe(np.array([getattr(r, f"rom_{dof}_deg") for r in sel]))
             for stat in ("mean", "sd", "min", "max"):
                 row[f"{dof}_{stat}_deg"] = s[stat]
         out.append(row)
     return out
 
 
-def table4_repeatability(rows: list[dict], methods: list[str]) -> list[dict]:
+def table4_repeatability(rows: list[HandRow], methods: list[str]) -> list[dict]:
     """Per approach: share of hands whose repetitions agree within thresholds; mean |diff|."""
     out = []
     for method in methods:
-        sel = [r for r in rows if r["method"] == method and "diff_fe_deg" in r]
+        sel = [r for r in rows if r.method == method and r.repeatable]
         row: dict = {"method": method, "n": len(sel)}
         for q, unit, strict, loose in REPEATABILITY_THRESHOLDS:
-            diffs = np.array([r[f"diff_{q}_{unit}"] for r in sel])
+            diffs = np.array([getattr(r, f"diff_{q}_{unit}") for r in sel])
             for thr in (strict, loose):
                 row[f"{q}_within_{thr:g}{unit}"] = float(np.mean(diffs <= thr)) if sel else np.nan
             row[f"{q}_mean_abs_diff_{unit}"] = float(diffs.mean()) if sel else np.nan
@@ -147,39 +229,39 @@ def table4_repeatability(rows: list[dict], methods: list[str]) -> list[dict]:
     return out
 
 
-def verdict_counts(rows: list[dict], methods: list[str]) -> dict[str, dict[str, int]]:
+def verdict_counts(rows: list[HandRow], methods: list[str]) -> dict[str, dict[str, int]]:
     """Per approach: how many hands have each verdict (``ok``, ``warning``, ``unreliable``;
     ``none`` for a model written before verdicts existed)."""
     out: dict[str, dict[str, int]] = {}
     for method in methods:
         counts = {"ok": 0, "warning": 0, "unreliable": 0}
         for r in rows:
-            if r["method"] == method:
-                v = r.get("verdict") or "none"
+            if r.method == method:
+                v = r.verdict or "none"
                 counts[v] = counts.get(v, 0) + 1
         out[method] = counts
     return out
 
 
-def summary_rows(rows: list[dict], methods: list[str]) -> list[dict]:
+def summary_rows(rows: list[HandRow], methods: list[str]) -> list[dict]:
     """Per approach: hands, how many were flagged (``warning``) or ``unreliable``, share with
     the FE axis distal to the AA axis (d < 0), means (over all hands)."""
     out = []
     for method in methods:
-        sel = [r for r in rows if r["method"] == method]
-        d = np.array([r["d_mm"] for r in sel])
-        skew = describe(np.array([r["skew_deg"] for r in sel]))
+        sel = [r for r in rows if r.method == method]
+        d = np.array([r.d_mm for r in sel])
+        skew = describe(np.array([r.skew_deg for r in sel]))
         dd = describe(d)
-        verdicts = [r.get("verdict", "") for r in sel]
+        verdicts = [r.verdict for r in sel]
         out.append({"method": method, "n": len(sel),
                     "n_warning": verdicts.count("warning"),
                     "n_unreliable": verdicts.count("unreliable"),
                     "fe_distal_share": float(np.mean(d < 0)),
-                    "rms_mean_mm": float(np.mean([r["rms_mm"] for r in sel])),
-                    "rms_2dof_mean_mm": float(np.mean([r["rms_2dof_mm"] for r in sel])),
+                    "rms_mean_mm": float(np.mean([r.rms_mm for r in sel])),
+                    "rms_2dof_mean_mm": float(np.mean([r.rms_2dof_mm for r in sel])),
                     "d_mean_mm": dd["mean"], "d_sd_mm": dd["sd"],
                     "skew_mean_deg": skew["mean"], "skew_sd_deg": skew["sd"],
-                    "cost_mean": float(np.mean([r["cost_total"] for r in sel]))})
+                    "cost_mean": float(np.mean([r.cost_total for r in sel]))})
     return out
 
 

@@ -26,7 +26,7 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -51,6 +51,9 @@ __all__ = [
     "study_data",
     "truth_comparison",
 ]
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cmcfit.tables import HandRow
 
 log = logging.getLogger(__name__)
 
@@ -567,17 +570,17 @@ def _cohort(hands: list[dict], models: dict[str, dict[str, FitResult]], methods:
             "thumb_markers": _r(np.mean(tm, axis=0)) if tm else None, "means": means}
 
 
-def _hand_table(rows: list[dict], methods: list[str]) -> dict:
+def _hand_table(rows: list[HandRow], methods: list[str]) -> dict:
     """Compact one-row-per-hand-and-approach table (the page's hand overview)."""
     cols = [("subject", None), ("side", None), ("method", None), ("d_mm", 2),
             ("skew_deg", 1), ("rom_fe_deg", 1), ("rom_aa_deg", 1), ("rom_ps_deg", 1),
             ("rms_mm", 2), ("cost_total", 3), ("diff_fe_deg", 1), ("diff_aa_deg", 1),
             ("cv_choice", 0), ("n_samples", 0), ("verdict", None), ("reasons", None)]
     order = {m: i for i, m in enumerate(methods)}
-    rows = sorted(rows, key=lambda r: order.get(r["method"], 99))
+    rows = sorted(rows, key=lambda r: order.get(r.method, 99))
     return {"id": "hands", "title": "Every hand and approach", "source": "hands.csv",
             "columns": [{"name": c} if f is None else {"name": c, "fmt": f} for c, f in cols],
-            "rows": [_r([r.get(c) for c, _ in cols], 4) for r in rows]}
+            "rows": [_r([getattr(r, c) for c, _ in cols], 4) for r in rows]}
 
 
 def _series(values: dict[str, dict[str, list]], keys: Sequence[str]) -> dict:
@@ -656,13 +659,13 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
     rep: dict[str, dict[str, list]] = {}
     labels: dict[str, list[str]] = {}
     for r in rows:
-        d = dist.setdefault(r["method"], {})
+        d = dist.setdefault(r.method, {})
         for k, *_ in DISTRIBUTIONS:
-            d.setdefault(k, []).append(r.get(k))
-        labels.setdefault(r["method"], []).append(_label(r["subject"], r["side"]))
-        e = rep.setdefault(r["method"], {})
+            d.setdefault(k, []).append(getattr(r, k))
+        labels.setdefault(r.method, []).append(_label(r.subject, r.side))
+        e = rep.setdefault(r.method, {})
         for k, *_ in REPEATABILITY:
-            e.setdefault(k, []).append(r.get(k))
+            e.setdefault(k, []).append(getattr(r, k))
     if truth:
         tvals: dict[str, list] = {k: [] for k, *_ in DISTRIBUTIONS}
         for key in models:
