@@ -93,9 +93,8 @@ def literal_of_reference(motion, ref: Reference, adm_cost: float) -> LiteralMini
     zt = tilt_to_axis(ref.literal_tilt[2:], rotation_with_z(DEFAULT.aa_thumb))
     fz = feasibility_of(motion, zh, zt)
     viol = {k: float(np.rad2deg(v)) for k, v in fz.violations(Admissible()).items()}
-    rom = {"fe": float(np.rad2deg(fz.fe_mode_range)), "aa": float(np.rad2deg(fz.aa_mode_range)),
-           "ps": float(np.rad2deg(fz.theta2_max - fz.theta2_min))}
-    return LiteralMinimum(ref.literal, zh, zt, rom, fz, viol, adm_cost - ref.literal, "")
+    return LiteralMinimum(ref.literal, zh, zt, fz.rom(mode_centred=True), fz, viol,
+                          adm_cost - ref.literal, "")
 
 
 def run_set(name: str, args, rows: list) -> None:

@@ -25,6 +25,7 @@ from cmcfit.fitting.verdict import (
     assess_fit,
     repetition_difference_mm,
 )
+from cmcfit.results import RangeOfMotion
 
 D = np.deg2rad
 ZH = np.array([0.0, 0.0, 1.0])
@@ -39,7 +40,7 @@ def _feas(fe=90.0, aa=50.0, t2=(75.0, 95.0)):
 def _rep(**kw):
     f = kw.pop("feasibility", _feas())
     base = {"source": "rep", "cost": 1.0, "zh": ZH, "zt": ZT, "feasibility": f,
-            "rom_deg": {"fe": np.rad2deg(f.fe_arc), "aa": np.rad2deg(f.aa_arc), "ps": 20.0},
+            "rom_deg": RangeOfMotion(fe=np.rad2deg(f.fe_arc), aa=np.rad2deg(f.aa_arc), ps=20.0),
             "n_samples": 4000, "rms_mm": 2.3}
     base.update(kw)
     return RepetitionFacts(**base)
@@ -64,7 +65,7 @@ def test_a_clean_fit_is_ok():
 
 
 def test_degenerate_literal_minimum():
-    lit = LiteralMinimum(cost=0.8, zh=ZH, zt=ZT, rom_deg={"fe": 357.0, "aa": 40.0, "ps": 20.0},
+    lit = LiteralMinimum(cost=0.8, zh=ZH, zt=ZT, rom_deg=RangeOfMotion(fe=357.0, aa=40.0, ps=20.0),
                          feasibility=Feasibility(D(203), D(40), D(357), D(40), D(70), D(90)),
                          violations={"fe_range": 23.0}, below_by=0.2, reason="its FE range...")
     q = assess([_rep(literal=lit)])

@@ -126,6 +126,14 @@ class Feasibility:
         """Inside the admissible set (always True when ``adm`` is disabled)."""
         return (not adm.enabled) or not self.violations(adm)
 
+    def rom(self, *, mode_centred: bool = False) -> RangeOfMotion:
+        """The ranges these facts hold, degrees: the shortest arcs of θ1 and θ3 (or, with
+        ``mode_centred``, the published mode-centred ranges) and the spread of θ2."""
+        fe, aa = (self.fe_mode_range, self.aa_mode_range) if mode_centred \
+            else (self.fe_arc, self.aa_arc)
+        return RangeOfMotion(fe=float(np.rad2deg(fe)), aa=float(np.rad2deg(aa)),
+                             ps=float(np.rad2deg(self.theta2_max - self.theta2_min)))
+
     def boundary_distance_deg(self, adm: Admissible) -> float:
         """Smallest distance to the admissible set's boundary, degrees (negative outside)."""
         lim = adm.max_range_deg
@@ -202,9 +210,8 @@ class LiteralMinimum:
         Literal cost (mode-centred ranges).
     zh, zt : ndarray, shape (3,)
         Its axes (FE in the hand TCS, AA in the thumb TCS).
-    rom_deg : dict
-        ``fe``, ``aa``, ``ps``: its ranges as the published cost measures them (mode-centred),
-        degrees.
+    rom_deg : RangeOfMotion
+        Its ranges as the published cost measures them (mode-centred), degrees.
     feasibility : Feasibility
         Its arcs and θ2 extremes.
     violations : dict
@@ -219,7 +226,7 @@ class LiteralMinimum:
     cost: float
     zh: np.ndarray
     zt: np.ndarray
-    rom_deg: dict
+    rom_deg: RangeOfMotion
     feasibility: Feasibility
     violations: dict
     below_by: float
@@ -234,7 +241,7 @@ class LiteralMinimum:
 
     def to_dict(self) -> dict:
         return {"cost": float(self.cost), "fe_axis": [float(v) for v in self.zh],
-                "aa_axis": [float(v) for v in self.zt], "rom_deg": dict(self.rom_deg),
+                "aa_axis": [float(v) for v in self.zt], "rom_deg": self.rom_deg.to_dict(),
                 "feasibility": self.feasibility.to_dict(), "violations_deg": dict(self.violations),
                 "below_by": float(self.below_by), "reason": self.reason,
                 "degenerate": self.degenerate}
@@ -243,7 +250,7 @@ class LiteralMinimum:
     def from_dict(cls, data: dict) -> LiteralMinimum:
         """Inverse of :meth:`to_dict`."""
         return cls(cost=float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
-                   zt=np.asarray(data["aa_axis"], dtype=float), rom_deg=dict(data["rom_deg"]),
+                   zt=np.asarray(data["aa_axis"], dtype=float), rom_deg=RangeOfMotion.from_dict(data["rom_deg"]),
                    feasibility=Feasibility.from_dict(data["feasibility"]),
                    violations=dict(data["violations_deg"]), below_by=float(data["below_by"]),
                    reason=str(data["reason"]))

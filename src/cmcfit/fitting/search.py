@@ -306,9 +306,8 @@ def _literal_minimum(motion, f, coarse, best: Restart, best_cost: float, R_ref_h
     zt = tilt_to_axis(found.tilt[2:], R_ref_t)
     fz = feasibility_of(motion, zh, zt)
     viol = {k: float(np.rad2deg(v)) for k, v in fz.violations(adm).items()}
-    rom = {"fe": float(np.rad2deg(fz.fe_mode_range)), "aa": float(np.rad2deg(fz.aa_mode_range)),
-           "ps": float(np.rad2deg(fz.theta2_max - fz.theta2_min))}
-    return LiteralMinimum(cost=found.cost, zh=zh, zt=zt, rom_deg=rom, feasibility=fz,
+    return LiteralMinimum(cost=found.cost, zh=zh, zt=zt, rom_deg=fz.rom(mode_centred=True),
+                          feasibility=fz,
                           violations=viol, below_by=float(best_cost - found.cost),
                           reason=_why(fz, viol, adm)), extra
 

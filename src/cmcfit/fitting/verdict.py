@@ -54,6 +54,7 @@ from cmcfit.results import (
     LiteralMinimum,
     Quality,
     QualityThresholds,
+    RangeOfMotion,
     Reason,
     RepetitionFit,
 )
@@ -89,8 +90,8 @@ class RepetitionFacts:
         Its axes (FE in the hand TCS, AA in the thumb TCS, unit).
     feasibility : Feasibility or None
         Arcs and θ2 extremes at the answer (None: not known, e.g. the ``constant`` method).
-    rom_deg : dict
-        ``fe``, ``aa``, ``ps`` ranges at the answer, degrees.
+    rom_deg : RangeOfMotion or None
+        Ranges at the answer (shortest arcs), degrees; None when the feasibility is not known.
     n_samples : int
     rms_mm : float
         Marker reconstruction rms at the answer, mm.
@@ -107,7 +108,7 @@ class RepetitionFacts:
     zh: np.ndarray
     zt: np.ndarray
     feasibility: Feasibility | None
-    rom_deg: dict
+    rom_deg: RangeOfMotion | None
     n_samples: int
     rms_mm: float
     others: tuple = ()
@@ -119,10 +120,7 @@ class RepetitionFacts:
         """Facts of one repetition of a fit (:class:`~cmcfit.results.RepetitionFit`): the
         search's own numbers (``search_cost``, feasibility, optima, literal minimum)."""
         f = rep.feasibility
-        rom = {}
-        if f is not None:
-            rom = {"fe": float(np.rad2deg(f.fe_arc)), "aa": float(np.rad2deg(f.aa_arc)),
-                   "ps": float(np.rad2deg(f.theta2_max - f.theta2_min))}
+        rom = f.rom() if f is not None else None
         others = tuple((float(o.cost), np.asarray(o.zh, dtype=float),
                         np.asarray(o.zt, dtype=float)) for o in rep.optima[1:])
         return cls(source=rep.source, cost=float(rep.search_cost),
@@ -156,8 +154,8 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
         out.append(Reason("literal_degenerate", pct,
                           f"{who}the literal published cost has a lower minimum ({lit.cost:.4f} "
                           f"vs {r.cost:.4f}, {pct:.1f} % lower) at FE {_fmt_axis(lit.zh)}, AA "
-                          f"{_fmt_axis(lit.zt)} (RoM FE {lit.rom_deg['fe']:.0f}°, AA "
-                          f"{lit.rom_deg['aa']:.0f}°), rejected: {lit.reason}"))
+                          f"{_fmt_axis(lit.zt)} (RoM FE {lit.rom_deg.fe:.0f}°, AA "
+                          f"{lit.rom_deg.aa:.0f}°), rejected: {lit.reason}"))
     f = r.feasibility
     if f is not None and r.admissible.enabled and not f.admissible(r.admissible):
         dist = f.boundary_distance_deg(r.admissible)
@@ -200,7 +198,7 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                                   f"{_fmt_axis(r.zt)} / {_fmt_axis(zt)}"))
                 break
     for dof, name in (("fe", "FE"), ("aa", "AA")):
-        v = r.rom_deg.get(dof)
+        v = getattr(r.rom_deg, dof) if r.rom_deg is not None else None
         if v is not None and v < th.min_range_deg:
             out.append(Reason("unidentified_dof", float(v),
                               f"{who}{name} moved over {v:.1f}° only (< {th.min_range_deg:g}°): "
