@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from cmcfit.options import PhantomOptions
+from cmcfit.options import DemoOptions, PhantomOptions
 from cmcfit.summary import count, study_verdict_lines, truth_lines
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -50,7 +50,7 @@ class DemoResult:
 def run_demo(
     outdir: str | os.PathLike,
     *,
-    hands: int = 12,
+    hands: int = DemoOptions.hands,
     samples: int = PhantomOptions.n_samples,
     seed: int = 0,
     workers: int | None = None,

@@ -27,6 +27,7 @@ __all__ = [
     "Admissible",
     "BootstrapOptions",
     "ConditioningOptions",
+    "DemoOptions",
     "PhantomOptions",
     "Ranges",
     "SearchOptions",
@@ -462,6 +463,19 @@ class ValidationOptions:
 
     hands: int = 12
     n_samples: int = PhantomOptions.n_samples
+
+
+@dataclass(frozen=True)
+class DemoOptions:
+    """The phantom cohort of ``cmcfit demo``.
+
+    Parameters
+    ----------
+    hands : int
+        Hands to simulate, two per subject (even; 48 is the paper's cohort).
+    """
+
+    hands: int = 12
 
 
 #: ``cmcfit validate --quick``: a small cohort (under 2 minutes).

@@ -14,7 +14,7 @@ __all__ = ["demo"]
 
 @click.command()
 @click.argument("outdir", type=click.Path(path_type=Path), default=Path("cmcfit-demo"))
-@click.option("--hands", type=click.IntRange(min=2), default=12, show_default=True,
+@field_option("--hands", type=click.IntRange(min=2), field=("DemoOptions", "hands"),
               help="Hands to simulate, two per subject (48 is the paper's cohort).")
 @field_option("--samples", type=click.IntRange(min=200), field=("PhantomOptions", "n_samples"),
                help="Samples per repetition.")

@@ -123,6 +123,7 @@ OPTION_CLASSES = {
     "SearchOptions": "cmcfit.options",
     "Admissible": "cmcfit.options",
     "BootstrapOptions": "cmcfit.options",
+    "DemoOptions": "cmcfit.options",
     "Ranges": "cmcfit.options",
     "SensitivityOptions": "cmcfit.options",
 }
