@@ -728,9 +728,9 @@ class StudyRecord:
         Process that ran it (not compared).
     cmcfit_version : str
         The version that ran it ("" when not recorded).
-    search_options : dict or None
-        The search options that ran, as :meth:`SearchOptions.to_dict` writes them (the
-        weights and the search options are in the model too).
+    search_options : SearchOptions or None
+        The search options that ran (the weights and the search options are in the model
+        too).
     """
 
     subject: str
@@ -740,7 +740,7 @@ class StudyRecord:
     wall_s: float = field(default=0.0, compare=False)
     pid: int = field(default=0, compare=False)
     cmcfit_version: str = ""
-    search_options: dict[str, Any] | None = None
+    search_options: SearchOptions | None = None
 
     def to_dict(self) -> dict[str, Any]:
         study: dict[str, Any] = {"fingerprint": self.fingerprint, "seed": int(self.seed),
@@ -748,7 +748,7 @@ class StudyRecord:
         if self.cmcfit_version:
             study["cmcfit_version"] = self.cmcfit_version
         if self.search_options is not None:
-            study["search_options"] = self.search_options
+            study["search_options"] = self.search_options.to_dict()
         return {"subject": self.subject, "trials": list(self.trials), "study": study}
 
     @classmethod
@@ -760,8 +760,8 @@ class StudyRecord:
                    fingerprint=str(study["fingerprint"]), seed=int(study["seed"]),
                    wall_s=json_float(study.get("wall_s", 0.0)), pid=int(study.get("pid", 0)),
                    cmcfit_version=str(study.get("cmcfit_version", "")),
-                   search_options=(dict(study["search_options"]) if "search_options" in study
-                                   else None))
+                   search_options=(SearchOptions.from_dict(study["search_options"])
+                                   if "search_options" in study else None))
 
 
 @dataclass(frozen=True)

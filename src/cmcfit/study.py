@@ -223,7 +223,7 @@ def run_task(task: Task, trials: list | None = None) -> TaskOutcome:
     record = StudyRecord(subject=task.subject, trials=tuple(Path(t).name for t in task.trials),
                          fingerprint=task.fingerprint(), seed=task.seed,
                          wall_s=time.perf_counter() - t0, pid=os.getpid(),
-                         cmcfit_version=_version(), search_options=task.options.to_dict())
+                         cmcfit_version=_version(), search_options=task.options)
     return TaskOutcome(task=task.name, result=replace(result, study=record, evaluation=None))
 
 
