@@ -126,7 +126,7 @@ def run_set(name: str, args, rows: list) -> None:
             "ref_s": ref.elapsed_s, "literal_hits": literal_hits,
         }
         rows.append(row)
-        lit_s = "-" if lit is None else (f"{lit.cost:.4f} FE {lit.rom_deg['fe']:.0f}° "
+        lit_s = "-" if lit is None else (f"{lit.cost:.4f} FE {lit.rom_deg.fe:.0f}° "
                                          f"skew {np.rad2deg(lit.feasibility.theta2_min):.0f}-"
                                          f"{np.rad2deg(lit.feasibility.theta2_max):.0f}°")
         extra = "" if literal_hits is None else f"  literal search degenerate {np.mean(literal_hits):.0%}"

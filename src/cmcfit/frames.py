@@ -23,6 +23,8 @@ __all__ = [
     "cluster_reference",
     "fit_rigid",
     "fitted_axis_markers",
+    "frame_statement",
+    "hand_tcs",
     "mirror_lab",
     "points_in_frame",
     "relative_pose",
@@ -84,6 +86,95 @@ def tcs_from_markers(
     R = np.stack([x, y, z], axis=-1)
     R[~ok] = np.nan
     return R, p1.copy(), ok
+
+
+#: Sides of the H1–H2 line on which a marker set may put H3 (:func:`hand_tcs`).
+H3_SIDES: tuple[str, ...] = ("radial", "ulnar")
+
+
+def hand_tcs(
+    h1: np.ndarray, h2: np.ndarray, h3: np.ndarray, *, h3_side: str = "radial"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The hand TCS of the documented convention: x distal, y radial, z dorsal (right hand).
+
+    The three-marker rule (:func:`tcs_from_markers`) gives y toward H3; the standard protocol
+    puts H3 radial of the H1–H2 line (the 2nd metacarpal's head beside the 3rd's), so y is
+    radial and z dorsal. A marker set whose H3 sits ulnar of the line (``h3_side="ulnar"``,
+    e.g. the Heidelberg set: H1 = CMC2, H2 = MP2, H3 = MP3) gives the frame turned 180° about
+    x; here it is turned back, so that the convention holds for every protocol.
+
+    Parameters
+    ----------
+    h1, h2, h3 : ndarray, shape (n_samples, 3)
+        Hand markers, lab frame (mirrored already for a left hand), mm.
+    h3_side : {"radial", "ulnar"}
+        Where H3 sits relative to the H1–H2 line.
+
+    Returns
+    -------
+    R_lab_hand, origin, ok
+        As :func:`tcs_from_markers`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> R, _, _ = hand_tcs(np.zeros((1, 3)), np.array([[2.0, 0, 0]]), np.array([[1.0, -1, 0]]),
+    ...                    h3_side="ulnar")
+    >>> (R[0].round(6) + 0.0).tolist()
+    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    """
+    if h3_side not in H3_SIDES:
+        raise ValueError(f"Expected `h3_side` in {H3_SIDES}, got {h3_side!r}")
+    R, o, ok = tcs_from_markers(h1, h2, h3)
+    if h3_side == "ulnar":
+        R = R.copy()
+        R[..., 1] *= -1.0
+        R[..., 2] *= -1.0
+    return R, o, ok
+
+
+def frame_statement(markers: np.ndarray, *, h3_side: str = "radial", side: str = "right",
+                    labels: tuple[str, ...] = ("H1", "H2", "H3")) -> str:
+    """What hand frame a marker map gives on a trial, and whether the data agree with the
+    convention (x distal, y radial, z dorsal): a thumb lies radial and palmar of the hand.
+
+    Parameters
+    ----------
+    markers : ndarray, shape (n_samples, 6, 3)
+        H1, H2, H3, T1, T2, T3 as the map picks them, lab frame, mm (not mirrored).
+    h3_side : {"radial", "ulnar"}
+        The map's side of H3 (:func:`hand_tcs`).
+    side : {"right", "left"}
+        The hand (a left hand is mirrored first).
+    labels : tuple of str
+        The file labels of H1, H2, H3, for the sentence.
+
+    Returns
+    -------
+    str
+        One sentence, e.g. ``"hand TCS x CMC2→MP2 (distal), MP3 ulnar of that line: the thumb
+        markers lie at y = +35.1, z = -33.0 mm, radial and palmar as documented"``.
+    """
+    m = np.asarray(markers, dtype=float)
+    if side == "left":
+        m = mirror_lab(m)
+    R, o, ok = hand_tcs(m[:, 0], m[:, 1], m[:, 2], h3_side=h3_side)
+    ok &= np.all(np.isfinite(m[:, 3:]), axis=(1, 2))
+    head = (f"hand TCS ({side} hand) x {labels[0]}→{labels[1]} (distal), {labels[2]} "
+            f"{h3_side} of that line")
+    if not ok.any():
+        return head + ": no sample has all six markers to check it"
+    p = points_in_frame(R[ok], o[ok], m[ok, 3:]).reshape(-1, 3).mean(axis=0)
+    where = f"the thumb markers lie at y = {p[1]:+.1f}, z = {p[2]:+.1f} mm"
+    if p[1] > 0 and p[2] < 0:
+        return f"{head}: {where}, radial and palmar as documented"
+    if p[1] <= 0 and p[2] >= 0:
+        why = "ulnar and dorsal: H3 is on the other side (H2/H3 swapped, or h3_side)"
+    elif p[2] >= 0:
+        why = "dorsal: a mirrored frame (check --side)"
+    else:
+        why = "ulnar: check --side and H2/H3"
+    return f"{head}: {where}, {why}, not the documented frame"
 
 
 def relative_pose(

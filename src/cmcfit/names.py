@@ -16,6 +16,7 @@ __all__ = [
     "METHODS",
     "OBJECTIVES",
     "PAPER_METHODS",
+    "PRESET_NAMES",
     "SEARCHES",
     "SIDES",
     "STUDY_METHODS",
@@ -56,6 +57,10 @@ SIDES: tuple[Side, ...] = get_args(Side)
 
 #: Model export formats → the file suffix ``cmcfit export --format all`` gives each.
 EXPORT_SUFFIXES: dict[str, str] = {"osim": ".osim", "mjcf": ".mjcf.xml", "urdf": ".urdf"}
+
+#: The built-in marker maps (``--map preset:NAME``, :data:`cmcfit.io.markermap.PRESETS`, whose
+#: keys are these, in this order): the one list the help and the README quote.
+PRESET_NAMES: tuple[str, ...] = ("default", "vicon-right", "vicon-left", "qualisys-heidelberg")
 
 #: The cost that stands for "no valid value" (degenerate candidate), for the searches.
 BAD_COST = 1e10

@@ -315,7 +315,6 @@ class SearchResult:
 #: Verdicts, from best to worst.
 VERDICTS = ("ok", "warning", "unreliable")
 
-
 #: Every reason code and its severity.
 CODES: dict[str, str] = {
     "literal_degenerate": "warning",
@@ -328,6 +327,16 @@ CODES: dict[str, str] = {
     "identical_repetitions": "unreliable",
     "few_samples": "warning",
     "high_rms": "warning",
+    "very_high_rms": "unreliable",
+    "single_repetition": "warning",
+    "on_prior": "warning",
+    "frame_convention": "unreliable",
+    "thumb_marker_order": "warning",
+    "non_rigid_segment": "warning",
+    "thin_triangle": "warning",
+    "degenerate_triangle": "unreliable",
+    "frame_jumps": "warning",
+    "many_frame_jumps": "unreliable",
 }
 
 
@@ -361,6 +370,25 @@ class QualityThresholds:
     literal_rel : float
         A degenerate literal minimum counts when below the admissible one by more than this
         fraction.
+    unreliable_rms_mm : float
+        Marker reconstruction rms above which the fit is unreliable, mm (about 4× the paper's).
+    prior_d_mm, prior_cost : float
+        d within ``prior_d_mm`` of µd (mm) with a d term of the cost below ``prior_cost``: d is
+        the prior's, not the data's.
+    max_spread_mm : float
+        Largest spread (5th to 95th percentile) of an inter-marker distance of a segment, mm.
+    thin_triangle_deg, degenerate_triangle_deg : float
+        Smallest triangle angle of a segment (median over the samples) under which its frame is
+        ill-conditioned (warning) or degenerate (unreliable), degrees.
+    max_turn_deg : float
+        Largest turn of the thumb frame in the hand frame between consecutive samples, degrees.
+    max_turn_share : float
+        Share of the samples with such jumps above which the trial is unreliable.
+    max_dropped_share : float
+        Share of the samples in flipped runs (dropped from the fit) above which the trial is
+        unreliable.
+    marker_order_mm : float
+        T2 farther from T1 than T3 by more than this (mm): T2/T3 swapped?
     """
 
     boundary_deg: float = 0.5
@@ -374,6 +402,16 @@ class QualityThresholds:
     min_samples: int = MIN_SAMPLES
     max_rms_mm: float = 6.0
     literal_rel: float = 1e-6
+    unreliable_rms_mm: float = 10.0
+    prior_d_mm: float = 0.1
+    prior_cost: float = 1e-4
+    max_spread_mm: float = 4.0
+    thin_triangle_deg: float = 10.0
+    degenerate_triangle_deg: float = 3.0
+    max_turn_deg: float = 30.0
+    max_turn_share: float = 0.01
+    max_dropped_share: float = 0.1
+    marker_order_mm: float = 2.0
 
     def __post_init__(self) -> None:
         for name, v in asdict(self).items():
@@ -381,6 +419,9 @@ class QualityThresholds:
                 raise ValueError(f"Expected `{name}` >= 0, got {v}")
         if self.cv_ratio < 1:
             raise ValueError(f"Expected `cv_ratio` >= 1, got {self.cv_ratio}")
+        if self.unreliable_rms_mm < self.max_rms_mm:
+            raise ValueError(f"Expected `unreliable_rms_mm` >= `max_rms_mm` "
+                             f"({self.max_rms_mm}), got {self.unreliable_rms_mm}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -404,11 +445,13 @@ class QualityThresholds:
 
 @dataclass(frozen=True)
 class Reason:
-    """One reason of a verdict: a code of :data:`CODES`, its number and a sentence."""
+    """One reason of a verdict: a code of :data:`CODES`, its number, a sentence and what to do
+    about it (``advice``, model file key ``advice``; empty in model files written before)."""
 
     code: str
     value: float
     message: str
+    advice: str = ""
 
     def __post_init__(self) -> None:
         if self.code not in CODES:
@@ -420,13 +463,13 @@ class Reason:
 
     def to_dict(self) -> dict:
         return {"code": self.code, "value": float(self.value), "message": self.message,
-                "severity": self.severity}
+                "severity": self.severity, "advice": self.advice}
 
     @classmethod
     def from_dict(cls, data: dict) -> Reason:
         value = data["value"]
         return cls(code=str(data["code"]), value=json_float(value),
-                   message=str(data["message"]))
+                   message=str(data["message"]), advice=str(data.get("advice") or ""))
 
 
 @dataclass(frozen=True)
@@ -448,6 +491,10 @@ class Quality:
     @property
     def codes(self) -> tuple[str, ...]:
         return tuple(r.code for r in self.reasons)
+
+    def with_reasons(self, extra: list[Reason]) -> Quality:
+        """This verdict with more reasons (the worst severity of all)."""
+        return Quality.of([*self.reasons, *extra])
 
     def to_dict(self) -> dict:
         return {"verdict": self.verdict, "reasons": [r.to_dict() for r in self.reasons]}

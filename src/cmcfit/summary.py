@@ -43,8 +43,10 @@ def verdict_lines(q: Quality | None) -> list[str]:
     lines = [(f"  verdict: {q.verdict.upper()} ({n} reason{'s' if n != 1 else ''}; "
               "docs/verdict.md)")]
     order = ("unreliable", "warning", "ok")
-    lines += [f"    {r.severity.upper()} {r.code}: {r.message}"
-              for r in sorted(q.reasons, key=lambda r: order.index(r.severity))]
+    for r in sorted(q.reasons, key=lambda r: order.index(r.severity)):
+        lines.append(f"    {r.severity.upper()} {r.code}: {r.message}")
+        if r.advice:
+            lines.append(f"      advice: {r.advice}")
     return lines
 
 
@@ -86,10 +88,14 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
     opt = result.optimizer
     agree = ", ".join(f"{r.restarts_agreeing}/{len(r.restarts)}" for r in reps)
     basins = ", ".join(str(b) for b in opt.basins_within_1pct)
+    flipped = sum(int(((r.conditioning or {}).get("segments") or {}).get("jumps", {})
+                      .get("n_dropped", 0)) for r in reps)
+    why = ("for missing markers" if not flipped else
+           f"({result.n_dropped - flipped} for missing markers, {flipped} in flipped runs of the "
+           "thumb frame)")
     lines = [
         (f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} "
-         f"samples from {count(len(reps), 'repetition')}, {result.n_dropped} dropped for missing "
-         "markers"),
+         f"samples from {count(len(reps), 'repetition')}, {result.n_dropped} dropped {why}"),
         *verdict_lines(result.quality),
         f"  FE axis (hand TCS):  {_fmt_vec(m.fe_axis)}",
         f"  AA axis (thumb TCS): {_fmt_vec(m.aa_axis)}",

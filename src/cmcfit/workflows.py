@@ -10,7 +10,7 @@ cut short leaves the model).
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -53,10 +53,13 @@ class FitRun:
     report: Any = None
 
     def summary_lines(self) -> list[str]:
-        """The terminal summary: the verdict and the numbers, then the bootstrap's lines."""
+        """The terminal summary: the verdict and the numbers, then the bootstrap's lines (and
+        that nothing was written when no model file was asked for)."""
         lines = fit_summary_lines(self.result)
         if self.result.uncertainty is not None:
             lines += self.result.uncertainty.summary_lines()
+        if self.output is None and not self.refused:
+            lines.append("  no -o given: the model was not written (-o MODEL.json keeps it)")
         return lines
 
 
@@ -82,6 +85,7 @@ def fit_to_files(
     aa_reference: np.ndarray | None = None,
     constant_fe: np.ndarray | None = None,
     constant_aa: np.ndarray | None = None,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> FitRun:
     """Fit one hand and write its model file and report (what ``cmcfit fit`` does).
 
@@ -105,6 +109,8 @@ def fit_to_files(
         Axes of the ``constant`` method (the other one: :data:`cmcfit.presets.COONEY`'s).
     side, marker_map, method, weights, options, conditioning, thresholds, seed
         As in :func:`cmcfit.api.fit_hand`.
+    on_progress : callable, optional
+        ``on_progress(n_done, n_total)`` as the bootstrap's chunks of replicates finish.
 
     Returns
     -------
@@ -139,11 +145,17 @@ def fit_to_files(
     if strict and result.quality is not None and result.quality.verdict == "unreliable":
         return FitRun(result, refused=True)
     if bootstrap is not None:
+        from cmcfit.fitting.verdict import bootstrap_prior_reasons
         from cmcfit.uncertainty import bootstrap_trials
 
-        result = replace(result, uncertainty=bootstrap_trials(
-            result, list(trials), marker_map=marker_map, conditioning=conditioning,
-            n=bootstrap, block_s=block_s, seed=seed, workers=workers))
+        unc = bootstrap_trials(result, list(trials), marker_map=marker_map,
+                               conditioning=conditioning, n=bootstrap, block_s=block_s,
+                               seed=seed, workers=workers, on_done=on_progress)
+        result = replace(result, uncertainty=unc)
+        extra = bootstrap_prior_reasons(unc.d_mm, result.weights.mu_d_mm,
+                                        result.weights.sigma_d_mm, result.cost["d"], thresholds)
+        if extra and result.quality is not None:  # a d interval that is the prior's
+            result = replace(result, quality=result.quality.with_reasons(extra))
     if output is not None:  # the model first: a report cut short leaves the model
         write_output(output, json_bytes(result.to_dict()))
     files = None

@@ -19,10 +19,13 @@ __all__ = ["export_command"]
                    "folder -o.")
 @click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
               metavar="FILE|DIR", help="The file to write (a folder for --format all).")
-def export_command(model, fmt, output) -> None:
+@click.option("--allow-unreliable", is_flag=True,
+              help="Export a model whose verdict is unreliable (refused otherwise: exit 3, "
+                   "nothing written).")
+def export_command(model, fmt, output, allow_unreliable) -> None:
     """Export a fitted MODEL for OpenSim, MuJoCo or URDF tools (metres; coordinates
     cmc_flexion, cmc_pronation, cmc_abduction = the angles of `cmcfit angles`)."""
-    from cmcfit.export import export_model
+    from cmcfit.export import export_model, export_verdict_lines
     from cmcfit.outputs import Output, check_outputs
 
     outs = [Output(output, "-o", folder=(fmt == "all"))]
@@ -31,5 +34,7 @@ def export_command(model, fmt, output) -> None:
         outs += [Output(output / f"{stem}{suffix}", f"{stem}{suffix} in -o", make_parent=True)
                  for suffix in EXPORT_SUFFIXES.values()]
     check_outputs(outs, [model])
-    for path in export_model(model, fmt, output):
+    for path in export_model(model, fmt, output, allow_unreliable=allow_unreliable):
         click.echo(f"wrote {path}")
+    for line in export_verdict_lines(model):
+        click.echo(line, err=True)

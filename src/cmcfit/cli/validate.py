@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from cmcfit.cli.params import figures_option, seed_option, workers_option
+from cmcfit.cli.progress import progress
 from cmcfit.options import QUICK_VALIDATION, ValidationOptions
 
 __all__ = ["validate"]
@@ -36,7 +37,7 @@ def validate(quick, hands, samples, output, seed, workers, figures) -> None:
                                  param_hint="'-o' / '--output'")
     base = QUICK_VALIDATION if quick else ValidationOptions()
     result = run_validation(hands=hands or base.hands, n_samples=samples or base.n_samples,
-                            seed=seed, workers=workers)
+                            seed=seed, workers=workers, on_done=progress("validate", "hand"))
     files = write_validation(result, output, figures=figures)
     click.echo(markdown_table(result.summary), nl=False)
     click.echo(f"  {len(result.rows)} fits in {result.wall_s:.1f} s (CPU {result.cpu_s:.1f} s)")

@@ -7,6 +7,7 @@ says, for each protocol name, the label in the file. It comes from the command l
 the hand and the reference directions used to sign the reported axes::
 
     side = "left"                 # optional: "right" or "left"
+    h3_side = "radial"            # optional: "radial" (the protocol's) or "ulnar"
 
     [markers]                     # protocol name = label in the marker file
     H1 = "RMC3B"
@@ -20,7 +21,9 @@ the hand and the reference directions used to sign the reported axes::
     fe_axis = [0.0, 0.0, 1.0]     # FE reference direction, hand technical frame
     aa_axis = [0.0, 1.0, 0.0]     # AA reference direction, thumb technical frame
 
-Protocol names not given map to themselves (H1 → "H1", ...).
+Protocol names not given map to themselves (H1 → "H1", ...). ``h3_side`` says on which side of
+the H1–H2 line the marker set puts H3; the hand TCS is x distal, y radial, z dorsal either way
+(:func:`cmcfit.frames.hand_tcs`). The ``qualisys-heidelberg`` preset has it ``ulnar``.
 
 Segments of three or more markers (clusters) and where markers sit, also in the protocol file::
 
@@ -84,7 +87,7 @@ import numpy as np
 from cmcfit.errors import InputError
 from cmcfit.io.trial import SEGMENT_MARKERS, Trial, label_list
 
-__all__ = ["PRESETS", "PRESET_BONES", "SEGMENT_SLOTS", "SIDES", "MarkerMap", "resolve_map"]
+__all__ = ["PRESETS", "PRESET_BONES", "PRESET_H3_SIDE", "SEGMENT_SLOTS", "SIDES", "MarkerMap", "preset_names", "resolve_map"]
 
 logger = logging.getLogger(__name__)
 
@@ -122,6 +125,18 @@ PRESETS: dict[str, tuple[dict[str, str], str | None, str]] = {
     ),
 }
 
+#: Presets whose H3 sits ulnar of the H1–H2 line (every other: radial, the protocol's).
+PRESET_H3_SIDE: dict[str, str] = {"qualisys-heidelberg": "ulnar"}
+
+def _check_preset_names() -> None:
+    from cmcfit.names import PRESET_NAMES
+
+    if tuple(PRESETS) != PRESET_NAMES:  # pragma: no cover - a programming error
+        raise AssertionError(f"PRESETS {tuple(PRESETS)} != names.PRESET_NAMES {PRESET_NAMES}")
+
+
+_check_preset_names()
+
 _FIRST_MC = "thumb metacarpal"
 #: Where each preset's markers sit: (file label → bone, segment → the bones it should use).
 PRESET_BONES: dict[str, tuple[dict[str, str], dict[str, tuple[str, ...]]]] = {
@@ -151,7 +166,7 @@ PRESET_BONES: dict[str, tuple[dict[str, str], dict[str, tuple[str, ...]]]] = {
         {"hand": ("second metacarpal", "third metacarpal"), "thumb": (_FIRST_MC,)},
     ),
 }
-_TOP_LEVEL_KEYS = {"markers", "side", "reference", "name", "description", "segments", "bones"}
+_TOP_LEVEL_KEYS = {"markers", "side", "h3_side", "reference", "name", "description", "segments", "bones"}
 _REFERENCE_KEYS = {"fe_axis": "fe_reference", "aa_axis": "aa_reference"}
 
 
@@ -292,6 +307,8 @@ class MarkerMap:
     segment_bones : dict of str to tuple of str
         Optional: segment → the bones its markers should sit on; a marker on another bone
         (per ``bones``) is warned about (:meth:`borrowed`).
+    h3_side : {"radial", "ulnar"}
+        On which side of the H1–H2 line H3 sits (:func:`cmcfit.frames.hand_tcs`).
     """
 
     labels: dict[str, str] = field(default_factory=dict)
@@ -302,8 +319,15 @@ class MarkerMap:
     segments: dict[str, tuple[str, ...]] = field(default_factory=dict)
     bones: dict[str, str] = field(default_factory=dict)
     segment_bones: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    h3_side: str = "radial"
 
     def __post_init__(self) -> None:
+        from cmcfit.frames import H3_SIDES
+
+        if not isinstance(self.h3_side, str) or self.h3_side.strip().lower() not in H3_SIDES:
+            raise InputError(self.source, f"h3_side must be 'radial' or 'ulnar', got "
+                                          f"{self.h3_side!r}")
+        object.__setattr__(self, "h3_side", self.h3_side.strip().lower())
         segments = _check_segments(self.source, dict(self.segments))
         labels = dict(self.labels)
         for segment, names in SEGMENT_SLOTS.items():
@@ -334,7 +358,7 @@ class MarkerMap:
 
     def __hash__(self) -> int:
         return hash((tuple(self.labels.items()), self.side, self.fe_reference, self.aa_reference,
-                     tuple(self.segments.items()), tuple(self.bones.items())))
+                     tuple(self.segments.items()), tuple(self.bones.items()), self.h3_side))
 
     # -- constructors -------------------------------------------------------------------------
 
@@ -363,7 +387,7 @@ class MarkerMap:
         labels, side, _ = PRESETS[key]
         bones, segment_bones = PRESET_BONES.get(key, ({}, {}))
         return cls(dict(labels), side=side, source=f"{_PRESET_PREFIX}{key}", bones=dict(bones),
-                   segment_bones=dict(segment_bones))
+                   segment_bones=dict(segment_bones), h3_side=PRESET_H3_SIDE.get(key, "radial"))
 
     @classmethod
     def from_string(cls, text: str) -> MarkerMap:
@@ -371,6 +395,7 @@ class MarkerMap:
 
         Pairs are separated by commas, white space around names and labels is ignored, and
         protocol names may be written in any case. Names not given map to themselves.
+        ``h3_side=ulnar`` (or ``radial``) says where H3 sits, as in a protocol file.
 
         Raises
         ------
@@ -381,6 +406,7 @@ class MarkerMap:
         if not isinstance(text, str) or not text.strip():
             raise InputError(_MAP_SOURCE, f"empty marker map {text!r}; expected H1=LABEL,...")
         labels: dict[str, str] = {}
+        h3_side = "radial"
         for pair in text.split(","):
             if not pair.strip():
                 continue
@@ -390,6 +416,9 @@ class MarkerMap:
                 raise InputError(
                     _MAP_SOURCE, f"malformed pair {pair.strip()!r} in {text!r}; expected NAME=LABEL"
                 )
+            if name.lower() == "h3_side":
+                h3_side = label
+                continue
             key = name.upper()
             if key not in SEGMENT_MARKERS:
                 raise InputError(
@@ -403,7 +432,7 @@ class MarkerMap:
         if not labels:
             raise InputError(_MAP_SOURCE, f"empty marker map {text!r}; expected H1=LABEL,...")
         try:
-            return cls(labels, source=_MAP_SOURCE)
+            return cls(labels, source=_MAP_SOURCE, h3_side=h3_side)
         except InputError as exc:
             raise InputError(_MAP_SOURCE, f"{exc.reason} in {text!r}") from None
 
@@ -456,6 +485,7 @@ class MarkerMap:
             segments=segments,
             bones=bones,
             segment_bones=segment_bones,
+            h3_side=doc.get("h3_side", "radial"),
         )
 
     # -- use ----------------------------------------------------------------------------------
@@ -609,7 +639,8 @@ def _resolve(trial: Trial, name: str, label: str) -> int:
     raise InputError(
         trial.source,
         f"protocol marker {name} is mapped to label {label!r}, which is not in the "
-        f"file (labels: {label_list(trial.labels)})",
+        f"file (labels: {label_list(trial.labels)}; `cmcfit markers {trial.source}` lists "
+        "them with a proposed map)",
     )
 
 
@@ -644,8 +675,18 @@ def resolve_map(spec: MarkerMap | str | os.PathLike | None) -> MarkerMap:
         return MarkerMap.from_toml(text)
     if "=" in text:
         return MarkerMap.from_string(text)
+    if text.lower() in PRESETS:
+        raise InputError(_MAP_SOURCE, f"{spec!r} is a preset: write --map preset:{text.lower()}")
     raise InputError(
         _MAP_SOURCE,
         f"{spec!r} is neither NAME=LABEL pairs (H1=RMC3B,...), a preset:NAME "
         f"({', '.join(PRESETS)}) nor a .toml file",
     )
+
+
+def preset_names(prefix: str = _PRESET_PREFIX) -> str:
+    """Every built-in preset as ``--map`` writes it, comma-separated (the one list the help
+    and the docs quote): ``"preset:default, preset:vicon-right, ..."``."""
+    from cmcfit.names import PRESET_NAMES
+
+    return ", ".join(f"{prefix}{name}" for name in PRESET_NAMES)
