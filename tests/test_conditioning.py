@@ -25,6 +25,7 @@ from cmcfit.fitting.conditioning import (
 )
 from cmcfit.fitting.motion import relative_motion
 from cmcfit.io import Trial, write_trial
+from cmcfit.results import RepetitionFit
 from cmcfit.simulate import PhantomOptions, random_hand, simulate_repetition
 
 RATE = 100.0
@@ -168,7 +169,7 @@ def test_small_rom_warning():
                                 n_usable=800, spread_deg=8.0)
     theta = np.column_stack([np.linspace(0, 0.5, 50), np.full(50, 1.5), np.linspace(0, 0.1, 50)])
     checked = check_rom(report, theta)
-    assert checked.rom_deg["fe"] == pytest.approx(np.degrees(0.5))
+    assert checked.rom_deg.fe == pytest.approx(np.degrees(0.5))
     assert checked.warnings == (
         ("small motion: FE range 28.6 deg, AA range 5.7 deg under the fitted model (under 10 "
          "deg the axes are poorly determined)"),
@@ -182,8 +183,8 @@ def test_small_rom_reaches_the_fit_result(caplog):
     trial, _ = simulate_repetition(hand, rng, PhantomOptions(n_samples=1500))
     result = fit_hand([trial], marker_map=MAP, seed=1)
     cond = result.repetitions[0].conditioning
-    assert cond["rom_deg"]["aa"] < 10
-    assert any(w.startswith("small motion: FE range") for w in cond["warnings"])
+    assert cond.rom_deg.aa < 10
+    assert any(w.startswith("small motion: FE range") for w in cond.warnings)
     assert "small motion" in caplog.text
 
 
@@ -247,15 +248,18 @@ def test_fit_result_and_model_file_say_what_was_clipped(two_reps, tmp_path):
     result = fit_hand(paths, marker_map="preset:vicon-right", seed=0)
     for rep in result.repetitions:
         cond = rep.conditioning
-        assert 70 <= cond["clipped_start"] <= 200 and 70 <= cond["clipped_end"] <= 200
-        assert cond["kept"] == [cond["clipped_start"], 1500 - cond["clipped_end"]]
-        assert cond["n_usable"] == rep.n_samples
-        assert cond["clip_static"] is True and cond["static_speed_mm_s"] == 20.0
-        assert set(cond["rom_deg"]) == {"fe", "aa", "ps"}
+        assert 70 <= cond.clipped_start <= 200 and 70 <= cond.clipped_end <= 200
+        assert (cond.start, cond.stop) == (cond.clipped_start, 1500 - cond.clipped_end)
+        assert cond.n_usable == rep.n_samples
+        assert cond.options.clip_static is True and cond.options.static_speed_mm_s == 20.0
+        assert cond.rom_deg is not None
     assert result.n_samples == sum(r.n_samples for r in result.repetitions)
     cmcfit.save_model(result, tmp_path / "m.json")
     saved = json.loads((tmp_path / "m.json").read_text())
-    assert saved["repetitions"][1]["conditioning"] == result.repetitions[1].conditioning
+    assert saved["repetitions"][1]["conditioning"] == \
+        result.repetitions[1].conditioning.to_dict()
+    back = RepetitionFit.from_dict(saved["repetitions"][1]).conditioning
+    assert back is not None and back.to_dict() == saved["repetitions"][1]["conditioning"]
     off = fit_hand(paths, marker_map="preset:vicon-right", seed=0,
                    conditioning=ConditioningOptions(clip_static=False))
     assert off.n_samples > result.n_samples

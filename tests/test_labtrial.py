@@ -196,7 +196,7 @@ def test_every_heidelberg_fit_says_the_thumb_is_not_rigid(name):
     r = _heidelberg_fit(name)
     thumb = [x for x in r.quality.reasons if x.code == "non_rigid_segment" and "thumb" in x.message]
     assert thumb and thumb[0].value > 4.0 and "proximal phalanx" in thumb[0].message
-    assert "segments" in r.repetitions[0].conditioning
+    assert r.repetitions[0].conditioning.segments is not None
     assert all(x.advice for x in r.quality.reasons)  # 4. advice on every reason
     if name == "Thumb_flexion_trial0":
         from cmcfit.summary import fit_summary_lines

@@ -281,7 +281,7 @@ def test_real_abduction_trial_is_refused():
     # the inline map does not say that H3 = MP3 sits ulnar: the frame check names it
     _, q = _real_fit((TRIALS[1],))
     assert "frame_convention" in q.codes
-    assert res.repetitions[0].conditioning["segments"]["jumps"]["n_dropped"] == 270
+    assert res.repetitions[0].conditioning.segments["jumps"]["n_dropped"] == 270
     assert res.rom_deg.fe <= 180.0 + 1e-6
 
 

@@ -350,7 +350,7 @@ def _with_conditioning(
         checked = check_rom(report, result.model.angles(motion))
         for line in checked.warnings[len(report.warnings):]:
             logger.warning("%s: %s", report.source, line)
-        reps.append(replace(rep, conditioning=checked.to_dict()))
+        reps.append(replace(rep, conditioning=checked.record()))
     return replace(result, repetitions=tuple(reps))
 
 

@@ -25,6 +25,7 @@ from cmcfit.options import (
     GLOBAL_SUBSAMPLE,
     MIN_SAMPLES,
     Admissible,
+    ConditioningOptions,
     SearchOptions,
     Weights,
 )
@@ -41,6 +42,7 @@ __all__ = [
     "VERDICTS",
     "Admissible",
     "AxisCone",
+    "Conditioning",
     "CrossValidation",
     "Feasibility",
     "LiteralMinimum",
@@ -545,6 +547,94 @@ class Objective:
 
 
 @dataclass(frozen=True)
+class Conditioning:
+    """What conditioning did to one repetition, as its model file records it
+    (``repetitions[i]["conditioning"]``; built by
+    :meth:`cmcfit.fitting.conditioning.ConditioningReport.record`).
+
+    Attributes
+    ----------
+    options : ConditioningOptions
+        The options it ran with.
+    n_samples_in : int
+        Samples in the trial.
+    start, stop : int
+        The kept samples are ``start <= k < stop`` (trial sample indices).
+    clipped_start_s, clipped_end_s : float
+        Time clipped at the start and at the end, s.
+    n_usable : int
+        Usable samples among the kept ones.
+    spread_deg : float
+        Orientation spread of the thumb in the hand TCS, degrees.
+    warnings : tuple of str
+        Reasons the fit may not be meaningful.
+    rom_deg : RangeOfMotion or None
+        FE, AA and PS range of motion of the repetition under the fitted model, degrees.
+    segments : dict or None
+        The segment checks (:func:`cmcfit.fitting.conditioning.segment_checks`), as written.
+    """
+
+    options: ConditioningOptions
+    n_samples_in: int
+    start: int
+    stop: int
+    clipped_start_s: float
+    clipped_end_s: float
+    n_usable: int
+    spread_deg: float
+    warnings: tuple[str, ...] = ()
+    rom_deg: RangeOfMotion | None = None
+    segments: dict[str, Any] | None = None
+
+    @property
+    def clipped_start(self) -> int:
+        """Samples clipped at the start."""
+        return self.start
+
+    @property
+    def clipped_end(self) -> int:
+        """Samples clipped at the end."""
+        return self.n_samples_in - self.stop
+
+    def to_dict(self) -> dict[str, Any]:
+        """The model file's ``conditioning`` entry."""
+        out: dict[str, Any] = {
+            **self.options.to_dict(),
+            "n_samples_in": int(self.n_samples_in),
+            "kept": [int(self.start), int(self.stop)],
+            "clipped_start": int(self.clipped_start),
+            "clipped_end": int(self.clipped_end),
+            "clipped_start_s": self.clipped_start_s,
+            "clipped_end_s": self.clipped_end_s,
+            "n_usable": int(self.n_usable),
+            "orientation_spread_deg": float(self.spread_deg),
+            "warnings": list(self.warnings),
+        }
+        if self.rom_deg is not None:
+            out["rom_deg"] = self.rom_deg.to_dict()
+        if self.segments is not None:
+            out["segments"] = self.segments
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Conditioning:
+        """Inverse of :meth:`to_dict` (options a file does not hold get their defaults)."""
+        names = {f for f in ConditioningOptions.__dataclass_fields__}
+        start, stop = (int(k) for k in data["kept"])
+        return cls(options=ConditioningOptions(**{k: v for k, v in data.items() if k in names}),
+                   n_samples_in=int(data["n_samples_in"]), start=start, stop=stop,
+                   clipped_start_s=json_float(data["clipped_start_s"]),
+                   clipped_end_s=json_float(data["clipped_end_s"]),
+                   n_usable=int(data["n_usable"]),
+                   spread_deg=json_float(data["orientation_spread_deg"]),
+                   warnings=tuple(str(w) for w in data.get("warnings", ())),
+                   rom_deg=(RangeOfMotion.from_dict(data["rom_deg"]) if "rom_deg" in data
+                            else None),
+                   segments=(dict(data["segments"]) if data.get("segments") is not None
+                             else None))
+
+
+@dataclass(frozen=True)
 class RepetitionFit:
     """One repetition fitted alone (the first step of the two-repetition scheme).
 
@@ -576,10 +666,9 @@ class RepetitionFit:
         Wall time of the search, s (not compared).
     restarts : tuple of Restart
         Every Nelder–Mead run (start, end, cost).
-    conditioning : dict, optional
-        What conditioning did to the repetition
-        (:meth:`cmcfit.fitting.conditioning.ConditioningReport.to_dict`, with the range of motion
-        under the fitted model).
+    conditioning : Conditioning, optional
+        What conditioning did to the repetition, with the range of motion under the fitted
+        model.
     feasibility : Feasibility, optional
         The solution's shortest arcs, mode-centred ranges and θ2 extremes on this repetition
         (docs/admissible.md); written when the search measured them.
@@ -606,7 +695,7 @@ class RepetitionFit:
     basins_within_1pct: int
     search_time_s: float = field(compare=False)
     restarts: tuple[Restart, ...] = field(compare=False)
-    conditioning: dict[str, Any] | None = None
+    conditioning: Conditioning | None = None
     feasibility: Feasibility | None = None
     literal_minimum: LiteralMinimum | None = None
     optima: tuple[Optimum, ...] = field(default=(), compare=False)
@@ -637,7 +726,7 @@ class RepetitionFit:
         if self.optima:
             out["optima"] = [o.to_dict() for o in self.optima]
         if self.conditioning is not None:
-            out["conditioning"] = self.conditioning
+            out["conditioning"] = self.conditioning.to_dict()
         return out
 
     @classmethod
@@ -659,7 +748,8 @@ class RepetitionFit:
             basins_within_1pct=int(data["basins_within_1pct"]),
             search_time_s=json_float(data.get("search_time_s", 0.0)),
             restarts=tuple(Restart.from_dict(r) for r in data.get("restarts", ())),
-            conditioning=data.get("conditioning"),
+            conditioning=(Conditioning.from_dict(data["conditioning"])
+                          if data.get("conditioning") else None),
             feasibility=(Feasibility.from_dict(data["feasibility"]) if "feasibility" in data
                          else None),
             literal_minimum=(LiteralMinimum.from_dict(data["literal_minimum"])

@@ -88,8 +88,8 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
     opt = result.optimizer
     agree = ", ".join(f"{r.restarts_agreeing}/{len(r.restarts)}" for r in reps)
     basins = ", ".join(str(b) for b in opt.basins_within_1pct)
-    flipped = sum(int(((r.conditioning or {}).get("segments") or {}).get("jumps", {})
-                      .get("n_dropped", 0)) for r in reps)
+    flipped = sum(int(((r.conditioning.segments if r.conditioning is not None else None) or {})
+                      .get("jumps", {}).get("n_dropped", 0)) for r in reps)
     why = ("for missing markers" if not flipped else
            f"({result.n_dropped - flipped} for missing markers, {flipped} in flipped runs of the "
            "thumb frame)")
@@ -112,10 +112,10 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
     notes: list[str] = []
     for i, rep in enumerate(reps):
         cond = rep.conditioning
-        if not cond:
+        if cond is None:
             continue
-        lines.append(f"  conditioning, repetition {i + 1}: {describe(cond)}")
-        notes.extend(f"  warning: repetition {i + 1}: {w}" for w in cond.get("warnings", ()))
+        lines.append(f"  conditioning, repetition {i + 1}: {describe(cond.to_dict())}")
+        notes.extend(f"  warning: repetition {i + 1}: {w}" for w in cond.warnings)
     return lines + notes
 
 

@@ -40,6 +40,7 @@ import numpy as np
 from cmcfit.errors import FitError
 from cmcfit.fitting.motion import MIN_SAMPLES, RelativeMotion
 from cmcfit.options import ConditioningOptions
+from cmcfit.results import Conditioning, RangeOfMotion
 
 __all__ = [
     "ConditioningOptions",
@@ -88,7 +89,7 @@ class ConditioningReport:
         over :data:`SPREAD_SMOOTH_S`) and its mean orientation, over the kept usable samples,
         degrees.
     options : ConditioningOptions
-    rom_deg : dict or None
+    rom_deg : RangeOfMotion or None
         FE, AA and PS range of motion of this repetition under the fitted model, degrees
         (filled in by :func:`check_rom`).
     warnings : tuple of str
@@ -103,7 +104,7 @@ class ConditioningReport:
     n_usable: int
     spread_deg: float
     options: ConditioningOptions = field(default_factory=ConditioningOptions)
-    rom_deg: dict | None = None
+    rom_deg: RangeOfMotion | None = None
     warnings: tuple[str, ...] = ()
     segments: dict | None = None
 
@@ -117,25 +118,19 @@ class ConditioningReport:
         """Samples clipped at the end."""
         return self.n_samples - self.stop
 
+    def record(self) -> Conditioning:
+        """What the model file records of this report (``repetitions[i]["conditioning"]``)."""
+        return Conditioning(options=self.options, n_samples_in=int(self.n_samples),
+                            start=int(self.start), stop=int(self.stop),
+                            clipped_start_s=self.clipped_start / self.rate_hz,
+                            clipped_end_s=self.clipped_end / self.rate_hz,
+                            n_usable=int(self.n_usable), spread_deg=float(self.spread_deg),
+                            warnings=tuple(self.warnings), rom_deg=self.rom_deg,
+                            segments=self.segments)
+
     def to_dict(self) -> dict:
-        """The report as written to the model file (``repetitions[i]["conditioning"]``)."""
-        out = {
-            **self.options.to_dict(),
-            "n_samples_in": int(self.n_samples),
-            "kept": [int(self.start), int(self.stop)],
-            "clipped_start": int(self.clipped_start),
-            "clipped_end": int(self.clipped_end),
-            "clipped_start_s": self.clipped_start / self.rate_hz,
-            "clipped_end_s": self.clipped_end / self.rate_hz,
-            "n_usable": int(self.n_usable),
-            "orientation_spread_deg": float(self.spread_deg),
-            "warnings": list(self.warnings),
-        }
-        if self.rom_deg is not None:
-            out["rom_deg"] = {k: float(v) for k, v in self.rom_deg.items()}
-        if self.segments is not None:
-            out["segments"] = self.segments
-        return out
+        """The report as written to the model file (:meth:`record`'s ``to_dict``)."""
+        return self.record().to_dict()
 
     def summary(self) -> str:
         """One line for the terminal (:func:`describe`)."""
@@ -403,12 +398,12 @@ def check_rom(
         rom = np.degrees(np.ptp(theta, axis=0))
     else:
         rom = np.zeros(3)
-    rom_deg = {"fe": float(rom[0]), "aa": float(rom[2]), "ps": float(rom[1])}
+    rom_deg = RangeOfMotion(fe=float(rom[0]), aa=float(rom[2]), ps=float(rom[1]))
     warnings = list(report.warnings)
     limit = report.options.min_rom_deg
-    if rom_deg["fe"] < limit or rom_deg["aa"] < limit:
+    if rom_deg.fe < limit or rom_deg.aa < limit:
         warnings.append(
-            f"small motion: FE range {rom_deg['fe']:.1f} deg, AA range {rom_deg['aa']:.1f} deg "
+            f"small motion: FE range {rom_deg.fe:.1f} deg, AA range {rom_deg.aa:.1f} deg "
             f"under the fitted model (under {limit:g} deg the axes are poorly determined)"
         )
     return replace(report, rom_deg=rom_deg, warnings=tuple(warnings))

@@ -382,8 +382,8 @@ def hand_data(
         clip = []
         rep_info = first.repetitions
         cond = rep_info[i].conditioning if i < len(rep_info) else None
-        if cond and cond.get("kept"):
-            a, b = cond["kept"]
+        if cond is not None:
+            a, b = cond.start, cond.stop
             if a > 0:
                 clip.append([t_start, float(t[min(a, t.size - 1)]) + offset])
             if b < t.size:
