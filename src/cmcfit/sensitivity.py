@@ -41,6 +41,7 @@ import numpy as np
 
 from cmcfit.errors import CmcfitError, InputError
 from cmcfit.executors import cpu_time_s
+from cmcfit.options import WEIGHT_FIELDS, Ranges, SensitivityOptions, changed_fields
 
 __all__ = [
     "OUTPUTS",
@@ -58,43 +59,18 @@ log = logging.getLogger(__name__)
 
 #: Draws per executor task (fixed, so the chunks do not depend on the worker count).
 CHUNK = 20
-#: The weights drawn, in the order of the hypercube's columns.
-WEIGHTS = ("sigma_ps_deg", "mu_d_mm", "sigma_d_mm")
+#: The weights drawn, in the order of the hypercube's columns (:class:`Weights`' fields).
+WEIGHTS = WEIGHT_FIELDS
 #: The outputs correlated with the weights (columns of ``sensitivity.csv``).
 OUTPUTS = ("fe_from_nominal_deg", "aa_from_nominal_deg", "d_mm", "skew_deg", "rom_fe_deg",
            "rom_aa_deg", "rom_ps_deg", "cost_total")
+#: The default ranges of the weights.
+RANGES = Ranges()
 #: The anatomical orderings a refit may break (name → description).
 BREAKS = {"aa_gt_fe": "AA RoM > FE RoM", "ps_gt_aa": "PS RoM > AA RoM", "d_negative": "d < 0"}
 
 
-@dataclass(frozen=True)
-class Ranges:
-    """Ranges the weights are drawn from (uniform over each, Latin hypercube).
-
-    Parameters
-    ----------
-    sigma_ps_deg, mu_d_mm, sigma_d_mm : tuple of float
-        (low, high) of σ2 (degrees, > 0), µd (mm) and σd (mm, > 0); low < high.
-    """
-
-    sigma_ps_deg: tuple[float, float] = (2.0, 10.0)
-    mu_d_mm: tuple[float, float] = (2.0, 8.0)
-    sigma_d_mm: tuple[float, float] = (2.0, 10.0)
-
-    def __post_init__(self) -> None:
-        for name in WEIGHTS:
-            lo, hi = (float(v) for v in getattr(self, name))
-            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-                raise ValueError(f"Expected `{name}` as (low, high) with low < high, got "
-                                 f"{getattr(self, name)}")
-            if name != "mu_d_mm" and lo <= 0:
-                raise ValueError(f"Expected `{name}` > 0, got low {lo}")
-
-    def to_dict(self) -> dict[str, list[float]]:
-        return {k: [float(v) for v in getattr(self, k)] for k in WEIGHTS}
-
-
-def draw_weights(n: int, ranges: Ranges = Ranges(), seed: int = 0) -> np.ndarray:
+def draw_weights(n: int, ranges: Ranges = RANGES, seed: int = 0) -> np.ndarray:
     """Latin hypercube draws of the weights.
 
     Parameters
@@ -143,19 +119,13 @@ def _nominal(task: Any) -> dict:
     """The nominal fit of a hand (the manifest's weights): its axes, numbers and verdict, and
     each repetition's distinct search optima (the warm starts), or ``{"error": ...}``."""
     from cmcfit.api import fit_hand
-    from cmcfit.fitting.costs import Admissible, Weights
     from cmcfit.fitting.refit import Start
-    from cmcfit.fitting.search import SearchOptions
-    from cmcfit.fitting.verdict import QualityThresholds
 
     t0 = time.perf_counter()
     try:
         r = fit_hand(list(task.trials), side=task.side, marker_map=task.marker_map,
-                     weights=Weights(**task.weights),
-                     options=SearchOptions(kind=task.search,
-                                           admissible=Admissible(**task.admissible)),
-                     seed=task.seed, method="anatomy",
-                     thresholds=QualityThresholds.from_dict(task.quality))
+                     weights=task.weights, options=task.options, seed=task.seed,
+                     method="anatomy", thresholds=task.quality)
     except CmcfitError as exc:
         return {"error": str(exc)}
     warm = Start.from_fit(r.repetitions).warm or ()
@@ -164,28 +134,27 @@ def _nominal(task: Any) -> dict:
     return {"fe_axis": [float(v) for v in r.model.fe_axis],
             "aa_axis": [float(v) for v in r.model.aa_axis], "d_mm": float(r.model.d_mm),
             "skew_deg": float(r.skew_deg),
-            "rom_deg": {"fe": r.rom_deg.fe, "aa": r.rom_deg.aa, "ps": r.rom_deg.ps},
+            "rom_deg": r.rom_deg.to_dict(),
             "cost_total": float(r.cost["total"]),
             "verdict": r.quality.verdict if r.quality is not None else "",
-            "weights": dict(task.weights), "seed": int(task.seed), "starts": starts,
+            "weights": changed_fields(task.weights), "seed": int(task.seed), "starts": starts,
             "wall_s": time.perf_counter() - t0}
 
 
 def _prepare(task: Any) -> tuple[list, Any, Any]:
     from cmcfit.api import axis_reference, prepare
-    from cmcfit.fitting.costs import Admissible
-    from cmcfit.fitting.search import SearchOptions
 
     motions = [prepare(t, marker_map=task.marker_map, side=task.side).motion
                for t in task.trials]
-    opts = SearchOptions(kind=task.search, admissible=Admissible(**task.admissible))
-    return motions, axis_reference(task.marker_map), opts
+    return motions, axis_reference(task.marker_map), task.options
 
 
 def _refit(job: _Job, motions: list, reference: Any, opts: Any, weights: Any) -> dict:
     """One draw's refit of one hand: the row of ``sensitivity.csv`` (without hand and draw)."""
     from cmcfit.fitting.refit import Start, refit
+    from cmcfit.results import RangeOfMotion
     from cmcfit.stats import line_angle_deg
+    from cmcfit.tables import axis_columns, rom_columns
 
     adm = opts.admissible
     start = (Start.from_seed(job.task.seed, len(motions)) if job.start == "cold"
@@ -193,19 +162,17 @@ def _refit(job: _Job, motions: list, reference: Any, opts: Any, weights: Any) ->
     found = refit(motions, start, method="anatomy", weights=weights, reference=reference,
                   options=opts)
     ev, choice = found.evaluation, found.choice
-    fe_rom, ps_rom, aa_rom = (float(v) for v in np.rad2deg(ev.ranges))
     viol = ev.feasibility.violations(adm) if adm.enabled else {}
     return {
         "fe_from_nominal_deg": float(line_angle_deg(ev.zh, np.asarray(job.nominal_axes[0]))),
         "aa_from_nominal_deg": float(line_angle_deg(ev.zt, np.asarray(job.nominal_axes[1]))),
         "d_mm": float(ev.loc.d_physical),
         "skew_deg": float(np.rad2deg(ev.theta[:, 1].mean())),
-        "rom_fe_deg": fe_rom, "rom_aa_deg": aa_rom, "rom_ps_deg": ps_rom,
+        **rom_columns(RangeOfMotion.of_ranges(ev.ranges)),
         "cost_total": float(ev.total),
         **{f"cost_{k}": float(v) for k, v in ev.terms.items()},
         "cv_choice": choice + 1,
-        "fe_x": float(ev.zh[0]), "fe_y": float(ev.zh[1]), "fe_z": float(ev.zh[2]),
-        "aa_x": float(ev.zt[0]), "aa_y": float(ev.zt[1]), "aa_z": float(ev.zt[2]),
+        **{k: float(v) for k, v in axis_columns(ev.zh, ev.zt).items()},
         "verdict": "admissible" if not viol else "inadmissible",
         "violations": ";".join(sorted(viol)),
     }
@@ -221,7 +188,7 @@ def _run_job(job: _Job) -> list[tuple[int, dict | None, str | None]]:
         return [(i, None, str(exc)) for i, _ in job.draws]
     out: list[tuple[int, dict | None, str | None]] = []
     for i, w in job.draws:
-        weights = Weights(sigma_ps_deg=w[0], mu_d_mm=w[1], sigma_d_mm=w[2])
+        weights = Weights(**dict(zip(WEIGHTS, w)))
         try:
             out.append((i, _refit(job, motions, reference, opts, weights), None))
         except CmcfitError as exc:
@@ -279,10 +246,10 @@ def run_sensitivity(
     manifest: Any,
     outdir: str | os.PathLike,
     *,
-    draws: int = 500,
-    ranges: Ranges = Ranges(),
+    draws: int = SensitivityOptions.draws,
+    ranges: Ranges = RANGES,
     seed: int = 0,
-    start: str = "warm",
+    start: str = SensitivityOptions.start,
     workers: int | None = None,
     scheduler: str | None = None,
     on_done: Callable[[int, int], None] | None = None,
@@ -324,10 +291,7 @@ def run_sensitivity(
     from cmcfit.io.results import write_json
     from cmcfit.study import check_trials, open_executor, study_lock, tasks_of
 
-    if draws < 2:
-        raise ValueError(f"Expected `draws` >= 2, got {draws}")
-    if start not in ("warm", "cold"):
-        raise ValueError(f"Expected `start` 'warm' or 'cold', got {start!r}")
+    SensitivityOptions(draws=draws, start=start)  # checked
     t0, c0 = time.perf_counter(), cpu_time_s()
     out = Path(outdir)
     check_trials(manifest)
@@ -431,8 +395,7 @@ def _collect(out: Path, tasks: list, weights: np.ndarray, start: str) -> list[di
             if data is None:
                 continue
             rows.append({"subject": t.subject, "side": t.side, "draw": i,
-                         "sigma_ps_deg": float(w[0]), "mu_d_mm": float(w[1]),
-                         "sigma_d_mm": float(w[2]), **data["row"]})
+                         **{k: float(v) for k, v in zip(WEIGHTS, w)}, **data["row"]})
     return rows
 
 

@@ -30,6 +30,7 @@ from cmcfit.export.mot import mot_text, write_mot
 from cmcfit.export.osim import osim_text, write_osim
 from cmcfit.export.urdf import urdf_text, write_urdf
 from cmcfit.io import atomic_write_bytes
+from cmcfit.names import EXPORT_SUFFIXES
 
 __all__ = [
     "BODIES",
@@ -55,9 +56,8 @@ __all__ = [
 
 #: Model formats: name → (file suffix used by ``--format all``, text of a chain).
 FORMATS: dict[str, tuple[str, Callable[[Chain], str]]] = {
-    "osim": (".osim", osim_text),
-    "mjcf": (".mjcf.xml", mjcf_text),
-    "urdf": (".urdf", urdf_text),
+    name: (EXPORT_SUFFIXES[name], text)
+    for name, text in (("osim", osim_text), ("mjcf", mjcf_text), ("urdf", urdf_text))
 }
 
 
@@ -158,7 +158,8 @@ def export_model(model: str | os.PathLike, fmt: str, output: str | os.PathLike, 
     if fmt == "all":
         if out.exists() and not out.is_dir():
             raise InputError(out, "is a file: --format all writes into a folder")
-        if not out.exists() and out.name.lower().endswith((".osim", ".xml", ".urdf", ".json")):
+        if not out.exists() and out.name.lower().endswith(
+                (*EXPORT_SUFFIXES.values(), ".xml", ".json")):
             raise InputError(out, "looks like a file name: --format all writes three files "
                                   "into a folder (give a folder, or --format osim|mjcf|urdf)")
         stem = Path(model).stem

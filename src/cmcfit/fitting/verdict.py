@@ -82,6 +82,7 @@ from cmcfit.results import (
     LiteralMinimum,
     Quality,
     QualityThresholds,
+    RangeOfMotion,
     Reason,
     RepetitionFit,
 )
@@ -124,8 +125,8 @@ class RepetitionFacts:
         Its axes (FE in the hand TCS, AA in the thumb TCS, unit).
     feasibility : Feasibility or None
         Arcs and θ2 extremes at the answer (None: not known, e.g. the ``constant`` method).
-    rom_deg : dict
-        ``fe``, ``aa``, ``ps`` ranges at the answer, degrees.
+    rom_deg : RangeOfMotion or None
+        Ranges at the answer (shortest arcs), degrees; None when the feasibility is not known.
     n_samples : int
     rms_mm : float
         Marker reconstruction rms at the answer, mm.
@@ -142,7 +143,7 @@ class RepetitionFacts:
     zh: np.ndarray
     zt: np.ndarray
     feasibility: Feasibility | None
-    rom_deg: dict
+    rom_deg: RangeOfMotion | None
     n_samples: int
     rms_mm: float
     others: tuple = ()
@@ -154,10 +155,7 @@ class RepetitionFacts:
         """Facts of one repetition of a fit (:class:`~cmcfit.results.RepetitionFit`): the
         search's own numbers (``search_cost``, feasibility, optima, literal minimum)."""
         f = rep.feasibility
-        rom = {}
-        if f is not None:
-            rom = {"fe": float(np.rad2deg(f.fe_arc)), "aa": float(np.rad2deg(f.aa_arc)),
-                   "ps": float(np.rad2deg(f.theta2_max - f.theta2_min))}
+        rom = f.rom() if f is not None else None
         others = tuple((float(o.cost), np.asarray(o.zh, dtype=float),
                         np.asarray(o.zt, dtype=float)) for o in rep.optima[1:])
         return cls(source=rep.source, cost=float(rep.search_cost),
@@ -168,6 +166,9 @@ class RepetitionFacts:
 
 
 def _line_deg(u: np.ndarray, v: np.ndarray) -> float:
+    """Angle between lines, degrees, by the formula the verdict's reason values have always
+    been computed with: :func:`cmcfit.stats.line_angle_deg` differs from it in the last bits,
+    and these values are written into model files."""
     u = np.asarray(u, dtype=float)
     v = np.asarray(v, dtype=float)
     c = min(1.0, abs(float(u @ v)) / float(np.linalg.norm(u) * np.linalg.norm(v)))
@@ -188,8 +189,8 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
         out.append(Reason("literal_degenerate", pct,
                           f"{who}the literal published cost has a lower minimum ({lit.cost:.4f} "
                           f"vs {r.cost:.4f}, {pct:.1f} % lower) at FE {_fmt_axis(lit.zh)}, AA "
-                          f"{_fmt_axis(lit.zt)} (RoM FE {lit.rom_deg['fe']:.0f}°, AA "
-                          f"{lit.rom_deg['aa']:.0f}°), rejected: {lit.reason}",
+                          f"{_fmt_axis(lit.zt)} (RoM FE {lit.rom_deg.fe:.0f}°, AA "
+                          f"{lit.rom_deg.aa:.0f}°), rejected: {lit.reason}",
                           f"{who}nothing to change in this fit (the admissible answer is the one "
                           f"reported); to make the literal problem agree too, {RECORD}"))
     f = r.feasibility
@@ -243,7 +244,7 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                                      "the cross-validation decides")))
                 break
     for dof, name in (("fe", "FE"), ("aa", "AA")):
-        v = r.rom_deg.get(dof)
+        v = getattr(r.rom_deg, dof) if r.rom_deg is not None else None
         if v is not None and v < th.min_range_deg:
             out.append(Reason("unidentified_dof", float(v),
                               f"{who}{name} moved over {v:.1f}° only (< {th.min_range_deg:g}°): "
