@@ -29,6 +29,7 @@ from cmcfit.fitting.verdict import (
 )
 from cmcfit.frames import frame_statement, hand_tcs, tcs_from_markers
 from cmcfit.io import MarkerMap, resolve_map
+from cmcfit.results import RangeOfMotion
 
 HEIDELBERG = "preset:qualisys-heidelberg"
 RIGHT = {"H1": "RMC3B", "H2": "RMC3H", "H3": "RMC2H", "T1": "RTMCB", "T2": "RTMCH",
@@ -195,7 +196,7 @@ def test_every_heidelberg_fit_says_the_thumb_is_not_rigid(name):
     r = _heidelberg_fit(name)
     thumb = [x for x in r.quality.reasons if x.code == "non_rigid_segment" and "thumb" in x.message]
     assert thumb and thumb[0].value > 4.0 and "proximal phalanx" in thumb[0].message
-    assert "segments" in r.repetitions[0].conditioning
+    assert r.repetitions[0].conditioning.segments is not None
     assert all(x.advice for x in r.quality.reasons)  # 4. advice on every reason
     if name == "Thumb_flexion_trial0":
         from cmcfit.summary import fit_summary_lines
@@ -209,7 +210,7 @@ def test_every_heidelberg_fit_says_the_thumb_is_not_rigid(name):
 def _facts(**kw) -> RepetitionFacts:
     base = {"source": "r", "cost": 1.0, "zh": np.array([0.0, 0, 1]),
             "zt": np.array([0.0, 1, 0]), "feasibility": None,
-            "rom_deg": {"fe": 60.0, "aa": 40.0, "ps": 10.0}, "n_samples": 1000, "rms_mm": 2.0}
+            "rom_deg": RangeOfMotion(fe=60.0, aa=40.0, ps=10.0), "n_samples": 1000, "rms_mm": 2.0}
     base.update(kw)
     return RepetitionFacts(**base)
 

@@ -12,9 +12,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cmcfit.model import FitResult
+from cmcfit.studyfolder import StudyFolder
 
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.results import Quality
+    from cmcfit.tables import HandRow
 
 __all__ = ["count", "fit_summary_lines", "study_verdict_lines", "truth_lines", "verdict_count_lines",
            "verdict_lines"]
@@ -48,7 +50,7 @@ def verdict_lines(q: Quality | None) -> list[str]:
     return lines
 
 
-def verdict_count_lines(rows: list[dict], methods: Sequence[str]) -> list[str]:
+def verdict_count_lines(rows: list[HandRow], methods: Sequence[str]) -> list[str]:
     """Per approach, how many hands are ok, flagged (warning) or unreliable (rows:
     :func:`cmcfit.tables.hand_rows`), and how the tables treat them."""
     from cmcfit.tables import VERDICT_NOTE, verdict_counts
@@ -69,7 +71,7 @@ def study_verdict_lines(study_dir: Path, methods: Sequence[str]) -> list[str]:
     from cmcfit.tables import hand_rows
 
     models = [FitResult.from_dict(read_json(p), source=str(p))
-              for p in sorted((study_dir / "models").glob("*.json"))]
+              for p in sorted(StudyFolder(study_dir).models.glob("*.json"))]
     return verdict_count_lines(hand_rows(models), methods)
 
 
@@ -86,8 +88,8 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
     opt = result.optimizer
     agree = ", ".join(f"{r.restarts_agreeing}/{len(r.restarts)}" for r in reps)
     basins = ", ".join(str(b) for b in opt.basins_within_1pct)
-    flipped = sum(int(((r.conditioning or {}).get("segments") or {}).get("jumps", {})
-                      .get("n_dropped", 0)) for r in reps)
+    flipped = sum(int(((r.conditioning.segments if r.conditioning is not None else None) or {})
+                      .get("jumps", {}).get("n_dropped", 0)) for r in reps)
     why = ("for missing markers" if not flipped else
            f"({result.n_dropped - flipped} for missing markers, {flipped} in flipped runs of the "
            "thumb frame)")
@@ -110,10 +112,10 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
     notes: list[str] = []
     for i, rep in enumerate(reps):
         cond = rep.conditioning
-        if not cond:
+        if cond is None:
             continue
-        lines.append(f"  conditioning, repetition {i + 1}: {describe(cond)}")
-        notes.extend(f"  warning: repetition {i + 1}: {w}" for w in cond.get("warnings", ()))
+        lines.append(f"  conditioning, repetition {i + 1}: {describe(cond.to_dict())}")
+        notes.extend(f"  warning: repetition {i + 1}: {w}" for w in cond.warnings)
     return lines + notes
 
 
@@ -134,9 +136,10 @@ def truth_lines(study_dir: Path, truth: dict, methods: Sequence[str]) -> list[st
 
     models: dict[str, dict[str, FitResult]] = {}
     true = {f"{h['subject']}_{h['side']}": h for h in truth["hands"]}
-    for key in true:
+    folder = StudyFolder(study_dir)
+    for key, h in true.items():
         for m in methods:
-            p = study_dir / "models" / f"{key}_{m}.json"
+            p = folder.model(h["subject"], h["side"], m)
             if p.is_file():
                 models.setdefault(key, {})[m] = FitResult.from_dict(read_json(p), source=str(p))
     table = truth_comparison(models, true)

@@ -26,7 +26,7 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -36,6 +36,7 @@ from cmcfit.io import MarkerMap, Trial, read_trial
 from cmcfit.io.results import read_json
 from cmcfit.joint import dh_rotation
 from cmcfit.model import FitResult, JointModel
+from cmcfit.results import TRUTH_SCHEMA
 from cmcfit.stats import fold_to_hemisphere, line_angle_deg, spherical_mean
 
 __all__ = [
@@ -50,6 +51,9 @@ __all__ = [
     "study_data",
     "truth_comparison",
 ]
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cmcfit.tables import HandRow
 
 log = logging.getLogger(__name__)
 
@@ -88,12 +92,8 @@ REPEATABILITY = (
     ("diff_skew_deg", "|skew1 − skew2|", "deg"),
 )
 
-_TABLES = (
-    ("summary", "Summary per approach"),
-    ("table2_axes", "Table II: axis directions (spherical means, deviations of the hands)"),
-    ("table3_rom", "Table III: range of motion, degrees"),
-    ("table4_repeatability", "Table IV: repeatability between the two repetitions"),
-)
+#: The study's tables in the order the page shows them (the summary first).
+_TABLE_ORDER = ("summary", "table2_axes", "table3_rom", "table4_repeatability")
 
 
 # ------------------------------------------------------------------------------------ helpers
@@ -382,8 +382,8 @@ def hand_data(
         clip = []
         rep_info = first.repetitions
         cond = rep_info[i].conditioning if i < len(rep_info) else None
-        if cond and cond.get("kept"):
-            a, b = cond["kept"]
+        if cond is not None:
+            a, b = cond.start, cond.stop
             if a > 0:
                 clip.append([t_start, float(t[min(a, t.size - 1)]) + offset])
             if b < t.size:
@@ -468,7 +468,7 @@ def _read_truth(manifest: Path) -> dict[str, dict]:
     except InputError as exc:
         log.warning("report: truth left out: %s", exc)
         return {}
-    if data.get("schema") != "cmcfit.truth/1":
+    if data.get("schema") != TRUTH_SCHEMA:
         return {}
     return {f"{h['subject']}_{h['side']}": h for h in data.get("hands", [])}
 
@@ -571,17 +571,17 @@ def _cohort(hands: list[dict], models: dict[str, dict[str, FitResult]], methods:
             "thumb_markers": _r(np.mean(tm, axis=0)) if tm else None, "means": means}
 
 
-def _hand_table(rows: list[dict], methods: list[str]) -> dict:
+def _hand_table(rows: list[HandRow], methods: list[str]) -> dict:
     """Compact one-row-per-hand-and-approach table (the page's hand overview)."""
     cols = [("subject", None), ("side", None), ("method", None), ("d_mm", 2),
             ("skew_deg", 1), ("rom_fe_deg", 1), ("rom_aa_deg", 1), ("rom_ps_deg", 1),
             ("rms_mm", 2), ("cost_total", 3), ("diff_fe_deg", 1), ("diff_aa_deg", 1),
             ("cv_choice", 0), ("n_samples", 0), ("verdict", None), ("reasons", None)]
     order = {m: i for i, m in enumerate(methods)}
-    rows = sorted(rows, key=lambda r: order.get(r["method"], 99))
+    rows = sorted(rows, key=lambda r: order.get(r.method, 99))
     return {"id": "hands", "title": "Every hand and approach", "source": "hands.csv",
             "columns": [{"name": c} if f is None else {"name": c, "fmt": f} for c, f in cols],
-            "rows": [_r([r.get(c) for c, _ in cols], 4) for r in rows]}
+            "rows": [_r([getattr(r, c) for c, _ in cols], 4) for r in rows]}
 
 
 def _series(values: dict[str, dict[str, list]], keys: Sequence[str]) -> dict:
@@ -613,18 +613,12 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
     InputError
         If the folder holds no ``study.json`` or no model of any hand.
     """
-    from cmcfit.tables import (
-        VERDICT_NOTE,
-        hand_rows,
-        summary_rows,
-        table2_axes,
-        table3_rom,
-        table4_repeatability,
-        verdict_counts,
-    )
+    from cmcfit.studyfolder import TABLES, StudyFolder
+    from cmcfit.tables import TABLE_BUILDERS, VERDICT_NOTE, hand_rows, verdict_counts
 
     out = Path(outdir)
-    spec_path = out / "study.json"
+    folder = StudyFolder(out)
+    spec_path = folder.spec
     if not spec_path.is_file():
         raise InputError(out, "not a study output (no study.json); run `cmcfit study` first")
     spec = read_json(spec_path)
@@ -638,11 +632,11 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
         key = f"{h['subject']}_{h['side']}"
         by_method = {}
         for method in methods:
-            p = out / "models" / f"{key}_{method}.json"
+            p = folder.model(h["subject"], h["side"], method)
             if p.is_file():
                 by_method[method] = FitResult.from_dict(read_json(p), source=str(p))
         if not by_method:
-            log.warning("report: no model of %s in %s", key, out / "models")
+            log.warning("report: no model of %s in %s", key, folder.models)
             continue
         models[key] = by_method
         all_models.extend(by_method.values())
@@ -650,15 +644,13 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
                                subject=h["subject"], side=h["side"], truth=truth.get(key),
                                max_points=max_points))
     if not hands:
-        raise InputError(out / "models", "no fitted hand to report (the study has no models)")
+        raise InputError(folder.models, "no fitted hand to report (the study has no models)")
     methods = [m for m in methods if any(m in by for by in models.values())]
     # the tables are built from the model files by the study's own functions (the same numbers
     # as the CSV and Markdown files of the study)
     rows = hand_rows(all_models)
-    builders = {"summary": summary_rows, "table2_axes": table2_axes, "table3_rom": table3_rom,
-                "table4_repeatability": table4_repeatability}
-    tables = [t for t in (_dict_table(builders[stem](rows, methods), title, stem)
-                          for stem, title in _TABLES) if t is not None]
+    tables = [t for t in (_dict_table(TABLE_BUILDERS[stem](rows, methods), TABLES[stem], stem)
+                          for stem in _TABLE_ORDER) if t is not None]
     tables.append(_hand_table(rows, methods))
     if truth:
         tables.append(truth_comparison(models, truth))
@@ -668,13 +660,13 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
     rep: dict[str, dict[str, list]] = {}
     labels: dict[str, list[str]] = {}
     for r in rows:
-        d = dist.setdefault(r["method"], {})
+        d = dist.setdefault(r.method, {})
         for k, *_ in DISTRIBUTIONS:
-            d.setdefault(k, []).append(r.get(k))
-        labels.setdefault(r["method"], []).append(_label(r["subject"], r["side"]))
-        e = rep.setdefault(r["method"], {})
+            d.setdefault(k, []).append(getattr(r, k))
+        labels.setdefault(r.method, []).append(_label(r.subject, r.side))
+        e = rep.setdefault(r.method, {})
         for k, *_ in REPEATABILITY:
-            e.setdefault(k, []).append(r.get(k))
+            e.setdefault(k, []).append(getattr(r, k))
     if truth:
         tvals: dict[str, list] = {k: [] for k, *_ in DISTRIBUTIONS}
         for key in models:
