@@ -23,6 +23,7 @@ from cmcfit.cli.sensitivity import sensitivity
 from cmcfit.cli.simulate import simulate
 from cmcfit.cli.study import study
 from cmcfit.cli.validate import validate
+from cmcfit.cli.warmup import warmup
 from cmcfit.errors import CmcfitError
 
 __all__ = ["cli", "main"]
@@ -40,6 +41,11 @@ class _DeferredHandler(logging.Handler):
         self.records: list[logging.LogRecord] = []
 
     def emit(self, record: logging.LogRecord) -> None:
+        if getattr(record, "cmcfit_now", False):  # progress that cannot wait (kernel compile)
+            target = logging.StreamHandler(sys.stderr)
+            target.setFormatter(logging.Formatter(_FORMAT))
+            target.handle(record)
+            return
         self.records.append(record)
 
     def finish(self, show: bool) -> None:
@@ -73,7 +79,7 @@ def cli(verbose: int) -> None:
 
 
 for _command in (fit, angles, export_command, markers, simulate, study, report, demo, validate,
-                 sensitivity):
+                 sensitivity, warmup):
     cli.add_command(_command)
 
 

@@ -112,9 +112,6 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
 
     if len(trials) > 2:
         raise click.UsageError(f"expected one or two repetitions, got {len(trials)}")
-    if method == "anatomy-robust" and bootstrap_n is not None:
-        raise click.UsageError("--bootstrap does not run with --method anatomy-robust (its cost "
-                               "has no compiled kernel yet; docs/robust.md)")
     settings = _settings(sigma_ps_deg, mu_d_mm, sigma_d_mm, clip_static, static_speed_mm_s,
                          static_min_s, admissible, max_range_deg, singularity_margin_deg,
                          search, restarts)
