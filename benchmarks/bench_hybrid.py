@@ -1,0 +1,216 @@
+"""The two-stage estimator against the published approaches, on two phantom generators.
+
+Run: ``python benchmarks/bench_hybrid.py`` (both generators, the levels exact, default and
+moderate, 12 hands a level, seed 0, 2 workers; ``--levels exact default moderate hard``,
+``--generator cmcfit|b|both``, ``--hands``, ``--workers``, ``--csv FILE``, ``--diagnostics``).
+
+Generators: ``cmcfit`` is the package's phantom (:mod:`cmcfit.simulate`) with the hands, levels
+and preparation of ``cmcfit validate`` (hand i from the seed sequence (seed, i), the fit seeded
+with i), so its ``anatomy`` and ``recon2`` rows are the validation's; ``b`` is the independent
+generator of tests/phantom_b.py at the same artifact levels. Approaches, all on the same hands:
+``anatomy`` and ``recon2`` (published, two-fold cross-validation), ``joint`` (the anatomy search
+on both repetitions at once, stage 1) and ``two-stage`` (stage 2 at stage 1's FE axis).
+
+Per approach and level: mean, SD and max of the FE and AA axis errors (degrees), mean |d error|
+(mm), mean |skew error| (degrees), the share of the AA error in the skew direction (the mean of
+|its component along the direction that changes θ2| over the mean AA error), and time per hand
+(the ``anatomy`` fit; stage 1 + stage 2 + the final evaluation for ``two-stage``). Then the
+task's limits for two-stage on the cmcfit phantom. With ``--diagnostics``, also the time of the
+diagnostics (2-DOF over both axes, each repetition's own two-stage answer) and their values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+from cmcfit.executors import map_jobs
+
+APPROACHES = ("anatomy", "recon2", "joint", "two-stage")
+LIMITS = {"exact": (2.5, 2.5), "default": (4.5, 10.5), "moderate": (9.5, 18.0)}
+
+
+def _cases(generator: str, level: str, i: int, seed: int, n_samples: int):
+    """(motions, truth) of hand i: prepared as ``cmcfit fit`` prepares a file."""
+    from cmcfit.api import prepare
+
+    if generator == "cmcfit":
+        from cmcfit.io import MarkerMap
+        from cmcfit.simulate import _truth_entry, marker_map_for, random_hand, simulate_repetition
+        from cmcfit.validation import LEVELS
+
+        lv = {x.name: x for x in LEVELS}[level]
+        rng = np.random.default_rng(np.random.SeedSequence([seed, i]))
+        hand = random_hand(rng)
+        trials, thetas = [], []
+        for r in range(2):
+            t, th = simulate_repetition(hand, rng, lv.options(n_samples),
+                                        source=f"{level}-hand{i}-rep{r + 1}")
+            trials.append(t)
+            thetas.append(th)
+        truth = _truth_entry(hand, "right", f"H{i}", [t.source for t in trials], thetas)
+        mm = MarkerMap(labels=marker_map_for("right"))
+        return [prepare(t, marker_map=mm).motion for t in trials], truth
+    from dataclasses import replace
+
+    from phantom_b import LEVELS_B, random_case, trials_of
+
+    opt = replace(LEVELS_B[level], n_samples=n_samples)
+    case = random_case(np.random.default_rng(np.random.SeedSequence([seed, 1000 + i])), opt)
+    return [prepare(t).motion for t in trials_of(case, f"b-{level}-{i}")], case.truth
+
+
+def _skew_share(motion, zh_true, zt_true, zt_fit) -> tuple[float, float]:
+    """AA error (deg) and its component along the direction that changes θ2 (deg, absolute)."""
+    a = np.asarray(zt_true, float) / np.linalg.norm(zt_true)
+    b = np.asarray(zt_fit, float) / np.linalg.norm(zt_fit)
+    b = b if a @ b >= 0 else -b
+    ang = float(np.arccos(min(1.0, a @ b)))
+    # dθ2/dzt ∝ −(Rm^T zh)⊥: the mean over samples, projected off zt, is the skew direction
+    u = np.einsum("nji,j->i", motion.R, np.asarray(zh_true, float)) / motion.n
+    u = u - (u @ a) * a
+    u /= np.linalg.norm(u)
+    v = b - (b @ a) * a
+    nv = np.linalg.norm(v)
+    comp = 0.0 if nv < 1e-15 else ang * abs(v @ u) / nv
+    return np.rad2deg(ang), np.rad2deg(comp)
+
+
+def hand_rows(args: tuple) -> list[dict]:
+    generator, level, i, seed, n_samples, diagnostics = args
+    from cmcfit.fitting.fit import fit_hand, signed_evaluation
+    from cmcfit.fitting.hybrid import hybrid_diagnostics, line_angle_deg, two_stage
+    from cmcfit.fitting.motion import concatenate
+
+    motions, truth = _cases(generator, level, i, seed, n_samples)
+    joined = concatenate(motions)
+    rows = []
+
+    def row(name: str, zh, zt, d_mm: float, skew_deg: float, t: float) -> dict:
+        _, aa_skew = _skew_share(joined, truth["fe_axis"], truth["aa_axis"], zt)
+        r = {"generator": generator, "level": level, "hand": i, "approach": name,
+             "fe_err_deg": line_angle_deg(zh, truth["fe_axis"]),
+             "aa_err_deg": line_angle_deg(zt, truth["aa_axis"]), "aa_skew_deg": aa_skew,
+             "d_err_mm": d_mm - truth["d_mm"], "skew_err_deg": skew_deg - truth["skew_deg"],
+             "time_s": t}
+        rows.append(r)
+        return r
+
+    for m in ("anatomy", "recon2"):
+        t0 = time.perf_counter()
+        f = fit_hand(motions, method=m, seed=i)
+        row(m, f.model.fe_axis, f.model.aa_axis, f.model.d_mm, f.skew_deg,
+            time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    ts = two_stage(motions, seed=i)
+    ev = signed_evaluation(joined, ts.zh, ts.zt)
+    t_two = time.perf_counter() - t0
+    ev1 = signed_evaluation(joined, ts.stage1.zh, ts.stage1.zt)
+    row("joint", ev1.zh, ev1.zt, float(ev1.loc.d_physical),
+        float(np.rad2deg(ev1.theta[:, 1].mean())), ts.stage1.elapsed_s)
+    r = row("two-stage", ev.zh, ev.zt, float(ev.loc.d_physical),
+            float(np.rad2deg(ev.theta[:, 1].mean())), t_two)
+    if diagnostics:
+        dg = hybrid_diagnostics(motions, ts, seeds=[i * 2, i * 2 + 1], recon2_seed=i)
+        r.update(diag_s=dg.elapsed_s, aa_to_recon2_deg=dg.aa_to_recon2_deg,
+                 fe_apart_deg=dg.fe_apart_deg, aa_apart_deg=dg.aa_apart_deg)
+    return rows
+
+
+def summarise(rows: list[dict], generators, levels) -> list[dict]:
+    out = []
+    for g in generators:
+        for lv in levels:
+            for a in APPROACHES:
+                sel = [r for r in rows if r["generator"] == g and r["level"] == lv
+                       and r["approach"] == a]
+                if not sel:
+                    continue
+
+                def col(k, sel=sel):
+                    return np.array([r[k] for r in sel], float)
+
+                fe, aa = col("fe_err_deg"), col("aa_err_deg")
+                out.append({"generator": g, "level": lv, "approach": a, "hands": len(sel),
+                            "fe_mean": fe.mean(), "fe_sd": fe.std(ddof=1) if len(sel) > 1 else 0,
+                            "fe_max": fe.max(), "aa_mean": aa.mean(),
+                            "aa_sd": aa.std(ddof=1) if len(sel) > 1 else 0, "aa_max": aa.max(),
+                            "d_abs": np.abs(col("d_err_mm")).mean(),
+                            "skew_abs": np.abs(col("skew_err_deg")).mean(),
+                            "skew_share": col("aa_skew_deg").mean() / max(aa.mean(), 1e-12),
+                            "time_s": col("time_s").mean()})
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--generator", choices=["cmcfit", "b", "both"], default="both")
+    ap.add_argument("--levels", nargs="+", default=["exact", "default", "moderate"])
+    ap.add_argument("--hands", type=int, default=12)
+    ap.add_argument("--samples", type=int, default=4500)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--diagnostics", action="store_true")
+    ap.add_argument("--csv", type=Path, help="write the per-hand rows here")
+    args = ap.parse_args()
+    gens = ["cmcfit", "b"] if args.generator == "both" else [args.generator]
+    tasks = [(g, lv, i, args.seed, args.samples, args.diagnostics) for g in gens
+             for lv in args.levels for i in range(args.hands)]
+    t0 = time.perf_counter()
+    rows = [r for part in map_jobs(hand_rows, tasks, workers=args.workers) for r in part]
+    wall = time.perf_counter() - t0
+    if args.csv:
+        keys = sorted({k for r in rows for k in r}, key=lambda k: list(rows[0]).index(k)
+                      if k in rows[0] else 99)
+        with args.csv.open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=keys)
+            w.writeheader()
+            w.writerows(rows)
+    print(f"{len(tasks)} hands in {wall:.0f} s wall ({args.workers} workers)\n")
+    print("| generator | level | approach | FE mean ± SD (max) ° | AA mean ± SD (max) ° "
+          "| |d err| mm | |skew err| ° | AA err in skew | s/hand |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    summ = summarise(rows, gens, args.levels)
+    for s in summ:
+        print(f"| {s['generator']} | {s['level']} | {s['approach']} | {s['fe_mean']:.1f} ± "
+              f"{s['fe_sd']:.1f} ({s['fe_max']:.1f}) | {s['aa_mean']:.1f} ± {s['aa_sd']:.1f} "
+              f"({s['aa_max']:.1f}) | {s['d_abs']:.2f} | {s['skew_abs']:.1f} | "
+              f"{s['skew_share']:.0%} | {s['time_s']:.2f} |")
+    print()
+    for g in gens:
+        for lv in args.levels:
+            get = {s["approach"]: s for s in summ if s["generator"] == g and s["level"] == lv}
+            if "two-stage" not in get:
+                continue
+            h = get["two-stage"]
+            line = f"{g:>7} {lv:>9}: two-stage {h['fe_mean']:.2f}/{h['aa_mean']:.2f}"
+            if lv in LIMITS:
+                fe_lim, aa_lim = LIMITS[lv]
+                ok = h["fe_mean"] <= fe_lim and h["aa_mean"] <= aa_lim
+                line += f"  limit {fe_lim}/{aa_lim} {'met' if ok else 'MISSED'}"
+            if lv in ("default", "moderate"):
+                fe_ok = h["fe_mean"] <= get["anatomy"]["fe_mean"]
+                aa_ok = h["aa_mean"] <= get["recon2"]["aa_mean"]
+                line += (f"; FE vs anatomy {get['anatomy']['fe_mean']:.2f} "
+                         f"{'ok' if fe_ok else 'WORSE'}; AA vs recon2 "
+                         f"{get['recon2']['aa_mean']:.2f} {'ok' if aa_ok else 'WORSE'}")
+            tr = h["time_s"] / get["anatomy"]["time_s"]
+            line += f"; time {tr:.2f}x anatomy"
+            print(line)
+    if args.diagnostics:
+        d = [r for r in rows if r["approach"] == "two-stage"]
+        print(f"\ndiagnostics: {np.mean([r['diag_s'] for r in d]):.2f} s/hand; "
+              f"AA to 2-DOF-over-both > 15° in {sum(r['aa_to_recon2_deg'] > 15 for r in d)}"
+              f"/{len(d)} hands")
+
+
+if __name__ == "__main__":
+    main()
