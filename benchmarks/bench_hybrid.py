@@ -8,7 +8,8 @@ Generators: ``cmcfit`` is the package's phantom (:mod:`cmcfit.simulate`) with th
 and preparation of ``cmcfit validate`` (hand i from the seed sequence (seed, i), the fit seeded
 with i), so its ``anatomy`` and ``recon2`` rows are the validation's; ``b`` is the independent
 generator of tests/phantom_b.py at the same artifact levels. Approaches, all on the same hands:
-``anatomy`` and ``recon2`` (published, two-fold cross-validation), ``joint`` (the anatomy search
+``constant`` (the Cooney axes), ``anatomy`` and ``recon2`` (published, two-fold
+cross-validation), ``joint`` (the anatomy search
 on both repetitions at once, stage 1) and ``two-stage`` (stage 2 at stage 1's FE axis).
 
 Per approach and level: mean, SD and max of the FE and AA axis errors (degrees), mean |d error|
@@ -34,7 +35,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from cmcfit.executors import map_jobs
 
-APPROACHES = ("anatomy", "recon2", "joint", "two-stage")
+APPROACHES = ("constant", "anatomy", "recon2", "joint", "two-stage")
 LIMITS = {"exact": (2.5, 2.5), "default": (4.5, 10.5), "moderate": (9.5, 18.0)}
 
 
@@ -85,7 +86,7 @@ def _skew_share(motion, zh_true, zt_true, zt_fit) -> tuple[float, float]:
 
 
 def hand_rows(args: tuple) -> list[dict]:
-    generator, level, i, seed, n_samples, diagnostics = args
+    generator, level, i, seed, n_samples, diagnostics, approaches = args
     from cmcfit.fitting.fit import fit_hand, signed_evaluation
     from cmcfit.fitting.hybrid import hybrid_diagnostics, line_angle_deg, two_stage
     from cmcfit.fitting.motion import concatenate
@@ -94,30 +95,35 @@ def hand_rows(args: tuple) -> list[dict]:
     joined = concatenate(motions)
     rows = []
 
-    def row(name: str, zh, zt, d_mm: float, skew_deg: float, t: float) -> dict:
+    def row(name: str, zh, zt, d_mm: float, skew_deg: float, t: float,
+            cpu: float = float("nan")) -> dict:
         _, aa_skew = _skew_share(joined, truth["fe_axis"], truth["aa_axis"], zt)
         r = {"generator": generator, "level": level, "hand": i, "approach": name,
              "fe_err_deg": line_angle_deg(zh, truth["fe_axis"]),
              "aa_err_deg": line_angle_deg(zt, truth["aa_axis"]), "aa_skew_deg": aa_skew,
              "d_err_mm": d_mm - truth["d_mm"], "skew_err_deg": skew_deg - truth["skew_deg"],
-             "time_s": t}
+             "time_s": t, "cpu_s": cpu}
         rows.append(r)
         return r
 
-    for m in ("anatomy", "recon2"):
-        t0 = time.perf_counter()
+    for m in ("constant", "anatomy", "recon2"):
+        if m not in approaches:
+            continue
+        t0, c0 = time.perf_counter(), time.process_time()
         f = fit_hand(motions, method=m, seed=i)
         row(m, f.model.fe_axis, f.model.aa_axis, f.model.d_mm, f.skew_deg,
-            time.perf_counter() - t0)
-    t0 = time.perf_counter()
+            time.perf_counter() - t0, time.process_time() - c0)
+    if "two-stage" not in approaches and "joint" not in approaches:
+        return rows
+    t0, c0 = time.perf_counter(), time.process_time()
     ts = two_stage(motions, seed=i)
     ev = signed_evaluation(joined, ts.zh, ts.zt)
-    t_two = time.perf_counter() - t0
+    t_two, c_two = time.perf_counter() - t0, time.process_time() - c0
     ev1 = signed_evaluation(joined, ts.stage1.zh, ts.stage1.zt)
     row("joint", ev1.zh, ev1.zt, float(ev1.loc.d_physical),
         float(np.rad2deg(ev1.theta[:, 1].mean())), ts.stage1.elapsed_s)
     r = row("two-stage", ev.zh, ev.zt, float(ev.loc.d_physical),
-            float(np.rad2deg(ev.theta[:, 1].mean())), t_two)
+            float(np.rad2deg(ev.theta[:, 1].mean())), t_two, c_two)
     if diagnostics:
         dg = hybrid_diagnostics(motions, ts, seeds=[i * 2, i * 2 + 1], recon2_seed=i)
         r.update(diag_s=dg.elapsed_s, aa_to_recon2_deg=dg.aa_to_recon2_deg,
@@ -146,7 +152,8 @@ def summarise(rows: list[dict], generators, levels) -> list[dict]:
                             "d_abs": np.abs(col("d_err_mm")).mean(),
                             "skew_abs": np.abs(col("skew_err_deg")).mean(),
                             "skew_share": col("aa_skew_deg").mean() / max(aa.mean(), 1e-12),
-                            "time_s": col("time_s").mean()})
+                            "time_s": col("time_s").mean(),
+                            "cpu_s": col("cpu_s").mean() if "cpu_s" in sel[0] else np.nan})
     return out
 
 
@@ -159,36 +166,93 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--diagnostics", action="store_true")
+    ap.add_argument("--approaches", nargs="+", choices=APPROACHES, default=list(APPROACHES),
+                    help="joint and two-stage run together")
     ap.add_argument("--csv", type=Path, help="write the per-hand rows here")
+    ap.add_argument("--from-csv", type=Path, nargs="+",
+                    help="report on per-hand rows written before (no fits)")
     args = ap.parse_args()
     gens = ["cmcfit", "b"] if args.generator == "both" else [args.generator]
-    tasks = [(g, lv, i, args.seed, args.samples, args.diagnostics) for g in gens
-             for lv in args.levels for i in range(args.hands)]
+    if args.from_csv:
+        rows = [_typed(r) for f in args.from_csv for r in csv.DictReader(f.open())]
+        report(rows, gens, args.levels)
+        return
+    tasks = [(g, lv, i, args.seed, args.samples, args.diagnostics, tuple(args.approaches))
+             for g in gens for lv in args.levels for i in range(args.hands)]
     t0 = time.perf_counter()
     rows = [r for part in map_jobs(hand_rows, tasks, workers=args.workers) for r in part]
     wall = time.perf_counter() - t0
     if args.csv:
-        keys = sorted({k for r in rows for k in r}, key=lambda k: list(rows[0]).index(k)
-                      if k in rows[0] else 99)
+        keys = list(dict.fromkeys(k for r in rows for k in r))
         with args.csv.open("w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=keys)
             w.writeheader()
             w.writerows(rows)
     print(f"{len(tasks)} hands in {wall:.0f} s wall ({args.workers} workers)\n")
+    report(rows, gens, args.levels)
+
+
+def _typed(r: dict) -> dict:
+    out = {}
+    for k, v in r.items():
+        try:
+            out[k] = int(v) if k == "hand" else (v if k in ("generator", "level", "approach")
+                                                 else float(v))
+        except ValueError:
+            out[k] = float("nan")
+    return out
+
+
+def paired(rows: list[dict], g: str, lv: str, key: str, a: str, b: str,
+           n_boot: int = 10000) -> tuple[float, float, float]:
+    """Mean per-hand difference a − b of ``key`` and its 95 % bootstrap interval (hands
+    resampled, seed 0)."""
+    def col(name):
+        sel = sorted((r for r in rows if r["generator"] == g and r["level"] == lv
+                      and r["approach"] == name), key=lambda r: r["hand"])
+        return np.array([r[key] for r in sel], float)
+
+    d = col(a) - col(b)
+    idx = np.random.default_rng(0).integers(0, d.size, (n_boot, d.size))
+    lo, hi = np.percentile(d[idx].mean(axis=1), [2.5, 97.5])
+    return float(d.mean()), float(lo), float(hi)
+
+
+PUBLISHED = ("constant", "anatomy", "recon2")
+
+
+def report(rows: list[dict], gens, levels) -> None:
     print("| generator | level | approach | FE mean ± SD (max) ° | AA mean ± SD (max) ° "
           "| |d err| mm | |skew err| ° | AA err in skew | s/hand |")
     print("|---|---|---|---|---|---|---|---|---|")
-    summ = summarise(rows, gens, args.levels)
+    summ = summarise(rows, gens, levels)
     for s in summ:
         print(f"| {s['generator']} | {s['level']} | {s['approach']} | {s['fe_mean']:.1f} ± "
               f"{s['fe_sd']:.1f} ({s['fe_max']:.1f}) | {s['aa_mean']:.1f} ± {s['aa_sd']:.1f} "
               f"({s['aa_max']:.1f}) | {s['d_abs']:.2f} | {s['skew_abs']:.1f} | "
               f"{s['skew_share']:.0%} | {s['time_s']:.2f} |")
+    print("\nPaired: two-stage minus the best published approach of the level (by mean), per "
+          "hand; 95 % bootstrap interval\n")
+    print("| generator | level | FE: vs | FE diff ° | AA: vs | AA diff ° | as good on both |")
+    print("|---|---|---|---|---|---|---|")
+    for g in gens:
+        for lv in levels:
+            get = {s["approach"]: s for s in summ if s["generator"] == g and s["level"] == lv}
+            pub = [a for a in PUBLISHED if a in get]
+            if "two-stage" not in get or not pub:
+                continue
+            cells, good = [], True
+            for key, mk in (("fe_err_deg", "fe_mean"), ("aa_err_deg", "aa_mean")):
+                best = min(pub, key=lambda a, mk=mk: get[a][mk])
+                m, lo, hi = paired(rows, g, lv, key, "two-stage", best)
+                cells += [best, f"{m:+.1f} [{lo:+.1f}, {hi:+.1f}]"]
+                good = good and get["two-stage"][mk] <= get[best][mk]
+            print(f"| {g} | {lv} | " + " | ".join(cells) + f" | {'yes' if good else 'no'} |")
     print()
     for g in gens:
-        for lv in args.levels:
+        for lv in levels:
             get = {s["approach"]: s for s in summ if s["generator"] == g and s["level"] == lv}
-            if "two-stage" not in get:
+            if not {"two-stage", "anatomy", "recon2"} <= set(get):
                 continue
             h = get["two-stage"]
             line = f"{g:>7} {lv:>9}: two-stage {h['fe_mean']:.2f}/{h['aa_mean']:.2f}"
@@ -204,12 +268,29 @@ def main() -> None:
                          f"{get['recon2']['aa_mean']:.2f} {'ok' if aa_ok else 'WORSE'}")
             tr = h["time_s"] / get["anatomy"]["time_s"]
             line += f"; time {tr:.2f}x anatomy"
+            if np.isfinite(h.get("cpu_s", np.nan)):
+                line += f" (CPU {h['cpu_s'] / get['anatomy']['cpu_s']:.2f}x)"
             print(line)
-    if args.diagnostics:
-        d = [r for r in rows if r["approach"] == "two-stage"]
-        print(f"\ndiagnostics: {np.mean([r['diag_s'] for r in d]):.2f} s/hand; "
-              f"AA to 2-DOF-over-both > 15° in {sum(r['aa_to_recon2_deg'] > 15 for r in d)}"
-              f"/{len(d)} hands")
+    d = [r for r in rows if r["approach"] == "two-stage" and np.isfinite(r.get("diag_s", np.nan))]
+    if d:
+        an = np.mean([r["time_s"] for r in rows if r["approach"] == "anatomy"])
+        print(f"\ndiagnostics: {np.mean([r['diag_s'] for r in d]):.2f} s/hand ("
+              f"{np.mean([r['diag_s'] for r in d]) / an:.2f}x anatomy); AA to the 2-DOF search "
+              f"over both axes > 15° in {sum(r['aa_to_recon2_deg'] > 15 for r in d)}/{len(d)} "
+              f"hands; repetitions' own answers apart (FE > 20° or AA > 35°) in "
+              f"{sum(r['fe_apart_deg'] > 20 or r['aa_apart_deg'] > 35 for r in d)}/{len(d)}")
+        for g in gens:
+            for lv in levels:
+                sel = [r for r in d if r["generator"] == g and r["level"] == lv]
+                if not sel:
+                    continue
+                flag = np.array([r["aa_to_recon2_deg"] > 15 or r["fe_apart_deg"] > 20
+                                 or r["aa_apart_deg"] > 35 for r in sel])
+                err = np.array([r["aa_err_deg"] for r in sel])
+                fl = f"{err[flag].mean():.1f}" if flag.any() else "-"
+                ok = f"{err[~flag].mean():.1f}" if (~flag).any() else "-"
+                print(f"  {g:>7} {lv:>9}: flagged {int(flag.sum())}/{len(sel)}, AA error of the "
+                      f"flagged {fl}°, of the others {ok}°")
 
 
 if __name__ == "__main__":

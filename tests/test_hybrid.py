@@ -175,3 +175,23 @@ def test_phantom_b_truth_is_what_an_exact_fit_recovers():
     # the truth's skew is over every sample, the static ends included (as for cmcfit's phantom
     # in the validation); the fit sees the samples left after the static ends are clipped
     assert fit.skew_deg == pytest.approx(t["skew_deg"], abs=1.0)
+
+
+@pytest.mark.slow
+def test_warm_diagnostics_find_the_same_answers_on_exact_data():
+    """The cheap diagnostics (polishes from the answer and from the joint optima) agree with
+    the full searches on exact data: the repetitions' own answers and the 2-DOF axes."""
+    motions, truth = _exact()
+    s = _two_stage()
+    d = hybrid_diagnostics(motions, s, seeds=[11, 12], mode="warm")
+    assert d.recon2.search == "warm" and d.aa_to_recon2_deg < 2.0
+    assert all(r.stage1.search == "warm" for r in d.repetitions)
+    for r in d.repetitions:
+        assert line_angle_deg(r.zt, truth.aa_axis) < 5.0
+        assert line_angle_deg(r.zh, truth.fe_axis) < 5.0
+
+
+def test_diagnostics_reject_an_unknown_mode():
+    motions, _ = _exact()
+    with pytest.raises(ValueError, match="`mode` 'search' or 'warm'"):
+        hybrid_diagnostics(motions, _two_stage(), mode="fast")

@@ -365,6 +365,35 @@ class HybridDiagnostics:
     elapsed_s: float = 0.0
 
 
+#: Step of a warm polish from a known answer, radians of tilt.
+WARM_STEP = 0.05
+#: Distinct optima of the joint stage 1 a repetition's warm stage 1 is polished from.
+WARM_STARTS = 3
+
+
+def _warm(motion: RelativeMotion, starts: Sequence[tuple[np.ndarray, np.ndarray]], method: str,
+          weights: Weights, reference: AxisReference, options: SearchOptions) -> SearchResult:
+    """Polish each start (zh, zt) on ``motion`` with the method's objective over the admissible
+    set; the best as a SearchResult (``search="warm"``)."""
+    from cmcfit.fitting.kernels import TiltObjective
+
+    t0 = time.perf_counter()
+    R_h = rotation_with_z(reference.fe_hand)
+    R_t = rotation_with_z(reference.aa_thumb)
+    f = TiltObjective(motion, R_h, R_t, weights, method, options.admissible)
+    runs = []
+    for zh, zt in starts:
+        x0 = np.concatenate([axis_to_tilt(zh, R_h), axis_to_tilt(zt, R_t)])
+        runs.append(_polish(f, x0, WARM_STEP, tol_x=options.tol_x or 1e-6,
+                            tol_f=options.tol_f or 1e-9, max_evals=options.max_evals or 2000))
+    best = min(runs, key=lambda r: r.cost)
+    zh, zt = tilt_to_axis(best.tilt[:2], R_h), tilt_to_axis(best.tilt[2:], R_t)
+    return SearchResult(zh=zh, zt=zt, cost=float(best.cost), restarts=tuple(runs),
+                        n_evals=int(f.n_evals), n_agree=1, search="warm", seed=-1,
+                        elapsed_s=time.perf_counter() - t0, admissible=options.admissible,
+                        feasibility=feasibility_of(motion, zh, zt))
+
+
 def hybrid_diagnostics(
     motions: Sequence[RelativeMotion],
     answer: TwoStage,
@@ -377,6 +406,7 @@ def hybrid_diagnostics(
     grid: int = AA_GRID,
     polish: int = AA_POLISH,
     repetition_stage1: Sequence[SearchResult] = (),
+    mode: str = "search",
 ) -> HybridDiagnostics:
     """The diagnostics of a two-stage answer (see :class:`HybridDiagnostics`).
 
@@ -392,24 +422,43 @@ def hybrid_diagnostics(
     repetition_stage1 : sequence of SearchResult, optional
         Each repetition's anatomy search if already run (e.g. by a cross-validated anatomy fit
         with the same seeds): reused as its stage 1.
+    mode : {"search", "warm"}
+        ``search``: the 2-DOF reconstruction is the full ``recon2`` search over both axes on
+        the joined samples, and each repetition's stage 1 the full anatomy search on it.
+        ``warm`` (cheaper): the 2-DOF reconstruction over both axes is polished from the
+        two-stage answer and from stage 1's axes; each repetition's stage 1 is polished from
+        the joint stage 1's ``WARM_STARTS`` best distinct optima. Stage 2 is the full covering
+        either way.
     (others as for :func:`two_stage`)
     """
+    if mode not in ("search", "warm"):
+        raise ValueError(f"Expected `mode` 'search' or 'warm', got {mode!r}")
     t0 = time.perf_counter()
+    w = weights or Weights()
+    opts = options or SearchOptions()
     motions = list(motions)
     seeds = list(seeds) or list(range(len(motions)))
     joined = concatenate(motions)
-    r2 = search_axes(joined, method="recon2", weights=weights, reference=reference,
-                     options=options, seed=recon2_seed)
+    s1 = answer.stage1
+    if mode == "search":
+        r2 = search_axes(joined, method="recon2", weights=w, reference=reference, options=opts,
+                         seed=recon2_seed)
+    else:
+        r2 = _warm(joined, [(answer.zh, answer.zt), (s1.zh, s1.zt)], "recon2", w, reference,
+                   opts)
+    starts = [(o.zh, o.zt) for o in s1.optima[:WARM_STARTS]] or [(s1.zh, s1.zt)]
     reps = []
     for i, (m, s) in enumerate(zip(motions, seeds)):
         if i < len(repetition_stage1):
-            s1 = repetition_stage1[i]
+            r1 = repetition_stage1[i]
+        elif mode == "search":
+            r1 = search_axes(m, method="anatomy", weights=w, reference=reference, options=opts,
+                             seed=s)
         else:
-            s1 = search_axes(m, method="anatomy", weights=weights, reference=reference,
-                             options=options, seed=s)
-        s2 = search_aa_axis(m, s1.zh, weights=weights, reference=reference, options=options,
-                            seed=_stage2_seed(s), grid=grid, polish=polish)
-        reps.append(TwoStage(s1, s2))
+            r1 = _warm(m, starts, "anatomy", w, reference, opts)
+        r2_own = search_aa_axis(m, r1.zh, weights=w, reference=reference, options=opts,
+                                seed=_stage2_seed(s), grid=grid, polish=polish)
+        reps.append(TwoStage(r1, r2_own))
     nan = float("nan")
     fe_apart = line_angle_deg(reps[0].zh, reps[1].zh) if len(reps) == 2 else nan
     aa_apart = line_angle_deg(reps[0].zt, reps[1].zt) if len(reps) == 2 else nan
