@@ -16,8 +16,9 @@ Per approach and level: mean, SD and max of the FE and AA axis errors (degrees),
 (mm), mean |skew error| (degrees), the share of the AA error in the skew direction (the mean of
 |its component along the direction that changes θ2| over the mean AA error), and time per hand
 (the ``anatomy`` fit; stage 1 + stage 2 + the final evaluation for ``two-stage``). Then the
-task's limits for two-stage on the cmcfit phantom. With ``--diagnostics``, also the time of the
-diagnostics (2-DOF over both axes, each repetition's own two-stage answer) and their values.
+limits set for two-stage (on the cmcfit phantom). With ``--diagnostics search|warm``, also the
+time of the diagnostics (2-DOF over both axes, each repetition's own two-stage answer) in that
+mode and how often they flag a hand.
 """
 
 from __future__ import annotations
@@ -125,8 +126,11 @@ def hand_rows(args: tuple) -> list[dict]:
     r = row("two-stage", ev.zh, ev.zt, float(ev.loc.d_physical),
             float(np.rad2deg(ev.theta[:, 1].mean())), t_two, c_two)
     if diagnostics:
-        dg = hybrid_diagnostics(motions, ts, seeds=[i * 2, i * 2 + 1], recon2_seed=i)
-        r.update(diag_s=dg.elapsed_s, aa_to_recon2_deg=dg.aa_to_recon2_deg,
+        c0 = time.process_time()
+        dg = hybrid_diagnostics(motions, ts, seeds=[i * 2, i * 2 + 1], recon2_seed=i,
+                                mode=diagnostics)
+        r.update(diag_s=dg.elapsed_s, diag_cpu_s=time.process_time() - c0,
+                 aa_to_recon2_deg=dg.aa_to_recon2_deg,
                  fe_apart_deg=dg.fe_apart_deg, aa_apart_deg=dg.aa_apart_deg)
     return rows
 
@@ -165,7 +169,8 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=4500)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--diagnostics", action="store_true")
+    ap.add_argument("--diagnostics", choices=["search", "warm"],
+                    help="also compute the diagnostics in this mode")
     ap.add_argument("--approaches", nargs="+", choices=APPROACHES, default=list(APPROACHES),
                     help="joint and two-stage run together")
     ap.add_argument("--csv", type=Path, help="write the per-hand rows here")
