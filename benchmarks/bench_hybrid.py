@@ -46,7 +46,7 @@ def _cases(generator: str, level: str, i: int, seed: int, n_samples: int):
 
     if generator == "cmcfit":
         from cmcfit.io import MarkerMap
-        from cmcfit.simulate import _truth_entry, marker_map_for, random_hand, simulate_repetition
+        from cmcfit.simulate import marker_map_for, random_hand, simulate_repetition, truth_entry
         from cmcfit.validation import LEVELS
 
         lv = {x.name: x for x in LEVELS}[level]
@@ -58,7 +58,7 @@ def _cases(generator: str, level: str, i: int, seed: int, n_samples: int):
                                         source=f"{level}-hand{i}-rep{r + 1}")
             trials.append(t)
             thetas.append(th)
-        truth = _truth_entry(hand, "right", f"H{i}", [t.source for t in trials], thetas)
+        truth = truth_entry(hand, "right", f"H{i}", [t.source for t in trials], thetas)
         mm = MarkerMap(labels=marker_map_for("right"))
         return [prepare(t, marker_map=mm).motion for t in trials], truth
     from dataclasses import replace

@@ -38,9 +38,9 @@ from cmcfit.fitting.kernels import TiltObjective
 from cmcfit.fitting.motion import concatenate
 from cmcfit.fitting.search import (
     _distinct,
-    _polish,
     axis_to_tilt,
     hemisphere_tilts,
+    polish_tilt,
     search_axes,
     tilt_to_axis,
 )
@@ -61,7 +61,7 @@ def reference_aa(motion, zh, grid: int, polish: int, seed: int = 12345):
     costs = f.batch(tt)
     spacing = float(np.sqrt(2 * np.pi / grid))
     cells = _distinct(f.full(tt), costs, R_h, R_t, polish, 1.5 * spacing)
-    runs = [_polish(f, tt[i], 2 * spacing, tol_x=1e-8, tol_f=1e-11, max_evals=4000)
+    runs = [polish_tilt(f, tt[i], 2 * spacing, tol_x=1e-8, tol_f=1e-11, max_evals=4000)
             for i in cells]
     best = min(runs, key=lambda r: r.cost)
     return best.cost, tilt_to_axis(best.tilt, R_t), time.perf_counter() - t0

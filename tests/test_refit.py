@@ -89,8 +89,8 @@ def test_start_and_mode_errors(hand):
         Start()
     with pytest.raises(ValueError, match="Expected one of `seeds`, `warm` or `axes`"):
         Start(seeds=(1, 2), warm=((), ()))
-    with pytest.raises(ValueError, match="Expected `repetitions` 'each', got 'joint'"):
-        refit(motions, Start(seeds=(1, 2)), repetitions="joint")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="Expected `repetitions` in .*, got 'both'"):
+        refit(motions, Start(seeds=(1, 2)), repetitions="both")
     with pytest.raises(ValueError, match="Expected 2 seeds, got 1"):
         refit(motions, Start(seeds=(1,)))
     with pytest.raises(ValueError, match="Expected given axes with the constant method"):

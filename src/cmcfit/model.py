@@ -18,6 +18,7 @@ from cmcfit.joint import extract_angles, forward
 from cmcfit.names import SIDES
 from cmcfit.results import (
     CrossValidation,
+    JointFit,
     Objective,
     Quality,
     RangeOfMotion,
@@ -305,6 +306,10 @@ class FitResult:
     uncertainty : Uncertainty or None
         The moving-block bootstrap of the fit (:mod:`cmcfit.uncertainty`), written only when
         computed (model file key ``uncertainty``).
+    joint : JointFit or None
+        With ``repetitions="joint"``: the search over the joined samples, which gave the model
+        (``repetitions`` then holds each repetition's own fit as a diagnostic); model file keys
+        ``repetitions_mode: "joint"`` and ``joint``, written only then.
     """
 
     model: JointModel
@@ -327,6 +332,12 @@ class FitResult:
     quality: Quality | None = None
     angle_range_deg: dict[str, tuple[float, float]] | None = None
     uncertainty: Uncertainty | None = None
+    joint: JointFit | None = None
+
+    @property
+    def repetitions_mode(self) -> str:
+        """``joint`` (one search over the joined samples) or ``cross-validate``."""
+        return "cross-validate" if self.joint is None else "joint"
 
     def to_dict(self) -> dict[str, Any]:
         """The whole model file (schema ``cmcfit.model/1``)."""
@@ -354,6 +365,9 @@ class FitResult:
             out["quality"] = self.quality.to_dict()
         if self.uncertainty is not None:
             out["uncertainty"] = self.uncertainty.to_dict()
+        if self.joint is not None:
+            out["repetitions_mode"] = "joint"
+            out["joint"] = self.joint.to_dict()
         if self.study is not None:
             out.update(self.study.to_dict())
         return out
@@ -394,6 +408,7 @@ class FitResult:
                 angle_range_deg=_angle_ranges(data.get("angle_range_deg")),
                 uncertainty=(Uncertainty.from_dict(data["uncertainty"])
                              if "uncertainty" in data else None),
+                joint=JointFit.from_dict(data["joint"]) if data.get("joint") else None,
             )
         except KeyError as exc:
             raise InputError(source, f"model file lacks the key {exc.args[0]!r}") from None

@@ -15,20 +15,25 @@ __all__ = [
     "METHODS",
     "OBJECTIVES",
     "PAPER_METHODS",
+    "REPETITIONS",
     "SEARCHES",
     "SIDES",
     "STUDY_METHODS",
     "Method",
     "Objective",
+    "Repetitions",
     "SearchKind",
     "Side",
+    "default_repetitions",
 ]
 
 #: How the axes of a hand are found (Chang & Pollard 2008, §II-E and §III): ``anatomy`` the
 #: anatomy cost; ``constant`` fixed in vitro axes; ``recon3`` / ``recon2`` the marker
 #: reconstruction RMS of the 3-DOF / 2-DOF model; ``anatomy-robust`` the anatomy cost with
-#: trimmed ranges, a MAD scale of θ2 and a Huber location fit (docs/robust.md).
-Method = Literal["anatomy", "constant", "recon3", "recon2", "anatomy-robust"]
+#: trimmed ranges, a MAD scale of θ2 and a Huber location fit (docs/robust.md); ``hybrid`` the
+#: two-stage estimator: the FE axis of the anatomy cost on both repetitions joined, then the AA
+#: axis of the 2-DOF reconstruction at that FE axis (docs/hybrid.md).
+Method = Literal["anatomy", "constant", "recon3", "recon2", "anatomy-robust", "hybrid"]
 METHODS: tuple[Method, ...] = get_args(Method)
 
 #: The published approaches (Chang & Pollard 2008): what the validation cohorts run by default.
@@ -43,6 +48,19 @@ OBJECTIVES: tuple[Objective, ...] = get_args(Objective)
 
 #: The objectives the compiled kernel evaluates (``anatomy-robust`` runs the numpy reference).
 COMPILED_OBJECTIVES: tuple[Objective, ...] = ("anatomy", "recon3", "recon2")
+
+#: How the repetitions of a hand are combined: ``cross-validate`` (each fitted alone, the
+#: answer chosen by two-fold cross-validation, as published) or ``joint`` (one search over the
+#: joined samples; each repetition's own fit kept as a diagnostic).
+Repetitions = Literal["cross-validate", "joint"]
+REPETITIONS: tuple[Repetitions, ...] = get_args(Repetitions)
+
+
+def default_repetitions(method: str) -> Repetitions:
+    """How a method combines the repetitions by default: ``joint`` for ``hybrid`` (its stage 1
+    is the joint search), ``cross-validate`` for the published methods."""
+    return "joint" if method == "hybrid" else "cross-validate"
+
 
 #: The searches over the axis directions (:func:`cmcfit.fitting.search.search_axes`);
 #: ``none`` is what a ``constant`` fit records.

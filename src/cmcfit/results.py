@@ -39,6 +39,8 @@ __all__ = [
     "AxisCone",
     "CrossValidation",
     "Feasibility",
+    "HybridChecks",
+    "JointFit",
     "LiteralMinimum",
     "Objective",
     "Optimum",
@@ -318,6 +320,7 @@ CODES: dict[str, str] = {
     "identical_repetitions": "unreliable",
     "few_samples": "warning",
     "high_rms": "warning",
+    "two_dof_apart": "warning",
 }
 
 
@@ -351,6 +354,9 @@ class QualityThresholds:
     literal_rel : float
         A degenerate literal minimum counts when below the admissible one by more than this
         fraction.
+    two_dof_apart_deg : float
+        A two-stage fit's AA axis further than this from the AA axis of the 2-DOF
+        reconstruction over both axes is doubted (``hybrid`` only), degrees.
     """
 
     boundary_deg: float = 0.5
@@ -364,6 +370,7 @@ class QualityThresholds:
     min_samples: int = 500
     max_rms_mm: float = 6.0
     literal_rel: float = 1e-6
+    two_dof_apart_deg: float = 15.0
 
     def __post_init__(self) -> None:
         for name, v in asdict(self).items():
@@ -664,6 +671,97 @@ class SearchDiagnostics:
                    restarts_agreeing=tuple(int(v) for v in data["restarts_agreeing"]),
                    basins_within_1pct=tuple(int(v) for v in data["basins_within_1pct"]),
                    coarse_candidates=tuple(int(v) for v in data.get("coarse_candidates", ())))
+
+
+@dataclass(frozen=True)
+class HybridChecks:
+    """The diagnostics of a two-stage (``hybrid``) fit (docs/hybrid.md); degrees.
+
+    Attributes
+    ----------
+    two_dof_fe_axis, two_dof_aa_axis : tuple of float
+        Axes of the 2-DOF reconstruction over both axes on the joined samples (hand TCS,
+        thumb TCS).
+    aa_to_two_dof_deg, fe_to_two_dof_deg : float
+        Angles between the fit's AA (FE) axis and the 2-DOF reconstruction's.
+    fe_apart_deg, aa_apart_deg : float
+        Angles between the two repetitions' own two-stage answers (NaN with one repetition).
+    mode : str
+        How they were computed (``warm`` or ``search``, see
+        :func:`cmcfit.fitting.hybrid.hybrid_diagnostics`).
+    """
+
+    two_dof_fe_axis: tuple[float, ...]
+    two_dof_aa_axis: tuple[float, ...]
+    aa_to_two_dof_deg: float
+    fe_to_two_dof_deg: float
+    fe_apart_deg: float
+    aa_apart_deg: float
+    mode: str = "warm"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"two_dof_fe_axis": [float(v) for v in self.two_dof_fe_axis],
+                "two_dof_aa_axis": [float(v) for v in self.two_dof_aa_axis],
+                "aa_to_two_dof_deg": float(self.aa_to_two_dof_deg),
+                "fe_to_two_dof_deg": float(self.fe_to_two_dof_deg),
+                "fe_apart_deg": float(self.fe_apart_deg),
+                "aa_apart_deg": float(self.aa_apart_deg), "mode": self.mode}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> HybridChecks:
+        return cls(two_dof_fe_axis=_floats(data["two_dof_fe_axis"]),
+                   two_dof_aa_axis=_floats(data["two_dof_aa_axis"]),
+                   aa_to_two_dof_deg=_float(data["aa_to_two_dof_deg"]),
+                   fe_to_two_dof_deg=_float(data["fe_to_two_dof_deg"]),
+                   fe_apart_deg=_float(data["fe_apart_deg"]),
+                   aa_apart_deg=_float(data["aa_apart_deg"]), mode=str(data.get("mode", "warm")))
+
+
+@dataclass(frozen=True)
+class JointFit:
+    """The search over both repetitions at once (``repetitions="joint"``): the model's axes.
+
+    With ``joint`` the fit's :attr:`FitResult.repetitions` are each repetition's own fit, kept
+    as diagnostics; this is the answer. Model file key ``joint``.
+
+    Attributes
+    ----------
+    search : RepetitionFit
+        The search over the joined samples and its facts (for ``hybrid``: both stages; its
+        ``search_cost`` is stage 2's 2-DOF RMS).
+    stage1_fe_axis, stage1_aa_axis : tuple of float, optional
+        ``hybrid``: stage 1's axes (the anatomy search on the joined samples).
+    stage1_cost : float, optional
+        ``hybrid``: stage 1's anatomy cost.
+    checks : HybridChecks, optional
+        ``hybrid``: the diagnostics.
+    """
+
+    search: RepetitionFit
+    stage1_fe_axis: tuple[float, ...] | None = None
+    stage1_aa_axis: tuple[float, ...] | None = None
+    stage1_cost: float | None = None
+    checks: HybridChecks | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"search": self.search.to_dict()}
+        if self.stage1_fe_axis is not None and self.stage1_aa_axis is not None:
+            out["stage1"] = {"fe_axis": [float(v) for v in self.stage1_fe_axis],
+                             "aa_axis": [float(v) for v in self.stage1_aa_axis],
+                             "cost": _float(self.stage1_cost)}
+        if self.checks is not None:
+            out["checks"] = self.checks.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> JointFit:
+        st = data.get("stage1")
+        return cls(search=RepetitionFit.from_dict(data["search"]),
+                   stage1_fe_axis=_floats(st["fe_axis"]) if st else None,
+                   stage1_aa_axis=_floats(st["aa_axis"]) if st else None,
+                   stage1_cost=_float(st["cost"]) if st else None,
+                   checks=(HybridChecks.from_dict(data["checks"]) if data.get("checks")
+                           else None))
 
 
 @dataclass(frozen=True)

@@ -24,10 +24,12 @@ from cmcfit.fitting.refit import (
 from cmcfit.fitting.search import SearchOptions, SearchResult
 from cmcfit.fitting.verdict import QualityThresholds, assess_fit
 from cmcfit.model import FitResult, JointModel, angle_ranges
-from cmcfit.names import METHODS, SIDES, Method, Side
+from cmcfit.names import METHODS, SIDES, Method, Repetitions, Side
 from cmcfit.presets import COONEY, DEFAULT, AxisReference
 from cmcfit.results import (
     CrossValidation,
+    HybridChecks,
+    JointFit,
     Objective,
     RangeOfMotion,
     RepetitionFit,
@@ -114,6 +116,7 @@ def fit_hand(
     seed: int | np.random.Generator = 0,
     constant_axes: AxisReference = COONEY,
     thresholds: QualityThresholds | None = None,
+    repetitions: Repetitions | None = None,
 ) -> FitResult:
     """Fit one hand from one or two repetitions (docs/method.md, "Two repetitions").
 
@@ -126,11 +129,13 @@ def fit_hand(
     motions : list of RelativeMotion
         One or two prepared repetitions of the same hand (mirrored already for a left hand).
     side : {"right", "left"}
-    method : {"anatomy", "constant", "recon3", "recon2", "anatomy-robust"}
+    method : {"anatomy", "constant", "recon3", "recon2", "anatomy-robust", "hybrid"}
         ``anatomy``: minimise the anatomy cost; ``constant``: no search, the axes of
         ``constant_axes``; ``recon3`` / ``recon2``: minimise the marker reconstruction RMS of the
         3-DOF model / of the 2-DOF model (θ2 fixed to its mean); ``anatomy-robust``: the anatomy
-        cost with trimmed ranges, a MAD scale of θ2 and a Huber location fit (docs/robust.md). Whatever the method, the reported
+        cost with trimmed ranges, a MAD scale of θ2 and a Huber location fit (docs/robust.md);
+        ``hybrid``: the two-stage estimator, the FE axis of the anatomy cost and the AA axis of
+        the 2-DOF reconstruction at it (docs/hybrid.md). Whatever the method, the reported
         angles, RoM, locations and cost terms are those of the 3-DOF model at the axes found.
     weights : Weights, optional
     reference : AxisReference
@@ -145,6 +150,12 @@ def fit_hand(
         The axes of the ``constant`` method (default: the Cooney et al. 1981 preset).
     thresholds : QualityThresholds, optional
         Thresholds of the verdict (:func:`cmcfit.fitting.verdict.assess_fit`, docs/verdict.md).
+    repetitions : {"cross-validate", "joint"}, optional
+        How the repetitions are combined (:func:`cmcfit.fitting.refit.refit`): default
+        ``cross-validate`` for the published methods (their numbers as published), ``joint``
+        for ``hybrid``. With ``joint`` the model comes from one search over the joined samples
+        (:attr:`~cmcfit.model.FitResult.joint`) and ``repetitions`` holds each repetition's own
+        fit as a diagnostic.
 
     Returns
     -------
@@ -168,7 +179,8 @@ def fit_hand(
     t0 = time.perf_counter()
     seeds = tuple(repetition_seeds(base_seed, len(motions)))
     start = Start(seeds=seeds, axes=constant_axes) if method == "constant" else Start(seeds=seeds)
-    found = refit(motions, start, method=method, weights=w, reference=reference, options=opts)
+    found = refit(motions, start, method=method, weights=w, reference=reference, options=opts,
+                  repetitions=repetitions)
     fits, cv, choice, objective = found.answers, found.cv, found.choice, found.objective
     everything = found.motion
     final = _whole(found.evaluation, everything, w, objective, arc)
@@ -191,7 +203,9 @@ def fit_hand(
         n_samples=everything.n,
         n_dropped=sum(m.n_dropped for m in motions),
         optimizer=SearchDiagnostics(
-            options=opts, seed=base_seed, evaluations=int(sum(s.n_evals for s in fits)),
+            options=opts, seed=base_seed,
+            evaluations=int(sum(s.n_evals for s in fits)
+                            + (found.joint.n_evals if found.joint is not None else 0)),
             restarts_agreeing=tuple(s.n_agree for s in fits),
             basins_within_1pct=tuple(s.n_basins for s in fits),
             coarse_candidates=tuple(s.n_coarse for s in fits) if opts.kind == "global" else ()),
@@ -201,6 +215,30 @@ def fit_hand(
         elapsed_s=time.perf_counter() - t0,
         evaluation=ev,
         angle_range_deg=angle_ranges(ev.theta),
+        joint=_joint_fit(found, reference, w, objective, arc),
     )
     return replace(result, quality=assess_fit(result, list(motions), thresholds))
+
+
+def _joint_fit(found, reference: AxisReference, w: Weights, objective: str,
+               arc: bool) -> JointFit | None:
+    """The model file's record of a joint search (and of a two-stage fit's stages and checks)."""
+    if found.joint is None:
+        return None
+    everything = found.motion
+    search = _repetition(everything, found.joint, _measure(everything, found.joint.zh,
+                                                           found.joint.zt, reference, w,
+                                                           objective, whole=False, arc=arc))
+    st = found.stages
+    c = found.checks
+    checks = None if c is None else HybridChecks(
+        two_dof_fe_axis=tuple(float(v) for v in c.recon2.zh),
+        two_dof_aa_axis=tuple(float(v) for v in c.recon2.zt),
+        aa_to_two_dof_deg=c.aa_to_recon2_deg, fe_to_two_dof_deg=c.fe_to_recon2_deg,
+        fe_apart_deg=c.fe_apart_deg, aa_apart_deg=c.aa_apart_deg, mode="warm")
+    return JointFit(
+        search=search,
+        stage1_fe_axis=None if st is None else tuple(float(v) for v in st.stage1.zh),
+        stage1_aa_axis=None if st is None else tuple(float(v) for v in st.stage1.zt),
+        stage1_cost=None if st is None else float(st.stage1.cost), checks=checks)
 

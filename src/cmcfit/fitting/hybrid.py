@@ -40,7 +40,7 @@ from cmcfit.fitting.search import (
     Restart,
     SearchOptions,
     SearchResult,
-    _polish,
+    polish_tilt,
     axis_to_tilt,
     feasibility_of,
     hemisphere_tilts,
@@ -223,7 +223,7 @@ def search_aa_axis(
         raise FitError(motion.source, "no AA axis gave a finite 2-DOF cost (degenerate motion)")
     runs = []
     for i in cells:
-        r = _polish(f, tt[i], spacing / 2, tol_x=opts.tol_x, tol_f=opts.tol_f,
+        r = polish_tilt(f, tt[i], spacing / 2, tol_x=opts.tol_x, tol_f=opts.tol_f,
                     max_evals=opts.max_evals)
         runs.append(Restart(pairs[i], np.concatenate([tilt_h, r.tilt]), r.cost, r.n_evals,
                             r.converged))
@@ -384,7 +384,7 @@ def _warm(motion: RelativeMotion, starts: Sequence[tuple[np.ndarray, np.ndarray]
     runs = []
     for zh, zt in starts:
         x0 = np.concatenate([axis_to_tilt(zh, R_h), axis_to_tilt(zt, R_t)])
-        runs.append(_polish(f, x0, WARM_STEP, tol_x=options.tol_x or 1e-6,
+        runs.append(polish_tilt(f, x0, WARM_STEP, tol_x=options.tol_x or 1e-6,
                             tol_f=options.tol_f or 1e-9, max_evals=options.max_evals or 2000))
     best = min(runs, key=lambda r: r.cost)
     zh, zt = tilt_to_axis(best.tilt[:2], R_h), tilt_to_axis(best.tilt[2:], R_t)

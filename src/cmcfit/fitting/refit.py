@@ -7,9 +7,10 @@ two-fold cross-validation, evaluate the chosen axes on all repetitions together
 replicate or a draw chooses between repetitions exactly as the fit does. How each repetition
 starts is one of three :class:`Start` kinds: the full search from seeds, a polish from known
 optima (warm starts), or given axes (the ``constant`` method). How the repetitions are combined
-is ``repetitions``: ``"each"`` (each repetition fitted alone, the published procedure) is the
-only mode today; further modes (one search over the joined samples) and further estimators go
-inside :func:`refit` without changing its callers.
+is ``repetitions``: ``"cross-validate"`` (each repetition fitted alone and the answer chosen by
+two-fold cross-validation, the published procedure and the default of the published methods) or
+``"joint"`` (one search over the joined samples, each repetition's own fit kept as a diagnostic;
+the default of ``hybrid``, the two-stage estimator of :mod:`cmcfit.fitting.hybrid`).
 """
 
 from __future__ import annotations
@@ -17,12 +18,18 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Literal
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from cmcfit.fitting.costs import Admissible, Evaluation, Weights, evaluate, robust_terms
+from cmcfit.fitting.hybrid import (
+    HybridDiagnostics,
+    TwoStage,
+    hybrid_diagnostics,
+    search_aa_axis,
+    two_stage,
+)
 from cmcfit.fitting.kernels import TiltObjective, costs_of
 from cmcfit.fitting.motion import RelativeMotion, concatenate
 from cmcfit.fitting.search import (
@@ -36,7 +43,7 @@ from cmcfit.fitting.search import (
     tilt_to_axis,
 )
 from cmcfit.joint import rotation_with_z
-from cmcfit.names import Method
+from cmcfit.names import REPETITIONS, Method, Repetitions, default_repetitions
 from cmcfit.presets import DEFAULT, AxisReference
 
 __all__ = [
@@ -57,8 +64,6 @@ log = logging.getLogger(__name__)
 #: Step of a warm-start polish from a known optimum, radians of tilt.
 WARM_STEP = 0.05
 
-#: How the repetitions of a hand are combined (see the module docstring).
-Repetitions = Literal["each"]
 
 
 def signed_evaluation(
@@ -224,19 +229,30 @@ class Refit:
     Attributes
     ----------
     answers : tuple of SearchResult
-        Each repetition's own answer (its axes in the hand / thumb TCS, cost, search facts).
+        Each repetition's own answer (its axes in the hand / thumb TCS, cost, search facts); with
+        ``repetitions="joint"`` a diagnostic (for ``hybrid``: each repetition's own two-stage
+        answer).
     cv : ndarray, shape (n, n)
         ``cv[i, j]``: the objective of answer i on repetition j.
     choice : int
-        The answer kept (:func:`choose_repetition`).
+        The answer kept (:func:`choose_repetition`); with ``joint`` the answer that
+        cross-validates better, recorded only (the model is the joint answer's).
     objective : str
-        The cost minimised and cross-validated (``anatomy`` for the constant method).
-    repetitions : {"each"}
+        The cost minimised and cross-validated (``anatomy`` for the constant method, ``recon2``
+        for ``hybrid``, whose last stage minimises the 2-DOF reconstruction RMS).
+    repetitions : {"cross-validate", "joint"}
         How the repetitions were combined.
     motion : RelativeMotion
         All repetitions together.
     evaluation : Evaluation
-        The chosen axes, signed into the reference hemispheres, evaluated on ``motion``.
+        The final axes, signed into the reference hemispheres, evaluated on ``motion``.
+    joint : SearchResult or None
+        With ``joint``: the search over the joined samples, the answer (for ``hybrid``: both
+        stages as one, :meth:`cmcfit.fitting.hybrid.TwoStage.as_search`).
+    stages : TwoStage or None
+        ``hybrid``: the two stages of the answer.
+    checks : HybridDiagnostics or None
+        ``hybrid`` from seeds: the diagnostics of the answer (warm mode).
     """
 
     answers: tuple[SearchResult, ...]
@@ -246,6 +262,17 @@ class Refit:
     repetitions: str
     motion: RelativeMotion
     evaluation: Evaluation
+    joint: SearchResult | None = None
+    stages: TwoStage | None = None
+    checks: HybridDiagnostics | None = None
+
+
+def _warm_joint(everything: RelativeMotion, start: Start, method: str, w: Weights,
+                reference: AxisReference, opts: SearchOptions) -> SearchResult:
+    """A warm refit over the joined samples: polished from every repetition's warm starts."""
+    assert start.warm is not None
+    starts = [st for rep in start.warm for st in rep]
+    return warm_polish(everything, starts, method, w, reference, opts)
 
 
 def refit(
@@ -256,9 +283,9 @@ def refit(
     weights: Weights | None = None,
     reference: AxisReference = DEFAULT,
     options: SearchOptions | None = None,
-    repetitions: Repetitions = "each",
+    repetitions: Repetitions | str | None = None,
 ) -> Refit:
-    """Fit or refit the repetitions of one hand and evaluate the chosen axes on all of them.
+    """Fit or refit the repetitions of one hand and evaluate the final axes on all of them.
 
     Parameters
     ----------
@@ -266,15 +293,21 @@ def refit(
         One or two prepared repetitions of the same hand (mirrored already for a left hand).
     start : Start
         Seeds of the full search, warm starts, or given axes (one entry per repetition).
-    method : {"anatomy", "constant", "recon3", "recon2", "anatomy-robust"}
-        The objective (``constant``: ``start.axes``, with the anatomy cost cross-validated).
+    method : {"anatomy", "constant", "recon3", "recon2", "anatomy-robust", "hybrid"}
+        The objective (``constant``: ``start.axes``, with the anatomy cost cross-validated;
+        ``hybrid``: the two-stage estimator, docs/hybrid.md).
     weights : Weights, optional
     reference : AxisReference
         Hemisphere centres of the search and of the signs of the evaluated axes.
     options : SearchOptions, optional
         The search and its admissible set (default ``SearchOptions()``).
-    repetitions : {"each"}
-        Each repetition fitted alone, then two-fold cross-validation.
+    repetitions : {"cross-validate", "joint"}, optional
+        ``cross-validate``: each repetition fitted alone, then two-fold cross-validation.
+        ``joint``: one search over the joined samples (seeded with repetition 0's seed, or
+        polished from every repetition's warm starts); each repetition's own fit is polished
+        from the joint search's best distinct optima and kept as a diagnostic. Default:
+        :func:`cmcfit.names.default_repetitions` (``joint`` for ``hybrid`` only). ``"each"``
+        is read as ``cross-validate``.
 
     Returns
     -------
@@ -284,47 +317,91 @@ def refit(
     ------
     ValueError
         If ``start`` does not fit the method or the number of repetitions, or ``repetitions``
-        is unknown.
+        is unknown or ``joint`` for the constant method.
     FitError
-        If a repetition's search finds no finite cost.
+        If a search finds no finite cost.
     """
-    if repetitions != "each":
-        raise ValueError(f"Expected `repetitions` 'each', got {repetitions!r}")
+    mode = default_repetitions(method) if repetitions is None else (
+        "cross-validate" if repetitions == "each" else repetitions)
+    if mode not in REPETITIONS:
+        raise ValueError(f"Expected `repetitions` in {REPETITIONS}, got {repetitions!r}")
     n = len(motions)
     if not 1 <= n <= 2:
         raise ValueError(f"Expected one or two repetitions, got {n}")
     w = weights or Weights()
     opts = options or SearchOptions()
     arc = opts.admissible.enabled
-    objective = "anatomy" if method == "constant" else method
+    objective = {"constant": "anatomy", "hybrid": "recon2"}.get(method, method)
+    search_objective = "anatomy" if method == "hybrid" else method
     answers: list[SearchResult] = []
+    everything = concatenate(list(motions))
+    joint: SearchResult | None = None
+    stages: TwoStage | None = None
+    checks: HybridDiagnostics | None = None
     if method == "constant" or start.axes is not None:
         if start.axes is None or method != "constant":
             raise ValueError("Expected given axes with the constant method, and only with it")
+        if mode == "joint":
+            raise ValueError("Expected `repetitions` 'cross-validate' with the constant method "
+                             "(it does not search), got 'joint'")
         seeds = list(start.seeds) if start.seeds is not None else [-1] * n
         answers = [_constant(m, start.axes, w, s, arc) for m, s in zip(motions, seeds)]
     elif start.seeds is not None:
         if len(start.seeds) != n:
             raise ValueError(f"Expected {n} seeds, got {len(start.seeds)}")
-        for m, s in zip(motions, start.seeds):
-            answers.append(search_axes(m, method=method, weights=w, reference=reference,
-                                       options=opts, seed=s))
-            log.info("%s: repetition %d cost %.6g (%d of %d restarts agree)", m.source,
-                     len(answers), answers[-1].cost, answers[-1].n_agree,
-                     len(answers[-1].restarts))
+        if mode == "joint":
+            if method == "hybrid":
+                stages = two_stage(list(motions), weights=w, reference=reference, options=opts,
+                                   seed=start.seeds[0])
+                checks = hybrid_diagnostics(list(motions), stages, weights=w,
+                                            reference=reference, options=opts,
+                                            seeds=start.seeds, mode="warm")
+                joint = stages.as_search()
+                answers = [r.as_search() for r in checks.repetitions]
+            else:
+                joint = search_axes(everything, method=method, weights=w, reference=reference,
+                                    options=opts, seed=start.seeds[0])
+                warm = [(o.zh, o.zt) for o in joint.optima[:3]] or [(joint.zh, joint.zt)]
+                for m, s in zip(motions, start.seeds):
+                    a = warm_polish(m, warm, method, w, reference, opts)
+                    answers.append(replace(a, seed=int(s),
+                                           feasibility=feasibility_of(m, a.zh, a.zt)))
+        else:
+            for m, s in zip(motions, start.seeds):
+                if method == "hybrid":
+                    answers.append(two_stage([m], weights=w, reference=reference, options=opts,
+                                             seed=s).as_search())
+                else:
+                    answers.append(search_axes(m, method=method, weights=w,
+                                               reference=reference, options=opts, seed=s))
+                log.info("%s: repetition %d cost %.6g (%d of %d restarts agree)", m.source,
+                         len(answers), answers[-1].cost, answers[-1].n_agree,
+                         len(answers[-1].restarts))
     else:
         assert start.warm is not None
         if len(start.warm) != n:
             raise ValueError(f"Expected warm starts for {n} repetitions, got {len(start.warm)}")
-        answers = [warm_polish(m, st, method, w, reference, opts)
+        answers = [warm_polish(m, st, search_objective, w, reference, opts)
                    for m, st in zip(motions, start.warm)]
+        if method == "hybrid":
+            answers = [replace(search_aa_axis(m, a.zh, weights=w, reference=reference,
+                                              options=opts), seed=-1)
+                       for m, a in zip(motions, answers)]
+        if mode == "joint":
+            s1 = _warm_joint(everything, start, search_objective, w, reference, opts)
+            if method == "hybrid":
+                stages = TwoStage(s1, search_aa_axis(everything, s1.zh, weights=w,
+                                                     reference=reference, options=opts))
+                joint = stages.as_search()
+            else:
+                joint = s1
     cv = np.array([[cost_of(objective, motions[j], s.zh, s.zt, w, arc) for j in range(n)]
                    for s in answers])
     bad = [_inadmissible(s, m, opts.admissible) for s, m in zip(answers, motions)] \
         if n == 2 else [False]
     choice = choose_repetition(cv, bad)
-    everything = concatenate(list(motions))
-    ev = signed_evaluation(everything, answers[choice].zh, answers[choice].zt, reference, w,
-                           arc=arc)
+    final = joint if joint is not None else answers[choice]
+    ev = signed_evaluation(everything, final.zh, final.zt, reference, w, arc=arc)
     return Refit(answers=tuple(answers), cv=cv, choice=choice, objective=objective,
-                 repetitions=repetitions, motion=everything, evaluation=ev)
+                 repetitions=mode, motion=everything, evaluation=ev, joint=joint,
+                 stages=stages, checks=checks)

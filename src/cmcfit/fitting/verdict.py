@@ -37,6 +37,11 @@ Codes (severity):
     Fewer than ``min_samples`` usable samples in a repetition; value: the count.
 ``high_rms`` (warning)
     Marker reconstruction rms above ``max_rms_mm`` (the paper reports 2.4 mm); value: the rms.
+``two_dof_apart`` (warning)
+    A two-stage (``hybrid``) fit's AA axis more than ``two_dof_apart_deg`` from the AA axis of
+    the 2-DOF reconstruction over both axes (docs/hybrid.md); value: the angle. The other check
+    of a two-stage fit, its repetitions' own two-stage answers too far apart, is
+    ``repetitions_disagree`` (its repetitions are those answers).
 """
 
 from __future__ import annotations
@@ -303,8 +308,17 @@ def assess_fit(result, motions: list[RelativeMotion] | None = None,
     if motions is not None and len(motions) == 2:
         diff = repetition_difference_mm(motions[0], motions[1])
     final = result.evaluation.feasibility if result.evaluation is not None else None
-    return assess(reps, cross_validation=None if cv is None or len(reps) < 2 else np.array(cv),
-                  difference_mm=diff, final=final, thresholds=thresholds)
+    q = assess(reps, cross_validation=None if cv is None or len(reps) < 2 else np.array(cv),
+               difference_mm=diff, final=final, thresholds=thresholds)
+    checks = getattr(result.joint, "checks", None)
+    th = thresholds or QualityThresholds()
+    if checks is not None and checks.aa_to_two_dof_deg > th.two_dof_apart_deg:
+        q = Quality.of([*q.reasons, Reason(
+            "two_dof_apart", float(checks.aa_to_two_dof_deg),
+            f"the two-stage AA axis is {checks.aa_to_two_dof_deg:.1f}° from the AA axis of the "
+            f"2-DOF reconstruction over both axes (limit {th.two_dof_apart_deg:g}°): the FE "
+            "axis of stage 1 and the 2-DOF criterion do not agree on this hand")])
+    return q
 
 
 def repetition_difference_mm(a: RelativeMotion, b: RelativeMotion, max_lag: int = 100) -> float:
