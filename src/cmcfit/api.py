@@ -43,7 +43,7 @@ from cmcfit.frames import mirror_lab, points_in_frame, tcs_from_markers
 from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
 from cmcfit.io.results import read_json, write_angles_csv, write_json
 from cmcfit.model import FitResult, JointModel
-from cmcfit.names import SIDES, Method, SearchKind, Side
+from cmcfit.names import SIDES, Method, Repetitions, SearchKind, Side
 from cmcfit.presets import COONEY, DEFAULT, AxisReference, reference_from
 
 __all__ = [
@@ -228,6 +228,7 @@ def fit_hand(
     search: SearchKind | None = None,
     restarts: int | None = None,
     thresholds: QualityThresholds | None = None,
+    repetitions: Repetitions | None = None,
 ) -> FitResult:
     """Fit the CMC joint model of one hand from one or two repetitions.
 
@@ -251,7 +252,7 @@ def fit_hand(
     seed : int or numpy.random.Generator
         An int ``s``: repetition i searches with the seed sequence (s, i). A Generator: ``s`` is
         one draw from it, recorded in the model file (:func:`cmcfit.fitting.fit.hand_seed`).
-    method : {"anatomy", "constant", "recon3", "recon2"}
+    method : {"anatomy", "constant", "recon3", "recon2", "anatomy-robust", "hybrid"}
         How the axes are found (:func:`cmcfit.fitting.fit.fit_hand`).
     conditioning : ConditioningOptions, optional
         Static-end clipping and the checks of the motion (default: clip static runs of at
@@ -263,6 +264,9 @@ def fit_hand(
         ``options``.
     thresholds : QualityThresholds, optional
         Thresholds of the verdict (default ``QualityThresholds()``, docs/verdict.md).
+    repetitions : {"cross-validate", "joint"}, optional
+        How the repetitions are combined (default: ``joint`` for ``hybrid``, ``cross-validate``
+        for the others; :func:`cmcfit.fitting.fit.fit_hand`).
 
     Returns
     -------
@@ -289,7 +293,8 @@ def fit_hand(
     prepared = [_prepared(t, mm, side, conditioning) for t in read]
     result = fit_motions([m for m, _ in prepared], side=side, method=method, weights=weights,
                          reference=axis_reference(mm, reference), options=options, seed=seed,
-                         constant_axes=constant_axes or COONEY, thresholds=thresholds)
+                         constant_axes=constant_axes or COONEY, thresholds=thresholds,
+                         repetitions=repetitions)
     return _with_hand_markers(_with_conditioning(result, prepared), read, prepared, mm)
 
 

@@ -71,6 +71,21 @@ def study_verdict_lines(study_dir: Path, methods: Sequence[str]) -> list[str]:
     return verdict_count_lines(hand_rows(models), methods)
 
 
+def _joint_lines(result: FitResult) -> list[str]:
+    """A joint fit's lines: one search over both repetitions; a two-stage fit's checks."""
+    j = result.joint
+    if j is None:
+        return []
+    out = [(f"  {result.model.method}: one search over both repetitions' samples; each "
+           "repetition's own fit kept as a diagnostic")]
+    c = j.checks
+    if c is not None:
+        out.append(f"  two-stage checks: AA axis {c.aa_to_two_dof_deg:.1f} deg from the 2-DOF "
+                   f"reconstruction over both axes; the repetitions' own answers FE "
+                   f"{c.fe_apart_deg:.1f} deg, AA {c.aa_apart_deg:.1f} deg apart")
+    return out
+
+
 def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
     """Human summary of a fit: the verdict first, then axes, separation, skew, ranges, cost,
     search, warnings."""
@@ -98,7 +113,8 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
         f"  search: {opt.search}, {opt.evaluations} evaluations; best reached by {agree} "
         f"runs; distinct basins within 1 %: {basins}"
         + (f"; cross-validation kept repetition {result.cross_validation.choice + 1}"
-           if len(reps) == 2 else ""),
+           if len(reps) == 2 and result.joint is None else ""),
+        *_joint_lines(result),
         f"  time: {result.elapsed_s:.1f} s",
     ]
     notes: list[str] = []

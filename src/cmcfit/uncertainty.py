@@ -149,6 +149,7 @@ class _Job:
     constant: Any
     starts: tuple  # per repetition: ((zh, zt), ...) warm starts
     start: str
+    repetitions: str = "cross-validate"
 
 
 def _resample(m: RelativeMotion, block: int, rng: np.random.Generator) -> RelativeMotion:
@@ -173,7 +174,8 @@ def _replicate(job: _Job, b: int) -> np.ndarray:
         else:
             start = Start(warm=job.starts)
         ev = refit(motions, start, method=cast("Method", job.method), weights=job.weights,
-                   reference=job.reference, options=job.options).evaluation
+                   reference=job.reference, options=job.options,
+                   repetitions=job.repetitions).evaluation
     except (FitError, ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
         # a degenerate resample: counted, not fatal
         log.debug("bootstrap replicate %d failed: %s", b, exc)
@@ -266,12 +268,16 @@ def bootstrap(
     if result.model.method != "constant" and opts.kind == "none":
         opts = SearchOptions(admissible=opts.admissible)
     starts = Start.from_fit(result.repetitions).warm or ()
+    if result.joint is not None:  # a joint fit: its answer first in every repetition's starts
+        j = result.joint.search
+        own = (np.asarray(j.fe_axis), np.asarray(j.aa_axis))
+        starts = tuple((own, *st) for st in starts)
     m = result.model
     constant = AxisReference(m.fe_axis, m.aa_axis, name="fit")
     chunks = [tuple(range(i, min(i + CHUNK, n))) for i in range(0, n, CHUNK)]
     jobs = [_Job(tuple(motions), tuple(int(k) for k in block_samples), int(seed), c,
                  m.method, result.weights, result.reference, opts, constant, starts,
-                 start) for c in chunks]
+                 start, result.repetitions_mode) for c in chunks]
     rows = map_jobs(_run_chunk, jobs, executor=executor, workers=workers)
     table = np.vstack(rows)
     ok = table[:, 11] == 1.0

@@ -21,7 +21,7 @@ from cmcfit.api import axis_reference, fit_hand
 from cmcfit.io import MarkerMap, Trial, resolve_map
 from cmcfit.io.results import json_bytes
 from cmcfit.model import FitResult
-from cmcfit.names import Method, Side
+from cmcfit.names import Method, Repetitions, Side
 from cmcfit.options import ConditioningOptions, SearchOptions, Weights
 from cmcfit.outputs import Output, check_outputs, map_inputs, report_outputs, write_output
 from cmcfit.presets import COONEY, AxisReference
@@ -78,6 +78,7 @@ def fit_to_files(
     conditioning: ConditioningOptions | None = None,
     thresholds: QualityThresholds | None = None,
     seed: int = 0,
+    repetitions: Repetitions | None = None,
     fe_reference: np.ndarray | None = None,
     aa_reference: np.ndarray | None = None,
     constant_fe: np.ndarray | None = None,
@@ -103,7 +104,7 @@ def fit_to_files(
         is the protocol file's (:func:`cmcfit.api.axis_reference`).
     constant_fe, constant_aa : ndarray, shape (3,), optional
         Axes of the ``constant`` method (the other one: :data:`cmcfit.presets.COONEY`'s).
-    side, marker_map, method, weights, options, conditioning, thresholds, seed
+    side, marker_map, method, weights, options, conditioning, thresholds, seed, repetitions
         As in :func:`cmcfit.api.fit_hand`.
 
     Returns
@@ -135,7 +136,7 @@ def fit_to_files(
     result = fit_hand(list(trials), side=side, marker_map=marker_map, weights=weights,
                       reference=reference, options=options, seed=seed,
                       conditioning=conditioning, method=method, constant_axes=constant,
-                      thresholds=thresholds)
+                      thresholds=thresholds, repetitions=repetitions)
     if strict and result.quality is not None and result.quality.verdict == "unreliable":
         return FitRun(result, refused=True)
     if bootstrap is not None:

@@ -19,7 +19,7 @@ from cmcfit.cli.params import (
     seed_option,
     workers_option,
 )
-from cmcfit.names import METHODS, SEARCHES, SIDES
+from cmcfit.names import METHODS, REPETITIONS, SEARCHES, SIDES
 
 __all__ = ["fit"]
 
@@ -38,7 +38,13 @@ __all__ = ["fit"]
                    "or --constant-fe/--constant-aa); recon3/recon2: minimise the marker "
                    "reconstruction RMS of the 3-DOF / 2-DOF model; anatomy-robust: the anatomy "
                    "cost with trimmed ranges, MAD scale of θ2, Huber locations "
-                   "(docs/robust.md).")
+                   "(docs/robust.md); hybrid: the FE axis of the anatomy cost, the AA axis of "
+                   "the 2-DOF reconstruction at it (docs/hybrid.md).")
+@click.option("--repetitions", type=click.Choice(REPETITIONS), default=None,
+              help="cross-validate: fit each repetition alone, keep the one that "
+                   "cross-validates better (the published procedure; default of every method "
+                   "but hybrid); joint: one search over both repetitions' samples, each "
+                   "repetition's own fit kept as a diagnostic (default of hybrid).")
 @click.option("--constant-fe", type=DIRECTION, default=None,
               help="FE axis (hand TCS) of --method constant.")
 @click.option("--constant-aa", type=DIRECTION, default=None,
@@ -96,7 +102,8 @@ __all__ = ["fit"]
 @click.option("--block-s", type=click.FloatRange(min=0, min_open=True), default=1.0,
               show_default=True, help="With --bootstrap: block length, s.")
 @workers_option
-def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, restarts, seed,
+def fit(trials, side, map_, output, method, repetitions, constant_fe, constant_aa, search,
+        restarts, seed,
         sigma_ps_deg, mu_d_mm, sigma_d_mm, fe_reference, aa_reference, clip_static,
         static_speed_mm_s, static_min_s, report_path, report_figures, admissible, max_range_deg,
         singularity_margin_deg, quality_thresholds, strict, bootstrap_n, block_s,
@@ -118,12 +125,16 @@ def fit(trials, side, map_, output, method, constant_fe, constant_aa, search, re
                          static_min_s, admissible, max_range_deg, singularity_margin_deg,
                          search, restarts)
     thresholds = read_thresholds(quality_thresholds) if quality_thresholds is not None else None
+    if method == "constant" and repetitions == "joint":
+        raise click.UsageError("--repetitions joint needs a search method (constant does not "
+                               "search)")
     if (constant_fe is not None or constant_aa is not None) and method != "constant":
         raise click.UsageError("--constant-fe/--constant-aa go with --method constant")
     run = fit_to_files(list(trials), output=output, report=report_path,
                        report_figures=report_figures, strict=strict, bootstrap=bootstrap_n,
                        block_s=block_s, workers=workers, side=side, marker_map=map_,
-                       method=method, thresholds=thresholds, seed=seed, fe_reference=fe_reference,
+                       method=method, thresholds=thresholds, seed=seed, repetitions=repetitions,
+                       fe_reference=fe_reference,
                        aa_reference=aa_reference, constant_fe=constant_fe,
                        constant_aa=constant_aa, **settings)
     to_stdout = is_stdout(output)

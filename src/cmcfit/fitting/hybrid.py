@@ -40,10 +40,10 @@ from cmcfit.fitting.search import (
     Restart,
     SearchOptions,
     SearchResult,
-    polish_tilt,
     axis_to_tilt,
     feasibility_of,
     hemisphere_tilts,
+    polish_tilt,
     search_axes,
     tilt_to_axis,
 )
