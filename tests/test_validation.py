@@ -69,10 +69,10 @@ def test_validate_quick_cli(tmp_path):
                         "--no-figures"], capture_output=True, text=True, check=False,
                        timeout=600)
     assert r.returncode == 0, r.stderr
-    assert "48 fits in" in r.stdout
+    assert "60 fits in" in r.stdout
     with (out / "validation_summary.csv").open() as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 4 * 4 and set(rows[0]) == set(COLUMNS)
+    assert len(rows) == 4 * 5 and set(rows[0]) == set(COLUMNS)
     assert {row["level"] for row in rows} == {lv.name for lv in LEVELS}
 
 

@@ -27,11 +27,14 @@ from pathlib import Path
 import numpy as np
 
 from cmcfit.executors import cpu_time_s, map_jobs
-from cmcfit.names import PAPER_METHODS as METHODS
+from cmcfit.names import PAPER_METHODS
 from cmcfit.simulate import PhantomOptions
 
-__all__ = ["COLUMNS", "LEVELS", "Level", "ValidationResult", "hand_errors", "run_validation",
-           "summary_rows", "write_validation"]
+__all__ = ["COLUMNS", "LEVELS", "METHODS", "PAIRED_COLUMNS", "Level", "ValidationResult",
+           "hand_errors", "paired_rows", "run_validation", "summary_rows", "write_validation"]
+
+#: The approaches validated: the published ones and the two-stage estimator (docs/hybrid.md).
+METHODS: tuple[str, ...] = (*PAPER_METHODS, "hybrid")
 
 log = logging.getLogger(__name__)
 
@@ -61,13 +64,40 @@ LEVELS: tuple[Level, ...] = (
 #: Per-hand columns of validation.csv.
 HAND_COLUMNS = ("level", "sta_mm", "noise_mm", "hand", "approach", "fe_axis_err_deg",
                 "aa_axis_err_deg", "d_err_mm", "skew_err_deg", "rom_fe_err_deg",
-                "rom_aa_err_deg", "rom_ps_err_deg", "rms_mm")
+                "rom_aa_err_deg", "rom_ps_err_deg", "rms_mm", "aa_skew_err_deg")
 
 #: Columns of the summary table (validation.md): per level and approach, over the hands.
 COLUMNS = ("level", "STA mm", "noise mm", "approach", "hands", "FE axis err mean deg",
            "FE axis err max deg", "AA axis err mean deg", "AA axis err max deg",
            "d err mean mm", "|d err| mean mm", "skew err mean deg", "|skew err| mean deg",
-           "RoM FE err mean deg", "RoM AA err mean deg", "RoM PS err mean deg")
+           "RoM FE err mean deg", "RoM AA err mean deg", "RoM PS err mean deg",
+           "FE axis err SD deg", "AA axis err SD deg", "AA err in skew share")
+
+#: Columns of the paired comparison (validation.md): per level, an approach beyond the published
+#: ones against the best published approach of the level on each axis (lowest mean error).
+PAIRED_COLUMNS = ("level", "approach", "FE vs", "FE diff mean deg", "FE diff 95% CI deg",
+                  "AA vs", "AA diff mean deg", "AA diff 95% CI deg")
+
+
+def _skew_component_deg(zh_true, zt_true, zt_fit, model, theta: np.ndarray) -> float:
+    """|Component| of the AA axis error along the direction that changes θ2 (degrees).
+
+    θ2 = acos(zh · Rm zt), so moving zt along (Rm^T zh) projected off zt changes θ2; over the
+    samples that direction is the mean of Rm^T zh = Rt^T (row 3 of Rj), from the true angles.
+    """
+    from cmcfit.joint import dh_rotation
+
+    a = np.asarray(zt_true, float) / np.linalg.norm(zt_true)
+    b = np.asarray(zt_fit, float) / np.linalg.norm(zt_fit)
+    b = b if a @ b >= 0 else -b
+    ang = float(np.arccos(min(1.0, float(a @ b))))
+    u = model.R_t.T @ dh_rotation(theta)[:, 2, :].mean(axis=0)
+    u = u - (u @ a) * a
+    v = b - (b @ a) * a
+    nu, nv = float(np.linalg.norm(u)), float(np.linalg.norm(v))
+    if nv < 1e-15 or nu < 1e-15:
+        return 0.0
+    return float(np.rad2deg(ang * abs(float(v @ u)) / (nu * nv)))
 
 
 def _line_angle_deg(a, b) -> float:
@@ -115,6 +145,9 @@ def hand_errors(level: Level, hand_index: int, *, seed: int, n_samples: int,
             "rom_aa_err_deg": fit.rom_deg.aa - truth["rom_deg"]["aa"],
             "rom_ps_err_deg": fit.rom_deg.ps - truth["rom_deg"]["ps"],
             "rms_mm": fit.rms_mm,
+            "aa_skew_err_deg": _skew_component_deg(truth["fe_axis"], truth["aa_axis"],
+                                                   fit.model.aa_axis, hand.model,
+                                                   np.concatenate(thetas)),
         })
     return rows
 
@@ -159,7 +192,51 @@ def summary_rows(rows: Sequence[dict]) -> list[dict]:
             col("d_err_mm").mean(), np.abs(col("d_err_mm")).mean(),
             col("skew_err_deg").mean(), np.abs(col("skew_err_deg")).mean(),
             col("rom_fe_err_deg").mean(), col("rom_aa_err_deg").mean(),
-            col("rom_ps_err_deg").mean()))))
+            col("rom_ps_err_deg").mean(), _sd(col("fe_axis_err_deg")),
+            _sd(col("aa_axis_err_deg")),
+            col("aa_skew_err_deg").mean() / max(col("aa_axis_err_deg").mean(), 1e-12)))))
+    return out
+
+
+def _sd(x: np.ndarray) -> float:
+    return float(x.std(ddof=1)) if x.size > 1 else 0.0
+
+
+def _interval(d: np.ndarray, n_boot: int = 10000, seed: int = 0) -> tuple[float, float]:
+    """95 % bootstrap interval of the mean of ``d`` (the hands resampled)."""
+    idx = np.random.default_rng(seed).integers(0, d.size, (n_boot, d.size))
+    lo, hi = np.percentile(d[idx].mean(axis=1), [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def paired_rows(rows: Sequence[dict], published: Sequence[str] = PAPER_METHODS) -> list[dict]:
+    """Per level, each approach beyond ``published`` against the best published approach of the
+    level on each axis (lowest mean error): the mean per-hand difference of the axis error and
+    its 95 % bootstrap interval (10 000 resamples of the hands, seed 0), degrees; negative: the
+    approach is closer to the truth."""
+    out = []
+    levels = list(dict.fromkeys(r["level"] for r in rows))
+    for level in levels:
+        here = [r for r in rows if r["level"] == level]
+        approaches = list(dict.fromkeys(r["approach"] for r in here))
+        pub = [a for a in approaches if a in published]
+        if not pub:
+            continue
+
+        def col(a: str, key: str, here: list[dict] = here) -> np.ndarray:
+            sel = sorted((r for r in here if r["approach"] == a), key=lambda r: r["hand"])
+            return np.array([r[key] for r in sel], dtype=float)
+
+        for a in approaches:
+            if a in published:
+                continue
+            cells: list = [level, a]
+            for key in ("fe_axis_err_deg", "aa_axis_err_deg"):
+                best = min(pub, key=lambda p, key=key: float(col(p, key).mean()))
+                d = col(a, key) - col(best, key)
+                lo, hi = _interval(d)
+                cells += [best, float(d.mean()), f"[{lo:+.1f}, {hi:+.1f}]"]
+            out.append(dict(zip(PAIRED_COLUMNS, cells)))
     return out
 
 
@@ -200,10 +277,10 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def markdown_table(summary: Sequence[dict]) -> str:
-    """The summary as a Markdown table (columns :data:`COLUMNS`)."""
-    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-    lines += ["| " + " | ".join(_fmt(r[c]) for c in COLUMNS) + " |" for r in summary]
+def markdown_table(summary: Sequence[dict], columns: Sequence[str] = COLUMNS) -> str:
+    """The summary as a Markdown table (columns :data:`COLUMNS`, or ``columns``)."""
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(_fmt(r[c]) for c in columns) + " |" for r in summary]
     return "\n".join(lines) + "\n"
 
 
@@ -236,6 +313,12 @@ def write_validation(result: ValidationResult, outdir: str | os.PathLike, *,
           f"{result.n_samples} samples per repetition, seed {result.seed}; errors are fitted "
           f"minus true (axis errors: angle between lines). Wall {result.wall_s:.0f} s, CPU "
           f"{result.cpu_s:.0f} s.\n\n" + markdown_table(result.summary))
+    paired = paired_rows(result.rows)
+    if paired:
+        md += ("\nPaired comparison: per hand, the approach's axis error minus that of the best "
+               "published approach of the level (lowest mean), mean and 95 % bootstrap interval "
+               "(hands resampled), degrees; negative is closer to the truth.\n\n"
+               + markdown_table(paired, PAIRED_COLUMNS))
     tmp = out / ".validation.md.tmp"
     tmp.write_text(md, encoding="utf-8")
     tmp.replace(out / "validation.md")

@@ -34,6 +34,7 @@ from typing import Any, cast
 from cmcfit.errors import InputError
 from cmcfit.io._common import atomic_write_bytes, read_input_text
 from cmcfit.io.markermap import MarkerMap, resolve_map
+from cmcfit.names import METHODS as ALL_METHODS
 from cmcfit.names import SEARCHES, SIDES, STUDY_METHODS, Method, SearchKind, Side
 
 __all__ = ["METHODS", "HandSpec", "Manifest", "read_manifest", "write_manifest"]
@@ -125,8 +126,9 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
     unknown = set(defaults) - {"map", "methods", "weights", "search", "seed", "admissible"}
     _expect(not unknown, src, f"unknown key(s) in [defaults]: {', '.join(sorted(unknown))}")
     methods = tuple(defaults.get("methods", METHODS))
-    _expect(len(methods) > 0 and all(m in METHODS for m in methods), src,
-            f"defaults.methods must be a list of {', '.join(METHODS)}, got {list(methods)!r}")
+    _expect(len(methods) > 0 and all(m in ALL_METHODS for m in methods), src,
+            f"defaults.methods must be a list of {', '.join(ALL_METHODS)}, got "
+            f"{list(methods)!r}")
     _expect(len(set(methods)) == len(methods), src, "defaults.methods repeats a method")
     weights = defaults.get("weights", {})
     _expect(isinstance(weights, dict) and set(weights) <= set(_WEIGHT_KEYS), src,

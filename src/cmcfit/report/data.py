@@ -67,6 +67,7 @@ METHOD_COLORS = {
     "recon3": "#d62728",
     "recon2": "#ff7f0e",
     "anatomy-robust": "#9467bd",
+    "hybrid": "#8c564b",
     "truth": "#2ca02c",
 }
 
