@@ -47,6 +47,7 @@ def _two_stage():
     return two_stage(motions, seed=3)
 
 
+@pytest.mark.slow
 def test_joint_search_is_the_search_on_the_joined_samples():
     """Stage 1 of the two-stage search is the joint search, which is the search on the joined
     samples."""
@@ -195,3 +196,121 @@ def test_diagnostics_reject_an_unknown_mode():
     motions, _ = _exact()
     with pytest.raises(ValueError, match="`mode` 'search' or 'warm'"):
         hybrid_diagnostics(motions, _two_stage(), mode="fast")
+
+
+# --------------------------------------------------------------------------- wired into the fit
+
+
+@cache
+def _fit_hybrid():
+    motions, _ = _exact()
+    return fit_hand(motions, method="hybrid", seed=7)
+
+
+def test_hybrid_fit_is_the_two_stage_answer_on_both_repetitions():
+    motions, truth = _exact()
+    fit = _fit_hybrid()
+    assert fit.model.method == "hybrid" and fit.repetitions_mode == "joint"
+    assert fit.objective.name == "recon2"
+    j = fit.joint
+    assert j is not None and j.checks is not None and j.stage1_fe_axis is not None
+    assert line_angle_deg(fit.model.fe_axis, j.stage1_fe_axis) < 1e-9  # stage 2 keeps FE
+    assert line_angle_deg(fit.model.aa_axis, truth.aa_axis) < 2.5
+    assert line_angle_deg(fit.model.fe_axis, truth.fe_axis) < 2.5
+    assert len(fit.repetitions) == 2  # each repetition's own two-stage answer
+    assert j.checks.aa_to_two_dof_deg < 15 and fit.quality.verdict == "ok"
+    assert j.checks.aa_apart_deg == pytest.approx(
+        line_angle_deg(fit.repetitions[0].aa_axis, fit.repetitions[1].aa_axis), abs=1e-9)
+
+
+def test_hybrid_model_file_round_trip_and_published_files_unchanged():
+    from cmcfit.model import FitResult
+
+    d = _fit_hybrid().to_dict()
+    assert d["repetitions_mode"] == "joint" and set(d["joint"]) == {"search", "stage1", "checks"}
+    back = FitResult.from_dict(d)
+    assert back.joint is not None and back.joint.checks == _fit_hybrid().joint.checks
+    assert back.to_dict() == d
+    motions, _ = _exact()
+    published = fit_hand(motions, method="recon2", seed=7).to_dict()
+    assert "joint" not in published and "repetitions_mode" not in published
+
+
+def test_two_dof_apart_reason():
+    from cmcfit.fitting.verdict import QualityThresholds, assess_fit
+
+    fit = _fit_hybrid()
+    q = assess_fit(fit, None, QualityThresholds(two_dof_apart_deg=0.0))
+    assert "two_dof_apart" in q.codes and q.verdict == "warning"
+    assert "2-DOF reconstruction over both axes" in q.reasons[q.codes.index("two_dof_apart")].message
+
+
+@pytest.mark.slow
+def test_joint_anatomy_is_the_joint_search():
+    from cmcfit.fitting.refit import repetition_seeds
+
+    motions, _ = _exact()
+    fit = fit_hand(motions, method="anatomy", seed=7, repetitions="joint")
+    s = joint_search(motions, seed=repetition_seeds(7, 2)[0])
+    assert line_angle_deg(fit.model.fe_axis, s.zh) < 1e-9
+    assert line_angle_deg(fit.model.aa_axis, s.zt) < 1e-9
+    assert fit.repetitions_mode == "joint" and fit.joint.checks is None
+    assert fit.joint.search.search_cost == s.cost
+
+
+@pytest.mark.slow
+def test_hybrid_cross_validated_keeps_one_repetitions_answer():
+    motions, _ = _exact()
+    fit = fit_hand(motions, method="hybrid", seed=7, repetitions="cross-validate")
+    assert fit.joint is None and fit.repetitions_mode == "cross-validate"
+    kept = fit.repetitions[fit.cross_validation.choice]
+    assert line_angle_deg(fit.model.aa_axis, kept.aa_axis) < 1e-9
+    assert fit.cross_validation.cost_function == "recon2"
+
+
+def test_constant_cannot_be_joint():
+    from cmcfit.fitting.refit import Start, refit
+
+    motions, truth = _exact()
+    with pytest.raises(ValueError, match="'cross-validate' with the constant method"):
+        refit(motions, Start(seeds=(1, 2), axes=DEFAULT), method="constant",
+              repetitions="joint")
+    with pytest.raises(ValueError, match="Expected `repetitions` in"):
+        fit_hand(motions, method="anatomy", repetitions="both")  # type: ignore[arg-type]
+
+
+@pytest.mark.slow
+def test_hybrid_bootstrap_refits_jointly():
+    from cmcfit.uncertainty import bootstrap
+
+    motions, _ = _exact()
+    u = bootstrap(_fit_hybrid(), motions, n=3, block_samples=[100, 100], seed=1)
+    assert u.n - u.n_failed == 3 and np.isfinite(u.fe.half_angle_deg)
+
+
+def test_paired_rows_against_the_best_published_approach():
+    from cmcfit.validation import PAIRED_COLUMNS, paired_rows
+
+    rows = []
+    for h in range(4):
+        for a, fe, aa in (("anatomy", 2.0, 20.0), ("recon2", 5.0, 6.0), ("hybrid", 1.0, 5.0)):
+            rows.append({"level": "default", "hand": h, "approach": a,
+                         "fe_axis_err_deg": fe + h, "aa_axis_err_deg": aa + h})
+    (p,) = paired_rows(rows)
+    assert tuple(p) == PAIRED_COLUMNS
+    assert p["FE vs"] == "anatomy" and p["FE diff mean deg"] == pytest.approx(-1.0)
+    assert p["AA vs"] == "recon2" and p["AA diff mean deg"] == pytest.approx(-1.0)
+    assert p["AA diff 95% CI deg"] == "[-1.0, -1.0]"
+
+
+def test_cli_constant_joint_is_a_usage_error(tmp_path):
+    from click.testing import CliRunner
+
+    from cmcfit.cli.fit import fit
+
+    trial = tmp_path / "rep1.trc"
+    trial.write_text("x")
+    r = CliRunner().invoke(fit, [str(trial), "--method", "constant", "--repetitions", "joint"])
+    assert r.exit_code == 2
+    assert "--repetitions joint needs a search method" in r.output
+    assert not list(tmp_path.glob("*.json"))
