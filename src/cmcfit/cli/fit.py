@@ -118,18 +118,11 @@ def fit(trials, side, map_, output, method, repetitions, constant_fe, constant_a
 
     if len(trials) > 2:
         raise click.UsageError(f"expected one or two repetitions, got {len(trials)}")
-    if method == "anatomy-robust" and bootstrap_n is not None:
-        raise click.UsageError("--bootstrap does not run with --method anatomy-robust (its cost "
-                               "has no compiled kernel yet; docs/robust.md)")
+    _check_method(method, repetitions, bootstrap_n, constant_fe, constant_aa)
     settings = _settings(sigma_ps_deg, mu_d_mm, sigma_d_mm, clip_static, static_speed_mm_s,
                          static_min_s, admissible, max_range_deg, singularity_margin_deg,
                          search, restarts)
     thresholds = read_thresholds(quality_thresholds) if quality_thresholds is not None else None
-    if method == "constant" and repetitions == "joint":
-        raise click.UsageError("--repetitions joint needs a search method (constant does not "
-                               "search)")
-    if (constant_fe is not None or constant_aa is not None) and method != "constant":
-        raise click.UsageError("--constant-fe/--constant-aa go with --method constant")
     run = fit_to_files(list(trials), output=output, report=report_path,
                        report_figures=report_figures, strict=strict, bootstrap=bootstrap_n,
                        block_s=block_s, workers=workers, side=side, marker_map=map_,
@@ -151,6 +144,18 @@ def fit(trials, side, map_, output, method, repetitions, constant_fe, constant_a
         click.echo(f"  wrote {files.page} ({mb(files.page_bytes)}; {files.plotly_js.name} "
                    f"beside it{f', {len(files.figures)} figures' if files.figures else ''})",
                    err=to_stdout)
+
+
+def _check_method(method, repetitions, bootstrap_n, constant_fe, constant_aa) -> None:
+    """Usage errors of the method's options."""
+    if method == "anatomy-robust" and bootstrap_n is not None:
+        raise click.UsageError("--bootstrap does not run with --method anatomy-robust (its cost "
+                               "has no compiled kernel yet; docs/robust.md)")
+    if method == "constant" and repetitions == "joint":
+        raise click.UsageError("--repetitions joint needs a search method (constant does not "
+                               "search)")
+    if (constant_fe is not None or constant_aa is not None) and method != "constant":
+        raise click.UsageError("--constant-fe/--constant-aa go with --method constant")
 
 
 def _settings(sigma_ps_deg, mu_d_mm, sigma_d_mm, clip_static, static_speed_mm_s, static_min_s,
