@@ -228,3 +228,20 @@ def test_cli_sensitivity_user_errors(phantom_dir, tmp_path):
     r = _run("sensitivity", out / "study.toml", "-o", blocker)
     assert r.returncode == 2 and "not a folder" in r.stderr and "Traceback" not in r.stderr
     assert not any(p.name in ("a", "b", "c") for p in tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_hybrid_refit_at_the_nominal_weights_is_the_nominal_fit(manifest, tmp_path):
+    """The two-stage estimator refitted jointly from its nominal answer at the nominal weights
+    gives the nominal axes back."""
+    r = run_sensitivity(manifest, tmp_path, draws=2, workers=1, method="hybrid",
+                        ranges=Ranges(sigma_ps_deg=(5.0, 5.0 + 1e-9), mu_d_mm=(5.0, 5.0 + 1e-9),
+                                      sigma_d_mm=(5.0, 5.0 + 1e-9)))
+    assert r.rows
+    for row in r.rows:
+        assert row["fe_from_nominal_deg"] < 0.05 and row["aa_from_nominal_deg"] < 0.5
+
+
+def test_sensitivity_method_must_be_anatomy_or_hybrid(manifest, tmp_path):
+    with pytest.raises(ValueError, match="`method` 'anatomy' or 'hybrid'"):
+        run_sensitivity(manifest, tmp_path, draws=2, method="recon3")

@@ -154,11 +154,14 @@ def _nominal(task: Any) -> dict:
                      weights=Weights(**task.weights),
                      options=SearchOptions(kind=task.search,
                                            admissible=Admissible(**task.admissible)),
-                     seed=task.seed, method="anatomy",
+                     seed=task.seed, method=task.method,
                      thresholds=QualityThresholds.from_dict(task.quality))
     except CmcfitError as exc:
         return {"error": str(exc)}
     warm = Start.from_fit(r.repetitions).warm or ()
+    if r.joint is not None:  # a joint fit (hybrid): its answer first in every repetition's starts
+        own = (np.asarray(r.joint.search.fe_axis), np.asarray(r.joint.search.aa_axis))
+        warm = tuple((own, *st) for st in warm)
     starts = [[[[float(v) for v in zh], [float(v) for v in zt]] for zh, zt in rep]
               for rep in warm]
     return {"fe_axis": [float(v) for v in r.model.fe_axis],
@@ -190,7 +193,7 @@ def _refit(job: _Job, motions: list, reference: Any, opts: Any, weights: Any) ->
     adm = opts.admissible
     start = (Start.from_seed(job.task.seed, len(motions)) if job.start == "cold"
              else Start(warm=job.starts))
-    found = refit(motions, start, method="anatomy", weights=weights, reference=reference,
+    found = refit(motions, start, method=job.task.method, weights=weights, reference=reference,
                   options=opts)
     ev, choice = found.evaluation, found.choice
     fe_rom, ps_rom, aa_rom = (float(v) for v in np.rad2deg(ev.ranges))
@@ -286,14 +289,15 @@ def run_sensitivity(
     workers: int | None = None,
     scheduler: str | None = None,
     on_done: Callable[[int, int], None] | None = None,
+    method: str = "anatomy",
 ) -> SensitivityResult:
     """Refit every hand of a manifest for every Latin-hypercube draw of the weights.
 
     Parameters
     ----------
     manifest : cmcfit.io.manifest.Manifest
-        The hands (their trials, maps, search, admissible set and seed); only the anatomy
-        approach is refitted, whatever the manifest's methods.
+        The hands (their trials, maps, search, admissible set and seed); only ``method`` is
+        refitted, whatever the manifest's methods.
     outdir : path-like
         Output folder (created): ``nominal/``, ``draws/`` and the files of
         :func:`write_outputs` (written by the caller).
@@ -310,6 +314,9 @@ def run_sensitivity(
         Address of a Dask scheduler (``tcp://host:port``).
     on_done : callable, optional
         ``on_done(n_done, n_total)`` after each finished chunk (for progress).
+    method : {"anatomy", "hybrid"}
+        The approach refitted: the anatomy cost (default), or the two-stage estimator, whose
+        stage 1 is the anatomy cost (docs/hybrid.md).
 
     Returns
     -------
@@ -328,6 +335,8 @@ def run_sensitivity(
         raise ValueError(f"Expected `draws` >= 2, got {draws}")
     if start not in ("warm", "cold"):
         raise ValueError(f"Expected `start` 'warm' or 'cold', got {start!r}")
+    if method not in ("anatomy", "hybrid"):
+        raise ValueError(f"Expected `method` 'anatomy' or 'hybrid', got {method!r}")
     t0, c0 = time.perf_counter(), cpu_time_s()
     out = Path(outdir)
     check_trials(manifest)
@@ -345,7 +354,7 @@ def run_sensitivity(
     for t in tasks_of(manifest):
         if (t.subject, t.side) not in seen:
             seen.add((t.subject, t.side))
-            tasks.append(replace(t, method="anatomy",
+            tasks.append(replace(t, method=method,
                                  seed=_anatomy_seed(manifest, t.subject, t.side)))
     result = SensitivityResult(outdir=out, weights=weights)
     with study_lock(out), open_executor(workers, scheduler) as ex:

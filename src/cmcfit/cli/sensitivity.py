@@ -26,6 +26,9 @@ __all__ = ["sensitivity"]
               metavar="LO,HI", help="Range of mu_d, mm.")
 @click.option("--sigma-d-mm", "sigma_d", default="2,10", show_default=True,
               callback=range_pair, metavar="LO,HI", help="Range of sigma_d, mm.")
+@click.option("--method", type=click.Choice(["anatomy", "hybrid"]), default="anatomy",
+              show_default=True,
+              help="The approach refitted (hybrid: its stage 1 is the anatomy cost).")
 @click.option("--start", type=click.Choice(["warm", "cold"]), default="warm",
               show_default=True,
               help="Refit from the nominal fit's optima, or by the whole search.")
@@ -34,7 +37,7 @@ __all__ = ["sensitivity"]
 @click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
               help="Run on a Dask cluster instead (needs cmcfit[cluster]).")
 @figures_option
-def sensitivity(manifest, draws, output, sigma_ps, mu_d, sigma_d, start, seed, workers,
+def sensitivity(manifest, draws, output, sigma_ps, mu_d, sigma_d, method, start, seed, workers,
                 scheduler, figures) -> None:
     """Refit every hand of a study manifest (anatomy approach) for Latin hypercube draws of
     the weights; rank correlations, partial dependence plots, ordering breaks."""
@@ -51,7 +54,8 @@ def sensitivity(manifest, draws, output, sigma_ps, mu_d, sigma_d, start, seed, w
         click.echo(f"[{n_done}/{n_total}] refits", err=True)
 
     result = run_sensitivity(m, output, draws=draws, ranges=ranges, seed=seed, start=start,
-                             workers=workers, scheduler=scheduler, on_done=on_done)
+                             workers=workers, scheduler=scheduler, on_done=on_done,
+                             method=method)
     files = write_outputs(result, ranges, seed, start, figures=figures)
     click.echo(summary_markdown(result, ranges, seed, start), nl=False)
     click.echo(f"{result.refitted} refitted, {result.skipped} already done, "
