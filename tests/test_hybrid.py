@@ -208,7 +208,7 @@ def _fit_hybrid():
 
 
 def test_hybrid_fit_is_the_two_stage_answer_on_both_repetitions():
-    motions, truth = _exact()
+    truth = _exact()[1]
     fit = _fit_hybrid()
     assert fit.model.method == "hybrid" and fit.repetitions_mode == "joint"
     assert fit.objective.name == "recon2"
@@ -271,7 +271,7 @@ def test_hybrid_cross_validated_keeps_one_repetitions_answer():
 def test_constant_cannot_be_joint():
     from cmcfit.fitting.refit import Start, refit
 
-    motions, truth = _exact()
+    motions = _exact()[0]
     with pytest.raises(ValueError, match="'cross-validate' with the constant method"):
         refit(motions, Start(seeds=(1, 2), axes=DEFAULT), method="constant",
               repetitions="joint")

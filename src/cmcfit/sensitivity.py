@@ -35,12 +35,15 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from cmcfit.errors import CmcfitError, InputError
 from cmcfit.executors import cpu_time_s
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cmcfit.names import Method
 
 __all__ = [
     "OUTPUTS",
@@ -354,7 +357,7 @@ def run_sensitivity(
     for t in tasks_of(manifest):
         if (t.subject, t.side) not in seen:
             seen.add((t.subject, t.side))
-            tasks.append(replace(t, method=method,
+            tasks.append(replace(t, method=cast("Method", method),
                                  seed=_anatomy_seed(manifest, t.subject, t.side)))
     result = SensitivityResult(outdir=out, weights=weights)
     with study_lock(out), open_executor(workers, scheduler) as ex:

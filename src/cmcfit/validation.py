@@ -232,7 +232,8 @@ def paired_rows(rows: Sequence[dict], published: Sequence[str] = PAPER_METHODS) 
                 continue
             cells: list = [level, a]
             for key in ("fe_axis_err_deg", "aa_axis_err_deg"):
-                best = min(pub, key=lambda p, key=key: float(col(p, key).mean()))
+                means = {p: float(col(p, key).mean()) for p in pub}
+                best = min(pub, key=means.__getitem__)
                 d = col(a, key) - col(best, key)
                 lo, hi = _interval(d)
                 cells += [best, float(d.mean()), f"[{lo:+.1f}, {hi:+.1f}]"]
