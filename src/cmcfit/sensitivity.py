@@ -163,8 +163,9 @@ def _nominal(task: Any) -> dict:
         return {"error": str(exc)}
     warm = Start.from_fit(r.repetitions).warm or ()
     if r.joint is not None:  # a joint fit (hybrid): its answer first in every repetition's starts
-        own = (np.asarray(r.joint.search.fe_axis), np.asarray(r.joint.search.aa_axis))
-        warm = tuple((own, *st) for st in warm)
+        from cmcfit.fitting.hybrid import joint_starts
+
+        warm = joint_starts(r.joint, warm)
     starts = [[[[float(v) for v in zh], [float(v) for v in zt]] for zh, zt in rep]
               for rep in warm]
     return {"fe_axis": [float(v) for v in r.model.fe_axis],

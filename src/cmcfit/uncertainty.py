@@ -269,9 +269,9 @@ def bootstrap(
         opts = SearchOptions(admissible=opts.admissible)
     starts = Start.from_fit(result.repetitions).warm or ()
     if result.joint is not None:  # a joint fit: its answer first in every repetition's starts
-        j = result.joint.search
-        own = (np.asarray(j.fe_axis), np.asarray(j.aa_axis))
-        starts = tuple((own, *st) for st in starts)
+        from cmcfit.fitting.hybrid import joint_starts
+
+        starts = joint_starts(result.joint, starts)
     m = result.model
     constant = AxisReference(m.fe_axis, m.aa_axis, name="fit")
     chunks = [tuple(range(i, min(i + CHUNK, n))) for i in range(0, n, CHUNK)]

@@ -58,6 +58,7 @@ __all__ = [
     "TwoStage",
     "hybrid_diagnostics",
     "joint_search",
+    "joint_starts",
     "line_angle_deg",
     "search_aa_axis",
     "two_stage",
@@ -466,3 +467,14 @@ def hybrid_diagnostics(
         recon2=r2, aa_to_recon2_deg=line_angle_deg(answer.zt, r2.zt),
         fe_to_recon2_deg=line_angle_deg(answer.zh, r2.zh), repetitions=tuple(reps),
         fe_apart_deg=fe_apart, aa_apart_deg=aa_apart, elapsed_s=time.perf_counter() - t0)
+
+
+def joint_starts(joint, starts: tuple) -> tuple:
+    """Warm starts for refitting a joint fit (:class:`cmcfit.results.JointFit`): per repetition,
+    the joint answer's stage-1 axes (a two-stage fit: the anatomy optimum its FE axis came from)
+    or its axes first, then ``starts`` (that repetition's own (zh, zt) pairs)."""
+    if joint.stage1_fe_axis is not None and joint.stage1_aa_axis is not None:
+        own = (np.asarray(joint.stage1_fe_axis), np.asarray(joint.stage1_aa_axis))
+    else:
+        own = (np.asarray(joint.search.fe_axis), np.asarray(joint.search.aa_axis))
+    return tuple((own, *st) for st in starts)
