@@ -197,8 +197,8 @@ def _refit(job: _Job, motions: list, reference: Any, opts: Any, weights: Any) ->
     adm = opts.admissible
     start = (Start.from_seed(job.task.seed, len(motions)) if job.start == "cold"
              else Start(warm=job.starts))
-    found = refit(motions, start, method=job.task.method, weights=weights, reference=reference,
-                  options=opts)
+    found = refit(motions, start, method=getattr(job.task, "method", "anatomy"),
+                  weights=weights, reference=reference, options=opts)
     ev, choice = found.evaluation, found.choice
     fe_rom, ps_rom, aa_rom = (float(v) for v in np.rad2deg(ev.ranges))
     viol = ev.feasibility.violations(adm) if adm.enabled else {}
