@@ -370,6 +370,12 @@ class HybridDiagnostics:
 WARM_STEP = 0.05
 #: Distinct optima of the joint stage 1 a repetition's warm stage 1 is polished from.
 WARM_STARTS = 3
+#: Nelder–Mead tolerances (tilt radians, cost) of the warm diagnostics: they are read against
+#: thresholds of 15° and more, so the answer's own tolerances are not needed.
+WARM_TOL = (1e-4, 1e-6)
+#: Covering and polishes of a repetition's own stage 2 in the warm diagnostics.
+WARM_AA_GRID = 100
+WARM_AA_POLISH = 2
 
 
 def _warm(motion: RelativeMotion, starts: Sequence[tuple[np.ndarray, np.ndarray]], method: str,
@@ -426,10 +432,11 @@ def hybrid_diagnostics(
     mode : {"search", "warm"}
         ``search``: the 2-DOF reconstruction is the full ``recon2`` search over both axes on
         the joined samples, and each repetition's stage 1 the full anatomy search on it.
-        ``warm`` (cheaper): the 2-DOF reconstruction over both axes is polished from the
-        two-stage answer and from stage 1's axes; each repetition's stage 1 is polished from
-        the joint stage 1's ``WARM_STARTS`` best distinct optima. Stage 2 is the full covering
-        either way.
+        ``warm`` (cheaper, what a ``hybrid`` fit runs): the 2-DOF reconstruction over both axes
+        is polished from the two-stage answer; each repetition's stage 1 is polished from the
+        joint stage 1's ``WARM_STARTS`` best distinct optima, and its stage 2 covers the AA
+        hemisphere with ``WARM_AA_GRID`` directions and ``WARM_AA_POLISH`` polishes; all with
+        the tolerances ``WARM_TOL``.
     (others as for :func:`two_stage`)
     """
     if mode not in ("search", "warm"):
@@ -445,8 +452,9 @@ def hybrid_diagnostics(
         r2 = search_axes(joined, method="recon2", weights=w, reference=reference, options=opts,
                          seed=recon2_seed)
     else:
-        r2 = _warm(joined, [(answer.zh, answer.zt), (s1.zh, s1.zt)], "recon2", w, reference,
-                   opts)
+        grid, polish = min(grid, WARM_AA_GRID), min(polish, WARM_AA_POLISH)
+        opts = replace(opts, tol_x=WARM_TOL[0], tol_f=WARM_TOL[1])
+        r2 = _warm(joined, [(answer.zh, answer.zt)], "recon2", w, reference, opts)
     starts = [(o.zh, o.zt) for o in s1.optima[:WARM_STARTS]] or [(s1.zh, s1.zt)]
     reps = []
     for i, (m, s) in enumerate(zip(motions, seeds)):
