@@ -9,7 +9,8 @@ and preparation of ``cmcfit validate`` (hand i from the seed sequence (seed, i),
 with i), so its ``anatomy`` and ``recon2`` rows are the validation's; ``b`` is the independent
 generator of tests/phantom_b.py at the same artifact levels. Approaches, all on the same hands:
 ``constant`` (the Cooney axes), ``anatomy`` and ``recon2`` (published, two-fold
-cross-validation), ``joint`` (the anatomy search
+cross-validation), ``hybrid`` on request (cmcfit's fit with ``method="hybrid"``: both stages and
+the warm diagnostics), ``joint`` (the anatomy search
 on both repetitions at once, stage 1) and ``two-stage`` (stage 2 at stage 1's FE axis).
 
 Per approach and level: mean, SD and max of the FE and AA axis errors (degrees), mean |d error|
@@ -36,7 +37,9 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from cmcfit.executors import map_jobs
 
-APPROACHES = ("constant", "anatomy", "recon2", "joint", "two-stage")
+APPROACHES = ("constant", "anatomy", "recon2", "joint", "two-stage", "hybrid")
+#: What runs without --approaches (``hybrid``, the wired fit with its diagnostics, on request).
+DEFAULT_APPROACHES = APPROACHES[:-1]
 LIMITS = {"exact": (2.5, 2.5), "default": (4.5, 10.5), "moderate": (9.5, 18.0)}
 
 
@@ -114,6 +117,11 @@ def hand_rows(args: tuple) -> list[dict]:
         f = fit_hand(motions, method=m, seed=i)
         row(m, f.model.fe_axis, f.model.aa_axis, f.model.d_mm, f.skew_deg,
             time.perf_counter() - t0, time.process_time() - c0)
+    if "hybrid" in approaches:
+        t0, c0 = time.perf_counter(), time.process_time()
+        f = fit_hand(motions, method="hybrid", seed=i)
+        row("hybrid", f.model.fe_axis, f.model.aa_axis, f.model.d_mm, f.skew_deg,
+            time.perf_counter() - t0, time.process_time() - c0)
     if "two-stage" not in approaches and "joint" not in approaches:
         return rows
     t0, c0 = time.perf_counter(), time.process_time()
@@ -171,8 +179,10 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--diagnostics", choices=["search", "warm"],
                     help="also compute the diagnostics in this mode")
-    ap.add_argument("--approaches", nargs="+", choices=APPROACHES, default=list(APPROACHES),
-                    help="joint and two-stage run together")
+    ap.add_argument("--approaches", nargs="+", choices=APPROACHES,
+                    default=list(DEFAULT_APPROACHES),
+                    help="joint and two-stage run together; hybrid is cmcfit's fit "
+                         "(method hybrid: the two stages and the warm diagnostics)")
     ap.add_argument("--csv", type=Path, help="write the per-hand rows here")
     ap.add_argument("--from-csv", type=Path, nargs="+",
                     help="report on per-hand rows written before (no fits)")
@@ -259,6 +269,9 @@ def report(rows: list[dict], gens, levels) -> None:
             get = {s["approach"]: s for s in summ if s["generator"] == g and s["level"] == lv}
             if not {"two-stage", "anatomy", "recon2"} <= set(get):
                 continue
+            if "hybrid" in get and np.isfinite(get["hybrid"].get("cpu_s", np.nan)):
+                print(f"{g:>7} {lv:>9}: hybrid fit (with its diagnostics) "
+                      f"{get['hybrid']['cpu_s'] / get['anatomy']['cpu_s']:.2f}x anatomy's CPU")
             h = get["two-stage"]
             line = f"{g:>7} {lv:>9}: two-stage {h['fe_mean']:.2f}/{h['aa_mean']:.2f}"
             if lv in LIMITS:
