@@ -25,6 +25,19 @@ from cmcfit.fitting.verdict import (
     assess_fit,
     repetition_difference_mm,
 )
+from cmcfit.results import RangeOfMotion
+
+_assess = assess
+
+
+def assess(reps, **kw):
+    """:func:`~cmcfit.fitting.verdict.assess` without the ``single_repetition`` reason of a
+    one-repetition fit (tested in test_labtrial.py), so that each code is seen alone here."""
+    q = _assess(reps, **kw)
+    if len(reps) != 1:
+        return q
+    return Quality.of([r for r in q.reasons if r.code != "single_repetition"])
+
 
 D = np.deg2rad
 ZH = np.array([0.0, 0.0, 1.0])
@@ -39,7 +52,7 @@ def _feas(fe=90.0, aa=50.0, t2=(75.0, 95.0)):
 def _rep(**kw):
     f = kw.pop("feasibility", _feas())
     base = {"source": "rep", "cost": 1.0, "zh": ZH, "zt": ZT, "feasibility": f,
-            "rom_deg": {"fe": np.rad2deg(f.fe_arc), "aa": np.rad2deg(f.aa_arc), "ps": 20.0},
+            "rom_deg": RangeOfMotion(fe=np.rad2deg(f.fe_arc), aa=np.rad2deg(f.aa_arc), ps=20.0),
             "n_samples": 4000, "rms_mm": 2.3}
     base.update(kw)
     return RepetitionFacts(**base)
@@ -64,7 +77,7 @@ def test_a_clean_fit_is_ok():
 
 
 def test_degenerate_literal_minimum():
-    lit = LiteralMinimum(cost=0.8, zh=ZH, zt=ZT, rom_deg={"fe": 357.0, "aa": 40.0, "ps": 20.0},
+    lit = LiteralMinimum(cost=0.8, zh=ZH, zt=ZT, rom_deg=RangeOfMotion(fe=357.0, aa=40.0, ps=20.0),
                          feasibility=Feasibility(D(203), D(40), D(357), D(40), D(70), D(90)),
                          violations={"fe_range": 23.0}, below_by=0.2, reason="its FE range...")
     q = assess([_rep(literal=lit)])
@@ -256,12 +269,19 @@ def test_real_trials_are_admissible_or_say_so(names):
         assert q.verdict == "unreliable"
 
 
-def test_real_abduction_trial_sits_on_the_boundary():
-    """The issue's case: an isolated abduction trial whose admissible minimum has FE range 180°."""
-    res, q = _real_fit((TRIALS[1],))
-    f = res.repetitions[0].feasibility
-    assert np.rad2deg(f.fe_arc) == pytest.approx(180.0, abs=0.05)
-    assert "on_boundary" in q.codes and q.verdict == "unreliable"
+def test_real_abduction_trial_is_refused():
+    """An isolated abduction trial whose admissible minimum sat on the boundary (FE range 180°)
+    while the thumb frame was flipped over samples 525–794: that run is dropped, and a trial
+    that loses more than a tenth of its samples so is unreliable (on_boundary itself is tested
+    on constructed inputs above)."""
+    res = api.fit_hand([heidelberg_trial(TRIALS[1])], marker_map="preset:qualisys-heidelberg")
+    q = res.quality
+    assert "many_frame_jumps" in q.codes and q.verdict == "unreliable"
+    assert "frame_convention" not in q.codes
+    # the inline map does not say that H3 = MP3 sits ulnar: the frame check names it
+    _, q = _real_fit((TRIALS[1],))
+    assert "frame_convention" in q.codes
+    assert res.repetitions[0].conditioning.segments["jumps"]["n_dropped"] == 270
     assert res.rom_deg.fe <= 180.0 + 1e-6
 
 

@@ -11,10 +11,12 @@ from typing import Literal, get_args
 __all__ = [
     "BAD_COST",
     "COMPILED_OBJECTIVES",
+    "EXPORT_SUFFIXES",
     "INFEASIBLE",
     "METHODS",
     "OBJECTIVES",
     "PAPER_METHODS",
+    "PRESET_NAMES",
     "REPETITIONS",
     "SEARCHES",
     "SIDES",
@@ -70,6 +72,13 @@ SEARCHES: tuple[SearchKind, ...] = ("global", "paper")
 #: Hand sides; a left hand is mirrored into the right-hand frame.
 Side = Literal["right", "left"]
 SIDES: tuple[Side, ...] = get_args(Side)
+
+#: Model export formats → the file suffix ``cmcfit export --format all`` gives each.
+EXPORT_SUFFIXES: dict[str, str] = {"osim": ".osim", "mjcf": ".mjcf.xml", "urdf": ".urdf"}
+
+#: The built-in marker maps (``--map preset:NAME``, :data:`cmcfit.io.markermap.PRESETS`, whose
+#: keys are these, in this order): the one list the help and the README quote.
+PRESET_NAMES: tuple[str, ...] = ("default", "vicon-right", "vicon-left", "qualisys-heidelberg")
 
 #: The cost that stands for "no valid value" (degenerate candidate), for the searches.
 BAD_COST = 1e10

@@ -23,10 +23,13 @@ from cmcfit.options import (
     GLOBAL_GRID,
     GLOBAL_POLISH,
     GLOBAL_SUBSAMPLE,
+    MIN_SAMPLES,
     Admissible,
+    ConditioningOptions,
     SearchOptions,
     Weights,
 )
+from cmcfit.stats import line_angle_deg
 
 __all__ = [
     "CODES",
@@ -34,9 +37,12 @@ __all__ = [
     "GLOBAL_POLISH",
     "GLOBAL_SUBSAMPLE",
     "LEVEL",
+    "STUDY_SCHEMA",
+    "TRUTH_SCHEMA",
     "VERDICTS",
     "Admissible",
     "AxisCone",
+    "Conditioning",
     "CrossValidation",
     "Feasibility",
     "HybridChecks",
@@ -56,23 +62,29 @@ __all__ = [
     "StudyRecord",
     "Uncertainty",
     "Weights",
+    "json_float",
 ]
+
+#: Schema of a study folder's ``study.json``.
+STUDY_SCHEMA = "cmcfit.study/1"
+#: Schema of a phantom cohort's ``truth.json``.
+TRUTH_SCHEMA = "cmcfit.truth/1"
 
 #: Coverage of the bootstrap's cones and intervals.
 LEVEL = 0.95
 
 
-def _float(v: Any) -> float:
+def json_float(v: Any) -> float:
     """A JSON number back to float (NaN and infinities are written as null)."""
     return float("nan") if v is None else float(v)
 
 
 def _floats(v: Any) -> tuple[float, ...]:
-    return tuple(_float(x) for x in v)
+    return tuple(json_float(x) for x in v)
 
 
 def _terms(d: Mapping[str, Any]) -> dict[str, float]:
-    return {str(k): _float(v) for k, v in d.items()}
+    return {str(k): json_float(v) for k, v in d.items()}
 
 
 def _radians_of(deg: float) -> float:
@@ -111,19 +123,20 @@ class Feasibility:
 
     def violations(self, adm: Admissible) -> dict[str, float]:
         """The constraints this candidate violates and by how much (radians); empty if none."""
-        lim = np.deg2rad(adm.max_range_deg)
-        margin = np.deg2rad(adm.singularity_margin_deg)
-        out = {
-            "fe_range": self.fe_arc - lim,
-            "aa_range": self.aa_arc - lim,
-            "theta2_low": margin - self.theta2_min,
-            "theta2_high": self.theta2_max - (np.pi - margin),
-        }
+        out = adm.excesses(self.fe_arc, self.aa_arc, self.theta2_min, self.theta2_max)
         return {k: float(v) for k, v in out.items() if v > 0}
 
     def admissible(self, adm: Admissible) -> bool:
         """Inside the admissible set (always True when ``adm`` is disabled)."""
         return (not adm.enabled) or not self.violations(adm)
+
+    def rom(self, *, mode_centred: bool = False) -> RangeOfMotion:
+        """The ranges these facts hold, degrees: the shortest arcs of θ1 and θ3 (or, with
+        ``mode_centred``, the published mode-centred ranges) and the spread of θ2."""
+        fe, aa = (self.fe_mode_range, self.aa_mode_range) if mode_centred \
+            else (self.fe_arc, self.aa_arc)
+        return RangeOfMotion(fe=float(np.rad2deg(fe)), aa=float(np.rad2deg(aa)),
+                             ps=float(np.rad2deg(self.theta2_max - self.theta2_min)))
 
     def boundary_distance_deg(self, adm: Admissible) -> float:
         """Smallest distance to the admissible set's boundary, degrees (negative outside)."""
@@ -167,7 +180,7 @@ class Restart:
     def from_dict(cls, data: dict[str, Any]) -> Restart:
         """Inverse of :meth:`to_dict`."""
         return cls(start=np.asarray(data["start"], dtype=float),
-                   tilt=np.asarray(data["tilt"], dtype=float), cost=_float(data["cost"]),
+                   tilt=np.asarray(data["tilt"], dtype=float), cost=json_float(data["cost"]),
                    n_evals=int(data["evaluations"]), converged=bool(data["converged"]))
 
 
@@ -186,7 +199,7 @@ class Optimum:
     @classmethod
     def from_dict(cls, data: dict) -> Optimum:
         """Inverse of :meth:`to_dict`."""
-        return cls(cost=_float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
+        return cls(cost=json_float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
                    zt=np.asarray(data["aa_axis"], dtype=float))
 
 
@@ -201,9 +214,8 @@ class LiteralMinimum:
         Literal cost (mode-centred ranges).
     zh, zt : ndarray, shape (3,)
         Its axes (FE in the hand TCS, AA in the thumb TCS).
-    rom_deg : dict
-        ``fe``, ``aa``, ``ps``: its ranges as the published cost measures them (mode-centred),
-        degrees.
+    rom_deg : RangeOfMotion
+        Its ranges as the published cost measures them (mode-centred), degrees.
     feasibility : Feasibility
         Its arcs and θ2 extremes.
     violations : dict
@@ -218,7 +230,7 @@ class LiteralMinimum:
     cost: float
     zh: np.ndarray
     zt: np.ndarray
-    rom_deg: dict
+    rom_deg: RangeOfMotion
     feasibility: Feasibility
     violations: dict
     below_by: float
@@ -233,7 +245,7 @@ class LiteralMinimum:
 
     def to_dict(self) -> dict:
         return {"cost": float(self.cost), "fe_axis": [float(v) for v in self.zh],
-                "aa_axis": [float(v) for v in self.zt], "rom_deg": dict(self.rom_deg),
+                "aa_axis": [float(v) for v in self.zt], "rom_deg": self.rom_deg.to_dict(),
                 "feasibility": self.feasibility.to_dict(), "violations_deg": dict(self.violations),
                 "below_by": float(self.below_by), "reason": self.reason,
                 "degenerate": self.degenerate}
@@ -242,7 +254,7 @@ class LiteralMinimum:
     def from_dict(cls, data: dict) -> LiteralMinimum:
         """Inverse of :meth:`to_dict`."""
         return cls(cost=float(data["cost"]), zh=np.asarray(data["fe_axis"], dtype=float),
-                   zt=np.asarray(data["aa_axis"], dtype=float), rom_deg=dict(data["rom_deg"]),
+                   zt=np.asarray(data["aa_axis"], dtype=float), rom_deg=RangeOfMotion.from_dict(data["rom_deg"]),
                    feasibility=Feasibility.from_dict(data["feasibility"]),
                    violations=dict(data["violations_deg"]), below_by=float(data["below_by"]),
                    reason=str(data["reason"]))
@@ -307,7 +319,6 @@ class SearchResult:
 #: Verdicts, from best to worst.
 VERDICTS = ("ok", "warning", "unreliable")
 
-
 #: Every reason code and its severity.
 CODES: dict[str, str] = {
     "literal_degenerate": "warning",
@@ -320,6 +331,16 @@ CODES: dict[str, str] = {
     "identical_repetitions": "unreliable",
     "few_samples": "warning",
     "high_rms": "warning",
+    "very_high_rms": "unreliable",
+    "single_repetition": "warning",
+    "on_prior": "warning",
+    "frame_convention": "unreliable",
+    "thumb_marker_order": "warning",
+    "non_rigid_segment": "warning",
+    "thin_triangle": "warning",
+    "degenerate_triangle": "unreliable",
+    "frame_jumps": "warning",
+    "many_frame_jumps": "unreliable",
     "two_dof_apart": "warning",
 }
 
@@ -354,6 +375,25 @@ class QualityThresholds:
     literal_rel : float
         A degenerate literal minimum counts when below the admissible one by more than this
         fraction.
+    unreliable_rms_mm : float
+        Marker reconstruction rms above which the fit is unreliable, mm (about 4× the paper's).
+    prior_d_mm, prior_cost : float
+        d within ``prior_d_mm`` of µd (mm) with a d term of the cost below ``prior_cost``: d is
+        the prior's, not the data's.
+    max_spread_mm : float
+        Largest spread (5th to 95th percentile) of an inter-marker distance of a segment, mm.
+    thin_triangle_deg, degenerate_triangle_deg : float
+        Smallest triangle angle of a segment (median over the samples) under which its frame is
+        ill-conditioned (warning) or degenerate (unreliable), degrees.
+    max_turn_deg : float
+        Largest turn of the thumb frame in the hand frame between consecutive samples, degrees.
+    max_turn_share : float
+        Share of the samples with such jumps above which the trial is unreliable.
+    max_dropped_share : float
+        Share of the samples in flipped runs (dropped from the fit) above which the trial is
+        unreliable.
+    marker_order_mm : float
+        T2 farther from T1 than T3 by more than this (mm): T2/T3 swapped?
     two_dof_apart_deg : float
         A two-stage fit's AA axis further than this from the AA axis of the 2-DOF
         reconstruction over both axes is doubted (``hybrid`` only), degrees.
@@ -367,9 +407,19 @@ class QualityThresholds:
     aa_disagree_deg: float = 35.0
     cv_ratio: float = 1.5
     identical_mm: float = 1.0
-    min_samples: int = 500
+    min_samples: int = MIN_SAMPLES
     max_rms_mm: float = 6.0
     literal_rel: float = 1e-6
+    unreliable_rms_mm: float = 10.0
+    prior_d_mm: float = 0.1
+    prior_cost: float = 1e-4
+    max_spread_mm: float = 4.0
+    thin_triangle_deg: float = 10.0
+    degenerate_triangle_deg: float = 3.0
+    max_turn_deg: float = 30.0
+    max_turn_share: float = 0.01
+    max_dropped_share: float = 0.1
+    marker_order_mm: float = 2.0
     two_dof_apart_deg: float = 15.0
 
     def __post_init__(self) -> None:
@@ -378,6 +428,9 @@ class QualityThresholds:
                 raise ValueError(f"Expected `{name}` >= 0, got {v}")
         if self.cv_ratio < 1:
             raise ValueError(f"Expected `cv_ratio` >= 1, got {self.cv_ratio}")
+        if self.unreliable_rms_mm < self.max_rms_mm:
+            raise ValueError(f"Expected `unreliable_rms_mm` >= `max_rms_mm` "
+                             f"({self.max_rms_mm}), got {self.unreliable_rms_mm}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -401,11 +454,13 @@ class QualityThresholds:
 
 @dataclass(frozen=True)
 class Reason:
-    """One reason of a verdict: a code of :data:`CODES`, its number and a sentence."""
+    """One reason of a verdict: a code of :data:`CODES`, its number, a sentence and what to do
+    about it (``advice``, model file key ``advice``; empty in model files written before)."""
 
     code: str
     value: float
     message: str
+    advice: str = ""
 
     def __post_init__(self) -> None:
         if self.code not in CODES:
@@ -417,13 +472,13 @@ class Reason:
 
     def to_dict(self) -> dict:
         return {"code": self.code, "value": float(self.value), "message": self.message,
-                "severity": self.severity}
+                "severity": self.severity, "advice": self.advice}
 
     @classmethod
     def from_dict(cls, data: dict) -> Reason:
         value = data["value"]
-        return cls(code=str(data["code"]), value=float("nan") if value is None else float(value),
-                   message=str(data["message"]))
+        return cls(code=str(data["code"]), value=json_float(value),
+                   message=str(data["message"]), advice=str(data.get("advice") or ""))
 
 
 @dataclass(frozen=True)
@@ -445,6 +500,10 @@ class Quality:
     @property
     def codes(self) -> tuple[str, ...]:
         return tuple(r.code for r in self.reasons)
+
+    def with_reasons(self, extra: list[Reason]) -> Quality:
+        """This verdict with more reasons (the worst severity of all)."""
+        return Quality.of([*self.reasons, *extra])
 
     def to_dict(self) -> dict:
         return {"verdict": self.verdict, "reasons": [r.to_dict() for r in self.reasons]}
@@ -475,7 +534,7 @@ class RangeOfMotion:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> RangeOfMotion:
-        return cls(fe=_float(data["fe"]), aa=_float(data["aa"]), ps=_float(data["ps"]))
+        return cls(fe=json_float(data["fe"]), aa=json_float(data["aa"]), ps=json_float(data["ps"]))
 
 
 @dataclass(frozen=True)
@@ -491,7 +550,95 @@ class Objective:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Objective:
-        return cls(name=str(data["name"]), value=_float(data["value"]))
+        return cls(name=str(data["name"]), value=json_float(data["value"]))
+
+
+@dataclass(frozen=True)
+class Conditioning:
+    """What conditioning did to one repetition, as its model file records it
+    (``repetitions[i]["conditioning"]``; built by
+    :meth:`cmcfit.fitting.conditioning.ConditioningReport.record`).
+
+    Attributes
+    ----------
+    options : ConditioningOptions
+        The options it ran with.
+    n_samples_in : int
+        Samples in the trial.
+    start, stop : int
+        The kept samples are ``start <= k < stop`` (trial sample indices).
+    clipped_start_s, clipped_end_s : float
+        Time clipped at the start and at the end, s.
+    n_usable : int
+        Usable samples among the kept ones.
+    spread_deg : float
+        Orientation spread of the thumb in the hand TCS, degrees.
+    warnings : tuple of str
+        Reasons the fit may not be meaningful.
+    rom_deg : RangeOfMotion or None
+        FE, AA and PS range of motion of the repetition under the fitted model, degrees.
+    segments : dict or None
+        The segment checks (:func:`cmcfit.fitting.conditioning.segment_checks`), as written.
+    """
+
+    options: ConditioningOptions
+    n_samples_in: int
+    start: int
+    stop: int
+    clipped_start_s: float
+    clipped_end_s: float
+    n_usable: int
+    spread_deg: float
+    warnings: tuple[str, ...] = ()
+    rom_deg: RangeOfMotion | None = None
+    segments: dict[str, Any] | None = None
+
+    @property
+    def clipped_start(self) -> int:
+        """Samples clipped at the start."""
+        return self.start
+
+    @property
+    def clipped_end(self) -> int:
+        """Samples clipped at the end."""
+        return self.n_samples_in - self.stop
+
+    def to_dict(self) -> dict[str, Any]:
+        """The model file's ``conditioning`` entry."""
+        out: dict[str, Any] = {
+            **self.options.to_dict(),
+            "n_samples_in": int(self.n_samples_in),
+            "kept": [int(self.start), int(self.stop)],
+            "clipped_start": int(self.clipped_start),
+            "clipped_end": int(self.clipped_end),
+            "clipped_start_s": self.clipped_start_s,
+            "clipped_end_s": self.clipped_end_s,
+            "n_usable": int(self.n_usable),
+            "orientation_spread_deg": float(self.spread_deg),
+            "warnings": list(self.warnings),
+        }
+        if self.rom_deg is not None:
+            out["rom_deg"] = self.rom_deg.to_dict()
+        if self.segments is not None:
+            out["segments"] = self.segments
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Conditioning:
+        """Inverse of :meth:`to_dict` (options a file does not hold get their defaults)."""
+        names = {f for f in ConditioningOptions.__dataclass_fields__}
+        start, stop = (int(k) for k in data["kept"])
+        return cls(options=ConditioningOptions(**{k: v for k, v in data.items() if k in names}),
+                   n_samples_in=int(data["n_samples_in"]), start=start, stop=stop,
+                   clipped_start_s=json_float(data["clipped_start_s"]),
+                   clipped_end_s=json_float(data["clipped_end_s"]),
+                   n_usable=int(data["n_usable"]),
+                   spread_deg=json_float(data["orientation_spread_deg"]),
+                   warnings=tuple(str(w) for w in data.get("warnings", ())),
+                   rom_deg=(RangeOfMotion.from_dict(data["rom_deg"]) if "rom_deg" in data
+                            else None),
+                   segments=(dict(data["segments"]) if data.get("segments") is not None
+                             else None))
 
 
 @dataclass(frozen=True)
@@ -526,10 +673,9 @@ class RepetitionFit:
         Wall time of the search, s (not compared).
     restarts : tuple of Restart
         Every Nelder–Mead run (start, end, cost).
-    conditioning : dict, optional
-        What conditioning did to the repetition
-        (:meth:`cmcfit.fitting.conditioning.ConditioningReport.to_dict`, with the range of motion
-        under the fitted model).
+    conditioning : Conditioning, optional
+        What conditioning did to the repetition, with the range of motion under the fitted
+        model.
     feasibility : Feasibility, optional
         The solution's shortest arcs, mode-centred ranges and θ2 extremes on this repetition
         (docs/admissible.md); written when the search measured them.
@@ -556,7 +702,7 @@ class RepetitionFit:
     basins_within_1pct: int
     search_time_s: float = field(compare=False)
     restarts: tuple[Restart, ...] = field(compare=False)
-    conditioning: dict[str, Any] | None = None
+    conditioning: Conditioning | None = None
     feasibility: Feasibility | None = None
     literal_minimum: LiteralMinimum | None = None
     optima: tuple[Optimum, ...] = field(default=(), compare=False)
@@ -587,7 +733,7 @@ class RepetitionFit:
         if self.optima:
             out["optima"] = [o.to_dict() for o in self.optima]
         if self.conditioning is not None:
-            out["conditioning"] = self.conditioning
+            out["conditioning"] = self.conditioning.to_dict()
         return out
 
     @classmethod
@@ -598,18 +744,19 @@ class RepetitionFit:
             n_dropped=int(data["n_dropped"]),
             fe_axis=_floats(data["fe_axis"]),
             aa_axis=_floats(data["aa_axis"]),
-            d_mm=_float(data["d_mm"]),
-            skew_deg=_float(data["skew_deg"]),
+            d_mm=json_float(data["d_mm"]),
+            skew_deg=json_float(data["skew_deg"]),
             cost=_terms(data["cost"]),
-            search_cost=_float(data["search_cost"]),
-            rms_mm=_float(data["rms_mm"]),
+            search_cost=json_float(data["search_cost"]),
+            rms_mm=json_float(data["rms_mm"]),
             seed=int(data["seed"]),
             evaluations=int(data["evaluations"]),
             restarts_agreeing=int(data["restarts_agreeing"]),
             basins_within_1pct=int(data["basins_within_1pct"]),
-            search_time_s=_float(data.get("search_time_s", 0.0)),
+            search_time_s=json_float(data.get("search_time_s", 0.0)),
             restarts=tuple(Restart.from_dict(r) for r in data.get("restarts", ())),
-            conditioning=data.get("conditioning"),
+            conditioning=(Conditioning.from_dict(data["conditioning"])
+                          if data.get("conditioning") else None),
             feasibility=(Feasibility.from_dict(data["feasibility"]) if "feasibility" in data
                          else None),
             literal_minimum=(LiteralMinimum.from_dict(data["literal_minimum"])
@@ -711,10 +858,10 @@ class HybridChecks:
     def from_dict(cls, data: Mapping[str, Any]) -> HybridChecks:
         return cls(two_dof_fe_axis=_floats(data["two_dof_fe_axis"]),
                    two_dof_aa_axis=_floats(data["two_dof_aa_axis"]),
-                   aa_to_two_dof_deg=_float(data["aa_to_two_dof_deg"]),
-                   fe_to_two_dof_deg=_float(data["fe_to_two_dof_deg"]),
-                   fe_apart_deg=_float(data["fe_apart_deg"]),
-                   aa_apart_deg=_float(data["aa_apart_deg"]), mode=str(data.get("mode", "warm")))
+                   aa_to_two_dof_deg=json_float(data["aa_to_two_dof_deg"]),
+                   fe_to_two_dof_deg=json_float(data["fe_to_two_dof_deg"]),
+                   fe_apart_deg=json_float(data["fe_apart_deg"]),
+                   aa_apart_deg=json_float(data["aa_apart_deg"]), mode=str(data.get("mode", "warm")))
 
 
 @dataclass(frozen=True)
@@ -748,7 +895,7 @@ class JointFit:
         if self.stage1_fe_axis is not None and self.stage1_aa_axis is not None:
             out["stage1"] = {"fe_axis": [float(v) for v in self.stage1_fe_axis],
                              "aa_axis": [float(v) for v in self.stage1_aa_axis],
-                             "cost": _float(self.stage1_cost)}
+                             "cost": json_float(self.stage1_cost)}
         if self.checks is not None:
             out["checks"] = self.checks.to_dict()
         return out
@@ -759,7 +906,7 @@ class JointFit:
         return cls(search=RepetitionFit.from_dict(data["search"]),
                    stage1_fe_axis=_floats(st["fe_axis"]) if st else None,
                    stage1_aa_axis=_floats(st["aa_axis"]) if st else None,
-                   stage1_cost=_float(st["cost"]) if st else None,
+                   stage1_cost=json_float(st["cost"]) if st else None,
                    checks=(HybridChecks.from_dict(data["checks"]) if data.get("checks")
                            else None))
 
@@ -814,6 +961,11 @@ class StudyRecord:
         Wall time of the task, s (not compared).
     pid : int
         Process that ran it (not compared).
+    cmcfit_version : str
+        The version that ran it ("" when not recorded).
+    search_options : SearchOptions or None
+        The search options that ran (the weights and the search options are in the model
+        too).
     """
 
     subject: str
@@ -822,11 +974,17 @@ class StudyRecord:
     seed: int
     wall_s: float = field(default=0.0, compare=False)
     pid: int = field(default=0, compare=False)
+    cmcfit_version: str = ""
+    search_options: SearchOptions | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"subject": self.subject, "trials": list(self.trials),
-                "study": {"fingerprint": self.fingerprint, "seed": int(self.seed),
-                          "wall_s": float(self.wall_s), "pid": int(self.pid)}}
+        study: dict[str, Any] = {"fingerprint": self.fingerprint, "seed": int(self.seed),
+                                 "wall_s": float(self.wall_s), "pid": int(self.pid)}
+        if self.cmcfit_version:
+            study["cmcfit_version"] = self.cmcfit_version
+        if self.search_options is not None:
+            study["search_options"] = self.search_options.to_dict()
+        return {"subject": self.subject, "trials": list(self.trials), "study": study}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> StudyRecord | None:
@@ -835,12 +993,10 @@ class StudyRecord:
             return None
         return cls(subject=str(data["subject"]), trials=tuple(str(t) for t in data["trials"]),
                    fingerprint=str(study["fingerprint"]), seed=int(study["seed"]),
-                   wall_s=_float(study.get("wall_s", 0.0)), pid=int(study.get("pid", 0)))
-
-
-def _line_angle_deg(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Angle between lines (sign-free), degrees; u (..., 3), v (3,)."""
-    return np.rad2deg(np.arccos(np.clip(np.abs(u @ v), 0.0, 1.0)))
+                   wall_s=json_float(study.get("wall_s", 0.0)), pid=int(study.get("pid", 0)),
+                   cmcfit_version=str(study.get("cmcfit_version", "")),
+                   search_options=(SearchOptions.from_dict(study["search_options"])
+                                   if "search_options" in study else None))
 
 
 @dataclass(frozen=True)
@@ -866,7 +1022,7 @@ class AxisCone:
     def contains(self, axis: np.ndarray) -> bool:
         """Whether the line ``axis`` (either sign) lies inside the cone."""
         a = np.asarray(axis, dtype=float)
-        return bool(_line_angle_deg(a / np.linalg.norm(a), np.asarray(self.mean))
+        return bool(line_angle_deg(a, np.asarray(self.mean))
                     <= self.half_angle_deg)
 
     def to_dict(self) -> dict[str, Any]:
@@ -959,7 +1115,7 @@ class Uncertainty:
         """Inverse of :meth:`to_dict` (without the replicates' axes)."""
 
         def pair(v: Sequence) -> tuple[float, float]:
-            return (_float(v[0]), _float(v[1]))
+            return (json_float(v[0]), json_float(v[1]))
 
         return cls(n=int(data["n"]), n_failed=int(data["n_failed"]),
                    block_s=float(data["block_s"]),
@@ -970,7 +1126,7 @@ class Uncertainty:
                    skew_deg=pair(data["skew_deg"]),
                    rom_deg={str(k): pair(v) for k, v in data["rom_deg"].items()},
                    other_basin=float(data["other_basin"]),
-                   elapsed_s=_float(data.get("elapsed_s", 0.0)))
+                   elapsed_s=json_float(data.get("elapsed_s", 0.0)))
 
     def summary_lines(self) -> list[str]:
         """Terminal lines for ``cmcfit fit --bootstrap``."""

@@ -12,9 +12,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cmcfit.model import FitResult
+from cmcfit.studyfolder import StudyFolder
 
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.results import Quality
+    from cmcfit.tables import HandRow
 
 __all__ = ["count", "fit_summary_lines", "study_verdict_lines", "truth_lines", "verdict_count_lines",
            "verdict_lines"]
@@ -41,12 +43,14 @@ def verdict_lines(q: Quality | None) -> list[str]:
     lines = [(f"  verdict: {q.verdict.upper()} ({n} reason{'s' if n != 1 else ''}; "
               "docs/verdict.md)")]
     order = ("unreliable", "warning", "ok")
-    lines += [f"    {r.severity.upper()} {r.code}: {r.message}"
-              for r in sorted(q.reasons, key=lambda r: order.index(r.severity))]
+    for r in sorted(q.reasons, key=lambda r: order.index(r.severity)):
+        lines.append(f"    {r.severity.upper()} {r.code}: {r.message}")
+        if r.advice:
+            lines.append(f"      advice: {r.advice}")
     return lines
 
 
-def verdict_count_lines(rows: list[dict], methods: Sequence[str]) -> list[str]:
+def verdict_count_lines(rows: list[HandRow], methods: Sequence[str]) -> list[str]:
     """Per approach, how many hands are ok, flagged (warning) or unreliable (rows:
     :func:`cmcfit.tables.hand_rows`), and how the tables treat them."""
     from cmcfit.tables import VERDICT_NOTE, verdict_counts
@@ -67,7 +71,7 @@ def study_verdict_lines(study_dir: Path, methods: Sequence[str]) -> list[str]:
     from cmcfit.tables import hand_rows
 
     models = [FitResult.from_dict(read_json(p), source=str(p))
-              for p in sorted((study_dir / "models").glob("*.json"))]
+              for p in sorted(StudyFolder(study_dir).models.glob("*.json"))]
     return verdict_count_lines(hand_rows(models), methods)
 
 
@@ -99,10 +103,14 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
     opt = result.optimizer
     agree = ", ".join(f"{r.restarts_agreeing}/{len(r.restarts)}" for r in reps)
     basins = ", ".join(str(b) for b in opt.basins_within_1pct)
+    flipped = sum(int(((r.conditioning.segments if r.conditioning is not None else None) or {})
+                      .get("jumps", {}).get("n_dropped", 0)) for r in reps)
+    why = ("for missing markers" if not flipped else
+           f"({result.n_dropped - flipped} for missing markers, {flipped} in flipped runs of the "
+           "thumb frame)")
     lines = [
         (f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} "
-         f"samples from {count(len(reps), 'repetition')}, {result.n_dropped} dropped for missing "
-         "markers"),
+         f"samples from {count(len(reps), 'repetition')}, {result.n_dropped} dropped {why}"),
         *verdict_lines(result.quality),
         f"  FE axis (hand TCS):  {_fmt_vec(m.fe_axis)}",
         f"  AA axis (thumb TCS): {_fmt_vec(m.aa_axis)}",
@@ -120,10 +128,10 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
     notes: list[str] = []
     for i, rep in enumerate(reps):
         cond = rep.conditioning
-        if not cond:
+        if cond is None:
             continue
-        lines.append(f"  conditioning, repetition {i + 1}: {describe(cond)}")
-        notes.extend(f"  warning: repetition {i + 1}: {w}" for w in cond.get("warnings", ()))
+        lines.append(f"  conditioning, repetition {i + 1}: {describe(cond.to_dict())}")
+        notes.extend(f"  warning: repetition {i + 1}: {w}" for w in cond.warnings)
     return lines + notes
 
 
@@ -144,9 +152,10 @@ def truth_lines(study_dir: Path, truth: dict, methods: Sequence[str]) -> list[st
 
     models: dict[str, dict[str, FitResult]] = {}
     true = {f"{h['subject']}_{h['side']}": h for h in truth["hands"]}
-    for key in true:
+    folder = StudyFolder(study_dir)
+    for key, h in true.items():
         for m in methods:
-            p = study_dir / "models" / f"{key}_{m}.json"
+            p = folder.model(h["subject"], h["side"], m)
             if p.is_file():
                 models.setdefault(key, {})[m] = FitResult.from_dict(read_json(p), source=str(p))
     table = truth_comparison(models, true)

@@ -26,13 +26,14 @@ from __future__ import annotations
 import concurrent.futures as cf
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 
 from cmcfit.executors import map_jobs
+from cmcfit.options import BootstrapOptions
 from cmcfit.results import LEVEL, AxisCone, Uncertainty
 from cmcfit.stats import line_angle_deg
 
@@ -208,12 +209,13 @@ def bootstrap(
     *,
     n: int = 200,
     block_samples: Sequence[int],
-    block_s: float = 1.0,
+    block_s: float = BootstrapOptions.block_s,
     seed: int = 0,
     start: Start = "warm",
     executor: cf.Executor | None = None,
     workers: int | None = 1,
     level: float = LEVEL,
+    on_done: Callable[[int, int], None] | None = None,
 ) -> Uncertainty:
     """Moving-block bootstrap of a fit (see the module docstring).
 
@@ -241,6 +243,8 @@ def bootstrap(
         Processes of the default pool (None: all cores).
     level : float
         Coverage of the cones and intervals.
+    on_done : callable, optional
+        ``on_done(n_done, n_total)`` as each chunk of replicates is refitted (for progress).
 
     Returns
     -------
@@ -278,7 +282,8 @@ def bootstrap(
     jobs = [_Job(tuple(motions), tuple(int(k) for k in block_samples), int(seed), c,
                  m.method, result.weights, result.reference, opts, constant, starts,
                  start, result.repetitions_mode) for c in chunks]
-    rows = map_jobs(_run_chunk, jobs, executor=executor, workers=workers)
+    rows = map_jobs(_run_chunk, jobs, executor=executor, workers=workers,
+                    on_done=on_done)
     table = np.vstack(rows)
     ok = table[:, 11] == 1.0
     good = table[ok]
@@ -315,10 +320,11 @@ def bootstrap_trials(
     marker_map: Any = None,
     conditioning: Any = None,
     n: int = 200,
-    block_s: float = 1.0,
+    block_s: float = BootstrapOptions.block_s,
     seed: int = 0,
     workers: int | None = None,
     executor: cf.Executor | None = None,
+    on_done: Callable[[int, int], None] | None = None,
 ) -> Uncertainty:
     """:func:`bootstrap` of a fit of trial files (or :class:`~cmcfit.io.Trial` objects).
 
@@ -333,11 +339,10 @@ def bootstrap_trials(
     """
     from cmcfit.api import prepare
 
-    if not block_s > 0:
-        raise ValueError(f"Expected `block_s` > 0, got {block_s}")
+    BootstrapOptions(block_s=block_s)  # checked
     prepared = [prepare(t, marker_map=marker_map, side=cast("Side", result.model.side),
                         conditioning=conditioning) for t in trials]
     motions = [p.motion for p in prepared]
     blocks = [max(1, round(block_s * p.report.rate_hz)) for p in prepared]
     return bootstrap(result, motions, n=n, block_samples=blocks, block_s=block_s, seed=seed,
-                     workers=workers, executor=executor)
+                     workers=workers, executor=executor, on_done=on_done)

@@ -20,7 +20,7 @@ import csv
 import logging
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,7 +28,9 @@ import numpy as np
 
 from cmcfit.executors import cpu_time_s, map_jobs
 from cmcfit.names import PAPER_METHODS
+from cmcfit.options import ValidationOptions
 from cmcfit.simulate import PhantomOptions
+from cmcfit.stats import line_angle_deg
 
 __all__ = ["COLUMNS", "LEVELS", "METHODS", "PAIRED_COLUMNS", "Level", "ValidationResult",
            "hand_errors", "paired_rows", "run_validation", "summary_rows", "write_validation"]
@@ -100,13 +102,6 @@ def _skew_component_deg(zh_true, zt_true, zt_fit, model, theta: np.ndarray) -> f
     return float(np.rad2deg(ang * abs(float(v @ u)) / (nu * nv)))
 
 
-def _line_angle_deg(a, b) -> float:
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    c = abs(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b))
-    return float(np.rad2deg(np.arccos(min(1.0, c))))
-
-
 def hand_errors(level: Level, hand_index: int, *, seed: int, n_samples: int,
                 methods: Sequence[str] = METHODS) -> list[dict]:
     """Simulate one hand at one level, fit every approach, and its errors against the truth.
@@ -137,8 +132,8 @@ def hand_errors(level: Level, hand_index: int, *, seed: int, n_samples: int,
         rows.append({
             "level": level.name, "sta_mm": level.sta_mm, "noise_mm": level.noise_mm,
             "hand": hand_index, "approach": method,
-            "fe_axis_err_deg": _line_angle_deg(fit.model.fe_axis, truth["fe_axis"]),
-            "aa_axis_err_deg": _line_angle_deg(fit.model.aa_axis, truth["aa_axis"]),
+            "fe_axis_err_deg": float(line_angle_deg(fit.model.fe_axis, truth["fe_axis"])),
+            "aa_axis_err_deg": float(line_angle_deg(fit.model.aa_axis, truth["aa_axis"])),
             "d_err_mm": fit.model.d_mm - truth["d_mm"],
             "skew_err_deg": fit.skew_deg - truth["skew_deg"],
             "rom_fe_err_deg": fit.rom_deg.fe - truth["rom_deg"]["fe"],
@@ -241,10 +236,12 @@ def paired_rows(rows: Sequence[dict], published: Sequence[str] = PAPER_METHODS) 
     return out
 
 
-def run_validation(*, hands: int = 12, n_samples: int = 4500, seed: int = 0,
+def run_validation(*, hands: int = ValidationOptions.hands,
+                   n_samples: int = ValidationOptions.n_samples, seed: int = 0,
                    levels: Sequence[Level] = LEVELS, methods: Sequence[str] = METHODS,
                    workers: int | None = None,
-                   executor: cf.Executor | None = None) -> ValidationResult:
+                   executor: cf.Executor | None = None,
+                   on_done: Callable[[int, int], None] | None = None) -> ValidationResult:
     """Every approach on ``hands`` phantom hands at each level (see the module docstring).
 
     Parameters
@@ -261,11 +258,13 @@ def run_validation(*, hands: int = 12, n_samples: int = 4500, seed: int = 0,
         Processes of the default pool (None: all cores; 1: run here).
     executor : concurrent.futures.Executor, optional
         Where the hands run instead of the default pool.
+    on_done : callable, optional
+        ``on_done(n_done, n_total)`` as each hand of a level is done (for progress).
     """
     t0, c0 = time.perf_counter(), cpu_time_s()
     tasks = [(lv, i, int(seed), int(n_samples), tuple(methods)) for lv in levels
              for i in range(hands)]
-    parts = map_jobs(_task, tasks, executor=executor, workers=workers)
+    parts = map_jobs(_task, tasks, executor=executor, workers=workers, on_done=on_done)
     rows = tuple(r for p in parts for r in p)
     return ValidationResult(rows=rows, summary=tuple(summary_rows(rows)), hands=hands,
                             n_samples=n_samples, seed=seed, levels=tuple(levels),

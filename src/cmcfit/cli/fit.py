@@ -19,6 +19,7 @@ from cmcfit.cli.params import (
     seed_option,
     workers_option,
 )
+from cmcfit.cli.progress import progress
 from cmcfit.names import METHODS, REPETITIONS, SEARCHES, SIDES
 
 __all__ = ["fit"]
@@ -99,8 +100,8 @@ __all__ = ["fit"]
 @click.option("--bootstrap", "bootstrap_n", type=click.IntRange(min=2), default=None,
               metavar="N", help="Moving-block bootstrap of the fit with N replicates (200 is "
                                 "a sensible value): axis cones, intervals, other-basin share.")
-@click.option("--block-s", type=click.FloatRange(min=0, min_open=True), default=1.0,
-              show_default=True, help="With --bootstrap: block length, s.")
+@field_option("--block-s", type=click.FloatRange(min=0, min_open=True),
+              field=("BootstrapOptions", "block_s"), help="With --bootstrap: block length, s.")
 @workers_option
 def fit(trials, side, map_, output, method, repetitions, constant_fe, constant_aa, search,
         restarts, seed,
@@ -129,7 +130,8 @@ def fit(trials, side, map_, output, method, repetitions, constant_fe, constant_a
                        method=method, thresholds=thresholds, seed=seed, repetitions=repetitions,
                        fe_reference=fe_reference,
                        aa_reference=aa_reference, constant_fe=constant_fe,
-                       constant_aa=constant_aa, **settings)
+                       constant_aa=constant_aa, on_progress=progress("bootstrap", "chunk"),
+                       **settings)
     to_stdout = is_stdout(output)
     for line in run.summary_lines():
         click.echo(line, err=to_stdout)

@@ -40,6 +40,7 @@ import numpy as np
 from cmcfit.errors import FitError
 from cmcfit.fitting.motion import MIN_SAMPLES, RelativeMotion
 from cmcfit.options import ConditioningOptions
+from cmcfit.results import Conditioning, RangeOfMotion
 
 __all__ = [
     "ConditioningOptions",
@@ -47,7 +48,9 @@ __all__ = [
     "check_rom",
     "condition",
     "describe",
+    "drop_flips",
     "orientation_spread_deg",
+    "segment_checks",
     "static_bounds",
     "thumb_speed",
 ]
@@ -86,7 +89,7 @@ class ConditioningReport:
         over :data:`SPREAD_SMOOTH_S`) and its mean orientation, over the kept usable samples,
         degrees.
     options : ConditioningOptions
-    rom_deg : dict or None
+    rom_deg : RangeOfMotion or None
         FE, AA and PS range of motion of this repetition under the fitted model, degrees
         (filled in by :func:`check_rom`).
     warnings : tuple of str
@@ -101,8 +104,9 @@ class ConditioningReport:
     n_usable: int
     spread_deg: float
     options: ConditioningOptions = field(default_factory=ConditioningOptions)
-    rom_deg: dict | None = None
+    rom_deg: RangeOfMotion | None = None
     warnings: tuple[str, ...] = ()
+    segments: dict | None = None
 
     @property
     def clipped_start(self) -> int:
@@ -114,23 +118,19 @@ class ConditioningReport:
         """Samples clipped at the end."""
         return self.n_samples - self.stop
 
+    def record(self) -> Conditioning:
+        """What the model file records of this report (``repetitions[i]["conditioning"]``)."""
+        return Conditioning(options=self.options, n_samples_in=int(self.n_samples),
+                            start=int(self.start), stop=int(self.stop),
+                            clipped_start_s=self.clipped_start / self.rate_hz,
+                            clipped_end_s=self.clipped_end / self.rate_hz,
+                            n_usable=int(self.n_usable), spread_deg=float(self.spread_deg),
+                            warnings=tuple(self.warnings), rom_deg=self.rom_deg,
+                            segments=self.segments)
+
     def to_dict(self) -> dict:
-        """The report as written to the model file (``repetitions[i]["conditioning"]``)."""
-        out = {
-            **self.options.to_dict(),
-            "n_samples_in": int(self.n_samples),
-            "kept": [int(self.start), int(self.stop)],
-            "clipped_start": int(self.clipped_start),
-            "clipped_end": int(self.clipped_end),
-            "clipped_start_s": self.clipped_start / self.rate_hz,
-            "clipped_end_s": self.clipped_end / self.rate_hz,
-            "n_usable": int(self.n_usable),
-            "orientation_spread_deg": float(self.spread_deg),
-            "warnings": list(self.warnings),
-        }
-        if self.rom_deg is not None:
-            out["rom_deg"] = {k: float(v) for k, v in self.rom_deg.items()}
-        return out
+        """The report as written to the model file (:meth:`record`'s ``to_dict``)."""
+        return self.record().to_dict()
 
     def summary(self) -> str:
         """One line for the terminal (:func:`describe`)."""
@@ -398,12 +398,176 @@ def check_rom(
         rom = np.degrees(np.ptp(theta, axis=0))
     else:
         rom = np.zeros(3)
-    rom_deg = {"fe": float(rom[0]), "aa": float(rom[2]), "ps": float(rom[1])}
+    rom_deg = RangeOfMotion(fe=float(rom[0]), aa=float(rom[2]), ps=float(rom[1]))
     warnings = list(report.warnings)
     limit = report.options.min_rom_deg
-    if rom_deg["fe"] < limit or rom_deg["aa"] < limit:
+    if rom_deg.fe < limit or rom_deg.aa < limit:
         warnings.append(
-            f"small motion: FE range {rom_deg['fe']:.1f} deg, AA range {rom_deg['aa']:.1f} deg "
+            f"small motion: FE range {rom_deg.fe:.1f} deg, AA range {rom_deg.aa:.1f} deg "
             f"under the fitted model (under {limit:g} deg the axes are poorly determined)"
         )
     return replace(report, rom_deg=rom_deg, warnings=tuple(warnings))
+
+
+#: Marker names of each segment's three axis markers, in the protocol's order.
+_SEGMENTS = {"hand": ("H1", "H2", "H3"), "thumb": ("T1", "T2", "T3")}
+
+
+def _turns_deg(R: np.ndarray) -> np.ndarray:
+    """Angle between consecutive rotations of a sequence, degrees, shape (n - 1,)."""
+    rel = np.einsum("nji,njk->nik", R[:-1], R[1:])
+    cos = (np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def segment_checks(
+    markers: np.ndarray,
+    motion: RelativeMotion,
+    rate_hz: float,
+    *,
+    max_turn_deg: float = 30.0,
+    source: str = "<memory>",
+) -> dict:
+    """How rigid and well-conditioned each segment is, and where the thumb frame jumps.
+
+    Parameters
+    ----------
+    markers : ndarray, shape (n_samples, 6, 3)
+        H1, H2, H3, T1, T2, T3 of the whole trial, lab frame, mm, NaN for gaps.
+    motion : RelativeMotion
+        The whole trial's relative motion (``motion.keep`` spans every trial sample).
+    rate_hz : float
+        Sampling rate, Hz.
+    max_turn_deg : float
+        A turn of the thumb TCS in the hand TCS above this between consecutive samples is a
+        jump, degrees.
+    source : str
+        The trial (kept in the result).
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``source``; ``spread_mm`` {segment: {"H1–H2": mm, ...}}, the 5th–95th
+        percentile spread of each inter-marker distance after a :data:`SMOOTH_S` moving mean
+        (white marker noise averages out, a marker on another bone does not); ``triangle_deg``
+        {segment: degrees}, the median over samples of the triangle's smallest angle;
+        ``roll_deg_per_mm`` {segment: degrees}, how far 1 mm of marker noise normal to the
+        plane turns the frame (atan(1 mm / the third marker's median distance from the line
+        of the first two)); ``jumps``: ``count``, ``n`` (consecutive sample pairs looked at),
+        ``max_deg``, ``threshold_deg`` and ``ranges`` [[first, last, t_s], ...] (trial sample
+        indices from 0, and the time of the first).
+    """
+    m = np.asarray(markers, dtype=float)
+    window = max(1, round(SMOOTH_S * rate_hz))
+    spread: dict = {}
+    triangle: dict = {}
+    roll: dict = {}
+    for seg, names in _SEGMENTS.items():
+        base = 0 if seg == "hand" else 3
+        P = m[:, base:base + 3]
+        ok = np.all(np.isfinite(P), axis=(1, 2))
+        pairs = {}
+        for a, b in ((0, 1), (0, 2), (1, 2)):
+            d = np.linalg.norm(P[:, a] - P[:, b], axis=1)
+            d = _moving_mean(d[:, None], window)[:, 0]
+            d = d[np.isfinite(d)]
+            if d.size:
+                lo, hi = np.percentile(d, [5.0, 95.0])
+                pairs[f"{names[a]}–{names[b]}"] = float(hi - lo)
+        spread[seg] = pairs
+        Q = P[ok]
+        if len(Q):
+            angs = []
+            for k in range(3):
+                u = Q[:, (k + 1) % 3] - Q[:, k]
+                v = Q[:, (k + 2) % 3] - Q[:, k]
+                c = np.einsum("ni,ni->n", u, v) / (np.linalg.norm(u, axis=1)
+                                                   * np.linalg.norm(v, axis=1))
+                angs.append(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+            triangle[seg] = float(np.median(np.min(angs, axis=0)))
+            x = Q[:, 1] - Q[:, 0]
+            x /= np.linalg.norm(x, axis=1)[:, None]
+            w = Q[:, 2] - Q[:, 0]
+            h = np.linalg.norm(w - np.einsum("ni,ni->n", w, x)[:, None] * x, axis=1)
+            roll[seg] = float(np.degrees(np.arctan(1.0 / max(float(np.median(h)), 1e-9))))
+        else:
+            triangle[seg] = float("nan")
+            roll[seg] = float("nan")
+    index = np.flatnonzero(motion.keep)
+    adjacent = np.flatnonzero(np.diff(index) == 1)
+    turns = _turns_deg(np.asarray(motion.R, dtype=float))[adjacent] if len(index) > 1 else \
+        np.zeros(0)
+    big = adjacent[turns > max_turn_deg]
+    ranges: list[list] = []
+    for k in big:
+        first, last = int(index[k]), int(index[k + 1])
+        if ranges and first - ranges[-1][1] <= max(1, round(0.1 * rate_hz)):
+            ranges[-1][1] = last
+        else:
+            ranges.append([first, last, first / rate_hz])
+    flips = _flipped_segments(np.asarray(motion.R, dtype=float), index, adjacent, turns,
+                              max_turn_deg)
+    jumps = {"count": int(big.size), "n": int(adjacent.size),
+             "max_deg": float(turns.max()) if turns.size else 0.0,
+             "threshold_deg": float(max_turn_deg), "ranges": ranges,
+             "dropped": [[a, b, a / rate_hz, b / rate_hz] for a, b in flips],
+             "n_dropped": int(sum(int(np.count_nonzero((index >= a) & (index <= b)))
+                                  for a, b in flips))}
+    if big.size:
+        logger.info("%s: %d thumb-frame jumps above %g deg", source, big.size, max_turn_deg)
+    return {"source": source, "spread_mm": spread, "triangle_deg": triangle,
+            "roll_deg_per_mm": roll, "jumps": jumps}
+
+
+def _flipped_segments(R: np.ndarray, index: np.ndarray, adjacent: np.ndarray,
+                      turns: np.ndarray, max_turn_deg: float) -> list[tuple[int, int]]:
+    """Runs of samples between a jump out and a jump back: the thumb frame before the first
+    jump and after the second agree within ``max_turn_deg`` (a triangle that flipped, or two
+    labels swapped for a while). Each run is (first, last) trial sample, inclusive, and holds
+    less than half of the samples; later jumps are tried up to three ahead."""
+    jumps = [int(k) for k in adjacent[turns > max_turn_deg]]  # R[k] → R[k + 1] jumps
+    out: list[tuple[int, int]] = []
+    i = 0
+    while i < len(jumps):
+        a = jumps[i]
+        for j in range(i + 1, min(i + 4, len(jumps))):
+            b = jumps[j]
+            rel = R[a].T @ R[b + 1]
+            ang = np.degrees(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0)))
+            if ang < max_turn_deg and (b - a) < len(index) / 2:
+                out.append((int(index[a + 1]), int(index[b])))
+                i = j
+                break
+        i += 1
+    return out
+
+
+def drop_flips(motion: RelativeMotion, checks: dict) -> RelativeMotion:
+    """The motion without the samples of the flipped runs that :func:`segment_checks` found
+    (``checks["jumps"]["dropped"]``, trial samples, inclusive); unchanged when there are none.
+
+    Parameters
+    ----------
+    motion : RelativeMotion
+        The whole trial (``motion.keep`` spans every trial sample).
+    checks : dict
+        :func:`segment_checks` of the same trial.
+
+    Returns
+    -------
+    RelativeMotion
+        The dropped samples count as gaps (``keep`` False).
+    """
+    runs = checks["jumps"].get("dropped") or []
+    if not runs:
+        return motion
+    index = np.flatnonzero(motion.keep)
+    out = np.zeros(index.size, dtype=bool)
+    for a, b, *_ in runs:
+        out |= (index >= a) & (index <= b)
+    keep = motion.keep.copy()
+    keep[index[out]] = False
+    logger.warning("%s: dropped %d samples in %d flipped run(s) of the thumb frame", motion.source,
+                   int(out.sum()), len(runs))
+    return RelativeMotion.from_arrays(motion.R[~out], motion.p[~out], keep, source=motion.source,
+                                      mirrored=motion.mirrored)
