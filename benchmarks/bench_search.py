@@ -40,9 +40,9 @@ from cmcfit.fitting.search import (
     LiteralMinimum,
     SearchOptions,
     _distinct,
-    _polish,
     feasibility_of,
     hemisphere_tilts,
+    polish_tilt,
     search_axes,
     tilt_to_axis,
 )
@@ -77,7 +77,7 @@ def reference_search(motion, grid: int, polish: int, seed: int = 12345) -> Refer
         f = TiltObjective(motion, R_h, R_t, w, "anatomy", Admissible(), literal=literal)
         costs = f.batch(pairs)
         cells = _distinct(pairs, costs, R_h, R_t, polish, 1.5 * spacing)
-        runs = [_polish(f, pairs[i], spacing, tol_x=1e-7, tol_f=1e-10, max_evals=4000)
+        runs = [polish_tilt(f, pairs[i], spacing, tol_x=1e-7, tol_f=1e-10, max_evals=4000)
                 for i in cells]
         best = min(runs, key=lambda r: r.cost)
         out.append(best)

@@ -35,13 +35,16 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from cmcfit.errors import CmcfitError, InputError
 from cmcfit.executors import cpu_time_s
 from cmcfit.options import WEIGHT_FIELDS, Ranges, SensitivityOptions, changed_fields
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cmcfit.names import Method
 
 __all__ = [
     "OUTPUTS",
@@ -125,10 +128,14 @@ def _nominal(task: Any) -> dict:
     try:
         r = fit_hand(list(task.trials), side=task.side, marker_map=task.marker_map,
                      weights=task.weights, options=task.options, seed=task.seed,
-                     method="anatomy", thresholds=task.quality)
+                     method=task.method, thresholds=task.quality)
     except CmcfitError as exc:
         return {"error": str(exc)}
     warm = Start.from_fit(r.repetitions).warm or ()
+    if r.joint is not None:  # a joint fit (hybrid): its answer first in every repetition's starts
+        from cmcfit.fitting.hybrid import joint_starts
+
+        warm = joint_starts(r.joint, warm)
     starts = [[[[float(v) for v in zh], [float(v) for v in zt]] for zh, zt in rep]
               for rep in warm]
     return {"fe_axis": [float(v) for v in r.model.fe_axis],
@@ -159,8 +166,8 @@ def _refit(job: _Job, motions: list, reference: Any, opts: Any, weights: Any) ->
     adm = opts.admissible
     start = (Start.from_seed(job.task.seed, len(motions)) if job.start == "cold"
              else Start(warm=job.starts))
-    found = refit(motions, start, method="anatomy", weights=weights, reference=reference,
-                  options=opts)
+    found = refit(motions, start, method=getattr(job.task, "method", "anatomy"),
+                  weights=weights, reference=reference, options=opts)
     ev, choice = found.evaluation, found.choice
     viol = ev.feasibility.violations(adm) if adm.enabled else {}
     return {
@@ -253,14 +260,15 @@ def run_sensitivity(
     workers: int | None = None,
     scheduler: str | None = None,
     on_done: Callable[[int, int], None] | None = None,
+    method: str = "anatomy",
 ) -> SensitivityResult:
     """Refit every hand of a manifest for every Latin-hypercube draw of the weights.
 
     Parameters
     ----------
     manifest : cmcfit.io.manifest.Manifest
-        The hands (their trials, maps, search, admissible set and seed); only the anatomy
-        approach is refitted, whatever the manifest's methods.
+        The hands (their trials, maps, search, admissible set and seed); only ``method`` is
+        refitted, whatever the manifest's methods.
     outdir : path-like
         Output folder (created): ``nominal/``, ``draws/`` and the files of
         :func:`write_outputs` (written by the caller).
@@ -277,6 +285,9 @@ def run_sensitivity(
         Address of a Dask scheduler (``tcp://host:port``).
     on_done : callable, optional
         ``on_done(n_done, n_total)`` after each finished chunk (for progress).
+    method : {"anatomy", "hybrid"}
+        The approach refitted: the anatomy cost (default), or the two-stage estimator, whose
+        stage 1 is the anatomy cost (docs/hybrid.md).
 
     Returns
     -------
@@ -292,6 +303,8 @@ def run_sensitivity(
     from cmcfit.study import check_trials, open_executor, study_lock, tasks_of
 
     SensitivityOptions(draws=draws, start=start)  # checked
+    if method not in ("anatomy", "hybrid"):
+        raise ValueError(f"Expected `method` 'anatomy' or 'hybrid', got {method!r}")
     t0, c0 = time.perf_counter(), cpu_time_s()
     out = Path(outdir)
     check_trials(manifest)
@@ -309,7 +322,7 @@ def run_sensitivity(
     for t in tasks_of(manifest):
         if (t.subject, t.side) not in seen:
             seen.add((t.subject, t.side))
-            tasks.append(replace(t, method="anatomy",
+            tasks.append(replace(t, method=cast("Method", method),
                                  seed=_anatomy_seed(manifest, t.subject, t.side)))
     result = SensitivityResult(outdir=out, weights=weights)
     with study_lock(out), open_executor(workers, scheduler) as ex:

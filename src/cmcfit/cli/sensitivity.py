@@ -34,6 +34,9 @@ __all__ = ["sensitivity"]
               callback=range_pair, metavar="LO,HI", help="Range of mu_d, mm.")
 @field_option("--sigma-d-mm", "sigma_d", field=("Ranges", "sigma_d_mm"), shown=shown_pair,
               callback=range_pair, metavar="LO,HI", help="Range of sigma_d, mm.")
+@click.option("--method", type=click.Choice(["anatomy", "hybrid"]), default="anatomy",
+              show_default=True,
+              help="The approach refitted (hybrid: its stage 1 is the anatomy cost).")
 @field_option("--start", type=click.Choice(["warm", "cold"]),
               field=("SensitivityOptions", "start"),
               help="Refit from the nominal fit's optima, or by the whole search.")
@@ -42,7 +45,7 @@ __all__ = ["sensitivity"]
 @click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
               help="Run on a Dask cluster instead (needs cmcfit[cluster]).")
 @figures_option
-def sensitivity(manifest, draws, output, sigma_ps, mu_d, sigma_d, start, seed, workers,
+def sensitivity(manifest, draws, output, sigma_ps, mu_d, sigma_d, method, start, seed, workers,
                 scheduler, figures) -> None:
     """Refit every hand of a study manifest (anatomy approach) for Latin hypercube draws of
     the weights; rank correlations, partial dependence plots, ordering breaks."""
@@ -57,7 +60,7 @@ def sensitivity(manifest, draws, output, sigma_ps, mu_d, sigma_d, start, seed, w
 
     result = run_sensitivity(m, output, draws=draws, ranges=ranges, seed=seed, start=start,
                              workers=workers, scheduler=scheduler,
-                             on_done=progress("sensitivity", "chunk"))
+                             on_done=progress("sensitivity", "chunk"), method=method)
     files = write_outputs(result, ranges, seed, start, figures=figures)
     click.echo(summary_markdown(result, ranges, seed, start), nl=False)
     click.echo(f"{result.refitted} refitted, {result.skipped} already done, "

@@ -62,6 +62,11 @@ Codes (severity):
     The thumb frame turns by more than ``max_turn_deg`` between consecutive samples (label
     swaps, flips) in some / more than ``max_turn_share`` of the samples, or the flipped runs
     dropped from the fit hold more than ``max_dropped_share`` of them; value: the count.
+``two_dof_apart`` (warning)
+    A two-stage (``hybrid``) fit's AA axis more than ``two_dof_apart_deg`` from the AA axis of
+    the 2-DOF reconstruction over both axes (docs/hybrid.md); value: the angle. The other check
+    of a two-stage fit, its repetitions' own two-stage answers too far apart, is
+    ``repetitions_disagree`` (its repetitions are those answers).
 
 Every reason carries an ``advice`` sentence: what to do about it, with its numbers. The table
 of every code, its severity, threshold and advice is in docs/verdict.md.
@@ -418,6 +423,16 @@ def assess_fit(result, motions: list[RelativeMotion] | None = None,
     if result.model.method in ("anatomy", "anatomy-robust"):
         extra += prior_reasons(result.model.d_mm, result.cost.get("d", float("nan")),
                                result.weights.mu_d_mm, thresholds)
+    checks = getattr(result.joint, "checks", None)
+    th = thresholds or QualityThresholds()
+    if checks is not None and checks.aa_to_two_dof_deg > th.two_dof_apart_deg:
+        extra.append(Reason(
+            "two_dof_apart", float(checks.aa_to_two_dof_deg),
+            f"the two-stage AA axis is {checks.aa_to_two_dof_deg:.1f}° from the AA axis of the "
+            f"2-DOF reconstruction over both axes (limit {th.two_dof_apart_deg:g}°): the FE "
+            "axis of stage 1 and the 2-DOF criterion do not agree on this hand",
+            advice="compare with --method anatomy and --method recon2 on the same trials and "
+                   "with --bootstrap; record a circumduction covering FE and AA"))
     return q.with_reasons(extra) if extra else q
 
 
