@@ -112,6 +112,14 @@ def test_hand_rows_and_summary_count_the_verdicts(fits):
     lines = verdict_count_lines(rows, methods)
     assert any(line.startswith("  recon3") and "1 unreliable" in line for line in lines)
     assert "over all hands" in lines[-1]
+    assert lines[1].startswith(f"  {methods[0]:<9} ")  # the published names keep their column
+
+
+def test_verdict_count_lines_keep_one_column_for_long_method_names(fits):
+    model = fits["anatomy"]
+    long = replace(model, model=replace(model.model, method="anatomy-robust"))
+    lines = verdict_count_lines(hand_rows([model, long]), ["anatomy", "anatomy-robust"])
+    assert lines[1].index(" ok,") == lines[2].index(" ok,")
 
 
 def test_read_thresholds(tmp_path):

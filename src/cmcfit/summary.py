@@ -57,9 +57,10 @@ def verdict_count_lines(rows: list[HandRow], methods: Sequence[str]) -> list[str
 
     counts = verdict_counts(rows, list(methods))
     lines = ["Verdicts (hands per approach):"]
+    width = max([9, *(len(m) + 1 for m in counts)])  # the names in one column
     for method, c in counts.items():
         extra = f", {c['none']} without a verdict" if c.get("none") else ""
-        lines.append(f"  {method:<9} {c['ok']} ok, {c['warning']} warning, "
+        lines.append(f"  {method:<{width}} {c['ok']} ok, {c['warning']} warning, "
                      f"{c['unreliable']} unreliable{extra}")
     lines.append(f"  {VERDICT_NOTE}")
     return lines
