@@ -22,7 +22,9 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from cmcfit.names import VERSION
+
+__version__ = VERSION
 
 #: Public name → module that defines it.
 _EXPORTS = {

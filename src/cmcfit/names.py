@@ -21,6 +21,7 @@ __all__ = [
     "SEARCHES",
     "SIDES",
     "STUDY_METHODS",
+    "VERSION",
     "Method",
     "Objective",
     "Repetitions",
@@ -28,6 +29,10 @@ __all__ = [
     "Side",
     "default_repetitions",
 ]
+
+#: The package's version (``cmcfit.__version__``; the same as pyproject.toml's), here at the
+#: bottom so that any module can record it without importing the package.
+VERSION = "0.1.0"
 
 #: How the axes of a hand are found (Chang & Pollard 2008, §II-E and §III): ``anatomy`` the
 #: anatomy cost; ``constant`` fixed in vitro axes; ``recon3`` / ``recon2`` the marker

@@ -33,6 +33,8 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from cmcfit.names import VERSION
+
 __all__ = [
     "COMPILE_ESTIMATE_S",
     "ensure_compiled",
@@ -84,14 +86,12 @@ def kernel_cache_dir() -> Path:
     """
     import numba
 
-    from cmcfit import __version__
-
     leaf = (f"numba-{numba.__version__}-py{sys.version_info[0]}{sys.version_info[1]}-"
             f"{_source_key()}")
     numba_dir = os.environ.get("NUMBA_CACHE_DIR")
     if numba_dir:
-        return Path(numba_dir) / f"cmcfit-{__version__}-{leaf}"
-    return _user_cache_root() / __version__ / leaf
+        return Path(numba_dir) / f"cmcfit-{VERSION}-{leaf}"
+    return _user_cache_root() / VERSION / leaf
 
 
 def install_cache_locator() -> None:
