@@ -48,22 +48,11 @@ def _cases(generator: str, level: str, i: int, seed: int, n_samples: int):
     from cmcfit.api import prepare
 
     if generator == "cmcfit":
-        from cmcfit.io import MarkerMap
-        from cmcfit.simulate import marker_map_for, random_hand, simulate_repetition, truth_entry
-        from cmcfit.validation import LEVELS
+        from cmcfit.validation import LEVELS, phantom_hand
 
         lv = {x.name: x for x in LEVELS}[level]
-        rng = np.random.default_rng(np.random.SeedSequence([seed, i]))
-        hand = random_hand(rng)
-        trials, thetas = [], []
-        for r in range(2):
-            t, th = simulate_repetition(hand, rng, lv.options(n_samples),
-                                        source=f"{level}-hand{i}-rep{r + 1}")
-            trials.append(t)
-            thetas.append(th)
-        truth = truth_entry(hand, "right", f"H{i}", [t.source for t in trials], thetas)
-        mm = MarkerMap(labels=marker_map_for("right"))
-        return [prepare(t, marker_map=mm).motion for t in trials], truth
+        ph = phantom_hand(lv, i, seed=seed, n_samples=n_samples)
+        return [prepare(t, marker_map=ph.marker_map).motion for t in ph.trials], ph.truth
     from dataclasses import replace
 
     from phantom_b import LEVELS_B, random_case, trials_of

@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -32,8 +33,21 @@ from cmcfit.options import ValidationOptions
 from cmcfit.simulate import PhantomOptions
 from cmcfit.stats import line_angle_deg
 
-__all__ = ["COLUMNS", "LEVELS", "METHODS", "PAIRED_COLUMNS", "Level", "ValidationResult",
-           "hand_errors", "paired_rows", "run_validation", "summary_rows", "write_validation"]
+__all__ = [
+    "COLUMNS",
+    "LEVELS",
+    "METHODS",
+    "PAIRED_COLUMNS",
+    "Level",
+    "PhantomHand",
+    "ValidationResult",
+    "hand_errors",
+    "paired_rows",
+    "phantom_hand",
+    "run_validation",
+    "summary_rows",
+    "write_validation",
+]
 
 #: The approaches validated: the published ones and the two-stage estimator (docs/hybrid.md).
 METHODS: tuple[str, ...] = (*PAPER_METHODS, "hybrid")
@@ -102,16 +116,22 @@ def _skew_component_deg(zh_true, zt_true, zt_fit, model, theta: np.ndarray) -> f
     return float(np.rad2deg(ang * abs(float(v @ u)) / (nu * nv)))
 
 
-def hand_errors(level: Level, hand_index: int, *, seed: int, n_samples: int,
-                methods: Sequence[str] = METHODS) -> list[dict]:
-    """Simulate one hand at one level, fit every approach, and its errors against the truth.
+@dataclass(frozen=True)
+class PhantomHand:
+    """One validation hand: the simulated hand, its two repetitions with their true angles
+    (each shape (n_samples, 3), radians), its truth entry (:func:`cmcfit.simulate.truth_entry`)
+    and the marker map that reads the trials."""
 
-    Returns
-    -------
-    list of dict
-        One row per approach, keys :data:`HAND_COLUMNS`.
-    """
-    from cmcfit.api import fit_hand
+    hand: Any
+    trials: list
+    thetas: list
+    truth: dict
+    marker_map: Any
+
+
+def phantom_hand(level: Level, hand_index: int, *, seed: int, n_samples: int) -> PhantomHand:
+    """The validation's phantom hand ``hand_index`` at ``level`` (hand *i* from the seed
+    sequence (``seed``, *i*), a right hand), as every approach is validated on it."""
     from cmcfit.io import MarkerMap
     from cmcfit.simulate import marker_map_for, random_hand, simulate_repetition, truth_entry
 
@@ -124,7 +144,22 @@ def hand_errors(level: Level, hand_index: int, *, seed: int, n_samples: int,
         trials.append(trial)
         thetas.append(theta)
     truth = truth_entry(hand, "right", f"H{hand_index}", [t.source for t in trials], thetas)
-    mm = MarkerMap(labels=marker_map_for("right"))
+    return PhantomHand(hand, trials, thetas, truth, MarkerMap(labels=marker_map_for("right")))
+
+
+def hand_errors(level: Level, hand_index: int, *, seed: int, n_samples: int,
+                methods: Sequence[str] = METHODS) -> list[dict]:
+    """Simulate one hand at one level, fit every approach, and its errors against the truth.
+
+    Returns
+    -------
+    list of dict
+        One row per approach, keys :data:`HAND_COLUMNS`.
+    """
+    from cmcfit.api import fit_hand
+
+    ph = phantom_hand(level, hand_index, seed=seed, n_samples=n_samples)
+    hand, trials, thetas, truth, mm = ph.hand, ph.trials, ph.thetas, ph.truth, ph.marker_map
     rows = []
     for method in methods:
         fit = fit_hand(trials, side="right", marker_map=mm, method=method,  # type: ignore[arg-type]
