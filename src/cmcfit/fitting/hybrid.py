@@ -140,6 +140,10 @@ class _FixedFE:
     def __call__(self, tilt_t: np.ndarray) -> float:
         return self.f(self.full(tilt_t)[0])
 
+    def nelder_mead(self, sim: np.ndarray, **kwargs):
+        """The compiled Nelder–Mead over the AA tilt (:meth:`TiltObjective.nelder_mead`)."""
+        return self.f.nelder_mead(sim, fixed=self.tilt_h, **kwargs)
+
     @property
     def n_evals(self) -> int:
         return int(self.f.n_evals)

@@ -21,7 +21,7 @@ The data are laid out structure-of-arrays: ``Rs`` is ``Rm`` as (9, N) with row `
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
@@ -751,6 +751,23 @@ def _tilt_axis(x: float, y: float, R_ref: np.ndarray, out: np.ndarray) -> None:
 
 
 @nb.njit(**_JIT)
+def tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, xh, yh, xt, yt, R_ref_h, R_ref_t,
+              sigma2, mu_d, sigma_d, method, work, counts, admissible, max_range, margin, zh, zt):
+    """Search objective and literal cost of the candidate at the tilt (xh, yh, xt, yt): the
+    values :func:`batch_tilt_costs` returns for one candidate (``zh``, ``zt``: (3,) scratch).
+
+    Not inlined, so that a caller compiled with other floating-point flags (the Nelder–Mead
+    loop below) runs the same instructions as a batch."""
+    N = Rs.shape[1]
+    _tilt_axis(xh, yh, R_ref_h, zh)
+    _tilt_axis(xt, yt, R_ref_t, zt)
+    res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
+                         sigma_d, method == 2, work, counts, admissible)
+    value = _objective(res, method, N, admissible, max_range, margin)
+    return value, (res[8] if method == 0 else _pick(res, method, N))
+
+
+@nb.njit(**_JIT)
 def batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, R_ref_t, sigma2,
                      mu_d, sigma_d, method, work, counts, admissible, max_range, margin, literal):
     """Search objective of candidates given as tilts (M, 4) about the reference frames; (M,).
@@ -763,17 +780,14 @@ def batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, 
     calling this once per candidate allocates nothing.
     """
     M = tilts.shape[0]
-    N = Rs.shape[1]
     zh = np.empty(3)
     zt = np.empty(3)
     out = np.empty(M)
     for m in range(M):
-        _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
-        _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
-        res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
-                             sigma_d, method == 2, work, counts, admissible)
-        out[m] = _objective(res, method, N, admissible, max_range, margin)
-        literal[m] = res[8] if method == 0 else _pick(res, method, N)
+        out[m], literal[m] = tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp,
+                                       tilts[m, 0], tilts[m, 1], tilts[m, 2], tilts[m, 3],
+                                       R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work,
+                                       counts, admissible, max_range, margin, zh, zt)
     return out
 
 
@@ -846,6 +860,230 @@ class TiltObjective:
     def __call__(self, tilt: np.ndarray) -> float:
         v = float(self.batch(tilt)[0])
         return v if math.isfinite(v) else BAD_COST
+
+    def nelder_mead(self, sim: np.ndarray, *, tol_x: float, tol_f: float, max_evals: int,
+                    fixed: np.ndarray | None = None) -> SimplexResult | None:
+        """Nelder–Mead from the simplex ``sim`` ((n + 1, n); n = 4, or n = 2 for the AA tilt
+        with the FE tilt held at ``fixed``) in one compiled call (:func:`nelder_mead_tilt`):
+        the points, the answer, ``n_evals`` and ``best_literal`` of scipy's Nelder–Mead over
+        this objective. None for the robust cost (no compiled loop: the caller runs scipy).
+        """
+        if self.robust is not None:
+            return None
+        best = np.full(5, np.nan)
+        best[0] = self.best_literal
+        if self.best_literal_tilt is not None:
+            best[1:] = self.best_literal_tilt
+        hold = np.zeros(2) if fixed is None else np.ascontiguousarray(fixed, dtype=float)
+        x, fun, nfev, status = nelder_mead_tilt(
+            *self.arrays, np.ascontiguousarray(sim, dtype=float), hold, self.R_ref_h,
+            self.R_ref_t, *self.params, self.work, self.counts, *self.constraint, float(tol_x),
+            float(tol_f), int(max_evals), best)
+        self.n_evals += int(nfev)
+        if best[0] < self.best_literal:
+            self.best_literal = float(best[0])
+            self.best_literal_tilt = best[1:].copy()
+        return SimplexResult(x, float(fun), int(nfev), status == 0)
+
+
+# ------------------------------------------------------------- the search's Nelder–Mead loop
+
+#: The Nelder–Mead loop's own arithmetic without fastmath: the operations of scipy.optimize's
+#: (non-adaptive, unbounded) Nelder–Mead in the same order, so that a compiled polish visits the
+#: same points and ends where scipy's would (tests/test_simplex.py compares them bit for bit).
+_JIT_EXACT: dict[str, Any] = {"cache": True, "error_model": "numpy", "nogil": True}
+
+
+class SimplexResult(NamedTuple):
+    """The attributes of a ``scipy.optimize`` result that the search reads."""
+
+    x: np.ndarray
+    fun: float
+    nfev: int
+    success: bool
+
+
+@nb.njit(cache=True)
+def _argsort_like_numpy(fsim):
+    """``np.argsort(fsim)`` (equal costs in numpy's order, which its sorting network decides)."""
+    with nb.objmode(order="intp[:]"):
+        order = np.argsort(fsim)
+    return order
+
+
+@nb.njit(**_JIT_EXACT)
+def _sort_simplex(sim, fsim, times) -> None:
+    """Sort the vertices by cost, lowest first, as scipy does (``times`` argsorts in a row):
+    an insertion sort when the costs are distinct, numpy's own argsort when two are equal."""
+    n = fsim.shape[0]
+    order = np.arange(n)
+    for i in range(1, n):
+        j = i
+        while j > 0 and fsim[order[j - 1]] > fsim[order[j]]:
+            order[j - 1], order[j] = order[j], order[j - 1]
+            j -= 1
+    distinct = True
+    for i in range(1, n):
+        if not fsim[order[i - 1]] < fsim[order[i]]:
+            distinct = False
+    for t in range(times if not distinct else 1):
+        if not distinct:
+            order = _argsort_like_numpy(fsim)
+        sim[:] = sim[order].copy()
+        fsim[:] = fsim[order].copy()
+
+
+@nb.njit(**_JIT_EXACT)
+def _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, x, fixed, R_ref_h, R_ref_t, sigma2,
+                  mu_d, sigma_d, method, work, counts, admissible, max_range, margin, zh, zt,
+                  tilt, best):
+    """What ``TiltObjective.__call__`` gives at ``x`` (the whole tilt, or the AA tilt after the
+    FE tilt ``fixed``), non-finite as ``BAD_COST``; ``best`` = (lowest literal cost, its tilt)
+    updated as :meth:`TiltObjective.batch` updates ``best_literal``."""
+    if x.shape[0] == 4:
+        for j in range(4):
+            tilt[j] = x[j]
+    else:
+        tilt[0], tilt[1], tilt[2], tilt[3] = fixed[0], fixed[1], x[0], x[1]
+    value, lit = tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilt[0], tilt[1], tilt[2],
+                           tilt[3], R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work,
+                           counts, admissible, max_range, margin, zh, zt)
+    if lit < best[0]:
+        best[0] = lit
+        for j in range(4):
+            best[1 + j] = tilt[j]
+    return value if math.isfinite(value) else BAD_COST
+
+
+@nb.njit(**_JIT_EXACT)
+def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_ref_h, R_ref_t,
+                     sigma2, mu_d, sigma_d, method, work, counts, admissible, max_range, margin,
+                     tol_x, tol_f, max_evals, best):
+    """Nelder–Mead over the search objective of :func:`batch_tilt_costs`, in one compiled call.
+
+    The algorithm and its stopping rules are those of ``scipy.optimize.minimize(...,
+    method="Nelder-Mead", options={"xatol": tol_x, "fatol": tol_f, "maxiter": max_evals,
+    "maxfev": max_evals, "initial_simplex": sim0})`` (reflection 1, expansion 2, contraction
+    and shrink 0.5), operation for operation.
+
+    Parameters
+    ----------
+    sim0 : ndarray, shape (n + 1, n)
+        Initial simplex: n = 4 (the whole tilt) or n = 2 (the AA tilt, the FE tilt held at
+        ``fixed``).
+    fixed : ndarray, shape (2,)
+        The FE tilt when n = 2 (unused otherwise).
+    best : ndarray, shape (5,)
+        In and out: the lowest literal cost seen and its tilt (4,).
+    (others as :func:`batch_tilt_costs`)
+
+    Returns
+    -------
+    x : ndarray, shape (n,)
+    fun : float
+    nfev : int
+    status : int
+        0 converged, 1 ``max_evals`` evaluations, 2 ``max_evals`` iterations.
+    """
+    n = sim0.shape[1]
+    sim = sim0.copy()
+    fsim = np.full(n + 1, np.inf)
+    zh = np.empty(3)
+    zt = np.empty(3)
+    tilt = np.empty(4)
+    xbar = np.empty(n)
+    xr = np.empty(n)
+    xt = np.empty(n)
+    nfev = 0
+    for k in range(n + 1):
+        if nfev >= max_evals:
+            break
+        nfev += 1
+        fsim[k] = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim[k], fixed,
+                                R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work, counts,
+                                admissible, max_range, margin, zh, zt, tilt, best)
+    _sort_simplex(sim, fsim, 2)
+    iterations = 1
+    while nfev < max_evals and iterations < max_evals:
+        dx = 0.0
+        df = 0.0
+        for i in range(1, n + 1):
+            df = max(df, abs(fsim[0] - fsim[i]))
+            for j in range(n):
+                dx = max(dx, abs(sim[i, j] - sim[0, j]))
+        if dx <= tol_x and df <= tol_f:
+            break
+        for j in range(n):
+            xbar[j] = sim[0, j]
+        for i in range(1, n):
+            for j in range(n):
+                xbar[j] = xbar[j] + sim[i, j]
+        for j in range(n):
+            xbar[j] = xbar[j] / n
+            xr[j] = 2.0 * xbar[j] - sim[n, j]
+        if nfev >= max_evals:
+            break
+        nfev += 1
+        fxr = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, xr, fixed, R_ref_h,
+                            R_ref_t, sigma2, mu_d, sigma_d, method, work, counts, admissible,
+                            max_range, margin, zh, zt, tilt, best)
+        aborted = False
+        if fxr < fsim[0]:
+            for j in range(n):
+                xt[j] = 3.0 * xbar[j] - 2.0 * sim[n, j]
+            if nfev >= max_evals:
+                aborted = True
+            else:
+                nfev += 1
+                fxe = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, xt, fixed,
+                                    R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work,
+                                    counts, admissible, max_range, margin, zh, zt, tilt, best)
+                if fxe < fxr:
+                    sim[n] = xt
+                    fsim[n] = fxe
+                else:
+                    sim[n] = xr
+                    fsim[n] = fxr
+        elif fxr < fsim[n - 1]:
+            sim[n] = xr
+            fsim[n] = fxr
+        else:
+            outside = fxr < fsim[n]
+            for j in range(n):
+                if outside:
+                    xt[j] = 1.5 * xbar[j] - 0.5 * sim[n, j]
+                else:
+                    xt[j] = 0.5 * xbar[j] + 0.5 * sim[n, j]
+            shrink = False
+            if nfev >= max_evals:
+                aborted = True
+            else:
+                nfev += 1
+                fxc = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, xt, fixed,
+                                    R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work,
+                                    counts, admissible, max_range, margin, zh, zt, tilt, best)
+                if (fxc <= fxr) if outside else (fxc < fsim[n]):
+                    sim[n] = xt
+                    fsim[n] = fxc
+                else:
+                    shrink = True
+            if shrink:
+                for i in range(1, n + 1):
+                    for j in range(n):
+                        sim[i, j] = sim[0, j] + 0.5 * (sim[i, j] - sim[0, j])
+                    if nfev >= max_evals:
+                        aborted = True
+                        break
+                    nfev += 1
+                    fsim[i] = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim[i],
+                                            fixed, R_ref_h, R_ref_t, sigma2, mu_d, sigma_d,
+                                            method, work, counts, admissible, max_range, margin,
+                                            zh, zt, tilt, best)
+        if not aborted:
+            iterations += 1
+        _sort_simplex(sim, fsim, 1)
+    status = 1 if nfev >= max_evals else (2 if iterations >= max_evals else 0)
+    return sim[0].copy(), fsim.min(), nfev, status
 
 
 # ------------------------------------------------------------------ the robust anatomy cost
@@ -1492,6 +1730,12 @@ def compile_all() -> dict[str, float]:
             RobustTiltKernel(mm, eye, eye, w, adm).batch(tilts)
             for mm in (m, sub) for adm in (None, Admissible())],
         "single_robust_cost": lambda: robust_cost_terms(m, axes[0, :3], axes[0, 3:], w),
+        "nelder_mead_tilt": lambda: [
+            TiltObjective(m, eye, eye, w, "anatomy", Admissible()).nelder_mead(
+                sim, tol_x=1e-3, tol_f=1e-3, max_evals=20, fixed=fixed)
+            for sim, fixed in ((np.vstack([tilts[0], tilts[0] + 0.1 * np.eye(4)]), None),
+                               (np.vstack([tilts[0, 2:], tilts[0, 2:] + 0.1 * np.eye(2)]),
+                                tilts[0, :2]))],
     }
     entries = {}
     for name, call in calls.items():

@@ -127,12 +127,35 @@ def _disc(rng: np.random.Generator) -> np.ndarray:
     return np.array([r * np.cos(phi), r * np.sin(phi)])
 
 
+def _initial_simplex(x0: np.ndarray, step: float | None) -> np.ndarray:
+    """The simplex scipy's Nelder–Mead starts from: edges ``step`` along the coordinates, or
+    (``step`` None) its default of 5 % of each non-zero coordinate (0.00025 for a zero)."""
+    if step is not None:
+        return np.vstack([x0, x0 + step * np.eye(len(x0))])
+    sim = np.empty((len(x0) + 1, len(x0)))
+    sim[0] = x0
+    for k in range(len(x0)):
+        y = np.array(x0, copy=True)
+        y[k] = (1 + 0.05) * y[k] if y[k] != 0 else 0.00025
+        sim[k + 1] = y
+    return sim
+
+
 def _nelder_mead(f, x0, *, tol_x, tol_f, max_evals, step=None):
+    """Nelder–Mead from ``x0``: by the objective's compiled loop when it has one (the same
+    points and answer as scipy's, tests/test_simplex.py), else by ``scipy.optimize``."""
+    x0 = np.asarray(x0, dtype=float)
+    compiled = getattr(f, "nelder_mead", None)
+    if compiled is not None:
+        res = compiled(_initial_simplex(x0, step), tol_x=tol_x, tol_f=tol_f,
+                       max_evals=max_evals)
+        if res is not None:
+            return res
     from scipy.optimize import minimize  # ~0.2 s to import: paid by a fit, not by `import cmcfit`
 
     options = {"xatol": tol_x, "fatol": tol_f, "maxiter": max_evals, "maxfev": max_evals}
     if step is not None:
-        options["initial_simplex"] = np.vstack([x0, x0 + step * np.eye(len(x0))])
+        options["initial_simplex"] = _initial_simplex(x0, step)
     return minimize(f, x0, method="Nelder-Mead", options=options)
 
 
