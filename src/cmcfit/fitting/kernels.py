@@ -857,18 +857,29 @@ ROBUST_FIELDS = ("total", "ps", "rom", "d", "d_physical", "fe_arc", "aa_arc", "t
 #: The MAD of normal data times this is its SD.
 _MAD_TO_SD = 1.482602218505602
 
-
-_NBUCKETS = 1024
+#: Most buckets of a bucket selection (:func:`_ranks`: about four values a bucket below it).
+_NBUCKETS = 4096
+#: Fine bins of θ2 over [0, π] (0.18° each), counted in the pass of :func:`_robust_bins`.
+_NB2 = 1024
+_B2_SCALE = _NB2 / _PI
+_B2_WIDTH = _PI / _NB2
+#: Every this many values make the sample that brackets the first Huber median.
+_SAMPLE_STEP = 16
+#: Half-width of that bracket, in standard deviations of the sample rank.
+_SAMPLE_Z = 3.0
+#: Half-width of the bracket of a later Huber median around the previous one (relative, in
+#: squared norms: ±1 % in norms; an IRLS step moves the median by about 0.1 %).
+_PREV_BRACKET = 0.02
 
 
 @nb.njit(**_JIT)
 def _ranks(x, n, ks, out, buf):
     """The order statistics of ``x[:n]`` of ranks ``ks`` (from 0, int64) into ``out``.
 
-    A bucket selection: one pass for the extremes, one that counts the values in 1024 equal
-    buckets between them, then each wanted bucket's values are gathered into ``buf`` (≥ n) and
-    sorted. Linear in n (unless most values fall in one bucket); the values are exact order
-    statistics, as a sort would give.
+    A bucket selection: one pass for the extremes, one that counts the values in about n / 4
+    equal buckets between them (16 to 4096), then each wanted bucket's values are gathered into
+    ``buf`` (≥ n, not overlapping ``x``) and sorted. Linear in n (unless most values fall in one
+    bucket); the values are exact order statistics, as a sort would give.
     """
     mn = np.inf
     mx = -np.inf
@@ -879,25 +890,23 @@ def _ranks(x, n, ks, out, buf):
         for r in range(ks.shape[0]):
             out[r] = mn
         return
-    B = _NBUCKETS
+    B = min(max(n >> 2, 16), _NBUCKETS)
     scale = B / (mx - mn)
     counts = np.zeros(B, dtype=np.int64)
     for i in range(n):
         counts[max(min(int((x[i] - mn) * scale), B - 1), 0)] += 1
-    # the bucket of each wanted rank, and the count below it
+    cum = np.empty(B + 1, dtype=np.int64)
+    cum[0] = 0
+    for b in range(B):
+        cum[b + 1] = cum[b] + counts[b]
+    # the bucket of each wanted rank (the last bucket whose values start at or below it)
     nk = ks.shape[0]
     bk = np.empty(nk, dtype=np.int64)
-    below_k = np.empty(nk, dtype=np.int64)
     want = np.zeros(B, dtype=np.bool_)
     for r in range(nk):
-        k = ks[r]
-        below = 0
-        b = 0
-        while b < B - 1 and below + counts[b] <= k:
-            below += counts[b]
-            b += 1
+        b = np.searchsorted(cum, ks[r], side="right") - 1
+        b = min(max(b, 0), B - 1)
         bk[r] = b
-        below_k[r] = below
         want[b] = True
     # one pass gathers the values of every wanted bucket, then each bucket is sorted apart
     m = 0
@@ -917,7 +926,7 @@ def _ranks(x, n, ks, out, buf):
                 vals[q] = v
                 q += 1
         vals.sort()
-        out[r] = vals[ks[r] - below_k[r]]
+        out[r] = vals[ks[r] - cum[b]]
 
 
 @nb.njit(inline="always", **_JIT)
@@ -927,21 +936,29 @@ def _lerp(a, b, g):
     return b - d * (1.0 - g) if g >= 0.5 else a + d * g
 
 
-@nb.njit(**_JIT)
-def _quantiles(x, n, q_lo, q_hi, buf):
-    """numpy's ``quantile(x[:n], [q_lo, q_hi])`` (method ``linear``)."""
+@nb.njit(inline="always", **_JIT)
+def _quantile_ranks(n, q_lo, q_hi, ks):
+    """The four ranks numpy's ``quantile(x, [q_lo, q_hi])`` (``linear``) interpolates between,
+    into ``ks[0:4]``; returns the two interpolation fractions."""
     v_lo = q_lo * (n - 1)
     v_hi = q_hi * (n - 1)
     k_lo = math.floor(v_lo)
     k_hi = math.floor(v_hi)
-    ks = np.empty(4, dtype=np.int64)
     ks[0] = k_lo
     ks[1] = min(k_lo + 1, n - 1)
     ks[2] = k_hi
     ks[3] = min(k_hi + 1, n - 1)
+    return v_lo - k_lo, v_hi - k_hi
+
+
+@nb.njit(**_JIT)
+def _quantiles(x, n, q_lo, q_hi, buf):
+    """numpy's ``quantile(x[:n], [q_lo, q_hi])`` (method ``linear``)."""
+    ks = np.empty(4, dtype=np.int64)
+    g_lo, g_hi = _quantile_ranks(n, q_lo, q_hi, ks)
     out = np.empty(4)
     _ranks(x, n, ks, out, buf)
-    return _lerp(out[0], out[1], v_lo - k_lo), _lerp(out[2], out[3], v_hi - k_hi)
+    return _lerp(out[0], out[1], g_lo), _lerp(out[2], out[3], g_hi)
 
 
 @nb.njit(**_JIT)
@@ -961,10 +978,199 @@ def _mod2pi(a):
     return a + _TWO_PI if a < 0 else a
 
 
+@nb.njit(inline="always", **_JIT)
+def _half_bin(a):
+    """The 2.5° half-bin of an angle of (−π, π], as :func:`_histograms` bins it."""
+    return min(max(int((a + _PI) / _HALF), 0), 2 * _NBINS - 1)
+
+
+@nb.njit(inline="always", **_JIT)
+def _t2_bin(a):
+    """The fine bin of a θ2 of [0, π] (:data:`_NB2` bins)."""
+    return min(max(int(a * _B2_SCALE), 0), _NB2 - 1)
+
+
+@nb.njit(**_JIT)
+def _robust_bins(t1, t2, t3, n1, lo1, hi1, n3, lo3, hi3, n2, hb):
+    """One pass over the angles: the count and the extremes of every 2.5° half-bin of θ1 and of
+    θ3 (``n1``, ``lo1``, ``hi1``, ``n3``, ... 144 each; ±inf when empty, binned as
+    :func:`_histograms`) and the counts of θ2 in :data:`_NB2` fine bins (``n2``); ``hb`` (3, N)
+    int16 receives each sample's bin of θ1, θ2 and θ3.
+
+    The half-bins find each arc's largest gap (:func:`_trimmed_arc_kernel`) and, counted along
+    the arc, the half-bin that holds each trimmed quantile; the fine bins hold θ2's median and
+    quantiles (:func:`_binned_ranks`).
+    """
+    n1[:] = 0
+    n3[:] = 0
+    n2[:] = 0
+    lo1[:] = np.inf
+    hi1[:] = -np.inf
+    lo3[:] = np.inf
+    hi3[:] = -np.inf
+    for k in range(t1.shape[0]):
+        a = t1[k]
+        b = t3[k]
+        j = _half_bin(a)
+        i = _half_bin(b)
+        l = _t2_bin(t2[k])
+        hb[0, k] = j
+        hb[1, k] = l
+        hb[2, k] = i
+        n1[j] += 1
+        n3[i] += 1
+        n2[l] += 1
+        if a < lo1[j]:  # noqa: PLR1730 (a store only when it changes)
+            lo1[j] = a
+        if a > hi1[j]:  # noqa: PLR1730
+            hi1[j] = a
+        if b < lo3[i]:  # noqa: PLR1730
+            lo3[i] = b
+        if b > hi3[i]:  # noqa: PLR1730
+            hi3[i] = b
+
+
+@nb.njit(**_JIT)
+def _binned_ranks(x, bidx, counts, first, ks, out, buf, buf2, arc, s0):
+    """Order statistics of ranks ``ks`` from bin counts: the bin of each rank from the counts
+    accumulated in bin order, then only the values of those bins gathered (one pass) and
+    selected (:func:`_ranks`). Exact whenever the bins are ordered as the values.
+
+    ``bidx`` holds the bin of each value of ``x``. ``arc`` False: ``x`` is θ2 in the fine bins
+    of :func:`_t2_bin` (``first`` 0). ``arc`` True: ``x`` are angles in the half-bins of
+    :func:`_half_bin` and the values ranked are their distances along the arc that starts at
+    ``s0`` (in [0, 2π)) in half-bin ``first``, ``(x mod 2π − s0) mod 2π``. ``buf``, ``buf2``
+    (≥ len(x)) are scratch.
+    """
+    nbins = counts.shape[0]
+    nk = ks.shape[0]
+    cum = np.empty(nbins + 1, dtype=np.int64)
+    cum[0] = 0
+    for s in range(nbins):
+        b = first + s
+        b = b - nbins if b >= nbins else b
+        cum[s + 1] = cum[s] + counts[b]
+    slot = np.full(nbins, -1, dtype=np.int64)
+    kb = np.empty(nk, dtype=np.int64)
+    below = np.empty(nk, dtype=np.int64)
+    offs = np.empty(nk + 1, dtype=np.int64)
+    nslot = 0
+    total = 0
+    for r in range(nk):
+        s = min(max(np.searchsorted(cum, ks[r], side="right") - 1, 0), nbins - 1)
+        b = first + s
+        b = b - nbins if b >= nbins else b
+        kb[r] = b
+        below[r] = cum[s]
+        if slot[b] < 0:
+            slot[b] = nslot
+            offs[nslot] = total
+            total += counts[b]
+            nslot += 1
+    offs[nslot] = total
+    fill = offs[:nslot].copy()
+    for k in range(x.shape[0]):
+        s = slot[bidx[k]]
+        if s >= 0:
+            v = x[k]
+            buf[fill[s]] = _mod2pi(_mod2pi(v) - s0) if arc else v
+            fill[s] += 1
+    one = np.empty(1, dtype=np.int64)
+    val = np.empty(1)
+    for r in range(nk):
+        s = slot[kb[r]]
+        seg = buf[offs[s]:offs[s + 1]]
+        one[0] = ks[r] - below[r]
+        _ranks(seg, seg.shape[0], one, val, buf2)
+        out[r] = val[0]
+
+
+@nb.njit(**_JIT)
+def _bracket_ranks(x, n, center, absdev, ks, lo, hi, out, buf, buf2):
+    """Order statistics of ranks ``ks`` of ``x[:n]`` (of ``|x − center|`` with ``absdev``)
+    known to lie in [lo, hi]: one pass counts the values below ``lo`` and gathers those in the
+    bracket, which are then selected (:func:`_ranks`). Returns False (``out`` untouched) when a
+    rank is not in the bracket after all."""
+    below = 0
+    for i in range(n):  # a count that vectorises, then the gather
+        v = abs(x[i] - center) if absdev else x[i]
+        below += 1 if v < lo else 0
+    m = 0
+    for i in range(n):  # branch-free: every value is stored, and kept when in the bracket
+        v = abs(x[i] - center) if absdev else x[i]
+        buf[m] = v
+        m += 1 if (v >= lo) & (v <= hi) else 0
+    nk = ks.shape[0]
+    local = np.empty(nk, dtype=np.int64)
+    for r in range(nk):
+        if not below <= ks[r] < below + m:
+            return False
+        local[r] = ks[r] - below
+    _ranks(buf, m, local, out, buf2)
+    return True
+
+
+@nb.njit(**_JIT)
+def _mad_bracket(n2, med, kk_lo, kk_hi):
+    """A bracket [lo, hi] of the order statistics ``kk_lo`` ≤ ``kk_hi`` of ``|θ2 − med|`` from the
+    fine bins of θ2: windows of bins widened about the median's bin until they hold more than
+    ``kk_hi`` samples (the upper end: the farthest point of that window) and the widest holding
+    at most ``kk_lo`` (the lower end: the nearest point outside it)."""
+    jm = _t2_bin(med)
+    inside = 0
+    lo = -1.0
+    hi = np.inf
+    for L in range(_NB2):
+        a = jm - L
+        b = jm + L
+        if L == 0:
+            inside += n2[jm]
+        else:
+            if a >= 0:
+                inside += n2[a]
+            if b < _NB2:
+                inside += n2[b]
+        near_lo = med - max(a, 0) * _B2_WIDTH if a > 0 else np.inf
+        near_hi = (b + 1) * _B2_WIDTH - med if b + 1 < _NB2 else np.inf
+        if inside <= kk_lo:
+            lo = min(near_lo, near_hi)
+        if inside > kk_hi:
+            far = max(med - max(a, 0) * _B2_WIDTH, min(b + 1, _NB2) * _B2_WIDTH - med)
+            hi = far
+            break
+    pad = 1e-9 * _B2_WIDTH
+    return lo - pad, hi + pad
+
+
+@nb.njit(**_JIT)
+def _sample_bracket(x, n, k_lo, k_hi, buf):
+    """A bracket [lo, hi] of the order statistics ``k_lo`` ≤ ``k_hi`` of ``x[:n]`` from every
+    :data:`_SAMPLE_STEP`-th value (its order statistics ±3 SD of the sample rank, as
+    Floyd and Rivest's selection); (−inf, inf) for a short ``x``. ``buf`` (≥ n / 8) is scratch."""
+    m = (n + _SAMPLE_STEP - 1) // _SAMPLE_STEP
+    if m < 64:
+        return -np.inf, np.inf
+    for i in range(m):
+        buf[i] = x[i * _SAMPLE_STEP]
+    p_lo = k_lo / (n - 1)
+    p_hi = k_hi / (n - 1)
+    i_lo = math.floor(p_lo * (m - 1) - _SAMPLE_Z * math.sqrt(m * p_lo * (1 - p_lo)) - 1)
+    i_hi = math.ceil(p_hi * (m - 1) + _SAMPLE_Z * math.sqrt(m * p_hi * (1 - p_hi)) + 1)
+    ks = np.empty(2, dtype=np.int64)
+    ks[0] = min(max(i_lo, 0), m - 1)
+    ks[1] = min(max(i_hi, 0), m - 1)
+    out = np.empty(2)
+    _ranks(buf, m, ks, out, buf[m:])
+    lo = out[0] if i_lo > 0 else -np.inf
+    hi = out[1] if i_hi < m - 1 else np.inf
+    return lo, hi
+
+
 @nb.njit(**_JIT)
 def _trimmed_arc_kernel(t, lo, hi, u, buf, trim, q_hi):
     """:func:`cmcfit.fitting.costs.trimmed_arc` of angles ``t`` in (−π, π] with the half-bin
-    extremes ``lo``, ``hi`` of :func:`_histograms`.
+    extremes ``lo``, ``hi`` of :func:`_histograms`, by a selection over all samples (what
+    :func:`_trimmed_arc_binned` falls back to).
 
     The largest gap between occupied half-bins is the largest gap between the samples whenever
     it exceeds one half-bin (it cannot lie inside one); the arc then starts at the first sample
@@ -1018,6 +1224,46 @@ def _trimmed_arc_kernel(t, lo, hi, u, buf, trim, q_hi):
 
 
 @nb.njit(**_JIT)
+def _trimmed_arc_binned(t, bidx, n_h, lo, hi, u, buf, buf2, trim, q_hi):
+    """:func:`_trimmed_arc_kernel` from the half-bin counts ``n_h`` and extremes of
+    :func:`_robust_bins`: when the largest gap exceeds a half-bin (so the arc starts at the
+    first sample of a half-bin) and ``trim`` > 0, the half-bins counted along the arc from its
+    start say which hold the trimmed quantiles, and only their samples (``bidx``: the
+    half-bin of each) are unrolled and selected; otherwise the selection over all samples."""
+    N = t.shape[0]
+    if N == 0 or not trim > 0:
+        return _trimmed_arc_kernel(t, lo, hi, u, buf, trim, q_hi)
+    first = -1
+    last = -1
+    gap = -1.0
+    start = 0.0
+    i_start = -1
+    for i in range(2 * _NBINS):
+        if lo[i] <= hi[i]:
+            if first < 0:
+                first = i
+            else:
+                g = lo[i] - hi[last]
+                if g > gap:
+                    gap = g
+                    start = lo[i]
+                    i_start = i
+            last = i
+    g = lo[first] + _TWO_PI - hi[last]
+    if g > gap:
+        gap = g
+        start = lo[first]
+        i_start = first
+    if not gap > _HALF:
+        return _trimmed_arc_kernel(t, lo, hi, u, buf, trim, q_hi)
+    ks = np.empty(4, dtype=np.int64)
+    g_lo, g_hi = _quantile_ranks(N, trim, q_hi, ks)
+    out = np.empty(4)
+    _binned_ranks(t, bidx, n_h, i_start, ks, out, buf, buf2, True, _mod2pi(start))
+    return _lerp(out[2], out[3], g_hi) - _lerp(out[0], out[1], g_lo)
+
+
+@nb.njit(**_JIT)
 def _solve_dense(A, r):
     """Gaussian elimination with partial pivoting (n × n); least squares when a pivot is 0."""
     n = r.shape[0]
@@ -1051,38 +1297,52 @@ def _solve_dense(A, r):
 @nb.njit(**_JIT)
 def _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r):
     """The unweighted normal equations of the 13 location unknowns, from the per-trial sums and
-    the three u1-weighted ones (``Σ b``, ``Σ b^T Rm``, ``Σ b · Σ_i p̃i``)."""
+    the three u1-weighted ones (``Σ b``, ``Σ b^T Rm``, ``Σ b · Σ_i p̃i``; one pass, 26 sums)."""
     N = Rs.shape[1]
-    ss = 0.0
-    sc = 0.0
-    hs0 = 0.0
-    hs1 = 0.0
-    hs2 = 0.0
-    hc0 = 0.0
-    hc1 = 0.0
-    hc2 = 0.0
-    Ms = np.zeros(9)
-    Mc = np.zeros(9)
+    ss = sc = hs0 = hs1 = hs2 = hc0 = hc1 = hc2 = 0.0
+    ms0 = ms1 = ms2 = ms3 = ms4 = ms5 = ms6 = ms7 = ms8 = 0.0
+    mc0 = mc1 = mc2 = mc3 = mc4 = mc5 = mc6 = mc7 = mc8 = 0.0
     for k in range(N):
         s = s1[k]
         c = c1[k]
         ss += s
         sc += c
-        hs0 += s * Ps[0, k]
-        hs1 += s * Ps[1, k]
-        hs2 += s * Ps[2, k]
-        hc0 += c * Ps[0, k]
-        hc1 += c * Ps[1, k]
-        hc2 += c * Ps[2, k]
-    for j in range(9):
-        accs = 0.0
-        accc = 0.0
-        row = Rs[j]
-        for k in range(N):
-            accs += s1[k] * row[k]
-            accc += c1[k] * row[k]
-        Ms[j] = accs
-        Mc[j] = accc
+        p0 = Ps[0, k]
+        p1 = Ps[1, k]
+        p2 = Ps[2, k]
+        hs0 += s * p0
+        hs1 += s * p1
+        hs2 += s * p2
+        hc0 += c * p0
+        hc1 += c * p1
+        hc2 += c * p2
+        r0, r1, r2 = Rs[0, k], Rs[1, k], Rs[2, k]
+        r3, r4, r5 = Rs[3, k], Rs[4, k], Rs[5, k]
+        r6, r7, r8 = Rs[6, k], Rs[7, k], Rs[8, k]
+        ms0 += s * r0
+        ms1 += s * r1
+        ms2 += s * r2
+        ms3 += s * r3
+        ms4 += s * r4
+        ms5 += s * r5
+        ms6 += s * r6
+        ms7 += s * r7
+        ms8 += s * r8
+        mc0 += c * r0
+        mc1 += c * r1
+        mc2 += c * r2
+        mc3 += c * r3
+        mc4 += c * r4
+        mc5 += c * r5
+        mc6 += c * r6
+        mc7 += c * r7
+        mc8 += c * r8
+    Ms = np.empty(9)
+    Mc = np.empty(9)
+    Ms[0], Ms[1], Ms[2], Ms[3], Ms[4], Ms[5], Ms[6], Ms[7], Ms[8] = (ms0, ms1, ms2, ms3, ms4,
+                                                                     ms5, ms6, ms7, ms8)
+    Mc[0], Mc[1], Mc[2], Mc[3], Mc[4], Mc[5], Mc[6], Mc[7], Mc[8] = (mc0, mc1, mc2, mc3, mc4,
+                                                                     mc5, mc6, mc7, mc8)
     A[:, :] = 0.0
     for i in range(3):
         b = -ss * Rh[i, 0] + sc * Rh[i, 1]
@@ -1106,87 +1366,203 @@ def _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r):
 
 
 @nb.njit(**_JIT)
-def _downweight(Rs, P9, s1, c1, Rh, E, c_huber, A, r):
-    """Turn the unweighted normal equations ``A``, ``r`` (:func:`_ordinary_normal`) into the
-    Huber-weighted ones (``locate_huber``'s system) by taking ``1 − w`` of the terms of the
-    sample-markers whose weight ``w = c / e`` is below 1 (the few beyond the threshold)."""
+def _residual_sq(Rs, P9, s1, c1, Rh, x, E, lo):
+    """``E[m, k]`` = |ph + d b(k) + Rm(k) qm − pm(k)|² for the solution ``x`` (13,), mm²; returns
+    how many are below ``lo`` (the count of :func:`_huber_median`, in the same pass)."""
     N = Rs.shape[1]
     x0, x1, x2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
     y0, y1, y2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
+    ph0, ph1, ph2, d = x[0], x[1], x[2], x[3]
+    q00, q01, q02 = x[4], x[5], x[6]
+    q10, q11, q12 = x[7], x[8], x[9]
+    q20, q21, q22 = x[10], x[11], x[12]
+    E0 = E[0]
+    E1 = E[1]
+    E2 = E[2]
+    below = 0
+    for k in range(N):
+        s = s1[k]
+        c = c1[k]
+        a0 = ph0 + d * (-s * x0 + c * y0)
+        a1 = ph1 + d * (-s * x1 + c * y1)
+        a2 = ph2 + d * (-s * x2 + c * y2)
+        r0, r1, r2 = Rs[0, k], Rs[1, k], Rs[2, k]
+        r3, r4, r5 = Rs[3, k], Rs[4, k], Rs[5, k]
+        r6, r7, r8 = Rs[6, k], Rs[7, k], Rs[8, k]
+        e0 = a0 + r0 * q00 + r1 * q01 + r2 * q02 - P9[0, k]
+        e1 = a1 + r3 * q00 + r4 * q01 + r5 * q02 - P9[1, k]
+        e2 = a2 + r6 * q00 + r7 * q01 + r8 * q02 - P9[2, k]
+        v0 = e0 * e0 + e1 * e1 + e2 * e2
+        e0 = a0 + r0 * q10 + r1 * q11 + r2 * q12 - P9[3, k]
+        e1 = a1 + r3 * q10 + r4 * q11 + r5 * q12 - P9[4, k]
+        e2 = a2 + r6 * q10 + r7 * q11 + r8 * q12 - P9[5, k]
+        v1 = e0 * e0 + e1 * e1 + e2 * e2
+        e0 = a0 + r0 * q20 + r1 * q21 + r2 * q22 - P9[6, k]
+        e1 = a1 + r3 * q20 + r4 * q21 + r5 * q22 - P9[7, k]
+        e2 = a2 + r6 * q20 + r7 * q21 + r8 * q22 - P9[8, k]
+        v2 = e0 * e0 + e1 * e1 + e2 * e2
+        E0[k] = v0
+        E1[k] = v1
+        E2[k] = v2
+        below += (1 if v0 < lo else 0) + (1 if v1 < lo else 0) + (1 if v2 < lo else 0)
+    return below
+
+
+@nb.njit(**_JIT)
+def _huber_median(E2, n, lo, hi, below, buf, buf2):
+    """The median of the residual norms from their squares ``E2[:n]`` (the square root is
+    monotone, so the middle squares are the squares of the middle norms), selected among the
+    values in the bracket [lo, hi] (``below`` of them are below it): one gather, a small
+    selection. Returns the median norm and its square; when the median is not in the bracket,
+    a selection over all values."""
+    ks = np.empty(2, dtype=np.int64)
+    ks[0] = (n - 1) >> 1
+    ks[1] = n >> 1
+    out = np.empty(2)
+    m = 0
+    if below <= ks[0]:
+        for i in range(n):  # branch-free: every value is stored, and kept when in the bracket
+            v = E2[i]
+            buf[m] = v
+            m += 1 if (v >= lo) & (v <= hi) else 0
+    if below <= ks[0] and ks[1] < below + m:
+        ks[0] -= below
+        ks[1] -= below
+        _ranks(buf, m, ks, out, buf2)
+    else:
+        _ranks(E2, n, ks, out, buf)
+    a = math.sqrt(out[0])
+    b = math.sqrt(out[1])
+    med = b if n & 1 else (a + b) / 2.0
+    return med, med * med
+
+
+@nb.njit(**_JIT)
+def _downweight(Rs, P9, s1, c1, Rh, E2, idx, nd, c_huber, A, r):
+    """Turn the unweighted normal equations ``A``, ``r`` (:func:`_ordinary_normal`) into the
+    Huber-weighted ones (``locate_huber``'s system) by taking ``1 − w`` of the terms of the
+    sample-markers whose weight ``w = c / e`` is below 1 (the few beyond the threshold: the
+    flat indices ``idx[:nd]`` of the squared norms ``E2``, ascending).
+
+    The terms of each marker are summed first (23 sums), then taken from the equations."""
+    N = Rs.shape[1]
+    x0, x1, x2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
+    y0, y1, y2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
+    c2 = c_huber * c_huber
+    p = 0
     for m in range(3):
         o = 4 + 3 * m
-        for k in range(N):
-            e = E[m, k]
-            if not e > c_huber:
+        end = (m + 1) * N
+        sv = 0.0
+        sb0 = sb1 = sb2 = 0.0
+        s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
+        sbr0 = sbr1 = sbr2 = 0.0
+        sp0 = sp1 = sp2 = 0.0
+        srp0 = srp1 = srp2 = 0.0
+        sbp = 0.0
+        while p < nd and idx[p] < end:
+            i = idx[p]
+            p += 1
+            e2 = E2[i]
+            if not e2 > c2:
                 continue
-            v = 1.0 - c_huber / max(e, 1e-300)
+            k = i - m * N
+            v = 1.0 - c_huber / max(math.sqrt(e2), 1e-300)
             s = s1[k]
             cc = c1[k]
             b0 = -s * x0 + cc * y0
             b1 = -s * x1 + cc * y1
             b2 = -s * x2 + cc * y2
-            p0 = P9[3 * m, k]
-            p1 = P9[3 * m + 1, k]
-            p2 = P9[3 * m + 2, k]
-            for i in range(3):
-                A[i, i] -= v
-                A[o + i, o + i] -= v
-            A[3, 3] -= v
-            A[0, 3] -= v * b0
-            A[1, 3] -= v * b1
-            A[2, 3] -= v * b2
-            A[3, 0] -= v * b0
-            A[3, 1] -= v * b1
-            A[3, 2] -= v * b2
-            for j in range(3):
-                rj0 = Rs[j, k]
-                rj1 = Rs[3 + j, k]
-                rj2 = Rs[6 + j, k]
-                for i in range(3):
-                    rij = Rs[3 * i + j, k]
-                    A[i, o + j] -= v * rij
-                    A[o + j, i] -= v * rij
-                bR = b0 * rj0 + b1 * rj1 + b2 * rj2
-                A[3, o + j] -= v * bR
-                A[o + j, 3] -= v * bR
-                r[o + j] -= v * (rj0 * p0 + rj1 * p1 + rj2 * p2)
-            r[0] -= v * p0
-            r[1] -= v * p1
-            r[2] -= v * p2
-            r[3] -= v * (b0 * p0 + b1 * p1 + b2 * p2)
-
-
-@nb.njit(**_JIT)
-def _residual_norms(Rs, P9, s1, c1, Rh, x, E):
-    """``E[m, k]`` = |ph + d b(k) + Rm(k) qm − pm(k)| for the solution ``x`` (13,), mm."""
-    N = Rs.shape[1]
-    x0, x1, x2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
-    y0, y1, y2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
-    ph0, ph1, ph2, d = x[0], x[1], x[2], x[3]
-    for m in range(3):
-        q0 = x[4 + 3 * m]
-        q1 = x[5 + 3 * m]
-        q2 = x[6 + 3 * m]
-        Y0 = P9[3 * m]
-        Y1 = P9[3 * m + 1]
-        Y2 = P9[3 * m + 2]
-        Em = E[m]
-        for k in range(N):
-            s = s1[k]
-            c = c1[k]
-            e0 = (ph0 + d * (-s * x0 + c * y0) + Rs[0, k] * q0 + Rs[1, k] * q1 + Rs[2, k] * q2
-                  - Y0[k])
-            e1 = (ph1 + d * (-s * x1 + c * y1) + Rs[3, k] * q0 + Rs[4, k] * q1 + Rs[5, k] * q2
-                  - Y1[k])
-            e2 = (ph2 + d * (-s * x2 + c * y2) + Rs[6, k] * q0 + Rs[7, k] * q1 + Rs[8, k] * q2
-                  - Y2[k])
-            Em[k] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            q0 = P9[3 * m, k]
+            q1 = P9[3 * m + 1, k]
+            q2 = P9[3 * m + 2, k]
+            r00, r01, r02 = Rs[0, k], Rs[1, k], Rs[2, k]
+            r10, r11, r12 = Rs[3, k], Rs[4, k], Rs[5, k]
+            r20, r21, r22 = Rs[6, k], Rs[7, k], Rs[8, k]
+            vb0 = v * b0
+            vb1 = v * b1
+            vb2 = v * b2
+            vq0 = v * q0
+            vq1 = v * q1
+            vq2 = v * q2
+            sv += v
+            sb0 += vb0
+            sb1 += vb1
+            sb2 += vb2
+            s00 += v * r00
+            s01 += v * r01
+            s02 += v * r02
+            s10 += v * r10
+            s11 += v * r11
+            s12 += v * r12
+            s20 += v * r20
+            s21 += v * r21
+            s22 += v * r22
+            sbr0 += vb0 * r00 + vb1 * r10 + vb2 * r20
+            sbr1 += vb0 * r01 + vb1 * r11 + vb2 * r21
+            sbr2 += vb0 * r02 + vb1 * r12 + vb2 * r22
+            sp0 += vq0
+            sp1 += vq1
+            sp2 += vq2
+            srp0 += r00 * vq0 + r10 * vq1 + r20 * vq2
+            srp1 += r01 * vq0 + r11 * vq1 + r21 * vq2
+            srp2 += r02 * vq0 + r12 * vq1 + r22 * vq2
+            sbp += vb0 * q0 + vb1 * q1 + vb2 * q2
+        for i in range(3):
+            A[i, i] -= sv
+            A[o + i, o + i] -= sv
+        A[3, 3] -= sv
+        A[0, 3] -= sb0
+        A[1, 3] -= sb1
+        A[2, 3] -= sb2
+        A[3, 0] -= sb0
+        A[3, 1] -= sb1
+        A[3, 2] -= sb2
+        A[0, o] -= s00
+        A[0, o + 1] -= s01
+        A[0, o + 2] -= s02
+        A[1, o] -= s10
+        A[1, o + 1] -= s11
+        A[1, o + 2] -= s12
+        A[2, o] -= s20
+        A[2, o + 1] -= s21
+        A[2, o + 2] -= s22
+        A[o, 0] -= s00
+        A[o + 1, 0] -= s01
+        A[o + 2, 0] -= s02
+        A[o, 1] -= s10
+        A[o + 1, 1] -= s11
+        A[o + 2, 1] -= s12
+        A[o, 2] -= s20
+        A[o + 1, 2] -= s21
+        A[o + 2, 2] -= s22
+        A[3, o] -= sbr0
+        A[o, 3] -= sbr0
+        A[3, o + 1] -= sbr1
+        A[o + 1, 3] -= sbr1
+        A[3, o + 2] -= sbr2
+        A[o + 2, 3] -= sbr2
+        r[0] -= sp0
+        r[1] -= sp1
+        r[2] -= sp2
+        r[3] -= sbp
+        r[o] -= srp0
+        r[o + 1] -= srp1
+        r[o + 2] -= srp2
 
 
 @nb.njit(**_JIT)
 def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_d, sigma_d,
-                          trim, q_hi, mad, huber_k, iterations, work, buf, W, E):
+                          trim, q_hi, mad, huber_k, iterations, work, buf, buf2, u, E, idx,
+                          hb):
     """Robust anatomy cost terms of one candidate (:func:`cmcfit.fitting.costs.robust_terms`).
+
+    One pass of :func:`_angles`, one of :func:`_robust_bins`; the order statistics (θ2's median
+    and trim quantiles, its MAD, the trimmed arcs' quantiles, each Huber step's median of the 3N
+    residual norms) are selected among the few values that bins or a bracket say can hold them,
+    so each costs about one pass; per Huber step one pass for the squared residual norms, one
+    for the median and the down-weighting candidates, and a correction of the unweighted normal
+    equations over the down-weighted sample-markers only.
 
     Parameters
     ----------
@@ -1204,9 +1580,12 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
     iterations : int
         IRLS iterations after the ordinary solution.
     work : ndarray, shape (5, N)
-    buf : ndarray, shape (3 N,)
-    W, E : ndarray, shape (3, N)
-        Scratch space.
+    buf, buf2 : ndarray, shape (3 N,)
+    u : ndarray, shape (N,)
+    E : ndarray, shape (3, N)
+    idx : ndarray of int64, shape (3 N,)
+    hb : ndarray of int16, shape (3, N)
+        Scratch space (:func:`robust_scratch`).
 
     Returns
     -------
@@ -1230,32 +1609,35 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
     s1 = work[3]
     c1 = work[4]
     _angles(Rs, C, t1, t2, t3, s1, c1)
+    H = 2 * _NBINS
+    n1 = np.empty(H, dtype=np.int64)
+    n3 = np.empty(H, dtype=np.int64)
+    n2 = np.empty(_NB2, dtype=np.int64)
+    bins = np.empty((4, H))
+    _robust_bins(t1, t2, t3, n1, bins[0], bins[1], n3, bins[2], bins[3], n2, hb)
 
     # PS term: the spread of θ2, and its trimmed extremes for the admissible set
-    u = W[0]
-    if mad and trim > 0:  # the median and the trim quantiles of θ2 in one selection
-        v_lo = trim * (N - 1)
-        v_hi = q_hi * (N - 1)
-        k_lo = math.floor(v_lo)
-        k_hi = math.floor(v_hi)
-        ks = np.empty(6, dtype=np.int64)
-        ks[0] = (N - 1) >> 1
-        ks[1] = N >> 1
-        ks[2] = k_lo
-        ks[3] = min(k_lo + 1, N - 1)
-        ks[4] = k_hi
-        ks[5] = min(k_hi + 1, N - 1)
-        st = np.empty(6)
-        _ranks(t2, N, ks, st, buf)
-        med = st[1] if N & 1 else (st[0] + st[1]) / 2.0
-        t2lo = _lerp(st[2], st[3], v_lo - k_lo)
-        t2hi = _lerp(st[4], st[5], v_hi - k_hi)
-    elif mad:
-        med = _median(t2, N, buf)
+    nq = 6 if trim > 0 else 2  # the two middle ranks, and the four of the trim quantiles
+    ks = np.empty(nq, dtype=np.int64)
+    ks[0] = (N - 1) >> 1
+    ks[1] = N >> 1
+    g_lo = 0.0
+    g_hi = 0.0
+    if trim > 0:
+        g_lo, g_hi = _quantile_ranks(N, trim, q_hi, ks[2:])
+    st = np.empty(nq)
+    if mad or trim > 0:
+        _binned_ranks(t2, hb[1], n2, 0, ks, st, buf, buf2, False, 0.0)
     if mad:
-        for k in range(N):
-            u[k] = abs(t2[k] - med)
-        spread = _MAD_TO_SD * _median(u, N, buf)
+        med = st[1] if N & 1 else (st[0] + st[1]) / 2.0
+        mk = ks[:2]
+        mo = np.empty(2)
+        lo, hi = _mad_bracket(n2, med, mk[0], mk[1])
+        if not _bracket_ranks(t2, N, med, True, mk, lo, hi, mo, buf, buf2):
+            for k in range(N):
+                u[k] = abs(t2[k] - med)
+            _ranks(u, N, mk, mo, buf)
+        spread = _MAD_TO_SD * (mo[1] if N & 1 else (mo[0] + mo[1]) / 2.0)
     else:
         m2 = 0.0
         for k in range(N):
@@ -1267,10 +1649,9 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
             v2 += e * e
         spread = math.sqrt(v2 / N)
     ps = spread * spread / (2.0 * sigma2 * sigma2)
-    if mad and trim > 0:
-        pass  # done with the median
-    elif trim > 0:
-        t2lo, t2hi = _quantiles(t2, N, trim, q_hi, buf)
+    if trim > 0:
+        t2lo = _lerp(st[2], st[3], g_lo)
+        t2hi = _lerp(st[4], st[5], g_hi)
     else:
         t2lo = np.inf
         t2hi = -np.inf
@@ -1279,44 +1660,45 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
             t2hi = max(t2hi, t2[k])
 
     # RoM term: trimmed arcs
-    bins = np.empty((4, 2 * _NBINS))
-    counts1 = np.empty(_NBINS, dtype=np.int64)
-    counts3 = np.empty(_NBINS, dtype=np.int64)
-    _histograms(t1, t3, counts1, bins[0], bins[1], counts3, bins[2], bins[3])
-    r1 = _trimmed_arc_kernel(t1, bins[0], bins[1], u, buf, trim, q_hi)
-    r3 = _trimmed_arc_kernel(t3, bins[2], bins[3], u, buf, trim, q_hi)
+    r1 = _trimmed_arc_binned(t1, hb[0], n1, bins[0], bins[1], u, buf, buf2, trim, q_hi)
+    r3 = _trimmed_arc_binned(t3, hb[2], n3, bins[2], bins[3], u, buf, buf2, trim, q_hi)
     rom = r3 / r1 if r1 > 0 else np.inf
 
     # d: Huber IRLS of the locations, from the ordinary solution
-    A = np.empty((13, 13))
-    r = np.empty(13)
-    _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r)
-    A0 = A
-    r0 = r
-    x = _solve_dense(A, r)
-    robust = iterations > 0 and math.isfinite(huber_k)
-    if robust:
+    A0 = np.empty((13, 13))
+    r0 = np.empty(13)
+    _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A0, r0)
+    x = _solve_dense(A0, r0)
+    if iterations > 0 and math.isfinite(huber_k):
+        E2 = E.ravel()
+        n3N = 3 * N
+        prev = -1.0
         for _ in range(iterations):
-            _residual_norms(Rs, P9, s1, c1, Rh, x, E)
-            c = huber_k * _median(E.ravel(), 3 * N, buf)
+            # the median's bracket: about the previous step's median, or from a sample
+            lo = prev * (1.0 - _PREV_BRACKET) if prev > 0 else -np.inf
+            hi = prev * (1.0 + _PREV_BRACKET) if prev > 0 else np.inf
+            below = _residual_sq(Rs, P9, s1, c1, Rh, x, E, lo)
+            if not prev > 0:
+                lo, hi = _sample_bracket(E2, n3N, (n3N - 1) >> 1, n3N >> 1, buf)
+                below = 0
+                for i in range(n3N):
+                    below += 1 if E2[i] < lo else 0
+            med_e, prev = _huber_median(E2, n3N, lo, hi, below, buf, buf2)
+            c = huber_k * med_e
             if not (math.isfinite(c) and c > 0):
                 break
+            c2 = c * c
+            nd = 0
+            for i in range(n3N):  # the down-weighted sample-markers (branch-free)
+                idx[nd] = i
+                nd += 1 if E2[i] > c2 else 0
             Aw = A0.copy()
             rw = r0.copy()
-            _downweight(Rs, P9, s1, c1, Rh, E, c, Aw, rw)
+            _downweight(Rs, P9, s1, c1, Rh, E2, idx, nd, c, Aw, rw)
             x = _solve_dense(Aw, rw)
-    # physical sign: mean_k b(k) · (c(k) − ph), c the centroid of the thumb markers
-    x0, x1, x2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
-    y0, y1, y2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
-    side = 0.0
-    for k in range(N):
-        s = s1[k]
-        c = c1[k]
-        b0 = -s * x0 + c * y0
-        b1 = -s * x1 + c * y1
-        b2 = -s * x2 + c * y2
-        side += (b0 * (Ps[0, k] / 3.0 - x[0]) + b1 * (Ps[1, k] / 3.0 - x[1])
-                 + b2 * (Ps[2, k] / 3.0 - x[2]))
+    # physical sign: mean_k b(k) · (c(k) − ph), c the centroid of the thumb markers, from the
+    # sums of the ordinary equations (Σ b = A0[0:3, 3] / 3, Σ b · Σ_i p̃i = r0[3])
+    side = r0[3] / 3.0 - (A0[0, 3] * x[0] + A0[1, 3] * x[1] + A0[2, 3] * x[2]) / 3.0
     d = x[3]
     d_phys = d if side >= 0 else -d
     dterm = (d_phys - mu_d) ** 2 / (2.0 * sigma_d * sigma_d)
@@ -1340,29 +1722,35 @@ def _robust_violation(res, max_range, margin):
     return v
 
 
+def robust_scratch(n: int) -> tuple:
+    """Scratch space of :func:`robust_candidate_cost` for ``n`` samples: work (5, n), buf and
+    buf2 (3 n,), u (n,), E (3, n), idx (3 n,) int64, hb (3, n) int16."""
+    return (np.empty((5, n)), np.empty(3 * n), np.empty(3 * n), np.empty(n), np.empty((3, n)),
+            np.empty(3 * n, dtype=np.int64), np.empty((3, n), dtype=np.int16))
+
+
 @nb.njit(**_JIT)
-def batch_robust_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, tilts, R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, trim,
-                            q_hi, mad, huber_k, iterations, admissible, max_range, margin):
+def batch_robust_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, tilts, R_ref_h, R_ref_t, sigma2,
+                            mu_d, sigma_d, trim, q_hi, mad, huber_k, iterations, admissible,
+                            max_range, margin, work, buf, buf2, u, E, idx, hb):
     """Search objective of the robust cost for candidates given as tilts (M, 4); (M,).
 
     With ``admissible``, a candidate whose trimmed facts lie outside the admissible set gets
     ``INFEASIBLE`` plus its violation (as :class:`cmcfit.fitting.search.RobustTiltObjective`);
-    a non-finite cost is ``BAD_COST``.
+    a non-finite cost is ``BAD_COST``. ``work`` ... ``hb`` are scratch space
+    (:func:`robust_scratch`), passed in so that a search calling this once per candidate
+    allocates nothing.
     """
     M = tilts.shape[0]
-    N = Rs.shape[1]
-    work = np.empty((5, N))
-    buf = np.empty(3 * N)
-    W = np.empty((3, N))
-    E = np.empty((3, N))
     zh = np.empty(3)
     zt = np.empty(3)
     out = np.empty(M)
     for m in range(M):
         _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
         _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
-        res = robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_d, sigma_d, trim, q_hi, mad,
-                                    huber_k, iterations, work, buf, W, E)
+        res = robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_d,
+                                    sigma_d, trim, q_hi, mad, huber_k, iterations, work, buf,
+                                    buf2, u, E, idx, hb)
         v = _robust_violation(res, max_range, margin) if admissible else 0.0
         if v > 0:
             out[m] = INFEASIBLE + v
@@ -1376,9 +1764,11 @@ def single_robust_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_d, 
                        q_hi, mad, huber_k, iterations):
     """:func:`robust_candidate_cost` of one candidate with its own scratch space."""
     N = Rs.shape[1]
-    return robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_d, sigma_d, trim, q_hi, mad,
-                                 huber_k, iterations, np.empty((5, N)), np.empty(3 * N),
-                                 np.empty((3, N)), np.empty((3, N)))
+    return robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_d,
+                                 sigma_d, trim, q_hi, mad, huber_k, iterations,
+                                 np.empty((5, N)), np.empty(3 * N), np.empty(3 * N),
+                                 np.empty(N), np.empty((3, N)), np.empty(3 * N, dtype=np.int64),
+                                 np.empty((3, N), dtype=np.int16))
 
 
 def _robust_params(weights, options) -> tuple:
@@ -1398,9 +1788,7 @@ def robust_cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights, options=N
     ensure_compiled()
     res = single_robust_cost(*_robust_arrays(motion), _unit(zh), _unit(zt),
                              *_robust_params(weights, options))
-    keys = ("total", "ps", "rom", "d", "d_physical", "fe_arc", "aa_arc", "theta2_min",
-            "theta2_max")
-    return dict(zip(keys, (float(v) for v in res)))
+    return dict(zip(ROBUST_FIELDS, (float(v) for v in res)))
 
 
 def _robust_arrays(motion) -> tuple:
@@ -1438,6 +1826,7 @@ class RobustTiltKernel:
         self.params = _robust_params(weights, options)
         self.constraint = (on, math.radians(admissible.max_range_deg) if on else 0.0,
                            math.radians(admissible.singularity_margin_deg) if on else 0.0)
+        self.scratch = robust_scratch(motion.n)
         self.n_evals = 0
         self.best_literal = math.inf
         self.best_literal_tilt: np.ndarray | None = None
@@ -1447,7 +1836,7 @@ class RobustTiltKernel:
         tilts = np.ascontiguousarray(tilts, dtype=float).reshape(-1, 4)
         self.n_evals += tilts.shape[0]
         return batch_robust_tilt_costs(*self.arrays, tilts, self.R_ref_h, self.R_ref_t,
-                                       *self.params, *self.constraint)
+                                       *self.params, *self.constraint, *self.scratch)
 
     def __call__(self, tilt: np.ndarray) -> float:
         return float(self.batch(tilt)[0])
