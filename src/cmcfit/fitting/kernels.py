@@ -859,10 +859,11 @@ _MAD_TO_SD = 1.482602218505602
 
 #: Most buckets of a bucket selection (:func:`_ranks`: about four values a bucket below it).
 _NBUCKETS = 4096
-#: Fine bins of θ2 over [0, π] (0.18° each), counted in the pass of :func:`_robust_bins`.
+#: Most fine bins of θ2 over [0, π] (0.18° each; about N / 4 of them, at least 64), counted in
+#: the pass of :func:`_robust_bins`.
 _NB2 = 1024
-_B2_SCALE = _NB2 / _PI
-_B2_WIDTH = _PI / _NB2
+#: Values a selection sorts outright (insertion sort, no allocation).
+_SMALL = 32
 #: Every this many values make the sample that brackets the first Huber median.
 _SAMPLE_STEP = 16
 #: Half-width of that bracket, in standard deviations of the sample rank.
@@ -878,9 +879,21 @@ def _ranks(x, n, ks, out, buf):
 
     A bucket selection: one pass for the extremes, one that counts the values in about n / 4
     equal buckets between them (16 to 4096), then each wanted bucket's values are gathered into
-    ``buf`` (≥ n, not overlapping ``x``) and sorted. Linear in n (unless most values fall in one
-    bucket); the values are exact order statistics, as a sort would give.
+    ``buf`` (≥ n, not overlapping ``x``) and sorted; up to :data:`_SMALL` values are sorted
+    outright. Linear in n (unless most values fall in one bucket); the values are exact order
+    statistics, as a sort would give.
     """
+    if n <= _SMALL:  # a few values: sorted outright
+        for i in range(n):
+            v = x[i]
+            j = i
+            while j > 0 and buf[j - 1] > v:
+                buf[j] = buf[j - 1]
+                j -= 1
+            buf[j] = v
+        for r in range(ks.shape[0]):
+            out[r] = buf[ks[r]]
+        return
     mn = np.inf
     mx = -np.inf
     for i in range(n):
@@ -985,22 +998,33 @@ def _half_bin(a):
 
 
 @nb.njit(inline="always", **_JIT)
-def _t2_bin(a):
-    """The fine bin of a θ2 of [0, π] (:data:`_NB2` bins)."""
-    return min(max(int(a * _B2_SCALE), 0), _NB2 - 1)
+def _t2_bins(n):
+    """How many fine bins of θ2 :func:`_robust_bins` counts for ``n`` samples: a power of two
+    near n / 4, from 64 to :data:`_NB2` (more bins than samples would only cost time)."""
+    nb = 64
+    while nb < _NB2 and 4 * nb < n:
+        nb *= 2
+    return nb
+
+
+@nb.njit(inline="always", **_JIT)
+def _t2_bin(a, nb):
+    """The fine bin of a θ2 of [0, π], of ``nb`` bins."""
+    return min(max(int(a * (nb / _PI)), 0), nb - 1)
 
 
 @nb.njit(**_JIT)
 def _robust_bins(t1, t2, t3, n1, lo1, hi1, n3, lo3, hi3, n2, hb):
     """One pass over the angles: the count and the extremes of every 2.5° half-bin of θ1 and of
     θ3 (``n1``, ``lo1``, ``hi1``, ``n3``, ... 144 each; ±inf when empty, binned as
-    :func:`_histograms`) and the counts of θ2 in :data:`_NB2` fine bins (``n2``); ``hb`` (3, N)
-    int16 receives each sample's bin of θ1, θ2 and θ3.
+    :func:`_histograms`) and the counts of θ2 in fine bins (``n2``, :func:`_t2_bins`); ``hb`` (3, N)
+    int16 receives each sample's bin of θ1, θ2 and θ3. The fine bins are ``len(n2)``.
 
     The half-bins find each arc's largest gap (:func:`_trimmed_arc_kernel`) and, counted along
     the arc, the half-bin that holds each trimmed quantile; the fine bins hold θ2's median and
     quantiles (:func:`_binned_ranks`).
     """
+    nb = n2.shape[0]
     n1[:] = 0
     n3[:] = 0
     n2[:] = 0
@@ -1013,7 +1037,7 @@ def _robust_bins(t1, t2, t3, n1, lo1, hi1, n3, lo3, hi3, n2, hb):
         b = t3[k]
         j = _half_bin(a)
         i = _half_bin(b)
-        l = _t2_bin(t2[k])
+        l = _t2_bin(t2[k], nb)
         hb[0, k] = j
         hb[1, k] = l
         hb[2, k] = i
@@ -1075,14 +1099,21 @@ def _binned_ranks(x, bidx, counts, first, ks, out, buf, buf2, arc, s0):
             v = x[k]
             buf[fill[s]] = _mod2pi(_mod2pi(v) - s0) if arc else v
             fill[s] += 1
-    one = np.empty(1, dtype=np.int64)
-    val = np.empty(1)
-    for r in range(nk):
-        s = slot[kb[r]]
+    # one selection per bin, of all the ranks it holds
+    local = np.empty(nk, dtype=np.int64)
+    where = np.empty(nk, dtype=np.int64)
+    val = np.empty(nk)
+    for s in range(nslot):
+        q = 0
+        for r in range(nk):
+            if slot[kb[r]] == s:
+                local[q] = ks[r] - below[r]
+                where[q] = r
+                q += 1
         seg = buf[offs[s]:offs[s + 1]]
-        one[0] = ks[r] - below[r]
-        _ranks(seg, seg.shape[0], one, val, buf2)
-        out[r] = val[0]
+        _ranks(seg, seg.shape[0], local[:q], val, buf2)
+        for i in range(q):
+            out[where[i]] = val[i]
 
 
 @nb.njit(**_JIT)
@@ -1116,11 +1147,13 @@ def _mad_bracket(n2, med, kk_lo, kk_hi):
     fine bins of θ2: windows of bins widened about the median's bin until they hold more than
     ``kk_hi`` samples (the upper end: the farthest point of that window) and the widest holding
     at most ``kk_lo`` (the lower end: the nearest point outside it)."""
-    jm = _t2_bin(med)
+    nb = n2.shape[0]
+    width = _PI / nb
+    jm = _t2_bin(med, nb)
     inside = 0
     lo = -1.0
     hi = np.inf
-    for L in range(_NB2):
+    for L in range(nb):
         a = jm - L
         b = jm + L
         if L == 0:
@@ -1128,17 +1161,17 @@ def _mad_bracket(n2, med, kk_lo, kk_hi):
         else:
             if a >= 0:
                 inside += n2[a]
-            if b < _NB2:
+            if b < nb:
                 inside += n2[b]
-        near_lo = med - max(a, 0) * _B2_WIDTH if a > 0 else np.inf
-        near_hi = (b + 1) * _B2_WIDTH - med if b + 1 < _NB2 else np.inf
+        near_lo = med - a * width if a > 0 else np.inf
+        near_hi = (b + 1) * width - med if b + 1 < nb else np.inf
         if inside <= kk_lo:
             lo = min(near_lo, near_hi)
         if inside > kk_hi:
-            far = max(med - max(a, 0) * _B2_WIDTH, min(b + 1, _NB2) * _B2_WIDTH - med)
+            far = max(med - max(a, 0) * width, min(b + 1, nb) * width - med)
             hi = far
             break
-    pad = 1e-9 * _B2_WIDTH
+    pad = 1e-9 * width
     return lo - pad, hi + pad
 
 
@@ -1612,7 +1645,7 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
     H = 2 * _NBINS
     n1 = np.empty(H, dtype=np.int64)
     n3 = np.empty(H, dtype=np.int64)
-    n2 = np.empty(_NB2, dtype=np.int64)
+    n2 = np.empty(_t2_bins(N), dtype=np.int64)
     bins = np.empty((4, H))
     _robust_bins(t1, t2, t3, n1, bins[0], bins[1], n3, bins[2], bins[3], n2, hb)
 
