@@ -253,3 +253,21 @@ def test_order_statistics_equal_numpy(n):
         assert kernels._median(x, n, buf) == np.median(x)
         lo, hi = kernels._quantiles(x, n, 0.01, 0.99, buf)
         assert (lo, hi) == pytest.approx(tuple(np.quantile(x, [0.01, 0.99])), rel=1e-15)
+
+
+def test_the_cross_validation_cost_is_the_kernel_and_equals_the_reference(phantom):
+    """refit.cost_of (the cross-validation's and the model file's objective) evaluates the
+    robust kernel, equal to the numpy reference to 1e-9, whatever ``arc`` says."""
+    from cmcfit.fitting.costs import Weights
+    from cmcfit.fitting.refit import cost_of
+
+    hand, markers = phantom
+    m = relative_motion(_spiked(markers))
+    rng = np.random.default_rng(6)
+    for zh, zt in [(hand.model.fe_axis, hand.model.aa_axis)] + [
+            (rng.normal(size=3), rng.normal(size=3)) for _ in range(10)]:
+        ref = robust_terms(m, zh, zt)["total"]
+        for arc in (True, False):
+            got = cost_of("anatomy-robust", m, zh, zt, Weights(), arc)
+            assert got == pytest.approx(ref, rel=1e-9, abs=1e-12)
+            assert got == kernels.robust_cost_terms(m, zh, zt, Weights())["total"]

@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from cmcfit.fitting.costs import Admissible, Evaluation, Weights, evaluate, robust_terms
+from cmcfit.fitting.costs import Admissible, Evaluation, Weights, evaluate
 from cmcfit.fitting.hybrid import (
     HybridDiagnostics,
     TwoStage,
@@ -107,10 +107,9 @@ def cost_of(method: str, motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray,
             arc: bool = True) -> float:
     """A method's cost of the axes ``zh`` (hand TCS) and ``zt`` (thumb TCS) on ``motion``, by the
     kernel: the search's own numbers, and single-threaded, so the same bits in any process (a
-    threaded BLAS under the dense reference would not guarantee that). ``anatomy-robust`` has
-    no kernel: its numpy cost (always with shortest-arc ranges)."""
-    if method == "anatomy-robust":
-        return float(robust_terms(motion, zh, zt, w)["total"])
+    threaded BLAS under the dense reference would not guarantee that). ``anatomy-robust``: its
+    kernel (:func:`cmcfit.fitting.kernels.robust_cost_terms`; trimmed arcs whatever ``arc``
+    says), equal to the numpy reference to 1e-9."""
     return float(costs_of(motion, np.concatenate([zh, zt])[None], w, method, arc=arc)[0])
 
 
