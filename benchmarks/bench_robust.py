@@ -1,30 +1,62 @@
 """The robust anatomy cost (``--method anatomy-robust``) against the plain one on corrupted
-phantoms: how far each moves the axes from the truth, and what the robust cost costs on clean data.
+phantoms: how far each moves the axes from the truth, and what the robust cost costs.
 
 Each phantom hand (one repetition) is fitted clean and with three corruptions of its thumb markers
 (:func:`corrupt`): spikes, a burst of swapped labels, and a dropped-out marker whose gap a
-recorder filled by holding its last position. Both costs use the same global search (a coarser
-covering than the default so that the numpy robust cost runs in minutes). Prints a table of the
-FE and AA axis errors against the truth (degrees; mean and max over hands) per corruption and
-cost, and the time per evaluation of each cost.
+recorder filled by holding its last position. Both costs run cmcfit's default search
+(``search_axes``, the global search; ``--grid``/``--polish`` change it). Prints a table of the FE
+and AA axis errors against the truth (degrees; mean and max over hands) per corruption and cost,
+the search time per repetition of each cost, and the time per evaluation of the robust kernel
+(against the previous robust kernel, benchmarks/_robust_before.py, in the same process), of its
+numpy reference and of the anatomy kernel.
 
-    .venv/bin/python benchmarks/bench_robust.py [--hands 4] [--samples 1500]
+``--json PATH`` writes every fit (hand, corruption, cost, the objective value the search reached,
+the axis errors, seconds); ``--compare PATH`` reads such a file from an earlier run (the same
+hands) and prints, fit by fit, how the objective values and axis errors moved.
+``--heidelberg`` instead fits the public Heidelberg trials (tests/data/heidelberg/, both
+repetitions of each movement) with ``cmcfit fit ... --method COST`` for both costs and prints
+docs/robust.md's Markdown table (the wall time of each command, start-up included).
+``--speed`` instead times the search per repetition on a 4500-sample phantom repetition, seeds
+interleaved in one process: ``anatomy``; ``anatomy-robust`` as it searched before
+(benchmarks/_robust_before.py's kernel, and every covering cell polished on all samples), the same
+search with today's kernel, and today's search.
+
+    .venv/bin/python benchmarks/bench_robust.py [--hands 12] [--samples 1500] [--json F]
+        [--compare F]
+    .venv/bin/python benchmarks/bench_robust.py --heidelberg
+    .venv/bin/python benchmarks/bench_robust.py --speed [--seeds 5]
 """
 
 from __future__ import annotations
 
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import argparse
+import json
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
-from cmcfit.fitting.costs import Weights, evaluate, robust_terms
-from cmcfit.fitting.kernels import costs_of
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _robust_before as before
+
+from cmcfit.fitting import kernels
+from cmcfit.fitting import search as search_module
+from cmcfit.fitting.costs import Admissible, Weights, robust_terms
 from cmcfit.fitting.motion import relative_motion
 from cmcfit.fitting.search import SearchOptions, search_axes
 from cmcfit.simulate import PhantomOptions, random_hand, simulate_repetition
 
 CORRUPTIONS = ("clean", "spikes", "swap", "dropout")
+COSTS = ("anatomy", "anatomy-robust")
 
 
 def corrupt(markers: np.ndarray, kind: str, rng: np.random.Generator) -> np.ndarray:
@@ -60,65 +92,204 @@ def _line_deg(u: np.ndarray, v: np.ndarray) -> float:
     return float(np.degrees(np.arccos(min(1.0, c))))
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--hands", type=int, default=4)
-    ap.add_argument("--samples", type=int, default=1500)
-    ap.add_argument("--grid", type=int, default=40)
-    ap.add_argument("--polish", type=int, default=3)
-    args = ap.parse_args()
-    opts = SearchOptions(grid_per_axis=args.grid, polish=args.polish, coarse_samples=500)
-    rows: dict[tuple[str, str], list[tuple[float, float]]] = {}
-    times: dict[str, float] = {"anatomy": 0.0, "anatomy-robust": 0.0}
-    motion_for_timing = None
-    for h in range(args.hands):
+def fits(hands: int, samples: int, opts: SearchOptions) -> list[dict]:
+    """Every fit of the benchmark: each hand, corruption and cost."""
+    rows = []
+    for h in range(hands):
         rng = np.random.default_rng(1000 + h)
         hand = random_hand(rng)
-        trial, _ = simulate_repetition(hand, rng, PhantomOptions(n_samples=args.samples),
+        trial, _ = simulate_repetition(hand, rng, PhantomOptions(n_samples=samples),
                                        source=f"hand{h}")
         zh_true, zt_true = hand.model.fe_axis, hand.model.aa_axis
         for kind in CORRUPTIONS:
             markers = corrupt(trial.markers[:, :6], kind, np.random.default_rng(77 + h))
             motion = relative_motion(markers, source=f"hand{h}-{kind}")
-            motion_for_timing = motion_for_timing or motion
-            for method in ("anatomy", "anatomy-robust"):
+            for method in COSTS:
                 t0 = time.perf_counter()
                 s = search_axes(motion, method=method, options=opts, seed=h)  # type: ignore[arg-type]
-                times[method] += time.perf_counter() - t0
-                rows.setdefault((kind, method), []).append(
-                    (_line_deg(s.zh, zh_true), _line_deg(s.zt, zt_true)))
-    print(f"phantom hands: {args.hands}, samples per repetition: {args.samples}, "
-          f"search: global {args.grid}² covering, {args.polish} polished cells")
+                rows.append({"hand": h, "data": kind, "cost": method, "objective": float(s.cost),
+                             "fe_err": _line_deg(s.zh, zh_true), "aa_err": _line_deg(s.zt, zt_true),
+                             "seconds": time.perf_counter() - t0, "evaluations": int(s.n_evals)})
+    return rows
+
+
+def table(rows: list[dict], hands: int, samples: int, opts: SearchOptions) -> None:
+    print(f"phantom hands: {hands}, samples per repetition: {samples}, search: global "
+          f"{opts.grid_per_axis}² covering on {opts.coarse_samples} samples, {opts.polish} "
+          f"polished cells")
     print(f"{'data':<9} {'cost':<15} {'FE err mean':>11} {'FE max':>7} {'AA err mean':>11} "
           f"{'AA max':>7}")
     for kind in CORRUPTIONS:
-        for method in ("anatomy", "anatomy-robust"):
-            e = np.array(rows[(kind, method)])
+        for method in COSTS:
+            e = np.array([(r["fe_err"], r["aa_err"]) for r in rows
+                          if r["data"] == kind and r["cost"] == method])
             print(f"{kind:<9} {method:<15} {e[:, 0].mean():11.1f} {e[:, 0].max():7.1f} "
                   f"{e[:, 1].mean():11.1f} {e[:, 1].max():7.1f}")
-    n_fits = args.hands * len(CORRUPTIONS)
-    for method, t in times.items():
-        print(f"search time per repetition, {method}: {t / n_fits:.1f} s")
-    m = motion_for_timing
-    assert m is not None
-    zh = np.array([0.1, 0.2, 0.97])
-    zt = np.array([0.3, -0.1, 0.9])
+    for method in COSTS:
+        t = [r["seconds"] for r in rows if r["cost"] == method]
+        print(f"search time per repetition, {method}: mean {np.mean(t):.2f} s, median "
+              f"{np.median(t):.2f} s")
+
+
+def compare(rows: list[dict], path: Path) -> None:
+    """Fit by fit against an earlier run's ``--json`` file."""
+    old = {(r["hand"], r["data"], r["cost"]): r for r in json.loads(path.read_text())}
+    for method in COSTS:
+        pairs = [(r, old[(r["hand"], r["data"], r["cost"])]) for r in rows
+                 if r["cost"] == method and (r["hand"], r["data"], r["cost"]) in old]
+        if not pairs:
+            continue
+        d = np.array([(a["objective"] - b["objective"]) / abs(b["objective"]) for a, b in pairs])
+        fe = np.array([a["fe_err"] - b["fe_err"] for a, b in pairs])
+        aa = np.array([a["aa_err"] - b["aa_err"] for a, b in pairs])
+        t = np.array([a["seconds"] / b["seconds"] for a, b in pairs])
+        print(f"{method} against {path.name} ({len(pairs)} fits): objective lower in "
+              f"{int(np.sum(d < -1e-6))}, higher in {int(np.sum(d > 1e-6))}, the same in "
+              f"{int(np.sum(abs(d) <= 1e-6))} (relative change median {np.median(d):+.2g}, "
+              f"mean {d.mean():+.2g}, largest rise {d.max():+.3g}); FE error change mean "
+              f"{fe.mean():+.2f}°, AA {aa.mean():+.2f}°; time ratio median {np.median(t):.2f}")
+
+
+def per_evaluation(samples: int) -> None:
+    """µs per evaluation on one phantom repetition: the robust kernel now and before, its numpy
+    reference, the anatomy kernel (batches of random tilts, interleaved; min over rounds)."""
+    rng = np.random.default_rng(1000)
+    hand = random_hand(rng)
+    trial, _ = simulate_repetition(hand, rng, PhantomOptions(n_samples=samples))
+    m = relative_motion(trial.markers[:, :6])
     w = Weights()
-    reps = 50
+    tilts = np.random.default_rng(0).uniform(-1.5, 1.5, (300, 4))
+    now = kernels.RobustTiltKernel(m, np.eye(3), np.eye(3), w, Admissible())
+    old = before.RobustTiltKernel(m, np.eye(3), np.eye(3), w, Admissible())
+    plain = kernels.TiltObjective(m, np.eye(3), np.eye(3), w, "anatomy", Admissible())
+    for f in (now, old, plain):
+        f.batch(tilts[:2])
+    t: dict[str, list[float]] = {"now": [], "before": [], "anatomy": []}
+    for _ in range(7):
+        for name, f in (("before", old), ("now", now), ("anatomy", plain)):
+            t0 = time.perf_counter()
+            f.batch(tilts)
+            t[name].append((time.perf_counter() - t0) / tilts.shape[0] * 1e6)
+    same = np.max(np.abs(now.batch(tilts) - old.batch(tilts)) / np.abs(old.batch(tilts)))
+    zh, zt = np.array([0.1, 0.2, 0.97]), np.array([0.3, -0.1, 0.9])
     t0 = time.perf_counter()
-    for _ in range(reps):
-        costs_of(m, np.concatenate([zh, zt])[None], w)
-    t_k = (time.perf_counter() - t0) / reps
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        evaluate(m, zh, zt, w)
-    t_n = (time.perf_counter() - t0) / reps
-    t0 = time.perf_counter()
-    for _ in range(reps):
+    for _ in range(5):
         robust_terms(m, zh, zt, w)
-    t_r = (time.perf_counter() - t0) / reps
-    print(f"per evaluation on {m.n} samples: anatomy kernel {t_k * 1e3:.3f} ms, anatomy numpy "
-          f"{t_n * 1e3:.2f} ms, anatomy-robust numpy {t_r * 1e3:.2f} ms")
+    t_ref = (time.perf_counter() - t0) / 5 * 1e3
+    print(f"per evaluation on {m.n} samples (min of 7 interleaved batches of 300): robust kernel "
+          f"{min(t['now']):.0f} µs (before {min(t['before']):.0f} µs, {min(t['before']) / min(t['now']):.2f}x; "
+          f"objectives {same:.1g} apart), numpy reference {t_ref:.1f} ms, anatomy kernel "
+          f"{min(t['anatomy']):.0f} µs")
+
+
+def _previous_search(f, motion, make, rng, R_ref_h, R_ref_t, opts):
+    """The robust global search before it polished on the subsample first: the covering by the
+    robust cost on the subsample, every distinct cell polished on all samples (the published
+    methods' global search)."""
+    coarse = make(motion.subsample(opts.coarse_samples), None)
+    return search_module._global_search(f, coarse, rng, R_ref_h, R_ref_t, grid=opts.grid_per_axis,
+                                        polish=opts.polish, tol_x=opts.tol_x, tol_f=opts.tol_f,
+                                        max_evals=opts.max_evals)
+
+
+def speed(seeds: int) -> None:
+    """Search seconds per repetition (median over seeds, interleaved in one process)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from _phantoms import phantom_repetitions
+
+    m = phantom_repetitions(11, 4500)[0]
+    today_kernel, today_search = kernels.RobustTiltKernel, search_module._robust_global_search
+    ways = {"anatomy": ("anatomy", today_kernel, today_search),
+            "robust before": ("anatomy-robust", before.RobustTiltKernel, _previous_search),
+            "robust, previous search, today's kernel": ("anatomy-robust", today_kernel,
+                                                        _previous_search),
+            "robust today": ("anatomy-robust", today_kernel, today_search)}
+    t: dict[str, list[float]] = {k: [] for k in ways}
+    evals: dict[str, list[int]] = {k: [] for k in ways}
+    for method, kern, srch in ways.values():  # compile or load everything first
+        kernels.RobustTiltKernel, search_module._robust_global_search = kern, srch
+        search_axes(m.subsample(300), method=method, seed=0)  # type: ignore[arg-type]
+    try:
+        for seed in range(seeds):
+            for name, (method, kern, srch) in ways.items():
+                kernels.RobustTiltKernel, search_module._robust_global_search = kern, srch
+                t0 = time.perf_counter()
+                r = search_axes(m, method=method, seed=seed)  # type: ignore[arg-type]
+                t[name].append(time.perf_counter() - t0)
+                evals[name].append(r.n_evals)
+    finally:
+        kernels.RobustTiltKernel, search_module._robust_global_search = today_kernel, today_search
+    plain = float(np.median(t["anatomy"]))
+    print(f"search per repetition ({m.n} samples, median of {seeds} seeds, interleaved):")
+    for name in ways:
+        q = float(np.median(t[name]))
+        print(f"  {name:<40} {q:6.2f} s ({q / plain:.1f}x anatomy), evaluations on all samples "
+              f"median {int(np.median(evals[name]))}")
+
+
+HEIDELBERG = Path(__file__).resolve().parent.parent / "tests" / "data" / "heidelberg"
+
+
+def heidelberg() -> None:
+    """docs/robust.md's table of the Heidelberg trials, each movement's two repetitions fitted
+    by ``cmcfit fit`` with either cost."""
+    print("| trials | cost | verdict | FE/AA/PS RoM ° | skew ° | d mm | rms mm | robust objective "
+          "| FE, AA axis vs plain ° | fit time s |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    with tempfile.TemporaryDirectory() as tmp:
+        for movement in ("abduction", "flexion"):
+            plain = None
+            for method in COSTS:
+                out = Path(tmp) / f"{movement}-{method}.json"
+                cmd = [sys.executable, "-m", "cmcfit", "fit",
+                       *(str(HEIDELBERG / f"Thumb_{movement}_trial{i}.csv") for i in (0, 1)),
+                       "--map", "preset:qualisys-heidelberg", "--method", method, "-o", str(out)]
+                t0 = time.perf_counter()
+                subprocess.run(cmd, capture_output=True, text=True, check=True)
+                seconds = time.perf_counter() - t0
+                m = json.loads(out.read_text(encoding="utf-8"))
+                fe, aa = np.asarray(m["fe_axis"]), np.asarray(m["aa_axis"])
+                plain = plain or (fe, aa)
+                rom = m["rom_deg"]
+                objective = (f"{m['objective']['value']:.3f}" if method == "anatomy-robust"
+                             else "–")
+                print(f"| {movement} 0+1 | {method} | {m['quality']['verdict']} | "
+                      f"{rom['fe']:.0f} / {rom['aa']:.0f} / {rom['ps']:.0f} | "
+                      f"{m['skew_deg']:.0f} | {m['d_mm']:.1f} | {m['rms_mm']:.2f} | {objective} | "
+                      f"{_line_deg(fe, plain[0]):.0f}, {_line_deg(aa, plain[1]):.0f} | "
+                      f"{seconds:.2f} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--hands", type=int, default=12)
+    ap.add_argument("--samples", type=int, default=1500)
+    ap.add_argument("--grid", type=int, default=SearchOptions().grid_per_axis)
+    ap.add_argument("--polish", type=int, default=SearchOptions().polish)
+    ap.add_argument("--json", type=Path, help="write every fit to this file")
+    ap.add_argument("--compare", type=Path, help="an earlier run's --json file")
+    ap.add_argument("--timing-samples", type=int, default=4500)
+    ap.add_argument("--heidelberg", action="store_true",
+                    help="the Heidelberg trials' table instead of the phantoms")
+    ap.add_argument("--speed", action="store_true",
+                    help="search time per repetition, before and today, instead of the phantoms")
+    ap.add_argument("--seeds", type=int, default=5)
+    args = ap.parse_args()
+    if args.heidelberg:
+        heidelberg()
+        return
+    if args.speed:
+        per_evaluation(args.timing_samples)
+        speed(args.seeds)
+        return
+    opts = SearchOptions(grid_per_axis=args.grid, polish=args.polish)
+    rows = fits(args.hands, args.samples, opts)
+    table(rows, args.hands, args.samples, opts)
+    if args.compare is not None:
+        compare(rows, args.compare)
+    if args.json is not None:
+        args.json.write_text(json.dumps(rows, indent=1))
+    per_evaluation(args.timing_samples)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,9 @@ The ``global`` search (the default) covers every pair of lines — a Fibonacci l
 on each axis's hemisphere, all pairs — evaluates the covering in one batch on a subsample, and
 polishes the best few distinct cells on all samples. The anatomy cost is piecewise (ranges, 5°
 modes) with several deep basins; covering first is what makes the answer the same from seed to
-seed (benchmarks/bench_search.py measures it).
+seed (benchmarks/bench_search.py measures it). The robust cost, six plain evaluations' worth
+each, polishes the cells on the subsample first and only the best two on all samples
+(:func:`_robust_global_search`, docs/robust.md).
 
 Both searches minimise over the admissible set (:class:`~cmcfit.fitting.costs.Admissible`, on by
 default; docs/admissible.md): ranges are shortest arcs, and a candidate outside the set is ranked
@@ -230,6 +232,62 @@ def polish_tilt(f, x0, step, *, tol_x, tol_f, max_evals) -> Restart:
     return Restart(np.asarray(x0, dtype=float), x, fx, n_evals, ok)
 
 
+#: The robust cost's global search (docs/robust.md): the covering ranks the cells by the robust
+#: cost without its Huber steps (an ordinary location fit; a third of the evaluation), the
+#: distinct best cells are polished on the subsample by the robust cost to these tolerances
+#: (radians of tilt, cost), and only the ROBUST_FINALISTS best distinct optima of those are
+#: polished on all samples.
+ROBUST_SUBSAMPLE_TOL = (1e-4, 1e-6)
+ROBUST_FINALISTS = 2
+
+
+def _robust_global_search(f, motion, make, rng, R_ref_h, R_ref_t,
+                          opts: SearchOptions) -> tuple[list[Restart], np.ndarray]:
+    """The global search of the robust cost: ``f`` is its objective on all samples, ``make(m,
+    options)`` builds it on a motion ``m`` with :class:`RobustOptions` ``options``.
+
+    One restart per polished cell: the finalists' polish on all samples (from their subsample
+    optimum, with the cell-sized simplex of the first polish); the others' subsample optimum
+    with its cost on all samples. When no finalist is admissible on all samples, every cell is
+    polished there.
+    """
+    grid = opts.grid_per_axis
+    sub = motion.subsample(opts.coarse_samples)
+    cover = make(sub, RobustOptions(iterations=0))
+    g = make(sub, None)
+    th = hemisphere_tilts(grid, rng)
+    tt = hemisphere_tilts(grid, rng)
+    pairs = np.hstack([np.repeat(th, grid, axis=0), np.tile(tt, (grid, 1))])
+    costs = cover.batch(pairs)
+    spacing = float(np.sqrt(2 * np.pi / grid))
+    cells = _distinct(pairs, costs, R_ref_h, R_ref_t, opts.polish, 1.5 * spacing)
+    tol_x = max(ROBUST_SUBSAMPLE_TOL[0], float(opts.tol_x or 0.0))
+    tol_f = max(ROBUST_SUBSAMPLE_TOL[1], float(opts.tol_f or 0.0))
+    first = [polish_tilt(g, pairs[i], spacing / 2, tol_x=tol_x, tol_f=tol_f,
+                         max_evals=opts.max_evals) for i in cells]
+    order = np.argsort([r.cost for r in first], kind="stable")
+    tilts = np.array([r.tilt for r in first])
+    runs: list[Restart | None] = [None] * len(first)
+
+    def on_all(j: int) -> Restart:
+        r = first[j]
+        p = polish_tilt(f, r.tilt, spacing / 2, tol_x=opts.tol_x, tol_f=opts.tol_f,
+                        max_evals=opts.max_evals)
+        return Restart(r.start, p.tilt, p.cost, r.n_evals + p.n_evals, p.converged)
+
+    finalists = _apart(tilts, order, R_ref_h, R_ref_t, BASIN_ANGLE, ROBUST_FINALISTS)
+    for j in finalists:
+        runs[j] = on_all(j)
+    if all(r is None or r.cost >= INFEASIBLE for r in runs):
+        for j in range(len(first)):
+            if runs[j] is None:
+                runs[j] = on_all(j)
+    out = [r if r is not None else
+           Restart(first[j].start, first[j].tilt, float(f(first[j].tilt)), first[j].n_evals,
+                   first[j].converged) for j, r in enumerate(runs)]
+    return out, pairs
+
+
 def _basins(runs: list[Restart], best: float, R_ref_h, R_ref_t, rel: float = 0.01) -> int:
     """Distinct optima (more than BASIN_ANGLE apart) with a cost within ``rel`` of the best."""
     good = [r for r in runs if r.cost <= best + rel * abs(best)]
@@ -405,7 +463,9 @@ def search_axes(
     method : {"anatomy", "recon3", "recon2", "anatomy-robust"}
         Cost name, a key of :data:`cmcfit.fitting.costs.COSTS`. ``anatomy-robust`` runs its
         compiled kernel (:class:`RobustTiltObjective`, docs/robust.md) and has no literal
-        minimum.
+        minimum; its ``global`` search covers with the robust cost without its Huber steps,
+        polishes the ``options.polish`` cells on the subsample and the best
+        :data:`ROBUST_FINALISTS` of them on all samples (:data:`ROBUST_SUBSAMPLE_TOL`).
     weights : Weights, optional
         Anatomy cost weights.
     reference : AxisReference
@@ -449,9 +509,9 @@ def search_axes(
     R_ref_t = rotation_with_z(reference.aa_thumb)
     robust = method == "anatomy-robust"
 
-    def objective(m: RelativeMotion) -> Any:
+    def objective(m: RelativeMotion, robust_options: RobustOptions | None = None) -> Any:
         if robust:
-            return RobustTiltObjective(m, R_ref_h, R_ref_t, w, adm)
+            return RobustTiltObjective(m, R_ref_h, R_ref_t, w, adm, robust_options)
         return TiltObjective(m, R_ref_h, R_ref_t, w, method, adm)
 
     f = objective(motion)
@@ -462,6 +522,9 @@ def search_axes(
     if opts.kind == "paper":
         runs = _paper_search(f, rng, restarts=opts.restarts, tol_x=opts.tol_x, tol_f=opts.tol_f,
                              max_evals=opts.max_evals)
+    elif robust:
+        runs, pairs = _robust_global_search(f, motion, objective, rng, R_ref_h, R_ref_t, opts)
+        n_coarse = int(pairs.shape[0])
     else:
         coarse = objective(motion.subsample(opts.coarse_samples))
         runs, pairs = _global_search(f, coarse, rng, R_ref_h, R_ref_t, grid=opts.grid_per_axis,
