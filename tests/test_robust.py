@@ -271,3 +271,59 @@ def test_the_cross_validation_cost_is_the_kernel_and_equals_the_reference(phanto
             got = cost_of("anatomy-robust", m, zh, zt, Weights(), arc)
             assert got == pytest.approx(ref, rel=1e-9, abs=1e-12)
             assert got == kernels.robust_cost_terms(m, zh, zt, Weights())["total"]
+
+
+# ------------------------------------------------------------------ the robust global search
+
+
+def _polishes_on_all_samples(monkeypatch, m, options):
+    """Run the robust global search on ``m``; the sample counts of the objectives it polished."""
+    from cmcfit.fitting import search
+
+    sizes = []
+    polish = search.polish_tilt
+
+    def spy(f, *args, **kwargs):
+        sizes.append(f.motion.n)
+        return polish(f, *args, **kwargs)
+
+    monkeypatch.setattr(search, "polish_tilt", spy)
+    s = search.search_axes(m, method="anatomy-robust", options=options, seed=0)
+    return s, sizes
+
+
+def test_the_global_search_polishes_the_cells_on_the_subsample_and_two_on_all(phantom,
+                                                                              monkeypatch):
+    from cmcfit.fitting.search import ROBUST_FINALISTS, SearchOptions, tilt_to_axis
+    from cmcfit.presets import DEFAULT
+    from cmcfit.stats import line_angle_deg
+
+    hand, markers = phantom
+    m = relative_motion(markers)
+    opts = SearchOptions()
+    s, sizes = _polishes_on_all_samples(monkeypatch, m, opts)
+    n_sub = m.subsample(opts.coarse_samples).n
+    assert sizes.count(n_sub) == opts.polish and sizes.count(m.n) == ROBUST_FINALISTS
+    # every restart carries its cost on all samples, and the answer is the lowest
+    R_h, R_t = rotation_with_z(DEFAULT.fe_hand), rotation_with_z(DEFAULT.aa_thumb)
+    f = RobustTiltObjective(m, R_h, R_t, None, opts.admissible)
+    assert len(s.restarts) == opts.polish
+    for r in s.restarts:
+        assert r.cost == pytest.approx(f(r.tilt), rel=1e-12)
+    assert s.cost == min(r.cost for r in s.restarts)
+    assert s.n_evals < sum(r.n_evals for r in s.restarts)  # n_evals: on all samples only
+    zh = tilt_to_axis(min(s.restarts, key=lambda r: r.cost).tilt[:2], R_h)
+    assert line_angle_deg(zh, s.zh) < 1e-9
+    assert line_angle_deg(s.zh, hand.model.fe_axis) < 10.0
+
+
+def test_the_global_search_polishes_every_cell_on_all_samples_when_no_finalist_is_admissible(
+        phantom, monkeypatch):
+    from cmcfit.fitting.search import SearchOptions
+
+    _, markers = phantom
+    m = relative_motion(markers)
+    opts = SearchOptions(polish=3, admissible=Admissible(max_range_deg=2.0))
+    s, sizes = _polishes_on_all_samples(monkeypatch, m, opts)
+    assert sizes.count(m.n) == 3
+    assert s.cost < INFEASIBLE  # the least inadmissible answer, its cost without the set

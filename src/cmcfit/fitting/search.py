@@ -13,8 +13,8 @@ The ``global`` search (the default) covers every pair of lines — a Fibonacci l
 on each axis's hemisphere, all pairs — evaluates the covering in one batch on a subsample, and
 polishes the best few distinct cells on all samples. The anatomy cost is piecewise (ranges, 5°
 modes) with several deep basins; covering first is what makes the answer the same from seed to
-seed (benchmarks/bench_search.py measures it). The robust cost, six plain evaluations' worth
-each, polishes the cells on the subsample first and only the best two on all samples
+seed (benchmarks/bench_search.py measures it). The robust cost, about three plain evaluations'
+worth each, polishes the cells on the subsample first and only the best two on all samples
 (:func:`_robust_global_search`, docs/robust.md).
 
 Both searches minimise over the admissible set (:class:`~cmcfit.fitting.costs.Admissible`, on by
