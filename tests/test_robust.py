@@ -253,3 +253,111 @@ def test_order_statistics_equal_numpy(n):
         assert kernels._median(x, n, buf) == np.median(x)
         lo, hi = kernels._quantiles(x, n, 0.01, 0.99, buf)
         assert (lo, hi) == pytest.approx(tuple(np.quantile(x, [0.01, 0.99])), rel=1e-15)
+
+
+def test_the_cross_validation_cost_is_the_kernel_and_equals_the_reference(phantom):
+    """refit.cost_of (the cross-validation's and the model file's objective) evaluates the
+    robust kernel, equal to the numpy reference to 1e-9, whatever ``arc`` says."""
+    from cmcfit.fitting.costs import Weights
+    from cmcfit.fitting.refit import cost_of
+
+    hand, markers = phantom
+    m = relative_motion(_spiked(markers))
+    rng = np.random.default_rng(6)
+    for zh, zt in [(hand.model.fe_axis, hand.model.aa_axis)] + [
+            (rng.normal(size=3), rng.normal(size=3)) for _ in range(10)]:
+        ref = robust_terms(m, zh, zt)["total"]
+        for arc in (True, False):
+            got = cost_of("anatomy-robust", m, zh, zt, Weights(), arc)
+            assert got == pytest.approx(ref, rel=1e-9, abs=1e-12)
+            assert got == kernels.robust_cost_terms(m, zh, zt, Weights())["total"]
+
+
+# ------------------------------------------------------------------ the robust global search
+
+
+def _polishes_on_all_samples(monkeypatch, m, options):
+    """Run the robust global search on ``m``; the sample counts of the objectives it polished."""
+    from cmcfit.fitting import search
+
+    sizes = []
+    polish = search.polish_tilt
+
+    def spy(f, *args, **kwargs):
+        sizes.append(f.motion.n)
+        return polish(f, *args, **kwargs)
+
+    monkeypatch.setattr(search, "polish_tilt", spy)
+    s = search.search_axes(m, method="anatomy-robust", options=options, seed=0)
+    return s, sizes
+
+
+def test_the_global_search_polishes_the_cells_on_the_subsample_and_two_on_all(phantom,
+                                                                              monkeypatch):
+    from cmcfit.fitting.search import ROBUST_FINALISTS, SearchOptions, tilt_to_axis
+    from cmcfit.presets import DEFAULT
+    from cmcfit.stats import line_angle_deg
+
+    hand, markers = phantom
+    m = relative_motion(markers)
+    opts = SearchOptions()
+    s, sizes = _polishes_on_all_samples(monkeypatch, m, opts)
+    n_sub = m.subsample(opts.coarse_samples).n
+    assert sizes.count(n_sub) == opts.polish and sizes.count(m.n) == ROBUST_FINALISTS
+    # every restart carries its cost on all samples, and the answer is the lowest
+    R_h, R_t = rotation_with_z(DEFAULT.fe_hand), rotation_with_z(DEFAULT.aa_thumb)
+    f = RobustTiltObjective(m, R_h, R_t, None, opts.admissible)
+    assert len(s.restarts) == opts.polish
+    for r in s.restarts:
+        assert r.cost == pytest.approx(f(r.tilt), rel=1e-12)
+    assert s.cost == min(r.cost for r in s.restarts)
+    assert s.n_evals < sum(r.n_evals for r in s.restarts)  # n_evals: on all samples only
+    zh = tilt_to_axis(min(s.restarts, key=lambda r: r.cost).tilt[:2], R_h)
+    assert line_angle_deg(zh, s.zh) < 1e-9
+    assert line_angle_deg(s.zh, hand.model.fe_axis) < 10.0
+
+
+def test_the_global_search_polishes_every_cell_on_all_samples_when_no_finalist_is_admissible(
+        phantom, monkeypatch):
+    from cmcfit.fitting.search import SearchOptions
+
+    _, markers = phantom
+    m = relative_motion(markers)
+    opts = SearchOptions(polish=3, admissible=Admissible(max_range_deg=2.0))
+    s, sizes = _polishes_on_all_samples(monkeypatch, m, opts)
+    assert sizes.count(m.n) == 3
+    assert s.cost < INFEASIBLE  # the least inadmissible answer, its cost without the set
+
+
+_ROBUST_BITS = """
+import hashlib
+import numpy as np
+from cmcfit import simulate
+from cmcfit.fitting.costs import Admissible, Weights
+from cmcfit.fitting.kernels import RobustTiltKernel, costs_of
+from cmcfit.fitting.motion import relative_motion
+rng = np.random.default_rng(3)
+trial, _ = simulate.simulate_repetition(simulate.random_hand(rng), rng,
+                                        simulate.PhantomOptions(n_samples=1500))
+motion = relative_motion(trial.markers[:, :6])
+tilts = rng.uniform(-1.5, 1.5, (300, 4))
+for m in (motion, motion.subsample(750)):
+    c = RobustTiltKernel(m, np.eye(3), np.eye(3), Weights(), Admissible()).batch(tilts)
+    print(hashlib.sha256(c.tobytes()).hexdigest())
+axes = rng.normal(size=(20, 6))
+print(hashlib.sha256(costs_of(motion, axes, Weights(), "anatomy-robust").tobytes()).hexdigest())
+"""
+
+
+@pytest.mark.slow
+def test_the_robust_kernel_compiled_fresh_and_loaded_from_the_cache_agree_bit_for_bit(tmp_path):
+    """The search path must not depend on whether a process compiled the robust kernel or
+    loaded it from the disk cache (the same seed gives the same fit in every worker)."""
+    import os
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
+    runs = [subprocess.run([sys.executable, "-c", _ROBUST_BITS], env=env, capture_output=True,
+                           text=True, check=True, timeout=600).stdout for _ in range(2)]
+    assert any((tmp_path / "numba-cache").rglob("*.nbi"))  # the second run loaded the cache
+    assert runs[0].count("\n") == 3
+    assert runs[0] == runs[1]
