@@ -1,6 +1,6 @@
 """Ranges as shortest arcs and the admissible set (docs/admissible.md): the numpy reference, the
-kernels against it (1e-9), the search objective, the literal published problem bit for bit, and
-the searches over the set on phantom data."""
+kernels against it (1e-9), the search objective, the literal published problem (its searches'
+results to 1e-12), and the searches over the set on phantom data."""
 
 from __future__ import annotations
 
@@ -139,9 +139,9 @@ def test_kernel_arcs_when_samples_fill_the_circle():
     assert exact - 1e-12 <= k["fe_arc"] <= 2 * np.pi + 1e-12
 
 
-def test_literal_kernel_is_the_published_cost_bit_for_bit():
-    """With arc=False the kernel computes exactly the mode-centred ranges of before (its result
-    equals the numpy literal cost to 1e-9 and, on the golden file's searches, bit for bit)."""
+def test_literal_kernel_is_the_published_cost():
+    """With arc=False the kernel computes the mode-centred ranges of before (its result equals
+    the numpy literal cost to 1e-9 and, on the golden file's searches, to 1e-12)."""
     motion, rng = _random_motion(3, 800, 1.2)
     w = Weights()
     axes = rng.normal(size=(50, 6))
@@ -212,9 +212,29 @@ def test_admissible_settings_are_checked():
     assert f.to_dict()["fe_arc_deg"] == pytest.approx(np.degrees(1.0))
 
 
-def test_admissible_off_reproduces_the_published_search_bit_for_bit():
+def _same_rows(got, ref, path=""):
+    """Equal, the floats (stored as ``float.hex``) within 1e-12 relative."""
+    if isinstance(ref, dict):
+        assert list(got) == list(ref), path
+        for k in ref:
+            _same_rows(got[k], ref[k], f"{path}/{k}")
+    elif isinstance(ref, list):
+        assert len(got) == len(ref), path
+        for i, (a, b) in enumerate(zip(got, ref)):
+            _same_rows(a, b, f"{path}[{i}]")
+    elif isinstance(ref, str) and ref.lstrip("-").startswith("0x"):
+        a, b = float.fromhex(got), float.fromhex(ref)
+        assert math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0), (path, a, b)
+    else:
+        assert got == ref, path
+
+
+def test_admissible_off_reproduces_the_published_search():
     """tests/data/published/published_search.json holds both searches' results computed by the
-    code before the admissible set (commit bbff66f); admissible off must give the same bits."""
+    code before the admissible set (commit bbff66f); admissible off must give the same results:
+    the same axes, evaluation counts and basins, floats within 1e-12 relative (they were equal bit
+    for bit until the kernel's arctangent took two divisions instead of three, which moves some
+    angles by an ulp)."""
     sys.path.insert(0, str(DATA / "published"))
     try:
         import make_published
@@ -222,7 +242,7 @@ def test_admissible_off_reproduces_the_published_search_bit_for_bit():
         sys.path.pop(0)
     ref = json.loads((DATA / "published" / "published_search.json").read_text())
     got = make_published.main({"admissible": Admissible(enabled=False)}, {"arc": False})
-    assert got["rows"] == ref["rows"]
+    _same_rows(got["rows"], ref["rows"])
 
 
 # ------------------------------------------------------------------ searches on phantoms

@@ -1,9 +1,17 @@
-"""The numbers of the code before the typed-results restructuring, bit for bit
-(tests/data/golden/README.md), and model files read back into the objects that wrote them."""
+"""The numbers of the code before the typed-results restructuring (tests/data/golden/README.md):
+every float within 1e-12 relative, everything else equal; and model files read back into the
+objects that wrote them.
+
+Floats are compared to 1e-12, not bit for bit: the compiled kernel's arctangent takes two
+divisions where it took three (fitting/kernels.py), which moves some angles by an ulp and so the
+last bits of the costs built on them (the fits themselves, the axes, the searches' paths and
+evaluation counts, are the same).
+"""
 
 from __future__ import annotations
 
 import json
+import math
 from functools import cache
 from pathlib import Path
 
@@ -18,9 +26,9 @@ GOLDEN = Path(__file__).parent / "data" / "golden"
 FILES = sorted(GOLDEN.glob("*.json"))
 #: Keys that are not results: wall times, the process, where the trials were.
 NOT_RESULTS = {"elapsed_s", "search_time_s", "source"}
-#: The 2-DOF RMS is a sum that the compiled kernel reassociates (fastmath): a kernel loaded
-#: from numba's cache and one compiled in the process may differ in the last bits.
-LAST_BITS = {"rms_2dof_mm"}
+#: Relative tolerance of a float against the golden file (the kernel's last bits; the 2-DOF RMS
+#: is also a sum the kernel reassociates, fastmath).
+REL = 1e-12
 #: Keys added to the model file since (additive: the exports' marker positions and angle ranges,
 #: the admissible set the search ran with, each repetition's feasibility facts and optima, the
 #: verdict on the fit, each repetition's segment checks in its conditioning report).
@@ -38,10 +46,27 @@ def _without_added(obj):
 
 def _strip(obj):
     if isinstance(obj, dict):
-        return {k: _strip(v) for k, v in obj.items() if k not in NOT_RESULTS | LAST_BITS}
+        return {k: _strip(v) for k, v in obj.items() if k not in NOT_RESULTS}
     if isinstance(obj, list):
         return [_strip(v) for v in obj]
     return obj
+
+
+def _assert_same(new, old, path="") -> None:
+    """``new`` equals ``old`` key for key and item for item, floats within :data:`REL`."""
+    if isinstance(old, float) or isinstance(new, float):
+        assert isinstance(new, (int, float)) and isinstance(old, (int, float)), path
+        assert math.isclose(new, old, rel_tol=REL, abs_tol=0.0), (path, new, old)
+    elif isinstance(old, dict):
+        assert isinstance(new, dict) and list(new) == list(old), path
+        for k in old:
+            _assert_same(new[k], old[k], f"{path}/{k}")
+    elif isinstance(old, list):
+        assert isinstance(new, list) and len(new) == len(old), path
+        for i, (a, b) in enumerate(zip(new, old)):
+            _assert_same(a, b, f"{path}[{i}]")
+    else:
+        assert new == old, (path, new, old)
 
 
 @cache
@@ -62,7 +87,7 @@ def _case(path: Path) -> tuple[str, str, str]:
 
 
 @pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
-def test_fit_equals_the_pre_change_code_bit_for_bit(path, phantom):
+def test_fit_equals_the_pre_change_code(path, phantom):
     data, hands = phantom
     side, method, search = _case(path)
     hand = hands[side]
@@ -75,9 +100,8 @@ def test_fit_equals_the_pre_change_code_bit_for_bit(path, phantom):
     golden = json.loads(path.read_text())
     new = _without_added(json.loads(json.dumps(result.to_dict())))
     assert [k for k in new if k not in ADDED] == list(golden)  # same keys, same order
-    assert _strip({k: v for k, v in new.items() if k not in ADDED}) == _strip(golden)
+    _assert_same(_strip({k: v for k, v in new.items() if k not in ADDED}), _strip(golden))
     assert result.optimizer.options.admissible.enabled is False
-    assert new["rms_2dof_mm"] == pytest.approx(golden["rms_2dof_mm"], rel=1e-12)
 
 
 @pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])

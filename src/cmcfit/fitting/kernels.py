@@ -82,14 +82,21 @@ METHOD_CODES: dict[str, int] = {name: code for code, name in enumerate(COMPILED_
 
 @nb.njit(inline="always", **_JIT)
 def atan2_fast(y: float, x: float) -> float:
-    """atan2(y, x) in (−π, π], accurate to a few ulp, without branches (vectorisable)."""
+    """atan2(y, x) in (−π, π], within 2 ulp of numpy's, without branches (vectorisable).
+
+    Two divisions (the loops that call it are bound by the divider): the reduced argument
+    ``t = min/max`` of |x|, |y|, or ``(t − 1)/(t + 1)`` when t > 0.66, is one division either
+    way, ``(min − max)/(min + max)`` for the second (its numerator exact, by Sterbenz's lemma),
+    then the rational approximation's ``p/q``.
+    """
     ax = abs(x)
     ay = abs(y)
     mx = max(ax, ay)
     mn = min(ax, ay)
-    t = mn / mx if mx > 0 else 0.0
-    big = t > 0.66
-    u = (t - 1.0) / (t + 1.0) if big else t
+    big = mn > 0.66 * mx
+    num = mn - mx if big else mn
+    den = mn + mx if big else mx
+    u = num / den if mx > 0 else 0.0
     z = u * u
     p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
     q = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
@@ -174,60 +181,122 @@ def _angles(Rs, C, t1, t2, t3, s1, c1):
 
 
 @nb.njit(**_JIT)
-def _histogram(t: np.ndarray, counts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
-    """5° bins of angles in (−π, π] (``counts``, 72) and the smallest and largest angle of each
-    2.5° half-bin (``lo``, ``hi``, 144; ±inf when empty).
+def _location_sums(Rs, Ps, s1, c1, Rh):
+    """The u1-weighted sums of the location least squares: ``B`` = Σ b(k) (3,), ``G`` =
+    Σ b(k)^T Rm(k) (3,) and ``h`` = Σ b(k) · Σ_i p̃i(k), with b(k) = Rh u1(k) = −sin θ1 xh +
+    cos θ1 yh (the same before and after the canonical shift).
 
-    The half-bins are what make both ranges exact without another pass over the samples: the cut
-    of the mode-centred range (mode ± π, the mode a bin centre) is a half-bin boundary, and a gap
-    between the samples wider than 2.5° always runs from one half-bin to another.
+    Summed as Σ sin θ1, Σ cos θ1 and their products with ``Ps`` (one pass) and with each row
+    of ``Rs`` (two rows per pass: numba's vectoriser then sums every row exactly as in a pass
+    of its own, so the sums, and the searches that compare costs built on them, keep their
+    last bits).
     """
-    counts[:] = 0
-    lo[:] = np.inf
-    hi[:] = -np.inf
-    for k in range(t.shape[0]):
-        a = t[k]
-        j = math.floor((a + _PI) / _HALF)
-        j = min(max(j, 0), 2 * _NBINS - 1)
-        counts[j >> 1] += 1
-        lo[j] = min(lo[j], a)
-        hi[j] = max(hi[j], a)
+    N = Rs.shape[1]
+    ss = 0.0
+    sc = 0.0
+    hs0 = 0.0
+    hs1 = 0.0
+    hs2 = 0.0
+    hc0 = 0.0
+    hc1 = 0.0
+    hc2 = 0.0
+    for k in range(N):
+        s = s1[k]
+        c = c1[k]
+        ss += s
+        sc += c
+        hs0 += s * Ps[0, k]
+        hs1 += s * Ps[1, k]
+        hs2 += s * Ps[2, k]
+        hc0 += c * Ps[0, k]
+        hc1 += c * Ps[1, k]
+        hc2 += c * Ps[2, k]
+    Ms = np.empty(9)
+    Mc = np.empty(9)
+    for j in range(0, 8, 2):
+        as0 = 0.0
+        ac0 = 0.0
+        as1 = 0.0
+        ac1 = 0.0
+        ra = Rs[j]
+        rb = Rs[j + 1]
+        for k in range(N):
+            as0 += s1[k] * ra[k]
+            ac0 += c1[k] * ra[k]
+            as1 += s1[k] * rb[k]
+            ac1 += c1[k] * rb[k]
+        Ms[j] = as0
+        Mc[j] = ac0
+        Ms[j + 1] = as1
+        Mc[j + 1] = ac1
+    as0 = 0.0
+    ac0 = 0.0
+    ra = Rs[8]
+    for k in range(N):
+        as0 += s1[k] * ra[k]
+        ac0 += c1[k] * ra[k]
+    Ms[8] = as0
+    Mc[8] = ac0
+    B = np.empty(3)
+    G = np.empty(3)
+    for i in range(3):
+        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
+    for j in range(3):
+        g = 0.0
+        for i in range(3):
+            g += -Rh[i, 0] * Ms[3 * i + j] + Rh[i, 1] * Mc[3 * i + j]
+        G[j] = g
+    h = (-(Rh[0, 0] * hs0 + Rh[1, 0] * hs1 + Rh[2, 0] * hs2)
+         + (Rh[0, 1] * hc0 + Rh[1, 1] * hc1 + Rh[2, 1] * hc2))
+    return B, G, h
 
 
 @nb.njit(**_JIT)
-def _histograms(t1, t3, counts1, lo1, hi1, counts3, lo3, hi3):
-    """:func:`_histogram` of θ1 and of θ3 in one pass (the same counts and extremes).
+def _bins(t1, t3, t2, counts1, lo1, hi1, counts3, lo3, hi3):
+    """5° bins of θ1 and of θ3, angles in (−π, π] (``counts1``, ``counts3``, 72), the smallest
+    and largest angle of each 2.5° half-bin (``lo1``, ``hi1``, ``lo3``, ``hi3``, 144; ±inf when
+    empty), and the smallest and largest θ2, returned; one pass.
 
-    The two sequences interleave, the counts are kept per half-bin and folded into the 5° bins
-    at the end, and an extreme is stored only when it changes: fewer loads and stores wait on
-    each other than in two passes of :func:`_histogram`. ``(a + π) / 2.5°`` is never negative
-    for an angle in (−π, π], so truncation is the floor.
+    The half-bins are what make both ranges exact without another pass over the samples: the cut
+    of the mode-centred range (mode ± π, the mode a bin centre) is a half-bin boundary, and a gap
+    between the samples wider than 2.5° always runs from one half-bin to another. The counts are
+    kept per half-bin and folded into the 5° bins at the end; ``(a + π) / 2.5°`` is never
+    negative for an angle in (−π, π], so truncation is the floor. Counts and extremes are exact,
+    so the order of the samples does not matter: this loop, scalar, waits on its loads and
+    stores, and the θ2 extremes (min/max, which numba does not vectorise) cost nothing more in it.
     """
     H = 2 * _NBINS
-    n1 = np.zeros(H, dtype=np.int64)
-    n3 = np.zeros(H, dtype=np.int64)
+    n = np.zeros(2 * H, dtype=np.int64)
     lo1[:] = np.inf
     hi1[:] = -np.inf
     lo3[:] = np.inf
     hi3[:] = -np.inf
+    lo2 = np.inf
+    hi2 = -np.inf
     for k in range(t1.shape[0]):
         a = t1[k]
         b = t3[k]
+        c = t2[k]
         j = min(max(int((a + _PI) / _HALF), 0), H - 1)
         i = min(max(int((b + _PI) / _HALF), 0), H - 1)
-        n1[j] += 1
-        n3[i] += 1
-        if a < lo1[j]:  # noqa: PLR1730 (a store only when it changes)
-            lo1[j] = a
-        if a > hi1[j]:  # noqa: PLR1730
-            hi1[j] = a
-        if b < lo3[i]:  # noqa: PLR1730
-            lo3[i] = b
-        if b > hi3[i]:  # noqa: PLR1730
-            hi3[i] = b
+        n[j] += 1
+        n[H + i] += 1
+        lo1[j] = min(lo1[j], a)
+        hi1[j] = max(hi1[j], a)
+        lo3[i] = min(lo3[i], b)
+        hi3[i] = max(hi3[i], b)
+        lo2 = min(lo2, c)
+        hi2 = max(hi2, c)
     for j in range(_NBINS):
-        counts1[j] = n1[2 * j] + n1[2 * j + 1]
-        counts3[j] = n3[2 * j] + n3[2 * j + 1]
+        counts1[j] = n[2 * j] + n[2 * j + 1]
+        counts3[j] = n[H + 2 * j] + n[H + 2 * j + 1]
+    return lo2, hi2
+
+
+@nb.njit(**_JIT)
+def _histograms(t1, t3, counts1, lo1, hi1, counts3, lo3, hi3):
+    """:func:`_bins` of θ1 and of θ3 without θ2."""
+    _bins(t1, t3, t1, counts1, lo1, hi1, counts3, lo3, hi3)
 
 
 @nb.njit(**_JIT)
@@ -243,7 +312,7 @@ def _mode_of(counts: np.ndarray) -> float:
 @nb.njit(**_JIT)
 def _arc_from_bins(lo: np.ndarray, hi: np.ndarray) -> float:
     """Shortest arc holding all binned angles: 2π minus the largest gap between occupied
-    half-bins (see :func:`_histogram`), radians.
+    half-bins (see :func:`_bins`), radians.
 
     Exact whenever the largest gap between the samples exceeds one half-bin (2.5°), since such a
     gap cannot lie inside a half-bin; otherwise (arc ≥ 357.5°) an upper bound at most 2.5° too
@@ -516,16 +585,11 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
     c1 = work[4]
     _angles(Rs, C, t1, t2, t3, s1, c1)
 
-    # PS term: variance of θ2 (two passes), and its extremes for the admissible set
+    # PS term: variance of θ2 (two passes; its extremes come with the bins)
     m2 = 0.0
     for k in range(N):
         m2 += t2[k]
     m2 /= N
-    t2lo = np.inf
-    t2hi = -np.inf
-    for k in range(N):
-        t2lo = min(t2lo, t2[k])
-        t2hi = max(t2hi, t2[k])
     v2 = 0.0
     for k in range(N):
         e = t2[k] - m2
@@ -533,65 +597,25 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
     v2 /= N
     ps = v2 / (2.0 * sigma2 * sigma2)
 
-    # RoM term: ranges after the canonical shift (literal), and the shortest arcs from the bins
-    lo = np.empty(2 * _NBINS)
-    hi = np.empty(2 * _NBINS)
-    _histogram(t1, counts, lo, hi)
+    # RoM term: ranges after the canonical shift (literal), and the shortest arcs from the bins;
+    # the θ2 extremes for the admissible set
+    bins = np.empty((4, 2 * _NBINS))
+    counts3 = np.empty(_NBINS, dtype=np.int64)
+    t2lo, t2hi = _bins(t1, t3, t2, counts, bins[0], bins[1], counts3, bins[2], bins[3])
     m1 = _mode_of(counts)
-    a1 = _arc_from_bins(lo, hi)
-    r1 = _mode_range_from_bins(lo, hi, m1)
-    _histogram(t3, counts, lo, hi)
-    m3 = _mode_of(counts)
-    a3 = _arc_from_bins(lo, hi)
-    r3 = _mode_range_from_bins(lo, hi, m3)
+    a1 = _arc_from_bins(bins[0], bins[1])
+    r1 = _mode_range_from_bins(bins[0], bins[1], m1)
+    m3 = _mode_of(counts3)
+    a3 = _arc_from_bins(bins[2], bins[3])
+    r3 = _mode_range_from_bins(bins[2], bins[3], m3)
     rom_lit = r3 / r1 if r1 > 0 else np.inf
     if arc:
         rom = a3 / a1 if a1 > 0 else np.inf
     else:
         rom = rom_lit
 
-    # location least squares: u1-weighted sums (b = Rh u1 is the same before and after the shift)
-    Ms = np.zeros(9)
-    Mc = np.zeros(9)
-    ss = 0.0
-    sc = 0.0
-    hs0 = 0.0
-    hs1 = 0.0
-    hs2 = 0.0
-    hc0 = 0.0
-    hc1 = 0.0
-    hc2 = 0.0
-    for k in range(N):
-        s = s1[k]
-        c = c1[k]
-        ss += s
-        sc += c
-        hs0 += s * Ps[0, k]
-        hs1 += s * Ps[1, k]
-        hs2 += s * Ps[2, k]
-        hc0 += c * Ps[0, k]
-        hc1 += c * Ps[1, k]
-        hc2 += c * Ps[2, k]
-    for j in range(9):
-        accs = 0.0
-        accc = 0.0
-        row = Rs[j]
-        for k in range(N):
-            accs += s1[k] * row[k]
-            accc += c1[k] * row[k]
-        Ms[j] = accs
-        Mc[j] = accc
-    B = np.empty(3)
-    G = np.empty(3)
-    for i in range(3):
-        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
-    for j in range(3):
-        g = 0.0
-        for i in range(3):
-            g += -Rh[i, 0] * Ms[3 * i + j] + Rh[i, 1] * Mc[3 * i + j]
-        G[j] = g
-    h = (-(Rh[0, 0] * hs0 + Rh[1, 0] * hs1 + Rh[2, 0] * hs2)
-         + (Rh[0, 1] * hc0 + Rh[1, 1] * hc1 + Rh[2, 1] * hc2))
+    # location least squares from the u1-weighted sums
+    B, G, h = _location_sums(Rs, Ps, s1, c1, Rh)
     x, sse = _solve_locations(N, sum_R, G, sum_Rtp, B, h, sum_p, sum_pp)
     d = x[3]
     side = h / 3.0 - (B[0] * x[0] + B[1] * x[1] + B[2] * x[2])

@@ -2,8 +2,8 @@
 ranges, no constraint) as computed by commit bbff66f, before the admissible set existed.
 
 Run from the repository root with that commit checked out (or with ``admissible=Admissible(
-enabled=False)`` in the search options on later commits, which must reproduce the file bit for
-bit):
+enabled=False)`` in the search options on later commits, which must reproduce the file: the same
+axes and counts, floats within 1e-12 relative, tests/test_admissible.py):
 ``python tests/data/published/make_published.py``. Floats are stored with float.hex().
 """
 
