@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -145,6 +146,115 @@ def test_atan2_fast_special_values():
     for y, x in [(0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (-1.0, 0.0), (0.0, -1.0), (1.0, 1.0),
                  (-1.0, -1.0), (1e-300, -1.0), (-1e-300, -1.0), (3.0, -1e-300)]:
         assert kernels.atan2_fast(y, x) == pytest.approx(math.atan2(y, x), abs=1e-15), (y, x)
+
+
+def test_atan2_fast_at_the_edges_of_its_reduction():
+    """Where the reduced argument switches from t to (t − 1)/(t + 1) (t = 0.66), at t = 1 and for
+    subnormal inputs (their 0.66-multiples round): as accurate as elsewhere."""
+    ts = np.concatenate([0.66 + np.arange(-5, 6) * 2.0**-53, [1.0, 1.0 - 2.0**-53, 0.5, 0.0]])
+    for t in ts:
+        for scale in (1.0, 1e-300, 5e-324 * 7):
+            for sy, sx in ((1, 1), (-1, 1), (1, -1), (-1, -1)):
+                y, x = sy * t * scale, sx * scale
+                for a, b in ((y, x), (x, y)):
+                    got, ref = kernels.atan2_fast(a, b), math.atan2(a, b)
+                    if a == 0 and b == 0:
+                        assert got == 0.0
+                    else:
+                        assert _circle_diff(got, ref) <= 4e-16 * math.pi, (a, b, got, ref)
+    assert kernels.atan2_fast(5e-324, 5e-324) == pytest.approx(math.pi / 4, rel=1e-15)
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 300, 4395])
+def test_bins_are_the_half_bin_histogram(n):
+    """:func:`kernels._bins`: counts of the 5° bins and extremes of the 2.5° half-bins of θ1
+    and θ3 (floor((a + π) / 2.5°)), exactly, and the θ2 extremes; angles on half-bin edges and
+    at ±π included."""
+    rng = np.random.default_rng(n)
+    half = math.radians(2.5)
+    edges = -math.pi + half * rng.integers(0, 145, n)
+    t1 = np.where(rng.random(n) < 0.3, edges, rng.uniform(-math.pi, math.pi, n))
+    t1 = np.clip(np.where(rng.random(n) < 0.05, math.pi, t1), -math.pi + 1e-300, math.pi)
+    t3 = np.cumsum(rng.normal(0, 0.03, n)) % (2 * math.pi) - math.pi
+    t2 = rng.uniform(0, math.pi, n)
+    counts1, counts3 = np.empty(72, dtype=np.int64), np.empty(72, dtype=np.int64)
+    bins = np.empty((4, 144))
+    lo2, hi2 = kernels._bins(t1, t3, t2, counts1, bins[0], bins[1], counts3, bins[2], bins[3])
+    assert (lo2, hi2) == (t2.min(), t2.max())
+    for t, counts, lo, hi in ((t1, counts1, bins[0], bins[1]), (t3, counts3, bins[2], bins[3])):
+        j = np.clip(np.floor((t + math.pi) / half).astype(np.int64), 0, 143)
+        assert np.array_equal(counts, np.bincount(j // 2, minlength=72))
+        ref_lo, ref_hi = np.full(144, np.inf), np.full(144, -np.inf)
+        np.minimum.at(ref_lo, j, t)
+        np.maximum.at(ref_hi, j, t)
+        assert np.array_equal(lo, ref_lo) and np.array_equal(hi, ref_hi)
+
+
+_FM = {"reassoc", "contract", "nsz"}
+
+
+@nb.njit(fastmath=_FM, error_model="numpy")
+def _one_row_a_pass(Rs, Ps, s1, c1, Rh):
+    """The u1-weighted sums as the kernel computed them before: one row of Rs per pass."""
+    N = Rs.shape[1]
+    Ms = np.zeros(9)
+    Mc = np.zeros(9)
+    ss = 0.0
+    sc = 0.0
+    hs0 = 0.0
+    hs1 = 0.0
+    hs2 = 0.0
+    hc0 = 0.0
+    hc1 = 0.0
+    hc2 = 0.0
+    for k in range(N):
+        s = s1[k]
+        c = c1[k]
+        ss += s
+        sc += c
+        hs0 += s * Ps[0, k]
+        hs1 += s * Ps[1, k]
+        hs2 += s * Ps[2, k]
+        hc0 += c * Ps[0, k]
+        hc1 += c * Ps[1, k]
+        hc2 += c * Ps[2, k]
+    for j in range(9):
+        accs = 0.0
+        accc = 0.0
+        row = Rs[j]
+        for k in range(N):
+            accs += s1[k] * row[k]
+            accc += c1[k] * row[k]
+        Ms[j] = accs
+        Mc[j] = accc
+    B = np.empty(3)
+    G = np.empty(3)
+    for i in range(3):
+        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
+    for j in range(3):
+        g = 0.0
+        for i in range(3):
+            g += -Rh[i, 0] * Ms[3 * i + j] + Rh[i, 1] * Mc[3 * i + j]
+        G[j] = g
+    h = (-(Rh[0, 0] * hs0 + Rh[1, 0] * hs1 + Rh[2, 0] * hs2)
+         + (Rh[0, 1] * hc0 + Rh[1, 1] * hc1 + Rh[2, 1] * hc2))
+    return B, G, h
+
+
+@pytest.mark.parametrize("n", [*range(1, 40), 95, 1445, 4395, 4500])
+def test_location_sums_keep_their_bits(n):
+    """:func:`kernels._location_sums` (two rows of Rs a pass) gives the sums of one row a pass
+    bit for bit, so the location solve, d, the SSE and the searches that compare them keep their
+    last bits (a reordered sum moved golden fits by 1e-5: Nelder–Mead compares costs that differ
+    in their last bits)."""
+    rng = np.random.default_rng(n)
+    Rs = rng.normal(size=(9, n))
+    Ps = rng.normal(0, 30, (3, n))
+    s1, c1 = rng.normal(size=n), rng.normal(size=n)
+    Rh = rotation_with_z(_unit(rng.normal(size=3)))
+    B, G, h = kernels._location_sums(Rs, Ps, s1, c1, Rh)
+    B0, G0, h0 = _one_row_a_pass(Rs, Ps, s1, c1, Rh)
+    assert np.array_equal(B, B0) and np.array_equal(G, G0) and h == h0
 
 
 @settings(max_examples=50, deadline=None)

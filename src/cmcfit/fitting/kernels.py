@@ -62,6 +62,7 @@ _Q2 = 4.328810604912902668951e2
 _Q3 = 4.853903996359136964868e2
 _Q4 = 1.945506571482613964425e2
 _MOREBITS = 6.123233995736765886130e-17
+_INV_066 = 1.0 / 0.66
 _PIO4 = math.pi / 4
 _PIO2 = math.pi / 2
 _PI = math.pi
@@ -69,6 +70,7 @@ _TWO_PI = 2 * math.pi
 _BIN = math.radians(5.0)
 _HALF = _BIN / 2
 _NBINS = 72
+_TOP = np.uint64(2 * _NBINS - 1)  # the last half-bin, as an unsigned index
 
 #: Names of the values :func:`candidate_cost` returns, in order.
 KERNEL_FIELDS = ("total", "ps", "rom", "d", "d_physical", "sse", "n", "sse_2dof", "total_literal",
@@ -82,18 +84,20 @@ METHOD_CODES: dict[str, int] = {name: code for code, name in enumerate(COMPILED_
 
 @nb.njit(inline="always", **_JIT)
 def atan2_fast(y: float, x: float) -> float:
-    """atan2(y, x) in (−π, π], within 2 ulp of numpy's, without branches (vectorisable).
+    """atan2(y, x) in (−π, π], within 2 ulp of numpy's, without branches (vectorisable), for
+    finite x, y with |x| + |y| below the largest double (the kernels pass entries of rotation
+    matrices).
 
-    Two divisions (the loops that call it are bound by the divider): the reduced argument
-    ``t = min/max`` of |x|, |y|, or ``(t − 1)/(t + 1)`` when t > 0.66, is one division either
-    way, ``(min − max)/(min + max)`` for the second (its numerator exact, by Sterbenz's lemma),
-    then the rational approximation's ``p/q``.
+    Two divisions: the reduced argument, ``t = min/max`` of |x|, |y| or ``(t − 1)/(t + 1)`` when
+    t > 0.66, is one division either way (``(min − max)/(min + max)``, whose numerator is exact
+    by Sterbenz's lemma), then the rational approximation's ``p/q``. Cephes' form, which divides
+    for t first, took three; an angle moves by an ulp against it now and then.
     """
     ax = abs(x)
     ay = abs(y)
     mx = max(ax, ay)
     mn = min(ax, ay)
-    big = mn > 0.66 * mx
+    big = mn * _INV_066 > mx  # t > 0.66, without the rounding of 0.66 mx for subnormal mx
     num = mn - mx if big else mn
     den = mn + mx if big else mx
     u = num / den if mx > 0 else 0.0
@@ -261,7 +265,9 @@ def _bins(t1, t3, t2, counts1, lo1, hi1, counts3, lo3, hi3):
     of the mode-centred range (mode ± π, the mode a bin centre) is a half-bin boundary, and a gap
     between the samples wider than 2.5° always runs from one half-bin to another. The counts are
     kept per half-bin and folded into the 5° bins at the end; ``(a + π) / 2.5°`` is never
-    negative for an angle in (−π, π], so truncation is the floor. Counts and extremes are exact,
+    negative for an angle in (−π, π], so truncation is the floor, and the index clamped as an
+    unsigned integer lands in the last half-bin for π itself (and, harmlessly, for a NaN, whose
+    conversion is the most negative integer). Counts and extremes are exact,
     so the order of the samples does not matter: this loop, scalar, waits on its loads and
     stores, and the θ2 extremes (min/max, which numba does not vectorise) cost nothing more in it.
     """
@@ -277,8 +283,8 @@ def _bins(t1, t3, t2, counts1, lo1, hi1, counts3, lo3, hi3):
         a = t1[k]
         b = t3[k]
         c = t2[k]
-        j = min(max(int((a + _PI) / _HALF), 0), H - 1)
-        i = min(max(int((b + _PI) / _HALF), 0), H - 1)
+        j = min(np.uint64(int((a + _PI) / _HALF)), _TOP)
+        i = min(np.uint64(int((b + _PI) / _HALF)), _TOP)
         n[j] += 1
         n[H + i] += 1
         lo1[j] = min(lo1[j], a)
