@@ -8,11 +8,26 @@ anatomy cost and the two reconstruction costs (:func:`candidate_cost`) and, at t
 module, the robust anatomy cost (:func:`robust_candidate_cost`, docs/robust.md).
 
 Per sample the kernel needs five dot products of ``Rm(k)`` with the candidate frames and three
-arctangents — written out here as a branch-free Cephes-style ``atan2`` so that the loop
-vectorises — then O(N) sums: the 5° histograms of θ1 and θ3 (with the extremes of each 2.5°
-half-bin, from which both the mode-centred ranges and the shortest arcs follow exactly), the mean,
-variance and extremes of θ2, and the u1-weighted sums of the location least squares, reduced to a
-4 × 4 solve.
+arctangents — written out here as a branch-free Cephes-style ``atan2`` in two divisions so that the
+loop vectorises (:func:`_angles`) — then O(N) sums: one scalar pass for the 5° histograms of θ1 and
+θ3 (with the extremes of each 2.5° half-bin, from which both the mode-centred ranges and the
+shortest arcs follow exactly) and the extremes of θ2 (:func:`_bins`), two vectorised passes for the
+mean and variance of θ2, and the u1-weighted sums of the location least squares
+(:func:`_location_sums`), reduced to a 4 × 4 solve. On a 4395-sample phantom repetition, one
+thread, an evaluation takes 60 µs (76 µs for the kernel before these changes, measured in the same
+process: ``benchmarks/bench_kernels.py``); the angles take about half of it, the histogram pass a
+quarter, the sums a sixth (``benchmarks/profile_kernel.py``). The angle pass is bound by its
+floating-point work (without any division it is 9 % faster), the histogram pass, scalar, by its
+loads and stores.
+
+The sums are not fused into the angle pass, though their rows are in registers there: summed in
+another order, they move the location solve's last bits, and the searches' Nelder–Mead, which
+compares costs that differ only in their last bits near convergence, then takes other paths (fits
+1e-5 apart). Summed two rows of ``Rs`` a pass, as here, they are those of one row a pass bit for
+bit (``tests/test_kernels.py``), and the costs built on them (d, the SSE, the recon3 cost) have
+the bits they had; the arctangent's two divisions (three before) move some angles by an ulp, which
+changes costs in their last bits (1e-15 relative) and no search path on the golden fits or the
+benchmark phantoms.
 
 The data are laid out structure-of-arrays: ``Rs`` is ``Rm`` as (9, N) with row ``3 i + j`` holding
 ``Rm[:, i, j]``; ``Ps`` is the centred ``Σ_i pmi(k)`` as (3, N).
