@@ -14,9 +14,9 @@ loop vectorises (:func:`_angles`) — then O(N) sums: one scalar pass for the 5�
 shortest arcs follow exactly) and the extremes of θ2 (:func:`_bins`), two vectorised passes for the
 mean and variance of θ2, and the u1-weighted sums of the location least squares
 (:func:`_location_sums`), reduced to a 4 × 4 solve. On a 4395-sample phantom repetition, one
-thread, an evaluation takes 60 µs (76 µs for the kernel before these changes, measured in the same
+thread, an evaluation takes 58 µs (71 µs for the kernel before these changes, measured in the same
 process: ``benchmarks/bench_kernels.py``); the angles take about half of it, the histogram pass a
-quarter, the sums a sixth (``benchmarks/profile_kernel.py``). The angle pass is bound by its
+quarter, the sums a seventh (``benchmarks/profile_kernel.py``). The angle pass is bound by its
 floating-point work (without any division it is 9 % faster), the histogram pass, scalar, by its
 loads and stores.
 
