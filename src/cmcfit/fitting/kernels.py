@@ -1613,68 +1613,21 @@ def _solve_dense(A, r):
 @nb.njit(**_JIT)
 def _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r):
     """The unweighted normal equations of the 13 location unknowns, from the per-trial sums and
-    the three u1-weighted ones (``Σ b``, ``Σ b^T Rm``, ``Σ b · Σ_i p̃i``; one pass, 26 sums)."""
+    the three u1-weighted ones of the anatomy kernel (:func:`_location_sums`: ``Σ b``,
+    ``Σ b^T Rm``, ``Σ b · Σ_i p̃i``)."""
     N = Rs.shape[1]
-    ss = sc = hs0 = hs1 = hs2 = hc0 = hc1 = hc2 = 0.0
-    ms0 = ms1 = ms2 = ms3 = ms4 = ms5 = ms6 = ms7 = ms8 = 0.0
-    mc0 = mc1 = mc2 = mc3 = mc4 = mc5 = mc6 = mc7 = mc8 = 0.0
-    for k in range(N):
-        s = s1[k]
-        c = c1[k]
-        ss += s
-        sc += c
-        p0 = Ps[0, k]
-        p1 = Ps[1, k]
-        p2 = Ps[2, k]
-        hs0 += s * p0
-        hs1 += s * p1
-        hs2 += s * p2
-        hc0 += c * p0
-        hc1 += c * p1
-        hc2 += c * p2
-        r0, r1, r2 = Rs[0, k], Rs[1, k], Rs[2, k]
-        r3, r4, r5 = Rs[3, k], Rs[4, k], Rs[5, k]
-        r6, r7, r8 = Rs[6, k], Rs[7, k], Rs[8, k]
-        ms0 += s * r0
-        ms1 += s * r1
-        ms2 += s * r2
-        ms3 += s * r3
-        ms4 += s * r4
-        ms5 += s * r5
-        ms6 += s * r6
-        ms7 += s * r7
-        ms8 += s * r8
-        mc0 += c * r0
-        mc1 += c * r1
-        mc2 += c * r2
-        mc3 += c * r3
-        mc4 += c * r4
-        mc5 += c * r5
-        mc6 += c * r6
-        mc7 += c * r7
-        mc8 += c * r8
-    Ms = np.empty(9)
-    Mc = np.empty(9)
-    Ms[0], Ms[1], Ms[2], Ms[3], Ms[4], Ms[5], Ms[6], Ms[7], Ms[8] = (ms0, ms1, ms2, ms3, ms4,
-                                                                     ms5, ms6, ms7, ms8)
-    Mc[0], Mc[1], Mc[2], Mc[3], Mc[4], Mc[5], Mc[6], Mc[7], Mc[8] = (mc0, mc1, mc2, mc3, mc4,
-                                                                     mc5, mc6, mc7, mc8)
+    B, G, h = _location_sums(Rs, Ps, s1, c1, Rh)
     A[:, :] = 0.0
     for i in range(3):
-        b = -ss * Rh[i, 0] + sc * Rh[i, 1]
         A[i, i] = 3.0 * N
-        A[i, 3] = A[3, i] = 3.0 * b
+        A[i, 3] = A[3, i] = 3.0 * B[i]
         r[i] = sum_p[i]
     A[3, 3] = 3.0 * N
-    r[3] = (-(Rh[0, 0] * hs0 + Rh[1, 0] * hs1 + Rh[2, 0] * hs2)
-            + (Rh[0, 1] * hc0 + Rh[1, 1] * hc1 + Rh[2, 1] * hc2))
+    r[3] = h
     for j in range(3):
-        g = 0.0
-        for i in range(3):
-            g += -Rh[i, 0] * Ms[3 * i + j] + Rh[i, 1] * Mc[3 * i + j]
         for m in range(3):
             o = 4 + 3 * m
-            A[3, o + j] = A[o + j, 3] = g
+            A[3, o + j] = A[o + j, 3] = G[j]
             A[o + j, o + j] = N
             r[o + j] = sum_Rtp[m, j]
             for i in range(3):
