@@ -7,7 +7,8 @@ Run: ``python benchmarks/bench_kernels.py [--rounds 5] [--seeds 5]``. One thread
   robust kernel and the cache directory (``benchmarks/_kernels_before.py``, commit f3c08ae),
   batches interleaved, min and median;
 - the same objective values: the largest relative difference over every benchmark phantom set,
-  method and admissible setting (0 means bit for bit), and the optima of ``search_axes`` with
+  method and admissible setting (0 means bit for bit), and the optima and evaluation counts of
+  ``search_axes`` (anatomy with and without the admissible set, recon3, recon2) with
   either kernel;
 - µs per robust evaluation by the kernel and ms by the numpy reference, and the largest relative
   difference of the kernel's robust cost from the reference on random candidates;
@@ -37,6 +38,7 @@ from _phantoms import PHANTOM_SETS, phantom_repetitions
 from cmcfit.fitting import kernels
 from cmcfit.fitting.costs import Admissible, Weights, robust_terms
 from cmcfit.fitting.search import search_axes
+from cmcfit.options import SearchOptions
 
 
 def _per_eval_us(f, tilts) -> float:
@@ -61,11 +63,16 @@ def anatomy_speed(m, rounds: int) -> None:
           f"median {np.median(t_old):.1f}")
 
 
+#: The searches the same-answers check runs with either kernel: (method, admissible set on).
+SEARCHES = (("anatomy", True), ("anatomy", False), ("recon3", True), ("recon2", True))
+
+
 def same_answers(n_samples: int) -> None:
     w = Weights()
     tilts = np.random.default_rng(1).uniform(-1.5, 1.5, (2000, 4))
     worst = 0.0
     worst_opt = 0.0
+    same_evals = True
     for opts in PHANTOM_SETS.values():
         for rep in phantom_repetitions(100, n_samples, reps=2, **opts):
             for method in kernels.METHOD_CODES:
@@ -76,19 +83,29 @@ def same_answers(n_samples: int) -> None:
                     ok = np.isfinite(y) & (y != 0)
                     worst = max(worst, float(np.max(np.abs(x[ok] - y[ok]) / np.abs(y[ok]))))
                     assert np.array_equal(np.isfinite(x), np.isfinite(y))
-            s_new = search_axes(rep, seed=3)
-            saved = kernels.batch_tilt_costs
-            kernels.batch_tilt_costs = before.batch_tilt_costs
-            try:
-                s_old = search_axes(rep, seed=3)
-            finally:
-                kernels.batch_tilt_costs = saved
-            worst_opt = max(worst_opt, abs(s_new.cost - s_old.cost),
-                            float(np.max(np.abs(s_new.zh - s_old.zh))),
-                            float(np.max(np.abs(s_new.zt - s_old.zt))))
+            for method, adm_on in SEARCHES:
+                opts = SearchOptions(admissible=Admissible(enabled=adm_on))
+                s_new = search_axes(rep, method=method, seed=3, options=opts)
+                # the previous kernel, through scipy's loop (the compiled loop calls this
+                # module's tilt_cost, so it is switched off for the old search)
+                saved = kernels.batch_tilt_costs, kernels.TiltObjective.nelder_mead
+                kernels.batch_tilt_costs = before.batch_tilt_costs
+                kernels.TiltObjective.nelder_mead = None
+                try:
+                    s_old = search_axes(rep, method=method, seed=3, options=opts)
+                finally:
+                    kernels.batch_tilt_costs, kernels.TiltObjective.nelder_mead = saved
+                worst_opt = max(worst_opt, abs(s_new.cost - s_old.cost) / abs(s_old.cost),
+                                float(np.max(np.abs(s_new.zh - s_old.zh))),
+                                float(np.max(np.abs(s_new.zt - s_old.zt))))
+                same_evals = same_evals and s_new.n_evals == s_old.n_evals
+    names = ", ".join(m if a else f"{m} literal" for m, a in SEARCHES)
     print(f"objective values, now against before, over {len(PHANTOM_SETS)} phantom sets x 2 "
           f"repetitions x 3 methods x admissible on/off x 2000 tilts: largest relative "
-          f"difference {worst:.3g}; search optima (cost, axes) differ by at most {worst_opt:.3g}")
+          f"difference {worst:.3g}; searches ({names}) "
+          f"with this kernel and the compiled loop against the previous kernel and scipy's "
+          f"loop: optima (relative cost, axes) differ by at most {worst_opt:.3g}, evaluation "
+          f"counts {'the same' if same_evals else 'DIFFERENT'}")
 
 
 def robust_speed(m, rounds: int) -> None:
