@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import subprocess
@@ -44,6 +45,49 @@ def test_a_cold_cache_says_so_once_and_warms_up(monkeypatch, caplog):
     assert getattr(lines[0], "cmcfit_now", False)  # shown at once by the CLI
 
 
+def test_the_first_run_line_quotes_the_last_compile_of_this_machine(monkeypatch, tmp_path):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("CMCFIT_CACHE_DIR", str(tmp_path))
+    before = warmup.compile_notice()
+    assert warmup.last_compile_seconds() is None
+    assert f"first run only, about {warmup.COMPILE_ESTIMATE_S} s" in before
+    assert "an estimate, no compile timed on this machine yet" in before
+    warmup.mark_warm(31.6, {"batch_costs": 20.0}, compiled=True)  # a warm-up that compiled
+    assert warmup.is_warm()
+    records = list(tmp_path.glob("compile-*.json"))  # in the root: outlives a version's cache
+    assert len(records) == 1 and warmup.last_compile_seconds() == 31.6
+    assert warmup.compile_notice() == ("compiling the kernels (first run only, about 32 s, as "
+                                       "last measured on this machine)")
+    warmup.mark_warm(0.4, {}, compiled=False)  # a warm-up that only loaded: not a compile time
+    assert warmup.last_compile_seconds() == 31.6
+    monkeypatch.setattr(warmup, "VERSION", "99.0")  # the next version: cold, but measured here
+    assert not warmup.is_warm() and "about 32 s, as last measured" in warmup.compile_notice()
+    records[0].write_text("{not json")
+    assert warmup.last_compile_seconds() is None and "an estimate" in warmup.compile_notice()
+    records[0].write_text('{"seconds": -1}')
+    assert warmup.last_compile_seconds() is None
+
+
+def test_a_compile_time_is_recorded_only_for_a_compile(monkeypatch, tmp_path):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("CMCFIT_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(warmup, "compiled_here", lambda: False)
+    warmup.mark_warm(0.5, {})  # this process loaded every kernel
+    assert warmup.is_warm() and warmup.last_compile_seconds() is None
+    monkeypatch.setattr(warmup, "compiled_here", lambda: True)
+    warmup.mark_warm(28.0, {})
+    assert warmup.last_compile_seconds() == 28.0
+
+
+def test_a_cache_root_that_cannot_be_written_is_not_an_error(monkeypatch, tmp_path):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    root = tmp_path / "a-file"
+    root.write_text("")  # no folder can be made below it (even for root)
+    monkeypatch.setenv("CMCFIT_CACHE_DIR", str(root))
+    warmup.mark_warm(30.0, {}, compiled=True)
+    assert not warmup.is_warm() and warmup.last_compile_seconds() is None
+
+
 def test_a_warm_cache_says_nothing(monkeypatch, caplog):
     monkeypatch.setattr(warmup, "_checked", False)
     monkeypatch.setattr(warmup, "is_warm", lambda: True)
@@ -80,9 +124,13 @@ def test_warmup_compiles_every_specialization_a_fit_uses(tmp_path):
                            capture_output=True, text=True, check=True)
     assert first.stdout.startswith("kernels compiled in ")
     assert first.stderr.count("compiling the kernels (first run only") == 0
+    record, = Path(env["CMCFIT_CACHE_DIR"]).glob("compile-*.json")  # the compile time, kept
+    seconds = json.loads(record.read_text())["seconds"]
+    assert abs(seconds - float(first.stdout.split()[3])) < 0.06
     again = subprocess.run([sys.executable, "-m", "cmcfit", "warmup"], env=env,
                            capture_output=True, text=True, check=True)
     assert again.stdout.startswith("kernels loaded in ")
+    assert json.loads(record.read_text())["seconds"] == seconds  # a load is no compile time
     r = subprocess.run([sys.executable, "-c", _MISSES, str(tmp_path / "data")], env=env,
                        capture_output=True, text=True, check=True)
     assert r.stdout.split()[0] == "0", r.stdout

@@ -13,5 +13,5 @@ def warmup() -> None:
     from cmcfit.fitting.warmup import warmup as run_warmup
 
     report = run_warmup()
-    what = "loaded" if report.was_warm else "compiled"
+    what = "compiled" if report.compiled else "loaded"
     click.echo(f"kernels {what} in {report.seconds:.1f} s ({report.cache_dir})")

@@ -10,8 +10,14 @@ two versions never overwrite each other's cache.
 ``cmcfit warmup`` and the set-up command run) and leaves a marker for this machine's CPU in the
 cache directory (:func:`mark_warm`). The first kernel call of a process checks the marker
 (:func:`ensure_compiled`): when the cache is cold it logs one line, ``compiling the kernels (first
-run only, about N s)``, and compiles everything, so that a command never compiles silently and
+run only, about N s, ...)``, and compiles everything, so that a command never compiles silently and
 never compiles twice. This module imports no kernel (the kernels import it).
+
+How long compiling took is recorded per CPU (:func:`mark_warm`, after a warm-up that compiled):
+in the warm marker, and in ``compile-<cpu>.json`` in the cache root (``CMCFIT_CACHE_DIR``, the
+user cache's ``cmcfit`` folder, or ``NUMBA_CACHE_DIR``), which outlives a version's cache. The
+first-run line quotes the last recorded figure of this machine (:func:`compile_notice`), or,
+before any compile was timed here, :data:`COMPILE_ESTIMATE_S`, said to be an estimate.
 
 Where the cache lives:
 
@@ -28,6 +34,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import math
 import os
 import sys
 from collections.abc import Callable
@@ -37,18 +44,21 @@ from cmcfit.names import VERSION
 
 __all__ = [
     "COMPILE_ESTIMATE_S",
+    "compile_notice",
+    "compiled_here",
     "ensure_compiled",
     "install_cache_locator",
     "is_warm",
     "kernel_cache_dir",
+    "last_compile_seconds",
     "mark_warm",
 ]
 
 log = logging.getLogger(__name__)
 
-#: Seconds :func:`warmup` takes on a cold cache (2-core machine, measured with
-#: ``cmcfit warmup``); the figure the first-run line quotes.
-COMPILE_ESTIMATE_S = 25
+#: Seconds a cold warm-up takes on a 2-core machine (``cmcfit warmup`` in an empty cache: 25-35 s);
+#: what the first-run line quotes, as an estimate, before a compile was timed on this machine.
+COMPILE_ESTIMATE_S = 30
 
 _HERE = Path(__file__).resolve().parent
 _KERNELS = _HERE / "kernels.py"
@@ -130,12 +140,29 @@ def install_cache_locator() -> None:
     caching.CacheImpl._locator_classes.insert(0, _KernelCacheLocator)
 
 
-def _marker() -> Path:
-    """The warm marker of this machine's CPU (numba keys its cache entries by the same tuple)."""
+def _cpu_key() -> str:
+    """This machine's CPU as numba keys its cache entries (name and features), hashed."""
     from numba.core.registry import cpu_target
 
     magic = repr(cpu_target.target_context.codegen().magic_tuple())
-    return kernel_cache_dir() / f"warm-{hashlib.sha256(magic.encode()).hexdigest()[:12]}.json"
+    return hashlib.sha256(magic.encode()).hexdigest()[:12]
+
+
+def _marker() -> Path:
+    """The warm marker of this machine's CPU (numba keys its cache entries by the same tuple)."""
+    return kernel_cache_dir() / f"warm-{_cpu_key()}.json"
+
+
+def _cache_root() -> Path:
+    """The folder above every version's cache: ``NUMBA_CACHE_DIR`` when set, else
+    ``CMCFIT_CACHE_DIR`` or the user cache's ``cmcfit`` folder."""
+    numba_dir = os.environ.get("NUMBA_CACHE_DIR")
+    return Path(numba_dir) if numba_dir else _user_cache_root()
+
+
+def _compile_record() -> Path:
+    """Where the last compile time of this CPU is kept (outlives a version's cache)."""
+    return _cache_root() / f"compile-{_cpu_key()}.json"
 
 
 def is_warm() -> bool:
@@ -143,16 +170,76 @@ def is_warm() -> bool:
     return _marker().is_file()
 
 
-def mark_warm(seconds: float, entries: dict[str, float]) -> None:
-    """Leave the warm marker of this CPU (what :func:`is_warm` looks for); a read-only cache
-    directory is not an error (numba then compiles lazily, as it does anyway)."""
+def compiled_here() -> bool | None:
+    """Whether this process compiled a kernel (numba's cache misses of the loaded kernels
+    module), or None when the kernels are not imported."""
+    kernels = sys.modules.get("cmcfit.fitting.kernels")
+    if kernels is None:
+        return None
+    from numba.core.registry import CPUDispatcher
+
+    return any(sum(f.stats.cache_misses.values()) for f in vars(kernels).values()
+               if isinstance(f, CPUDispatcher))
+
+
+def mark_warm(seconds: float, entries: dict[str, float], *, compiled: bool | None = None) -> None:
+    """Leave the warm marker of this CPU (what :func:`is_warm` looks for), and, when the warm-up
+    compiled, record its ``seconds`` as this machine's compile time (what :func:`compile_notice`
+    quotes next time). A read-only cache directory is not an error (numba then compiles lazily,
+    as it does anyway).
+
+    Parameters
+    ----------
+    seconds : float
+        Wall time of the warm-up, s.
+    entries : dict
+        Seconds per kernel entry point.
+    compiled : bool, optional
+        Whether the warm-up compiled (rather than loaded from the cache); default: whether this
+        process compiled any kernel.
+    """
+    if compiled is None:
+        compiled = bool(compiled_here())
     try:
         marker = _marker()
         marker.parent.mkdir(parents=True, exist_ok=True)
-        marker.write_text(json.dumps({"seconds": seconds, "entries": entries}, indent=1) + "\n",
-                          encoding="utf-8")
+        marker.write_text(json.dumps({"seconds": seconds, "compiled": compiled,
+                                      "entries": entries}, indent=1) + "\n", encoding="utf-8")
     except OSError as exc:
         log.debug("could not write the warm marker: %s", exc)
+        return
+    if compiled:
+        try:
+            record = _compile_record()
+            tmp = record.with_name(f".{record.name}.{os.getpid()}.tmp")
+            tmp.write_text(json.dumps({"seconds": round(seconds, 2), "cmcfit_version": VERSION,
+                                       "cache": marker.parent.name}, indent=1) + "\n",
+                           encoding="utf-8")
+            os.replace(tmp, record)
+        except OSError as exc:
+            log.debug("could not record the compile time: %s", exc)
+
+
+def last_compile_seconds() -> float | None:
+    """Seconds the last warm-up that compiled took on this machine (any version), or None if
+    none was recorded (or the record cannot be read)."""
+    try:
+        data = json.loads(_compile_record().read_text(encoding="utf-8"))
+        seconds = float(data["seconds"])
+    except (OSError, ValueError, TypeError, KeyError):
+        return None
+    return seconds if math.isfinite(seconds) and seconds > 0 else None
+
+
+def compile_notice() -> str:
+    """The first-run line: how long compiling will take, as last measured on this machine, or
+    an estimate said to be one."""
+    last = last_compile_seconds()
+    if last is not None:
+        return (f"compiling the kernels (first run only, about {max(round(last), 1)} s, as "
+                "last measured on this machine)")
+    return (f"compiling the kernels (first run only, about {COMPILE_ESTIMATE_S} s on a 2-core "
+            "machine: an estimate, no compile timed on this machine yet)")
 
 
 _checked = False
@@ -170,8 +257,7 @@ def ensure_compiled(compile_all: Callable[[], object]) -> None:
     except OSError:
         return
     if cold:
-        log.warning("compiling the kernels (first run only, about %d s)", COMPILE_ESTIMATE_S,
-                    extra={"cmcfit_now": True})
+        log.warning("%s", compile_notice(), extra={"cmcfit_now": True})
         compile_all()
 
 

@@ -24,19 +24,24 @@ class WarmupReport:
     entries : dict
         Seconds per kernel entry point (compiled or loaded from the cache).
     was_warm : bool
-        The marker was there before (the kernels were only loaded).
+        The marker was there before.
     cache_dir : Path
+    compiled : bool
+        Some kernel was compiled (else all were loaded from the cache); then ``seconds`` is
+        recorded as this machine's compile time, which the first-run line quotes
+        (:func:`cmcfit.fitting.kernel_cache.compile_notice`).
     """
 
     seconds: float
     entries: dict[str, float]
     was_warm: bool
     cache_dir: Path
+    compiled: bool = False
 
 
 def warmup() -> WarmupReport:
-    """Compile (or load from the cache) every kernel specialization the library calls, and
-    mark the cache warm for this CPU.
+    """Compile (or load from the cache) every kernel specialization the library calls, mark
+    the cache warm for this CPU and, if it compiled, record how long it took.
 
     Returns
     -------
@@ -49,6 +54,7 @@ def warmup() -> WarmupReport:
     t0 = time.perf_counter()
     entries = kernels.compile_all()
     seconds = time.perf_counter() - t0
-    kernel_cache.mark_warm(seconds, entries)
+    compiled = bool(kernel_cache.compiled_here())
+    kernel_cache.mark_warm(seconds, entries, compiled=compiled)
     return WarmupReport(seconds=seconds, entries=entries, was_warm=was_warm,
-                        cache_dir=kernel_cache.kernel_cache_dir())
+                        cache_dir=kernel_cache.kernel_cache_dir(), compiled=compiled)
