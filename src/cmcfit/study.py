@@ -29,18 +29,18 @@ import hashlib
 import json
 import logging
 import os
-import threading
 import time
 import uuid
 import zlib
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from cmcfit.errors import CmcfitError, InputError
+from cmcfit.executors import open_executor
 from cmcfit.io import atomic_write_bytes
 from cmcfit.io._common import check_input_file
 from cmcfit.io.manifest import Manifest
@@ -67,6 +67,7 @@ __all__ = [
     "study_lock",
     "task_seed",
     "tasks_of",
+    "warm_kernels",
 ]
 
 log = logging.getLogger(__name__)
@@ -274,30 +275,6 @@ def _done_model(path: Path, task: Task) -> dict | None:
     return None
 
 
-def _watch_parent(parent: int) -> None:
-    while True:
-        time.sleep(0.25)
-        if os.getppid() != parent:  # the study's process is gone (even by kill -9)
-            os._exit(1)
-
-
-def _worker_init(parent: int) -> None:
-    """Make a pool worker end when the study's process dies: ``PR_SET_PDEATHSIG`` on Linux,
-    and everywhere a thread that watches the parent pid."""
-    try:
-        import ctypes
-        import signal
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # pragma: no cover - not Linux
-        pass
-    if os.getppid() != parent:  # died before the hook was set
-        os._exit(1)
-    threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
-                     name="cmcfit-parent-watch").start()
-
-
 def _lock_pid(path: Path) -> int | None:
     try:
         return int(path.read_text(encoding="utf-8").split()[0])
@@ -388,36 +365,19 @@ def _check_study_outputs(manifest: Manifest, out: Path) -> None:
     check_outputs(outs, inputs)
 
 
-@contextmanager
-def open_executor(workers: int | None, scheduler: str | None) -> Iterator[cf.Executor]:
-    """The executor of a study's work: a client of the Dask ``scheduler`` (``tcp://host:port``),
-    else a local process pool of ``workers`` (None: all cores) whose workers end with this
-    process; closed on leaving the block."""
-    if scheduler:
-        try:
-            from distributed import Client
-        except ImportError:
-            raise InputError(None, "--scheduler needs dask.distributed: pip install "
-                                   "'cmcfit[cluster]'") from None
-        try:
-            client = Client(scheduler, timeout="10s", set_as_default=False)
-        except (OSError, TimeoutError) as exc:
-            raise InputError(scheduler, f"cannot reach the Dask scheduler ({exc})") from None
-        try:
-            yield client.get_executor(pure=False)
-        finally:
-            client.close()
-        return
-    n = workers or os.cpu_count() or 1
-    # the platform's default start method (fork on Linux): "spawn" would need every caller's
-    # script to guard its main module
-    with cf.ProcessPoolExecutor(max_workers=n, initializer=_worker_init,
-                                initargs=(os.getpid(),)) as ex:
-        try:
-            yield ex
-        except BaseException:
-            ex.shutdown(wait=False, cancel_futures=True)
-            raise
+def warm_kernels() -> None:
+    """Compile the kernels here when their cache is cold, before any worker gets a fit.
+
+    Called before the first job is submitted: the workers of a local pool are forked after it
+    (they start at the first job) and inherit the compiled kernels; other workers (spawned, or
+    a Dask cluster's on this machine or sharing the cache folder) find the cache warm and load
+    them. So N workers do not compile N times. On a warm cache it only checks the warm marker.
+    A cluster's workers on other machines with their own cache still compile on their first
+    fit (``cmcfit warmup`` in the worker's image avoids it).
+    """
+    from cmcfit.fitting import kernels
+
+    kernels.ensure_compiled()
 
 
 def run_study(
@@ -429,6 +389,7 @@ def run_study(
     force: bool = False,
     on_done: Callable[[str, TaskOutcome], None] | None = None,
     on_start: Callable[[int, int], None] | None = None,
+    executor: cf.Executor | None = None,
 ) -> StudyResult:
     """Fit every hand of a manifest with every approach and write the tables.
 
@@ -449,10 +410,19 @@ def run_study(
         Called as ``on_done(task_name, outcome)`` as each task finishes (for progress).
     on_start : callable, optional
         Called as ``on_start(n_pending, n_skipped)`` before the tasks are submitted.
+    executor : concurrent.futures.Executor, optional
+        An open executor to run the fits on (:func:`cmcfit.executors.open_executor`; the demo
+        passes the same one to the report); ``workers`` and ``scheduler`` are then ignored,
+        and the executor is left open.
 
     Returns
     -------
     StudyResult
+
+    Notes
+    -----
+    When the kernel cache is cold, the kernels are compiled here, once, before the first fit is
+    submitted (:func:`warm_kernels`), not by every worker on its own.
 
     Raises
     ------
@@ -471,7 +441,7 @@ def run_study(
             from None
     with study_lock(out):
         return _run_locked(manifest, out, t0, workers=workers, scheduler=scheduler,
-                           force=force, on_done=on_done, on_start=on_start)
+                           force=force, on_done=on_done, on_start=on_start, executor=executor)
 
 
 def _run_locked(
@@ -484,6 +454,7 @@ def _run_locked(
     force: bool,
     on_done: Callable[[str, TaskOutcome], None] | None,
     on_start: Callable[[int, int], None] | None,
+    executor: cf.Executor | None = None,
 ) -> StudyResult:
     result = StudyResult(outdir=out)
     folder = StudyFolder(out)
@@ -519,7 +490,9 @@ def _run_locked(
         jobs: dict[tuple[str, str], list[Task]] = {}
         for t in pending:
             jobs.setdefault((t.subject, t.side), []).append(t)
-        with open_executor(workers, scheduler) as ex:
+        warm_kernels()
+        with (nullcontext(executor) if executor is not None
+              else open_executor(workers, scheduler)) as ex:
             futures = {ex.submit(run_hand, tuple(ts)): ts for ts in jobs.values()}
             for fut in cf.as_completed(futures):
                 for task, outcome in zip(futures[fut], fut.result()):
