@@ -14,6 +14,7 @@ import base64
 import io
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -365,6 +366,52 @@ def test_figures_are_written_as_png_and_svg(study_out):
     assert "θ1 FE (deg)" in (figs / "hands" / "S01_right_motion.svg").read_text(encoding="utf-8")
     assert "x distal (mm)" in (figs / "hands" / "S01_right_paths.svg").read_text(
         encoding="utf-8")
+
+
+def _report_files(folder: Path) -> dict[str, bytes]:
+    """Every file of a report folder (path relative to it → bytes), the page's time stamp
+    blanked."""
+    out = {}
+    for p in sorted(folder.rglob("*")):
+        if p.is_file():
+            content = p.read_bytes()
+            if p.suffix == ".html":
+                content = re.sub(rb"written \d{4}-\d\d-\d\d \d\d:\d\d", b"written -", content)
+            out[p.relative_to(folder).as_posix()] = content
+    return out
+
+
+@pytest.mark.slow
+def test_the_report_is_the_same_whatever_the_workers(study_out, tmp_path):
+    """The per-hand work (page data and figures) on one process or on a pool of two gives the
+    same files, byte for byte (but for the time the page was written), in the same order."""
+    base, _ = study_out
+    one = write_study_report(base / "out", output=tmp_path / "one" / "report.html", workers=1)
+    two = write_study_report(base / "out", output=tmp_path / "two" / "report.html", workers=2)
+    a, b = _report_files(tmp_path / "one"), _report_files(tmp_path / "two")
+    assert len(a) == len(one.figures) + 2 == 4 * 6 + 3 * 2 + 2  # page, plotly.js, figures
+    assert a.keys() == b.keys() and [k for k in a if a[k] != b[k]] == []
+    assert ([p.relative_to(tmp_path / "one") for p in one.figures]
+            == [p.relative_to(tmp_path / "two") for p in two.figures])
+    assert b"<dc:date>" not in a["figures/axes_3d.svg"]  # no date in the SVGs
+
+
+@pytest.mark.slow
+@pytest.mark.cluster
+def test_the_report_runs_on_a_dask_cluster(study_out, tmp_path):
+    """The report's jobs (per-hand data and figures, returned as bytes) on the workers of a
+    Dask cluster give the same files."""
+    distributed = pytest.importorskip("distributed")
+    base, _ = study_out
+    write_study_report(base / "out", output=tmp_path / "one" / "report.html", workers=1)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", scheduler_port=0, dashboard_address=None,
+                                  silence_logs=40) as cluster, \
+            distributed.Client(cluster) as client:
+        write_study_report(base / "out", output=tmp_path / "dask" / "report.html",
+                           executor=client.get_executor(pure=False))
+        assert len(client.scheduler_info()["workers"]) == 2
+    assert _report_files(tmp_path / "dask") == _report_files(tmp_path / "one")
 
 
 def test_matplotlib_and_plotly_are_imported_lazily():

@@ -25,6 +25,7 @@ import logging
 import math
 import os
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -45,10 +46,16 @@ __all__ = [
     "MAX_POINTS_PER_REP",
     "METHOD_COLORS",
     "REPEATABILITY",
+    "HandJob",
+    "StudyInputs",
+    "assemble_study_data",
+    "cohort_data",
     "hand_data",
+    "hand_job_data",
     "reference_pose",
     "stride_for",
     "study_data",
+    "study_inputs",
     "truth_comparison",
 ]
 
@@ -589,6 +596,118 @@ def _series(values: dict[str, dict[str, list]], keys: Sequence[str]) -> dict:
     return {m: {k: _r(v.get(k, []), 4) for k in keys} for m, v in values.items()}
 
 
+@dataclass(frozen=True)
+class HandJob:
+    """One hand of a study report, to gather on any worker (picklable): what
+    :func:`hand_data` takes.
+
+    Attributes
+    ----------
+    subject, side : str
+    trials : tuple of str
+        The hand's repetitions (paths, as the study recorded them).
+    labels : dict
+        The marker map's labels.
+    models : dict of str to FitResult
+        Approach → model, in the study's order of approaches.
+    truth : dict or None
+        The hand's true model (a phantom study).
+    max_points : int
+    """
+
+    subject: str
+    side: str
+    trials: tuple[str, ...]
+    labels: dict
+    models: dict
+    truth: dict | None
+    max_points: int = MAX_POINTS_PER_REP
+
+    @property
+    def key(self) -> str:
+        return f"{self.subject}_{self.side}"
+
+
+def hand_job_data(job: HandJob) -> dict:
+    """:func:`hand_data` of one :class:`HandJob` (what a worker runs)."""
+    return hand_data(job.models, list(job.trials), MarkerMap(labels=job.labels),
+                     subject=job.subject, side=job.side, truth=job.truth,
+                     max_points=job.max_points)
+
+
+@dataclass(frozen=True)
+class StudyInputs:
+    """What a study report is gathered from, read once (:func:`study_inputs`).
+
+    Attributes
+    ----------
+    out : Path
+        The study output folder.
+    spec : dict
+        ``study.json``.
+    methods : list of str
+        The study's approaches that have a model.
+    manifest : Path
+    truth : dict
+        Hand key → true model (empty unless a phantom study).
+    jobs : list of HandJob
+        One per hand with a model, in manifest order.
+    """
+
+    out: Path
+    spec: dict
+    methods: list[str]
+    manifest: Path
+    truth: dict[str, dict]
+    jobs: list[HandJob]
+
+    @property
+    def models(self) -> dict[str, dict[str, FitResult]]:
+        """Hand key → approach → model."""
+        return {j.key: j.models for j in self.jobs}
+
+
+def study_inputs(outdir: str | os.PathLike, *,
+                 max_points: int = MAX_POINTS_PER_REP) -> StudyInputs:
+    """Read a study output folder for its report: ``study.json``, the models, the truth.
+
+    Raises
+    ------
+    InputError
+        If the folder holds no ``study.json`` or no model of any hand.
+    """
+    from cmcfit.studyfolder import StudyFolder
+
+    out = Path(outdir)
+    folder = StudyFolder(out)
+    spec_path = folder.spec
+    if not spec_path.is_file():
+        raise InputError(out, "not a study output (no study.json); run `cmcfit study` first")
+    spec = read_json(spec_path)
+    methods = list(spec.get("methods", []))
+    manifest = Path(spec.get("manifest", out / "study.toml"))
+    truth = _read_truth(manifest)
+    jobs = []
+    for h in spec.get("hands", []):
+        key = f"{h['subject']}_{h['side']}"
+        by_method = {}
+        for method in methods:
+            p = folder.model(h["subject"], h["side"], method)
+            if p.is_file():
+                by_method[method] = FitResult.from_dict(read_json(p), source=str(p))
+        if not by_method:
+            log.warning("report: no model of %s in %s", key, folder.models)
+            continue
+        jobs.append(HandJob(subject=h["subject"], side=h["side"],
+                            trials=tuple(h.get("trials", [])), labels=h.get("map", {}),
+                            models=by_method, truth=truth.get(key), max_points=max_points))
+    if not jobs:
+        raise InputError(folder.models, "no fitted hand to report (the study has no models)")
+    methods = [m for m in methods if any(m in j.models for j in jobs)]
+    return StudyInputs(out=out, spec=spec, methods=methods, manifest=manifest, truth=truth,
+                       jobs=jobs)
+
+
 def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_REP) -> dict:
     """Gather a study output folder for the report.
 
@@ -613,40 +732,26 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
     ------
     InputError
         If the folder holds no ``study.json`` or no model of any hand.
+
+    Notes
+    -----
+    The same as :func:`study_inputs`, :func:`hand_job_data` of each job (the per-hand work,
+    which the report runs on workers) and :func:`assemble_study_data`.
     """
-    from cmcfit.studyfolder import TABLES, StudyFolder
+    inputs = study_inputs(outdir, max_points=max_points)
+    return assemble_study_data(inputs, [hand_job_data(j) for j in inputs.jobs])
+
+
+def cohort_data(inputs: StudyInputs) -> dict:
+    """The part of :func:`study_data` that needs the models only (not the hands' trials):
+    ``kind``, ``title``, ``meta``, ``methods``, ``colors``, ``tables``, ``verdict_counts``,
+    ``verdict_note``, ``distributions``, ``repeatability``."""
+    from cmcfit.studyfolder import TABLES
     from cmcfit.tables import TABLE_BUILDERS, VERDICT_NOTE, hand_rows, verdict_counts
 
-    out = Path(outdir)
-    folder = StudyFolder(out)
-    spec_path = folder.spec
-    if not spec_path.is_file():
-        raise InputError(out, "not a study output (no study.json); run `cmcfit study` first")
-    spec = read_json(spec_path)
-    methods = list(spec.get("methods", []))
-    manifest = Path(spec.get("manifest", out / "study.toml"))
-    truth = _read_truth(manifest)
-    models: dict[str, dict[str, FitResult]] = {}
-    hands = []
-    all_models: list[FitResult] = []
-    for h in spec.get("hands", []):
-        key = f"{h['subject']}_{h['side']}"
-        by_method = {}
-        for method in methods:
-            p = folder.model(h["subject"], h["side"], method)
-            if p.is_file():
-                by_method[method] = FitResult.from_dict(read_json(p), source=str(p))
-        if not by_method:
-            log.warning("report: no model of %s in %s", key, folder.models)
-            continue
-        models[key] = by_method
-        all_models.extend(by_method.values())
-        hands.append(hand_data(by_method, h.get("trials", []), MarkerMap(labels=h.get("map", {})),
-                               subject=h["subject"], side=h["side"], truth=truth.get(key),
-                               max_points=max_points))
-    if not hands:
-        raise InputError(folder.models, "no fitted hand to report (the study has no models)")
-    methods = [m for m in methods if any(m in by for by in models.values())]
+    out, spec, methods, truth = inputs.out, inputs.spec, inputs.methods, inputs.truth
+    models = inputs.models
+    all_models = [m for by in models.values() for m in by.values()]
     # the tables are built from the model files by the study's own functions (the same numbers
     # as the CSV and Markdown files of the study)
     rows = hand_rows(all_models)
@@ -655,7 +760,6 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
     tables.append(_hand_table(rows, methods))
     if truth:
         tables.append(truth_comparison(models, truth))
-    table2 = next((t for t in tables if t["id"] == "table2_axes"), None)
 
     dist: dict[str, dict[str, list]] = {}
     rep: dict[str, dict[str, list]] = {}
@@ -683,25 +787,37 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
         tvals["rms_mm"] = []
         dist["truth"] = tvals
 
-    n_hands = len(hands)
     return {
         "kind": "study",
-        "title": f"cmcfit study: {n_hands} hands, {len(methods)} approaches",
-        "meta": {"outdir": str(out.resolve()), "manifest": str(manifest),
+        "title": f"cmcfit study: {len(inputs.jobs)} hands, {len(methods)} approaches",
+        "meta": {"outdir": str(out.resolve()), "manifest": str(inputs.manifest),
                  "search": spec.get("search"), "seed": spec.get("seed"),
                  "weights": spec.get("weights"), "phantom": bool(truth),
                  "version": _version()},
         "methods": methods, "colors": METHOD_COLORS,
         "tables": tables,
         "verdict_counts": verdict_counts(rows, methods), "verdict_note": VERDICT_NOTE,
-        "cohort": _cohort(hands, models, methods, table2),
         "distributions": {"quantities": [list(q) for q in DISTRIBUTIONS],
                           "series": _series(dist, [k for k, *_ in DISTRIBUTIONS]),
                           "labels": labels},
         "repeatability": {"quantities": [list(q) for q in REPEATABILITY],
                           "series": _series(rep, [k for k, *_ in REPEATABILITY])},
-        "hands": hands,
     }
+
+
+def assemble_study_data(inputs: StudyInputs, hands: list[dict],
+                        cohort: dict | None = None) -> dict:
+    """:func:`study_data` from its inputs and the gathered hands (:func:`hand_job_data` of
+    each of ``inputs.jobs``, in order); ``cohort`` is :func:`cohort_data` when already made."""
+    part = cohort if cohort is not None else cohort_data(inputs)
+    table2 = next((t for t in part["tables"] if t["id"] == "table2_axes"), None)
+    data = {k: part[k] for k in ("kind", "title", "meta", "methods", "colors", "tables",
+                                 "verdict_counts", "verdict_note")}
+    data["cohort"] = _cohort(hands, inputs.models, inputs.methods, table2)
+    data["distributions"] = part["distributions"]
+    data["repeatability"] = part["repeatability"]
+    data["hands"] = hands
+    return data
 
 
 def single_hand_data(result: FitResult | dict, trials: Sequence[Trial | str | os.PathLike],

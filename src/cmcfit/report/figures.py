@@ -21,11 +21,18 @@ hand at 110 dpi):
   TCS, radial and palmar views (the paper's Fig. 2).
 * ``hands/<subject>_<side>_diagnostics`` — cost of each restart of the search per approach and
   repetition, and the cross-validation matrices.
+
+Each figure is drawn by a job that returns its files as bytes (:func:`figure_files`: the
+cohort's figures one job each, a hand's three in one job, :func:`hand_figure_files`), so that
+the jobs can run on any worker — a process pool, a cluster — and the caller writes what they
+return; the bytes depend on the data alone (no date in the SVG, fixed SVG ids), whichever
+process drew them.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +41,7 @@ import numpy as np
 from cmcfit.io import atomic_write_bytes
 from cmcfit.report.data import AXIS_HALF_LENGTH_MM, DISTRIBUTIONS, METHOD_COLORS, REPEATABILITY
 
-__all__ = ["write_figures"]
+__all__ = ["COHORT_FIGURES", "figure_files", "hand_figure_files", "write_figures"]
 
 log = logging.getLogger(__name__)
 
@@ -51,21 +58,23 @@ def _plt() -> Any:
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
 
+    # svg.hashsalt: the SVG's ids from the content, not from a random salt (same bytes in any
+    # process)
     plt.rcParams.update({"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9,
-                         "svg.fonttype": "none", "figure.dpi": 100})
+                         "svg.fonttype": "none", "figure.dpi": 100, "svg.hashsalt": "cmcfit"})
     return plt
 
 
-def _save(fig: Any, stem: Path, *, dpi: int = 150) -> list[Path]:
+def _save(fig: Any, stem: str, *, dpi: int = 150) -> dict[str, bytes]:
+    """The PNG and SVG of a figure: ``{"<stem>.png": bytes, "<stem>.svg": bytes}`` (the SVG
+    without a date, so that the same figure gives the same bytes)."""
     import io
 
-    out = []
-    for ext, kw in (("png", {"dpi": dpi}), ("svg", {})):
+    out = {}
+    for ext, kw in (("png", {"dpi": dpi}), ("svg", {"metadata": {"Date": None}})):
         buf = io.BytesIO()
         fig.savefig(buf, format=ext, bbox_inches="tight", **kw)
-        path = stem.with_name(f"{stem.name}.{ext}")
-        atomic_write_bytes(path, buf.getvalue())
-        out.append(path)
+        out[f"{stem}.{ext}"] = buf.getvalue()
     return out
 
 
@@ -117,7 +126,7 @@ def _markers(ax: Any, co: dict, dims: tuple[int, ...]) -> None:
                             xytext=(3, 3), textcoords="offset points")
 
 
-def _axes_3d(plt: Any, data: dict, stem: Path) -> list[Path]:
+def _axes_3d(plt: Any, data: dict, stem: str) -> dict[str, bytes]:
     from scipy.spatial import ConvexHull, QhullError
 
     co = data["cohort"]
@@ -193,8 +202,8 @@ def _axes_3d(plt: Any, data: dict, stem: Path) -> list[Path]:
 # ---------------------------------------------------------------------------- distributions
 
 
-def _box_panels(plt: Any, block: dict, quantities: tuple, methods: list[str], stem: Path,
-                title: str, ncols: int, *, with_truth: bool) -> list[Path]:
+def _box_panels(plt: Any, block: dict, quantities: tuple, methods: list[str], stem: str,
+                title: str, ncols: int, *, with_truth: bool) -> dict[str, bytes]:
     names = list(methods) + (["truth"] if with_truth and "truth" in block["series"] else [])
     nrows = -(-len(quantities) // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 3.0 * nrows), squeeze=False)
@@ -240,7 +249,7 @@ def _box_panels(plt: Any, block: dict, quantities: tuple, methods: list[str], st
 # ------------------------------------------------------------------------------------ hands
 
 
-def _hand_motion(plt: Any, hand: dict, stem: Path) -> list[Path]:
+def _hand_motion(plt: Any, hand: dict, stem: str) -> dict[str, bytes]:
     fig = plt.figure(figsize=(11, 7.5))
     gs = fig.add_gridspec(5, 2, height_ratios=[1, 1, 1, 0.55, 2.2], hspace=0.15)
     ax0 = None
@@ -283,7 +292,7 @@ def _hand_motion(plt: Any, hand: dict, stem: Path) -> list[Path]:
     return out
 
 
-def _hand_paths(plt: Any, hand: dict, stem: Path) -> list[Path]:
+def _hand_paths(plt: Any, hand: dict, stem: str) -> dict[str, bytes]:
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.6))
     g = hand["geometry"]["hand_markers"]
     for ax, (j, ylab, title) in zip(axes, ((2, "z dorsal (mm)", "radial view (x–z)"),
@@ -309,7 +318,7 @@ def _hand_paths(plt: Any, hand: dict, stem: Path) -> list[Path]:
     return out
 
 
-def _hand_diagnostics(plt: Any, hand: dict, stem: Path) -> list[Path]:
+def _hand_diagnostics(plt: Any, hand: dict, stem: str) -> dict[str, bytes]:
     methods = [m for m in hand["methods"] if any(len(c) for c in hand["restarts"].get(m, []))]
     cvs = [m for m in hand["methods"] if hand["cv"].get(m, {}).get("cost")]
     n = max(len(methods), len(cvs), 1)
@@ -350,19 +359,84 @@ def _hand_diagnostics(plt: Any, hand: dict, stem: Path) -> list[Path]:
     return out
 
 
-def _hand_figures(hand: dict, folder: Path) -> list[Path]:
-    """The figures of one hand (runs in a worker process as well)."""
+def hand_figure_files(hand: dict) -> dict[str, bytes]:
+    """The figures of one hand (its motion, marker paths and diagnostics): path relative to
+    the figures folder (``hands/<key>_motion.png``, ...) → bytes.
+
+    Parameters
+    ----------
+    hand : dict
+        One hand of gathered report data (:func:`cmcfit.report.data.hand_data`).
+    """
     plt = _plt()
-    stem = folder / "hands" / hand["key"]
-    out = []
+    stem = f"hands/{hand['key']}"
+    out = {}
     if hand["reps"]:
-        out += _hand_motion(plt, hand, stem.with_name(f"{hand['key']}_motion"))
-        out += _hand_paths(plt, hand, stem.with_name(f"{hand['key']}_paths"))
-    out += _hand_diagnostics(plt, hand, stem.with_name(f"{hand['key']}_diagnostics"))
+        out.update(_hand_motion(plt, hand, f"{stem}_motion"))
+        out.update(_hand_paths(plt, hand, f"{stem}_paths"))
+    out.update(_hand_diagnostics(plt, hand, f"{stem}_diagnostics"))
     return out
 
 
-def write_figures(data: dict, folder: str | Path, *, workers: int | None = None) -> list[Path]:
+#: The cohort's figures (one job each), in the order they are written.
+COHORT_FIGURES = ("axes_3d", "distributions", "repeatability")
+
+
+def cohort_part(data: dict, name: str) -> dict | None:
+    """What the cohort figure ``name`` is drawn from (the part of the report data it needs,
+    to send to a worker), or None when the data have nothing to draw for it."""
+    if name == "axes_3d":
+        return {"kind": data["kind"], "methods": data["methods"], "cohort": data["cohort"]}
+    if not data.get(name):
+        return None
+    return {"kind": data["kind"], "methods": data["methods"], name: data[name]}
+
+
+def figure_files(part: dict, name: str) -> dict[str, bytes]:
+    """One cohort figure (``name`` in :data:`COHORT_FIGURES`) drawn from ``part``
+    (:func:`cohort_part`): file name → bytes."""
+    plt = _plt()
+    if name == "axes_3d":
+        return _axes_3d(plt, part, "axes_3d")
+    if name == "distributions":
+        return _box_panels(plt, part["distributions"], DISTRIBUTIONS, part["methods"],
+                           "distributions", "Distributions per approach (one point per hand; "
+                           "dashed: Chang & Pollard 2008)", 3, with_truth=True)
+    if name == "repeatability":
+        return _box_panels(plt, part["repeatability"], REPEATABILITY, part["methods"],
+                           "repeatability", "Repeatability: repetition 1 against repetition 2, "
+                           "per hand", 4, with_truth=False)
+    raise ValueError(f"Expected `name` in {COHORT_FIGURES}, got {name!r}")
+
+
+def _figure_job(job: tuple[str, Any]) -> dict[str, bytes]:
+    kind, arg = job
+    return hand_figure_files(arg) if kind == "hand" else figure_files(*arg)
+
+
+def figure_jobs(data: dict) -> list[tuple[str, Any]]:
+    """Every figure job of gathered report data: the cohort's, then one per hand."""
+    jobs: list[tuple[str, Any]] = []
+    for name in COHORT_FIGURES:
+        part = cohort_part(data, name)
+        if part is not None:
+            jobs.append(("cohort", (part, name)))
+    return jobs + [("hand", h) for h in data["hands"]]
+
+
+def write_files(files: dict[str, bytes], folder: Path) -> list[Path]:
+    """Write figure files (relative path → bytes) into ``folder``, in the given order."""
+    out = []
+    for rel, content in files.items():
+        path = folder / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, content)
+        out.append(path)
+    return out
+
+
+def write_figures(data: dict, folder: str | Path, *, workers: int | None = 1,
+                  executor: Any = None) -> list[Path]:
     """Write the static figures of gathered report data.
 
     Parameters
@@ -372,42 +446,24 @@ def write_figures(data: dict, folder: str | Path, *, workers: int | None = None)
     folder : path-like
         Created if needed; per-hand figures go to ``folder/hands/``.
     workers : int, optional
-        Processes drawing the per-hand figures (default: all cores; 1 draws them here).
+        Processes drawing the figures (1: here; None: all cores). Ignored with ``executor``.
+    executor : concurrent.futures.Executor, optional
+        Where to draw them (e.g. the pool of a study).
 
     Returns
     -------
     list of Path
-        The PNG and SVG files written.
+        The PNG and SVG files written, the cohort's first, then each hand's; the same files
+        with the same bytes whatever the workers.
     """
-    import concurrent.futures as cf
-    import os
+    from cmcfit.executors import map_jobs
 
-    plt = _plt()
     folder = Path(folder)
     (folder / "hands").mkdir(parents=True, exist_ok=True)
-    hands = data["hands"]
-    n = min(workers or os.cpu_count() or 1, len(hands))
-    pool = cf.ProcessPoolExecutor(max_workers=n) if n > 1 else None
-    try:
-        futures = [pool.submit(_hand_figures, h, folder) for h in hands] if pool else []
-        out = _axes_3d(plt, data, folder / "axes_3d")
-        if data.get("distributions"):
-            out += _box_panels(plt, data["distributions"], DISTRIBUTIONS, data["methods"],
-                               folder / "distributions", "Distributions per approach (one "
-                               "point per hand; dashed: Chang & Pollard 2008)", 3,
-                               with_truth=True)
-        if data.get("repeatability"):
-            out += _box_panels(plt, data["repeatability"], REPEATABILITY, data["methods"],
-                               folder / "repeatability", "Repeatability: repetition 1 against "
-                               "repetition 2, per hand", 4, with_truth=False)
-        if pool:
-            for f in futures:
-                out += f.result()
-        else:
-            for h in hands:
-                out += _hand_figures(h, folder)
-    finally:
-        if pool:
-            pool.shutdown(cancel_futures=True)
+    jobs = figure_jobs(data)
+    out = []
+    for files in map_jobs(_figure_job, jobs, executor=executor,
+                          workers=min(workers or os.cpu_count() or 1, len(jobs))):
+        out += write_files(files, folder)
     log.info("figures: %d files in %s", len(out), folder)
     return out

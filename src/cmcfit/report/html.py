@@ -375,12 +375,9 @@ def render_page(data: dict, *, plotly_src: str = PLOTLY_JS) -> str:
     return "\n".join(parts)
 
 
-def _write_page(data: dict, page: Path, figures: str | None, t0: float) -> ReportFiles:
-    """Write the page, plotly.js and the figures (folder ``figures`` beside the page) into a
-    temporary folder beside the page, then move them into place: an error or Ctrl-C on the
-    way leaves no partial report (:func:`cmcfit.outputs.staged_folder`)."""
-    from cmcfit.outputs import move_into_place, staged_folder
-
+def _check_targets(page: Path, figures: str | None) -> None:
+    """Refuse a read-only page or plotly.js, and a file where the figures folder goes (before
+    any work is done)."""
     folder = page.parent
     for target in (page, folder / PLOTLY_JS):
         try:
@@ -391,15 +388,34 @@ def _write_page(data: dict, page: Path, figures: str | None, t0: float) -> Repor
             raise InputError(target, "is read-only: refusing to replace it")
     if figures is not None and (folder / figures).exists() and not (folder / figures).is_dir():
         raise InputError(folder / figures, "is a file: the report's figures go in a folder there")
+
+
+def _write_page(data: dict, page: Path, figures: str | None, t0: float, *,
+                figure_files: dict[str, bytes] | None = None) -> ReportFiles:
+    """Write the page, plotly.js and the figures (folder ``figures`` beside the page) into a
+    temporary folder beside the page, then move them into place: an error or Ctrl-C on the
+    way leaves no partial report (:func:`cmcfit.outputs.staged_folder`).
+
+    ``figure_files`` are the figures already drawn (relative path → bytes); otherwise they are
+    drawn here.
+    """
+    from cmcfit.outputs import move_into_place, staged_folder
+
+    folder = page.parent
+    _check_targets(page, figures)
     with staged_folder(page) as stage:
         js = write_plotly_js(stage)
         text = render_page(data).encode("utf-8")
         (stage / page.name).write_bytes(text)
         figs: list[Path] = []
         if figures is not None:
-            from cmcfit.report.figures import write_figures
+            from cmcfit.report import figures as rfigures
 
-            figs = write_figures(data, stage / figures)
+            if figure_files is None:
+                figs = rfigures.write_figures(data, stage / figures)
+            else:
+                (stage / figures / "hands").mkdir(parents=True, exist_ok=True)
+                figs = rfigures.write_files(figure_files, stage / figures)
         page_bytes = len(text)
         total = page_bytes + js.stat().st_size + sum(p.stat().st_size for p in figs)
         moves = [(figures, folder / figures)] if figures is not None else []
@@ -413,12 +429,72 @@ def _write_page(data: dict, page: Path, figures: str | None, t0: float) -> Repor
     return files
 
 
+def _hand_part(job: rdata.HandJob, figures: bool) -> tuple[dict, dict[str, bytes]]:
+    """One hand of a study report, on a worker: its page data and, with ``figures``, its
+    figures (relative path → bytes)."""
+    hand = rdata.hand_job_data(job)
+    if not figures:
+        return hand, {}
+    from cmcfit.report.figures import hand_figure_files
+
+    return hand, hand_figure_files(hand)
+
+
+def _cohort_figure(part: dict, name: str) -> dict[str, bytes]:
+    from cmcfit.report.figures import figure_files
+
+    return figure_files(part, name)
+
+
+def _gather_study(inputs: rdata.StudyInputs, *, figures: bool, executor: Any,
+                  ) -> tuple[dict, dict[str, bytes]]:
+    """The page data of a study and its figures (relative path → bytes, in a fixed order:
+    the cohort's figures, then each hand's), the per-hand work on ``executor`` (None: here).
+
+    The jobs: the distributions and repeatability figures (from the models alone) and one job
+    per hand (its trials read, its angles and paths, its figures); then the 3-D axes figure,
+    which needs the hands' markers. The results are taken in a fixed order, so the data and
+    the bytes are the same whatever ran them.
+    """
+    from cmcfit.report.figures import cohort_part
+
+    cohort = rdata.cohort_data(inputs)
+    calls: list[tuple[Any, tuple]] = []
+    if figures:
+        calls += [(_cohort_figure, (part, name)) for name in ("distributions", "repeatability")
+                  if (part := cohort_part(cohort, name)) is not None]
+    n_cohort = len(calls)
+    calls += [(_hand_part, (job, figures)) for job in inputs.jobs]
+    if executor is None:
+        results = [fn(*args) for fn, args in calls]
+    else:
+        futures = [executor.submit(fn, *args) for fn, args in calls]
+        try:
+            results = [f.result() for f in futures]
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+    hands = [hand for hand, _ in results[n_cohort:]]
+    data = rdata.assemble_study_data(inputs, hands, cohort)
+    files: dict[str, bytes] = {}
+    if figures:
+        files.update(_cohort_figure(cohort_part(data, "axes_3d"), "axes_3d"))
+        for part in results[:n_cohort]:
+            files.update(part)
+        for _, hand_files in results[n_cohort:]:
+            files.update(hand_files)
+    return data, files
+
+
 def write_study_report(
     outdir: str | os.PathLike,
     *,
     output: str | os.PathLike | None = None,
     figures: bool = True,
     max_points: int = rdata.MAX_POINTS_PER_REP,
+    workers: int | None = None,
+    executor: Any = None,
 ) -> ReportFiles:
     """Write the report of a study output folder.
 
@@ -432,23 +508,37 @@ def write_study_report(
         Also write the static figures to ``figures/`` beside the page (PNG and SVG).
     max_points : int
         Most points per repetition of a time series on the page.
+    workers : int, optional
+        Processes gathering the hands and drawing the figures (default: all cores; 1: all in
+        this process). Ignored with ``executor``.
+    executor : concurrent.futures.Executor, optional
+        An open executor to run the per-hand work on (the study's,
+        :func:`cmcfit.executors.open_executor`); left open.
 
     Returns
     -------
     ReportFiles
+        The same files with the same bytes whatever ``workers`` or ``executor`` (but for the
+        time the page was written).
 
     Raises
     ------
     InputError
         If ``outdir`` is not a study output, or holds no model.
     """
+    from cmcfit.executors import pool_or_inline
+
     t0 = time.perf_counter()
     out = Path(outdir)
     if not out.is_dir():
         raise InputError(out, "no such folder (expected the output folder of `cmcfit study`)")
     page = Path(output) if output is not None else out / "report.html"
-    data = rdata.study_data(out, max_points=max_points)
-    return _write_page(data, page, "figures" if figures else None, t0)
+    inputs = rdata.study_inputs(out, max_points=max_points)
+    _check_targets(page, "figures" if figures else None)
+    with pool_or_inline(executor, workers, len(inputs.jobs)) as ex:
+        data, files = _gather_study(inputs, figures=figures, executor=ex)
+    return _write_page(data, page, "figures" if figures else None, t0,
+                       figure_files=files if figures else None)
 
 
 def write_hand_report(
