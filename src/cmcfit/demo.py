@@ -70,7 +70,8 @@ def run_demo(
         Samples per repetition.
     seed : int
     workers : int, optional
-        Processes (default: all cores).
+        Processes (default: all cores): one pool runs the fits and then the report's per-hand
+        work (its data and figures).
     figures : bool
         Also write the static figures.
     say : callable, optional
@@ -81,6 +82,7 @@ def run_demo(
     -------
     DemoResult
     """
+    from cmcfit.executors import open_executor
     from cmcfit.io.manifest import read_manifest
     from cmcfit.report import write_study_report
     from cmcfit.simulate import PhantomOptions, simulate_cohort
@@ -118,11 +120,14 @@ def run_demo(
             tell(f"  [{len([k for k, v in counts.items() if v == n_methods])}/{hands}] "
                  f"{key} ({time.perf_counter() - t0:.0f} s)", True)
 
-    result = run_study(manifest, out, workers=workers, on_start=on_start, on_done=on_done)
-    tell(f"Study: {len(result.fitted)} fits, {len(result.skipped)} reused, "
-         f"{len(result.failures)} failed, in {result.elapsed_s:.1f} s")
-    tell("Writing the report ...")
-    files = write_study_report(out, figures=figures)
+    # one pool for the fits and the report's per-hand work (its workers start at the first
+    # fit, after the study has compiled the kernels if the cache was cold)
+    with open_executor(workers) as pool:
+        result = run_study(manifest, out, on_start=on_start, on_done=on_done, executor=pool)
+        tell(f"Study: {len(result.fitted)} fits, {len(result.skipped)} reused, "
+             f"{len(result.failures)} failed, in {result.elapsed_s:.1f} s")
+        tell("Writing the report ...")
+        files = write_study_report(out, figures=figures, executor=pool)
     tell("")
     for line in truth_lines(out, truth, manifest.methods):
         tell(line)
