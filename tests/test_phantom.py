@@ -97,3 +97,23 @@ def test_truth_file_has_model_schema(phantom_dir):
         assert set(hand["rom_deg"]) == {"fe", "aa", "ps"}
         for name in hand["trials"]:
             assert (out / name).is_file()
+
+
+def test_a_cohort_simulated_on_a_pool_is_the_same(tmp_path):
+    """The hands simulated as parallel jobs (the demo's pool) give the same files, byte for
+    byte, as one after the other."""
+    from cmcfit.executors import open_executor
+    from cmcfit.simulate import simulate_cohort
+
+    opts = PhantomOptions(n_samples=300)
+    here = simulate_cohort(tmp_path / "here", n_subjects=2, options=opts, seed=5)
+    with open_executor(2) as pool:
+        there = simulate_cohort(tmp_path / "pool", n_subjects=2, options=opts, seed=5,
+                                executor=pool)
+    assert here == there
+    files = sorted(p.name for p in (tmp_path / "here").iterdir())
+    assert len(files) == 4 * 2 + 2 + 2  # trials, protocols, truth.json, study.toml
+    assert files == sorted(p.name for p in (tmp_path / "pool").iterdir())
+    for name in files:
+        assert (tmp_path / "here" / name).read_bytes() == (tmp_path / "pool" / name
+                                                           ).read_bytes(), name

@@ -435,7 +435,7 @@ def test_report_command(study_out, tmp_path):
     out = tmp_path / "copy"
     shutil.copytree(base / "out", out, ignore=shutil.ignore_patterns("figures", "report.html",
                                                                      "plotly.min.js"))
-    r = _run("report", out, "--no-figures")
+    r = _run("report", out, "--no-figures", "--workers", "2")
     assert r.returncode == 0, r.stderr
     assert (out / "report.html").is_file() and (out / "plotly.min.js").is_file()
     assert not (out / "figures").exists()

@@ -70,8 +70,8 @@ def run_demo(
         Samples per repetition.
     seed : int
     workers : int, optional
-        Processes (default: all cores): one pool runs the fits and then the report's per-hand
-        work (its data and figures).
+        Processes (default: all cores): one pool simulates the hands, fits them and gathers
+        and draws each hand's part of the report.
     figures : bool
         Also write the static figures.
     say : callable, optional
@@ -98,31 +98,32 @@ def run_demo(
     root = Path(outdir)
     phantom, out = root / "phantom", root / "study"
     n_subjects = hands // 2
-    tell(f"Simulating {hands} hands ({count(n_subjects, 'subject')}, two repetitions of the "
-         f"calibration movement each, {samples} samples) in {phantom} ...")
-    truth = simulate_cohort(phantom, n_subjects=n_subjects,
-                            options=PhantomOptions(n_samples=samples), seed=seed)
-    manifest = read_manifest(phantom / "study.toml")
-    counts: dict[str, int] = {}
-    n_methods = len(manifest.methods)
-
-    def on_start(n_pending: int, n_skipped: int) -> None:
-        done = f" ({n_skipped} fits already done)" if n_skipped else ""
-        tell(f"Fitting them with {', '.join(manifest.methods)} on "
-             f"{workers or os.cpu_count() or 1} worker(s){done} ...")
-
-    def on_done(name: str, outcome: TaskOutcome) -> None:
-        key = name.rsplit("_", 1)[0]
-        counts[key] = counts.get(key, 0) + 1
-        if not outcome.ok:
-            tell(f"  {name} FAILED: {outcome.error}", True)
-        if counts[key] == n_methods:
-            tell(f"  [{len([k for k, v in counts.items() if v == n_methods])}/{hands}] "
-                 f"{key} ({time.perf_counter() - t0:.0f} s)", True)
-
-    # one pool for the fits and the report's per-hand work (its workers start at the first
-    # fit, after the study has compiled the kernels if the cache was cold)
+    # one pool for every step: the simulation, the fits, the report's per-hand work (a cold
+    # kernel cache is compiled once, by this process, before the first fit)
     with open_executor(workers) as pool:
+        tell(f"Simulating {hands} hands ({count(n_subjects, 'subject')}, two repetitions of "
+             f"the calibration movement each, {samples} samples) in {phantom} ...")
+        truth = simulate_cohort(phantom, n_subjects=n_subjects,
+                                options=PhantomOptions(n_samples=samples), seed=seed,
+                                executor=pool)
+        manifest = read_manifest(phantom / "study.toml")
+        counts: dict[str, int] = {}
+        n_methods = len(manifest.methods)
+
+        def on_start(n_pending: int, n_skipped: int) -> None:
+            done = f" ({n_skipped} fits already done)" if n_skipped else ""
+            tell(f"Fitting them with {', '.join(manifest.methods)} on "
+                 f"{workers or os.cpu_count() or 1} worker(s){done} ...")
+
+        def on_done(name: str, outcome: TaskOutcome) -> None:
+            key = name.rsplit("_", 1)[0]
+            counts[key] = counts.get(key, 0) + 1
+            if not outcome.ok:
+                tell(f"  {name} FAILED: {outcome.error}", True)
+            if counts[key] == n_methods:
+                tell(f"  [{len([k for k, v in counts.items() if v == n_methods])}/{hands}] "
+                     f"{key} ({time.perf_counter() - t0:.0f} s)", True)
+
         result = run_study(manifest, out, on_start=on_start, on_done=on_done, executor=pool)
         tell(f"Study: {len(result.fitted)} fits, {len(result.skipped)} reused, "
              f"{len(result.failures)} failed, in {result.elapsed_s:.1f} s")

@@ -21,6 +21,7 @@ import logging
 import os
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
@@ -32,6 +33,9 @@ from cmcfit.joint import dh_rotation, dh_translation, rot_y, wrap_angle
 from cmcfit.model import JointModel
 from cmcfit.options import PhantomOptions
 from cmcfit.results import TRUTH_SCHEMA
+
+if TYPE_CHECKING:  # pragma: no cover
+    from concurrent.futures import Executor
 
 __all__ = [
     "EXTRA_LABELS",
@@ -359,6 +363,23 @@ def truth_entry(hand: PhantomHand, side: str, subject: str, trials: list[str],
     return out
 
 
+def _simulate_hand(job: tuple) -> dict:
+    """One hand of :func:`simulate_cohort` (its two repetitions written): its truth entry."""
+    out, subject, side, seq, options, fmt = job
+    from cmcfit.io import write_trial
+
+    rng = np.random.default_rng(seq)
+    hand = random_hand(rng)
+    names, thetas = [], []
+    for rep in (1, 2):
+        name = f"{subject}_{side}_rep{rep}.{fmt}"
+        trial, theta = simulate_repetition(hand, rng, options, side=side, source=name)
+        write_trial(out / name, trial)
+        names.append(name)
+        thetas.append(theta)
+    return truth_entry(hand, side, subject, names, thetas)
+
+
 def simulate_cohort(
     outdir: str | os.PathLike,
     *,
@@ -367,6 +388,7 @@ def simulate_cohort(
     seed: int = 0,
     fmt: str = "trc",
     sides: tuple[str, ...] = ("right", "left"),
+    executor: Executor | None = None,
 ) -> dict:
     """Write phantom trials for a cohort, and ``truth.json``.
 
@@ -375,12 +397,15 @@ def simulate_cohort(
     ``cmcfit study`` and ``truth.json``: ``{"schema": "cmcfit.truth/1", "seed", "options",
     "hands": [model-file dict + subject, trials, map]}``.
 
+    ``executor`` (a local process pool) simulates the hands as parallel jobs; each hand has its
+    own random stream, so the files are the same either way.
+
     Returns
     -------
     dict
         The content of ``truth.json``.
     """
-    from cmcfit.io import write_trial
+    from cmcfit.executors import map_jobs
     from cmcfit.io.manifest import write_manifest
 
     if fmt not in ("trc", "c3d", "csv"):
@@ -388,20 +413,10 @@ def simulate_cohort(
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     root = np.random.SeedSequence(seed)
-    hands = []
-    for s, ss in enumerate(root.spawn(n_subjects)):
-        subject = f"S{s + 1:02d}"
-        for side, hs in zip(sides, ss.spawn(len(sides))):
-            rng = np.random.default_rng(hs)
-            hand = random_hand(rng)
-            names, thetas = [], []
-            for rep in (1, 2):
-                name = f"{subject}_{side}_rep{rep}.{fmt}"
-                trial, theta = simulate_repetition(hand, rng, options, side=side, source=name)
-                write_trial(out / name, trial)
-                names.append(name)
-                thetas.append(theta)
-            hands.append(truth_entry(hand, side, subject, names, thetas))
+    jobs = [(out, f"S{s + 1:02d}", side, hs, options, fmt)
+            for s, ss in enumerate(root.spawn(n_subjects))
+            for side, hs in zip(sides, ss.spawn(len(sides)))]
+    hands = map_jobs(_simulate_hand, jobs, executor=executor)
     for side in sides:
         lines = [f'side = "{side}"', "", "[markers]"]
         lines += [f'{k} = "{v}"' for k, v in marker_map_for(side).items()]

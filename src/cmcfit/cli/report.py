@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cmcfit.cli.params import echo_report, figures_option
+from cmcfit.cli.params import echo_report, figures_option, workers_option
 
 __all__ = ["report"]
 
@@ -16,7 +16,8 @@ __all__ = ["report"]
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
               metavar="PAGE.html", help="The page to write (default OUTDIR/report.html).")
 @figures_option
-def report(outdir, output, figures) -> None:
+@workers_option
+def report(outdir, output, figures, workers) -> None:
     """Write the HTML report of a study OUTDIR (the output folder of `cmcfit study`)."""
     from cmcfit.outputs import check_outputs, report_outputs
     from cmcfit.report import write_study_report
@@ -26,5 +27,5 @@ def report(outdir, output, figures) -> None:
               for p in outdir.glob(pattern)] if outdir.is_dir() else []
     check_outputs(report_outputs(page, figures="figures" if figures else None, what="-o"),
                   inputs)
-    files = write_study_report(outdir, output=output, figures=figures)
+    files = write_study_report(outdir, output=output, figures=figures, workers=workers)
     echo_report(files)
