@@ -19,8 +19,9 @@ arrives:
   relative motion); what is left of the study's wall time after the fits (summed / workers) is
   the parent's own work (reading the trials is in the jobs: in "prepare");
 - **report**: the page and the figures (``Writing the report`` to the end);
-- the machine's load average before and after, and the sha256 of the study's tables (CSV and
-  Markdown: the check that the answers did not move).
+- the CPU time of the whole demo (its process and every worker), the machine's load average
+  before and after, and the sha256 of the study's tables (CSV and Markdown: the check that the
+  answers did not move).
 
 ``--cold`` also runs each demo on an empty kernel cache: the compile share is the difference
 of the two studies' wall times, and the count of first-run lines ("compiling the kernels") in
@@ -33,6 +34,7 @@ import argparse
 import hashlib
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -59,6 +61,7 @@ class DemoRun:
     tables: str
     compile_lines: int
     load: tuple[float, float]
+    cpu: float
 
     def line(self, label: str = "") -> str:
         fits = self.search + self.rest_of_fit + self.prepare
@@ -72,7 +75,8 @@ class DemoRun:
                 f"{self.workers} workers: search {pc(self.search)}, rest of the fit "
                 f"{pc(self.rest_of_fit)}, prepare {pc(self.prepare)}; idle or parent "
                 f"{max(self.study - per_worker, 0.0):.1f}) + report {self.report:.1f}; "
-                f"load {self.load[0]:.1f}->{self.load[1]:.1f}; tables {self.tables}"
+                f"CPU {self.cpu:.0f} s; load {self.load[0]:.1f}->{self.load[1]:.1f}; "
+                f"tables {self.tables}"
                 + (f"; {self.compile_lines} first-run line(s)" if self.compile_lines else ""))
 
 
@@ -92,6 +96,7 @@ def run_demo(hands: int, out: Path, env: dict | None = None,
     if workers:
         cmd += ["--workers", str(workers)]
     load0 = os.getloadavg()[0]
+    cpu0 = _children_cpu()
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             env=env)
@@ -123,7 +128,13 @@ def run_demo(hands: int, out: Path, env: dict | None = None,
                    search=search, rest_of_fit=fit - search, prepare=max(task - fit, 0.0),
                    workers=n_workers, tables=tables_hash(out / "study"),
                    compile_lines=sum("compiling the kernels" in x for x in lines),
-                   load=(load0, os.getloadavg()[0]))
+                   load=(load0, os.getloadavg()[0]), cpu=_children_cpu() - cpu0)
+
+
+def _children_cpu() -> float:
+    """CPU time (user + system) of the finished child processes (and theirs), s."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def _env(src: Path | None, cache: Path) -> dict:

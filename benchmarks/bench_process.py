@@ -12,9 +12,11 @@ figure is a fresh interpreter (``python -m cmcfit``) of whatever cmcfit the inte
   (``cmcfit.fitting.costs.evaluate``, the reference the kernels are tested against; same search,
   same file, start-up included), and the ratio;
 - **demo**: ``cmcfit demo --hands H`` wall time, and its shares: simulation, the study (split into
-  the searches and the rest of the fits — prepare, cross-validation, locations and angles — by
-  the model files' ``search_time_s`` and ``elapsed_s``), the report; with the sha256 of the
-  study's tables (the check that the answers did not move).
+  the searches, the rest of the fits — cross-validation, locations and angles — and the
+  preparation, by the model files' ``search_time_s``, ``elapsed_s`` and ``wall_s``), the report;
+  with the CPU time, the load and the sha256 of the study's tables (the check that the answers
+  did not move). ``benchmarks/bench_demo.py`` does the same for several checkouts, interleaved,
+  and on a cold kernel cache.
 
 A checkout without ``cmcfit warmup`` (before it existed) gets its first fit in an empty
 ``NUMBA_CACHE_DIR`` instead.
@@ -23,8 +25,6 @@ A checkout without ``cmcfit warmup`` (before it existed) gets its first fit in a
 from __future__ import annotations
 
 import argparse
-import hashlib
-import json
 import os
 import statistics
 import subprocess
@@ -145,38 +145,11 @@ def fit_against_numpy(data: Path, runs: int, numpy_runs: int) -> None:
 
 
 def demo(hands: int, workdir: Path) -> None:
-    out = workdir / f"demo{hands}"
-    cmd = [PY, "-m", "cmcfit", "demo", str(out), "--hands", str(hands)]
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    marks: dict[str, float] = {}
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        now = time.perf_counter() - t0
-        if line.startswith("Fitting them"):
-            marks["study"] = now
-        elif line.startswith("Writing the report"):
-            marks["report"] = now
-    proc.wait()
-    wall = time.perf_counter() - t0
-    if proc.returncode:
-        raise SystemExit(f"demo failed ({proc.returncode})")
-    fit_s = search_s = 0.0
-    for p in (out / "study" / "models").glob("*.json"):
-        d = json.loads(p.read_text())
-        fit_s += float(d.get("elapsed_s", 0.0))
-        search_s += sum(float(r.get("search_time_s", 0.0)) for r in d.get("repetitions", []))
-    study = marks["report"] - marks["study"]
-    share = search_s / fit_s if fit_s else 0.0
-    h = hashlib.sha256()
-    for p in sorted((out / "study").iterdir()):
-        if p.suffix in (".csv", ".md"):
-            h.update(p.name.encode() + p.read_bytes())
-    print(f"demo {hands} hands: {wall:.1f} s wall = simulate {marks['study']:.1f} s + study "
-          f"{study:.1f} s (searches {share:.0%} of the fits' time, the rest of the fits "
-          f"{1 - share:.0%}: prepare, cross-validation, locations, angles) + report "
-          f"{wall - marks['report']:.1f} s; fits {fit_s:.0f} s summed over the workers; "
-          f"tables sha256 {h.hexdigest()[:16]}")
+    """One demo run with the shares of its steps (:func:`bench_demo.run_demo`)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_demo import run_demo
+
+    print(run_demo(hands, workdir / f"demo{hands}").line())
 
 
 def main() -> None:

@@ -19,7 +19,7 @@ from typing import Any
 
 from cmcfit.errors import InputError
 
-__all__ = ["cpu_time_s", "map_jobs", "open_executor", "pool_or_inline"]
+__all__ = ["InlineExecutor", "cpu_time_s", "map_jobs", "open_executor", "pool_or_inline"]
 
 
 def map_jobs(fn: Callable[[Any], Any], jobs: Iterable[Any], *,
@@ -57,6 +57,17 @@ def cpu_time_s() -> float:
 
 
 # ------------------------------------------------------------------------------ executors
+
+
+class InlineExecutor(cf.Executor):
+    """An executor that runs each job at once, in this process, when it is submitted (an
+    exception propagates from ``submit``): the one-worker case of code written for any
+    executor."""
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> cf.Future:
+        future: cf.Future = cf.Future()
+        future.set_result(fn(*args, **kwargs))
+        return future
 
 
 def _watch_parent(parent: int) -> None:

@@ -429,21 +429,16 @@ def _write_page(data: dict, page: Path, figures: str | None, t0: float, *,
     return files
 
 
-def _hand_part(job: rdata.HandJob, figures: bool) -> tuple[dict, dict[str, bytes]]:
-    """One hand of a study report, on a worker: its page data and, with ``figures``, its
-    figures (relative path → bytes)."""
-    hand = rdata.hand_job_data(job)
-    if not figures:
-        return hand, {}
-    from cmcfit.report.figures import hand_figure_files
-
-    return hand, hand_figure_files(hand)
-
-
 def _cohort_figure(part: dict, name: str) -> dict[str, bytes]:
     from cmcfit.report.figures import figure_files
 
     return figure_files(part, name)
+
+
+def _hand_figures(hand: dict) -> dict[str, bytes]:
+    from cmcfit.report.figures import hand_figure_files
+
+    return hand_figure_files(hand)
 
 
 def _gather_study(inputs: rdata.StudyInputs, *, figures: bool, executor: Any,
@@ -451,39 +446,43 @@ def _gather_study(inputs: rdata.StudyInputs, *, figures: bool, executor: Any,
     """The page data of a study and its figures (relative path → bytes, in a fixed order:
     the cohort's figures, then each hand's), the per-hand work on ``executor`` (None: here).
 
-    The jobs: the distributions and repeatability figures (from the models alone) and one job
-    per hand (its trials read, its angles and paths, its figures); then the 3-D axes figure,
-    which needs the hands' markers. The results are taken in a fixed order, so the data and
-    the bytes are the same whatever ran them.
+    Jobs, in this order: the distributions and repeatability figures (from the models alone);
+    each hand's page data (its trials read, its angles and marker paths); as each hand's data
+    come back, the hand's figures. The 3-D axes figure needs every hand's markers: it is drawn
+    here while the workers draw the hands' figures. The results are taken in a fixed order, so
+    the data and the bytes are the same whatever ran them.
     """
+    from cmcfit.executors import InlineExecutor
     from cmcfit.report.figures import cohort_part
 
+    ex = executor if executor is not None else InlineExecutor()
     cohort = rdata.cohort_data(inputs)
-    calls: list[tuple[Any, tuple]] = []
-    if figures:
-        calls += [(_cohort_figure, (part, name)) for name in ("distributions", "repeatability")
-                  if (part := cohort_part(cohort, name)) is not None]
-    n_cohort = len(calls)
-    calls += [(_hand_part, (job, figures)) for job in inputs.jobs]
-    if executor is None:
-        results = [fn(*args) for fn, args in calls]
-    else:
-        futures = [executor.submit(fn, *args) for fn, args in calls]
-        try:
-            results = [f.result() for f in futures]
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
-    hands = [hand for hand, _ in results[n_cohort:]]
-    data = rdata.assemble_study_data(inputs, hands, cohort)
-    files: dict[str, bytes] = {}
-    if figures:
-        files.update(_cohort_figure(cohort_part(data, "axes_3d"), "axes_3d"))
-        for part in results[:n_cohort]:
-            files.update(part)
-        for _, hand_files in results[n_cohort:]:
-            files.update(hand_files)
+    futures: list = []
+    try:
+        boxes = [ex.submit(_cohort_figure, part, name)
+                 for name in ("distributions", "repeatability")
+                 if figures and (part := cohort_part(cohort, name)) is not None]
+        futures += boxes
+        gathered = [ex.submit(rdata.hand_job_data, job) for job in inputs.jobs]
+        futures += gathered
+        hands, drawn = [], []
+        for f in gathered:
+            hands.append(f.result())
+            if figures:
+                drawn.append(ex.submit(_hand_figures, hands[-1]))
+                futures.append(drawn[-1])
+        data = rdata.assemble_study_data(inputs, hands, cohort)
+        files: dict[str, bytes] = {}
+        if figures:
+            axes = cohort_part(data, "axes_3d")
+            if axes is not None:
+                files.update(_cohort_figure(axes, "axes_3d"))
+            for f in boxes + drawn:
+                files.update(f.result())
+    except BaseException:
+        for f in futures:
+            f.cancel()
+        raise
     return data, files
 
 
