@@ -150,3 +150,22 @@ def test_the_first_fit_on_a_cold_cache_says_it_compiles(tmp_path):
     assert cold.stderr.count("compiling the kernels (first run only, about") == 1
     warm = subprocess.run(fit, env=env, capture_output=True, text=True, check=True)
     assert "compiling" not in warm.stderr
+
+
+@pytest.mark.slow
+def test_a_study_on_a_cold_cache_compiles_once_not_once_per_worker(tmp_path):
+    """The study's process compiles before its two workers start (one first-run line, before
+    the first fit ends; each worker said it too before), and the compile time is recorded."""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["CMCFIT_CACHE_DIR"] = str(tmp_path / "cache")
+    data = tmp_path / "data"
+    subprocess.run([sys.executable, "-m", "cmcfit", "simulate", data, "--subjects", "1",
+                    "--samples", "400"], env=env, check=True, capture_output=True)
+    r = subprocess.run([sys.executable, "-m", "cmcfit", "study", data / "study.toml", "-o",
+                        tmp_path / "out", "--workers", "2"], env=env, capture_output=True,
+                       text=True, check=True)
+    assert r.stderr.count("compiling the kernels (first run only") == 1, r.stderr
+    assert r.stderr.index("compiling the kernels") < r.stderr.index("[1/")
+    assert "an estimate" in r.stderr  # nothing was timed in this new cache root before
+    assert len(list((tmp_path / "out" / "models").glob("*.json"))) == 8
+    assert list(Path(env["CMCFIT_CACHE_DIR"]).glob("compile-*.json"))
