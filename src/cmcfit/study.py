@@ -368,12 +368,13 @@ def _check_study_outputs(manifest: Manifest, out: Path) -> None:
 def warm_kernels() -> None:
     """Compile the kernels here when their cache is cold, before any worker gets a fit.
 
-    Called before the first job is submitted: the workers of a local pool are forked after it
-    (they start at the first job) and inherit the compiled kernels; other workers (spawned, or
-    a Dask cluster's on this machine or sharing the cache folder) find the cache warm and load
-    them. So N workers do not compile N times. On a warm cache it only checks the warm marker.
-    A cluster's workers on other machines with their own cache still compile on their first
-    fit (``cmcfit warmup`` in the worker's image avoids it).
+    Called before the first fit is submitted. The workers of a pool that the study opens start
+    at its first job, after this, and inherit the compiled kernels; workers that started before
+    (the demo's, which simulated the cohort) or elsewhere (a Dask cluster's on this machine or
+    sharing the cache folder) find the cache warm and load them. So N workers do not compile N
+    times. On a warm cache it only checks the warm marker. A cluster's workers on other
+    machines with a cache of their own still compile on their first fit (``cmcfit warmup`` in
+    the worker's image avoids it).
     """
     from cmcfit.fitting import kernels
 
@@ -419,16 +420,16 @@ def run_study(
     -------
     StudyResult
 
-    Notes
-    -----
-    When the kernel cache is cold, the kernels are compiled here, once, before the first fit is
-    submitted (:func:`warm_kernels`), not by every worker on its own.
-
     Raises
     ------
     InputError
         Before any fit runs: if a trial file is missing (or empty, or not a file), an output
         path cannot be written or is an input, or another study is running on ``outdir``.
+
+    Notes
+    -----
+    When the kernel cache is cold, the kernels are compiled here, once, before the first fit is
+    submitted (:func:`warm_kernels`), not by every worker on its own.
     """
     t0 = time.perf_counter()
     out = Path(outdir)

@@ -209,15 +209,16 @@ def mark_warm(seconds: float, entries: dict[str, float], *, compiled: bool | Non
         log.debug("could not write the warm marker: %s", exc)
         return
     if compiled:
+        record = _compile_record()
+        tmp = record.with_name(f".{record.name}.{os.getpid()}.tmp")
         try:
-            record = _compile_record()
-            tmp = record.with_name(f".{record.name}.{os.getpid()}.tmp")
             tmp.write_text(json.dumps({"seconds": round(seconds, 2), "cmcfit_version": VERSION,
                                        "cache": marker.parent.name}, indent=1) + "\n",
                            encoding="utf-8")
-            os.replace(tmp, record)
+            os.replace(tmp, record)  # whole, for a process that reads it at the same time
         except OSError as exc:
             log.debug("could not record the compile time: %s", exc)
+            tmp.unlink(missing_ok=True)
 
 
 def last_compile_seconds() -> float | None:
