@@ -70,7 +70,8 @@ def run_demo(
         Samples per repetition.
     seed : int
     workers : int, optional
-        Processes (default: all cores).
+        Processes (default: all cores): one pool simulates the hands, fits them and gathers
+        and draws each hand's part of the report.
     figures : bool
         Also write the static figures.
     say : callable, optional
@@ -81,6 +82,7 @@ def run_demo(
     -------
     DemoResult
     """
+    from cmcfit.executors import open_executor
     from cmcfit.io.manifest import read_manifest
     from cmcfit.report import write_study_report
     from cmcfit.simulate import PhantomOptions, simulate_cohort
@@ -96,33 +98,37 @@ def run_demo(
     root = Path(outdir)
     phantom, out = root / "phantom", root / "study"
     n_subjects = hands // 2
-    tell(f"Simulating {hands} hands ({count(n_subjects, 'subject')}, two repetitions of the "
-         f"calibration movement each, {samples} samples) in {phantom} ...")
-    truth = simulate_cohort(phantom, n_subjects=n_subjects,
-                            options=PhantomOptions(n_samples=samples), seed=seed)
-    manifest = read_manifest(phantom / "study.toml")
-    counts: dict[str, int] = {}
-    n_methods = len(manifest.methods)
+    # one pool for every step: the simulation, the fits, the report's per-hand work (a cold
+    # kernel cache is compiled once, by this process, before the first fit)
+    with open_executor(workers) as pool:
+        tell(f"Simulating {hands} hands ({count(n_subjects, 'subject')}, two repetitions of "
+             f"the calibration movement each, {samples} samples) in {phantom} ...")
+        truth = simulate_cohort(phantom, n_subjects=n_subjects,
+                                options=PhantomOptions(n_samples=samples), seed=seed,
+                                executor=pool)
+        manifest = read_manifest(phantom / "study.toml")
+        counts: dict[str, int] = {}
+        n_methods = len(manifest.methods)
 
-    def on_start(n_pending: int, n_skipped: int) -> None:
-        done = f" ({n_skipped} fits already done)" if n_skipped else ""
-        tell(f"Fitting them with {', '.join(manifest.methods)} on "
-             f"{workers or os.cpu_count() or 1} worker(s){done} ...")
+        def on_start(n_pending: int, n_skipped: int) -> None:
+            done = f" ({n_skipped} fits already done)" if n_skipped else ""
+            tell(f"Fitting them with {', '.join(manifest.methods)} on "
+                 f"{workers or os.cpu_count() or 1} worker(s){done} ...")
 
-    def on_done(name: str, outcome: TaskOutcome) -> None:
-        key = name.rsplit("_", 1)[0]
-        counts[key] = counts.get(key, 0) + 1
-        if not outcome.ok:
-            tell(f"  {name} FAILED: {outcome.error}", True)
-        if counts[key] == n_methods:
-            tell(f"  [{len([k for k, v in counts.items() if v == n_methods])}/{hands}] "
-                 f"{key} ({time.perf_counter() - t0:.0f} s)", True)
+        def on_done(name: str, outcome: TaskOutcome) -> None:
+            key = name.rsplit("_", 1)[0]
+            counts[key] = counts.get(key, 0) + 1
+            if not outcome.ok:
+                tell(f"  {name} FAILED: {outcome.error}", True)
+            if counts[key] == n_methods:
+                tell(f"  [{len([k for k, v in counts.items() if v == n_methods])}/{hands}] "
+                     f"{key} ({time.perf_counter() - t0:.0f} s)", True)
 
-    result = run_study(manifest, out, workers=workers, on_start=on_start, on_done=on_done)
-    tell(f"Study: {len(result.fitted)} fits, {len(result.skipped)} reused, "
-         f"{len(result.failures)} failed, in {result.elapsed_s:.1f} s")
-    tell("Writing the report ...")
-    files = write_study_report(out, figures=figures)
+        result = run_study(manifest, out, on_start=on_start, on_done=on_done, executor=pool)
+        tell(f"Study: {len(result.fitted)} fits, {len(result.skipped)} reused, "
+             f"{len(result.failures)} failed, in {result.elapsed_s:.1f} s")
+        tell("Writing the report ...")
+        files = write_study_report(out, figures=figures, executor=pool)
     tell("")
     for line in truth_lines(out, truth, manifest.methods):
         tell(line)
