@@ -37,8 +37,12 @@ from cmcfit.cli import app
 mark("import the CLI")
 import cmcfit.workflows
 mark("import the fit (numba, the kernels' module)")
-from cmcfit.fitting import kernels, refit
-search = refit.search_axes
+from cmcfit.fitting import kernels
+try:
+    from cmcfit.fitting import refit as caller
+except ImportError:  # a checkout from before the one refit
+    from cmcfit.fitting import fit as caller
+search = caller.search_axes
 first = [True]
 batch = kernels.batch_tilt_costs
 def timed_batch(*args):
@@ -54,7 +58,7 @@ def timed_search(*args, **kwargs):
     mark("the search")
     return out
 kernels.batch_tilt_costs = timed_batch
-refit.search_axes = timed_search
+caller.search_axes = timed_search
 try:
     app.main(sys.argv[1:])
 except SystemExit:
