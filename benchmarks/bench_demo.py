@@ -159,6 +159,9 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--cold", action="store_true",
                     help="also run each demo on an empty kernel cache")
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="write the demos' folders here and keep them (default: a temporary "
+                         "folder)")
     ap.add_argument("--cache-root", type=Path, default=None,
                     help="where the warm caches of the checkouts live (default: a temporary "
                          "folder; a folder kept between runs saves the warm-ups)")
@@ -180,7 +183,7 @@ def main() -> None:
         for r in range(args.rounds):
             for hands in hand_counts:
                 for i, env in enumerate(envs):
-                    out = Path(tmp) / f"r{r}-h{hands}-s{i}"
+                    out = (args.keep or Path(tmp)) / f"r{r}-h{hands}-s{i}"
                     run = run_demo(hands, out, env, args.workers)
                     print(run.line(f"[{i}] round {r + 1}: "), flush=True)
                     if args.cold:
