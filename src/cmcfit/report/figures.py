@@ -1,7 +1,7 @@
 """Static figures for papers (matplotlib, Agg backend): the plots of the page, as PNG and SVG.
 
-matplotlib is imported inside :func:`write_figures` only, with the non-interactive Agg backend,
-so importing cmcfit (or cmcfit.report) never imports a plotting library. The figures are drawn
+matplotlib is imported only when a figure is drawn, with the non-interactive Agg backend, so
+importing cmcfit (or cmcfit.report) never imports a plotting library. The figures are drawn
 from the same gathered data as the page (:mod:`cmcfit.report.data`).
 
 Figures (``<name>.png`` and ``<name>.svg``; the PNGs of the cohort at 150 dpi, those of each
