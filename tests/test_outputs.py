@@ -241,11 +241,10 @@ def test_staged_folder_moves_folders_whole(tmp_path):
     assert [p.name for p in target.iterdir()] == ["new.png"]
 
 
-@pytest.mark.slow
-def test_sigint_during_the_report_leaves_the_model_and_no_partial_report(hand, tmp_path):
-    """Ctrl-C while the report was written used to leave a partial report and no model."""
-    trials, protocol, _ = hand
-    model, page = tmp_path / "m.json", tmp_path / "r.html"
+def _fit_with_report_interrupted(trials, protocol, folder: Path) -> tuple[int, str]:
+    """Start ``cmcfit fit ... --report`` into ``folder`` and send SIGINT once the report's
+    staging folder is seen being filled; returns the exit status and the standard error."""
+    model, page = folder / "m.json", folder / "r.html"
     proc = subprocess.Popen([sys.executable, "-m", "cmcfit", "fit", *map(str, trials),
                              "--map", str(protocol), "--method", "constant", "-o", str(model),
                              "--report", str(page)],
@@ -253,17 +252,37 @@ def test_sigint_during_the_report_leaves_the_model_and_no_partial_report(hand, t
     deadline = time.monotonic() + 120
     stage = None
     while time.monotonic() < deadline and proc.poll() is None:
-        stage = next(tmp_path.glob(".r.html.*.tmp"), None)
+        stage = next(folder.glob(".r.html.*.tmp"), None)
         if stage is not None and (stage / "plotly.min.js").exists():
             break
         time.sleep(0.01)
     assert stage is not None and proc.poll() is None, "the report was not caught being written"
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
-    assert "Interrupted" in err or "Aborted" in err
-    assert json.loads(model.read_text())["schema"] == "cmcfit.model/1"  # the model first
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.json"]
+    err = proc.communicate(timeout=120)[1]
+    return proc.returncode, err
+
+
+@pytest.mark.slow
+def test_sigint_during_the_report_leaves_the_model_and_no_partial_report(hand, tmp_path):
+    """Ctrl-C while the report was written used to leave a partial report and no model.
+
+    On a loaded machine the signal can land after the report is done (the process then exits
+    0 with a whole report): such a try says nothing and is repeated, up to three times.
+    """
+    trials, protocol, _ = hand
+    for attempt in range(3):
+        folder = tmp_path / f"try{attempt}"
+        folder.mkdir()
+        code, err = _fit_with_report_interrupted(trials, protocol, folder)
+        if code == 0:  # too late: the report was already in place
+            assert (folder / "r.html").exists() and (folder / "m.json").exists()
+            continue
+        assert code == 130, err
+        assert "Interrupted" in err or "Aborted" in err
+        assert json.loads((folder / "m.json").read_text())["schema"] == "cmcfit.model/1"
+        assert sorted(p.name for p in folder.iterdir()) == ["m.json"]
+        return
+    pytest.fail("the signal never arrived while the report was being written")
 
 
 # ------------------------------------------------------------------------ 8: side of angles
