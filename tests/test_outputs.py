@@ -241,6 +241,13 @@ def test_staged_folder_moves_folders_whole(tmp_path):
     assert [p.name for p in target.iterdir()] == ["new.png"]
 
 
+def _sigint_as_a_terminal_sends_it() -> None:
+    """In the child before exec: SIGINT at its default and not blocked, as in a shell, whatever
+    the test process inherited or set (an ignored or blocked SIGINT is passed on to a child)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def _fit_with_report_interrupted(trials, protocol, folder: Path) -> tuple[int, str]:
     """Start ``cmcfit fit ... --report`` into ``folder`` and send SIGINT once the report's
     staging folder is seen being filled; returns the exit status and the standard error."""
@@ -248,7 +255,8 @@ def _fit_with_report_interrupted(trials, protocol, folder: Path) -> tuple[int, s
     proc = subprocess.Popen([sys.executable, "-m", "cmcfit", "fit", *map(str, trials),
                              "--map", str(protocol), "--method", "constant", "-o", str(model),
                              "--report", str(page)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_sigint_as_a_terminal_sends_it)
     deadline = time.monotonic() + 120
     stage = None
     while time.monotonic() < deadline and proc.poll() is None:
