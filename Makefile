@@ -5,7 +5,7 @@ VENV      ?= .venv
 BIN       := $(VENV)/bin
 DEMO_ARGS ?=
 
-.PHONY: demo test lint venv warmup clean
+.PHONY: demo test test-generic lint venv warmup clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,16 @@ demo: $(VENV)/.installed
 
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest
+
+# The numerical tests as another CPU computes them: numba's portable x86-64 code (no AVX, no
+# FMA), in a kernel cache of its own; they must hold within the reproducibility contract
+# (docs/reproducibility.md). CI runs it after `make test`.
+GENERIC_CACHE ?= $(or $(XDG_CACHE_HOME),$(HOME)/.cache)/cmcfit-generic
+NUMERICAL_TESTS := tests/test_golden.py tests/test_kernels.py tests/test_admissible.py \
+                   tests/test_reproducibility.py
+test-generic: $(VENV)/.installed-test
+	NUMBA_CPU_NAME=generic CMCFIT_CACHE_DIR=$(GENERIC_CACHE) $(BIN)/cmcfit warmup
+	NUMBA_CPU_NAME=generic CMCFIT_CACHE_DIR=$(GENERIC_CACHE) $(BIN)/python -m pytest $(NUMERICAL_TESTS)
 
 # ruff and mypy (the dev extra); not part of `make test`
 lint: $(VENV)/.installed-test

@@ -24,7 +24,6 @@ import tempfile
 import time
 from pathlib import Path
 
-
 #: The in-process driver of the stage split: prints one "stage seconds" line per stage.
 _STAGES = r'''
 import sys, time

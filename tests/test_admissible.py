@@ -22,6 +22,7 @@ from cmcfit.fitting.costs import Admissible, Feasibility, Weights, angle_range, 
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
 from cmcfit.fitting.search import SearchOptions, feasibility_of, search_axes, tilt_to_axis
 from cmcfit.joint import mode_5deg, rotation_with_z, wrap_angle
+from cmcfit.reproducibility import compare_models
 
 DATA = Path(__file__).resolve().parent / "data"
 TOL = 1e-9
@@ -212,29 +213,25 @@ def test_admissible_settings_are_checked():
     assert f.to_dict()["fe_arc_deg"] == pytest.approx(np.degrees(1.0))
 
 
-def _same_rows(got, ref, path=""):
-    """Equal, the floats (stored as ``float.hex``) within 1e-12 relative."""
-    if isinstance(ref, dict):
-        assert list(got) == list(ref), path
-        for k in ref:
-            _same_rows(got[k], ref[k], f"{path}/{k}")
-    elif isinstance(ref, list):
-        assert len(got) == len(ref), path
-        for i, (a, b) in enumerate(zip(got, ref)):
-            _same_rows(a, b, f"{path}[{i}]")
-    elif isinstance(ref, str) and ref.lstrip("-").startswith("0x"):
-        a, b = float.fromhex(got), float.fromhex(ref)
-        assert math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0), (path, a, b)
-    else:
-        assert got == ref, path
+def _as_result(row: dict) -> dict:
+    """A row of published_search.json (floats as ``float.hex``) as the numbers of a result, under
+    the names :func:`cmcfit.reproducibility.compare_models` knows: the axes, the search's cost,
+    the cost terms (relative to their total) and the ranges in degrees; the evaluation count is
+    the search's route, not its answer."""
+    hx = float.fromhex
+    return {"repetition": row["repetition"], "search": row["search"],
+            "zh": [hx(v) for v in row["zh"]], "zt": [hx(v) for v in row["zt"]],
+            "search_cost": hx(row["cost"]), "n_basins": row["n_basins"],
+            "cost": {k: hx(v) for k, v in row["terms"].items()},
+            "rom_deg": [math.degrees(hx(v)) for v in row["rom"]]}
 
 
 def test_admissible_off_reproduces_the_published_search():
     """tests/data/published/published_search.json holds both searches' results computed by the
-    code before the admissible set (commit bbff66f); admissible off must give the same results:
-    the same axes, evaluation counts and basins, floats within 1e-12 relative (they were equal bit
-    for bit until the kernel's arctangent took two divisions instead of three, which moves some
-    angles by an ulp)."""
+    code before the admissible set (commit bbff66f); admissible off must give the same results
+    within the reproducibility contract (docs/reproducibility.md): the same axes, costs, ranges
+    and basins to the contract's tolerances. The file was written on another machine; the
+    evaluation counts (the route of the search) are not compared."""
     sys.path.insert(0, str(DATA / "published"))
     try:
         import make_published
@@ -242,7 +239,10 @@ def test_admissible_off_reproduces_the_published_search():
         sys.path.pop(0)
     ref = json.loads((DATA / "published" / "published_search.json").read_text())
     got = make_published.main({"admissible": Admissible(enabled=False)}, {"arc": False})
-    _same_rows(got["rows"], ref["rows"])
+    assert len(got["rows"]) == len(ref["rows"])
+    for a, b in zip(got["rows"], ref["rows"]):
+        breaches = compare_models(_as_result(a), _as_result(b))
+        assert not breaches, [str(x) for x in breaches]
 
 
 # ------------------------------------------------------------------ searches on phantoms

@@ -1,17 +1,18 @@
-"""The numbers of the code before the typed-results restructuring (tests/data/golden/README.md):
-every float within 1e-12 relative, everything else equal; and model files read back into the
-objects that wrote them.
+"""The numbers of the code before the typed-results restructuring (tests/data/golden/README.md),
+within the cross-machine reproducibility contract (docs/reproducibility.md): every reported number
+within :class:`cmcfit.reproducibility.Tolerances`, everything else (keys, counts, choices) equal;
+and model files read back into the objects that wrote them.
 
-Floats are compared to 1e-12, not bit for bit: the compiled kernel's arctangent takes two
-divisions where it took three (fitting/kernels.py), which moves some angles by an ulp and so the
-last bits of the costs built on them (the fits themselves, the axes, the searches' paths and
-evaluation counts, are the same).
+The golden files were written on another machine: compiled floating point differs in its last
+bits between CPUs (vector width, FMA contraction, summation order), and the searches' Nelder–Mead,
+which compares costs that differ only in those bits near convergence, can take another route
+there (other evaluation counts, each restart's end point a little apart). The contract compares
+the answer, not the route.
 """
 
 from __future__ import annotations
 
 import json
-import math
 from functools import cache
 from pathlib import Path
 
@@ -20,15 +21,11 @@ import pytest
 import cmcfit
 from cmcfit.fitting.costs import Admissible
 from cmcfit.model import FitResult
+from cmcfit.reproducibility import compare_models, largest_differences
 from cmcfit.simulate import PhantomOptions
 
 GOLDEN = Path(__file__).parent / "data" / "golden"
 FILES = sorted(GOLDEN.glob("*.json"))
-#: Keys that are not results: wall times, the process, where the trials were.
-NOT_RESULTS = {"elapsed_s", "search_time_s", "source"}
-#: Relative tolerance of a float against the golden file (the kernel's last bits; the 2-DOF RMS
-#: is also a sum the kernel reassociates, fastmath).
-REL = 1e-12
 #: Keys added to the model file since (additive: the exports' marker positions and angle ranges,
 #: the admissible set the search ran with, each repetition's feasibility facts and optima, the
 #: verdict on the fit, each repetition's segment checks in its conditioning report).
@@ -42,31 +39,6 @@ def _without_added(obj):
     if isinstance(obj, list):
         return [_without_added(v) for v in obj]
     return obj
-
-
-def _strip(obj):
-    if isinstance(obj, dict):
-        return {k: _strip(v) for k, v in obj.items() if k not in NOT_RESULTS}
-    if isinstance(obj, list):
-        return [_strip(v) for v in obj]
-    return obj
-
-
-def _assert_same(new, old, path="") -> None:
-    """``new`` equals ``old`` key for key and item for item, floats within :data:`REL`."""
-    if isinstance(old, float) or isinstance(new, float):
-        assert isinstance(new, (int, float)) and isinstance(old, (int, float)), path
-        assert math.isclose(new, old, rel_tol=REL, abs_tol=0.0), (path, new, old)
-    elif isinstance(old, dict):
-        assert isinstance(new, dict) and list(new) == list(old), path
-        for k in old:
-            _assert_same(new[k], old[k], f"{path}/{k}")
-    elif isinstance(old, list):
-        assert isinstance(new, list) and len(new) == len(old), path
-        for i, (a, b) in enumerate(zip(new, old)):
-            _assert_same(a, b, f"{path}[{i}]")
-    else:
-        assert new == old, (path, new, old)
 
 
 @cache
@@ -99,8 +71,10 @@ def test_fit_equals_the_pre_change_code(path, phantom):
                              options=literal, seed=11)
     golden = json.loads(path.read_text())
     new = _without_added(json.loads(json.dumps(result.to_dict())))
-    assert [k for k in new if k not in ADDED] == list(golden)  # same keys, same order
-    _assert_same(_strip({k: v for k, v in new.items() if k not in ADDED}), _strip(golden))
+    new = {k: v for k, v in new.items() if k not in ADDED}
+    assert list(new) == list(golden)  # same keys, same order
+    breaches = compare_models(new, golden)
+    assert not breaches, [str(b) for b in breaches] + [str(largest_differences(new, golden))]
     assert result.optimizer.options.admissible.enabled is False
 
 

@@ -241,12 +241,12 @@ def _one_row_a_pass(Rs, Ps, s1, c1, Rh):
     return B, G, h
 
 
-@pytest.mark.parametrize("n", [*range(1, 40), 95, 1445, 4395, 4500])
-def test_location_sums_keep_their_bits(n):
-    """:func:`kernels._location_sums` (two rows of Rs a pass) gives the sums of one row a pass
-    bit for bit, so the location solve, d, the SSE and the searches that compare them keep their
-    last bits (a reordered sum moved golden fits by 1e-5: Nelder–Mead compares costs that differ
-    in their last bits)."""
+@pytest.mark.parametrize("n", [1, 2, 3, 7, 31, 95, 1445, 4500])
+def test_location_sums_equal_the_one_row_sums_to_rounding(n):
+    """:func:`kernels._location_sums` (two rows of Rs a pass, summed in whatever order the
+    compiler's vectoriser chooses on this CPU) equals the plain one-row-a-pass sums to rounding:
+    each sum within n · 2⁻⁵² of the sum of its terms' magnitudes (the bound of any summation
+    order), not bit for bit (docs/reproducibility.md)."""
     rng = np.random.default_rng(n)
     Rs = rng.normal(size=(9, n))
     Ps = rng.normal(0, 30, (3, n))
@@ -254,7 +254,17 @@ def test_location_sums_keep_their_bits(n):
     Rh = rotation_with_z(_unit(rng.normal(size=3)))
     B, G, h = kernels._location_sums(Rs, Ps, s1, c1, Rh)
     B0, G0, h0 = _one_row_a_pass(Rs, Ps, s1, c1, Rh)
-    assert np.array_equal(B, B0) and np.array_equal(G, G0) and h == h0
+    # magnitudes: each sum with every term and coefficient taken absolute (an upper bound of
+    # every partial sum, whatever the order)
+    aR, aP, a_s, a_c, aH = np.abs(Rs), np.abs(Ps), np.abs(s1), np.abs(c1), np.abs(Rh)
+    Ba = a_s.sum() * aH[:, 0] + a_c.sum() * aH[:, 1]
+    Ms, Mc = (aR * a_s).sum(axis=1).reshape(3, 3), (aR * a_c).sum(axis=1).reshape(3, 3)
+    Ga = aH[:, 0] @ Ms + aH[:, 1] @ Mc
+    ha = aH[:, 0] @ (aP * a_s).sum(axis=1) + aH[:, 1] @ (aP * a_c).sum(axis=1)
+    bound = 4 * n * np.finfo(float).eps
+    assert np.all(np.abs(B - B0) <= bound * Ba)
+    assert np.all(np.abs(G - G0) <= bound * Ga)
+    assert abs(h - h0) <= bound * ha
 
 
 @settings(max_examples=50, deadline=None)

@@ -31,7 +31,7 @@ def motion():
 
 
 def _pair(motion, method="anatomy", adm=True, literal=False):
-    make = lambda: kernels.TiltObjective(  # noqa: E731
+    make = lambda: kernels.TiltObjective(
         motion, np.eye(3), np.eye(3), Weights(), method, Admissible() if adm else None,
         literal=literal)
     return make(), make()
