@@ -20,8 +20,15 @@ from cmcfit import simulate
 from cmcfit.fitting import kernels
 from cmcfit.fitting.costs import Admissible, Feasibility, Weights, angle_range, arc_range, evaluate
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
-from cmcfit.fitting.search import SearchOptions, feasibility_of, search_axes, tilt_to_axis
+from cmcfit.fitting.search import (
+    SearchOptions,
+    feasibility_of,
+    into_hemisphere,
+    search_axes,
+    tilt_to_axis,
+)
 from cmcfit.joint import mode_5deg, rotation_with_z, wrap_angle
+from cmcfit.presets import DEFAULT
 from cmcfit.reproducibility import compare_models
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -217,10 +224,14 @@ def _as_result(row: dict) -> dict:
     """A row of published_search.json (floats as ``float.hex``) as the numbers of a result, under
     the names :func:`cmcfit.reproducibility.compare_models` knows: the axes, the search's cost,
     the cost terms (relative to their total) and the ranges in degrees; the evaluation count is
-    the search's route, not its answer."""
+    the search's route, not its answer. The axes are lines: each as the vector in its reference's
+    hemisphere, as a search reports them now (the file's code reported the vector where
+    Nelder–Mead stopped)."""
     hx = float.fromhex
+    zh = into_hemisphere(np.array([hx(v) for v in row["zh"]]), rotation_with_z(DEFAULT.fe_hand))
+    zt = into_hemisphere(np.array([hx(v) for v in row["zt"]]), rotation_with_z(DEFAULT.aa_thumb))
     return {"repetition": row["repetition"], "search": row["search"],
-            "zh": [hx(v) for v in row["zh"]], "zt": [hx(v) for v in row["zt"]],
+            "zh": zh.tolist(), "zt": zt.tolist(),
             "search_cost": hx(row["cost"]), "n_basins": row["n_basins"],
             "cost": {k: hx(v) for k, v in row["terms"].items()},
             "rom_deg": [math.degrees(hx(v)) for v in row["rom"]]}

@@ -163,3 +163,20 @@ def test_tables_equal_to_their_printed_precision():
     assert compare_tables(md.replace("9.1", "9.2"), md) == []
     assert compare_tables(md.replace("9.1", "9.3"), md) == [
         "table row 3 cell 2: '9.3' against '9.1'"]
+
+
+def test_the_anatomy_cost_of_a_reconstruction_fit_has_the_first_order_tolerance():
+    """A fit that minimised the reconstruction error evaluates the anatomy cost away from its
+    stationary point: its terms move to first order with the axes."""
+    a = json.loads((DATA / "S01_left_recon2.json").read_text())
+    b = copy.deepcopy(a)
+    b["cost"]["ps"] += 5e-6 * a["cost"]["total"]
+    assert compare_models(b, a) == []
+    assert [x.path for x in compare_models(b, a, Tolerances(evaluated_cost_rel=1e-6))] == \
+        ["/cost/ps"]
+    b["objective"]["value"] *= 1 + 5e-6  # what it minimised keeps the tight tolerance
+    assert [x.path for x in compare_models(b, a)] == ["/objective/value"]
+    anatomy = _model()
+    c = copy.deepcopy(anatomy)
+    c["cost"]["ps"] += 5e-6 * anatomy["cost"]["total"]
+    assert [x.path for x in compare_models(c, anatomy)] == ["/cost/ps"]

@@ -19,6 +19,7 @@ from cmcfit.fitting.search import (
     AGREE_TOL,
     SearchOptions,
     axis_to_tilt,
+    into_hemisphere,
     search_axes,
     tilt_to_axis,
 )
@@ -82,8 +83,12 @@ def test_n_agree_counts_restarts_within_tolerance_of_best(kwargs):
         assert result.n_agree == int(np.sum(costs <= result.cost + AGREE_TOL))
         assert 1 <= result.n_agree <= len(result.restarts)
         best = result.restarts[int(np.argmin(costs))]
-        np.testing.assert_array_equal(result.zh, tilt_to_axis(best.tilt[:2], R_ref_h))
-        np.testing.assert_array_equal(result.zt, tilt_to_axis(best.tilt[2:], R_ref_t))
+        # the answer is the best restart's line, as the vector in the reference's hemisphere
+        np.testing.assert_array_equal(result.zh, into_hemisphere(
+            tilt_to_axis(best.tilt[:2], R_ref_h), R_ref_h))
+        np.testing.assert_array_equal(result.zt, into_hemisphere(
+            tilt_to_axis(best.tilt[2:], R_ref_t), R_ref_t))
+        assert result.zh @ R_ref_h[:, 2] >= 0 and result.zt @ R_ref_t[:, 2] >= 0
         # each restart's cost is the anatomy cost where it stopped
         for r in result.restarts:
             c = anatomy_cost(_phantom()[1][i], tilt_to_axis(r.tilt[:2], R_ref_h),

@@ -17,12 +17,13 @@ most one final simplex apart: √2 · 1e-4 rad = 0.0081° per axis, stated as 0.
 numbers are functions of the axes: a range, the skew and the angles move by at most about the
 axis angle (0.01°), and d, the locations and the rms by that angle times their lever (measured:
 docs/reproducibility.md). The minimised objective is stationary at the answer, so it moves by a
-second-order amount; the costs evaluated elsewhere (cost terms, cross-validation) are compared
-relative to the total they belong to.
+second-order amount; costs are compared relative to the total they belong to, and the anatomy
+cost of a fit that minimised another criterion, evaluated away from its stationary point, moves
+to first order (``Tolerances.evaluated_cost_rel``).
 
 What is not compared across machines: the route of the search — the number of evaluations,
-each restart's start and end point, how many restarts agreed — and wall times and file paths.
-The answer, its diagnostics and the verdict are.
+each restart's start and end point, how many restarts agreed, the other basins it polished — and
+wall times and file paths. The answer, its diagnostics and the verdict are.
 
 Examples
 --------
@@ -72,6 +73,10 @@ class Tolerances:
     cost_rel : float
         A cost, relative to the total of the cost it belongs to (the minimised objective, a cost
         and its terms, a cross-validation cost).
+    evaluated_cost_rel : float
+        The anatomy cost and its terms of a fit that minimised another criterion (``recon3``,
+        ``recon2``, ``hybrid``'s AA stage), relative to their total: evaluated away from their
+        stationary point, they move to first order with the axes (docs/reproducibility.md).
     other_rel : float
         Any other float (a count-like ratio, a reason's number), relative; with an absolute floor
         of ``other_abs``.
@@ -83,6 +88,7 @@ class Tolerances:
     length_mm: float = 0.01
     rms_mm: float = 0.001
     cost_rel: float = 1e-6
+    evaluated_cost_rel: float = 1e-5
     other_rel: float = 1e-6
     other_abs: float = 1e-3
 
@@ -90,8 +96,10 @@ class Tolerances:
 #: Keys whose values are the route the search took or the process it ran in, not its answer:
 #: not compared across machines (they are equal on one machine).
 PATH_KEYS = frozenset({"evaluations", "restarts", "restarts_agreeing", "basins_within_1pct",
-                       "elapsed_s", "search_time_s", "literal_time_s", "wall_s", "pid", "source",
-                       "fingerprint", "n_coarse"})
+                       "optima", "elapsed_s", "search_time_s", "literal_time_s", "wall_s", "pid",
+                       "source", "fingerprint", "n_coarse"})
+#: Methods whose ``cost`` block (the anatomy cost at the answer) is not what they minimised.
+_EVALUATED = frozenset({"recon3", "recon2", "hybrid"})
 #: Keys of costs: compared relative to their total.
 _COST_KEYS = frozenset({"cost", "search_cost", "objective", "cross_validation", "below_by"})
 #: Keys of free text whose numbers are printed values (compared to their printed precision).
@@ -162,6 +170,8 @@ class _Walk:
     def __init__(self, tol: Tolerances) -> None:
         self.tol = tol
         self.found: list[tuple[str, str, float, float, str]] = []  # path, kind, diff, limit, unit
+        self.evaluated = False  # the models' cost blocks are not what their search minimised
+        self.in_cost_block = False
 
     def add(self, path: str, kind: str, diff: float, limit: float, unit: str = "") -> None:
         self.found.append((path, kind, diff, limit, unit))
@@ -178,7 +188,10 @@ class _Walk:
             for k in old:
                 if k in new:
                     s = _scale_of(old, k) if k in _COST_KEYS else scale
+                    block = k == "cost" and isinstance(old[k], dict) and not self.in_cost_block
+                    self.in_cost_block |= block
                     self.walk(new[k], old[k], f"{path}/{k}", k, key, s)
+                    self.in_cost_block &= not block
             return
         if isinstance(old, list) and isinstance(new, list):
             if len(new) != len(old):
@@ -217,7 +230,8 @@ class _Walk:
         if key.startswith("rms") or parent.startswith("rms"):
             self.add(path, "rms", diff, t.rms_mm, "mm")
         elif scale is not None:
-            self.add(path, "cost", diff / scale if scale > 0 else diff, t.cost_rel, "relative")
+            limit = t.evaluated_cost_rel if self.evaluated and self.in_cost_block else t.cost_rel
+            self.add(path, "cost", diff / scale if scale > 0 else diff, limit, "relative")
         elif key.endswith("_deg") or parent.endswith("_deg"):
             self.add(path, "angle", diff, t.angle_deg, "°")
         elif key.endswith("_mm") or parent.endswith("_mm"):
@@ -263,6 +277,7 @@ def _is_axis(key: str) -> bool:
 
 def _walk(new: dict, old: dict, tol: Tolerances | None) -> _Walk:
     w = _Walk(tol or Tolerances())
+    w.evaluated = old.get("method") in _EVALUATED
     w.walk(new, old, "", "", "", None)
     return w
 

@@ -38,6 +38,7 @@ from cmcfit.fitting.search import (
     SearchResult,
     axis_to_tilt,
     feasibility_of,
+    into_hemisphere,
     polish_tilt,
     search_axes,
     tilt_to_axis,
@@ -144,8 +145,8 @@ def warm_polish(
             best = r
     if best is None:
         raise ValueError("Expected at least one warm start per repetition, got none")
-    zh_best = tilt_to_axis(best.tilt[:2], R_h)
-    zt_best = tilt_to_axis(best.tilt[2:], R_t)
+    zh_best = into_hemisphere(tilt_to_axis(best.tilt[:2], R_h), R_h)
+    zt_best = into_hemisphere(tilt_to_axis(best.tilt[2:], R_t), R_t)
     return SearchResult(zh=zh_best, zt=zt_best, cost=float(best.cost), restarts=tuple(runs),
                         n_evals=int(f.n_evals), n_agree=1, search="warm", seed=-1,
                         admissible=options.admissible)

@@ -74,6 +74,7 @@ __all__ = [
     "axis_to_tilt",
     "feasibility_of",
     "hemisphere_tilts",
+    "into_hemisphere",
     "polish_tilt",
     "search_axes",
     "tilt_to_axis",
@@ -193,6 +194,17 @@ def hemisphere_tilts(n: int, rng: np.random.Generator | None = None) -> np.ndarr
 def _axes_of(tilts: np.ndarray, R_ref_h, R_ref_t) -> tuple[np.ndarray, np.ndarray]:
     tilts = np.asarray(tilts, dtype=float).reshape(-1, 4)
     return tilt_to_axis(tilts[:, :2], R_ref_h), tilt_to_axis(tilts[:, 2:], R_ref_t)
+
+
+def into_hemisphere(z: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
+    """The axis (a line) as the unit vector in its reference's hemisphere (shape (3,) or
+    (n, 3)). A polish can end beyond the equator of the tilt disc (a tilt longer than π/2: the
+    same line, the other vector); which of the two a search reports must not depend on its
+    route, so that the facts that depend on the sign (θ2 = π − θ2 under a flip) are the same on
+    every machine (docs/reproducibility.md)."""
+    z = np.asarray(z, dtype=float)
+    s = np.where(z @ np.asarray(R_ref, dtype=float)[:, 2] < 0, -1.0, 1.0)
+    return z * (s[..., None] if z.ndim > 1 else s)
 
 
 def _apart(tilts, order, R_ref_h, R_ref_t, min_angle: float, k: int | None = None) -> list[int]:
@@ -383,8 +395,8 @@ def _literal_minimum(motion, f, coarse, best: Restart, best_cost: float, R_ref_h
         extra.append(Restart(found.start, found.tilt, again, found.n_evals, found.converged))
     if not found.cost < best_cost - 1e-9 * max(1.0, abs(best_cost)):
         return None, extra
-    zh = tilt_to_axis(found.tilt[:2], R_ref_h)
-    zt = tilt_to_axis(found.tilt[2:], R_ref_t)
+    zh = into_hemisphere(tilt_to_axis(found.tilt[:2], R_ref_h), R_ref_h)
+    zt = into_hemisphere(tilt_to_axis(found.tilt[2:], R_ref_t), R_ref_t)
     fz = feasibility_of(motion, zh, zt)
     viol = {k: float(np.rad2deg(v)) for k, v in fz.violations(adm).items()}
     return LiteralMinimum(cost=found.cost, zh=zh, zt=zt, rom_deg=fz.rom(mode_centred=True),
@@ -401,6 +413,7 @@ def _optima(runs: list[Restart], R_ref_h, R_ref_t, admissible: bool) -> tuple[Op
     tilts = np.array([r.tilt for r in good])
     keep = _apart(tilts, range(len(good)), R_ref_h, R_ref_t, BASIN_ANGLE)
     zh, zt = _axes_of(tilts[keep], R_ref_h, R_ref_t)
+    zh, zt = into_hemisphere(zh, R_ref_h), into_hemisphere(zt, R_ref_t)
     return tuple(Optimum(good[i].cost, zh[j], zt[j]) for j, i in enumerate(keep))
 
 
@@ -584,8 +597,8 @@ def search_axes(
             cost = best.cost
             if literal is not None and literal.cost >= cost:
                 literal = None
-    zh_best = tilt_to_axis(best.tilt[:2], R_ref_h)
-    zt_best = tilt_to_axis(best.tilt[2:], R_ref_t)
+    zh_best = into_hemisphere(tilt_to_axis(best.tilt[:2], R_ref_h), R_ref_h)
+    zt_best = into_hemisphere(tilt_to_axis(best.tilt[2:], R_ref_t), R_ref_t)
     return SearchResult(
         zh=zh_best,
         zt=zt_best,
