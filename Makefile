@@ -32,8 +32,11 @@ venv: $(VENV)/.installed
 demo: $(VENV)/.installed
 	$(BIN)/cmcfit demo $(DEMO_ARGS)
 
+# One test process per core (pytest-xdist), each test file on one of them (its module
+# fixtures are built once); `TEST_ARGS="-k golden"` narrows it, `TEST_ARGS="-n 0"` runs serially.
+TEST_ARGS ?=
 test: $(VENV)/.installed-test
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto --dist loadfile $(TEST_ARGS)
 
 # The numerical tests as another CPU computes them: numba's portable x86-64 code (no AVX, no
 # FMA), in a kernel cache of its own; they must hold within the reproducibility contract
@@ -43,7 +46,7 @@ NUMERICAL_TESTS := tests/test_golden.py tests/test_kernels.py tests/test_admissi
                    tests/test_reproducibility.py
 test-generic: $(VENV)/.installed-test
 	NUMBA_CPU_NAME=generic CMCFIT_CACHE_DIR=$(GENERIC_CACHE) $(BIN)/cmcfit warmup
-	NUMBA_CPU_NAME=generic CMCFIT_CACHE_DIR=$(GENERIC_CACHE) $(BIN)/python -m pytest $(NUMERICAL_TESTS)
+	NUMBA_CPU_NAME=generic CMCFIT_CACHE_DIR=$(GENERIC_CACHE) $(BIN)/python -m pytest -n auto --dist loadfile $(NUMERICAL_TESTS)
 
 # ruff and mypy (the dev extra); not part of `make test`
 lint: $(VENV)/.installed-test

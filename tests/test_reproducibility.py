@@ -180,3 +180,21 @@ def test_the_anatomy_cost_of_a_reconstruction_fit_has_the_first_order_tolerance(
     c = copy.deepcopy(anatomy)
     c["cost"]["ps"] += 5e-6 * anatomy["cost"]["total"]
     assert [x.path for x in compare_models(c, anatomy)] == ["/cost/ps"]
+
+
+def test_full_precision_cells_are_compared_by_their_columns_kind():
+    old = ("subject,side,method,fe_x,d_mm,rms_mm,cost_total,cost_ps\n"
+           "S01,right,anatomy,-0.46980094799245015,2.9174853133290823,2.316008071846959,"
+           "2.807166589961369,0.5598374428205793\n")
+    assert compare_tables(old, old) == []
+    near = old.replace("-0.46980094799245015", "-0.46980104799245015")  # 1e-7 rad
+    near = near.replace("2.9174853133290823", "2.9174953133290823")  # 1e-5 mm
+    near = near.replace("0.5598374428205793", "0.5598384428205793")  # 3.6e-7 of the total
+    assert compare_tables(near, old) == []
+    far = old.replace("2.9174853133290823", "2.9374853133290823")  # 0.02 mm
+    assert compare_tables(far, old) == [("table row 2 cell 5: '2.9374853133290823' against "
+                                         "'2.9174853133290823'")]
+    far = old.replace("0.5598374428205793", "0.5598574428205793")  # 7.1e-6 of the total
+    assert len(compare_tables(far, old)) == 1
+    assert compare_tables(far.replace("anatomy", "recon2"), old.replace("anatomy", "recon2")) \
+        == []  # the anatomy terms of a reconstruction fit: first order

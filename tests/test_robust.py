@@ -327,37 +327,3 @@ def test_the_global_search_polishes_every_cell_on_all_samples_when_no_finalist_i
     s, sizes = _polishes_on_all_samples(monkeypatch, m, opts)
     assert sizes.count(m.n) == 3
     assert s.cost < INFEASIBLE  # the least inadmissible answer, its cost without the set
-
-
-_ROBUST_BITS = """
-import hashlib
-import numpy as np
-from cmcfit import simulate
-from cmcfit.fitting.costs import Admissible, Weights
-from cmcfit.fitting.kernels import RobustTiltKernel, costs_of
-from cmcfit.fitting.motion import relative_motion
-rng = np.random.default_rng(3)
-trial, _ = simulate.simulate_repetition(simulate.random_hand(rng), rng,
-                                        simulate.PhantomOptions(n_samples=1500))
-motion = relative_motion(trial.markers[:, :6])
-tilts = rng.uniform(-1.5, 1.5, (300, 4))
-for m in (motion, motion.subsample(750)):
-    c = RobustTiltKernel(m, np.eye(3), np.eye(3), Weights(), Admissible()).batch(tilts)
-    print(hashlib.sha256(c.tobytes()).hexdigest())
-axes = rng.normal(size=(20, 6))
-print(hashlib.sha256(costs_of(motion, axes, Weights(), "anatomy-robust").tobytes()).hexdigest())
-"""
-
-
-@pytest.mark.slow
-def test_the_robust_kernel_compiled_fresh_and_loaded_from_the_cache_agree_bit_for_bit(tmp_path):
-    """The search path must not depend on whether a process compiled the robust kernel or
-    loaded it from the disk cache (the same seed gives the same fit in every worker)."""
-    import os
-
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
-    runs = [subprocess.run([sys.executable, "-c", _ROBUST_BITS], env=env, capture_output=True,
-                           text=True, check=True, timeout=600).stdout for _ in range(2)]
-    assert any((tmp_path / "numba-cache").rglob("*.nbi"))  # the second run loaded the cache
-    assert runs[0].count("\n") == 3
-    assert runs[0] == runs[1]

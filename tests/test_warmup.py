@@ -96,6 +96,28 @@ def test_a_warm_cache_says_nothing(monkeypatch, caplog):
     assert not caplog.records
 
 
+_BITS = """
+import hashlib, sys
+import numpy as np
+from cmcfit import simulate
+from cmcfit.fitting.costs import Admissible, Weights
+from cmcfit.fitting.kernels import RobustTiltKernel, costs_of
+from cmcfit.fitting.motion import relative_motion
+rng = np.random.default_rng(3)
+trial, _ = simulate.simulate_repetition(simulate.random_hand(rng), rng,
+                                        simulate.PhantomOptions(n_samples=1500))
+motion = relative_motion(trial.markers[:, :6])
+axes = rng.normal(size=(500, 6))
+axes[:, :3] /= np.linalg.norm(axes[:, :3], axis=1, keepdims=True)
+axes[:, 3:] /= np.linalg.norm(axes[:, 3:], axis=1, keepdims=True)
+for method in ("anatomy", "recon3", "recon2", "anatomy-robust"):
+    print(method, hashlib.sha256(costs_of(motion, axes, Weights(), method).tobytes()).hexdigest())
+tilts = rng.uniform(-1.5, 1.5, (300, 4))
+for m in (motion, motion.subsample(750)):
+    c = RobustTiltKernel(m, np.eye(3), np.eye(3), Weights(), Admissible()).batch(tilts)
+    print("robust-batch", hashlib.sha256(c.tobytes()).hexdigest())
+"""
+
 _MISSES = """
 import numba
 from cmcfit import simulate_cohort, fit_hand
@@ -105,7 +127,7 @@ import sys, pathlib
 out = pathlib.Path(sys.argv[1])
 cohort = simulate_cohort(out, n_subjects=1, seed=2, options=PhantomOptions(n_samples=900))
 hand = cohort["hands"][0]
-for method in ("anatomy", "recon2", "anatomy-robust"):
+for method in ("anatomy", "recon2", "anatomy-robust", "hybrid"):
     fit_hand([out / t for t in hand["trials"]], marker_map=out / f"protocol_{hand['side']}.toml",
              method=method)
 misses = {name: sum(f.stats.cache_misses.values()) for name in dir(kernels)
@@ -114,50 +136,81 @@ print(sum(misses.values()), {k: v for k, v in misses.items() if v})
 """
 
 
-@pytest.mark.slow
-def test_warmup_compiles_every_specialization_a_fit_uses(tmp_path):
-    """After ``cmcfit warmup`` in an empty cache, fits of every method compile nothing; the
-    first process on a cold cache says so on stderr, once; ``warmup`` on a warm cache loads."""
+def _cold_env(tmp_path: Path) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["CMCFIT_CACHE_DIR"] = str(tmp_path / "cache")
-    first = subprocess.run([sys.executable, "-m", "cmcfit", "warmup"], env=env,
-                           capture_output=True, text=True, check=True)
-    assert first.stdout.startswith("kernels compiled in ")
-    assert first.stderr.count("compiling the kernels (first run only") == 0
+    return env
+
+
+@pytest.mark.slow
+def test_a_cold_cache_compiles_once_and_every_later_process_loads_the_same_kernels(tmp_path):
+    """One cold compile, then everything that rests on it:
+
+    - the first process on a cold cache says so once (an estimate: nothing was timed in this
+      cache root) and compiles every specialization; its compile time is recorded;
+    - ``cmcfit warmup`` then loads, and a load is no compile time;
+    - the process that compiled and a process that loads give the same costs bit for bit, on
+      one machine, for every compiled cost (before the 2-DOF pass dropped ``reassoc``, LLVM fused
+      its sums differently in the two, and recon2 fits and ``rms_2dof_mm`` differed between a
+      cold and a warm cache);
+    - fits of every method then compile nothing, and a ``cmcfit fit`` says nothing of compiling.
+    """
+    env = _cold_env(tmp_path)
+    cmd = [sys.executable, "-c", _BITS]
+    first = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+    assert first.stderr.count("compiling the kernels (first run only") == 1, first.stderr
+    assert "an estimate" in first.stderr
     record, = Path(env["CMCFIT_CACHE_DIR"]).glob("compile-*.json")  # the compile time, kept
     seconds = json.loads(record.read_text())["seconds"]
-    assert abs(seconds - float(first.stdout.split()[3])) < 0.06
+    assert any(Path(env["CMCFIT_CACHE_DIR"]).rglob("warm-*.json"))
     again = subprocess.run([sys.executable, "-m", "cmcfit", "warmup"], env=env,
                            capture_output=True, text=True, check=True)
     assert again.stdout.startswith("kernels loaded in ")
     assert json.loads(record.read_text())["seconds"] == seconds  # a load is no compile time
+    loaded = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+    assert "compiling" not in loaded.stderr
+    assert first.stdout.count("\n") == 6
+    assert loaded.stdout == first.stdout
     r = subprocess.run([sys.executable, "-c", _MISSES, str(tmp_path / "data")], env=env,
                        capture_output=True, text=True, check=True)
     assert r.stdout.split()[0] == "0", r.stdout
-    assert any(Path(env["CMCFIT_CACHE_DIR"]).rglob("warm-*.json"))
-
-
-@pytest.mark.slow
-def test_the_first_fit_on_a_cold_cache_says_it_compiles(tmp_path):
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    env["CMCFIT_CACHE_DIR"] = str(tmp_path / "cache")
     data = tmp_path / "data"
-    subprocess.run([sys.executable, "-m", "cmcfit", "simulate", data, "--samples", "400"],
-                   env=env, check=True, capture_output=True)
-    fit = [sys.executable, "-m", "cmcfit", "fit", data / "S01_right_rep1.trc", "--map",
-           data / "protocol_right.toml", "--search", "paper", "--restarts", "1"]
-    cold = subprocess.run(fit, env=env, capture_output=True, text=True, check=True)
-    assert cold.stderr.count("compiling the kernels (first run only, about") == 1
-    warm = subprocess.run(fit, env=env, capture_output=True, text=True, check=True)
-    assert "compiling" not in warm.stderr
+    fit = subprocess.run([sys.executable, "-m", "cmcfit", "fit", data / "S01_right_rep1.trc",
+                          "--map", data / "protocol_right.toml", "--search", "paper",
+                          "--restarts", "1", "-o", tmp_path / "m.json"], env=env,
+                         capture_output=True, text=True, check=True)
+    assert "compiling" not in fit.stderr
+
+
+def test_warmup_says_whether_it_compiled_or_loaded(monkeypatch, tmp_path):
+    """``cmcfit warmup`` prints what it did and records a compile time only for a compile (the
+    real compile is timed by the slow test above)."""
+    from click.testing import CliRunner
+
+    from cmcfit.cli.app import cli
+    from cmcfit.fitting import kernels
+
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("CMCFIT_CACHE_DIR", str(tmp_path))
+    import time
+
+    monkeypatch.setattr(kernels, "compile_all", lambda: time.sleep(0.05) or {"batch_costs": 0.05})
+    monkeypatch.setattr(warmup, "compiled_here", lambda: True)
+    out = CliRunner().invoke(cli, ["warmup"])
+    assert out.exit_code == 0 and out.output.startswith("kernels compiled in ")
+    assert warmup.is_warm() and warmup.last_compile_seconds() is not None
+    recorded = warmup.last_compile_seconds()
+    monkeypatch.setattr(warmup, "compiled_here", lambda: False)
+    out = CliRunner().invoke(cli, ["warmup"])
+    assert out.output.startswith("kernels loaded in ")
+    assert warmup.last_compile_seconds() == recorded
 
 
 @pytest.mark.slow
 def test_a_study_on_a_cold_cache_compiles_once_not_once_per_worker(tmp_path):
     """The study's process compiles before its two workers start (one first-run line, before
     the first fit ends; each worker said it too before), and the compile time is recorded."""
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    env["CMCFIT_CACHE_DIR"] = str(tmp_path / "cache")
+    env = _cold_env(tmp_path)
     data = tmp_path / "data"
     subprocess.run([sys.executable, "-m", "cmcfit", "simulate", data, "--subjects", "1",
                     "--samples", "400"], env=env, check=True, capture_output=True)

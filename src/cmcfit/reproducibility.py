@@ -315,28 +315,77 @@ def largest_differences(new: dict, old: dict, tol: Tolerances | None = None) -> 
     return out
 
 
-def compare_tables(new: str, old: str, *, name: str = "table") -> list[str]:
-    """Where two printed tables (CSV, or Markdown with ``|`` cells) differ beyond their printed
-    precision: a numeric cell may differ by one unit of its last printed digit (a value at a
-    rounding boundary), any other cell must be equal.
+def compare_tables(new: str, old: str, *, name: str = "table",
+                   tol: Tolerances | None = None) -> list[str]:
+    """Where two tables (CSV with a header row, or Markdown with ``|`` cells) differ beyond the
+    contract.
+
+    A number printed to a chosen precision (fewer than 10 significant digits: the Markdown
+    tables, rounded columns) may differ by one unit of its last printed digit, where the value
+    lies on a rounding boundary. A number written in full (``hands.csv``, the CSV tables) is
+    compared by its column's kind, as :func:`compare_models` compares a model's numbers: axis
+    components (``fe_x``, ``mean_y``, ...) to the axis tolerance in radians, ``*_deg`` columns as
+    angles, ``rms*`` as rms, ``*_mm`` as lengths, ``cost*`` relative to the row's
+    ``cost_total`` (evaluated costs of ``recon3``, ``recon2``, ``hybrid`` rows to first order),
+    anything else relative. Every other cell must be equal.
 
     Returns
     -------
     list of str
-        One line per differing cell (empty when the tables are equal to printed precision).
+        One line per differing cell (empty when the tables agree within the contract).
     """
+    t = tol or Tolerances()
     a, b = _cells(new), _cells(old)
-    out = []
     if len(a) != len(b):
         return [f"{name}: {len(a)} rows against {len(b)}"]
+    header = b[0] if b and not any("|" in line for line in old.splitlines()[:1]) else []
+    out = []
     for i, (ra, rb) in enumerate(zip(a, b)):
         if len(ra) != len(rb):
             out.append(f"{name} row {i + 1}: {len(ra)} cells against {len(rb)}")
             continue
+        row = dict(zip(header, rb)) if i > 0 else {}
         for j, (x, y) in enumerate(zip(ra, rb)):
-            if x != y and not _printed_equal(x, y):
+            if x == y:
+                continue
+            column = header[j] if i > 0 and j < len(header) else ""
+            if _full_precision(x) and _full_precision(y):
+                ok = _cell_within(float(x), float(y), column, row, t)
+            else:
+                ok = _printed_equal(x, y)
+            if not ok:
                 out.append(f"{name} row {i + 1} cell {j + 1}: {x!r} against {y!r}")
     return out
+
+
+_FULL = re.compile(r"^[-+]?(\d+\.\d+|\d+)([eE][-+]?\d+)?$")
+_AXIS_COMPONENT = re.compile(r"^(rep\d+_)?(fe|aa|mean)_[xyz]$")
+
+
+def _full_precision(cell: str) -> bool:
+    """A number written with every digit of its float (10 or more significant digits)."""
+    if not _FULL.match(cell):
+        return False
+    digits = re.split(r"[eE]", cell)[0].lstrip("+-").replace(".", "").lstrip("0")
+    return len(digits) >= 10
+
+
+def _cell_within(x: float, y: float, column: str, row: dict, t: Tolerances) -> bool:
+    d = abs(x - y)
+    if _AXIS_COMPONENT.match(column):
+        return d <= math.radians(t.axis_deg)
+    if "rms" in column:
+        return d <= t.rms_mm
+    if column.startswith("cost") or column.endswith("cost_total"):
+        total = row.get("cost_total", "")
+        scale = max(abs(y), abs(float(total)) if _FULL.match(total or "") else 0.0)
+        limit = t.evaluated_cost_rel if row.get("method") in _EVALUATED else t.cost_rel
+        return d <= limit * scale
+    if column.endswith("_deg"):
+        return d <= t.angle_deg
+    if column.endswith("_mm"):
+        return d <= t.length_mm
+    return d <= max(t.other_rel * abs(y), t.other_abs)
 
 
 def _cells(text: str) -> list[list[str]]:
