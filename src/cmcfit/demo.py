@@ -56,6 +56,7 @@ def run_demo(
     workers: int | None = None,
     figures: bool = True,
     say: Callable[[str, bool], None] | None = None,
+    replace: bool = False,
 ) -> DemoResult:
     """Simulate ``hands`` phantom hands, fit them with every approach, write the report.
 
@@ -77,6 +78,9 @@ def run_demo(
     say : callable, optional
         ``say(line, is_progress)`` for each line of progress (``is_progress`` True) and of the
         final summary.
+    replace : bool
+        Write the study into ``outdir/study`` even if it holds files but no study of cmcfit's
+        (``cmcfit demo --force``).
 
     Returns
     -------
@@ -124,7 +128,8 @@ def run_demo(
                 tell(f"  [{len([k for k, v in counts.items() if v == n_methods])}/{hands}] "
                      f"{key} ({time.perf_counter() - t0:.0f} s)", True)
 
-        result = run_study(manifest, out, on_start=on_start, on_done=on_done, executor=pool)
+        result = run_study(manifest, out, on_start=on_start, on_done=on_done, executor=pool,
+                           replace=replace)
         tell(f"Study: {len(result.fitted)} fits, {len(result.skipped)} reused, "
              f"{len(result.failures)} failed, in {result.elapsed_s:.1f} s")
         tell("Writing the report ...")

@@ -349,20 +349,20 @@ def check_trials(manifest: Manifest) -> None:
         raise InputError(manifest.path, f"trial file problem before any fit: {problems[0]}{more}")
 
 
-def _check_study_outputs(manifest: Manifest, out: Path) -> None:
+def _check_study_outputs(manifest: Manifest, out: Path, *, replace: bool = False) -> None:
     from cmcfit.outputs import Output, check_outputs
 
     folder = StudyFolder(out)
-    outs = [Output(out, "the output folder", folder=True),
+    outs = [Output(out, "the output folder", folder=True, kind="study"),
             Output(folder.models, "models/ in the output folder", folder=True)]
-    outs += [Output(p, f"{p.name} in the output folder", make_parent=True)
+    outs += [Output(p, f"{p.name} in the output folder", make_parent=True, within=True)
              for p in folder.files()]
     outs += [Output(_model_path(out, t), f"models/{t.name}.json in the output folder",
-                    make_parent=True) for t in tasks_of(manifest)]
+                    make_parent=True, within=True) for t in tasks_of(manifest)]
     inputs: list[Path] = [manifest.path, *(Path(t) for h in manifest.hands for t in h.trials)]
     inputs += [Path(str(h.marker_map.source)) for h in manifest.hands
                if h.marker_map.source and Path(str(h.marker_map.source)).is_file()]
-    check_outputs(outs, inputs)
+    check_outputs(outs, inputs, force=replace)
 
 
 def warm_kernels() -> None:
@@ -388,6 +388,7 @@ def run_study(
     workers: int | None = None,
     scheduler: str | None = None,
     force: bool = False,
+    replace: bool = False,
     on_done: Callable[[str, TaskOutcome], None] | None = None,
     on_start: Callable[[int, int], None] | None = None,
     executor: cf.Executor | None = None,
@@ -407,6 +408,9 @@ def run_study(
         Address of a Dask scheduler (``tcp://host:port``); needs ``cmcfit[cluster]``.
     force : bool
         Refit hands whose model files are already there.
+    replace : bool
+        Write into an existing ``outdir`` that holds files but not a study of cmcfit's
+        (refused otherwise; ``cmcfit study --force`` gives both).
     on_done : callable, optional
         Called as ``on_done(task_name, outcome)`` as each task finishes (for progress).
     on_start : callable, optional
@@ -434,7 +438,7 @@ def run_study(
     t0 = time.perf_counter()
     out = Path(outdir)
     check_trials(manifest)
-    _check_study_outputs(manifest, out)
+    _check_study_outputs(manifest, out, replace=replace)
     try:
         StudyFolder(out).models.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

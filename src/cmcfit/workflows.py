@@ -87,6 +87,7 @@ def fit_to_files(
     constant_fe: np.ndarray | None = None,
     constant_aa: np.ndarray | None = None,
     on_progress: Callable[[int, int], None] | None = None,
+    force: bool = False,
 ) -> FitRun:
     """Fit one hand and write its model file and report (what ``cmcfit fit`` does).
 
@@ -112,6 +113,9 @@ def fit_to_files(
         As in :func:`cmcfit.api.fit_hand`.
     on_progress : callable, optional
         ``on_progress(n_done, n_total)`` as the bootstrap's chunks of replicates finish.
+    force : bool
+        Replace an existing model file or report that cmcfit did not write (refused
+        otherwise, :func:`cmcfit.outputs.check_outputs`).
 
     Returns
     -------
@@ -120,7 +124,8 @@ def fit_to_files(
     Raises
     ------
     InputError
-        If an output cannot be written (checked before the fit), a file cannot be read.
+        If an output cannot be written or exists and is not cmcfit's (checked before the
+        fit), a file cannot be read.
     FitError
         If the hand cannot be fitted.
     """
@@ -138,7 +143,8 @@ def fit_to_files(
     if page is not None:
         outs += report_outputs(page, figures=figures_dir)
     inputs = [t for t in trials if not isinstance(t, Trial)]
-    check_outputs(outs, [*inputs, *map_inputs(marker_map)])  # before the fit: nothing is lost
+    # before the fit: nothing is lost
+    check_outputs(outs, [*inputs, *map_inputs(marker_map)], force=force)
     result = fit_hand(list(trials), side=side, marker_map=marker_map, weights=weights,
                       reference=reference, options=options, seed=seed,
                       conditioning=conditioning, method=method, constant_axes=constant,

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cmcfit.cli.params import count, map_option
+from cmcfit.cli.params import count, force_option, map_option
 
 __all__ = ["angles"]
 
@@ -25,13 +25,15 @@ __all__ = ["angles"]
 @click.option("--margin-deg", type=click.FloatRange(min=0), default=5.0, show_default=True,
               help="Flag a sample more than this outside the model's calibrated range of a DOF, "
                    "degrees (the CSV's flags column).")
-def angles(model, trial, map_, output, fmt, margin_deg) -> None:
+@force_option
+def angles(model, trial, map_, output, fmt, margin_deg, force) -> None:
     """Joint angles of any trial of a hand under its fitted MODEL."""
     from cmcfit.api import angles as angles_api
     from cmcfit.api import load_model
     from cmcfit.outputs import Output, check_outputs, is_stdout, map_inputs, write_output
 
-    check_outputs([Output(output, "-o", stdout_ok=True)], [model, trial, *map_inputs(map_)])
+    check_outputs([Output(output, "-o", stdout_ok=True)], [model, trial, *map_inputs(map_)],
+                  force=force)
     jm = load_model(model)
     ja = angles_api(jm, trial, marker_map=map_)
     from cmcfit.angle_flags import check_angles

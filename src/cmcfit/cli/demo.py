@@ -7,7 +7,13 @@ from pathlib import Path
 
 import click
 
-from cmcfit.cli.params import field_option, figures_option, seed_option, workers_option
+from cmcfit.cli.params import (
+    field_option,
+    figures_option,
+    force_option,
+    seed_option,
+    workers_option,
+)
 
 __all__ = ["demo"]
 
@@ -21,7 +27,8 @@ __all__ = ["demo"]
 @seed_option
 @workers_option
 @figures_option
-def demo(outdir, hands, samples, seed, workers, figures) -> None:
+@force_option
+def demo(outdir, hands, samples, seed, workers, figures, force) -> None:
     """Simulate a phantom cohort, fit it with all four approaches, and write the report.
 
     The phantom (trials, truth.json, study.toml) goes to OUTDIR/phantom, the study (models,
@@ -30,9 +37,10 @@ def demo(outdir, hands, samples, seed, workers, figures) -> None:
     from cmcfit.demo import run_demo
     from cmcfit.outputs import Output, check_outputs
 
-    check_outputs([Output(outdir, "OUTDIR", folder=True),
-                   Output(outdir / "phantom", "OUTDIR/phantom", folder=True),
-                   Output(outdir / "study", "OUTDIR/study", folder=True)], [])
+    check_outputs([Output(outdir, "OUTDIR", folder=True, kind="demo"),
+                   Output(outdir / "phantom", "OUTDIR/phantom", folder=True, kind="simulate"),
+                   Output(outdir / "study", "OUTDIR/study", folder=True, kind="study")], [],
+                  force=force)
     if hands % 2:
         raise click.BadParameter(f"each subject has two hands: expected an even number, got "
                                  f"{hands}", param_hint="--hands")
@@ -41,6 +49,6 @@ def demo(outdir, hands, samples, seed, workers, figures) -> None:
         click.echo(line, err=progress)
 
     result = run_demo(outdir, hands=hands, samples=samples, seed=seed, workers=workers,
-                      figures=figures, say=say)
+                      figures=figures, say=say, replace=force)
     if result.n_failed:
         sys.exit(1)

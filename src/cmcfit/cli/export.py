@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from cmcfit.cli.params import force_option
 from cmcfit.names import EXPORT_SUFFIXES
 
 __all__ = ["export_command"]
@@ -22,7 +23,8 @@ __all__ = ["export_command"]
 @click.option("--allow-unreliable", is_flag=True,
               help="Export a model whose verdict is unreliable (refused otherwise: exit 3, "
                    "nothing written).")
-def export_command(model, fmt, output, allow_unreliable) -> None:
+@force_option
+def export_command(model, fmt, output, allow_unreliable, force) -> None:
     """Export a fitted MODEL for OpenSim, MuJoCo or URDF tools (metres; coordinates
     cmc_flexion, cmc_pronation, cmc_abduction = the angles of `cmcfit angles`)."""
     from cmcfit.export import export_model, export_verdict_lines
@@ -33,7 +35,7 @@ def export_command(model, fmt, output, allow_unreliable) -> None:
         stem = model.stem
         outs += [Output(output / f"{stem}{suffix}", f"{stem}{suffix} in -o", make_parent=True)
                  for suffix in EXPORT_SUFFIXES.values()]
-    check_outputs(outs, [model])
+    check_outputs(outs, [model], force=force)
     for path in export_model(model, fmt, output, allow_unreliable=allow_unreliable):
         click.echo(f"wrote {path}")
     for line in export_verdict_lines(model):

@@ -14,6 +14,7 @@ from cmcfit.cli.params import (
     POSITIVE,
     build,
     field_option,
+    force_option,
     map_option,
     mb,
     seed_option,
@@ -103,12 +104,13 @@ __all__ = ["fit"]
 @field_option("--block-s", type=click.FloatRange(min=0, min_open=True),
               field=("BootstrapOptions", "block_s"), help="With --bootstrap: block length, s.")
 @workers_option
+@force_option
 def fit(trials, side, map_, output, method, repetitions, constant_fe, constant_aa, search,
         restarts, seed,
         sigma_ps_deg, mu_d_mm, sigma_d_mm, fe_reference, aa_reference, clip_static,
         static_speed_mm_s, static_min_s, report_path, report_figures, admissible, max_range_deg,
         singularity_margin_deg, quality_thresholds, strict, bootstrap_n, block_s,
-        workers) -> None:
+        workers, force) -> None:
     """Fit the CMC joint model of one hand from one or two calibration repetitions.
 
     The verdict on the fit (ok, warning or unreliable, with its reasons) is printed first.
@@ -131,6 +133,7 @@ def fit(trials, side, map_, output, method, repetitions, constant_fe, constant_a
                        fe_reference=fe_reference,
                        aa_reference=aa_reference, constant_fe=constant_fe,
                        constant_aa=constant_aa, on_progress=progress("bootstrap", "chunk"),
+                       force=force,
                        **settings)
     to_stdout = is_stdout(output)
     for line in run.summary_lines():

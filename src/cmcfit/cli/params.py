@@ -24,6 +24,7 @@ __all__ = [
     "echo_report",
     "field_option",
     "figures_option",
+    "force_option",
     "map_option",
     "mb",
     "range_pair",
@@ -198,6 +199,12 @@ def seed_option(f):
 def workers_option(f):
     return click.option("--workers", type=click.IntRange(min=1), default=None,
                         help="Processes of the local pool (default: all cores).")(f)
+
+
+def force_option(f):
+    return click.option("--force", is_flag=True,
+                        help="Replace outputs that exist although cmcfit did not write them "
+                             "(refused otherwise; cmcfit's own outputs are always replaced).")(f)
 
 
 def figures_option(f):

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cmcfit.cli.params import echo_report, figures_option, workers_option
+from cmcfit.cli.params import echo_report, figures_option, force_option, workers_option
 
 __all__ = ["report"]
 
@@ -17,7 +17,8 @@ __all__ = ["report"]
               metavar="PAGE.html", help="The page to write (default OUTDIR/report.html).")
 @figures_option
 @workers_option
-def report(outdir, output, figures, workers) -> None:
+@force_option
+def report(outdir, output, figures, workers, force) -> None:
     """Write the HTML report of a study OUTDIR (the output folder of `cmcfit study`)."""
     from cmcfit.outputs import check_outputs, report_outputs
     from cmcfit.report import write_study_report
@@ -26,6 +27,6 @@ def report(outdir, output, figures, workers) -> None:
     inputs = [p for pattern in ("*.json", "*.csv", "*.md", "models/*.json")
               for p in outdir.glob(pattern)] if outdir.is_dir() else []
     check_outputs(report_outputs(page, figures="figures" if figures else None, what="-o"),
-                  inputs)
+                  inputs, force=force)
     files = write_study_report(outdir, output=output, figures=figures, workers=workers)
     echo_report(files)

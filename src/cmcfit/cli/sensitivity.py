@@ -10,6 +10,7 @@ import click
 from cmcfit.cli.params import (
     field_option,
     figures_option,
+    force_option,
     range_pair,
     seed_option,
     shown_pair,
@@ -45,8 +46,9 @@ __all__ = ["sensitivity"]
 @click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
               help="Run on a Dask cluster instead (needs cmcfit[cluster]).")
 @figures_option
+@force_option
 def sensitivity(manifest, draws, output, sigma_ps, mu_d, sigma_d, method, start, seed, workers,
-                scheduler, figures) -> None:
+                scheduler, figures, force) -> None:
     """Refit every hand of a study manifest (anatomy approach) for Latin hypercube draws of
     the weights; rank correlations, partial dependence plots, ordering breaks."""
     from cmcfit.io.manifest import read_manifest
@@ -57,6 +59,11 @@ def sensitivity(manifest, draws, output, sigma_ps, mu_d, sigma_d, method, start,
     except ValueError as exc:
         raise click.BadParameter(str(exc)) from None
     m = read_manifest(manifest)
+    from cmcfit.outputs import Output, check_outputs
+
+    trials = [t for h in m.hands for t in h.trials]
+    check_outputs([Output(output, "-o", folder=True, kind="sensitivity")], [manifest, *trials],
+                  force=force)
 
     result = run_sensitivity(m, output, draws=draws, ranges=ranges, seed=seed, start=start,
                              workers=workers, scheduler=scheduler,

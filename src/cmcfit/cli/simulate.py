@@ -6,7 +6,16 @@ from pathlib import Path
 
 import click
 
-from cmcfit.cli.params import NON_NEGATIVE, POSITIVE, Real, build, count, field_option, seed_option
+from cmcfit.cli.params import (
+    NON_NEGATIVE,
+    POSITIVE,
+    Real,
+    build,
+    count,
+    field_option,
+    force_option,
+    seed_option,
+)
 
 __all__ = ["simulate"]
 
@@ -26,13 +35,14 @@ __all__ = ["simulate"]
 @seed_option
 @click.option("--format", "fmt", type=click.Choice(["trc", "c3d", "csv"]), default="trc",
               show_default=True)
+@force_option
 def simulate(outdir, subjects, samples, rate_hz, noise_mm, sta_mm, gap_fraction, seed,
-             fmt) -> None:
+             fmt, force) -> None:
     """Write phantom calibration trials with a known ground truth (truth.json) to OUTDIR."""
     from cmcfit.outputs import Output, check_outputs
     from cmcfit.simulate import PhantomOptions, simulate_cohort
 
-    check_outputs([Output(outdir, "OUTDIR", folder=True)], [])
+    check_outputs([Output(outdir, "OUTDIR", folder=True, kind="simulate")], [], force=force)
     opts = build(PhantomOptions, {"n_samples": "--samples", "rate_hz": "--rate-hz",
                                    "noise_mm": "--noise-mm", "sta_mm": "--sta-mm",
                                    "gap_fraction": "--gap-fraction"},

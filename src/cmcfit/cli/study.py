@@ -25,7 +25,9 @@ __all__ = ["study"]
 @workers_option
 @click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
               help="Run on a Dask cluster instead (needs cmcfit[cluster]).")
-@click.option("--force", is_flag=True, help="Refit hands that are already done.")
+@click.option("--force", is_flag=True,
+              help="Refit hands that are already done, and write into an output folder that "
+                   "cmcfit did not write (refused otherwise).")
 def study(manifest, output, workers, scheduler, force) -> None:
     """Fit every hand of a study manifest with every approach; write the tables."""
     from cmcfit.io.manifest import read_manifest
@@ -35,6 +37,7 @@ def study(manifest, output, workers, scheduler, force) -> None:
     progress = _Progress(output)
     try:
         result = run_study(m, output, workers=workers, scheduler=scheduler, force=force,
+                           replace=force,
                            on_done=progress.done, on_start=progress.start)
     finally:
         progress.close()

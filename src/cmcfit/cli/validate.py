@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cmcfit.cli.params import figures_option, seed_option, workers_option
+from cmcfit.cli.params import figures_option, force_option, seed_option, workers_option
 from cmcfit.cli.progress import progress
 from cmcfit.options import QUICK_VALIDATION, ValidationOptions
 
@@ -28,13 +28,17 @@ __all__ = ["validate"]
 @seed_option
 @workers_option
 @figures_option
-def validate(quick, hands, samples, output, seed, workers, figures) -> None:
+@force_option
+def validate(quick, hands, samples, output, seed, workers, figures, force) -> None:
     """Every approach on phantom cohorts at several artifact levels, against the truth."""
     from cmcfit.validation import markdown_table, run_validation, write_validation
 
     if output.exists() and not output.is_dir():
         raise click.BadParameter(f"{output} exists and is not a folder",
                                  param_hint="'-o' / '--output'")
+    from cmcfit.outputs import Output, check_outputs
+
+    check_outputs([Output(output, "-o", folder=True, kind="validate")], [], force=force)
     base = QUICK_VALIDATION if quick else ValidationOptions()
     result = run_validation(hands=hands or base.hands, n_samples=samples or base.n_samples,
                             seed=seed, workers=workers, on_done=progress("validate", "hand"))

@@ -71,7 +71,11 @@ def _save(fig: Any, stem: str, *, dpi: int = 150) -> dict[str, bytes]:
     import io
 
     out = {}
-    for ext, kw in (("png", {"dpi": dpi}), ("svg", {"metadata": {"Date": None}})):
+    from cmcfit.outputs import FIGURE_TAG
+
+    # the creator tag marks the figure as cmcfit's (docs/outputs.md)
+    for ext, kw in (("png", {"dpi": dpi, "metadata": {"Software": FIGURE_TAG}}),
+                    ("svg", {"metadata": {"Date": None, "Creator": FIGURE_TAG}})):
         buf = io.BytesIO()
         fig.savefig(buf, format=ext, bbox_inches="tight", **kw)
         out[f"{stem}.{ext}"] = buf.getvalue()

@@ -21,6 +21,7 @@ from typing import Any
 
 from cmcfit.errors import InputError
 from cmcfit.io import MarkerMap, Trial, atomic_write_bytes
+from cmcfit.outputs import GENERATOR_META
 from cmcfit.report import data as rdata
 
 __all__ = ["PLOTLY_JS", "ReportFiles", "render_page", "write_hand_report", "write_study_report"]
@@ -74,10 +75,13 @@ def _plotly_source() -> Path:
 
 
 def write_plotly_js(folder: Path) -> Path:
-    """Copy plotly.min.js into ``folder`` unless the same file is there already."""
+    """Copy plotly.min.js into ``folder`` (with :data:`cmcfit.outputs.PLOTLY_MARK` at its
+    end) unless the same file is there already."""
+    from cmcfit.outputs import PLOTLY_MARK
+
     src = _plotly_source()
     dst = folder / PLOTLY_JS
-    data = src.read_bytes()
+    data = src.read_bytes() + PLOTLY_MARK  # the mark that says cmcfit wrote it
     if not (dst.is_file() and dst.stat().st_size == len(data) and dst.read_bytes() == data):
         atomic_write_bytes(dst, data)
     return dst
@@ -269,6 +273,7 @@ def render_page(data: dict, *, plotly_src: str = PLOTLY_JS) -> str:
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        GENERATOR_META,
         f"<title>{title}</title>",
         f"<style>{_asset('report.css')}</style>",
         # error hooks first, so that a failure to load plotly.js is recorded too
