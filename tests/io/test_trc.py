@@ -93,7 +93,7 @@ def test_spaces_instead_of_tabs(tmp_path):
         "Frame# Time H1 T1\n"
         "X1 Y1 Z1 X2 Y2 Z2\n"
         "1 0.00 0.001 0.002 0.003 NaN NaN NaN\n"
-        "2 0.01 0.004 0.005 0.006\n"  # short row: trailing gaps
+        "2 0.01 0.004 0.005 0.006 NaN NaN NaN\n"
     )
     trial = read_trc(_write(tmp_path / "spaces.trc", text))
     assert trial.labels == ("H1", "T1")
@@ -101,10 +101,15 @@ def test_spaces_instead_of_tabs(tmp_path):
     assert np.isnan(trial.markers[:, 1]).all()
 
 
-def test_short_rows_are_trailing_gaps(tmp_path):
+def test_a_row_that_stops_early_is_dropped(tmp_path, caplog):
+    """A row with fewer cells than the header used to be read with gaps in its missing cells;
+    it may be a row cut short, so it is dropped and said."""
     rows = "1\t0.00\t1\t2\t3\t4\n2\t0.01\t1\t2\t3\t4\t5\t6\n"
     trial = read_trc(_trc(tmp_path, rows=rows))
-    np.testing.assert_array_equal(trial.markers[0, 1], [4.0, np.nan, np.nan])
+    assert trial.n_samples == 1
+    np.testing.assert_array_equal(trial.markers[0, 1], [4.0, 5.0, 6.0])
+    assert "line 7 dropped: 6 fields, fewer than the header's 8" in caplog.text
+    assert trial.meta["damaged_rows"] == [[7, "6 fields, fewer than the header's 8 (cut short?)"]]
 
 
 def test_without_axis_line(tmp_path):
@@ -271,14 +276,12 @@ def test_missing_units_assumes_mm(tmp_path, caplog):
 @pytest.mark.parametrize(
     ("rows", "match"),
     [
-        ("1\t0.00\t1\t2\tx3\n", r"line 7: coordinate 'x3' is not a number"),
-        ("1\tzero\t1\t2\t3\n", r"line 7: Time 'zero' is not a number"),
-        ("1\t\t1\t2\t3\n", r"line 7: no Time value"),
-        ("1\t0\t1\t2\t3\t4\t5\t6\t7\n", r"line 7: 7 coordinates for 2 markers"),
-        ("1\tinf\t1\t2\t3\n", "Time column holds a value that is not finite"),
+        ("1\t0.00\t1\t2\tx3\t\t\t\n", "no data rows"),  # its one row dropped
+        ("1\tinf\t1\t2\t3\t\t\t\n", "Time column holds a value that is not finite"),
         ("", "no data rows"),
         ("\n\t\t\n", "no data rows"),
-        ("1\t0\tNaN\tNaN\tNaN\n2\t0.01\n", "every sample of every marker is a gap"),
+        ("1\t0\tNaN\tNaN\tNaN\t\t\t\n2\t0.01\t\t\t\t\t\t\n",
+         "every sample of every marker is a gap"),
     ],
 )
 def test_row_errors(tmp_path, rows, match):
@@ -290,7 +293,7 @@ def test_not_utf8(tmp_path, caplog):
     path = tmp_path / "latin.trc"
     path.write_bytes(
         HEADER.format(rate="100", units="mm").replace("H1", "H\xe91").encode("latin-1")
-        + b"1\t0\t1\t2\t3\n"
+        + b"1\t0\t1\t2\t3\t\t\t\n"
     )
     assert read_trc(path).labels[0] == "H\xe91"
     assert "latin.trc: not UTF-8 (byte 0xe9 at offset" in caplog.text

@@ -12,6 +12,10 @@ the bottom, the format modules above them, :mod:`cmcfit.io.formats` (the suffix 
 - :func:`zero_gaps`: exact (0, 0, 0) triples, the way Vicon, Qualisys and Motive write a
   marker they did not see, made gaps.
 - :func:`check_expansion` (memory bounded by the file size), :func:`check_has_data`.
+- :func:`read_rows`: the data rows of every text format, each checked whole (its field count,
+  its numbers, a last row cut off at the end of the file); a damaged row is dropped with a
+  warning naming the file, the line and why, and a file with more than
+  :data:`MAX_DAMAGED_ROWS` of them is refused.
 - :func:`atomic_write_bytes`: temporary file in the same directory, then :func:`os.replace`.
 """
 
@@ -20,7 +24,10 @@ from __future__ import annotations
 import logging
 import math
 import os
+import re
 import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +39,9 @@ __all__ = [
     "EXPANSION_FLOOR",
     "EXPANSION_PER_BYTE",
     "MAX_COORDINATE_MM",
+    "MAX_DAMAGED_ROWS",
     "UNIT_TO_MM",
+    "TextRows",
     "atomic_write_bytes",
     "check_expansion",
     "check_has_data",
@@ -41,6 +50,7 @@ __all__ = [
     "rate_from_times",
     "read_input_bytes",
     "read_input_text",
+    "read_rows",
     "to_mm",
     "unit_scale",
     "zero_gaps",
@@ -384,3 +394,187 @@ def rate_from_times(
     if not math.isfinite(rate) or rate <= 0:
         raise InputError(path, f"the time column gives no usable rate (step {step:g} s)")
     return rate
+
+
+# ------------------------------------------------------------------------------- data rows
+
+#: Most damaged data rows a text reader drops (each with a warning) before it refuses the file.
+MAX_DAMAGED_ROWS = 3
+
+_NUMBER_SHAPE = re.compile(r"[+-]?(?:\d+|inf|infinity|nan)?(?:[.,](\d*))?(?:[eE]([+-]?\d+))?",
+                           re.IGNORECASE)
+
+
+def _shape(cell: str) -> tuple[int, int] | None:
+    """How a number is printed: (digits after the point, digits of the exponent), -1 for none;
+    None if the cell is not a plain number."""
+    m = _NUMBER_SHAPE.fullmatch(cell)
+    if m is None or not cell:
+        return None
+    frac, exp = m.group(1), m.group(2)
+    return (-1 if frac is None else len(frac), -1 if exp is None else len(exp.lstrip("+-")))
+
+
+@dataclass(frozen=True)
+class TextRows:
+    """The data rows of a text file that :func:`read_rows` kept.
+
+    Attributes
+    ----------
+    values : ndarray, shape (n_rows, n_columns)
+        The numbers of the requested columns, in file order; NaN for a blank cell.
+    linenos : tuple of int
+        The line number (from 1) of each kept row.
+    text : tuple of str
+        Each kept row's cell ``text_column``, as written (empty without one).
+    dropped : tuple of (int, str)
+        ``(line number, why)`` of each damaged row dropped.
+    """
+
+    values: np.ndarray
+    linenos: tuple[int, ...]
+    text: tuple[str, ...]
+    dropped: tuple[tuple[int, str], ...]
+
+
+def _last_row_whole(cells: list[str], width: int, before: list[list[str]]) -> bool:
+    """Whether a last row without a line break is whole: it has every field and a separator
+    after the last (more fields than the header, the extra ones blank), or its last field is a
+    number printed with the digits after the point (and exponent) of every earlier value of
+    that column, so that a number cut short would show."""
+    if len(cells) > width:
+        return True
+    last = cells[width - 1]
+    shape = _shape(last)
+    if shape is None or shape[0] < 1:
+        return False
+    shapes = {_shape(row[width - 1]) for row in before if len(row) >= width and row[width - 1]}
+    return len(shapes) == 1 and shape in shapes and len(before) >= 2
+
+
+def read_rows(
+    source: str | os.PathLike,
+    lines: Sequence[str],
+    start: int,
+    *,
+    width: int,
+    columns: Sequence[int],
+    split: Callable[[str], list[str]],
+    terminated: bool,
+    required: Sequence[int] = (),
+    text_column: int | None = None,
+    decimal_comma: bool = False,
+    skip: Callable[[str], bool] | None = None,
+) -> TextRows:
+    """The data rows of a text marker file, each checked whole; damaged ones dropped.
+
+    One routine for every text format (CSV, Motive CSV, Qualisys TSV, TRC). A row is damaged,
+    and dropped with a warning naming the file, its line and why, if
+
+    - it has fewer fields than the header (``width``): cut short, or two rows run together;
+    - it has more fields than the header, and one of the extra ones is not blank;
+    - a cell of ``columns`` is not a number, or a cell of ``required`` (the time) is blank;
+    - it is the last line, the file does not end with a line break (``terminated`` False) and
+      the row cannot be told whole: every writer ends its last row with a line break, so such
+      a row was cut off, unless it has all its fields and its last number is printed with as
+      many digits after the point (and in its exponent) as every earlier value of its column
+      (a fixed-format writer's, such as cmcfit's, QTM's or Motive's: a cut number is shorter).
+
+    Parameters
+    ----------
+    source : path-like
+        The file, for the messages.
+    lines : sequence of str
+        The file's lines, without their line breaks.
+    start : int
+        Index in ``lines`` of the first data line.
+    width : int
+        Fields of a row, as the header gives them.
+    columns : sequence of int
+        The cells read as numbers (a blank cell is NaN).
+    split : callable
+        A line to its cells, stripped; a ``ValueError`` for a line that cannot be split (a
+        quote that is never closed).
+    terminated : bool
+        The file ends with a line break.
+    required : sequence of int
+        Cells that may not be blank (the time column).
+    text_column : int, optional
+        A cell kept as text (:attr:`TextRows.text`; TRC's frame numbers).
+    decimal_comma : bool
+        Numbers are written with a decimal comma.
+    skip : callable, optional
+        True for a line that is not a data row (blank lines are always skipped).
+
+    Returns
+    -------
+    TextRows
+
+    Raises
+    ------
+    InputError
+        If more than :data:`MAX_DAMAGED_ROWS` rows are damaged (naming the first ones).
+    """
+    rows: list[list[float]] = []
+    linenos: list[int] = []
+    texts: list[str] = []
+    dropped: list[tuple[int, str]] = []
+    recent: list[list[str]] = []
+    cols = list(columns)
+    need = set(required)
+    last_index = len(lines) - 1
+    while last_index >= start and not lines[last_index].strip():
+        last_index -= 1
+    for i in range(start, last_index + 1):
+        line = lines[i]
+        if not line.strip() or (skip is not None and skip(line)):
+            continue
+        lineno = i + 1
+        why = None
+        try:
+            cells = split(line)
+        except ValueError as exc:
+            cells, why = [], f"not a row of fields ({exc})"
+        if why is None:
+            if len(cells) < width:
+                why = f"{len(cells)} fields, fewer than the header's {width} (cut short?)"
+            elif len(cells) > width and any(cells[width:]):
+                why = f"{len(cells)} fields, more than the header's {width}"
+            elif i == last_index and not terminated and not _last_row_whole(cells, width, recent):
+                why = "the last row has no line break and may be cut off"
+        row: list[float] = []
+        if why is None:
+            for j in cols:
+                cell = cells[j]
+                if not cell:
+                    if j in need:
+                        why = f"no value in field {j + 1}"
+                        break
+                    row.append(math.nan)
+                    continue
+                try:
+                    row.append(float(cell.replace(",", ".") if decimal_comma else cell))
+                except ValueError:
+                    why = f"field {j + 1} {cell!r} is not a number"
+                    break
+        if why is not None:
+            dropped.append((lineno, why))
+            logger.warning("%s: line %d dropped: %s", os.fspath(source), lineno, why)
+            if len(dropped) > MAX_DAMAGED_ROWS:
+                shown = "; ".join(f"line {n}: {w}" for n, w in dropped[:2])
+                raise InputError(
+                    source,
+                    f"more than {MAX_DAMAGED_ROWS} damaged rows ({shown}; ...): the file is "
+                    "damaged; refusing to read it",
+                )
+            continue
+        rows.append(row)
+        linenos.append(lineno)
+        if text_column is not None:
+            texts.append(cells[text_column])
+        recent.append(cells)
+        if len(recent) > 50:
+            del recent[:25]
+    values = np.asarray(rows, dtype=float).reshape(len(rows), len(cols))
+    return TextRows(values=values, linenos=tuple(linenos), text=tuple(texts),
+                    dropped=tuple(dropped))

@@ -21,8 +21,10 @@ Layout::
 - The separator is the comma; a file whose header row has no comma but semicolons (or tabs) is
   read with those, and with semicolons a decimal comma (``12,5``) is understood.
 - One row per sample: the time, then the coordinates in the stated unit, lab frame. An empty cell
-  or ``NaN`` is a gap; a row that stops early has gaps in the missing trailing cells; an infinite
-  coordinate is a gap (with a warning).
+  or ``NaN`` is a gap; an infinite coordinate is a gap (with a warning). A damaged row (fewer or
+  more fields than the header, a cell that is not a number, a last row cut off at the end of
+  the file) is dropped with a warning, and a file with more than a few is refused
+  (:func:`cmcfit.io._common.read_rows`).
 - An exact (0, 0, 0) triple is a gap (``zero_is_gap=True``, the default), as Qualisys, Vicon
   and Motive write a marker they did not see.
 - An OptiTrack Motive export (first line ``Format Version,...``, then the Type / Name / ID /
@@ -119,6 +121,14 @@ def _split(path: Path, lineno: int, line: str, delimiter: str = ",") -> list[str
         raise InputError(path, f"line {lineno}: not a CSV row ({exc})") from None
 
 
+def _row_cells(line: str, delimiter: str) -> list[str]:
+    """The stripped cells of a data row; a ValueError for a row that is not CSV."""
+    try:
+        return [c.strip() for c in next(csv.reader([line], delimiter=delimiter, strict=True))]
+    except csv.Error as exc:
+        raise ValueError(str(exc)) from None
+
+
 def _delimiter(line: str) -> str:
     """The separator of a header row: a comma, unless there is none but semicolons or tabs."""
     if "," in line:
@@ -155,6 +165,7 @@ def read_csv(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
         check_has_data,
         parse_number,
         read_input_text,
+        read_rows,
         to_mm,
         unit_scale,
         zero_gaps,
@@ -198,36 +209,23 @@ def read_csv(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
         if not math.isfinite(rate_hz) or rate_hz <= 0:
             raise InputError(path, f"rate_hz must be positive, got {value!r}")
 
-    times: list[float] = []
-    rows: list[list[float]] = []
-    for lineno, line in enumerate(lines[index + 1 :], start=index + 2):
-        if not line.strip() or line.lstrip()[:1] == "#":
-            continue
-        cells = _split(path, lineno, line, delimiter)[skip:]
-        if len(cells) > n_cells and any(cells[n_cells:]):
-            raise InputError(
-                path,
-                f"line {lineno}: {len(cells) - 1} coordinates for {n_markers} markers "
-                f"(expected at most {3 * n_markers})",
-            )
-        if not cells or not cells[0]:
-            raise InputError(path, f"line {lineno}: no time value")
-        times.append(parse_number(path, lineno, cells[0], "time", comma))
-        row = [math.nan] * (3 * n_markers)
-        for j, cell in enumerate(cells[1:n_cells]):
-            if cell:
-                row[j] = parse_number(path, lineno, cell, "coordinate", comma)
-        rows.append(row)
-    if not rows:
+    width = len(header)
+    data = read_rows(
+        path, lines, index + 1, width=width, columns=range(skip, skip + n_cells),
+        split=lambda line: _row_cells(line, delimiter), terminated=text.endswith(("\n", "\r")),
+        required=(skip,), decimal_comma=comma, skip=lambda line: line.lstrip()[:1] == "#",
+    )
+    if not data.linenos:
         raise InputError(path, "no data rows")
+    dropped = [list(d) for d in data.dropped]
 
-    time_s = np.asarray(times, dtype=float)
+    time_s = np.ascontiguousarray(data.values[:, 0])
     if not np.isfinite(time_s).all():
         raise InputError(path, "the time column holds a value that is not finite")
     if rate_hz is None:
         rate_hz = rate_from_times(path, time_s)
-    markers = np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3)
-    del rows
+    markers = np.ascontiguousarray(data.values[:, 1:]).reshape(len(time_s), n_markers, 3)
+    del data
     n_zero = zero_gaps(path, markers) if zero_is_gap else 0
     markers = to_mm(path, markers, mm_per_unit)
     trial = Trial(
@@ -238,7 +236,8 @@ def read_csv(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
         time_s=time_s,
         units=units,
         format="csv",
-        meta={"comments": {k: v for k, (_, v) in settings.items()}, "zero_gaps": n_zero},
+        meta={"comments": {k: v for k, (_, v) in settings.items()}, "zero_gaps": n_zero,
+              "damaged_rows": dropped},
     )
     logger.debug(
         "%s: %d samples of %d markers at %g Hz (%s)",

@@ -19,7 +19,10 @@ column. Only the measured markers (type ``Marker``) are read, as (X, Y, Z) posit
 rigid-body poses, "Rigid Body Marker" and "Bone Marker" columns (where Motive expects a marker,
 not where it saw one) and quality columns are skipped, and said in the log. Rate from
 ``Export Frame Rate`` (else ``Capture Frame Rate``, else the Time column); unit from ``Length
-Units`` (Motive's default, metres, with a warning when the line is missing).
+Units`` (Motive's default, metres, with a warning when the line is missing). A damaged row
+(fewer or more cells than the ``Frame`` row, a cell that is not a number, a last row cut off at
+the end of the file) is dropped with a warning, and a file with more than a few is refused
+(:func:`cmcfit.io._common.read_rows`).
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from cmcfit.io._common import (
     check_expansion,
     check_has_data,
     parse_number,
+    read_rows,
     to_mm,
     unit_scale,
     zero_gaps,
@@ -60,6 +64,14 @@ def _row(path: Path, lineno: int, line: str) -> list[str]:
         return [c.strip() for c in next(csv.reader([line], strict=True))]
     except (csv.Error, StopIteration) as exc:
         raise InputError(path, f"line {lineno}: not a CSV row ({exc})") from None
+
+
+def _cells(line: str) -> list[str]:
+    """The stripped cells of a data row; a ValueError for a row that is not CSV."""
+    try:
+        return [c.strip() for c in next(csv.reader([line], strict=True))]
+    except csv.Error as exc:
+        raise ValueError(str(exc)) from None
 
 
 def read_motive_text(path: Path, text: str, lines: list[str], *, zero_is_gap: bool) -> Trial:
@@ -154,26 +166,15 @@ def read_motive_text(path: Path, text: str, lines: list[str], *, zero_is_gap: bo
     time_col = next((i for i, t in enumerate(titles) if t.lower().startswith("time")), None)
     check_expansion(path, (len(lines) - titles_at) * len(columns), len(text))
 
-    times: list[float] = []
-    rows: list[list[float]] = []
-    for i in range(titles_at + 1, len(lines)):
-        if not lines[i].strip():
-            continue
-        lineno = i + 1
-        cells = _row(path, lineno, lines[i])
-        if time_col is not None:
-            if time_col >= len(cells) or not cells[time_col]:
-                raise InputError(path, f"line {lineno}: no Time value")
-            times.append(parse_number(path, lineno, cells[time_col], "Time"))
-        row = [math.nan] * len(columns)
-        for k, col in enumerate(columns):
-            if col < len(cells) and cells[col]:
-                row[k] = parse_number(path, lineno, cells[col], "coordinate")
-        rows.append(row)
-    if not rows:
+    read = [time_col, *columns] if time_col is not None else list(columns)
+    data = read_rows(path, lines, titles_at + 1, width=width, columns=read, split=_cells,
+                     terminated=text.endswith(("\n", "\r")),
+                     required=() if time_col is None else (time_col,))
+    if not data.linenos:
         raise InputError(path, "no data rows")
-    markers = np.asarray(rows, dtype=float).reshape(len(rows), len(labels), 3)
-    del rows
+    values = data.values[:, 1:] if time_col is not None else data.values
+    markers = np.ascontiguousarray(values).reshape(len(data.linenos), len(labels), 3)
+    times = data.values[:, 0] if time_col is not None else None
     n_zero = zero_gaps(path, markers) if zero_is_gap else 0
     markers = to_mm(path, markers, mm_per_unit)
 
@@ -184,7 +185,7 @@ def read_motive_text(path: Path, text: str, lines: list[str], *, zero_is_gap: bo
             if not math.isfinite(rate_hz) or rate_hz <= 0:
                 raise InputError(path, f"{key} must be positive, got {lower[key]!r}")
             break
-    time_s = np.asarray(times, dtype=float) if times else None
+    time_s = np.ascontiguousarray(times) if times is not None else None
     if time_s is not None and not np.isfinite(time_s).all():
         raise InputError(path, "the Time column holds a value that is not finite")
     if rate_hz is None:
@@ -201,7 +202,8 @@ def read_motive_text(path: Path, text: str, lines: list[str], *, zero_is_gap: bo
         time_s=time_s,
         units=units_text,
         format="csv",
-        meta={"header": header, "layout": "motive", "zero_gaps": n_zero},
+        meta={"header": header, "layout": "motive", "zero_gaps": n_zero,
+              "damaged_rows": [list(d) for d in data.dropped]},
     )
     logger.debug(
         "%s: Motive CSV, %d samples of %d markers at %g Hz (%s)",

@@ -26,6 +26,9 @@ then one row per sample, tab-separated::
   the ``<label> X/Y/Z`` columns are found by name and other columns (``Type``, ...) ignored.
 - A gap is a blank cell, ``NaN``, or (unless ``zero_is_gap=False``) a marker at exactly
   (0, 0, 0) in all three coordinates, which is how QTM writes a marker that was not seen.
+- A damaged row (fewer or more cells than the column-header row or the first row, a cell that
+  is not a number, a last row cut off at the end of the file) is dropped with a warning, and a
+  file with more than a few is refused (:func:`cmcfit.io._common.read_rows`).
 
 The writer writes this layout (with Frame and Time columns), mm, gaps as blank cells,
 atomically.
@@ -50,6 +53,11 @@ logger = logging.getLogger(__name__)
 
 _LINE_BREAK = re.compile(r"\r\n|\r|\n")
 _KEY = re.compile(r"[A-Z][A-Z0-9_]*")
+
+
+def _raw_cells(line: str) -> list[str]:
+    """Every cell of a data row, blank ones at its end included."""
+    return [c.strip() for c in line.split("\t")]
 
 
 def _cells(line: str) -> list[str]:
@@ -86,6 +94,7 @@ def read_tsv(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
         check_has_data,
         parse_number,
         read_input_text,
+        read_rows,
         to_mm,
         unit_scale,
         zero_gaps,
@@ -166,62 +175,36 @@ def read_tsv(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
         index += 1
     check_expansion(path, (len(lines) - index) * 3 * n_markers, len(text))
 
-    times: list[float] = []
-    rows: list[list[float]] = []
-    width: int | None = None
-    for i in range(index, len(lines)):
-        cells = [c.strip() for c in lines[i].split("\t")]
-        if not any(cells):
-            continue
-        lineno = i + 1
-        if columns is None:
-            while cells and not cells[-1]:
-                cells.pop()
-            if width is None:
-                if len(cells) not in (3 * n_markers, 3 * n_markers + 2):
-                    raise InputError(
-                        path,
-                        f"line {lineno}: {len(cells)} cells for {n_markers} markers (expected "
-                        f"{3 * n_markers}, or {3 * n_markers + 2} with frame and time)",
-                    )
-                width = len(cells)
-            if len(cells) > width:
-                raise InputError(
-                    path, f"line {lineno}: {len(cells)} cells, more than the {width} of line "
-                    f"{index + 1}"
-                )
-            offset = width - 3 * n_markers
-            if offset:
-                if len(cells) < 2 or not cells[1]:
-                    raise InputError(path, f"line {lineno}: no Time value")
-                times.append(parse_number(path, lineno, cells[1], "Time"))
-            values = cells[offset:]
-            row = [math.nan] * (3 * n_markers)
-            for j, cell in enumerate(values):
-                if cell:
-                    row[j] = parse_number(path, lineno, cell, "coordinate")
-        else:
-            if time_col is not None:
-                if time_col >= len(cells) or not cells[time_col]:
-                    raise InputError(path, f"line {lineno}: no Time value")
-                times.append(parse_number(path, lineno, cells[time_col], "Time"))
-            if len(cells) > n_titles and any(cells[n_titles:]):
-                raise InputError(
-                    path, f"line {lineno}: more cells than the column-header row names"
-                )
-            row = [math.nan] * (3 * n_markers)
-            for j, col in enumerate(columns):
-                if col < len(cells) and cells[col]:
-                    row[j] = parse_number(path, lineno, cells[col], "coordinate")
-        rows.append(row)
-    if not rows:
+    terminated = text.endswith(("\n", "\r"))
+    if columns is None:  # by the row length: the coordinates, or a frame and a time first
+        first = next((i for i in range(index, len(lines)) if _cells(lines[i])), None)
+        if first is None:
+            raise InputError(path, "no data rows")
+        n_first = len(_cells(lines[first]))
+        if n_first not in (3 * n_markers, 3 * n_markers + 2):
+            raise InputError(
+                path,
+                f"line {first + 1}: {n_first} cells for {n_markers} markers (expected "
+                f"{3 * n_markers}, or {3 * n_markers + 2} with frame and time)",
+            )
+        offset = n_first - 3 * n_markers
+        width = n_first
+        time_col = 1 if offset else None
+        columns = list(range(offset, width))
+    else:
+        width = n_titles
+    read = [time_col, *columns] if time_col is not None else list(columns)
+    data = read_rows(path, lines, index, width=width, columns=read, split=_raw_cells,
+                     terminated=terminated, required=() if time_col is None else (time_col,))
+    if not data.linenos:
         raise InputError(path, "no data rows")
-    markers = np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3)
-    del rows
+    values = data.values[:, 1:] if time_col is not None else data.values
+    markers = np.ascontiguousarray(values).reshape(len(data.linenos), n_markers, 3)
+    times = data.values[:, 0] if time_col is not None else None
     n_zero = zero_gaps(path, markers) if zero_is_gap else 0
     markers = to_mm(path, markers, mm_per_unit)
-    if times:
-        time_s = np.asarray(times, dtype=float)
+    if times is not None:
+        time_s = np.ascontiguousarray(times)
         if not np.isfinite(time_s).all():
             raise InputError(path, "the Time column holds a value that is not finite")
     else:
@@ -239,7 +222,8 @@ def read_tsv(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
         time_s=time_s,
         units=units,
         format="tsv",
-        meta={"header": header, "zero_gaps": n_zero},
+        meta={"header": header, "zero_gaps": n_zero,
+              "damaged_rows": [list(d) for d in data.dropped]},
     )
     logger.debug(
         "%s: %d samples of %d markers at %g Hz", path, trial.n_samples, n_markers, rate_hz

@@ -10,15 +10,17 @@ Layout, one header of five lines and then one row per sample::
     <optional blank line>
     1       0.0   x   y   z   x   y   z ...
 
-Cells are separated by tabs. A gap is a blank cell or ``NaN``; a row may stop early, and the
-missing trailing cells are gaps; an infinite coordinate is a gap too (with a warning). The reader
+Cells are separated by tabs. A gap is a blank cell or ``NaN``; an infinite coordinate is a gap
+too (with a warning). A damaged row (fewer or more fields than the header, a cell that is not a
+number, a last row cut off at the end of the file) is dropped with a warning, and a file with
+more than a few is refused (:func:`cmcfit.io._common.read_rows`). The reader
 also takes CRLF line ends, trailing tabs, lines that use spaces instead of tabs (where no cell is
 blank, so that the split is unambiguous), labels with spaces or a ``Subject:`` prefix (Motive,
 Vicon Nexus), and Windows-1252 text (with a warning). The rate comes from ``DataRate`` (else
 ``CameraRate``, else the ``Time`` column, with a warning), the sample times from the ``Time``
 column; ``Units`` may be ``mm``, ``cm`` or ``m`` and the positions are converted to mm
 (``Trial.units`` keeps the stored unit). A file with fewer rows than ``NumFrames`` is read with
-a warning, and a short last row without a line break is dropped (it was cut off).
+a warning.
 
 Writers met in practice: OpenSim (``subject01_walk1.trc`` layout, mm), Motion Analysis Cortex
 (the format's origin), OptiTrack Motive (``m`` or ``mm``, ``Asset:Marker`` labels, blank cells
@@ -68,6 +70,13 @@ def _cells(line: str) -> list[str]:
     return line.split()
 
 
+def _raw_cells(line: str) -> list[str]:
+    """Every cell of a data row, blank ones at its end included (:func:`_cells` drops those)."""
+    if "\t" in line:
+        return [c.strip() for c in line.split("\t")]
+    return line.split()
+
+
 def read_trc(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
     """Read a TRC marker file.
 
@@ -94,6 +103,7 @@ def read_trc(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
         check_has_data,
         parse_number,
         read_input_text,
+        read_rows,
         to_mm,
         unit_scale,
         zero_gaps,
@@ -102,7 +112,7 @@ def read_trc(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
     path = Path(path)
     text = read_input_text(path, legacy=True)
     size = len(text)
-    cut_off = not text.endswith(("\n", "\r"))
+    terminated = text.endswith(("\n", "\r"))
     lines = _LINE_BREAK.split(text)
     while lines and not lines[-1].strip():
         lines.pop()
@@ -155,55 +165,25 @@ def read_trc(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
 
     n_cells = 2 + 3 * n_markers
     check_expansion(path, (len(lines) - body) * 3 * n_markers, size)
-    times: list[float] = []
-    frames: list[str] = []
-    rows: list[list[float]] = []
-    last_cells = 0
-    for index in range(body, len(lines)):
-        line = lines[index]
-        if not line.strip():
-            continue
-        lineno = index + 1
-        cells = _cells(line)
-        last_cells = len(cells)
-        if len(cells) > n_cells and any(cells[n_cells:]):
-            raise InputError(
-                path,
-                f"line {lineno}: {len(cells) - 2} coordinates for {n_markers} markers "
-                f"(expected at most {3 * n_markers})",
-            )
-        if len(cells) < 2 or not cells[1]:
-            raise InputError(path, f"line {lineno}: no Time value")
-        frames.append(cells[0])
-        times.append(parse_number(path, lineno, cells[1], "Time"))
-        row = [math.nan] * (3 * n_markers)
-        for j, cell in enumerate(cells[2:n_cells]):
-            if cell:
-                row[j] = parse_number(path, lineno, cell, "coordinate")
-        rows.append(row)
-    if cut_off and rows and last_cells < n_cells:
-        rows.pop()
-        times.pop()
-        frames.pop()
-        logger.warning(
-            "%s: the last row is short and has no line break; dropped it (cut off)", path
-        )
+    data = read_rows(path, lines, body, width=n_cells, columns=range(1, n_cells),
+                     split=_raw_cells, terminated=terminated, required=(1,), text_column=0)
+    frames = data.text
+    n_rows = len(frames)
     declared_frames = lower.get("numframes", "")
-    if declared_frames.isdigit() and int(declared_frames) > len(rows):
+    if declared_frames.isdigit() and int(declared_frames) > n_rows:
         logger.warning(
             "%s: NumFrames is %s but the file holds %d rows (truncated?); reading those",
             path,
             declared_frames,
-            len(rows),
+            n_rows,
         )
-    if not rows:
+    if not n_rows:
         raise InputError(path, "no data rows")
 
-    time_s = np.asarray(times, dtype=float)
+    time_s = np.ascontiguousarray(data.values[:, 0])
     if not np.isfinite(time_s).all():
         raise InputError(path, "the Time column holds a value that is not finite")
-    markers = np.asarray(rows, dtype=float).reshape(len(rows), n_markers, 3)
-    del rows
+    markers = np.ascontiguousarray(data.values[:, 1:]).reshape(n_rows, n_markers, 3)
     n_zero = zero_gaps(path, markers) if zero_is_gap else 0
     markers = to_mm(path, markers, mm_per_unit)
     if rate_hz is None:
@@ -219,7 +199,9 @@ def read_trc(path: str | os.PathLike, *, zero_is_gap: bool = True) -> Trial:
             logger.warning(
                 "%s: DataRate %g Hz but the Time column steps at %g Hz", path, rate_hz, 1.0 / step
             )
-    meta: dict = {"header": header, "zero_gaps": n_zero}
+    meta: dict = {"header": header, "zero_gaps": n_zero,
+                  "damaged_rows": [list(d) for d in data.dropped]}
+    del data
     if len(first) > 3:
         meta["name"] = first[3]
     try:
