@@ -172,7 +172,10 @@ def _prepared(
     checks = segment_checks(markers, whole, tr.rate_hz, max_turn_deg=th.max_turn_deg,
                             source=tr.source)
     motion, report = condition(drop_flips(whole, checks), tr.rate_hz, conditioning)
-    report = replace(report, segments=checks)
+    damaged = tuple(int(row[0]) for row in tr.meta.get("damaged_rows") or ())
+    report = replace(report, segments=checks, damaged_rows=damaged)
+    if damaged:  # rows the reader dropped count among the fit's dropped samples
+        motion = replace(motion, n_damaged=len(damaged))
     for line in report.warnings:
         logger.warning("%s: %s", tr.source, line)
     return motion, report

@@ -579,6 +579,9 @@ class Conditioning:
         FE, AA and PS range of motion of the repetition under the fitted model, degrees.
     segments : dict or None
         The segment checks (:func:`cmcfit.fitting.conditioning.segment_checks`), as written.
+    damaged_rows : tuple of int
+        Line numbers of the trial file's damaged rows, which its reader dropped
+        (:func:`cmcfit.io._common.read_rows`); counted in the fit's dropped samples.
     """
 
     options: ConditioningOptions
@@ -592,6 +595,7 @@ class Conditioning:
     warnings: tuple[str, ...] = ()
     rom_deg: RangeOfMotion | None = None
     segments: dict[str, Any] | None = None
+    damaged_rows: tuple[int, ...] = ()
 
     @property
     def clipped_start(self) -> int:
@@ -621,6 +625,8 @@ class Conditioning:
             out["rom_deg"] = self.rom_deg.to_dict()
         if self.segments is not None:
             out["segments"] = self.segments
+        if self.damaged_rows:
+            out["damaged_rows"] = [int(k) for k in self.damaged_rows]
         return out
 
     @classmethod
@@ -638,7 +644,8 @@ class Conditioning:
                    rom_deg=(RangeOfMotion.from_dict(data["rom_deg"]) if "rom_deg" in data
                             else None),
                    segments=(dict(data["segments"]) if data.get("segments") is not None
-                             else None))
+                             else None),
+                   damaged_rows=tuple(int(k) for k in data.get("damaged_rows", ())))
 
 
 @dataclass(frozen=True)

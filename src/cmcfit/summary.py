@@ -106,9 +106,14 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
     basins = ", ".join(str(b) for b in opt.basins_within_1pct)
     flipped = sum(int(((r.conditioning.segments if r.conditioning is not None else None) or {})
                       .get("jumps", {}).get("n_dropped", 0)) for r in reps)
-    why = ("for missing markers" if not flipped else
-           f"({result.n_dropped - flipped} for missing markers, {flipped} in flipped runs of the "
-           "thumb frame)")
+    damaged = sum(len(r.conditioning.damaged_rows) if r.conditioning is not None else 0
+                  for r in reps)
+    parts = [f"{result.n_dropped - flipped - damaged} for missing markers"]
+    if flipped:
+        parts.append(f"{flipped} in flipped runs of the thumb frame")
+    if damaged:
+        parts.append(f"{count(damaged, 'damaged row')} of the file")
+    why = "for missing markers" if len(parts) == 1 else f"({', '.join(parts)})"
     lines = [
         (f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} "
          f"samples from {count(len(reps), 'repetition')}, {result.n_dropped} dropped {why}"),

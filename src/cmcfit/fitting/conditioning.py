@@ -94,6 +94,10 @@ class ConditioningReport:
         (filled in by :func:`check_rom`).
     warnings : tuple of str
         Reasons the fit may not be meaningful.
+    segments : dict or None
+        The segment checks (:func:`segment_checks`).
+    damaged_rows : tuple of int
+        Line numbers of the trial file's damaged rows, which its reader dropped.
     """
 
     source: str
@@ -107,6 +111,7 @@ class ConditioningReport:
     rom_deg: RangeOfMotion | None = None
     warnings: tuple[str, ...] = ()
     segments: dict | None = None
+    damaged_rows: tuple[int, ...] = ()
 
     @property
     def clipped_start(self) -> int:
@@ -126,7 +131,7 @@ class ConditioningReport:
                             clipped_end_s=self.clipped_end / self.rate_hz,
                             n_usable=int(self.n_usable), spread_deg=float(self.spread_deg),
                             warnings=tuple(self.warnings), rom_deg=self.rom_deg,
-                            segments=self.segments)
+                            segments=self.segments, damaged_rows=tuple(self.damaged_rows))
 
     def to_dict(self) -> dict:
         """The report as written to the model file (:meth:`record`'s ``to_dict``)."""

@@ -8,7 +8,7 @@ Everything here is computed once; the search only reads it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -56,6 +56,9 @@ class RelativeMotion:
         What the data came from (for messages).
     mirrored : bool
         True if the lab coordinates were mirrored (a left hand).
+    n_damaged : int
+        Rows of the source file that its reader dropped as damaged (not in ``keep``); counted
+        in :attr:`n_dropped`.
     """
 
     R: np.ndarray
@@ -72,6 +75,7 @@ class RelativeMotion:
     p_soa: np.ndarray
     source: str = "<memory>"
     mirrored: bool = False
+    n_damaged: int = 0
 
     @property
     def n(self) -> int:
@@ -80,8 +84,9 @@ class RelativeMotion:
 
     @property
     def n_dropped(self) -> int:
-        """Samples of the source dropped because a marker was missing or a frame undefined."""
-        return int(self.keep.size - self.n)
+        """Samples of the source dropped because a marker was missing or a frame undefined, or
+        because the file's row was damaged."""
+        return int(self.keep.size - self.n) + int(self.n_damaged)
 
     def subsample(self, max_samples: int) -> RelativeMotion:
         """Every k-th sample, with k the smallest stride that leaves at most ``max_samples``."""
@@ -190,10 +195,12 @@ def concatenate(parts: list[RelativeMotion]) -> RelativeMotion:
     """Join repetitions of the same hand into one data set (sums add)."""
     if len(parts) == 1:
         return parts[0]
-    return RelativeMotion.from_arrays(
+    joined = RelativeMotion.from_arrays(
         np.concatenate([q.R for q in parts]),
         np.concatenate([q.p for q in parts]),
         np.concatenate([q.keep for q in parts]),
         source=" + ".join(q.source for q in parts),
         mirrored=parts[0].mirrored,
     )
+    n_damaged = sum(q.n_damaged for q in parts)
+    return replace(joined, n_damaged=n_damaged) if n_damaged else joined
