@@ -261,7 +261,7 @@ def check_not_foreign(out: Output) -> None:
 
 _ANGLES_HEADERS = (b"time_s,fe_deg,ps_deg,aa_deg", b"time_s,fe_deg,ps_deg,aa_deg,flags")
 _JSON_SCHEMA = re.compile(rb'\A\s*\{[^{}]*?"schema"\s*:\s*"cmcfit\.[a-z]+/\d+"')
-_XML_EXPORT = re.compile(rb"\A<\?xml[^>]*\?>\s*<!--\s*cmcfit (?:osim|mjcf|urdf) export of ")
+_XML_EXPORT = re.compile(rb"\A<\?xml[^>]*\?>\s*<!--\s*cmcfit [A-Za-z ]{2,24} export of ")
 _PAGE_FOOTER = '<footer><p class="meta">cmcfit \u2014 Chang &amp; Pollard'.encode()
 
 
@@ -301,7 +301,8 @@ def written_by_cmcfit(path: str | os.PathLike) -> bool:
     - a JSON object whose ``schema`` is ``cmcfit.<kind>/<n>`` (model, study, truth files);
     - an angles CSV whose header row is exactly ``time_s,fe_deg,ps_deg,aa_deg`` (``,flags``);
     - a ``.mot`` file with the ``cmcfit_samples_left_out=`` line in its header;
-    - an OpenSim, MuJoCo or URDF export whose first comment starts ``cmcfit <format> export of``;
+    - an OpenSim, MuJoCo or URDF export whose first comment starts ``cmcfit <format> export
+      of``;
     - a report page with :data:`GENERATOR_META` in its head (or cmcfit's page footer);
     - a plotly.min.js ending in :data:`PLOTLY_MARK`, or the installed plotly package's own;
     - a PNG or SVG figure whose creator is :data:`FIGURE_TAG`.
