@@ -317,6 +317,12 @@ def test_which_folders_are_cmcfits(lab, tmp_path):
     (sens / "nominal").mkdir(parents=True)
     (sens / "nominal" / "S01_right.json").write_text('{"d_mm": 1.0, "fingerprint": "ab"}\n')
     assert folder_written_by_cmcfit(sens, "sensitivity")
+    held = tmp_path / "held"
+    held.mkdir()
+    (held / ".cmcfit-study.lock").write_text("4242\n")  # a study killed before study.json
+    assert folder_written_by_cmcfit(held, "study") and folder_written_by_cmcfit(held,
+                                                                              "sensitivity")
+    assert not folder_written_by_cmcfit(held, "simulate")
     with pytest.raises(ValueError, match="Expected `kind` one of .*, got 'photos'"):
         folder_written_by_cmcfit(val, "photos")
 

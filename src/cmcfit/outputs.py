@@ -72,6 +72,9 @@ FIGURE_TAG = "cmcfit"
 #: Folder outputs recognised as cmcfit's by what they hold (:func:`folder_written_by_cmcfit`).
 FOLDER_KINDS = ("study", "simulate", "demo", "validate", "sensitivity", "figures")
 
+#: The lock file of a study's output folder (:data:`cmcfit.study.LOCK_NAME`).
+_LOCK = ".cmcfit-study.lock"
+
 #: How much of a file's start (and end) is read to tell whether cmcfit wrote it, bytes.
 _SNIFF = 65536
 
@@ -368,18 +371,21 @@ def folder_written_by_cmcfit(folder: str | os.PathLike, kind: str) -> bool:
     """True if the existing ``folder`` may be written into by a command writing ``kind``.
 
     A folder that holds no file (at any depth) may always be. Otherwise it must be one cmcfit
-    wrote, by what it holds: ``study``: a ``study.json`` of schema ``cmcfit.study/1``;
-    ``simulate``: a ``truth.json`` of schema ``cmcfit.truth/1``; ``demo``: either in
-    ``phantom/`` or ``study/``; ``validate``: a ``validation.md`` or ``validation.csv`` as
-    ``cmcfit validate`` writes them; ``sensitivity``: a ``summary.md`` as ``cmcfit
-    sensitivity`` writes it, or a nominal fit in ``nominal/``; ``figures``: figures only, every
-    one cmcfit's (:func:`written_by_cmcfit`).
+    wrote, by what it holds: ``study``: a ``study.json`` of schema ``cmcfit.study/1``, or the
+    lock of a study (``.cmcfit-study.lock``); ``simulate``: a ``truth.json`` of schema
+    ``cmcfit.truth/1``; ``demo``: either in ``phantom/`` or ``study/``; ``validate``: a
+    ``validation.md`` or ``validation.csv`` as ``cmcfit validate`` writes them;
+    ``sensitivity``: a ``summary.md`` as ``cmcfit sensitivity`` writes it, a nominal fit in
+    ``nominal/``, or the lock of a run; ``figures``: figures only, every one cmcfit's
+    (:func:`written_by_cmcfit`).
     """
     from cmcfit.results import STUDY_SCHEMA, TRUTH_SCHEMA
 
     root = Path(folder)
     if not _holds_files(root):
         return True
+    if kind in ("study", "sensitivity") and (root / _LOCK).is_file():
+        return True  # a study or sensitivity run holds the folder (or was killed holding it)
     if kind == "study":
         return _own_json(root / "study.json", STUDY_SCHEMA)
     if kind == "simulate":

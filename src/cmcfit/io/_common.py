@@ -247,9 +247,9 @@ def to_mm(source: str | os.PathLike, values: np.ndarray, mm_per_unit: float) -> 
 def check_expansion(source: str | os.PathLike, n_values: int, file_size: int) -> None:
     """Refuse to expand a text file into far more values than it can hold.
 
-    A row that stops early is read as gaps in its missing trailing cells, so a header naming
-    many markers above short rows could ask for an array much larger than the file. Real files
-    spend at least one byte (a separator) on every value, blank or not.
+    A header naming many markers above short rows would ask for far more values than the file
+    holds (and have each row checked and dropped in turn). Real files spend at least one byte (a
+    separator) on every value, blank or not, so this is refused before any row is read.
 
     Parameters
     ----------
