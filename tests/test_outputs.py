@@ -256,7 +256,7 @@ def _fit_with_report_interrupted(trials, protocol, folder: Path) -> tuple[int, s
                              "--map", str(protocol), "--method", "constant", "-o", str(model),
                              "--report", str(page)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=_sigint_as_a_terminal_sends_it)
+                            preexec_fn=_sigint_as_a_terminal_sends_it)  # noqa: PLW1509 (signal calls only)
     deadline = time.monotonic() + 120
     stage = None
     while time.monotonic() < deadline and proc.poll() is None:
