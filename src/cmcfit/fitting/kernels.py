@@ -200,6 +200,55 @@ def _angles(Rs, C, t1, t2, t3, s1, c1):
 
 
 @nb.njit(**_JIT)
+def _block_angles(Rs, C, start, stop, t1, t2, t3, s1, c1, f1, f3):
+    """:func:`_angles` of the samples ``start`` to ``stop`` − 1 into ``t1[:stop − start]`` ...
+    ``c1[:stop − start]``, and the half-bin quotients ``(θ + π) / 2.5°`` of θ1 and θ3 into
+    ``f1``, ``f3`` (divided here, four at a time, rather than in the scalar binning loop).
+
+    The coefficients are copied to locals first: read from ``C`` inside the loop, they could alias
+    the outputs, and the loop would neither hoist them nor vectorise.
+    """
+    c00, c01, c02, c03, c04, c05, c06, c07, c08 = (C[0, 0], C[0, 1], C[0, 2], C[0, 3], C[0, 4], C[0, 5], C[0, 6], C[0, 7], C[0, 8])
+    c10, c11, c12, c13, c14, c15, c16, c17, c18 = (C[1, 0], C[1, 1], C[1, 2], C[1, 3], C[1, 4], C[1, 5], C[1, 6], C[1, 7], C[1, 8])
+    c20, c21, c22, c23, c24, c25, c26, c27, c28 = (C[2, 0], C[2, 1], C[2, 2], C[2, 3], C[2, 4], C[2, 5], C[2, 6], C[2, 7], C[2, 8])
+    c30, c31, c32, c33, c34, c35, c36, c37, c38 = (C[3, 0], C[3, 1], C[3, 2], C[3, 3], C[3, 4], C[3, 5], C[3, 6], C[3, 7], C[3, 8])
+    c40, c41, c42, c43, c44, c45, c46, c47, c48 = (C[4, 0], C[4, 1], C[4, 2], C[4, 3], C[4, 4], C[4, 5], C[4, 6], C[4, 7], C[4, 8])
+    for q in range(stop - start):
+        k = np.uint64(start + q)  # unsigned: no wraparound of negative indices in the loop
+        r0 = Rs[0, k]
+        r1 = Rs[1, k]
+        r2 = Rs[2, k]
+        r3 = Rs[3, k]
+        r4 = Rs[4, k]
+        r5 = Rs[5, k]
+        r6 = Rs[6, k]
+        r7 = Rs[7, k]
+        r8 = Rs[8, k]
+        rj33 = (c00 * r0 + c01 * r1 + c02 * r2 + c03 * r3 + c04 * r4
+               + c05 * r5 + c06 * r6 + c07 * r7 + c08 * r8)
+        a13 = (c10 * r0 + c11 * r1 + c12 * r2 + c13 * r3 + c14 * r4
+               + c15 * r5 + c16 * r6 + c17 * r7 + c18 * r8)
+        a23 = (c20 * r0 + c21 * r1 + c22 * r2 + c23 * r3 + c24 * r4
+               + c25 * r5 + c26 * r6 + c27 * r7 + c28 * r8)
+        a31 = (c30 * r0 + c31 * r1 + c32 * r2 + c33 * r3 + c34 * r4
+               + c35 * r5 + c36 * r6 + c37 * r7 + c38 * r8)
+        a32 = (c40 * r0 + c41 * r1 + c42 * r2 + c43 * r3 + c44 * r4
+               + c45 * r5 + c46 * r6 + c47 * r7 + c48 * r8)
+        rho = math.sqrt(a13 * a13 + a23 * a23)
+        t2[q] = atan2_fast(rho, rj33)
+        a1 = atan2_fast(a23, a13)
+        a3 = atan2_fast(a32, -a31)
+        t1[q] = a1
+        t3[q] = a3
+        f1[q] = (a1 + _PI) / _HALF
+        f3[q] = (a3 + _PI) / _HALF
+        inv = 1.0 / rho if rho > 0 else 0.0
+        # sin θ1 and cos θ1; at θ2 = 0 or π atan2 gives θ1 = 0, so (0, 1)
+        s1[q] = a23 * inv
+        c1[q] = a13 * inv if rho > 0 else 1.0
+
+
+@nb.njit(**_JIT)
 def _location_sums(Rs, Ps, s1, c1, Rh):
     """The u1-weighted sums of the location least squares: ``B`` = Σ b(k) (3,), ``G`` =
     Σ b(k)^T Rm(k) (3,) and ``h`` = Σ b(k) · Σ_i p̃i(k), with b(k) = Rh u1(k) = −sin θ1 xh +
@@ -271,35 +320,19 @@ def _location_sums(Rs, Ps, s1, c1, Rh):
 
 
 @nb.njit(**_JIT)
-def _bins(t1, t3, t2, counts1, lo1, hi1, counts3, lo3, hi3):
-    """5° bins of θ1 and of θ3, angles in (−π, π] (``counts1``, ``counts3``, 72), the smallest
-    and largest angle of each 2.5° half-bin (``lo1``, ``hi1``, ``lo3``, ``hi3``, 144; ±inf when
-    empty), and the smallest and largest θ2, returned; one pass.
-
-    The half-bins are what make both ranges exact without another pass over the samples: the cut
-    of the mode-centred range (mode ± π, the mode a bin centre) is a half-bin boundary, and a gap
-    between the samples wider than 2.5° always runs from one half-bin to another. The counts are
-    kept per half-bin and folded into the 5° bins at the end; ``(a + π) / 2.5°`` is never
-    negative for an angle in (−π, π], so truncation is the floor, and the index clamped as an
-    unsigned integer lands in the last half-bin for π itself (and, harmlessly, for a NaN, whose
-    conversion is the most negative integer). Counts and extremes are exact,
-    so the order of the samples does not matter: this loop, scalar, waits on its loads and
-    stores, and the θ2 extremes (min/max, which numba does not vectorise) cost nothing more in it.
+def _bin_block(t1, t3, t2, f1, f3, L, n, lo1, hi1, lo3, hi3, lo2, hi2):
+    """Add the first ``L`` angles of ``t1``, ``t3`` to the half-bin counts ``n`` (288: θ1's
+    144, then θ3's) and extremes (``lo1``, ``hi1``, ``lo3``, ``hi3``, 144) and return the
+    extremes of θ2 with those of ``t2[:L]``, starting from ``lo2``, ``hi2``; ``f1``, ``f3``
+    hold the quotients ``(θ + π) / 2.5°`` of ``t1``, ``t3``. See :func:`_bins`.
     """
     H = 2 * _NBINS
-    n = np.zeros(2 * H, dtype=np.int64)
-    lo1[:] = np.inf
-    hi1[:] = -np.inf
-    lo3[:] = np.inf
-    hi3[:] = -np.inf
-    lo2 = np.inf
-    hi2 = -np.inf
-    for k in range(t1.shape[0]):
+    for k in range(L):
         a = t1[k]
         b = t3[k]
         c = t2[k]
-        j = min(np.uint64(int((a + _PI) / _HALF)), _TOP)
-        i = min(np.uint64(int((b + _PI) / _HALF)), _TOP)
+        j = min(np.uint64(int(f1[k])), _TOP)
+        i = min(np.uint64(int(f3[k])), _TOP)
         n[j] += 1
         n[H + i] += 1
         lo1[j] = min(lo1[j], a)
@@ -308,10 +341,189 @@ def _bins(t1, t3, t2, counts1, lo1, hi1, counts3, lo3, hi3):
         hi3[i] = max(hi3[i], b)
         lo2 = min(lo2, c)
         hi2 = max(hi2, c)
+    return lo2, hi2
+
+
+@nb.njit(**_JIT)
+def _fold_bins(n, counts1, counts3):
+    """The 5° bin counts (72 each) from the half-bin counts ``n`` of :func:`_bin_block`."""
+    H = 2 * _NBINS
     for j in range(_NBINS):
         counts1[j] = n[2 * j] + n[2 * j + 1]
         counts3[j] = n[H + 2 * j] + n[H + 2 * j + 1]
+
+
+@nb.njit(**_JIT)
+def _bins(t1, t3, t2, counts1, lo1, hi1, counts3, lo3, hi3):
+    """5° bins of θ1 and of θ3, angles in (−π, π] (``counts1``, ``counts3``, 72), the smallest
+    and largest angle of each 2.5° half-bin (``lo1``, ``hi1``, ``lo3``, ``hi3``, 144; ±inf when
+    empty), and the smallest and largest θ2, returned; one pass (:func:`_bin_block`).
+
+    The half-bins are what make both ranges exact without another pass over the samples: the cut
+    of the mode-centred range (mode ± π, the mode a bin centre) is a half-bin boundary, and a gap
+    between the samples wider than 2.5° always runs from one half-bin to another. The counts are
+    kept per half-bin and folded into the 5° bins at the end; ``(a + π) / 2.5°`` is never
+    negative for an angle in (−π, π], so truncation is the floor, and the index clamped as an
+    unsigned integer lands in the last half-bin for π itself (and, harmlessly, for a NaN, whose
+    conversion is the most negative integer). Counts and extremes are exact, so the order of
+    the samples does not matter (the fused pass of :func:`candidate_cost` bins block by block).
+    """
+    n = np.zeros(4 * _NBINS, dtype=np.int64)
+    lo1[:] = np.inf
+    hi1[:] = -np.inf
+    lo3[:] = np.inf
+    hi3[:] = -np.inf
+    N = t1.shape[0]
+    f1 = np.empty(N)
+    f3 = np.empty(N)
+    for k in range(N):
+        f1[k] = (t1[k] + _PI) / _HALF
+        f3[k] = (t3[k] + _PI) / _HALF
+    lo2, hi2 = _bin_block(t1, t3, t2, f1, f3, N, n, lo1, hi1, lo3, hi3, np.inf, -np.inf)
+    _fold_bins(n, counts1, counts3)
     return lo2, hi2
+
+
+#: Samples per block of the fused pass (:func:`_fused_pass`): the block's rows of ``Rs`` and
+#: ``Ps`` and its five angle buffers (17 KiB) stay in the L1 cache from the angles to the sums
+#: and the bins.
+_BLOCK = 128
+
+
+@nb.njit(**_JIT)
+def _block_sums(Rs, Ps, start, stop, t2, s1, c1, xh0, xh1, xh2, yh0, yh1, yh2):
+    """Sums over the samples ``start`` to ``stop`` − 1 (their angles in ``t2[:stop − start]``,
+    ...): Σ sin θ1, Σ cos θ1, ``G`` = Σ b(k)^T Rm(k) (three), ``h`` = Σ b(k) · Σ_i p̃i(k) and
+    Σ θ2, with b(k) = −sin θ1 xh + cos θ1 yh formed per sample (a vectorised loop)."""
+    ss = 0.0
+    sc = 0.0
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    h = 0.0
+    st = 0.0
+    for q in range(stop - start):
+        k = np.uint64(start + q)
+        s = s1[q]
+        c = c1[q]
+        e0 = c * yh0 - s * xh0
+        e1 = c * yh1 - s * xh1
+        e2 = c * yh2 - s * xh2
+        ss += s
+        sc += c
+        g0 += e0 * Rs[0, k] + e1 * Rs[3, k] + e2 * Rs[6, k]
+        g1 += e0 * Rs[1, k] + e1 * Rs[4, k] + e2 * Rs[7, k]
+        g2 += e0 * Rs[2, k] + e1 * Rs[5, k] + e2 * Rs[8, k]
+        h += e0 * Ps[0, k] + e1 * Ps[1, k] + e2 * Ps[2, k]
+        st += t2[q]
+    return ss, sc, g0, g1, g2, h, st
+
+
+@nb.njit(**_JIT)
+def _sq_dev(t, L, m):
+    """Σ (t[k] − m)² over the first ``L`` values (a vectorised loop)."""
+    q = 0.0
+    for k in range(L):
+        e = t[k] - m
+        q += e * e
+    return q
+
+
+@nb.njit(**_JIT)
+def _fused_pass(Rs, Ps, C, Rh, buf, n, lo1, hi1, lo3, hi3):
+    """Everything :func:`candidate_cost` needs from the samples, in one pass over them.
+
+    Block by block (:data:`_BLOCK` samples, in the L1 cache): the angles and sin/cos θ1 into
+    ``buf`` (:func:`_block_angles`); the u1-weighted sums of the location least squares and Σ θ2
+    (:func:`_block_sums`); the block's sum of squared deviations of θ2 from its own mean,
+    merged into the running one by Chan, Golub and LeVeque's update (no cancellation: as sound
+    as two passes); then the half-bins of θ1 and θ3 and the extremes of θ2 (:func:`_bin_block`).
+
+    Parameters
+    ----------
+    Rs : ndarray, shape (9, N)
+    Ps : ndarray, shape (3, N)
+        As :func:`candidate_cost`.
+    C : ndarray, shape (5, 9)
+        The coefficients of ``Rj33``, ``Rj13``, ``Rj23``, ``Rj31``, ``Rj32`` in the entries of
+        ``Rm(k)`` (as :func:`_angles`).
+    Rh : ndarray, shape (3, 3)
+        The hand frame of the candidate (columns xh, yh, zh).
+    buf : ndarray, shape (7, ≥ min(N, _BLOCK))
+        Scratch space: θ1, θ2, θ3, sin θ1, cos θ1 and the half-bin quotients of θ1 and θ3
+        of a block.
+    n : ndarray of int64, shape (288,)
+        Out: half-bin counts of θ1, then of θ3 (:func:`_fold_bins`).
+    lo1, hi1, lo3, hi3 : ndarray, shape (144,)
+        Out: the extremes of each half-bin of θ1 and θ3 (±inf when empty).
+
+    Returns
+    -------
+    m2, v2 : float
+        Mean and (population) variance of θ2, radians and radians².
+    t2lo, t2hi : float
+        Extremes of θ2, radians.
+    B : ndarray, shape (3,)
+        Σ b(k).
+    G : ndarray, shape (3,)
+        Σ b(k)^T Rm(k).
+    h : float
+        Σ b(k) · Σ_i p̃i(k), mm.
+    """
+    N = Rs.shape[1]
+    xh0, xh1, xh2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
+    yh0, yh1, yh2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
+    t1 = buf[0]
+    t2 = buf[1]
+    t3 = buf[2]
+    s1 = buf[3]
+    c1 = buf[4]
+    f1 = buf[5]
+    f3 = buf[6]
+    n[:] = 0
+    lo1[:] = np.inf
+    hi1[:] = -np.inf
+    lo3[:] = np.inf
+    hi3[:] = -np.inf
+    t2lo = np.inf
+    t2hi = -np.inf
+    ss = 0.0
+    sc = 0.0
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    h = 0.0
+    m2 = 0.0
+    q2 = 0.0
+    done = 0
+    for start in range(0, N, _BLOCK):
+        stop = min(start + _BLOCK, N)
+        L = stop - start
+        _block_angles(Rs, C, start, stop, t1, t2, t3, s1, c1, f1, f3)
+        bs, bc, b0, b1, b2, bh, bt = _block_sums(Rs, Ps, start, stop, t2, s1, c1,
+                                                 xh0, xh1, xh2, yh0, yh1, yh2)
+        ss += bs
+        sc += bc
+        g0 += b0
+        g1 += b1
+        g2 += b2
+        h += bh
+        mb = bt / L
+        qb = _sq_dev(t2, L, mb)
+        total = done + L
+        delta = mb - m2
+        m2 += delta * (L / total)
+        q2 += qb + delta * delta * (done * (L / total))
+        done = total
+        t2lo, t2hi = _bin_block(t1, t3, t2, f1, f3, L, n, lo1, hi1, lo3, hi3, t2lo, t2hi)
+    B = np.empty(3)
+    for i in range(3):
+        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
+    G = np.empty(3)
+    G[0] = g0
+    G[1] = g1
+    G[2] = g2
+    return m2, q2 / N, t2lo, t2hi, B, G, h
 
 
 @nb.njit(**_JIT)
@@ -452,16 +664,21 @@ def _solve_locations(N, S, G, T, B, h, sum_p, sum_pp):
 
 
 @nb.njit(**_JIT_2DOF)
-def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1):
+def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2):
     """Sums of the 2-DOF least squares: the model's rotation with θ2 fixed to its mean.
 
     ``R2(k) = Rh Rz(θ1) Ry(m2) Rz(θ3) Rt``; with ``J = Rz(θ1) Ry(m2) Rz(θ3)``, Σ R2 = Rh (Σ J) Rt,
-    Σ b^T R2 = (Σ sin θ3, Σ cos θ3, 0) Rt and Σ R2^T p̃i = Rt^T Σ J^T (Rh^T p̃i). cos θ3 and sin θ3
-    come from Rj31, Rj32 (no trigonometry per sample). Returns (S, G, T).
+    Σ b^T R2 = (Σ sin θ3, Σ cos θ3, 0) Rt and Σ R2^T p̃i = Rt^T Σ J^T (Rh^T p̃i). cos and sin of
+    θ1 and θ3 come from Rj13, Rj23 and Rj31, Rj32 (no trigonometry per sample; θ1's as in
+    :func:`_fused_pass`, which needs m2 before this pass). Returns (S, G, T).
     """
     N = Rs.shape[1]
     cm = math.cos(m2)
     sm = math.sin(m2)
+    c10, c11, c12, c13, c14, c15, c16, c17, c18 = (C[1, 0], C[1, 1], C[1, 2], C[1, 3], C[1, 4],
+                                                   C[1, 5], C[1, 6], C[1, 7], C[1, 8])
+    c20, c21, c22, c23, c24, c25, c26, c27, c28 = (C[2, 0], C[2, 1], C[2, 2], C[2, 3], C[2, 4],
+                                                   C[2, 5], C[2, 6], C[2, 7], C[2, 8])
     c30, c31, c32, c33, c34, c35, c36, c37, c38 = (C[3, 0], C[3, 1], C[3, 2], C[3, 3], C[3, 4],
                                                    C[3, 5], C[3, 6], C[3, 7], C[3, 8])
     c40, c41, c42, c43, c44, c45, c46, c47, c48 = (C[4, 0], C[4, 1], C[4, 2], C[4, 3], C[4, 4],
@@ -490,8 +707,14 @@ def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1):
         inv = 1.0 / rho if rho > 0 else 0.0
         c3 = -a31 * inv if rho > 0 else 1.0
         s3 = a32 * inv
-        c = c1[k]
-        s = s1[k]
+        a13 = (c10 * r0 + c11 * r1 + c12 * r2 + c13 * r3 + c14 * r4 + c15 * r5 + c16 * r6
+               + c17 * r7 + c18 * r8)
+        a23 = (c20 * r0 + c21 * r1 + c22 * r2 + c23 * r3 + c24 * r4 + c25 * r5 + c26 * r6
+               + c27 * r7 + c28 * r8)
+        rho1 = math.sqrt(a13 * a13 + a23 * a23)
+        inv1 = 1.0 / rho1 if rho1 > 0 else 0.0
+        s = a23 * inv1
+        c = a13 * inv1 if rho1 > 0 else 1.0
         e00 = c * cm * c3 - s * s3
         e01 = -c * cm * s3 - s * c3
         e02 = c * sm
@@ -572,8 +795,8 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
         µd, σd, mm.
     two_dof : bool
         Also compute the SSE of the 2-DOF model (θ2 fixed to its mean), a second pass.
-    work : ndarray, shape (5, N)
-        Scratch space.
+    work : ndarray, shape (7, ≥ min(N, 128))
+        Scratch space (a block of :func:`_fused_pass`).
     counts : ndarray of int64, shape (72,)
         Scratch space.
     arc : bool
@@ -599,30 +822,18 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
             C[2, 3 * i + j] = Rh[i, 1] * Rtt[j, 2]
             C[3, 3 * i + j] = Rh[i, 2] * Rtt[j, 0]
             C[4, 3 * i + j] = Rh[i, 2] * Rtt[j, 1]
-    t1 = work[0]
-    t2 = work[1]
-    t3 = work[2]
-    s1 = work[3]
-    c1 = work[4]
-    _angles(Rs, C, t1, t2, t3, s1, c1)
-
-    # PS term: variance of θ2 (two passes; its extremes come with the bins)
-    m2 = 0.0
-    for k in range(N):
-        m2 += t2[k]
-    m2 /= N
-    v2 = 0.0
-    for k in range(N):
-        e = t2[k] - m2
-        v2 += e * e
-    v2 /= N
+    # one pass over the samples: θ2's mean, variance and extremes, the half-bins of θ1 and θ3,
+    # the u1-weighted sums of the location least squares
+    H = 2 * _NBINS
+    n = np.empty(2 * H, dtype=np.int64)
+    bins = np.empty((4, H))
+    m2, v2, t2lo, t2hi, B, G, h = _fused_pass(Rs, Ps, C, Rh, work, n, bins[0], bins[1],
+                                              bins[2], bins[3])
     ps = v2 / (2.0 * sigma2 * sigma2)
 
-    # RoM term: ranges after the canonical shift (literal), and the shortest arcs from the bins;
-    # the θ2 extremes for the admissible set
-    bins = np.empty((4, 2 * _NBINS))
+    # RoM term: ranges after the canonical shift (literal), and the shortest arcs from the bins
     counts3 = np.empty(_NBINS, dtype=np.int64)
-    t2lo, t2hi = _bins(t1, t3, t2, counts, bins[0], bins[1], counts3, bins[2], bins[3])
+    _fold_bins(n, counts, counts3)
     m1 = _mode_of(counts)
     a1 = _arc_from_bins(bins[0], bins[1])
     r1 = _mode_range_from_bins(bins[0], bins[1], m1)
@@ -636,7 +847,6 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
         rom = rom_lit
 
     # location least squares from the u1-weighted sums
-    B, G, h = _location_sums(Rs, Ps, s1, c1, Rh)
     x, sse = _solve_locations(N, sum_R, G, sum_Rtp, B, h, sum_p, sum_pp)
     d = x[3]
     side = h / 3.0 - (B[0] * x[0] + B[1] * x[1] + B[2] * x[2])
@@ -644,7 +854,7 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
     dterm = (d_phys - mu_d) ** 2 / (2.0 * sigma_d * sigma_d)
     sse2 = np.nan
     if two_dof:
-        S2, G2, T2 = _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1)
+        S2, G2, T2 = _two_dof_sums(Rs, P9, C, Rh, Rtt, m2)
         sse2 = _solve_locations(N, S2, G2, T2, B, h, sum_p, sum_pp)[1]
     out = np.empty(15)
     out[0] = ps + rom + dterm
@@ -720,7 +930,7 @@ def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, s
     """
     M = axes.shape[0]
     N = Rs.shape[1]
-    work = np.empty((5, N))
+    work = np.empty((7, _BLOCK))
     counts = np.zeros(_NBINS, dtype=np.int64)
     out = np.empty(M)
     for m in range(M):
@@ -735,8 +945,7 @@ def single_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
                 two_dof, arc):
     """:func:`candidate_cost` of one candidate with its own scratch space (what
     :func:`cost_terms` calls)."""
-    N = Rs.shape[1]
-    work = np.empty((5, N))
+    work = np.empty((7, _BLOCK))
     counts = np.zeros(_NBINS, dtype=np.int64)
     return candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
                           sigma_d, two_dof, work, counts, arc)
@@ -821,7 +1030,7 @@ def batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, 
     (θ1 or θ3 arc above ``max_range``, or a θ2 within ``margin`` of 0 or π; radians) gets
     ``INFEASIBLE`` plus its violation; without, the literal published cost (mode-centred ranges,
     no constraint). ``literal`` (M,) receives the literal cost of every candidate either way.
-    ``work`` (5, N) and ``counts`` (72,) int64 are scratch space, passed in so that a search
+    ``work`` (7, 128) and ``counts`` (72,) int64 are scratch space, passed in so that a search
     calling this once per candidate allocates nothing.
     """
     M = tilts.shape[0]
@@ -879,7 +1088,7 @@ class TiltObjective:
         self.params = (math.radians(weights.sigma_ps_deg), float(weights.mu_d_mm),
                        float(weights.sigma_d_mm), METHOD_CODES[method])
         self.constraint = (on, max_range, margin)
-        self.work = np.empty((5, motion.n))
+        self.work = np.empty((7, _BLOCK))
         self.counts = np.zeros(_NBINS, dtype=np.int64)
         self.n_evals = 0
         self.best_literal = math.inf
