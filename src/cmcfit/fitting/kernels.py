@@ -59,6 +59,10 @@ __all__ = [
 
 _FM = {"reassoc", "contract", "nsz"}
 _JIT: dict[str, Any] = {"cache": True, "fastmath": _FM, "error_model": "numpy", "nogil": True}
+# An integer or boolean constant passed to another kernel is wrapped (``np.int64(0)``,
+# ``np.bool_(True)``), and so is the first value of a variable that is passed: a literal argument
+# makes numba compile the callee once more for that value (and, for a variable, once for its first
+# value before its type is unified), which costs compile time and nothing else.
 #: The 2-DOF pass without ``reassoc``: with both ``reassoc`` and ``contract``, LLVM fused its
 #: sums differently when the kernel was compiled in the process and when it was loaded from
 #: numba's on-disk cache (the last bits of ``sse_2dof``, and so the recon2 search path, differed
@@ -200,19 +204,24 @@ def _angles(Rs, C, t1, t2, t3, s1, c1):
 
 
 @nb.njit(**_JIT)
-def _block_angles(Rs, C, start, stop, t1, t2, t3, s1, c1, f1, f3):
-    """:func:`_angles` of the samples ``start`` to ``stop`` − 1 into ``t1[:stop − start]`` ...
-    ``c1[:stop − start]``, and the half-bin quotients ``(θ + π) / 2.5°`` of θ1 and θ3 into
-    ``f1``, ``f3`` (divided here, four at a time, rather than in the scalar binning loop).
+def _block_angles(Rs, Rh, Rtt, start, stop, t1, t2, t3, s1, c1, f1, f3):
+    """The angles of the samples ``start`` to ``stop`` − 1 (as :func:`_angles`) into
+    ``t1[:stop − start]`` ... ``c1[:stop − start]``, and the half-bin quotients
+    ``(θ + π) / 2.5°`` of θ1 and θ3 into ``f1``, ``f3`` (divided here, four at a time, rather
+    than in the scalar binning loop); a vectorised loop.
 
-    The coefficients are copied to locals first: read from ``C`` inside the loop, they could alias
-    the outputs, and the loop would neither hoist them nor vectorise.
+    ``Rh`` is the hand frame (columns xh, yh, zh), ``Rtt`` the transposed thumb frame (columns
+    xt', yt', zt). The five entries of ``Rj`` are formed from ``v = Rm zt`` and ``w = zh^T Rm``
+    (33 multiply-adds a sample instead of the 45 of five 9-term dot products). The frames are
+    copied to locals first, so that the loop hoists them and vectorises; the index is unsigned,
+    so that numba's wraparound of a negative index does not turn the loads into gathers.
     """
-    c00, c01, c02, c03, c04, c05, c06, c07, c08 = (C[0, 0], C[0, 1], C[0, 2], C[0, 3], C[0, 4], C[0, 5], C[0, 6], C[0, 7], C[0, 8])
-    c10, c11, c12, c13, c14, c15, c16, c17, c18 = (C[1, 0], C[1, 1], C[1, 2], C[1, 3], C[1, 4], C[1, 5], C[1, 6], C[1, 7], C[1, 8])
-    c20, c21, c22, c23, c24, c25, c26, c27, c28 = (C[2, 0], C[2, 1], C[2, 2], C[2, 3], C[2, 4], C[2, 5], C[2, 6], C[2, 7], C[2, 8])
-    c30, c31, c32, c33, c34, c35, c36, c37, c38 = (C[3, 0], C[3, 1], C[3, 2], C[3, 3], C[3, 4], C[3, 5], C[3, 6], C[3, 7], C[3, 8])
-    c40, c41, c42, c43, c44, c45, c46, c47, c48 = (C[4, 0], C[4, 1], C[4, 2], C[4, 3], C[4, 4], C[4, 5], C[4, 6], C[4, 7], C[4, 8])
+    xh0, xh1, xh2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
+    yh0, yh1, yh2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
+    zh0, zh1, zh2 = Rh[0, 2], Rh[1, 2], Rh[2, 2]
+    xt0, xt1, xt2 = Rtt[0, 0], Rtt[1, 0], Rtt[2, 0]
+    yt0, yt1, yt2 = Rtt[0, 1], Rtt[1, 1], Rtt[2, 1]
+    zt0, zt1, zt2 = Rtt[0, 2], Rtt[1, 2], Rtt[2, 2]
     for q in range(stop - start):
         k = np.uint64(start + q)  # unsigned: no wraparound of negative indices in the loop
         r0 = Rs[0, k]
@@ -224,16 +233,17 @@ def _block_angles(Rs, C, start, stop, t1, t2, t3, s1, c1, f1, f3):
         r6 = Rs[6, k]
         r7 = Rs[7, k]
         r8 = Rs[8, k]
-        rj33 = (c00 * r0 + c01 * r1 + c02 * r2 + c03 * r3 + c04 * r4
-               + c05 * r5 + c06 * r6 + c07 * r7 + c08 * r8)
-        a13 = (c10 * r0 + c11 * r1 + c12 * r2 + c13 * r3 + c14 * r4
-               + c15 * r5 + c16 * r6 + c17 * r7 + c18 * r8)
-        a23 = (c20 * r0 + c21 * r1 + c22 * r2 + c23 * r3 + c24 * r4
-               + c25 * r5 + c26 * r6 + c27 * r7 + c28 * r8)
-        a31 = (c30 * r0 + c31 * r1 + c32 * r2 + c33 * r3 + c34 * r4
-               + c35 * r5 + c36 * r6 + c37 * r7 + c38 * r8)
-        a32 = (c40 * r0 + c41 * r1 + c42 * r2 + c43 * r3 + c44 * r4
-               + c45 * r5 + c46 * r6 + c47 * r7 + c48 * r8)
+        v0 = r0 * zt0 + r1 * zt1 + r2 * zt2
+        v1 = r3 * zt0 + r4 * zt1 + r5 * zt2
+        v2 = r6 * zt0 + r7 * zt1 + r8 * zt2
+        w0 = zh0 * r0 + zh1 * r3 + zh2 * r6
+        w1 = zh0 * r1 + zh1 * r4 + zh2 * r7
+        w2 = zh0 * r2 + zh1 * r5 + zh2 * r8
+        rj33 = zh0 * v0 + zh1 * v1 + zh2 * v2
+        a13 = xh0 * v0 + xh1 * v1 + xh2 * v2
+        a23 = yh0 * v0 + yh1 * v1 + yh2 * v2
+        a31 = w0 * xt0 + w1 * xt1 + w2 * xt2
+        a32 = w0 * yt0 + w1 * yt1 + w2 * yt2
         rho = math.sqrt(a13 * a13 + a23 * a23)
         t2[q] = atan2_fast(rho, rj33)
         a1 = atan2_fast(a23, a13)
@@ -430,7 +440,7 @@ def _sq_dev(t, L, m):
 
 
 @nb.njit(**_JIT)
-def _fused_pass(Rs, Ps, C, Rh, buf, n, lo1, hi1, lo3, hi3):
+def _fused_pass(Rs, Ps, Rh, Rtt, buf, n, lo1, hi1, lo3, hi3):
     """Everything :func:`candidate_cost` needs from the samples, in one pass over them.
 
     Block by block (:data:`_BLOCK` samples, in the L1 cache): the angles and sin/cos θ1 into
@@ -444,11 +454,9 @@ def _fused_pass(Rs, Ps, C, Rh, buf, n, lo1, hi1, lo3, hi3):
     Rs : ndarray, shape (9, N)
     Ps : ndarray, shape (3, N)
         As :func:`candidate_cost`.
-    C : ndarray, shape (5, 9)
-        The coefficients of ``Rj33``, ``Rj13``, ``Rj23``, ``Rj31``, ``Rj32`` in the entries of
-        ``Rm(k)`` (as :func:`_angles`).
-    Rh : ndarray, shape (3, 3)
-        The hand frame of the candidate (columns xh, yh, zh).
+    Rh, Rtt : ndarray, shape (3, 3)
+        The hand frame of the candidate (columns xh, yh, zh) and the transposed thumb frame
+        (columns xt', yt', zt).
     buf : ndarray, shape (7, ≥ min(N, _BLOCK))
         Scratch space: θ1, θ2, θ3, sin θ1, cos θ1 and the half-bin quotients of θ1 and θ3
         of a block.
@@ -499,7 +507,7 @@ def _fused_pass(Rs, Ps, C, Rh, buf, n, lo1, hi1, lo3, hi3):
     for start in range(0, N, _BLOCK):
         stop = min(start + _BLOCK, N)
         L = stop - start
-        _block_angles(Rs, C, start, stop, t1, t2, t3, s1, c1, f1, f3)
+        _block_angles(Rs, Rh, Rtt, start, stop, t1, t2, t3, s1, c1, f1, f3)
         bs, bc, b0, b1, b2, bh, bt = _block_sums(Rs, Ps, start, stop, t2, s1, c1,
                                                  xh0, xh1, xh2, yh0, yh1, yh2)
         ss += bs
@@ -827,7 +835,7 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
     H = 2 * _NBINS
     n = np.empty(2 * H, dtype=np.int64)
     bins = np.empty((4, H))
-    m2, v2, t2lo, t2hi, B, G, h = _fused_pass(Rs, Ps, C, Rh, work, n, bins[0], bins[1],
+    m2, v2, t2lo, t2hi, B, G, h = _fused_pass(Rs, Ps, Rh, Rtt, work, n, bins[0], bins[1],
                                               bins[2], bins[3])
     ps = v2 / (2.0 * sigma2 * sigma2)
 
@@ -1256,7 +1264,7 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
         fsim[k] = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim[k], fixed,
                                 R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work, counts,
                                 admissible, max_range, margin, zh, zt, tilt, best)
-    _sort_simplex(sim, fsim, 2)
+    _sort_simplex(sim, fsim, np.int64(2))
     iterations = 1
     while nfev < max_evals and iterations < max_evals:
         dx = 0.0
@@ -1335,7 +1343,7 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
                                             zh, zt, tilt, best)
         if not aborted:
             iterations += 1
-        _sort_simplex(sim, fsim, 1)
+        _sort_simplex(sim, fsim, np.int64(1))
     status = 1 if nfev >= max_evals else (2 if iterations >= max_evals else 0)
     return sim[0].copy(), fsim.min(), nfev, status
 
@@ -1618,7 +1626,7 @@ def _bracket_ranks(x, n, center, absdev, ks, lo, hi, out, buf, buf2):
     for i in range(n):  # a count that vectorises, then the gather
         v = abs(x[i] - center) if absdev else x[i]
         below += 1 if v < lo else 0
-    m = 0
+    m = np.int64(0)
     for i in range(n):  # branch-free: every value is stored, and kept when in the bracket
         v = abs(x[i] - center) if absdev else x[i]
         buf[m] = v
@@ -1762,7 +1770,7 @@ def _trimmed_arc_binned(t, bidx, n_h, lo, hi, u, buf, buf2, trim, q_hi):
     last = -1
     gap = -1.0
     start = 0.0
-    i_start = -1
+    i_start = np.int64(-1)
     for i in range(2 * _NBINS):
         if lo[i] <= hi[i]:
             if first < 0:
@@ -1784,7 +1792,7 @@ def _trimmed_arc_binned(t, bidx, n_h, lo, hi, u, buf, buf2, trim, q_hi):
     ks = np.empty(4, dtype=np.int64)
     g_lo, g_hi = _quantile_ranks(N, trim, q_hi, ks)
     out = np.empty(4)
-    _binned_ranks(t, bidx, n_h, i_start, ks, out, buf, buf2, True, _mod2pi(start))
+    _binned_ranks(t, bidx, n_h, i_start, ks, out, buf, buf2, np.bool_(True), _mod2pi(start))
     return _lerp(out[2], out[3], g_hi) - _lerp(out[0], out[1], g_lo)
 
 
@@ -1897,7 +1905,7 @@ def _huber_median(E2, n, lo, hi, below, buf, buf2):
     ks[0] = (n - 1) >> 1
     ks[1] = n >> 1
     out = np.empty(2)
-    m = 0
+    m = np.int64(0)
     if below <= ks[0]:
         for i in range(n):  # branch-free: every value is stored, and kept when in the bracket
             v = E2[i]
@@ -2105,7 +2113,7 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
         g_lo, g_hi = _quantile_ranks(N, trim, q_hi, ks[2:])
     st = np.empty(nq)
     if mad or trim > 0:
-        _binned_ranks(t2, hb[1], n2, 0, ks, st, buf, buf2, False, 0.0)
+        _binned_ranks(t2, hb[1], n2, np.int64(0), ks, st, buf, buf2, np.bool_(False), 0.0)
     if mad:
         med = st[1] if N & 1 else (st[0] + st[1]) / 2.0
         mk = ks[:2]
@@ -2166,7 +2174,7 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
             if not (math.isfinite(c) and c > 0):
                 break
             c2 = c * c
-            nd = 0
+            nd = np.int64(0)
             for i in range(n3N):  # the down-weighted sample-markers (branch-free)
                 idx[nd] = i
                 nd += 1 if E2[i] > c2 else 0
