@@ -593,6 +593,71 @@ def _mode_range_from_bins(lo: np.ndarray, hi: np.ndarray, m: float) -> float:
 
 
 @nb.njit(**_JIT)
+def _least_norm(A: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The minimum-norm least-squares solution of ``A x = r`` (A (n, n), r (n,)), as
+    ``numpy.linalg.lstsq(A, r, rcond=None)``: singular values below ``n ε σ_max`` count as 0.
+
+    By one-sided Jacobi: plane rotations orthogonalise the columns of ``U = A V`` (V
+    orthogonal), then ``x = Σ_j V_j (U_j · r) / |U_j|²`` over the columns above the cut.
+    Written out rather than numba's ``lstsq``, whose LAPACK wrapper made up a third of the
+    code, and of the compile time, of every kernel that solves the locations (this runs only
+    for a singular system).
+    """
+    n = r.shape[0]
+    U = A.copy()
+    V = np.eye(n)
+    eps = np.finfo(np.float64).eps
+    for _ in range(60):
+        rotated = False
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                alpha = 0.0
+                beta = 0.0
+                gamma = 0.0
+                for i in range(n):
+                    alpha += U[i, p] * U[i, p]
+                    beta += U[i, q] * U[i, q]
+                    gamma += U[i, p] * U[i, q]
+                if gamma == 0.0 or abs(gamma) <= eps * math.sqrt(alpha * beta):
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = c * t
+                for i in range(n):
+                    up = U[i, p]
+                    uq = U[i, q]
+                    U[i, p] = c * up - s * uq
+                    U[i, q] = s * up + c * uq
+                    vp = V[i, p]
+                    vq = V[i, q]
+                    V[i, p] = c * vp - s * vq
+                    V[i, q] = s * vp + c * vq
+        if not rotated:
+            break
+    sq = np.empty(n)
+    top = 0.0
+    for j in range(n):
+        a = 0.0
+        for i in range(n):
+            a += U[i, j] * U[i, j]
+        sq[j] = a
+        top = max(top, a)
+    cut = (n * eps) ** 2 * top  # on the squared singular values
+    x = np.zeros(n)
+    for j in range(n):
+        if sq[j] > cut and sq[j] > 0.0:
+            ur = 0.0
+            for i in range(n):
+                ur += U[i, j] * r[i]
+            f = ur / sq[j]
+            for i in range(n):
+                x[i] += V[i, j] * f
+    return x
+
+
+@nb.njit(**_JIT)
 def _solve4(A: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Gaussian elimination with partial pivoting; least-norm fallback when singular."""
     M = A.copy()
@@ -617,7 +682,7 @@ def _solve4(A: np.ndarray, r: np.ndarray) -> np.ndarray:
                 M[i, j] -= f * M[c, j]
             b[i] -= f * b[c]
     if not ok:
-        return np.linalg.lstsq(A, r)[0]
+        return _least_norm(A, r)
     x = np.empty(n)
     for i in range(n - 1, -1, -1):
         s = b[i]
@@ -772,11 +837,23 @@ def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2):
     Tp[0, 0], Tp[0, 1], Tp[0, 2] = t00, t01, t02
     Tp[1, 0], Tp[1, 1], Tp[1, 2] = t10, t11, t12
     Tp[2, 0], Tp[2, 1], Tp[2, 2] = t20, t21, t22
-    S = Rh @ SJ @ Rtt.T
+    # S = Rh SJ Rt and T = Tp Rt (row i: (Rt^T Tp_i)^T = Tp_i Rt), as loops: a 3 × 3 product
+    # through BLAS compiles numba's whole dot machinery into every kernel that calls this one
+    HJ = np.zeros((3, 3))
+    S = np.zeros((3, 3))
+    T = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(3):
+            for k in range(3):
+                HJ[i, j] += Rh[i, k] * SJ[k, j]
+    for i in range(3):
+        for j in range(3):
+            for k in range(3):
+                S[i, j] += HJ[i, k] * Rtt[j, k]
+                T[i, j] += Tp[i, k] * Rtt[j, k]
     G = np.empty(3)
     for j in range(3):
         G[j] = ss3 * Rtt[j, 0] + sc3 * Rtt[j, 1]
-    T = Tp @ Rtt.T  # row i: (Rt^T Tp_i)^T = Tp_i Rt
     return S, G, T
 
 
@@ -915,10 +992,13 @@ def _objective(res, method, N, admissible, max_range, margin):
     return _pick(res, method, N)
 
 
-@nb.njit(**_JIT)
+# ------------------------------------------------------------------------ Python-side wrappers
+
+
 def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, sigma_d, method,
-                arc=True):
-    """Costs of many candidates in one call.
+                arc=True) -> np.ndarray:
+    """Costs of many candidates in one call (:func:`batch_tilt_costs` of the axes, without a
+    constraint).
 
     Parameters
     ----------
@@ -936,30 +1016,15 @@ def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, s
     ndarray, shape (M,)
         The cost of each candidate (non-finite costs are returned as they are; no constraint).
     """
-    M = axes.shape[0]
-    N = Rs.shape[1]
-    work = np.empty((7, _BLOCK))
-    counts = np.zeros(_NBINS, dtype=np.int64)
-    out = np.empty(M)
-    for m in range(M):
-        res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes[m, :3], axes[m, 3:],
-                             sigma2, mu_d, sigma_d, method == 2, work, counts, arc)
-        out[m] = _pick(res, method, N)
-    return out
+    axes = np.ascontiguousarray(axes, dtype=float).reshape(-1, 6)
+    # with arc, the admissible branch of the objective with a set that admits everything
+    return batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, float(sum_pp), axes, _EYE, _EYE,
+                            float(sigma2), float(mu_d), float(sigma_d), int(method),
+                            np.empty((7, _BLOCK)), np.zeros(_NBINS, dtype=np.int64), bool(arc),
+                            math.inf, -math.inf, np.empty(axes.shape[0]))
 
 
-@nb.njit(**_JIT)
-def single_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, sigma_d,
-                two_dof, arc):
-    """:func:`candidate_cost` of one candidate with its own scratch space (what
-    :func:`cost_terms` calls)."""
-    work = np.empty((7, _BLOCK))
-    counts = np.zeros(_NBINS, dtype=np.int64)
-    return candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
-                          sigma_d, two_dof, work, counts, arc)
-
-
-# ------------------------------------------------------------------------ Python-side wrappers
+_EYE = np.eye(3)
 
 
 def motion_arrays(motion) -> tuple:
@@ -976,10 +1041,10 @@ def cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights, *, two_dof: bool
     :func:`candidate_cost`.
     """
     ensure_compiled()
-    res = single_cost(*motion_arrays(motion), np.asarray(zh, dtype=float),
-                      np.asarray(zt, dtype=float), math.radians(weights.sigma_ps_deg),
-                      float(weights.mu_d_mm), float(weights.sigma_d_mm), bool(two_dof),
-                      bool(arc))
+    res = candidate_cost(*motion_arrays(motion), np.ascontiguousarray(zh, dtype=float),
+                         np.ascontiguousarray(zt, dtype=float), math.radians(weights.sigma_ps_deg),
+                         float(weights.mu_d_mm), float(weights.sigma_d_mm), bool(two_dof),
+                         np.empty((7, _BLOCK)), np.zeros(_NBINS, dtype=np.int64), bool(arc))
     return dict(zip(KERNEL_FIELDS, (float(v) for v in res)))
 
 
@@ -1012,17 +1077,24 @@ def _tilt_axis(x: float, y: float, R_ref: np.ndarray, out: np.ndarray) -> None:
         out[i] = R_ref[i, 0] * v0 + R_ref[i, 1] * v1 + R_ref[i, 2] * v2
 
 
-@nb.njit(**_JIT)
-def tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, xh, yh, xt, yt, R_ref_h, R_ref_t,
+@nb.njit(inline="always", **_JIT)
+def tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, m, R_ref_h, R_ref_t,
               sigma2, mu_d, sigma_d, method, work, counts, admissible, max_range, margin, zh, zt):
-    """Search objective and literal cost of the candidate at the tilt (xh, yh, xt, yt): the
-    values :func:`batch_tilt_costs` returns for one candidate (``zh``, ``zt``: (3,) scratch).
+    """Search objective and literal cost of candidate ``m`` of ``tilts`` (a tilt (xh, yh, xt,
+    yt), or, in a row of 6, the axes (zh, zt) themselves): the values :func:`batch_tilt_costs`
+    returns for one candidate (``zh``, ``zt``: (3,) scratch).
 
-    Not inlined, so that a caller compiled with other floating-point flags (the Nelder–Mead
-    loop below) runs the same instructions as a batch."""
+    Inlined into :func:`batch_tilt_costs`, which is also what the Nelder–Mead loop below calls
+    (one candidate a call), so that the loop runs the instructions of a batch, and the cost
+    kernel is compiled into one entry point for every search."""
     N = Rs.shape[1]
-    _tilt_axis(xh, yh, R_ref_h, zh)
-    _tilt_axis(xt, yt, R_ref_t, zt)
+    if tilts.shape[1] == 6:
+        for i in range(3):
+            zh[i] = tilts[m, i]
+            zt[i] = tilts[m, 3 + i]
+    else:
+        _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
+        _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
     res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
                          sigma_d, method == 2, work, counts, admissible)
     value = _objective(res, method, N, admissible, max_range, margin)
@@ -1032,7 +1104,8 @@ def tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, xh, yh, xt, yt, R_ref_h
 @nb.njit(**_JIT)
 def batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, R_ref_t, sigma2,
                      mu_d, sigma_d, method, work, counts, admissible, max_range, margin, literal):
-    """Search objective of candidates given as tilts (M, 4) about the reference frames; (M,).
+    """Search objective of candidates given as tilts (M, 4) about the reference frames, or as
+    axes (M, 6), rows (zh, zt); (M,).
 
     With ``admissible``, ranges are shortest arcs and a candidate outside the admissible set
     (θ1 or θ3 arc above ``max_range``, or a θ2 within ``margin`` of 0 or π; radians) gets
@@ -1046,8 +1119,7 @@ def batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, 
     zt = np.empty(3)
     out = np.empty(M)
     for m in range(M):
-        out[m], literal[m] = tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp,
-                                       tilts[m, 0], tilts[m, 1], tilts[m, 2], tilts[m, 3],
+        out[m], literal[m] = tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, m,
                                        R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work,
                                        counts, admissible, max_range, margin, zh, zt)
     return out
@@ -1174,6 +1246,18 @@ def _argsort_like_numpy(fsim):
 
 
 @nb.njit(**_JIT_EXACT)
+def _take_rows(sim, fsim, order) -> None:
+    """``sim[:] = sim[order]``, ``fsim[:] = fsim[order]`` as loops (an array assigned to a
+    slice would compile numba's shape-mismatch message formatting into the loop)."""
+    s0 = sim.copy()
+    f0 = fsim.copy()
+    for i in range(fsim.shape[0]):
+        fsim[i] = f0[order[i]]
+        for j in range(sim.shape[1]):
+            sim[i, j] = s0[order[i], j]
+
+
+@nb.njit(**_JIT_EXACT)
 def _sort_simplex(sim, fsim, times) -> None:
     """Sort the vertices by cost, lowest first, as scipy does (``times`` argsorts in a row):
     an insertion sort when the costs are distinct, numpy's own argsort when two are equal."""
@@ -1191,29 +1275,30 @@ def _sort_simplex(sim, fsim, times) -> None:
     for t in range(times if not distinct else 1):
         if not distinct:
             order = _argsort_like_numpy(fsim)
-        sim[:] = sim[order].copy()
-        fsim[:] = fsim[order].copy()
+        _take_rows(sim, fsim, order)
 
 
-@nb.njit(**_JIT_EXACT)
+@nb.njit(inline="always", **_JIT_EXACT)
 def _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, x, fixed, R_ref_h, R_ref_t, sigma2,
-                  mu_d, sigma_d, method, work, counts, admissible, max_range, margin, zh, zt,
-                  tilt, best):
+                  mu_d, sigma_d, method, work, counts, admissible, max_range, margin, tilt, lit,
+                  best):
     """What ``TiltObjective.__call__`` gives at ``x`` (the whole tilt, or the AA tilt after the
-    FE tilt ``fixed``), non-finite as ``BAD_COST``; ``best`` = (lowest literal cost, its tilt)
-    updated as :meth:`TiltObjective.batch` updates ``best_literal``."""
+    FE tilt ``fixed``), non-finite as ``BAD_COST``: :func:`batch_tilt_costs` of one candidate
+    (``tilt`` (1, 4) and ``lit`` (1,) scratch); ``best`` = (lowest literal cost, its tilt)
+    updated as :meth:`TiltObjective.batch` updates ``best_literal``. Inlined (numba) into the
+    loop: the kernel it calls is compiled once, into :func:`batch_tilt_costs`."""
     if x.shape[0] == 4:
         for j in range(4):
-            tilt[j] = x[j]
+            tilt[0, j] = x[j]
     else:
-        tilt[0], tilt[1], tilt[2], tilt[3] = fixed[0], fixed[1], x[0], x[1]
-    value, lit = tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilt[0], tilt[1], tilt[2],
-                           tilt[3], R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work,
-                           counts, admissible, max_range, margin, zh, zt)
-    if lit < best[0]:
-        best[0] = lit
+        tilt[0, 0], tilt[0, 1], tilt[0, 2], tilt[0, 3] = fixed[0], fixed[1], x[0], x[1]
+    value = batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilt, R_ref_h, R_ref_t,
+                             sigma2, mu_d, sigma_d, method, work, counts, admissible, max_range,
+                             margin, lit)[0]
+    if lit[0] < best[0]:
+        best[0] = lit[0]
         for j in range(4):
-            best[1 + j] = tilt[j]
+            best[1 + j] = tilt[0, j]
     return value if math.isfinite(value) else BAD_COST
 
 
@@ -1250,9 +1335,8 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
     n = sim0.shape[1]
     sim = sim0.copy()
     fsim = np.full(n + 1, np.inf)
-    zh = np.empty(3)
-    zt = np.empty(3)
-    tilt = np.empty(4)
+    tilt = np.empty((1, 4))
+    lit = np.empty(1)
     xbar = np.empty(n)
     xr = np.empty(n)
     xt = np.empty(n)
@@ -1263,7 +1347,7 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
         nfev += 1
         fsim[k] = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim[k], fixed,
                                 R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work, counts,
-                                admissible, max_range, margin, zh, zt, tilt, best)
+                                admissible, max_range, margin, tilt, lit, best)
     _sort_simplex(sim, fsim, np.int64(2))
     iterations = 1
     while nfev < max_evals and iterations < max_evals:
@@ -1288,7 +1372,7 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
         nfev += 1
         fxr = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, xr, fixed, R_ref_h,
                             R_ref_t, sigma2, mu_d, sigma_d, method, work, counts, admissible,
-                            max_range, margin, zh, zt, tilt, best)
+                            max_range, margin, tilt, lit, best)
         aborted = False
         if fxr < fsim[0]:
             for j in range(n):
@@ -1299,15 +1383,18 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
                 nfev += 1
                 fxe = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, xt, fixed,
                                     R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work,
-                                    counts, admissible, max_range, margin, zh, zt, tilt, best)
+                                    counts, admissible, max_range, margin, tilt, lit, best)
                 if fxe < fxr:
-                    sim[n] = xt
+                    for j in range(n):
+                        sim[n, j] = xt[j]
                     fsim[n] = fxe
                 else:
-                    sim[n] = xr
+                    for j in range(n):
+                        sim[n, j] = xr[j]
                     fsim[n] = fxr
         elif fxr < fsim[n - 1]:
-            sim[n] = xr
+            for j in range(n):
+                sim[n, j] = xr[j]
             fsim[n] = fxr
         else:
             outside = fxr < fsim[n]
@@ -1323,9 +1410,10 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
                 nfev += 1
                 fxc = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, xt, fixed,
                                     R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work,
-                                    counts, admissible, max_range, margin, zh, zt, tilt, best)
+                                    counts, admissible, max_range, margin, tilt, lit, best)
                 if (fxc <= fxr) if outside else (fxc < fsim[n]):
-                    sim[n] = xt
+                    for j in range(n):
+                        sim[n, j] = xt[j]
                     fsim[n] = fxc
                 else:
                     shrink = True
@@ -1340,7 +1428,7 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
                     fsim[i] = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim[i],
                                             fixed, R_ref_h, R_ref_t, sigma2, mu_d, sigma_d,
                                             method, work, counts, admissible, max_range, margin,
-                                            zh, zt, tilt, best)
+                                            tilt, lit, best)
         if not aborted:
             iterations += 1
         _sort_simplex(sim, fsim, np.int64(1))
@@ -1808,7 +1896,7 @@ def _solve_dense(A, r):
             if abs(M[i, c]) > abs(M[p, c]):
                 p = i
         if M[p, c] == 0.0:
-            return np.linalg.lstsq(A, r)[0]
+            return _least_norm(A, r)
         if p != c:
             for j in range(n):
                 M[c, j], M[p, j] = M[p, j], M[c, j]
@@ -2245,18 +2333,6 @@ def batch_robust_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, tilts, R_ref_h, R
     return out
 
 
-@nb.njit(**_JIT)
-def single_robust_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_d, sigma_d, trim,
-                       q_hi, mad, huber_k, iterations):
-    """:func:`robust_candidate_cost` of one candidate with its own scratch space."""
-    N = Rs.shape[1]
-    return robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_d,
-                                 sigma_d, trim, q_hi, mad, huber_k, iterations,
-                                 np.empty((5, N)), np.empty(3 * N), np.empty(3 * N),
-                                 np.empty(N), np.empty((3, N)), np.empty(3 * N, dtype=np.int64),
-                                 np.empty((3, N), dtype=np.int16))
-
-
 def _robust_params(weights, options) -> tuple:
     from cmcfit.fitting.costs import RobustOptions, Weights
 
@@ -2272,8 +2348,8 @@ def robust_cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights, options=N
     :func:`cmcfit.fitting.costs.robust_terms` (``theta2_min``/``theta2_max``: the trimmed
     quantiles of θ2)."""
     ensure_compiled()
-    res = single_robust_cost(*_robust_arrays(motion), _unit(zh), _unit(zt),
-                             *_robust_params(weights, options))
+    res = robust_candidate_cost(*_robust_arrays(motion), _unit(zh), _unit(zt),
+                                *_robust_params(weights, options), *robust_scratch(motion.n))
     return dict(zip(ROBUST_FIELDS, (float(v) for v in res)))
 
 
@@ -2360,13 +2436,12 @@ def compile_all() -> dict[str, float]:
             for adm in (None, Admissible()) for lit in (False, True)],
         "batch_costs": lambda: [costs_of(m, axes, w, method, arc=arc)
                                 for method in METHOD_CODES for arc in (False, True)],
-        "single_cost": lambda: [cost_terms(m, axes[0, :3], axes[0, 3:], w,
-                                                   two_dof=t, arc=a)
-                                for t in (False, True) for a in (False, True)],
+        "cost_terms": lambda: [cost_terms(m, axes[0, :3], axes[0, 3:], w, two_dof=t, arc=a)
+                               for t in (False, True) for a in (False, True)],
         "batch_robust_tilt_costs": lambda: [
             RobustTiltKernel(mm, eye, eye, w, adm).batch(tilts)
             for mm in (m, sub) for adm in (None, Admissible())],
-        "single_robust_cost": lambda: robust_cost_terms(m, axes[0, :3], axes[0, 3:], w),
+        "robust_cost_terms": lambda: robust_cost_terms(m, axes[0, :3], axes[0, 3:], w),
         "nelder_mead_tilt": lambda: [
             TiltObjective(m, eye, eye, w, "anatomy", Admissible()).nelder_mead(
                 sim, tol_x=1e-3, tol_f=1e-3, max_evals=20, fixed=fixed)
