@@ -1,15 +1,18 @@
-"""The kernels against the previous anatomy kernel and the numpy robust reference, in one process.
+"""The kernels against those of another revision and the numpy robust reference, in one process.
 
-Run: ``python benchmarks/bench_kernels.py [--rounds 5] [--seeds 5]``. One thread. Prints:
+Run: ``python benchmarks/bench_kernels.py [--before 7d21abc] [--rounds 7] [--seeds 5]``. One
+thread. Prints:
 
 - µs per anatomy evaluation (batches of 3000 random tilts over the admissible set on a 4500-sample
-  phantom repetition) for ``cmcfit.fitting.kernels`` and for the copy of the kernels before the
-  robust kernel and the cache directory (``benchmarks/_kernels_before.py``, commit f3c08ae),
-  batches interleaved, min and median;
+  phantom repetition, 4395 samples kept) for ``cmcfit.fitting.kernels`` and for the kernels of
+  the revision ``--before`` (``src/cmcfit/fitting/kernels.py`` of that commit, imported beside
+  this checkout's by ``benchmarks/_revision.py``), batches interleaved, CPU time of this
+  thread, min and median;
 - the same objective values: the largest relative difference over every benchmark phantom set,
-  method and admissible setting (0 means bit for bit), and the optima and evaluation counts of
-  ``search_axes`` (anatomy with and without the admissible set, recon3, recon2) with
-  either kernel;
+  method and admissible setting, and the largest differences of the optima of ``search_axes``
+  (anatomy with and without the admissible set, recon3, recon2; the cost, relative, and the
+  axes, degrees) with either kernel, against the tolerances of the reproducibility contract
+  (axes 0.01°, costs 1e-6 relative);
 - µs per robust evaluation by the kernel and ms by the numpy reference, and the largest relative
   difference of the kernel's robust cost from the reference on random candidates;
 - search time per repetition (median over seeds) for ``anatomy`` (and its literal-minimum
@@ -32,7 +35,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import _kernels_before as before
+import _revision
 from _phantoms import PHANTOM_SETS, phantom_repetitions
 
 from cmcfit.fitting import kernels
@@ -42,12 +45,16 @@ from cmcfit.options import SearchOptions
 
 
 def _per_eval_us(f, tilts) -> float:
-    t = time.perf_counter()
+    t = time.thread_time()
     f.batch(tilts)
-    return (time.perf_counter() - t) / tilts.shape[0] * 1e6
+    return (time.thread_time() - t) / tilts.shape[0] * 1e6
 
 
-def anatomy_speed(m, rounds: int) -> None:
+def _load() -> str:
+    return "load " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def anatomy_speed(m, before, rounds: int) -> None:
     w = Weights()
     tilts = np.random.default_rng(0).uniform(-1.5, 1.5, (3000, 4))
     new = kernels.TiltObjective(m, np.eye(3), np.eye(3), w, "anatomy", Admissible())
@@ -60,18 +67,24 @@ def anatomy_speed(m, rounds: int) -> None:
         t_new.append(_per_eval_us(new, tilts))
     print(f"anatomy µs/evaluation on {m.n} samples, {rounds} interleaved batches of 3000: "
           f"now min {min(t_new):.1f} median {np.median(t_new):.1f}; before min {min(t_old):.1f} "
-          f"median {np.median(t_old):.1f}")
+          f"median {np.median(t_old):.1f} ({_load()})")
 
 
 #: The searches the same-answers check runs with either kernel: (method, admissible set on).
 SEARCHES = (("anatomy", True), ("anatomy", False), ("recon3", True), ("recon2", True))
 
 
-def same_answers(n_samples: int) -> None:
+def _axis_deg(a, b) -> float:
+    c = abs(float(np.dot(a, b))) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return float(np.degrees(np.arccos(min(c, 1.0))))
+
+
+def same_answers(before, n_samples: int) -> None:
     w = Weights()
     tilts = np.random.default_rng(1).uniform(-1.5, 1.5, (2000, 4))
     worst = 0.0
-    worst_opt = 0.0
+    worst_cost = 0.0
+    worst_axis = 0.0
     same_evals = True
     for opts in PHANTOM_SETS.values():
         for rep in phantom_repetitions(100, n_samples, reps=2, **opts):
@@ -86,26 +99,19 @@ def same_answers(n_samples: int) -> None:
             for method, adm_on in SEARCHES:
                 opts = SearchOptions(admissible=Admissible(enabled=adm_on))
                 s_new = search_axes(rep, method=method, seed=3, options=opts)
-                # the previous kernel, through scipy's loop (the compiled loop calls this
-                # module's tilt_cost, so it is switched off for the old search)
-                saved = kernels.batch_tilt_costs, kernels.TiltObjective.nelder_mead
-                kernels.batch_tilt_costs = before.batch_tilt_costs
-                kernels.TiltObjective.nelder_mead = None
-                try:
+                with _revision.kernels_as(before):  # the search imports the kernels per call
                     s_old = search_axes(rep, method=method, seed=3, options=opts)
-                finally:
-                    kernels.batch_tilt_costs, kernels.TiltObjective.nelder_mead = saved
-                worst_opt = max(worst_opt, abs(s_new.cost - s_old.cost) / abs(s_old.cost),
-                                float(np.max(np.abs(s_new.zh - s_old.zh))),
-                                float(np.max(np.abs(s_new.zt - s_old.zt))))
+                worst_cost = max(worst_cost, abs(s_new.cost - s_old.cost) / abs(s_old.cost))
+                worst_axis = max(worst_axis, _axis_deg(s_new.zh, s_old.zh),
+                                 _axis_deg(s_new.zt, s_old.zt))
                 same_evals = same_evals and s_new.n_evals == s_old.n_evals
     names = ", ".join(m if a else f"{m} literal" for m, a in SEARCHES)
     print(f"objective values, now against before, over {len(PHANTOM_SETS)} phantom sets x 2 "
           f"repetitions x 3 methods x admissible on/off x 2000 tilts: largest relative "
-          f"difference {worst:.3g}; searches ({names}) "
-          f"with this kernel and the compiled loop against the previous kernel and scipy's "
-          f"loop: optima (relative cost, axes) differ by at most {worst_opt:.3g}, evaluation "
-          f"counts {'the same' if same_evals else 'DIFFERENT'}")
+          f"difference {worst:.3g}; searches ({names}) with either kernel: optima differ by at "
+          f"most {worst_cost:.3g} (cost, relative; tolerance 1e-6) and {worst_axis:.3g}° "
+          f"(axes; tolerance 0.01°), evaluation counts "
+          f"{'the same' if same_evals else 'not all the same'}")
 
 
 def robust_speed(m, rounds: int) -> None:
@@ -149,16 +155,21 @@ def search_speed(m, seeds: int) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--before", default="7d21abc", help="git revision of the kernels compared")
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--check-samples", type=int, default=1500,
                     help="samples per repetition of the same-answers check")
     args = ap.parse_args()
+    before = _revision.load_kernels(args.before)
+    others = _revision.package_differences(args.before)
+    print(f"before: {args.before} ({_revision.commit_of(args.before)[:12]}); other files of the "
+          f"package that differ from it: {', '.join(others) if others else 'none'}")
     m = phantom_repetitions(11, 4500)[0]
-    anatomy_speed(m, args.rounds)
+    anatomy_speed(m, before, args.rounds)
     robust_speed(m, args.rounds)
     search_speed(m, args.seeds)
-    same_answers(args.check_samples)
+    same_answers(before, args.check_samples)
 
 
 if __name__ == "__main__":

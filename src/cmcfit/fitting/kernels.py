@@ -354,7 +354,7 @@ def _bin_block(t1, t3, t2, f1, f3, L, n, lo1, hi1, lo3, hi3, lo2, hi2):
     return lo2, hi2
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _fold_bins(n, counts1, counts3):
     """The 5° bin counts (72 each) from the half-bin counts ``n`` of :func:`_bin_block`."""
     H = 2 * _NBINS
@@ -400,7 +400,7 @@ def _bins(t1, t3, t2, counts1, lo1, hi1, counts3, lo3, hi3):
 _BLOCK = 128
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _block_sums(Rs, Ps, start, stop, t2, s1, c1, xh0, xh1, xh2, yh0, yh1, yh2):
     """Sums over the samples ``start`` to ``stop`` − 1 (their angles in ``t2[:stop − start]``,
     ...): Σ sin θ1, Σ cos θ1, ``G`` = Σ b(k)^T Rm(k) (three), ``h`` = Σ b(k) · Σ_i p̃i(k) and
@@ -429,7 +429,7 @@ def _block_sums(Rs, Ps, start, stop, t2, s1, c1, xh0, xh1, xh2, yh0, yh1, yh2):
     return ss, sc, g0, g1, g2, h, st
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _sq_dev(t, L, m):
     """Σ (t[k] − m)² over the first ``L`` values (a vectorised loop)."""
     q = 0.0
@@ -540,7 +540,7 @@ def _histograms(t1, t3, counts1, lo1, hi1, counts3, lo3, hi3):
     _bins(t1, t3, t1, counts1, lo1, hi1, counts3, lo3, hi3)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _mode_of(counts: np.ndarray) -> float:
     """Centre of the most populated 5° bin (ties to the lowest), like joint.mode_5deg."""
     best = 0
@@ -550,7 +550,7 @@ def _mode_of(counts: np.ndarray) -> float:
     return -_PI + (best + 0.5) * _BIN
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _arc_from_bins(lo: np.ndarray, hi: np.ndarray) -> float:
     """Shortest arc holding all binned angles: 2π minus the largest gap between occupied
     half-bins (see :func:`_bins`), radians.
@@ -575,7 +575,7 @@ def _arc_from_bins(lo: np.ndarray, hi: np.ndarray) -> float:
     return _TWO_PI - gap
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _mode_range_from_bins(lo: np.ndarray, hi: np.ndarray, m: float) -> float:
     """max − min of the angles after the shift by ``m`` and the wrap to (−π, π], from the
     half-bins: each half-bin lies on one side of the cut at m ± π, so the wrapped shift is
@@ -657,7 +657,7 @@ def _least_norm(A: np.ndarray, r: np.ndarray) -> np.ndarray:
     return x
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _solve4(A: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Gaussian elimination with partial pivoting; least-norm fallback when singular."""
     M = A.copy()
@@ -1245,7 +1245,7 @@ def _argsort_like_numpy(fsim):
     return order
 
 
-@nb.njit(**_JIT_EXACT)
+@nb.njit(inline="always", **_JIT_EXACT)
 def _take_rows(sim, fsim, order) -> None:
     """``sim[:] = sim[order]``, ``fsim[:] = fsim[order]`` as loops (an array assigned to a
     slice would compile numba's shape-mismatch message formatting into the loop)."""
@@ -1257,7 +1257,7 @@ def _take_rows(sim, fsim, order) -> None:
             sim[i, j] = s0[order[i], j]
 
 
-@nb.njit(**_JIT_EXACT)
+@nb.njit(inline="always", **_JIT_EXACT)
 def _sort_simplex(sim, fsim, times) -> None:
     """Sort the vertices by cost, lowest first, as scipy does (``times`` argsorts in a row):
     an insertion sort when the costs are distinct, numpy's own argsort when two are equal."""
@@ -1552,7 +1552,7 @@ def _quantile_ranks(n, q_lo, q_hi, ks):
     return v_lo - k_lo, v_hi - k_hi
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _quantiles(x, n, q_lo, q_hi, buf):
     """numpy's ``quantile(x[:n], [q_lo, q_hi])`` (method ``linear``)."""
     ks = np.empty(4, dtype=np.int64)
@@ -1562,7 +1562,7 @@ def _quantiles(x, n, q_lo, q_hi, buf):
     return _lerp(out[0], out[1], g_lo), _lerp(out[2], out[3], g_hi)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _median(x, n, buf):
     """numpy's ``median(x[:n])``."""
     ks = np.empty(2, dtype=np.int64)
@@ -1601,7 +1601,7 @@ def _t2_bin(a, nb):
     return min(max(int(a * (nb / _PI)), 0), nb - 1)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _robust_bins(t1, t2, t3, n1, lo1, hi1, n3, lo3, hi3, n2, hb):
     """One pass over the angles: the count and the extremes of every 2.5° half-bin of θ1 and of
     θ3 (``n1``, ``lo1``, ``hi1``, ``n3``, ... 144 each; ±inf when empty, binned as
@@ -1704,7 +1704,7 @@ def _binned_ranks(x, bidx, counts, first, ks, out, buf, buf2, arc, s0):
             out[where[i]] = val[i]
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _bracket_ranks(x, n, center, absdev, ks, lo, hi, out, buf, buf2):
     """Order statistics of ranks ``ks`` of ``x[:n]`` (of ``|x − center|`` with ``absdev``)
     known to lie in [lo, hi]: one pass counts the values below ``lo`` and gathers those in the
@@ -1729,7 +1729,7 @@ def _bracket_ranks(x, n, center, absdev, ks, lo, hi, out, buf, buf2):
     return True
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _mad_bracket(n2, med, kk_lo, kk_hi):
     """A bracket [lo, hi] of the order statistics ``kk_lo`` ≤ ``kk_hi`` of ``|θ2 − med|`` from the
     fine bins of θ2: windows of bins widened about the median's bin until they hold more than
@@ -1763,7 +1763,7 @@ def _mad_bracket(n2, med, kk_lo, kk_hi):
     return lo - pad, hi + pad
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _sample_bracket(x, n, k_lo, k_hi, buf):
     """A bracket [lo, hi] of the order statistics ``k_lo`` ≤ ``k_hi`` of ``x[:n]`` from every
     :data:`_SAMPLE_STEP`-th value (its order statistics ±3 SD of the sample rank, as
@@ -1915,7 +1915,7 @@ def _solve_dense(A, r):
     return x
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r):
     """The unweighted normal equations of the 13 location unknowns, from the per-trial sums and
     the three u1-weighted ones of the anatomy kernel (:func:`_location_sums`: ``Σ b``,
@@ -1939,7 +1939,7 @@ def _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r):
                 A[i, o + j] = A[o + j, i] = sum_R[i, j]
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _residual_sq(Rs, P9, s1, c1, Rh, x, E, lo):
     """``E[m, k]`` = |ph + d b(k) + Rm(k) qm − pm(k)|² for the solution ``x`` (13,), mm²; returns
     how many are below ``lo`` (the count of :func:`_huber_median`, in the same pass)."""
@@ -1982,7 +1982,7 @@ def _residual_sq(Rs, P9, s1, c1, Rh, x, E, lo):
     return below
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _huber_median(E2, n, lo, hi, below, buf, buf2):
     """The median of the residual norms from their squares ``E2[:n]`` (the square root is
     monotone, so the middle squares are the squares of the middle norms), selected among the
@@ -2011,7 +2011,7 @@ def _huber_median(E2, n, lo, hi, below, buf, buf2):
     return med, med * med
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _downweight(Rs, P9, s1, c1, Rh, E2, idx, nd, c_huber, A, r):
     """Turn the unweighted normal equations ``A``, ``r`` (:func:`_ordinary_normal`) into the
     Huber-weighted ones (``locate_huber``'s system) by taking ``1 − w`` of the terms of the
