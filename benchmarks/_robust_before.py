@@ -16,9 +16,9 @@ from cmcfit.fitting.kernels import (
     _NBINS,
     _PI,
     _TWO_PI,
-    _angles,
     _histograms,
     _tilt_axis,
+    atan2_fast,
     frame_from_z,
 )
 from cmcfit.names import BAD_COST, INFEASIBLE
@@ -34,6 +34,50 @@ _MAD_TO_SD = 1.482602218505602
 
 
 _NBUCKETS = 1024
+
+
+@nb.njit(**_JIT)
+def _angles(Rs, C, t1, t2, t3, s1, c1):
+    """Per-sample angles and sin/cos of θ1 (a vectorised loop; the anatomy kernel's of commit
+    7d21abc, which the robust kernel then shared).
+
+    The coefficients are copied to locals first: read from ``C`` inside the loop, they could alias
+    the outputs, and the loop would neither hoist them nor vectorise.
+    """
+    N = Rs.shape[1]
+    c00, c01, c02, c03, c04, c05, c06, c07, c08 = (C[0, 0], C[0, 1], C[0, 2], C[0, 3], C[0, 4], C[0, 5], C[0, 6], C[0, 7], C[0, 8])
+    c10, c11, c12, c13, c14, c15, c16, c17, c18 = (C[1, 0], C[1, 1], C[1, 2], C[1, 3], C[1, 4], C[1, 5], C[1, 6], C[1, 7], C[1, 8])
+    c20, c21, c22, c23, c24, c25, c26, c27, c28 = (C[2, 0], C[2, 1], C[2, 2], C[2, 3], C[2, 4], C[2, 5], C[2, 6], C[2, 7], C[2, 8])
+    c30, c31, c32, c33, c34, c35, c36, c37, c38 = (C[3, 0], C[3, 1], C[3, 2], C[3, 3], C[3, 4], C[3, 5], C[3, 6], C[3, 7], C[3, 8])
+    c40, c41, c42, c43, c44, c45, c46, c47, c48 = (C[4, 0], C[4, 1], C[4, 2], C[4, 3], C[4, 4], C[4, 5], C[4, 6], C[4, 7], C[4, 8])
+    for k in range(N):
+        r0 = Rs[0, k]
+        r1 = Rs[1, k]
+        r2 = Rs[2, k]
+        r3 = Rs[3, k]
+        r4 = Rs[4, k]
+        r5 = Rs[5, k]
+        r6 = Rs[6, k]
+        r7 = Rs[7, k]
+        r8 = Rs[8, k]
+        rj33 = (c00 * r0 + c01 * r1 + c02 * r2 + c03 * r3 + c04 * r4
+               + c05 * r5 + c06 * r6 + c07 * r7 + c08 * r8)
+        a13 = (c10 * r0 + c11 * r1 + c12 * r2 + c13 * r3 + c14 * r4
+               + c15 * r5 + c16 * r6 + c17 * r7 + c18 * r8)
+        a23 = (c20 * r0 + c21 * r1 + c22 * r2 + c23 * r3 + c24 * r4
+               + c25 * r5 + c26 * r6 + c27 * r7 + c28 * r8)
+        a31 = (c30 * r0 + c31 * r1 + c32 * r2 + c33 * r3 + c34 * r4
+               + c35 * r5 + c36 * r6 + c37 * r7 + c38 * r8)
+        a32 = (c40 * r0 + c41 * r1 + c42 * r2 + c43 * r3 + c44 * r4
+               + c45 * r5 + c46 * r6 + c47 * r7 + c48 * r8)
+        rho = math.sqrt(a13 * a13 + a23 * a23)
+        t2[k] = atan2_fast(rho, rj33)
+        t1[k] = atan2_fast(a23, a13)
+        t3[k] = atan2_fast(a32, -a31)
+        inv = 1.0 / rho if rho > 0 else 0.0
+        # sin θ1 and cos θ1; at θ2 = 0 or π atan2 gives θ1 = 0, so (0, 1)
+        s1[k] = a23 * inv
+        c1[k] = a13 * inv if rho > 0 else 1.0
 
 
 @nb.njit(**_JIT)

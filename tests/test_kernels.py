@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -188,73 +187,6 @@ def test_bins_are_the_half_bin_histogram(n):
         np.minimum.at(ref_lo, j, t)
         np.maximum.at(ref_hi, j, t)
         assert np.array_equal(lo, ref_lo) and np.array_equal(hi, ref_hi)
-
-
-_FM = {"reassoc", "contract", "nsz"}
-
-
-@nb.njit(fastmath=_FM, error_model="numpy")
-def _one_row_a_pass(Rs, Ps, s1, c1, Rh):
-    """The u1-weighted sums as the kernel computed them before: one row of Rs per pass."""
-    N = Rs.shape[1]
-    Ms = np.zeros(9)
-    Mc = np.zeros(9)
-    ss = 0.0
-    sc = 0.0
-    hs0 = 0.0
-    hs1 = 0.0
-    hs2 = 0.0
-    hc0 = 0.0
-    hc1 = 0.0
-    hc2 = 0.0
-    for k in range(N):
-        s = s1[k]
-        c = c1[k]
-        ss += s
-        sc += c
-        hs0 += s * Ps[0, k]
-        hs1 += s * Ps[1, k]
-        hs2 += s * Ps[2, k]
-        hc0 += c * Ps[0, k]
-        hc1 += c * Ps[1, k]
-        hc2 += c * Ps[2, k]
-    for j in range(9):
-        accs = 0.0
-        accc = 0.0
-        row = Rs[j]
-        for k in range(N):
-            accs += s1[k] * row[k]
-            accc += c1[k] * row[k]
-        Ms[j] = accs
-        Mc[j] = accc
-    B = np.empty(3)
-    G = np.empty(3)
-    for i in range(3):
-        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
-    for j in range(3):
-        g = 0.0
-        for i in range(3):
-            g += -Rh[i, 0] * Ms[3 * i + j] + Rh[i, 1] * Mc[3 * i + j]
-        G[j] = g
-    h = (-(Rh[0, 0] * hs0 + Rh[1, 0] * hs1 + Rh[2, 0] * hs2)
-         + (Rh[0, 1] * hc0 + Rh[1, 1] * hc1 + Rh[2, 1] * hc2))
-    return B, G, h
-
-
-@pytest.mark.parametrize("n", [*range(1, 40), 95, 1445, 4395, 4500])
-def test_location_sums_keep_their_bits(n):
-    """:func:`kernels._location_sums` (two rows of Rs a pass) gives the sums of one row a pass
-    bit for bit, so the location solve, d, the SSE and the searches that compare them keep their
-    last bits (a reordered sum moved golden fits by 1e-5: Nelder–Mead compares costs that differ
-    in their last bits)."""
-    rng = np.random.default_rng(n)
-    Rs = rng.normal(size=(9, n))
-    Ps = rng.normal(0, 30, (3, n))
-    s1, c1 = rng.normal(size=n), rng.normal(size=n)
-    Rh = rotation_with_z(_unit(rng.normal(size=3)))
-    B, G, h = kernels._location_sums(Rs, Ps, s1, c1, Rh)
-    B0, G0, h0 = _one_row_a_pass(Rs, Ps, s1, c1, Rh)
-    assert np.array_equal(B, B0) and np.array_equal(G, G0) and h == h0
 
 
 @settings(max_examples=50, deadline=None)

@@ -7,27 +7,36 @@ them with ``cmcfit warmup``, so a command only loads them). The plain numpy impl
 anatomy cost and the two reconstruction costs (:func:`candidate_cost`) and, at the end of this
 module, the robust anatomy cost (:func:`robust_candidate_cost`, docs/robust.md).
 
-Per sample the kernel needs five dot products of ``Rm(k)`` with the candidate frames and three
-arctangents — written out here as a branch-free Cephes-style ``atan2`` in two divisions so that the
-loop vectorises (:func:`_angles`) — then O(N) sums: one scalar pass for the 5° histograms of θ1 and
-θ3 (with the extremes of each 2.5° half-bin, from which both the mode-centred ranges and the
-shortest arcs follow exactly) and the extremes of θ2 (:func:`_bins`), two vectorised passes for the
-mean and variance of θ2, and the u1-weighted sums of the location least squares
-(:func:`_location_sums`), reduced to a 4 × 4 solve. On a 4395-sample phantom repetition, one
-thread, an evaluation takes 58 µs (71 µs for the kernel before these changes, measured in the same
-process: ``benchmarks/bench_kernels.py``); the angles take about half of it, the histogram pass a
-quarter, the sums a seventh (``benchmarks/profile_kernel.py``). The angle pass is bound by its
-floating-point work (without any division it is 9 % faster), the histogram pass, scalar, by its
-loads and stores.
+The anatomy kernel walks the samples once (:func:`_fused_pass`), in blocks of 128 whose rows of
+``Rm`` and angles stay in the L1 cache. Per block, a vectorised loop forms the five entries of
+``Rj(k)`` it needs from ``v = Rm zt`` and ``w = zh^T Rm`` (33 multiply-adds a sample), the three
+arctangents (a branch-free Cephes-style ``atan2`` in two divisions, :func:`atan2_fast`),
+sin/cos θ1 and the half-bin quotients of θ1 and θ3 (:func:`_block_angles`); a second loop sums
+the u1-weighted terms of the location least squares, with b(k) = −sin θ1 xh + cos θ1 yh formed per
+sample (Σ b, Σ b^T Rm, Σ b · Σ_i p̃i), and θ2 (:func:`_block_sums`); a third the squared deviations
+of θ2 from the block's mean, merged into the running sum by Chan, Golub and LeVeque's update (as
+sound as two passes); a scalar loop counts the 5° bins of θ1 and θ3 and keeps the extremes of each
+2.5° half-bin, from which both the mode-centred ranges and the shortest arcs follow exactly, and
+the extremes of θ2 (:func:`_bin_block`). The sums are reduced to a 4 × 4 solve; the 2-DOF model's
+sums take a second pass, since they need θ2's mean (:func:`_two_dof_sums`). On a 4395-sample
+phantom repetition, one thread, an evaluation takes {US_NOW} µs against {US_BEFORE} µs for the
+kernel of commit 7d21abc (four passes over the samples), batches interleaved in one process
+(``python benchmarks/bench_kernels.py``; ``benchmarks/profile_kernel.py`` times the loops): the
+angle loop takes about two thirds of it, the binning loop a sixth, the sums a tenth. The angle
+loop is bound by its floating-point work, the binning loop, scalar, by its loads and stores.
+Summed in this order, the costs differ from those of the four passes in their last bits (1e-13
+relative), far inside the reproducibility contract's tolerances.
 
-The sums are not fused into the angle pass, though their rows are in registers there: summed in
-another order, they move the location solve's last bits, and the searches' Nelder–Mead, which
-compares costs that differ only in their last bits near convergence, then takes other paths (fits
-1e-5 apart). Summed two rows of ``Rs`` a pass, as here, they are those of one row a pass bit for
-bit (``tests/test_kernels.py``), and the costs built on them (d, the SSE, the recon3 cost) have
-the bits they had; the arctangent's two divisions (three before) move some angles by an ulp, which
-changes costs in their last bits (1e-15 relative) and no search path on the golden fits or the
-benchmark phantoms.
+Compiling: a kernel that calls another links a copy of the callee's machine code and optimises and
+generates it again, so the cost kernels are compiled into few entry points. The anatomy cost is
+compiled into :func:`batch_tilt_costs` (:func:`candidate_cost` is inlined there; :func:`cost_terms`,
+:func:`batch_costs` and the Nelder–Mead loop :func:`nelder_mead_tilt` all call it), the robust cost
+into :func:`robust_candidate_cost` and :func:`batch_robust_tilt_costs`; helpers with one caller
+are inlined by numba rather than compiled apart; no kernel uses numba's BLAS products, ``lstsq``
+or an array assigned to a slice (each compiles numba's wrappers, or its message formatting, into
+every kernel that calls it); and no constant is passed as a literal (see ``_JIT``). A cold
+``cmcfit warmup`` takes {WARM_NOW} s against {WARM_BEFORE} s for commit 7d21abc on the same 2-core
+machine, alternately (``python benchmarks/bench_warmup.py``).
 
 The data are laid out structure-of-arrays: ``Rs`` is ``Rm`` as (9, N) with row ``3 i + j`` holding
 ``Rm[:, i, j]``; ``Ps`` is the centred ``Σ_i pmi(k)`` as (3, N).
@@ -161,57 +170,15 @@ def frame_from_z(z: np.ndarray) -> np.ndarray:
 
 
 @nb.njit(**_JIT)
-def _angles(Rs, C, t1, t2, t3, s1, c1):
-    """Per-sample angles and sin/cos of θ1 (a vectorised loop).
-
-    The coefficients are copied to locals first: read from ``C`` inside the loop, they could alias
-    the outputs, and the loop would neither hoist them nor vectorise.
-    """
-    N = Rs.shape[1]
-    c00, c01, c02, c03, c04, c05, c06, c07, c08 = (C[0, 0], C[0, 1], C[0, 2], C[0, 3], C[0, 4], C[0, 5], C[0, 6], C[0, 7], C[0, 8])
-    c10, c11, c12, c13, c14, c15, c16, c17, c18 = (C[1, 0], C[1, 1], C[1, 2], C[1, 3], C[1, 4], C[1, 5], C[1, 6], C[1, 7], C[1, 8])
-    c20, c21, c22, c23, c24, c25, c26, c27, c28 = (C[2, 0], C[2, 1], C[2, 2], C[2, 3], C[2, 4], C[2, 5], C[2, 6], C[2, 7], C[2, 8])
-    c30, c31, c32, c33, c34, c35, c36, c37, c38 = (C[3, 0], C[3, 1], C[3, 2], C[3, 3], C[3, 4], C[3, 5], C[3, 6], C[3, 7], C[3, 8])
-    c40, c41, c42, c43, c44, c45, c46, c47, c48 = (C[4, 0], C[4, 1], C[4, 2], C[4, 3], C[4, 4], C[4, 5], C[4, 6], C[4, 7], C[4, 8])
-    for k in range(N):
-        r0 = Rs[0, k]
-        r1 = Rs[1, k]
-        r2 = Rs[2, k]
-        r3 = Rs[3, k]
-        r4 = Rs[4, k]
-        r5 = Rs[5, k]
-        r6 = Rs[6, k]
-        r7 = Rs[7, k]
-        r8 = Rs[8, k]
-        rj33 = (c00 * r0 + c01 * r1 + c02 * r2 + c03 * r3 + c04 * r4
-               + c05 * r5 + c06 * r6 + c07 * r7 + c08 * r8)
-        a13 = (c10 * r0 + c11 * r1 + c12 * r2 + c13 * r3 + c14 * r4
-               + c15 * r5 + c16 * r6 + c17 * r7 + c18 * r8)
-        a23 = (c20 * r0 + c21 * r1 + c22 * r2 + c23 * r3 + c24 * r4
-               + c25 * r5 + c26 * r6 + c27 * r7 + c28 * r8)
-        a31 = (c30 * r0 + c31 * r1 + c32 * r2 + c33 * r3 + c34 * r4
-               + c35 * r5 + c36 * r6 + c37 * r7 + c38 * r8)
-        a32 = (c40 * r0 + c41 * r1 + c42 * r2 + c43 * r3 + c44 * r4
-               + c45 * r5 + c46 * r6 + c47 * r7 + c48 * r8)
-        rho = math.sqrt(a13 * a13 + a23 * a23)
-        t2[k] = atan2_fast(rho, rj33)
-        t1[k] = atan2_fast(a23, a13)
-        t3[k] = atan2_fast(a32, -a31)
-        inv = 1.0 / rho if rho > 0 else 0.0
-        # sin θ1 and cos θ1; at θ2 = 0 or π atan2 gives θ1 = 0, so (0, 1)
-        s1[k] = a23 * inv
-        c1[k] = a13 * inv if rho > 0 else 1.0
-
-
-@nb.njit(**_JIT)
 def _block_angles(Rs, Rh, Rtt, start, stop, t1, t2, t3, s1, c1, f1, f3):
-    """The angles of the samples ``start`` to ``stop`` − 1 (as :func:`_angles`) into
+    """θ1, θ2, θ3 (radians) and sin θ1, cos θ1 of the samples ``start`` to ``stop`` − 1 into
     ``t1[:stop − start]`` ... ``c1[:stop − start]``, and the half-bin quotients
     ``(θ + π) / 2.5°`` of θ1 and θ3 into ``f1``, ``f3`` (divided here, four at a time, rather
     than in the scalar binning loop); a vectorised loop.
 
     ``Rh`` is the hand frame (columns xh, yh, zh), ``Rtt`` the transposed thumb frame (columns
-    xt', yt', zt). The five entries of ``Rj`` are formed from ``v = Rm zt`` and ``w = zh^T Rm``
+    xt', yt', zt); ``Rs`` (9, N) as :func:`candidate_cost`. The arctangents are
+    :func:`atan2_fast` (branch-free, so that the loop vectorises). The five entries of ``Rj`` are formed from ``v = Rm zt`` and ``w = zh^T Rm``
     (33 multiply-adds a sample instead of the 45 of five 9-term dot products). The frames are
     copied to locals first, so that the loop hoists them and vectorises; the index is unsigned,
     so that numba's wraparound of a negative index does not turn the loads into gathers.
@@ -256,77 +223,6 @@ def _block_angles(Rs, Rh, Rtt, start, stop, t1, t2, t3, s1, c1, f1, f3):
         # sin θ1 and cos θ1; at θ2 = 0 or π atan2 gives θ1 = 0, so (0, 1)
         s1[q] = a23 * inv
         c1[q] = a13 * inv if rho > 0 else 1.0
-
-
-@nb.njit(**_JIT)
-def _location_sums(Rs, Ps, s1, c1, Rh):
-    """The u1-weighted sums of the location least squares: ``B`` = Σ b(k) (3,), ``G`` =
-    Σ b(k)^T Rm(k) (3,) and ``h`` = Σ b(k) · Σ_i p̃i(k), with b(k) = Rh u1(k) = −sin θ1 xh +
-    cos θ1 yh (the same before and after the canonical shift).
-
-    Summed as Σ sin θ1, Σ cos θ1 and their products with ``Ps`` (one pass) and with each row
-    of ``Rs`` (two rows per pass: numba's vectoriser then sums every row exactly as in a pass
-    of its own, so the sums, and the searches that compare costs built on them, keep their
-    last bits).
-    """
-    N = Rs.shape[1]
-    ss = 0.0
-    sc = 0.0
-    hs0 = 0.0
-    hs1 = 0.0
-    hs2 = 0.0
-    hc0 = 0.0
-    hc1 = 0.0
-    hc2 = 0.0
-    for k in range(N):
-        s = s1[k]
-        c = c1[k]
-        ss += s
-        sc += c
-        hs0 += s * Ps[0, k]
-        hs1 += s * Ps[1, k]
-        hs2 += s * Ps[2, k]
-        hc0 += c * Ps[0, k]
-        hc1 += c * Ps[1, k]
-        hc2 += c * Ps[2, k]
-    Ms = np.empty(9)
-    Mc = np.empty(9)
-    for j in range(0, 8, 2):
-        as0 = 0.0
-        ac0 = 0.0
-        as1 = 0.0
-        ac1 = 0.0
-        ra = Rs[j]
-        rb = Rs[j + 1]
-        for k in range(N):
-            as0 += s1[k] * ra[k]
-            ac0 += c1[k] * ra[k]
-            as1 += s1[k] * rb[k]
-            ac1 += c1[k] * rb[k]
-        Ms[j] = as0
-        Mc[j] = ac0
-        Ms[j + 1] = as1
-        Mc[j + 1] = ac1
-    as0 = 0.0
-    ac0 = 0.0
-    ra = Rs[8]
-    for k in range(N):
-        as0 += s1[k] * ra[k]
-        ac0 += c1[k] * ra[k]
-    Ms[8] = as0
-    Mc[8] = ac0
-    B = np.empty(3)
-    G = np.empty(3)
-    for i in range(3):
-        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
-    for j in range(3):
-        g = 0.0
-        for i in range(3):
-            g += -Rh[i, 0] * Ms[3 * i + j] + Rh[i, 1] * Mc[3 * i + j]
-        G[j] = g
-    h = (-(Rh[0, 0] * hs0 + Rh[1, 0] * hs1 + Rh[2, 0] * hs2)
-         + (Rh[0, 1] * hc0 + Rh[1, 1] * hc1 + Rh[2, 1] * hc2))
-    return B, G, h
 
 
 @nb.njit(**_JIT)
@@ -857,10 +753,13 @@ def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2):
     return S, G, T
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, sigma_d,
                    two_dof, work, counts, arc=True):
     """Anatomy cost terms and location summary of one candidate.
+
+    Inlined (numba) into :func:`batch_tilt_costs`, the one compiled entry point that evaluates
+    it (:func:`cost_terms` and :func:`batch_costs` call that too).
 
     Parameters
     ----------
@@ -1021,10 +920,12 @@ def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, s
     return batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, float(sum_pp), axes, _EYE, _EYE,
                             float(sigma2), float(mu_d), float(sigma_d), int(method),
                             np.empty((7, _BLOCK)), np.zeros(_NBINS, dtype=np.int64), bool(arc),
-                            math.inf, -math.inf, np.empty(axes.shape[0]))
+                            math.inf, -math.inf, np.empty(axes.shape[0]), _NO_FIELDS)
 
 
 _EYE = np.eye(3)
+#: ``fields`` of :func:`batch_tilt_costs` when they are not wanted.
+_NO_FIELDS = np.empty((0, 15))
 
 
 def motion_arrays(motion) -> tuple:
@@ -1041,11 +942,13 @@ def cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights, *, two_dof: bool
     :func:`candidate_cost`.
     """
     ensure_compiled()
-    res = candidate_cost(*motion_arrays(motion), np.ascontiguousarray(zh, dtype=float),
-                         np.ascontiguousarray(zt, dtype=float), math.radians(weights.sigma_ps_deg),
-                         float(weights.mu_d_mm), float(weights.sigma_d_mm), bool(two_dof),
-                         np.empty((7, _BLOCK)), np.zeros(_NBINS, dtype=np.int64), bool(arc))
-    return dict(zip(KERNEL_FIELDS, (float(v) for v in res)))
+    axes = np.concatenate([np.asarray(zh, dtype=float), np.asarray(zt, dtype=float)])[None]
+    fields = np.empty((1, len(KERNEL_FIELDS)))
+    batch_tilt_costs(*motion_arrays(motion), axes, _EYE, _EYE, math.radians(weights.sigma_ps_deg),
+                     float(weights.mu_d_mm), float(weights.sigma_d_mm), 2 if two_dof else 0,
+                     np.empty((7, _BLOCK)), np.zeros(_NBINS, dtype=np.int64), bool(arc),
+                     math.inf, -math.inf, np.empty(1), fields)
+    return dict(zip(KERNEL_FIELDS, (float(v) for v in fields[0])))
 
 
 def costs_of(motion, axes: np.ndarray, weights, method: str = "anatomy", *,
@@ -1098,30 +1001,35 @@ def tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, m, R_ref_h, R_re
     res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
                          sigma_d, method == 2, work, counts, admissible)
     value = _objective(res, method, N, admissible, max_range, margin)
-    return value, (res[8] if method == 0 else _pick(res, method, N))
+    return value, (res[8] if method == 0 else _pick(res, method, N)), res
 
 
 @nb.njit(**_JIT)
 def batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, R_ref_t, sigma2,
-                     mu_d, sigma_d, method, work, counts, admissible, max_range, margin, literal):
+                     mu_d, sigma_d, method, work, counts, admissible, max_range, margin, literal,
+                     fields):
     """Search objective of candidates given as tilts (M, 4) about the reference frames, or as
     axes (M, 6), rows (zh, zt); (M,).
 
     With ``admissible``, ranges are shortest arcs and a candidate outside the admissible set
     (θ1 or θ3 arc above ``max_range``, or a θ2 within ``margin`` of 0 or π; radians) gets
     ``INFEASIBLE`` plus its violation; without, the literal published cost (mode-centred ranges,
-    no constraint). ``literal`` (M,) receives the literal cost of every candidate either way.
-    ``work`` (7, 128) and ``counts`` (72,) int64 are scratch space, passed in so that a search
-    calling this once per candidate allocates nothing.
+    no constraint). ``literal`` (M,) receives the literal cost of every candidate either way,
+    ``fields`` ((M, 15), or (0, 15) for none) the values of :func:`candidate_cost`. ``work``
+    (7, 128) and ``counts`` (72,) int64 are scratch space, passed in so that a search calling
+    this once per candidate allocates nothing.
     """
     M = tilts.shape[0]
     zh = np.empty(3)
     zt = np.empty(3)
     out = np.empty(M)
     for m in range(M):
-        out[m], literal[m] = tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, m,
-                                       R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work,
-                                       counts, admissible, max_range, margin, zh, zt)
+        out[m], literal[m], res = tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, m,
+                                            R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method,
+                                            work, counts, admissible, max_range, margin, zh, zt)
+        if fields.shape[0] > 0:
+            for f in range(res.shape[0]):
+                fields[m, f] = res[f]
     return out
 
 
@@ -1182,7 +1090,7 @@ class TiltObjective:
             return self.robust.batch(tilts)
         lit = np.empty(tilts.shape[0])
         out = batch_tilt_costs(*self.arrays, tilts, self.R_ref_h, self.R_ref_t, *self.params,
-                               self.work, self.counts, *self.constraint, lit)
+                               self.work, self.counts, *self.constraint, lit, _NO_FIELDS)
         if lit.shape[0] > 1:
             self.last_literal = lit
         i = 0 if lit.shape[0] == 1 else int(np.argmin(np.where(np.isfinite(lit), lit, np.inf)))
@@ -1294,7 +1202,7 @@ def _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, x, fixed, R_ref_h, 
         tilt[0, 0], tilt[0, 1], tilt[0, 2], tilt[0, 3] = fixed[0], fixed[1], x[0], x[1]
     value = batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilt, R_ref_h, R_ref_t,
                              sigma2, mu_d, sigma_d, method, work, counts, admissible, max_range,
-                             margin, lit)[0]
+                             margin, lit, np.empty((0, 15)))[0]
     if lit[0] < best[0]:
         best[0] = lit[0]
         for j in range(4):
@@ -1918,10 +1826,18 @@ def _solve_dense(A, r):
 @nb.njit(inline="always", **_JIT)
 def _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r):
     """The unweighted normal equations of the 13 location unknowns, from the per-trial sums and
-    the three u1-weighted ones of the anatomy kernel (:func:`_location_sums`: ``Σ b``,
-    ``Σ b^T Rm``, ``Σ b · Σ_i p̃i``)."""
+    the three u1-weighted ones of the anatomy kernel (:func:`_block_sums` of every sample:
+    ``Σ b``, ``Σ b^T Rm``, ``Σ b · Σ_i p̃i``)."""
     N = Rs.shape[1]
-    B, G, h = _location_sums(Rs, Ps, s1, c1, Rh)
+    ss, sc, g0, g1, g2, h, _ = _block_sums(Rs, Ps, 0, N, s1, s1, c1, Rh[0, 0], Rh[1, 0],
+                                           Rh[2, 0], Rh[0, 1], Rh[1, 1], Rh[2, 1])
+    B = np.empty(3)
+    for i in range(3):
+        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
+    G = np.empty(3)
+    G[0] = g0
+    G[1] = g1
+    G[2] = g2
     A[:, :] = 0.0
     for i in range(3):
         A[i, i] = 3.0 * N
@@ -2131,9 +2047,12 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
                           hb):
     """Robust anatomy cost terms of one candidate (:func:`cmcfit.fitting.costs.robust_terms`).
 
-    One pass of :func:`_angles`, one of :func:`_robust_bins`; the order statistics (θ2's median
-    and trim quantiles, its MAD, the trimmed arcs' quantiles, each Huber step's median of the 3N
-    residual norms) are selected among the few values that bins or a bracket say can hold them,
+    Compiled apart (inlined into :func:`batch_robust_tilt_costs`, it made that kernel's compile
+    longer than the two together).
+
+    One pass of :func:`_block_angles` over every sample, one of :func:`_robust_bins`; the order
+    statistics (θ2's median and trim quantiles, its MAD, the trimmed arcs' quantiles, each Huber
+    step's median of the 3N residual norms) are selected among the few values that bins or a bracket say can hold them,
     so each costs about one pass; per Huber step one pass for the squared residual norms, one
     for the median and the down-weighting candidates, and a correction of the unweighted normal
     equations over the down-weighted sample-markers only.
@@ -2153,7 +2072,7 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
         Huber threshold in median residual norms (``inf``: ordinary least squares).
     iterations : int
         IRLS iterations after the ordinary solution.
-    work : ndarray, shape (5, N)
+    work : ndarray, shape (7, N)
     buf, buf2 : ndarray, shape (3 N,)
     u : ndarray, shape (N,)
     E : ndarray, shape (3, N)
@@ -2169,20 +2088,12 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
     N = Rs.shape[1]
     Rh = frame_from_z(zh)
     Rtt = frame_from_z(zt)
-    C = np.empty((5, 9))
-    for i in range(3):
-        for j in range(3):
-            C[0, 3 * i + j] = Rh[i, 2] * Rtt[j, 2]
-            C[1, 3 * i + j] = Rh[i, 0] * Rtt[j, 2]
-            C[2, 3 * i + j] = Rh[i, 1] * Rtt[j, 2]
-            C[3, 3 * i + j] = Rh[i, 2] * Rtt[j, 0]
-            C[4, 3 * i + j] = Rh[i, 2] * Rtt[j, 1]
     t1 = work[0]
     t2 = work[1]
     t3 = work[2]
     s1 = work[3]
     c1 = work[4]
-    _angles(Rs, C, t1, t2, t3, s1, c1)
+    _block_angles(Rs, Rh, Rtt, np.int64(0), N, t1, t2, t3, s1, c1, work[5], work[6])
     H = 2 * _NBINS
     n1 = np.empty(H, dtype=np.int64)
     n3 = np.empty(H, dtype=np.int64)
@@ -2296,18 +2207,24 @@ def _robust_violation(res, max_range, margin):
     return v
 
 
+#: ``fields`` of :func:`batch_robust_tilt_costs` when they are not wanted.
+_NO_ROBUST_FIELDS = np.empty((0, 9))
+
+
 def robust_scratch(n: int) -> tuple:
-    """Scratch space of :func:`robust_candidate_cost` for ``n`` samples: work (5, n), buf and
+    """Scratch space of :func:`robust_candidate_cost` for ``n`` samples: work (7, n), buf and
     buf2 (3 n,), u (n,), E (3, n), idx (3 n,) int64, hb (3, n) int16."""
-    return (np.empty((5, n)), np.empty(3 * n), np.empty(3 * n), np.empty(n), np.empty((3, n)),
+    return (np.empty((7, n)), np.empty(3 * n), np.empty(3 * n), np.empty(n), np.empty((3, n)),
             np.empty(3 * n, dtype=np.int64), np.empty((3, n), dtype=np.int16))
 
 
 @nb.njit(**_JIT)
 def batch_robust_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, tilts, R_ref_h, R_ref_t, sigma2,
                             mu_d, sigma_d, trim, q_hi, mad, huber_k, iterations, admissible,
-                            max_range, margin, work, buf, buf2, u, E, idx, hb):
-    """Search objective of the robust cost for candidates given as tilts (M, 4); (M,).
+                            max_range, margin, work, buf, buf2, u, E, idx, hb, fields):
+    """Search objective of the robust cost for candidates given as tilts (M, 4), or as axes
+    (M, 6), rows (zh, zt); (M,). ``fields`` ((M, 9), or (0, 9) for none) receives the values of
+    :func:`robust_candidate_cost`.
 
     With ``admissible``, a candidate whose trimmed facts lie outside the admissible set gets
     ``INFEASIBLE`` plus its violation (as :class:`cmcfit.fitting.search.RobustTiltObjective`);
@@ -2320,11 +2237,19 @@ def batch_robust_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, tilts, R_ref_h, R
     zt = np.empty(3)
     out = np.empty(M)
     for m in range(M):
-        _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
-        _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
+        if tilts.shape[1] == 6:
+            for i in range(3):
+                zh[i] = tilts[m, i]
+                zt[i] = tilts[m, 3 + i]
+        else:
+            _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
+            _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
         res = robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_d,
                                     sigma_d, trim, q_hi, mad, huber_k, iterations, work, buf,
                                     buf2, u, E, idx, hb)
+        if fields.shape[0] > 0:
+            for f in range(res.shape[0]):
+                fields[m, f] = res[f]
         v = _robust_violation(res, max_range, margin) if admissible else 0.0
         if v > 0:
             out[m] = INFEASIBLE + v
@@ -2348,9 +2273,12 @@ def robust_cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights, options=N
     :func:`cmcfit.fitting.costs.robust_terms` (``theta2_min``/``theta2_max``: the trimmed
     quantiles of θ2)."""
     ensure_compiled()
-    res = robust_candidate_cost(*_robust_arrays(motion), _unit(zh), _unit(zt),
-                                *_robust_params(weights, options), *robust_scratch(motion.n))
-    return dict(zip(ROBUST_FIELDS, (float(v) for v in res)))
+    axes = np.concatenate([_unit(zh), _unit(zt)])[None]
+    fields = np.empty((1, len(ROBUST_FIELDS)))
+    batch_robust_tilt_costs(*_robust_arrays(motion), axes, _EYE, _EYE,
+                            *_robust_params(weights, options), False, 0.0, 0.0,
+                            *robust_scratch(motion.n), fields)
+    return dict(zip(ROBUST_FIELDS, (float(v) for v in fields[0])))
 
 
 def _robust_arrays(motion) -> tuple:
@@ -2398,7 +2326,8 @@ class RobustTiltKernel:
         tilts = np.ascontiguousarray(tilts, dtype=float).reshape(-1, 4)
         self.n_evals += tilts.shape[0]
         return batch_robust_tilt_costs(*self.arrays, tilts, self.R_ref_h, self.R_ref_t,
-                                       *self.params, *self.constraint, *self.scratch)
+                                       *self.params, *self.constraint, *self.scratch,
+                                       _NO_ROBUST_FIELDS)
 
     def __call__(self, tilt: np.ndarray) -> float:
         return float(self.batch(tilt)[0])
