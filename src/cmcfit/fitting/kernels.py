@@ -19,9 +19,11 @@ sound as two passes); a scalar loop counts the 5° bins of θ1 and θ3 and keeps
 2.5° half-bin, from which both the mode-centred ranges and the shortest arcs follow exactly, and
 the extremes of θ2 (:func:`_bin_block`). The sums are reduced to a 4 × 4 solve; the 2-DOF model's
 sums take a second pass, since they need θ2's mean (:func:`_two_dof_sums`). On a 4395-sample
-phantom repetition, one thread, an evaluation takes {US_NOW} µs against {US_BEFORE} µs for the
-kernel of commit 7d21abc (four passes over the samples), batches interleaved in one process
-(``python benchmarks/bench_kernels.py``; ``benchmarks/profile_kernel.py`` times the loops): the
+phantom repetition, one thread, an evaluation takes 79 µs against 87 µs for the kernel of commit
+7d21abc (four passes over the samples; minimum of 9 interleaved batches of 3000 in one process,
+CPU time, medians 84 and 92 µs, on a 2-core machine under a load of 7; 72 against 81 µs under a
+load of 1–3: ``python benchmarks/bench_kernels.py``; ``benchmarks/profile_kernel.py`` times the
+loops): the
 angle loop takes about two thirds of it, the binning loop a sixth, the sums a tenth. The angle
 loop is bound by its floating-point work, the binning loop, scalar, by its loads and stores.
 Summed in this order, the costs differ from those of the four passes in their last bits (1e-13
@@ -35,8 +37,9 @@ into :func:`robust_candidate_cost` and :func:`batch_robust_tilt_costs`; helpers 
 are inlined by numba rather than compiled apart; no kernel uses numba's BLAS products, ``lstsq``
 or an array assigned to a slice (each compiles numba's wrappers, or its message formatting, into
 every kernel that calls it); and no constant is passed as a literal (see ``_JIT``). A cold
-``cmcfit warmup`` takes {WARM_NOW} s against {WARM_BEFORE} s for commit 7d21abc on the same 2-core
-machine, alternately (``python benchmarks/bench_warmup.py``).
+``cmcfit warmup`` takes about two thirds to four fifths of the time it took at commit 7d21abc
+(``python benchmarks/bench_warmup.py`` runs both alternately on empty caches): 307 against 390 s
+on a 2-core machine under a load of 6, 36 against 56–66 s under a load of 2–3.
 
 The data are laid out structure-of-arrays: ``Rs`` is ``Rm`` as (9, N) with row ``3 i + j`` holding
 ``Rm[:, i, j]``; ``Ps`` is the centred ``Σ_i pmi(k)`` as (3, N).
@@ -963,9 +966,10 @@ def costs_of(motion, axes: np.ndarray, weights, method: str = "anatomy", *,
     if method == "anatomy-robust":  # the trimmed arcs whatever ``arc`` says (docs/robust.md)
         return np.array([robust_cost_terms(motion, a[:3], a[3:], weights)["total"]
                          for a in axes])
-    return batch_costs(*motion_arrays(motion), axes, math.radians(weights.sigma_ps_deg),
-                       float(weights.mu_d_mm), float(weights.sigma_d_mm), METHOD_CODES[method],
-                       arc)
+    Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp = motion_arrays(motion)
+    return batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes,
+                       math.radians(weights.sigma_ps_deg), float(weights.mu_d_mm),
+                       float(weights.sigma_d_mm), METHOD_CODES[method], arc)
 
 
 @nb.njit(inline="always", **_JIT)
