@@ -21,25 +21,27 @@ the extremes of θ2 (:func:`_bin_block`). The sums are reduced to a 4 × 4 solve
 sums take a second pass, since they need θ2's mean (:func:`_two_dof_sums`). On a 4395-sample
 phantom repetition, one thread, an evaluation takes 79 µs against 87 µs for the kernel of commit
 7d21abc (four passes over the samples; minimum of 9 interleaved batches of 3000 in one process,
-CPU time, medians 84 and 92 µs, on a 2-core machine under a load of 7; 72 against 81 µs under a
-load of 1–3: ``python benchmarks/bench_kernels.py``; ``benchmarks/profile_kernel.py`` times the
-loops): the
-angle loop takes about two thirds of it, the binning loop a sixth, the sums a tenth. The angle
+CPU time, medians 84 and 92 µs, on a 2-core machine under a load of 7; 71 against 78 µs, medians
+72 and 84, under a load of 1.5: ``python benchmarks/bench_kernels.py``;
+``benchmarks/profile_kernel.py`` times the loops): the
+angle loop takes about two thirds of it, the binning loop a sixth, the sums a twentieth. The angle
 loop is bound by its floating-point work, the binning loop, scalar, by its loads and stores.
 Summed in this order, the costs differ from those of the four passes in their last bits (1e-13
 relative), far inside the reproducibility contract's tolerances.
 
 Compiling: a kernel that calls another links a copy of the callee's machine code and optimises and
 generates it again, so the cost kernels are compiled into few entry points. The anatomy cost is
-compiled into :func:`batch_tilt_costs` (:func:`candidate_cost` is inlined there; :func:`cost_terms`,
-:func:`batch_costs` and the Nelder–Mead loop :func:`nelder_mead_tilt` all call it), the robust cost
-into :func:`robust_candidate_cost` and :func:`batch_robust_tilt_costs`; helpers with one caller
+compiled into :func:`candidate_cost` and :func:`batch_tilt_costs` (:func:`cost_terms`,
+:func:`batch_costs` and the Nelder–Mead loop :func:`nelder_mead_tilt` all call the latter), the
+robust cost into :func:`robust_candidate_cost` and :func:`batch_robust_tilt_costs`; helpers with
+one caller
 are inlined by numba rather than compiled apart; no kernel uses numba's BLAS products, ``lstsq``
 or an array assigned to a slice (each compiles numba's wrappers, or its message formatting, into
 every kernel that calls it); and no constant is passed as a literal (see ``_JIT``). A cold
-``cmcfit warmup`` takes about two thirds to four fifths of the time it took at commit 7d21abc
-(``python benchmarks/bench_warmup.py`` runs both alternately on empty caches): 307 against 390 s
-on a 2-core machine under a load of 6, 36 against 56–66 s under a load of 2–3.
+``cmcfit warmup`` takes 36.4 and 36.6 s against 61.3 and 60.8 s for commit 7d21abc on a 2-core
+machine with no other load, alternately on empty caches (0.60×; ``python
+benchmarks/bench_warmup.py --rounds 2``); about four fifths of it on a machine busy with other
+jobs (72 against 90 s under a load of 4).
 
 The data are laid out structure-of-arrays: ``Rs`` is ``Rm`` as (9, N) with row ``3 i + j`` holding
 ``Rm[:, i, j]``; ``Ps`` is the centred ``Σ_i pmi(k)`` as (3, N).
@@ -181,10 +183,11 @@ def _block_angles(Rs, Rh, Rtt, start, stop, t1, t2, t3, s1, c1, f1, f3):
 
     ``Rh`` is the hand frame (columns xh, yh, zh), ``Rtt`` the transposed thumb frame (columns
     xt', yt', zt); ``Rs`` (9, N) as :func:`candidate_cost`. The arctangents are
-    :func:`atan2_fast` (branch-free, so that the loop vectorises). The five entries of ``Rj`` are formed from ``v = Rm zt`` and ``w = zh^T Rm``
-    (33 multiply-adds a sample instead of the 45 of five 9-term dot products). The frames are
-    copied to locals first, so that the loop hoists them and vectorises; the index is unsigned,
-    so that numba's wraparound of a negative index does not turn the loads into gathers.
+    :func:`atan2_fast` (branch-free, so that the loop vectorises). The five entries of ``Rj``
+    are formed from ``v = Rm zt`` and ``w = zh^T Rm`` (33 multiply-adds a sample instead of the
+    45 of five 9-term dot products). The frames are copied to locals first, so that the loop
+    hoists them and vectorises; the index is unsigned, so that numba's wraparound of a negative
+    index does not turn the loads into gathers.
     """
     xh0, xh1, xh2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
     yh0, yh1, yh2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
@@ -756,13 +759,14 @@ def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2):
     return S, G, T
 
 
-@nb.njit(inline="always", **_JIT)
+@nb.njit(**_JIT)
 def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, sigma_d,
                    two_dof, work, counts, arc=True):
     """Anatomy cost terms and location summary of one candidate.
 
-    Inlined (numba) into :func:`batch_tilt_costs`, the one compiled entry point that evaluates
-    it (:func:`cost_terms` and :func:`batch_costs` call that too).
+    Called by :func:`batch_tilt_costs`, the one entry point that evaluates it (:func:`cost_terms`
+    and :func:`batch_costs` call that too; inlined there, it made that kernel's compile longer than
+    the two together).
 
     Parameters
     ----------
@@ -2056,10 +2060,10 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
 
     One pass of :func:`_block_angles` over every sample, one of :func:`_robust_bins`; the order
     statistics (θ2's median and trim quantiles, its MAD, the trimmed arcs' quantiles, each Huber
-    step's median of the 3N residual norms) are selected among the few values that bins or a bracket say can hold them,
-    so each costs about one pass; per Huber step one pass for the squared residual norms, one
-    for the median and the down-weighting candidates, and a correction of the unweighted normal
-    equations over the down-weighted sample-markers only.
+    step's median of the 3N residual norms) are selected among the few values that bins or a
+    bracket say can hold them, so each costs about one pass; per Huber step one pass for the
+    squared residual norms, one for the median and the down-weighting candidates, and a
+    correction of the unweighted normal equations over the down-weighted sample-markers only.
 
     Parameters
     ----------
