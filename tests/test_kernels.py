@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -188,83 +187,6 @@ def test_bins_are_the_half_bin_histogram(n):
         np.minimum.at(ref_lo, j, t)
         np.maximum.at(ref_hi, j, t)
         assert np.array_equal(lo, ref_lo) and np.array_equal(hi, ref_hi)
-
-
-_FM = {"reassoc", "contract", "nsz"}
-
-
-@nb.njit(fastmath=_FM, error_model="numpy")
-def _one_row_a_pass(Rs, Ps, s1, c1, Rh):
-    """The u1-weighted sums as the kernel computed them before: one row of Rs per pass."""
-    N = Rs.shape[1]
-    Ms = np.zeros(9)
-    Mc = np.zeros(9)
-    ss = 0.0
-    sc = 0.0
-    hs0 = 0.0
-    hs1 = 0.0
-    hs2 = 0.0
-    hc0 = 0.0
-    hc1 = 0.0
-    hc2 = 0.0
-    for k in range(N):
-        s = s1[k]
-        c = c1[k]
-        ss += s
-        sc += c
-        hs0 += s * Ps[0, k]
-        hs1 += s * Ps[1, k]
-        hs2 += s * Ps[2, k]
-        hc0 += c * Ps[0, k]
-        hc1 += c * Ps[1, k]
-        hc2 += c * Ps[2, k]
-    for j in range(9):
-        accs = 0.0
-        accc = 0.0
-        row = Rs[j]
-        for k in range(N):
-            accs += s1[k] * row[k]
-            accc += c1[k] * row[k]
-        Ms[j] = accs
-        Mc[j] = accc
-    B = np.empty(3)
-    G = np.empty(3)
-    for i in range(3):
-        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
-    for j in range(3):
-        g = 0.0
-        for i in range(3):
-            g += -Rh[i, 0] * Ms[3 * i + j] + Rh[i, 1] * Mc[3 * i + j]
-        G[j] = g
-    h = (-(Rh[0, 0] * hs0 + Rh[1, 0] * hs1 + Rh[2, 0] * hs2)
-         + (Rh[0, 1] * hc0 + Rh[1, 1] * hc1 + Rh[2, 1] * hc2))
-    return B, G, h
-
-
-@pytest.mark.parametrize("n", [1, 2, 3, 7, 31, 95, 1445, 4500])
-def test_location_sums_equal_the_one_row_sums_to_rounding(n):
-    """:func:`kernels._location_sums` (two rows of Rs a pass, summed in whatever order the
-    compiler's vectoriser chooses on this CPU) equals the plain one-row-a-pass sums to rounding:
-    each sum within n · 2⁻⁵² of the sum of its terms' magnitudes (the bound of any summation
-    order), not bit for bit (docs/reproducibility.md)."""
-    rng = np.random.default_rng(n)
-    Rs = rng.normal(size=(9, n))
-    Ps = rng.normal(0, 30, (3, n))
-    s1, c1 = rng.normal(size=n), rng.normal(size=n)
-    Rh = rotation_with_z(_unit(rng.normal(size=3)))
-    B, G, h = kernels._location_sums(Rs, Ps, s1, c1, Rh)
-    B0, G0, h0 = _one_row_a_pass(Rs, Ps, s1, c1, Rh)
-    # magnitudes: each sum with every term and coefficient taken absolute (an upper bound of
-    # every partial sum, whatever the order)
-    aR, aP, a_s, a_c, aH = np.abs(Rs), np.abs(Ps), np.abs(s1), np.abs(c1), np.abs(Rh)
-    Ba = a_s.sum() * aH[:, 0] + a_c.sum() * aH[:, 1]
-    Ms, Mc = (aR * a_s).sum(axis=1).reshape(3, 3), (aR * a_c).sum(axis=1).reshape(3, 3)
-    Ga = aH[:, 0] @ Ms + aH[:, 1] @ Mc
-    ha = aH[:, 0] @ (aP * a_s).sum(axis=1) + aH[:, 1] @ (aP * a_c).sum(axis=1)
-    bound = 4 * n * np.finfo(float).eps
-    assert np.all(np.abs(B - B0) <= bound * Ba)
-    assert np.all(np.abs(G - G0) <= bound * Ga)
-    assert abs(h - h0) <= bound * ha
 
 
 @settings(max_examples=50, deadline=None)

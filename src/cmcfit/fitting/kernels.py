@@ -7,27 +7,41 @@ them with ``cmcfit warmup``, so a command only loads them). The plain numpy impl
 anatomy cost and the two reconstruction costs (:func:`candidate_cost`) and, at the end of this
 module, the robust anatomy cost (:func:`robust_candidate_cost`, docs/robust.md).
 
-Per sample the kernel needs five dot products of ``Rm(k)`` with the candidate frames and three
-arctangents — written out here as a branch-free Cephes-style ``atan2`` in two divisions so that the
-loop vectorises (:func:`_angles`) — then O(N) sums: one scalar pass for the 5° histograms of θ1 and
-θ3 (with the extremes of each 2.5° half-bin, from which both the mode-centred ranges and the
-shortest arcs follow exactly) and the extremes of θ2 (:func:`_bins`), two vectorised passes for the
-mean and variance of θ2, and the u1-weighted sums of the location least squares
-(:func:`_location_sums`), reduced to a 4 × 4 solve. On a 4395-sample phantom repetition, one
-thread, an evaluation takes 58 µs (71 µs for the kernel before these changes, measured in the same
-process: ``benchmarks/bench_kernels.py``); the angles take about half of it, the histogram pass a
-quarter, the sums a seventh (``benchmarks/profile_kernel.py``). The angle pass is bound by its
-floating-point work (without any division it is 9 % faster), the histogram pass, scalar, by its
-loads and stores.
+The anatomy kernel walks the samples once (:func:`_fused_pass`), in blocks of 128 whose rows of
+``Rm`` and angles stay in the L1 cache. Per block, a vectorised loop forms the five entries of
+``Rj(k)`` it needs from ``v = Rm zt`` and ``w = zh^T Rm`` (33 multiply-adds a sample), the three
+arctangents (a branch-free Cephes-style ``atan2`` in two divisions, :func:`atan2_fast`),
+sin/cos θ1 and the half-bin quotients of θ1 and θ3 (:func:`_block_angles`); a second loop sums
+the u1-weighted terms of the location least squares, with b(k) = −sin θ1 xh + cos θ1 yh formed per
+sample (Σ b, Σ b^T Rm, Σ b · Σ_i p̃i), and θ2 (:func:`_block_sums`); a third the squared deviations
+of θ2 from the block's mean, merged into the running sum by Chan, Golub and LeVeque's update (as
+sound as two passes); a scalar loop counts the 5° bins of θ1 and θ3 and keeps the extremes of each
+2.5° half-bin, from which both the mode-centred ranges and the shortest arcs follow exactly, and
+the extremes of θ2 (:func:`_bin_block`). The sums are reduced to a 4 × 4 solve; the 2-DOF model's
+sums take a second pass, since they need θ2's mean (:func:`_two_dof_sums`). On a 4395-sample
+phantom repetition, one thread, an evaluation takes 79 µs against 87 µs for the kernel of commit
+7d21abc (four passes over the samples; minimum of 9 interleaved batches of 3000 in one process,
+CPU time, medians 84 and 92 µs, on a 2-core machine under a load of 7; 71 against 78 µs, medians
+72 and 84, under a load of 1.5: ``python benchmarks/bench_kernels.py``;
+``benchmarks/profile_kernel.py`` times the loops): the
+angle loop takes about two thirds of it, the binning loop a sixth, the sums a twentieth. The angle
+loop is bound by its floating-point work, the binning loop, scalar, by its loads and stores.
+Summed in this order, the costs differ from those of the four passes in their last bits (1e-13
+relative), far inside the reproducibility contract's tolerances.
 
-The sums are not fused into the angle pass, though their rows are in registers there: summed in
-another order, they move the location solve's last bits, and the searches' Nelder–Mead, which
-compares costs that differ only in their last bits near convergence, then takes other paths (fits
-1e-5 apart). Summed two rows of ``Rs`` a pass, as here, they are those of one row a pass bit for
-bit (``tests/test_kernels.py``), and the costs built on them (d, the SSE, the recon3 cost) have
-the bits they had; the arctangent's two divisions (three before) move some angles by an ulp, which
-changes costs in their last bits (1e-15 relative) and no search path on the golden fits or the
-benchmark phantoms.
+Compiling: a kernel that calls another links a copy of the callee's machine code and optimises and
+generates it again, so the cost kernels are compiled into few entry points. The anatomy cost is
+compiled into :func:`candidate_cost` and :func:`batch_tilt_costs` (:func:`cost_terms`,
+:func:`batch_costs` and the Nelder–Mead loop :func:`nelder_mead_tilt` all call the latter), the
+robust cost into :func:`robust_candidate_cost` and :func:`batch_robust_tilt_costs`; helpers with
+one caller
+are inlined by numba rather than compiled apart; no kernel uses numba's BLAS products, ``lstsq``
+or an array assigned to a slice (each compiles numba's wrappers, or its message formatting, into
+every kernel that calls it); and no constant is passed as a literal (see ``_JIT``). A cold
+``cmcfit warmup`` takes 36.4 and 36.6 s against 61.3 and 60.8 s for commit 7d21abc on a 2-core
+machine with no other load, alternately on empty caches (0.60×; ``python
+benchmarks/bench_warmup.py --rounds 2``); about four fifths of it on a machine busy with other
+jobs (72 against 90 s under a load of 4).
 
 The data are laid out structure-of-arrays: ``Rs`` is ``Rm`` as (9, N) with row ``3 i + j`` holding
 ``Rm[:, i, j]``; ``Ps`` is the centred ``Σ_i pmi(k)`` as (3, N).
@@ -59,6 +73,10 @@ __all__ = [
 
 _FM = {"reassoc", "contract", "nsz"}
 _JIT: dict[str, Any] = {"cache": True, "fastmath": _FM, "error_model": "numpy", "nogil": True}
+# An integer or boolean constant passed to another kernel is wrapped (``np.int64(0)``,
+# ``np.bool_(True)``), and so is the first value of a variable that is passed: a literal argument
+# makes numba compile the callee once more for that value (and, for a variable, once for its first
+# value before its type is unified), which costs compile time and nothing else.
 #: The 2-DOF pass without ``reassoc``: with both ``reassoc`` and ``contract``, LLVM fused its
 #: sums differently when the kernel was compiled in the process and when it was loaded from
 #: numba's on-disk cache (the last bits of ``sse_2dof``, and so the recon2 search path, differed
@@ -157,19 +175,28 @@ def frame_from_z(z: np.ndarray) -> np.ndarray:
 
 
 @nb.njit(**_JIT)
-def _angles(Rs, C, t1, t2, t3, s1, c1):
-    """Per-sample angles and sin/cos of θ1 (a vectorised loop).
+def _block_angles(Rs, Rh, Rtt, start, stop, t1, t2, t3, s1, c1, f1, f3):
+    """θ1, θ2, θ3 (radians) and sin θ1, cos θ1 of the samples ``start`` to ``stop`` − 1 into
+    ``t1[:stop − start]`` ... ``c1[:stop − start]``, and the half-bin quotients
+    ``(θ + π) / 2.5°`` of θ1 and θ3 into ``f1``, ``f3`` (divided here, four at a time, rather
+    than in the scalar binning loop); a vectorised loop.
 
-    The coefficients are copied to locals first: read from ``C`` inside the loop, they could alias
-    the outputs, and the loop would neither hoist them nor vectorise.
+    ``Rh`` is the hand frame (columns xh, yh, zh), ``Rtt`` the transposed thumb frame (columns
+    xt', yt', zt); ``Rs`` (9, N) as :func:`candidate_cost`. The arctangents are
+    :func:`atan2_fast` (branch-free, so that the loop vectorises). The five entries of ``Rj``
+    are formed from ``v = Rm zt`` and ``w = zh^T Rm`` (33 multiply-adds a sample instead of the
+    45 of five 9-term dot products). The frames are copied to locals first, so that the loop
+    hoists them and vectorises; the index is unsigned, so that numba's wraparound of a negative
+    index does not turn the loads into gathers.
     """
-    N = Rs.shape[1]
-    c00, c01, c02, c03, c04, c05, c06, c07, c08 = (C[0, 0], C[0, 1], C[0, 2], C[0, 3], C[0, 4], C[0, 5], C[0, 6], C[0, 7], C[0, 8])
-    c10, c11, c12, c13, c14, c15, c16, c17, c18 = (C[1, 0], C[1, 1], C[1, 2], C[1, 3], C[1, 4], C[1, 5], C[1, 6], C[1, 7], C[1, 8])
-    c20, c21, c22, c23, c24, c25, c26, c27, c28 = (C[2, 0], C[2, 1], C[2, 2], C[2, 3], C[2, 4], C[2, 5], C[2, 6], C[2, 7], C[2, 8])
-    c30, c31, c32, c33, c34, c35, c36, c37, c38 = (C[3, 0], C[3, 1], C[3, 2], C[3, 3], C[3, 4], C[3, 5], C[3, 6], C[3, 7], C[3, 8])
-    c40, c41, c42, c43, c44, c45, c46, c47, c48 = (C[4, 0], C[4, 1], C[4, 2], C[4, 3], C[4, 4], C[4, 5], C[4, 6], C[4, 7], C[4, 8])
-    for k in range(N):
+    xh0, xh1, xh2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
+    yh0, yh1, yh2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
+    zh0, zh1, zh2 = Rh[0, 2], Rh[1, 2], Rh[2, 2]
+    xt0, xt1, xt2 = Rtt[0, 0], Rtt[1, 0], Rtt[2, 0]
+    yt0, yt1, yt2 = Rtt[0, 1], Rtt[1, 1], Rtt[2, 1]
+    zt0, zt1, zt2 = Rtt[0, 2], Rtt[1, 2], Rtt[2, 2]
+    for q in range(stop - start):
+        k = np.uint64(start + q)  # unsigned: no wraparound of negative indices in the loop
         r0 = Rs[0, k]
         r1 = Rs[1, k]
         r2 = Rs[2, k]
@@ -179,127 +206,45 @@ def _angles(Rs, C, t1, t2, t3, s1, c1):
         r6 = Rs[6, k]
         r7 = Rs[7, k]
         r8 = Rs[8, k]
-        rj33 = (c00 * r0 + c01 * r1 + c02 * r2 + c03 * r3 + c04 * r4
-               + c05 * r5 + c06 * r6 + c07 * r7 + c08 * r8)
-        a13 = (c10 * r0 + c11 * r1 + c12 * r2 + c13 * r3 + c14 * r4
-               + c15 * r5 + c16 * r6 + c17 * r7 + c18 * r8)
-        a23 = (c20 * r0 + c21 * r1 + c22 * r2 + c23 * r3 + c24 * r4
-               + c25 * r5 + c26 * r6 + c27 * r7 + c28 * r8)
-        a31 = (c30 * r0 + c31 * r1 + c32 * r2 + c33 * r3 + c34 * r4
-               + c35 * r5 + c36 * r6 + c37 * r7 + c38 * r8)
-        a32 = (c40 * r0 + c41 * r1 + c42 * r2 + c43 * r3 + c44 * r4
-               + c45 * r5 + c46 * r6 + c47 * r7 + c48 * r8)
+        v0 = r0 * zt0 + r1 * zt1 + r2 * zt2
+        v1 = r3 * zt0 + r4 * zt1 + r5 * zt2
+        v2 = r6 * zt0 + r7 * zt1 + r8 * zt2
+        w0 = zh0 * r0 + zh1 * r3 + zh2 * r6
+        w1 = zh0 * r1 + zh1 * r4 + zh2 * r7
+        w2 = zh0 * r2 + zh1 * r5 + zh2 * r8
+        rj33 = zh0 * v0 + zh1 * v1 + zh2 * v2
+        a13 = xh0 * v0 + xh1 * v1 + xh2 * v2
+        a23 = yh0 * v0 + yh1 * v1 + yh2 * v2
+        a31 = w0 * xt0 + w1 * xt1 + w2 * xt2
+        a32 = w0 * yt0 + w1 * yt1 + w2 * yt2
         rho = math.sqrt(a13 * a13 + a23 * a23)
-        t2[k] = atan2_fast(rho, rj33)
-        t1[k] = atan2_fast(a23, a13)
-        t3[k] = atan2_fast(a32, -a31)
+        t2[q] = atan2_fast(rho, rj33)
+        a1 = atan2_fast(a23, a13)
+        a3 = atan2_fast(a32, -a31)
+        t1[q] = a1
+        t3[q] = a3
+        f1[q] = (a1 + _PI) / _HALF
+        f3[q] = (a3 + _PI) / _HALF
         inv = 1.0 / rho if rho > 0 else 0.0
         # sin θ1 and cos θ1; at θ2 = 0 or π atan2 gives θ1 = 0, so (0, 1)
-        s1[k] = a23 * inv
-        c1[k] = a13 * inv if rho > 0 else 1.0
+        s1[q] = a23 * inv
+        c1[q] = a13 * inv if rho > 0 else 1.0
 
 
 @nb.njit(**_JIT)
-def _location_sums(Rs, Ps, s1, c1, Rh):
-    """The u1-weighted sums of the location least squares: ``B`` = Σ b(k) (3,), ``G`` =
-    Σ b(k)^T Rm(k) (3,) and ``h`` = Σ b(k) · Σ_i p̃i(k), with b(k) = Rh u1(k) = −sin θ1 xh +
-    cos θ1 yh (the same before and after the canonical shift).
-
-    Summed as Σ sin θ1, Σ cos θ1 and their products with ``Ps`` (one pass) and with each row
-    of ``Rs`` (two rows per pass: numba's vectoriser then sums every row exactly as in a pass
-    of its own, so the sums, and the searches that compare costs built on them, keep their
-    last bits).
-    """
-    N = Rs.shape[1]
-    ss = 0.0
-    sc = 0.0
-    hs0 = 0.0
-    hs1 = 0.0
-    hs2 = 0.0
-    hc0 = 0.0
-    hc1 = 0.0
-    hc2 = 0.0
-    for k in range(N):
-        s = s1[k]
-        c = c1[k]
-        ss += s
-        sc += c
-        hs0 += s * Ps[0, k]
-        hs1 += s * Ps[1, k]
-        hs2 += s * Ps[2, k]
-        hc0 += c * Ps[0, k]
-        hc1 += c * Ps[1, k]
-        hc2 += c * Ps[2, k]
-    Ms = np.empty(9)
-    Mc = np.empty(9)
-    for j in range(0, 8, 2):
-        as0 = 0.0
-        ac0 = 0.0
-        as1 = 0.0
-        ac1 = 0.0
-        ra = Rs[j]
-        rb = Rs[j + 1]
-        for k in range(N):
-            as0 += s1[k] * ra[k]
-            ac0 += c1[k] * ra[k]
-            as1 += s1[k] * rb[k]
-            ac1 += c1[k] * rb[k]
-        Ms[j] = as0
-        Mc[j] = ac0
-        Ms[j + 1] = as1
-        Mc[j + 1] = ac1
-    as0 = 0.0
-    ac0 = 0.0
-    ra = Rs[8]
-    for k in range(N):
-        as0 += s1[k] * ra[k]
-        ac0 += c1[k] * ra[k]
-    Ms[8] = as0
-    Mc[8] = ac0
-    B = np.empty(3)
-    G = np.empty(3)
-    for i in range(3):
-        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
-    for j in range(3):
-        g = 0.0
-        for i in range(3):
-            g += -Rh[i, 0] * Ms[3 * i + j] + Rh[i, 1] * Mc[3 * i + j]
-        G[j] = g
-    h = (-(Rh[0, 0] * hs0 + Rh[1, 0] * hs1 + Rh[2, 0] * hs2)
-         + (Rh[0, 1] * hc0 + Rh[1, 1] * hc1 + Rh[2, 1] * hc2))
-    return B, G, h
-
-
-@nb.njit(**_JIT)
-def _bins(t1, t3, t2, counts1, lo1, hi1, counts3, lo3, hi3):
-    """5° bins of θ1 and of θ3, angles in (−π, π] (``counts1``, ``counts3``, 72), the smallest
-    and largest angle of each 2.5° half-bin (``lo1``, ``hi1``, ``lo3``, ``hi3``, 144; ±inf when
-    empty), and the smallest and largest θ2, returned; one pass.
-
-    The half-bins are what make both ranges exact without another pass over the samples: the cut
-    of the mode-centred range (mode ± π, the mode a bin centre) is a half-bin boundary, and a gap
-    between the samples wider than 2.5° always runs from one half-bin to another. The counts are
-    kept per half-bin and folded into the 5° bins at the end; ``(a + π) / 2.5°`` is never
-    negative for an angle in (−π, π], so truncation is the floor, and the index clamped as an
-    unsigned integer lands in the last half-bin for π itself (and, harmlessly, for a NaN, whose
-    conversion is the most negative integer). Counts and extremes are exact,
-    so the order of the samples does not matter: this loop, scalar, waits on its loads and
-    stores, and the θ2 extremes (min/max, which numba does not vectorise) cost nothing more in it.
+def _bin_block(t1, t3, t2, f1, f3, L, n, lo1, hi1, lo3, hi3, lo2, hi2):
+    """Add the first ``L`` angles of ``t1``, ``t3`` to the half-bin counts ``n`` (288: θ1's
+    144, then θ3's) and extremes (``lo1``, ``hi1``, ``lo3``, ``hi3``, 144) and return the
+    extremes of θ2 with those of ``t2[:L]``, starting from ``lo2``, ``hi2``; ``f1``, ``f3``
+    hold the quotients ``(θ + π) / 2.5°`` of ``t1``, ``t3``. See :func:`_bins`.
     """
     H = 2 * _NBINS
-    n = np.zeros(2 * H, dtype=np.int64)
-    lo1[:] = np.inf
-    hi1[:] = -np.inf
-    lo3[:] = np.inf
-    hi3[:] = -np.inf
-    lo2 = np.inf
-    hi2 = -np.inf
-    for k in range(t1.shape[0]):
+    for k in range(L):
         a = t1[k]
         b = t3[k]
         c = t2[k]
-        j = min(np.uint64(int((a + _PI) / _HALF)), _TOP)
-        i = min(np.uint64(int((b + _PI) / _HALF)), _TOP)
+        j = min(np.uint64(int(f1[k])), _TOP)
+        i = min(np.uint64(int(f3[k])), _TOP)
         n[j] += 1
         n[H + i] += 1
         lo1[j] = min(lo1[j], a)
@@ -308,10 +253,187 @@ def _bins(t1, t3, t2, counts1, lo1, hi1, counts3, lo3, hi3):
         hi3[i] = max(hi3[i], b)
         lo2 = min(lo2, c)
         hi2 = max(hi2, c)
+    return lo2, hi2
+
+
+@nb.njit(inline="always", **_JIT)
+def _fold_bins(n, counts1, counts3):
+    """The 5° bin counts (72 each) from the half-bin counts ``n`` of :func:`_bin_block`."""
+    H = 2 * _NBINS
     for j in range(_NBINS):
         counts1[j] = n[2 * j] + n[2 * j + 1]
         counts3[j] = n[H + 2 * j] + n[H + 2 * j + 1]
+
+
+@nb.njit(**_JIT)
+def _bins(t1, t3, t2, counts1, lo1, hi1, counts3, lo3, hi3):
+    """5° bins of θ1 and of θ3, angles in (−π, π] (``counts1``, ``counts3``, 72), the smallest
+    and largest angle of each 2.5° half-bin (``lo1``, ``hi1``, ``lo3``, ``hi3``, 144; ±inf when
+    empty), and the smallest and largest θ2, returned; one pass (:func:`_bin_block`).
+
+    The half-bins are what make both ranges exact without another pass over the samples: the cut
+    of the mode-centred range (mode ± π, the mode a bin centre) is a half-bin boundary, and a gap
+    between the samples wider than 2.5° always runs from one half-bin to another. The counts are
+    kept per half-bin and folded into the 5° bins at the end; ``(a + π) / 2.5°`` is never
+    negative for an angle in (−π, π], so truncation is the floor, and the index clamped as an
+    unsigned integer lands in the last half-bin for π itself (and, harmlessly, for a NaN, whose
+    conversion is the most negative integer). Counts and extremes are exact, so the order of
+    the samples does not matter (the fused pass of :func:`candidate_cost` bins block by block).
+    """
+    n = np.zeros(4 * _NBINS, dtype=np.int64)
+    lo1[:] = np.inf
+    hi1[:] = -np.inf
+    lo3[:] = np.inf
+    hi3[:] = -np.inf
+    N = t1.shape[0]
+    f1 = np.empty(N)
+    f3 = np.empty(N)
+    for k in range(N):
+        f1[k] = (t1[k] + _PI) / _HALF
+        f3[k] = (t3[k] + _PI) / _HALF
+    lo2, hi2 = _bin_block(t1, t3, t2, f1, f3, N, n, lo1, hi1, lo3, hi3, np.inf, -np.inf)
+    _fold_bins(n, counts1, counts3)
     return lo2, hi2
+
+
+#: Samples per block of the fused pass (:func:`_fused_pass`): the block's rows of ``Rs`` and
+#: ``Ps`` and its five angle buffers (17 KiB) stay in the L1 cache from the angles to the sums
+#: and the bins.
+_BLOCK = 128
+
+
+@nb.njit(inline="always", **_JIT)
+def _block_sums(Rs, Ps, start, stop, t2, s1, c1, xh0, xh1, xh2, yh0, yh1, yh2):
+    """Sums over the samples ``start`` to ``stop`` − 1 (their angles in ``t2[:stop − start]``,
+    ...): Σ sin θ1, Σ cos θ1, ``G`` = Σ b(k)^T Rm(k) (three), ``h`` = Σ b(k) · Σ_i p̃i(k) and
+    Σ θ2, with b(k) = −sin θ1 xh + cos θ1 yh formed per sample (a vectorised loop)."""
+    ss = 0.0
+    sc = 0.0
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    h = 0.0
+    st = 0.0
+    for q in range(stop - start):
+        k = np.uint64(start + q)
+        s = s1[q]
+        c = c1[q]
+        e0 = c * yh0 - s * xh0
+        e1 = c * yh1 - s * xh1
+        e2 = c * yh2 - s * xh2
+        ss += s
+        sc += c
+        g0 += e0 * Rs[0, k] + e1 * Rs[3, k] + e2 * Rs[6, k]
+        g1 += e0 * Rs[1, k] + e1 * Rs[4, k] + e2 * Rs[7, k]
+        g2 += e0 * Rs[2, k] + e1 * Rs[5, k] + e2 * Rs[8, k]
+        h += e0 * Ps[0, k] + e1 * Ps[1, k] + e2 * Ps[2, k]
+        st += t2[q]
+    return ss, sc, g0, g1, g2, h, st
+
+
+@nb.njit(inline="always", **_JIT)
+def _sq_dev(t, L, m):
+    """Σ (t[k] − m)² over the first ``L`` values (a vectorised loop)."""
+    q = 0.0
+    for k in range(L):
+        e = t[k] - m
+        q += e * e
+    return q
+
+
+@nb.njit(**_JIT)
+def _fused_pass(Rs, Ps, Rh, Rtt, buf, n, lo1, hi1, lo3, hi3):
+    """Everything :func:`candidate_cost` needs from the samples, in one pass over them.
+
+    Block by block (:data:`_BLOCK` samples, in the L1 cache): the angles and sin/cos θ1 into
+    ``buf`` (:func:`_block_angles`); the u1-weighted sums of the location least squares and Σ θ2
+    (:func:`_block_sums`); the block's sum of squared deviations of θ2 from its own mean,
+    merged into the running one by Chan, Golub and LeVeque's update (no cancellation: as sound
+    as two passes); then the half-bins of θ1 and θ3 and the extremes of θ2 (:func:`_bin_block`).
+
+    Parameters
+    ----------
+    Rs : ndarray, shape (9, N)
+    Ps : ndarray, shape (3, N)
+        As :func:`candidate_cost`.
+    Rh, Rtt : ndarray, shape (3, 3)
+        The hand frame of the candidate (columns xh, yh, zh) and the transposed thumb frame
+        (columns xt', yt', zt).
+    buf : ndarray, shape (7, ≥ min(N, _BLOCK))
+        Scratch space: θ1, θ2, θ3, sin θ1, cos θ1 and the half-bin quotients of θ1 and θ3
+        of a block.
+    n : ndarray of int64, shape (288,)
+        Out: half-bin counts of θ1, then of θ3 (:func:`_fold_bins`).
+    lo1, hi1, lo3, hi3 : ndarray, shape (144,)
+        Out: the extremes of each half-bin of θ1 and θ3 (±inf when empty).
+
+    Returns
+    -------
+    m2, v2 : float
+        Mean and (population) variance of θ2, radians and radians².
+    t2lo, t2hi : float
+        Extremes of θ2, radians.
+    B : ndarray, shape (3,)
+        Σ b(k).
+    G : ndarray, shape (3,)
+        Σ b(k)^T Rm(k).
+    h : float
+        Σ b(k) · Σ_i p̃i(k), mm.
+    """
+    N = Rs.shape[1]
+    xh0, xh1, xh2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
+    yh0, yh1, yh2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
+    t1 = buf[0]
+    t2 = buf[1]
+    t3 = buf[2]
+    s1 = buf[3]
+    c1 = buf[4]
+    f1 = buf[5]
+    f3 = buf[6]
+    n[:] = 0
+    lo1[:] = np.inf
+    hi1[:] = -np.inf
+    lo3[:] = np.inf
+    hi3[:] = -np.inf
+    t2lo = np.inf
+    t2hi = -np.inf
+    ss = 0.0
+    sc = 0.0
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    h = 0.0
+    m2 = 0.0
+    q2 = 0.0
+    done = 0
+    for start in range(0, N, _BLOCK):
+        stop = min(start + _BLOCK, N)
+        L = stop - start
+        _block_angles(Rs, Rh, Rtt, start, stop, t1, t2, t3, s1, c1, f1, f3)
+        bs, bc, b0, b1, b2, bh, bt = _block_sums(Rs, Ps, start, stop, t2, s1, c1,
+                                                 xh0, xh1, xh2, yh0, yh1, yh2)
+        ss += bs
+        sc += bc
+        g0 += b0
+        g1 += b1
+        g2 += b2
+        h += bh
+        mb = bt / L
+        qb = _sq_dev(t2, L, mb)
+        total = done + L
+        delta = mb - m2
+        m2 += delta * (L / total)
+        q2 += qb + delta * delta * (done * (L / total))
+        done = total
+        t2lo, t2hi = _bin_block(t1, t3, t2, f1, f3, L, n, lo1, hi1, lo3, hi3, t2lo, t2hi)
+    B = np.empty(3)
+    for i in range(3):
+        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
+    G = np.empty(3)
+    G[0] = g0
+    G[1] = g1
+    G[2] = g2
+    return m2, q2 / N, t2lo, t2hi, B, G, h
 
 
 @nb.njit(**_JIT)
@@ -320,7 +442,7 @@ def _histograms(t1, t3, counts1, lo1, hi1, counts3, lo3, hi3):
     _bins(t1, t3, t1, counts1, lo1, hi1, counts3, lo3, hi3)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _mode_of(counts: np.ndarray) -> float:
     """Centre of the most populated 5° bin (ties to the lowest), like joint.mode_5deg."""
     best = 0
@@ -330,7 +452,7 @@ def _mode_of(counts: np.ndarray) -> float:
     return -_PI + (best + 0.5) * _BIN
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _arc_from_bins(lo: np.ndarray, hi: np.ndarray) -> float:
     """Shortest arc holding all binned angles: 2π minus the largest gap between occupied
     half-bins (see :func:`_bins`), radians.
@@ -355,7 +477,7 @@ def _arc_from_bins(lo: np.ndarray, hi: np.ndarray) -> float:
     return _TWO_PI - gap
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _mode_range_from_bins(lo: np.ndarray, hi: np.ndarray, m: float) -> float:
     """max − min of the angles after the shift by ``m`` and the wrap to (−π, π], from the
     half-bins: each half-bin lies on one side of the cut at m ± π, so the wrapped shift is
@@ -373,6 +495,71 @@ def _mode_range_from_bins(lo: np.ndarray, hi: np.ndarray, m: float) -> float:
 
 
 @nb.njit(**_JIT)
+def _least_norm(A: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The minimum-norm least-squares solution of ``A x = r`` (A (n, n), r (n,)), as
+    ``numpy.linalg.lstsq(A, r, rcond=None)``: singular values below ``n ε σ_max`` count as 0.
+
+    By one-sided Jacobi: plane rotations orthogonalise the columns of ``U = A V`` (V
+    orthogonal), then ``x = Σ_j V_j (U_j · r) / |U_j|²`` over the columns above the cut.
+    Written out rather than numba's ``lstsq``, whose LAPACK wrapper made up a third of the
+    code, and of the compile time, of every kernel that solves the locations (this runs only
+    for a singular system).
+    """
+    n = r.shape[0]
+    U = A.copy()
+    V = np.eye(n)
+    eps = np.finfo(np.float64).eps
+    for _ in range(60):
+        rotated = False
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                alpha = 0.0
+                beta = 0.0
+                gamma = 0.0
+                for i in range(n):
+                    alpha += U[i, p] * U[i, p]
+                    beta += U[i, q] * U[i, q]
+                    gamma += U[i, p] * U[i, q]
+                if gamma == 0.0 or abs(gamma) <= eps * math.sqrt(alpha * beta):
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = c * t
+                for i in range(n):
+                    up = U[i, p]
+                    uq = U[i, q]
+                    U[i, p] = c * up - s * uq
+                    U[i, q] = s * up + c * uq
+                    vp = V[i, p]
+                    vq = V[i, q]
+                    V[i, p] = c * vp - s * vq
+                    V[i, q] = s * vp + c * vq
+        if not rotated:
+            break
+    sq = np.empty(n)
+    top = 0.0
+    for j in range(n):
+        a = 0.0
+        for i in range(n):
+            a += U[i, j] * U[i, j]
+        sq[j] = a
+        top = max(top, a)
+    cut = (n * eps) ** 2 * top  # on the squared singular values
+    x = np.zeros(n)
+    for j in range(n):
+        if sq[j] > cut and sq[j] > 0.0:
+            ur = 0.0
+            for i in range(n):
+                ur += U[i, j] * r[i]
+            f = ur / sq[j]
+            for i in range(n):
+                x[i] += V[i, j] * f
+    return x
+
+
+@nb.njit(inline="always", **_JIT)
 def _solve4(A: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Gaussian elimination with partial pivoting; least-norm fallback when singular."""
     M = A.copy()
@@ -397,7 +584,7 @@ def _solve4(A: np.ndarray, r: np.ndarray) -> np.ndarray:
                 M[i, j] -= f * M[c, j]
             b[i] -= f * b[c]
     if not ok:
-        return np.linalg.lstsq(A, r)[0]
+        return _least_norm(A, r)
     x = np.empty(n)
     for i in range(n - 1, -1, -1):
         s = b[i]
@@ -452,16 +639,21 @@ def _solve_locations(N, S, G, T, B, h, sum_p, sum_pp):
 
 
 @nb.njit(**_JIT_2DOF)
-def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1):
+def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2):
     """Sums of the 2-DOF least squares: the model's rotation with θ2 fixed to its mean.
 
     ``R2(k) = Rh Rz(θ1) Ry(m2) Rz(θ3) Rt``; with ``J = Rz(θ1) Ry(m2) Rz(θ3)``, Σ R2 = Rh (Σ J) Rt,
-    Σ b^T R2 = (Σ sin θ3, Σ cos θ3, 0) Rt and Σ R2^T p̃i = Rt^T Σ J^T (Rh^T p̃i). cos θ3 and sin θ3
-    come from Rj31, Rj32 (no trigonometry per sample). Returns (S, G, T).
+    Σ b^T R2 = (Σ sin θ3, Σ cos θ3, 0) Rt and Σ R2^T p̃i = Rt^T Σ J^T (Rh^T p̃i). cos and sin of
+    θ1 and θ3 come from Rj13, Rj23 and Rj31, Rj32 (no trigonometry per sample; θ1's as in
+    :func:`_fused_pass`, which needs m2 before this pass). Returns (S, G, T).
     """
     N = Rs.shape[1]
     cm = math.cos(m2)
     sm = math.sin(m2)
+    c10, c11, c12, c13, c14, c15, c16, c17, c18 = (C[1, 0], C[1, 1], C[1, 2], C[1, 3], C[1, 4],
+                                                   C[1, 5], C[1, 6], C[1, 7], C[1, 8])
+    c20, c21, c22, c23, c24, c25, c26, c27, c28 = (C[2, 0], C[2, 1], C[2, 2], C[2, 3], C[2, 4],
+                                                   C[2, 5], C[2, 6], C[2, 7], C[2, 8])
     c30, c31, c32, c33, c34, c35, c36, c37, c38 = (C[3, 0], C[3, 1], C[3, 2], C[3, 3], C[3, 4],
                                                    C[3, 5], C[3, 6], C[3, 7], C[3, 8])
     c40, c41, c42, c43, c44, c45, c46, c47, c48 = (C[4, 0], C[4, 1], C[4, 2], C[4, 3], C[4, 4],
@@ -490,8 +682,14 @@ def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1):
         inv = 1.0 / rho if rho > 0 else 0.0
         c3 = -a31 * inv if rho > 0 else 1.0
         s3 = a32 * inv
-        c = c1[k]
-        s = s1[k]
+        a13 = (c10 * r0 + c11 * r1 + c12 * r2 + c13 * r3 + c14 * r4 + c15 * r5 + c16 * r6
+               + c17 * r7 + c18 * r8)
+        a23 = (c20 * r0 + c21 * r1 + c22 * r2 + c23 * r3 + c24 * r4 + c25 * r5 + c26 * r6
+               + c27 * r7 + c28 * r8)
+        rho1 = math.sqrt(a13 * a13 + a23 * a23)
+        inv1 = 1.0 / rho1 if rho1 > 0 else 0.0
+        s = a23 * inv1
+        c = a13 * inv1 if rho1 > 0 else 1.0
         e00 = c * cm * c3 - s * s3
         e01 = -c * cm * s3 - s * c3
         e02 = c * sm
@@ -541,11 +739,23 @@ def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1):
     Tp[0, 0], Tp[0, 1], Tp[0, 2] = t00, t01, t02
     Tp[1, 0], Tp[1, 1], Tp[1, 2] = t10, t11, t12
     Tp[2, 0], Tp[2, 1], Tp[2, 2] = t20, t21, t22
-    S = Rh @ SJ @ Rtt.T
+    # S = Rh SJ Rt and T = Tp Rt (row i: (Rt^T Tp_i)^T = Tp_i Rt), as loops: a 3 × 3 product
+    # through BLAS compiles numba's whole dot machinery into every kernel that calls this one
+    HJ = np.zeros((3, 3))
+    S = np.zeros((3, 3))
+    T = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(3):
+            for k in range(3):
+                HJ[i, j] += Rh[i, k] * SJ[k, j]
+    for i in range(3):
+        for j in range(3):
+            for k in range(3):
+                S[i, j] += HJ[i, k] * Rtt[j, k]
+                T[i, j] += Tp[i, k] * Rtt[j, k]
     G = np.empty(3)
     for j in range(3):
         G[j] = ss3 * Rtt[j, 0] + sc3 * Rtt[j, 1]
-    T = Tp @ Rtt.T  # row i: (Rt^T Tp_i)^T = Tp_i Rt
     return S, G, T
 
 
@@ -553,6 +763,10 @@ def _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1):
 def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, sigma_d,
                    two_dof, work, counts, arc=True):
     """Anatomy cost terms and location summary of one candidate.
+
+    Called by :func:`batch_tilt_costs`, the one entry point that evaluates it (:func:`cost_terms`
+    and :func:`batch_costs` call that too; inlined there, it made that kernel's compile longer than
+    the two together).
 
     Parameters
     ----------
@@ -572,8 +786,8 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
         µd, σd, mm.
     two_dof : bool
         Also compute the SSE of the 2-DOF model (θ2 fixed to its mean), a second pass.
-    work : ndarray, shape (5, N)
-        Scratch space.
+    work : ndarray, shape (7, ≥ min(N, 128))
+        Scratch space (a block of :func:`_fused_pass`).
     counts : ndarray of int64, shape (72,)
         Scratch space.
     arc : bool
@@ -599,30 +813,18 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
             C[2, 3 * i + j] = Rh[i, 1] * Rtt[j, 2]
             C[3, 3 * i + j] = Rh[i, 2] * Rtt[j, 0]
             C[4, 3 * i + j] = Rh[i, 2] * Rtt[j, 1]
-    t1 = work[0]
-    t2 = work[1]
-    t3 = work[2]
-    s1 = work[3]
-    c1 = work[4]
-    _angles(Rs, C, t1, t2, t3, s1, c1)
-
-    # PS term: variance of θ2 (two passes; its extremes come with the bins)
-    m2 = 0.0
-    for k in range(N):
-        m2 += t2[k]
-    m2 /= N
-    v2 = 0.0
-    for k in range(N):
-        e = t2[k] - m2
-        v2 += e * e
-    v2 /= N
+    # one pass over the samples: θ2's mean, variance and extremes, the half-bins of θ1 and θ3,
+    # the u1-weighted sums of the location least squares
+    H = 2 * _NBINS
+    n = np.empty(2 * H, dtype=np.int64)
+    bins = np.empty((4, H))
+    m2, v2, t2lo, t2hi, B, G, h = _fused_pass(Rs, Ps, Rh, Rtt, work, n, bins[0], bins[1],
+                                              bins[2], bins[3])
     ps = v2 / (2.0 * sigma2 * sigma2)
 
-    # RoM term: ranges after the canonical shift (literal), and the shortest arcs from the bins;
-    # the θ2 extremes for the admissible set
-    bins = np.empty((4, 2 * _NBINS))
+    # RoM term: ranges after the canonical shift (literal), and the shortest arcs from the bins
     counts3 = np.empty(_NBINS, dtype=np.int64)
-    t2lo, t2hi = _bins(t1, t3, t2, counts, bins[0], bins[1], counts3, bins[2], bins[3])
+    _fold_bins(n, counts, counts3)
     m1 = _mode_of(counts)
     a1 = _arc_from_bins(bins[0], bins[1])
     r1 = _mode_range_from_bins(bins[0], bins[1], m1)
@@ -636,7 +838,6 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
         rom = rom_lit
 
     # location least squares from the u1-weighted sums
-    B, G, h = _location_sums(Rs, Ps, s1, c1, Rh)
     x, sse = _solve_locations(N, sum_R, G, sum_Rtp, B, h, sum_p, sum_pp)
     d = x[3]
     side = h / 3.0 - (B[0] * x[0] + B[1] * x[1] + B[2] * x[2])
@@ -644,7 +845,7 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
     dterm = (d_phys - mu_d) ** 2 / (2.0 * sigma_d * sigma_d)
     sse2 = np.nan
     if two_dof:
-        S2, G2, T2 = _two_dof_sums(Rs, P9, C, Rh, Rtt, m2, s1, c1)
+        S2, G2, T2 = _two_dof_sums(Rs, P9, C, Rh, Rtt, m2)
         sse2 = _solve_locations(N, S2, G2, T2, B, h, sum_p, sum_pp)[1]
     out = np.empty(15)
     out[0] = ps + rom + dterm
@@ -697,10 +898,13 @@ def _objective(res, method, N, admissible, max_range, margin):
     return _pick(res, method, N)
 
 
-@nb.njit(**_JIT)
+# ------------------------------------------------------------------------ Python-side wrappers
+
+
 def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, sigma_d, method,
-                arc=True):
-    """Costs of many candidates in one call.
+                arc=True) -> np.ndarray:
+    """Costs of many candidates in one call (:func:`batch_tilt_costs` of the axes, without a
+    constraint).
 
     Parameters
     ----------
@@ -718,31 +922,17 @@ def batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, s
     ndarray, shape (M,)
         The cost of each candidate (non-finite costs are returned as they are; no constraint).
     """
-    M = axes.shape[0]
-    N = Rs.shape[1]
-    work = np.empty((5, N))
-    counts = np.zeros(_NBINS, dtype=np.int64)
-    out = np.empty(M)
-    for m in range(M):
-        res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes[m, :3], axes[m, 3:],
-                             sigma2, mu_d, sigma_d, method == 2, work, counts, arc)
-        out[m] = _pick(res, method, N)
-    return out
+    axes = np.ascontiguousarray(axes, dtype=float).reshape(-1, 6)
+    # with arc, the admissible branch of the objective with a set that admits everything
+    return batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, float(sum_pp), axes, _EYE, _EYE,
+                            float(sigma2), float(mu_d), float(sigma_d), int(method),
+                            np.empty((7, _BLOCK)), np.zeros(_NBINS, dtype=np.int64), bool(arc),
+                            math.inf, -math.inf, np.empty(axes.shape[0]), _NO_FIELDS)
 
 
-@nb.njit(**_JIT)
-def single_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d, sigma_d,
-                two_dof, arc):
-    """:func:`candidate_cost` of one candidate with its own scratch space (what
-    :func:`cost_terms` calls)."""
-    N = Rs.shape[1]
-    work = np.empty((5, N))
-    counts = np.zeros(_NBINS, dtype=np.int64)
-    return candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
-                          sigma_d, two_dof, work, counts, arc)
-
-
-# ------------------------------------------------------------------------ Python-side wrappers
+_EYE = np.eye(3)
+#: ``fields`` of :func:`batch_tilt_costs` when they are not wanted.
+_NO_FIELDS = np.empty((0, 15))
 
 
 def motion_arrays(motion) -> tuple:
@@ -759,11 +949,13 @@ def cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights, *, two_dof: bool
     :func:`candidate_cost`.
     """
     ensure_compiled()
-    res = single_cost(*motion_arrays(motion), np.asarray(zh, dtype=float),
-                      np.asarray(zt, dtype=float), math.radians(weights.sigma_ps_deg),
-                      float(weights.mu_d_mm), float(weights.sigma_d_mm), bool(two_dof),
-                      bool(arc))
-    return dict(zip(KERNEL_FIELDS, (float(v) for v in res)))
+    axes = np.concatenate([np.asarray(zh, dtype=float), np.asarray(zt, dtype=float)])[None]
+    fields = np.empty((1, len(KERNEL_FIELDS)))
+    batch_tilt_costs(*motion_arrays(motion), axes, _EYE, _EYE, math.radians(weights.sigma_ps_deg),
+                     float(weights.mu_d_mm), float(weights.sigma_d_mm), 2 if two_dof else 0,
+                     np.empty((7, _BLOCK)), np.zeros(_NBINS, dtype=np.int64), bool(arc),
+                     math.inf, -math.inf, np.empty(1), fields)
+    return dict(zip(KERNEL_FIELDS, (float(v) for v in fields[0])))
 
 
 def costs_of(motion, axes: np.ndarray, weights, method: str = "anatomy", *,
@@ -778,9 +970,10 @@ def costs_of(motion, axes: np.ndarray, weights, method: str = "anatomy", *,
     if method == "anatomy-robust":  # the trimmed arcs whatever ``arc`` says (docs/robust.md)
         return np.array([robust_cost_terms(motion, a[:3], a[3:], weights)["total"]
                          for a in axes])
-    return batch_costs(*motion_arrays(motion), axes, math.radians(weights.sigma_ps_deg),
-                       float(weights.mu_d_mm), float(weights.sigma_d_mm), METHOD_CODES[method],
-                       arc)
+    Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp = motion_arrays(motion)
+    return batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes,
+                       math.radians(weights.sigma_ps_deg), float(weights.mu_d_mm),
+                       float(weights.sigma_d_mm), METHOD_CODES[method], arc)
 
 
 @nb.njit(inline="always", **_JIT)
@@ -795,44 +988,56 @@ def _tilt_axis(x: float, y: float, R_ref: np.ndarray, out: np.ndarray) -> None:
         out[i] = R_ref[i, 0] * v0 + R_ref[i, 1] * v1 + R_ref[i, 2] * v2
 
 
-@nb.njit(**_JIT)
-def tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, xh, yh, xt, yt, R_ref_h, R_ref_t,
+@nb.njit(inline="always", **_JIT)
+def tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, m, R_ref_h, R_ref_t,
               sigma2, mu_d, sigma_d, method, work, counts, admissible, max_range, margin, zh, zt):
-    """Search objective and literal cost of the candidate at the tilt (xh, yh, xt, yt): the
-    values :func:`batch_tilt_costs` returns for one candidate (``zh``, ``zt``: (3,) scratch).
+    """Search objective and literal cost of candidate ``m`` of ``tilts`` (a tilt (xh, yh, xt,
+    yt), or, in a row of 6, the axes (zh, zt) themselves): the values :func:`batch_tilt_costs`
+    returns for one candidate (``zh``, ``zt``: (3,) scratch).
 
-    Not inlined, so that a caller compiled with other floating-point flags (the Nelder–Mead
-    loop below) runs the same instructions as a batch."""
+    Inlined into :func:`batch_tilt_costs`, which is also what the Nelder–Mead loop below calls
+    (one candidate a call), so that the loop runs the instructions of a batch, and the cost
+    kernel is compiled into one entry point for every search."""
     N = Rs.shape[1]
-    _tilt_axis(xh, yh, R_ref_h, zh)
-    _tilt_axis(xt, yt, R_ref_t, zt)
+    if tilts.shape[1] == 6:
+        for i in range(3):
+            zh[i] = tilts[m, i]
+            zt[i] = tilts[m, 3 + i]
+    else:
+        _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
+        _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
     res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
                          sigma_d, method == 2, work, counts, admissible)
     value = _objective(res, method, N, admissible, max_range, margin)
-    return value, (res[8] if method == 0 else _pick(res, method, N))
+    return value, (res[8] if method == 0 else _pick(res, method, N)), res
 
 
 @nb.njit(**_JIT)
 def batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, R_ref_h, R_ref_t, sigma2,
-                     mu_d, sigma_d, method, work, counts, admissible, max_range, margin, literal):
-    """Search objective of candidates given as tilts (M, 4) about the reference frames; (M,).
+                     mu_d, sigma_d, method, work, counts, admissible, max_range, margin, literal,
+                     fields):
+    """Search objective of candidates given as tilts (M, 4) about the reference frames, or as
+    axes (M, 6), rows (zh, zt); (M,).
 
     With ``admissible``, ranges are shortest arcs and a candidate outside the admissible set
     (θ1 or θ3 arc above ``max_range``, or a θ2 within ``margin`` of 0 or π; radians) gets
     ``INFEASIBLE`` plus its violation; without, the literal published cost (mode-centred ranges,
-    no constraint). ``literal`` (M,) receives the literal cost of every candidate either way.
-    ``work`` (5, N) and ``counts`` (72,) int64 are scratch space, passed in so that a search
-    calling this once per candidate allocates nothing.
+    no constraint). ``literal`` (M,) receives the literal cost of every candidate either way,
+    ``fields`` ((M, 15), or (0, 15) for none) the values of :func:`candidate_cost`. ``work``
+    (7, 128) and ``counts`` (72,) int64 are scratch space, passed in so that a search calling
+    this once per candidate allocates nothing.
     """
     M = tilts.shape[0]
     zh = np.empty(3)
     zt = np.empty(3)
     out = np.empty(M)
     for m in range(M):
-        out[m], literal[m] = tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp,
-                                       tilts[m, 0], tilts[m, 1], tilts[m, 2], tilts[m, 3],
-                                       R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work,
-                                       counts, admissible, max_range, margin, zh, zt)
+        out[m], literal[m], res = tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, m,
+                                            R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method,
+                                            work, counts, admissible, max_range, margin, zh, zt)
+        if fields.shape[0] > 0:
+            for f in range(res.shape[0]):
+                fields[m, f] = res[f]
     return out
 
 
@@ -879,7 +1084,7 @@ class TiltObjective:
         self.params = (math.radians(weights.sigma_ps_deg), float(weights.mu_d_mm),
                        float(weights.sigma_d_mm), METHOD_CODES[method])
         self.constraint = (on, max_range, margin)
-        self.work = np.empty((5, motion.n))
+        self.work = np.empty((7, _BLOCK))
         self.counts = np.zeros(_NBINS, dtype=np.int64)
         self.n_evals = 0
         self.best_literal = math.inf
@@ -893,7 +1098,7 @@ class TiltObjective:
             return self.robust.batch(tilts)
         lit = np.empty(tilts.shape[0])
         out = batch_tilt_costs(*self.arrays, tilts, self.R_ref_h, self.R_ref_t, *self.params,
-                               self.work, self.counts, *self.constraint, lit)
+                               self.work, self.counts, *self.constraint, lit, _NO_FIELDS)
         if lit.shape[0] > 1:
             self.last_literal = lit
         i = 0 if lit.shape[0] == 1 else int(np.argmin(np.where(np.isfinite(lit), lit, np.inf)))
@@ -956,7 +1161,19 @@ def _argsort_like_numpy(fsim):
     return order
 
 
-@nb.njit(**_JIT_EXACT)
+@nb.njit(inline="always", **_JIT_EXACT)
+def _take_rows(sim, fsim, order) -> None:
+    """``sim[:] = sim[order]``, ``fsim[:] = fsim[order]`` as loops (an array assigned to a
+    slice would compile numba's shape-mismatch message formatting into the loop)."""
+    s0 = sim.copy()
+    f0 = fsim.copy()
+    for i in range(fsim.shape[0]):
+        fsim[i] = f0[order[i]]
+        for j in range(sim.shape[1]):
+            sim[i, j] = s0[order[i], j]
+
+
+@nb.njit(inline="always", **_JIT_EXACT)
 def _sort_simplex(sim, fsim, times) -> None:
     """Sort the vertices by cost, lowest first, as scipy does (``times`` argsorts in a row):
     an insertion sort when the costs are distinct, numpy's own argsort when two are equal."""
@@ -974,29 +1191,30 @@ def _sort_simplex(sim, fsim, times) -> None:
     for t in range(times if not distinct else 1):
         if not distinct:
             order = _argsort_like_numpy(fsim)
-        sim[:] = sim[order].copy()
-        fsim[:] = fsim[order].copy()
+        _take_rows(sim, fsim, order)
 
 
-@nb.njit(**_JIT_EXACT)
+@nb.njit(inline="always", **_JIT_EXACT)
 def _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, x, fixed, R_ref_h, R_ref_t, sigma2,
-                  mu_d, sigma_d, method, work, counts, admissible, max_range, margin, zh, zt,
-                  tilt, best):
+                  mu_d, sigma_d, method, work, counts, admissible, max_range, margin, tilt, lit,
+                  best):
     """What ``TiltObjective.__call__`` gives at ``x`` (the whole tilt, or the AA tilt after the
-    FE tilt ``fixed``), non-finite as ``BAD_COST``; ``best`` = (lowest literal cost, its tilt)
-    updated as :meth:`TiltObjective.batch` updates ``best_literal``."""
+    FE tilt ``fixed``), non-finite as ``BAD_COST``: :func:`batch_tilt_costs` of one candidate
+    (``tilt`` (1, 4) and ``lit`` (1,) scratch); ``best`` = (lowest literal cost, its tilt)
+    updated as :meth:`TiltObjective.batch` updates ``best_literal``. Inlined (numba) into the
+    loop: the kernel it calls is compiled once, into :func:`batch_tilt_costs`."""
     if x.shape[0] == 4:
         for j in range(4):
-            tilt[j] = x[j]
+            tilt[0, j] = x[j]
     else:
-        tilt[0], tilt[1], tilt[2], tilt[3] = fixed[0], fixed[1], x[0], x[1]
-    value, lit = tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilt[0], tilt[1], tilt[2],
-                           tilt[3], R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work,
-                           counts, admissible, max_range, margin, zh, zt)
-    if lit < best[0]:
-        best[0] = lit
+        tilt[0, 0], tilt[0, 1], tilt[0, 2], tilt[0, 3] = fixed[0], fixed[1], x[0], x[1]
+    value = batch_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilt, R_ref_h, R_ref_t,
+                             sigma2, mu_d, sigma_d, method, work, counts, admissible, max_range,
+                             margin, lit, np.empty((0, 15)))[0]
+    if lit[0] < best[0]:
+        best[0] = lit[0]
         for j in range(4):
-            best[1 + j] = tilt[j]
+            best[1 + j] = tilt[0, j]
     return value if math.isfinite(value) else BAD_COST
 
 
@@ -1033,9 +1251,8 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
     n = sim0.shape[1]
     sim = sim0.copy()
     fsim = np.full(n + 1, np.inf)
-    zh = np.empty(3)
-    zt = np.empty(3)
-    tilt = np.empty(4)
+    tilt = np.empty((1, 4))
+    lit = np.empty(1)
     xbar = np.empty(n)
     xr = np.empty(n)
     xt = np.empty(n)
@@ -1046,8 +1263,8 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
         nfev += 1
         fsim[k] = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim[k], fixed,
                                 R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work, counts,
-                                admissible, max_range, margin, zh, zt, tilt, best)
-    _sort_simplex(sim, fsim, 2)
+                                admissible, max_range, margin, tilt, lit, best)
+    _sort_simplex(sim, fsim, np.int64(2))
     iterations = 1
     while nfev < max_evals and iterations < max_evals:
         dx = 0.0
@@ -1071,7 +1288,7 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
         nfev += 1
         fxr = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, xr, fixed, R_ref_h,
                             R_ref_t, sigma2, mu_d, sigma_d, method, work, counts, admissible,
-                            max_range, margin, zh, zt, tilt, best)
+                            max_range, margin, tilt, lit, best)
         aborted = False
         if fxr < fsim[0]:
             for j in range(n):
@@ -1082,15 +1299,18 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
                 nfev += 1
                 fxe = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, xt, fixed,
                                     R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work,
-                                    counts, admissible, max_range, margin, zh, zt, tilt, best)
+                                    counts, admissible, max_range, margin, tilt, lit, best)
                 if fxe < fxr:
-                    sim[n] = xt
+                    for j in range(n):
+                        sim[n, j] = xt[j]
                     fsim[n] = fxe
                 else:
-                    sim[n] = xr
+                    for j in range(n):
+                        sim[n, j] = xr[j]
                     fsim[n] = fxr
         elif fxr < fsim[n - 1]:
-            sim[n] = xr
+            for j in range(n):
+                sim[n, j] = xr[j]
             fsim[n] = fxr
         else:
             outside = fxr < fsim[n]
@@ -1106,9 +1326,10 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
                 nfev += 1
                 fxc = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, xt, fixed,
                                     R_ref_h, R_ref_t, sigma2, mu_d, sigma_d, method, work,
-                                    counts, admissible, max_range, margin, zh, zt, tilt, best)
+                                    counts, admissible, max_range, margin, tilt, lit, best)
                 if (fxc <= fxr) if outside else (fxc < fsim[n]):
-                    sim[n] = xt
+                    for j in range(n):
+                        sim[n, j] = xt[j]
                     fsim[n] = fxc
                 else:
                     shrink = True
@@ -1123,10 +1344,10 @@ def nelder_mead_tilt(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim0, fixed, R_r
                     fsim[i] = _simplex_eval(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, sim[i],
                                             fixed, R_ref_h, R_ref_t, sigma2, mu_d, sigma_d,
                                             method, work, counts, admissible, max_range, margin,
-                                            zh, zt, tilt, best)
+                                            tilt, lit, best)
         if not aborted:
             iterations += 1
-        _sort_simplex(sim, fsim, 1)
+        _sort_simplex(sim, fsim, np.int64(1))
     status = 1 if nfev >= max_evals else (2 if iterations >= max_evals else 0)
     return sim[0].copy(), fsim.min(), nfev, status
 
@@ -1247,7 +1468,7 @@ def _quantile_ranks(n, q_lo, q_hi, ks):
     return v_lo - k_lo, v_hi - k_hi
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _quantiles(x, n, q_lo, q_hi, buf):
     """numpy's ``quantile(x[:n], [q_lo, q_hi])`` (method ``linear``)."""
     ks = np.empty(4, dtype=np.int64)
@@ -1257,7 +1478,7 @@ def _quantiles(x, n, q_lo, q_hi, buf):
     return _lerp(out[0], out[1], g_lo), _lerp(out[2], out[3], g_hi)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _median(x, n, buf):
     """numpy's ``median(x[:n])``."""
     ks = np.empty(2, dtype=np.int64)
@@ -1296,7 +1517,7 @@ def _t2_bin(a, nb):
     return min(max(int(a * (nb / _PI)), 0), nb - 1)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _robust_bins(t1, t2, t3, n1, lo1, hi1, n3, lo3, hi3, n2, hb):
     """One pass over the angles: the count and the extremes of every 2.5° half-bin of θ1 and of
     θ3 (``n1``, ``lo1``, ``hi1``, ``n3``, ... 144 each; ±inf when empty, binned as
@@ -1399,7 +1620,7 @@ def _binned_ranks(x, bidx, counts, first, ks, out, buf, buf2, arc, s0):
             out[where[i]] = val[i]
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _bracket_ranks(x, n, center, absdev, ks, lo, hi, out, buf, buf2):
     """Order statistics of ranks ``ks`` of ``x[:n]`` (of ``|x − center|`` with ``absdev``)
     known to lie in [lo, hi]: one pass counts the values below ``lo`` and gathers those in the
@@ -1409,7 +1630,7 @@ def _bracket_ranks(x, n, center, absdev, ks, lo, hi, out, buf, buf2):
     for i in range(n):  # a count that vectorises, then the gather
         v = abs(x[i] - center) if absdev else x[i]
         below += 1 if v < lo else 0
-    m = 0
+    m = np.int64(0)
     for i in range(n):  # branch-free: every value is stored, and kept when in the bracket
         v = abs(x[i] - center) if absdev else x[i]
         buf[m] = v
@@ -1424,7 +1645,7 @@ def _bracket_ranks(x, n, center, absdev, ks, lo, hi, out, buf, buf2):
     return True
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _mad_bracket(n2, med, kk_lo, kk_hi):
     """A bracket [lo, hi] of the order statistics ``kk_lo`` ≤ ``kk_hi`` of ``|θ2 − med|`` from the
     fine bins of θ2: windows of bins widened about the median's bin until they hold more than
@@ -1458,7 +1679,7 @@ def _mad_bracket(n2, med, kk_lo, kk_hi):
     return lo - pad, hi + pad
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _sample_bracket(x, n, k_lo, k_hi, buf):
     """A bracket [lo, hi] of the order statistics ``k_lo`` ≤ ``k_hi`` of ``x[:n]`` from every
     :data:`_SAMPLE_STEP`-th value (its order statistics ±3 SD of the sample rank, as
@@ -1553,7 +1774,7 @@ def _trimmed_arc_binned(t, bidx, n_h, lo, hi, u, buf, buf2, trim, q_hi):
     last = -1
     gap = -1.0
     start = 0.0
-    i_start = -1
+    i_start = np.int64(-1)
     for i in range(2 * _NBINS):
         if lo[i] <= hi[i]:
             if first < 0:
@@ -1575,7 +1796,7 @@ def _trimmed_arc_binned(t, bidx, n_h, lo, hi, u, buf, buf2, trim, q_hi):
     ks = np.empty(4, dtype=np.int64)
     g_lo, g_hi = _quantile_ranks(N, trim, q_hi, ks)
     out = np.empty(4)
-    _binned_ranks(t, bidx, n_h, i_start, ks, out, buf, buf2, True, _mod2pi(start))
+    _binned_ranks(t, bidx, n_h, i_start, ks, out, buf, buf2, np.bool_(True), _mod2pi(start))
     return _lerp(out[2], out[3], g_hi) - _lerp(out[0], out[1], g_lo)
 
 
@@ -1591,7 +1812,7 @@ def _solve_dense(A, r):
             if abs(M[i, c]) > abs(M[p, c]):
                 p = i
         if M[p, c] == 0.0:
-            return np.linalg.lstsq(A, r)[0]
+            return _least_norm(A, r)
         if p != c:
             for j in range(n):
                 M[c, j], M[p, j] = M[p, j], M[c, j]
@@ -1610,13 +1831,21 @@ def _solve_dense(A, r):
     return x
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r):
     """The unweighted normal equations of the 13 location unknowns, from the per-trial sums and
-    the three u1-weighted ones of the anatomy kernel (:func:`_location_sums`: ``Σ b``,
-    ``Σ b^T Rm``, ``Σ b · Σ_i p̃i``)."""
+    the three u1-weighted ones of the anatomy kernel (:func:`_block_sums` of every sample:
+    ``Σ b``, ``Σ b^T Rm``, ``Σ b · Σ_i p̃i``)."""
     N = Rs.shape[1]
-    B, G, h = _location_sums(Rs, Ps, s1, c1, Rh)
+    ss, sc, g0, g1, g2, h, _ = _block_sums(Rs, Ps, 0, N, s1, s1, c1, Rh[0, 0], Rh[1, 0],
+                                           Rh[2, 0], Rh[0, 1], Rh[1, 1], Rh[2, 1])
+    B = np.empty(3)
+    for i in range(3):
+        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
+    G = np.empty(3)
+    G[0] = g0
+    G[1] = g1
+    G[2] = g2
     A[:, :] = 0.0
     for i in range(3):
         A[i, i] = 3.0 * N
@@ -1634,7 +1863,7 @@ def _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r):
                 A[i, o + j] = A[o + j, i] = sum_R[i, j]
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _residual_sq(Rs, P9, s1, c1, Rh, x, E, lo):
     """``E[m, k]`` = |ph + d b(k) + Rm(k) qm − pm(k)|² for the solution ``x`` (13,), mm²; returns
     how many are below ``lo`` (the count of :func:`_huber_median`, in the same pass)."""
@@ -1677,7 +1906,7 @@ def _residual_sq(Rs, P9, s1, c1, Rh, x, E, lo):
     return below
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _huber_median(E2, n, lo, hi, below, buf, buf2):
     """The median of the residual norms from their squares ``E2[:n]`` (the square root is
     monotone, so the middle squares are the squares of the middle norms), selected among the
@@ -1688,7 +1917,7 @@ def _huber_median(E2, n, lo, hi, below, buf, buf2):
     ks[0] = (n - 1) >> 1
     ks[1] = n >> 1
     out = np.empty(2)
-    m = 0
+    m = np.int64(0)
     if below <= ks[0]:
         for i in range(n):  # branch-free: every value is stored, and kept when in the bracket
             v = E2[i]
@@ -1706,7 +1935,7 @@ def _huber_median(E2, n, lo, hi, below, buf, buf2):
     return med, med * med
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _downweight(Rs, P9, s1, c1, Rh, E2, idx, nd, c_huber, A, r):
     """Turn the unweighted normal equations ``A``, ``r`` (:func:`_ordinary_normal`) into the
     Huber-weighted ones (``locate_huber``'s system) by taking ``1 − w`` of the terms of the
@@ -1826,12 +2055,15 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
                           hb):
     """Robust anatomy cost terms of one candidate (:func:`cmcfit.fitting.costs.robust_terms`).
 
-    One pass of :func:`_angles`, one of :func:`_robust_bins`; the order statistics (θ2's median
-    and trim quantiles, its MAD, the trimmed arcs' quantiles, each Huber step's median of the 3N
-    residual norms) are selected among the few values that bins or a bracket say can hold them,
-    so each costs about one pass; per Huber step one pass for the squared residual norms, one
-    for the median and the down-weighting candidates, and a correction of the unweighted normal
-    equations over the down-weighted sample-markers only.
+    Compiled apart (inlined into :func:`batch_robust_tilt_costs`, it made that kernel's compile
+    longer than the two together).
+
+    One pass of :func:`_block_angles` over every sample, one of :func:`_robust_bins`; the order
+    statistics (θ2's median and trim quantiles, its MAD, the trimmed arcs' quantiles, each Huber
+    step's median of the 3N residual norms) are selected among the few values that bins or a
+    bracket say can hold them, so each costs about one pass; per Huber step one pass for the
+    squared residual norms, one for the median and the down-weighting candidates, and a
+    correction of the unweighted normal equations over the down-weighted sample-markers only.
 
     Parameters
     ----------
@@ -1848,7 +2080,7 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
         Huber threshold in median residual norms (``inf``: ordinary least squares).
     iterations : int
         IRLS iterations after the ordinary solution.
-    work : ndarray, shape (5, N)
+    work : ndarray, shape (7, N)
     buf, buf2 : ndarray, shape (3 N,)
     u : ndarray, shape (N,)
     E : ndarray, shape (3, N)
@@ -1864,20 +2096,12 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
     N = Rs.shape[1]
     Rh = frame_from_z(zh)
     Rtt = frame_from_z(zt)
-    C = np.empty((5, 9))
-    for i in range(3):
-        for j in range(3):
-            C[0, 3 * i + j] = Rh[i, 2] * Rtt[j, 2]
-            C[1, 3 * i + j] = Rh[i, 0] * Rtt[j, 2]
-            C[2, 3 * i + j] = Rh[i, 1] * Rtt[j, 2]
-            C[3, 3 * i + j] = Rh[i, 2] * Rtt[j, 0]
-            C[4, 3 * i + j] = Rh[i, 2] * Rtt[j, 1]
     t1 = work[0]
     t2 = work[1]
     t3 = work[2]
     s1 = work[3]
     c1 = work[4]
-    _angles(Rs, C, t1, t2, t3, s1, c1)
+    _block_angles(Rs, Rh, Rtt, np.int64(0), N, t1, t2, t3, s1, c1, work[5], work[6])
     H = 2 * _NBINS
     n1 = np.empty(H, dtype=np.int64)
     n3 = np.empty(H, dtype=np.int64)
@@ -1896,7 +2120,7 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
         g_lo, g_hi = _quantile_ranks(N, trim, q_hi, ks[2:])
     st = np.empty(nq)
     if mad or trim > 0:
-        _binned_ranks(t2, hb[1], n2, 0, ks, st, buf, buf2, False, 0.0)
+        _binned_ranks(t2, hb[1], n2, np.int64(0), ks, st, buf, buf2, np.bool_(False), 0.0)
     if mad:
         med = st[1] if N & 1 else (st[0] + st[1]) / 2.0
         mk = ks[:2]
@@ -1957,7 +2181,7 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
             if not (math.isfinite(c) and c > 0):
                 break
             c2 = c * c
-            nd = 0
+            nd = np.int64(0)
             for i in range(n3N):  # the down-weighted sample-markers (branch-free)
                 idx[nd] = i
                 nd += 1 if E2[i] > c2 else 0
@@ -1991,18 +2215,24 @@ def _robust_violation(res, max_range, margin):
     return v
 
 
+#: ``fields`` of :func:`batch_robust_tilt_costs` when they are not wanted.
+_NO_ROBUST_FIELDS = np.empty((0, 9))
+
+
 def robust_scratch(n: int) -> tuple:
-    """Scratch space of :func:`robust_candidate_cost` for ``n`` samples: work (5, n), buf and
+    """Scratch space of :func:`robust_candidate_cost` for ``n`` samples: work (7, n), buf and
     buf2 (3 n,), u (n,), E (3, n), idx (3 n,) int64, hb (3, n) int16."""
-    return (np.empty((5, n)), np.empty(3 * n), np.empty(3 * n), np.empty(n), np.empty((3, n)),
+    return (np.empty((7, n)), np.empty(3 * n), np.empty(3 * n), np.empty(n), np.empty((3, n)),
             np.empty(3 * n, dtype=np.int64), np.empty((3, n), dtype=np.int16))
 
 
 @nb.njit(**_JIT)
 def batch_robust_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, tilts, R_ref_h, R_ref_t, sigma2,
                             mu_d, sigma_d, trim, q_hi, mad, huber_k, iterations, admissible,
-                            max_range, margin, work, buf, buf2, u, E, idx, hb):
-    """Search objective of the robust cost for candidates given as tilts (M, 4); (M,).
+                            max_range, margin, work, buf, buf2, u, E, idx, hb, fields):
+    """Search objective of the robust cost for candidates given as tilts (M, 4), or as axes
+    (M, 6), rows (zh, zt); (M,). ``fields`` ((M, 9), or (0, 9) for none) receives the values of
+    :func:`robust_candidate_cost`.
 
     With ``admissible``, a candidate whose trimmed facts lie outside the admissible set gets
     ``INFEASIBLE`` plus its violation (as :class:`cmcfit.fitting.search.RobustTiltObjective`);
@@ -2015,29 +2245,25 @@ def batch_robust_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, tilts, R_ref_h, R
     zt = np.empty(3)
     out = np.empty(M)
     for m in range(M):
-        _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
-        _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
+        if tilts.shape[1] == 6:
+            for i in range(3):
+                zh[i] = tilts[m, i]
+                zt[i] = tilts[m, 3 + i]
+        else:
+            _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
+            _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
         res = robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_d,
                                     sigma_d, trim, q_hi, mad, huber_k, iterations, work, buf,
                                     buf2, u, E, idx, hb)
+        if fields.shape[0] > 0:
+            for f in range(res.shape[0]):
+                fields[m, f] = res[f]
         v = _robust_violation(res, max_range, margin) if admissible else 0.0
         if v > 0:
             out[m] = INFEASIBLE + v
         else:
             out[m] = res[0] if math.isfinite(res[0]) else BAD_COST
     return out
-
-
-@nb.njit(**_JIT)
-def single_robust_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_d, sigma_d, trim,
-                       q_hi, mad, huber_k, iterations):
-    """:func:`robust_candidate_cost` of one candidate with its own scratch space."""
-    N = Rs.shape[1]
-    return robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_d,
-                                 sigma_d, trim, q_hi, mad, huber_k, iterations,
-                                 np.empty((5, N)), np.empty(3 * N), np.empty(3 * N),
-                                 np.empty(N), np.empty((3, N)), np.empty(3 * N, dtype=np.int64),
-                                 np.empty((3, N), dtype=np.int16))
 
 
 def _robust_params(weights, options) -> tuple:
@@ -2055,9 +2281,12 @@ def robust_cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights, options=N
     :func:`cmcfit.fitting.costs.robust_terms` (``theta2_min``/``theta2_max``: the trimmed
     quantiles of θ2)."""
     ensure_compiled()
-    res = single_robust_cost(*_robust_arrays(motion), _unit(zh), _unit(zt),
-                             *_robust_params(weights, options))
-    return dict(zip(ROBUST_FIELDS, (float(v) for v in res)))
+    axes = np.concatenate([_unit(zh), _unit(zt)])[None]
+    fields = np.empty((1, len(ROBUST_FIELDS)))
+    batch_robust_tilt_costs(*_robust_arrays(motion), axes, _EYE, _EYE,
+                            *_robust_params(weights, options), False, 0.0, 0.0,
+                            *robust_scratch(motion.n), fields)
+    return dict(zip(ROBUST_FIELDS, (float(v) for v in fields[0])))
 
 
 def _robust_arrays(motion) -> tuple:
@@ -2105,7 +2334,8 @@ class RobustTiltKernel:
         tilts = np.ascontiguousarray(tilts, dtype=float).reshape(-1, 4)
         self.n_evals += tilts.shape[0]
         return batch_robust_tilt_costs(*self.arrays, tilts, self.R_ref_h, self.R_ref_t,
-                                       *self.params, *self.constraint, *self.scratch)
+                                       *self.params, *self.constraint, *self.scratch,
+                                       _NO_ROBUST_FIELDS)
 
     def __call__(self, tilt: np.ndarray) -> float:
         return float(self.batch(tilt)[0])
@@ -2143,13 +2373,12 @@ def compile_all() -> dict[str, float]:
             for adm in (None, Admissible()) for lit in (False, True)],
         "batch_costs": lambda: [costs_of(m, axes, w, method, arc=arc)
                                 for method in METHOD_CODES for arc in (False, True)],
-        "single_cost": lambda: [cost_terms(m, axes[0, :3], axes[0, 3:], w,
-                                                   two_dof=t, arc=a)
-                                for t in (False, True) for a in (False, True)],
+        "cost_terms": lambda: [cost_terms(m, axes[0, :3], axes[0, 3:], w, two_dof=t, arc=a)
+                               for t in (False, True) for a in (False, True)],
         "batch_robust_tilt_costs": lambda: [
             RobustTiltKernel(mm, eye, eye, w, adm).batch(tilts)
             for mm in (m, sub) for adm in (None, Admissible())],
-        "single_robust_cost": lambda: robust_cost_terms(m, axes[0, :3], axes[0, 3:], w),
+        "robust_cost_terms": lambda: robust_cost_terms(m, axes[0, :3], axes[0, 3:], w),
         "nelder_mead_tilt": lambda: [
             TiltObjective(m, eye, eye, w, "anatomy", Admissible()).nelder_mead(
                 sim, tol_x=1e-3, tol_f=1e-3, max_evals=20, fixed=fixed)
