@@ -244,3 +244,20 @@ def test_two_dof_rms_is_exact_when_theta2_is_constant():
     motion, zh, zt = _motion_from_angles(th, 5)
     got = kernels.costs_of(motion, np.r_[zh, zt][None], Weights(), method="recon2")[0]
     assert got == pytest.approx(0.0, abs=1e-5)
+
+
+@pytest.mark.parametrize("rank", [4, 3, 2, 1, 0])
+def test_least_norm_is_numpys_minimum_norm_least_squares(rank):
+    """The singular-system fallback of the location solves (one-sided Jacobi, written out in the
+    kernels instead of numba's ``lstsq``) gives ``numpy.linalg.lstsq``'s minimum-norm solution,
+    also when the system is rank-deficient."""
+    rng = np.random.default_rng(rank)
+    for n in (4, 5):
+        for _ in range(20):
+            X = rng.normal(size=(n, rank)) * rng.uniform(0.1, 100.0)
+            A = X @ X.T  # symmetric, rank ``rank``, as the normal equations are
+            r = rng.normal(size=n) * 10.0
+            got = kernels._least_norm.py_func(A, r)  # its arithmetic, without a compile
+            ref = np.linalg.lstsq(A, r, rcond=None)[0]
+            scale = max(np.linalg.norm(ref), 1e-300)
+            assert np.linalg.norm(got - ref) <= 1e-9 * scale
