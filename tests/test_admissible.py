@@ -228,8 +228,8 @@ def _as_result(row: dict) -> dict:
     hemisphere, as a search reports them now (the file's code reported the vector where
     Nelder–Mead stopped)."""
     hx = float.fromhex
-    zh = into_hemisphere(np.array([hx(v) for v in row["zh"]]), rotation_with_z(DEFAULT.fe_hand))
-    zt = into_hemisphere(np.array([hx(v) for v in row["zt"]]), rotation_with_z(DEFAULT.aa_thumb))
+    zh = into_hemisphere(np.array([hx(v) for v in row["zh"]]), DEFAULT.fe_hand)
+    zt = into_hemisphere(np.array([hx(v) for v in row["zt"]]), DEFAULT.aa_thumb)
     return {"repetition": row["repetition"], "search": row["search"],
             "zh": zh.tolist(), "zt": zt.tolist(),
             "search_cost": hx(row["cost"]), "n_basins": row["n_basins"],

@@ -85,9 +85,9 @@ def test_n_agree_counts_restarts_within_tolerance_of_best(kwargs):
         best = result.restarts[int(np.argmin(costs))]
         # the answer is the best restart's line, as the vector in the reference's hemisphere
         np.testing.assert_array_equal(result.zh, into_hemisphere(
-            tilt_to_axis(best.tilt[:2], R_ref_h), R_ref_h))
+            tilt_to_axis(best.tilt[:2], R_ref_h), R_ref_h[:, 2]))
         np.testing.assert_array_equal(result.zt, into_hemisphere(
-            tilt_to_axis(best.tilt[2:], R_ref_t), R_ref_t))
+            tilt_to_axis(best.tilt[2:], R_ref_t), R_ref_t[:, 2]))
         assert result.zh @ R_ref_h[:, 2] >= 0 and result.zt @ R_ref_t[:, 2] >= 0
         # each restart's cost is the anatomy cost where it stopped
         for r in result.restarts:

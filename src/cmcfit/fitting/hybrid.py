@@ -43,7 +43,7 @@ from cmcfit.fitting.search import (
     axis_to_tilt,
     feasibility_of,
     hemisphere_tilts,
-    into_hemisphere,
+    line_of_tilt,
     polish_tilt,
     search_axes,
     tilt_to_axis,
@@ -236,7 +236,7 @@ def search_aa_axis(
     best = min(runs, key=lambda r: r.cost)
     if not np.isfinite(best.cost) or best.cost >= BAD_COST:
         raise FitError(motion.source, "no AA axis gave a finite 2-DOF cost (degenerate motion)")
-    zt = into_hemisphere(tilt_to_axis(best.tilt[2:], R_ref_t), R_ref_t)
+    zt = line_of_tilt(best.tilt[2:], R_ref_t)
     costs_run = np.array([r.cost for r in runs])
     good = [r for r in sorted(runs, key=lambda r: r.cost)
             if np.isfinite(r.cost) and not (adm.enabled and r.cost >= INFEASIBLE)]
@@ -246,7 +246,7 @@ def search_aa_axis(
         keep = _apart(tilt_to_axis(np.array([r.tilt[2:] for r in good]), R_ref_t),
                       range(len(good)), BASIN_ANGLE)
         optima = tuple(Optimum(good[i].cost, zh,
-                               into_hemisphere(tilt_to_axis(good[i].tilt[2:], R_ref_t), R_ref_t))
+                               line_of_tilt(good[i].tilt[2:], R_ref_t))
                        for i in keep)
         near = [i for i in keep if good[i].cost <= best.cost + 0.01 * abs(best.cost)]
         n_basins = max(1, len(near))
@@ -400,8 +400,8 @@ def _warm(motion: RelativeMotion, starts: Sequence[tuple[np.ndarray, np.ndarray]
         runs.append(polish_tilt(f, x0, WARM_STEP, tol_x=options.tol_x or 1e-6,
                             tol_f=options.tol_f or 1e-9, max_evals=options.max_evals or 2000))
     best = min(runs, key=lambda r: r.cost)
-    zh = into_hemisphere(tilt_to_axis(best.tilt[:2], R_h), R_h)
-    zt = into_hemisphere(tilt_to_axis(best.tilt[2:], R_t), R_t)
+    zh = line_of_tilt(best.tilt[:2], R_h)
+    zt = line_of_tilt(best.tilt[2:], R_t)
     return SearchResult(zh=zh, zt=zt, cost=float(best.cost), restarts=tuple(runs),
                         n_evals=int(f.n_evals), n_agree=1, search="warm", seed=-1,
                         elapsed_s=time.perf_counter() - t0, admissible=options.admissible,

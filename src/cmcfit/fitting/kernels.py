@@ -296,6 +296,20 @@ def _bins(t1, t3, t2, counts1, lo1, hi1, counts3, lo3, hi3):
     return lo2, hi2
 
 
+@nb.njit(inline="always", **_JIT)
+def _b_and_g(ss, sc, g0, g1, g2, Rh):
+    """``B`` = Σ b(k) = −Σ sin θ1 xh + Σ cos θ1 yh (3,) and ``G`` = Σ b(k)^T Rm(k) (3,) from the
+    sums of :func:`_block_sums` (``Rh`` the candidate's hand frame)."""
+    B = np.empty(3)
+    for i in range(3):
+        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
+    G = np.empty(3)
+    G[0] = g0
+    G[1] = g1
+    G[2] = g2
+    return B, G
+
+
 #: Samples per block of the fused pass (:func:`_fused_pass`): the block's rows of ``Rs`` and
 #: ``Ps`` and its five angle buffers (17 KiB) stay in the L1 cache from the angles to the sums
 #: and the bins.
@@ -426,13 +440,7 @@ def _fused_pass(Rs, Ps, Rh, Rtt, buf, n, lo1, hi1, lo3, hi3):
         q2 += qb + delta * delta * (done * (L / total))
         done = total
         t2lo, t2hi = _bin_block(t1, t3, t2, f1, f3, L, n, lo1, hi1, lo3, hi3, t2lo, t2hi)
-    B = np.empty(3)
-    for i in range(3):
-        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
-    G = np.empty(3)
-    G[0] = g0
-    G[1] = g1
-    G[2] = g2
+    B, G = _b_and_g(ss, sc, g0, g1, g2, Rh)
     return m2, q2 / N, t2lo, t2hi, B, G, h
 
 
@@ -1839,13 +1847,7 @@ def _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r):
     N = Rs.shape[1]
     ss, sc, g0, g1, g2, h, _ = _block_sums(Rs, Ps, 0, N, s1, s1, c1, Rh[0, 0], Rh[1, 0],
                                            Rh[2, 0], Rh[0, 1], Rh[1, 1], Rh[2, 1])
-    B = np.empty(3)
-    for i in range(3):
-        B[i] = -ss * Rh[i, 0] + sc * Rh[i, 1]
-    G = np.empty(3)
-    G[0] = g0
-    G[1] = g1
-    G[2] = g2
+    B, G = _b_and_g(ss, sc, g0, g1, g2, Rh)
     A[:, :] = 0.0
     for i in range(3):
         A[i, i] = 3.0 * N

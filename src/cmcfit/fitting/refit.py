@@ -39,9 +39,9 @@ from cmcfit.fitting.search import (
     axis_to_tilt,
     feasibility_of,
     into_hemisphere,
+    line_of_tilt,
     polish_tilt,
     search_axes,
-    tilt_to_axis,
 )
 from cmcfit.joint import rotation_with_z
 from cmcfit.names import REPETITIONS, Method, Repetitions, default_repetitions
@@ -79,10 +79,8 @@ def signed_evaluation(
     """Evaluate axes after signing them into the reference hemispheres (docs/conventions.md);
     ``zh`` (3,) in the hand TCS, ``zt`` (3,) in the thumb TCS; ``arc`` as in
     :func:`cmcfit.fitting.costs.evaluate`."""
-    zh = np.asarray(zh, dtype=float)
-    zt = np.asarray(zt, dtype=float)
-    zh = zh if zh @ reference.fe_hand >= 0 else -zh
-    zt = zt if zt @ reference.aa_thumb >= 0 else -zt
+    zh = into_hemisphere(zh, reference.fe_hand)
+    zt = into_hemisphere(zt, reference.aa_thumb)
     return evaluate(motion, zh, zt, weights, arc=arc)
 
 
@@ -135,8 +133,8 @@ def warm_polish(
     runs = []
     best = None
     for zh, zt in starts:
-        zh = zh if zh @ reference.fe_hand >= 0 else -zh
-        zt = zt if zt @ reference.aa_thumb >= 0 else -zt
+        zh = into_hemisphere(zh, reference.fe_hand)
+        zt = into_hemisphere(zt, reference.aa_thumb)
         x0 = np.concatenate([axis_to_tilt(zh, R_h), axis_to_tilt(zt, R_t)])
         r = polish_tilt(f, x0, WARM_STEP, tol_x=options.tol_x, tol_f=options.tol_f,
                         max_evals=options.max_evals)
@@ -145,8 +143,8 @@ def warm_polish(
             best = r
     if best is None:
         raise ValueError("Expected at least one warm start per repetition, got none")
-    zh_best = into_hemisphere(tilt_to_axis(best.tilt[:2], R_h), R_h)
-    zt_best = into_hemisphere(tilt_to_axis(best.tilt[2:], R_t), R_t)
+    zh_best = line_of_tilt(best.tilt[:2], R_h)
+    zt_best = line_of_tilt(best.tilt[2:], R_t)
     return SearchResult(zh=zh_best, zt=zt_best, cost=float(best.cost), restarts=tuple(runs),
                         n_evals=int(f.n_evals), n_agree=1, search="warm", seed=-1,
                         admissible=options.admissible)

@@ -75,6 +75,7 @@ __all__ = [
     "feasibility_of",
     "hemisphere_tilts",
     "into_hemisphere",
+    "line_of_tilt",
     "polish_tilt",
     "search_axes",
     "tilt_to_axis",
@@ -196,15 +197,25 @@ def _axes_of(tilts: np.ndarray, R_ref_h, R_ref_t) -> tuple[np.ndarray, np.ndarra
     return tilt_to_axis(tilts[:, :2], R_ref_h), tilt_to_axis(tilts[:, 2:], R_ref_t)
 
 
-def into_hemisphere(z: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
-    """The axis (a line) as the unit vector in its reference's hemisphere (shape (3,) or
-    (n, 3)). A polish can end beyond the equator of the tilt disc (a tilt longer than π/2: the
-    same line, the other vector); which of the two a search reports must not depend on its
-    route, so that the facts that depend on the sign (θ2 = π − θ2 under a flip) are the same on
-    every machine (docs/reproducibility.md)."""
+def into_hemisphere(z: np.ndarray, toward: np.ndarray) -> np.ndarray:
+    """The axis ``z`` (a line; shape (3,) or (n, 3)) as the vector in the hemisphere of the
+    direction ``toward`` (3,): ``z``, or ``-z`` where ``z · toward < 0``.
+
+    Which of a line's two vectors a search or a fit reports must not depend on the route it took
+    (a polish can end beyond the equator of the tilt disc: a tilt longer than π/2, the same line,
+    the other vector), so that the facts that depend on the sign (θ2 = π − θ2 under a flip) are
+    the same on every machine (docs/reproducibility.md).
+    """
     z = np.asarray(z, dtype=float)
-    s = np.where(z @ np.asarray(R_ref, dtype=float)[:, 2] < 0, -1.0, 1.0)
+    s = np.where(z @ np.asarray(toward, dtype=float) < 0, -1.0, 1.0)
     return z * (s[..., None] if z.ndim > 1 else s)
+
+
+def line_of_tilt(tilt: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
+    """The axis of a tilt (shape (2,) or (n, 2)) as :func:`tilt_to_axis` gives it, in the
+    hemisphere of the reference direction (the third column of ``R_ref``): how searches report
+    their axes."""
+    return into_hemisphere(tilt_to_axis(tilt, R_ref), np.asarray(R_ref, dtype=float)[:, 2])
 
 
 def _apart(tilts, order, R_ref_h, R_ref_t, min_angle: float, k: int | None = None) -> list[int]:
@@ -395,8 +406,8 @@ def _literal_minimum(motion, f, coarse, best: Restart, best_cost: float, R_ref_h
         extra.append(Restart(found.start, found.tilt, again, found.n_evals, found.converged))
     if not found.cost < best_cost - 1e-9 * max(1.0, abs(best_cost)):
         return None, extra
-    zh = into_hemisphere(tilt_to_axis(found.tilt[:2], R_ref_h), R_ref_h)
-    zt = into_hemisphere(tilt_to_axis(found.tilt[2:], R_ref_t), R_ref_t)
+    zh = line_of_tilt(found.tilt[:2], R_ref_h)
+    zt = line_of_tilt(found.tilt[2:], R_ref_t)
     fz = feasibility_of(motion, zh, zt)
     viol = {k: float(np.rad2deg(v)) for k, v in fz.violations(adm).items()}
     return LiteralMinimum(cost=found.cost, zh=zh, zt=zt, rom_deg=fz.rom(mode_centred=True),
@@ -412,8 +423,7 @@ def _optima(runs: list[Restart], R_ref_h, R_ref_t, admissible: bool) -> tuple[Op
         return ()
     tilts = np.array([r.tilt for r in good])
     keep = _apart(tilts, range(len(good)), R_ref_h, R_ref_t, BASIN_ANGLE)
-    zh, zt = _axes_of(tilts[keep], R_ref_h, R_ref_t)
-    zh, zt = into_hemisphere(zh, R_ref_h), into_hemisphere(zt, R_ref_t)
+    zh, zt = line_of_tilt(tilts[keep, :2], R_ref_h), line_of_tilt(tilts[keep, 2:], R_ref_t)
     return tuple(Optimum(good[i].cost, zh[j], zt[j]) for j, i in enumerate(keep))
 
 
@@ -597,8 +607,8 @@ def search_axes(
             cost = best.cost
             if literal is not None and literal.cost >= cost:
                 literal = None
-    zh_best = into_hemisphere(tilt_to_axis(best.tilt[:2], R_ref_h), R_ref_h)
-    zt_best = into_hemisphere(tilt_to_axis(best.tilt[2:], R_ref_t), R_ref_t)
+    zh_best = line_of_tilt(best.tilt[:2], R_ref_h)
+    zt_best = line_of_tilt(best.tilt[2:], R_ref_t)
     return SearchResult(
         zh=zh_best,
         zt=zt_best,
