@@ -997,6 +997,19 @@ def _tilt_axis(x: float, y: float, R_ref: np.ndarray, out: np.ndarray) -> None:
 
 
 @nb.njit(inline="always", **_JIT)
+def _candidate_axes(tilts, m, R_ref_h, R_ref_t, zh, zt):
+    """Write candidate ``m``'s axes into ``zh``, ``zt`` (3,): row ``m`` of ``tilts`` is a tilt
+    (xh, yh, xt, yt) about the reference frames, or, in a row of 6, the axes themselves."""
+    if tilts.shape[1] == 6:
+        for i in range(3):
+            zh[i] = tilts[m, i]
+            zt[i] = tilts[m, 3 + i]
+    else:
+        _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
+        _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
+
+
+@nb.njit(inline="always", **_JIT)
 def tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, m, R_ref_h, R_ref_t,
               sigma2, mu_d, sigma_d, method, work, counts, admissible, max_range, margin, zh, zt):
     """Search objective and literal cost of candidate ``m`` of ``tilts`` (a tilt (xh, yh, xt,
@@ -1007,13 +1020,7 @@ def tilt_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, tilts, m, R_ref_h, R_re
     (one candidate a call), so that the loop runs the instructions of a batch, and the cost
     kernel is compiled into one entry point for every search."""
     N = Rs.shape[1]
-    if tilts.shape[1] == 6:
-        for i in range(3):
-            zh[i] = tilts[m, i]
-            zt[i] = tilts[m, 3 + i]
-    else:
-        _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
-        _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
+    _candidate_axes(tilts, m, R_ref_h, R_ref_t, zh, zt)
     res = candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu_d,
                          sigma_d, method == 2, work, counts, admissible)
     value = _objective(res, method, N, admissible, max_range, margin)
@@ -2247,13 +2254,7 @@ def batch_robust_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, tilts, R_ref_h, R
     zt = np.empty(3)
     out = np.empty(M)
     for m in range(M):
-        if tilts.shape[1] == 6:
-            for i in range(3):
-                zh[i] = tilts[m, i]
-                zt[i] = tilts[m, 3 + i]
-        else:
-            _tilt_axis(tilts[m, 0], tilts[m, 1], R_ref_h, zh)
-            _tilt_axis(tilts[m, 2], tilts[m, 3], R_ref_t, zt)
+        _candidate_axes(tilts, m, R_ref_h, R_ref_t, zh, zt)
         res = robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_d,
                                     sigma_d, trim, q_hi, mad, huber_k, iterations, work, buf,
                                     buf2, u, E, idx, hb)
