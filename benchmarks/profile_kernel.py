@@ -7,9 +7,10 @@ candidates. Each stage is a compiled loop over the candidates calling that stage
 computed beforehand; the stages are timed in interleaved rounds, CPU time of this thread, and the
 minimum and median over the rounds are printed in µs per evaluation. Now the samples are walked
 once, block by block (``kernels._fused_pass``): the stages are its loops, each over every block
-(the angles and half-bin quotients, the location sums and Σ θ2, the squared deviations of θ2, the
-half-bins); they do not add up exactly to the whole evaluation (caches, the frames, the small
-arrays, the 4 × 4 solve). The revision ``--before`` is imported by ``benchmarks/_revision.py``.
+(θ2 and the pseudo-angles of θ1 and θ3, the location sums and Σ θ2, the squared deviations of θ2,
+the cells), and the extremes' conversion to angles; they do not add up exactly to the whole
+evaluation (caches, the frames, the small arrays, the 4 × 4 solve, and the second pass of the
+candidates with an arc above 175°). The revision ``--before`` is imported by ``benchmarks/_revision.py``.
 """
 
 from __future__ import annotations
@@ -64,8 +65,8 @@ def _angles_now(Rs, Rhs, Rtts, buf, reps):
     for r in range(reps):
         i = r % Rhs.shape[0]
         for start in range(0, N, _B):
-            now._block_angles(Rs, Rhs[i], Rtts[i], start, min(start + _B, N), buf[0], buf[1],
-                              buf[2], buf[3], buf[4], buf[5], buf[6])
+            now._block_psi(Rs, Rhs[i], Rtts[i], start, min(start + _B, N), buf[0], buf[1],
+                           buf[2], buf[3], buf[4], buf[5], buf[6])
     return 0.0
 
 
@@ -105,6 +106,17 @@ def _bins_now(Rs, buf, reps):
     return acc
 
 
+@nb.njit(**_FLAGS)
+def _extremes_now(Rs, buf, reps):
+    b = np.empty((4, 144))
+    acc = 0.0
+    for _ in range(reps):
+        b[:] = 2.5
+        now._extremes_to_angles(b[0], b[1], b[2], b[3])
+        acc += b[0, 0]
+    return acc
+
+
 def _time(f, args, reps):
     t = time.thread_time()
     f(*args, reps)
@@ -128,14 +140,15 @@ def main() -> None:
     Rhs = np.stack([now.frame_from_z(z) for z in zhs])
     Rtts = np.stack([now.frame_from_z(z) for z in zts])
     buf = np.empty((7, _B))
-    now._block_angles(Rs, Rhs[0], Rtts[0], 0, _B, *buf)
+    now._block_psi(Rs, Rhs[0], Rtts[0], 0, _B, *buf)
     table = {
         "candidate_cost, before": (_whole(before, (5, m.n)), (*arrays, zhs, zts)),
         "candidate_cost, now": (_whole(now, (7, _B)), (*arrays, zhs, zts)),
-        "now: angles, quotients": (_angles_now, (Rs, Rhs, Rtts, buf)),
+        "now: θ2, pseudo-angles": (_angles_now, (Rs, Rhs, Rtts, buf)),
         "now: sums, Σ θ2": (_sums_now, (Rs, Ps, Rhs[0], buf)),
         "now: θ2 deviations": (_theta2_now, (Rs, buf)),
         "now: half-bins": (_bins_now, (Rs, buf)),
+        "now: extremes to angles": (_extremes_now, (Rs, buf)),
     }
     for f, a in table.values():
         f(*a, 2)

@@ -46,6 +46,17 @@ def _assert_match(motion, zh, zt, w=None):
     # the SSE comes from the normal equations: compare on the scale of what is cancelled
     assert abs(got["sse"] - ref.loc.sse) <= TOL * max(motion.sum_pp, 1.0)
     assert got["n"] == motion.n
+    # the admissibility facts: shortest arcs (exact while the largest gap between the samples is
+    # wider than a 2.5° half-bin), mode-centred ranges (the literal cost's) and θ2's extremes
+    f = ref.feasibility
+    for key, value in (("fe_arc", f.fe_arc), ("aa_arc", f.aa_arc)):
+        if value < 2 * math.pi - math.radians(2.5):
+            assert got[key] == pytest.approx(value, rel=TOL, abs=1e-12), key
+        else:
+            assert value - 1e-12 <= got[key] <= value + math.radians(2.5), key
+    for key, value in (("fe_mode_range", f.fe_mode_range), ("aa_mode_range", f.aa_mode_range),
+                       ("t2_min", f.theta2_min), ("t2_max", f.theta2_max)):
+        assert got[key] == pytest.approx(value, rel=TOL, abs=1e-12), key
 
 
 def _motion_from_angles(theta, seed, d=4.0, noise=0.0):
@@ -164,28 +175,75 @@ def test_atan2_fast_at_the_edges_of_its_reduction():
     assert kernels.atan2_fast(5e-324, 5e-324) == pytest.approx(math.pi / 4, rel=1e-15)
 
 
-@pytest.mark.parametrize("n", [1, 2, 7, 300, 4395])
-def test_bins_are_the_half_bin_histogram(n):
-    """:func:`kernels._bins`: counts of the 5° bins and extremes of the 2.5° half-bins of θ1
-    and θ3 (floor((a + π) / 2.5°)), exactly, and the θ2 extremes; angles on half-bin edges and
-    at ±π included."""
-    rng = np.random.default_rng(n)
+def _points_on_half_bin_edges(rng, n):
+    """(y, x) at random angles, a third of them on the 2.5° half-bin edges (±π included)."""
     half = math.radians(2.5)
-    edges = -math.pi + half * rng.integers(0, 145, n)
-    t1 = np.where(rng.random(n) < 0.3, edges, rng.uniform(-math.pi, math.pi, n))
-    t1 = np.clip(np.where(rng.random(n) < 0.05, math.pi, t1), -math.pi + 1e-300, math.pi)
-    t3 = np.cumsum(rng.normal(0, 0.03, n)) % (2 * math.pi) - math.pi
+    t = np.where(rng.random(n) < 0.3, -math.pi + half * rng.integers(0, 145, n),
+                 rng.uniform(-math.pi, math.pi, n))
+    r = rng.uniform(1e-3, 2.0, n)
+    return r * np.sin(t), r * np.cos(t)
+
+
+@settings(max_examples=300, deadline=None)
+@given(y=st.floats(-1e3, 1e3), x=st.floats(-1e3, 1e3))
+def test_pseudo_angle_is_monotone_and_gives_back_the_angle(y, x):
+    """:func:`kernels._psi` maps atan2(y, x) ∈ (−π, π] monotonically onto (0, 4] (checked
+    against a point turned by a small angle), and :func:`kernels._psi_to_angle` gives the angle
+    back as atan2 does (as angles: ±π alike)."""
+    p = kernels._psi(y, x)
+    assert 0.0 <= p <= 4.0
+    if x == 0 and y == 0:
+        assert p == 2.0
+        return
+    ref = math.atan2(y, x)
+    assert _circle_diff(kernels._psi_to_angle(p), ref) <= 1e-15 * math.pi
+    a = ref + 1e-3
+    if a < math.pi:
+        assert kernels._psi(math.sin(a), math.cos(a)) > kernels._psi(math.sin(ref),
+                                                                        math.cos(ref))
+    for inf in (math.inf, -math.inf):
+        assert kernels._psi_to_angle(inf) == inf
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_half_bin_of_the_pseudo_angle_is_floor_of_the_angle(seed):
+    """:func:`kernels._psi_half_bin` is floor((θ + π) / 2.5°) (π in the last half-bin), but for
+    a point within rounding (1e-12 rad) of a half-bin edge, which may land on either side."""
+    rng = np.random.default_rng(seed)
+    y, x = _points_on_half_bin_edges(rng, 20000)
+    t = np.arctan2(y, x)
+    half = math.radians(2.5)
+    ref = np.clip(np.floor((t + math.pi) / half).astype(np.int64), 0, 143)
+    got = np.array([kernels._psi_half_bin(kernels._psi(a, b)) for a, b in zip(y, x)])
+    edge = np.abs((t + math.pi) / half - np.round((t + math.pi) / half)) * half < 1e-12
+    assert np.array_equal(got[~edge], ref[~edge])
+    assert np.all(np.abs(got[edge] - ref[edge]) <= 1)
+    assert kernels._psi_half_bin(kernels._psi(0.0, -1.0)) == 143  # atan2(0, −1) = π
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 300, 4395])
+def test_bin_block_counts_and_extremes(n):
+    """:func:`kernels._bin_block`: the counts and extremes of each bin its quotients name
+    (clamped to the last), exactly, and the θ2 extremes, for any order of the samples."""
+    rng = np.random.default_rng(n)
+    v1 = rng.uniform(0, 4, n)
+    v3 = np.cumsum(rng.normal(0, 0.03, n)) % 4.0
     t2 = rng.uniform(0, math.pi, n)
-    counts1, counts3 = np.empty(72, dtype=np.int64), np.empty(72, dtype=np.int64)
+    f1 = v1 * 36.0
+    f3 = np.where(rng.random(n) < 0.05, 144.0, v3 * 36.0)
+    n_ = np.zeros(288, dtype=np.int64)
     bins = np.empty((4, 144))
-    lo2, hi2 = kernels._bins(t1, t3, t2, counts1, bins[0], bins[1], counts3, bins[2], bins[3])
+    bins[0::2], bins[1::2] = np.inf, -np.inf
+    lo2, hi2 = kernels._bin_block(v1, v3, t2, f1, f3, n, n_, bins[0], bins[1], bins[2], bins[3],
+                                  np.inf, -np.inf)
     assert (lo2, hi2) == (t2.min(), t2.max())
-    for t, counts, lo, hi in ((t1, counts1, bins[0], bins[1]), (t3, counts3, bins[2], bins[3])):
-        j = np.clip(np.floor((t + math.pi) / half).astype(np.int64), 0, 143)
-        assert np.array_equal(counts, np.bincount(j // 2, minlength=72))
+    for v, f, counts, lo, hi in ((v1, f1, n_[:144], bins[0], bins[1]),
+                                 (v3, f3, n_[144:], bins[2], bins[3])):
+        j = np.minimum(f.astype(np.int64), 143)
+        assert np.array_equal(counts, np.bincount(j, minlength=144))
         ref_lo, ref_hi = np.full(144, np.inf), np.full(144, -np.inf)
-        np.minimum.at(ref_lo, j, t)
-        np.maximum.at(ref_hi, j, t)
+        np.minimum.at(ref_lo, j, v)
+        np.maximum.at(ref_hi, j, v)
         assert np.array_equal(lo, ref_lo) and np.array_equal(hi, ref_hi)
 
 

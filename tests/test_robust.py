@@ -234,13 +234,12 @@ def test_the_kernel_trimmed_arc_equals_the_reference(n, spread_deg):
     rng = np.random.default_rng(n)
     a = np.radians(rng.uniform(-spread_deg / 2, spread_deg / 2, n) + 70.0)
     a = np.arctan2(np.sin(a), np.cos(a))
-    counts1 = np.empty(72, dtype=np.int64)
-    counts3 = np.empty(72, dtype=np.int64)
-    bins = np.empty((4, 144))
-    kernels._histograms(a, a, counts1, bins[0], bins[1], counts3, bins[2], bins[3])
+    j = np.minimum(np.floor((a + np.pi) / np.radians(2.5)).astype(np.int64), 143)
+    lo, hi = np.full(144, np.inf), np.full(144, -np.inf)  # the extremes of each half-bin
+    np.minimum.at(lo, j, a)
+    np.maximum.at(hi, j, a)
     for trim in (0.0, 0.01, 0.1):
-        got = kernels._trimmed_arc_kernel(a, bins[0], bins[1], np.empty(n), np.empty(n), trim,
-                                          1 - trim)
+        got = kernels._trimmed_arc_kernel(a, lo, hi, np.empty(n), np.empty(n), trim, 1 - trim)
         assert got == pytest.approx(trimmed_arc(a, trim), rel=1e-12, abs=1e-12)
 
 

@@ -136,6 +136,19 @@ print(sum(misses.values()), {k: v for k, v in misses.items() if v})
 """
 
 
+_TWO_PROCESSES = """
+import json, numba
+from cmcfit.fitting import kernels
+from cmcfit.fitting.warmup import warmup
+assert warmup().compiled
+stats = {name: f.stats for name in dir(kernels)
+         if isinstance(f := getattr(kernels, name), numba.core.registry.CPUDispatcher)}
+print(json.dumps([sorted(k for k, s in stats.items() if sum(s.cache_misses.values())),
+                  sorted(k for k, s in stats.items() if sum(s.cache_hits.values())
+                         and not sum(s.cache_misses.values()))]))
+"""
+
+
 def _cold_env(tmp_path: Path) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["CMCFIT_CACHE_DIR"] = str(tmp_path / "cache")
@@ -153,11 +166,17 @@ def test_a_cold_cache_compiles_once_and_every_later_process_loads_the_same_kerne
       one machine, for every compiled cost (before the 2-DOF pass dropped ``reassoc``, LLVM fused
       its sums differently in the two, and recon2 fits and ``rms_2dof_mm`` differed between a
       cold and a warm cache);
-    - fits of every method then compile nothing, and a ``cmcfit fit`` says nothing of compiling.
+    - fits of every method then compile nothing, and a ``cmcfit fit`` says nothing of compiling;
+    - on another cold cache, a warm-up in two processes (the robust cost compiled by the second,
+      then loaded by the first) leaves kernels that give the same bits.
+
+    The first process compiles everything itself (``CMCFIT_COMPILE_PROCESSES=1``), so that its
+    costs are those of kernels compiled in the process that evaluates them.
     """
     env = _cold_env(tmp_path)
     cmd = [sys.executable, "-c", _BITS]
-    first = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+    first = subprocess.run(cmd, env={**env, "CMCFIT_COMPILE_PROCESSES": "1"},
+                           capture_output=True, text=True, check=True)
     assert first.stderr.count("compiling the kernels (first run only") == 1, first.stderr
     assert "an estimate" in first.stderr
     record, = Path(env["CMCFIT_CACHE_DIR"]).glob("compile-*.json")  # the compile time, kept
@@ -180,6 +199,50 @@ def test_a_cold_cache_compiles_once_and_every_later_process_loads_the_same_kerne
                           "--restarts", "1", "-o", tmp_path / "m.json"], env=env,
                          capture_output=True, text=True, check=True)
     assert "compiling" not in fit.stderr
+
+    env2 = {**_cold_env(tmp_path / "two"), "CMCFIT_COMPILE_PROCESSES": "2"}
+    two = subprocess.run([sys.executable, "-c", _TWO_PROCESSES], env=env2, capture_output=True,
+                         text=True, check=True)
+    compiled, loaded_here = json.loads(two.stdout)
+    if (os.cpu_count() or 1) >= 2 and len(os.sched_getaffinity(0)) >= 2:
+        assert "batch_robust_tilt_costs" in loaded_here  # compiled by the second process
+        assert not [name for name in compiled if "robust" in name]
+    assert "batch_tilt_costs" in compiled
+    assert subprocess.run(cmd, env=env2, capture_output=True, text=True,
+                          check=True).stdout == first.stdout
+
+
+def test_a_failed_second_compiling_process_leaves_the_compile_to_this_one(monkeypatch, caplog):
+    """:func:`kernels.compile_all` on a cold cache: the robust entry points are left to a second
+    process; when that process fails, they are compiled (here: called) in this one all the same,
+    after the others, and the failure is logged (debug)."""
+    from cmcfit.fitting import kernel_cache, kernels
+
+    called = []
+    monkeypatch.setattr(kernels, "_entry_calls", lambda: {
+        name: (lambda name=name: called.append(name)) for name in
+        ("batch_tilt_costs", "batch_robust_tilt_costs", "nelder_mead_tilt",
+         "robust_cost_terms")})
+    monkeypatch.setattr(kernel_cache, "is_warm", lambda: False)
+    monkeypatch.setattr(kernels, "_start_second_process", lambda: subprocess.Popen(
+        [sys.executable, "-c", "import sys; sys.exit('no compiler here')"],
+        stderr=subprocess.PIPE))
+    with caplog.at_level(logging.DEBUG, logger="cmcfit.fitting.kernels"):
+        entries = kernels.compile_all()
+    assert called == ["batch_tilt_costs", "nelder_mead_tilt", "batch_robust_tilt_costs",
+                      "robust_cost_terms"]
+    assert set(entries) == set(called)
+    assert "no compiler here" in caplog.text
+
+
+def test_no_second_compiling_process_on_one_core_or_when_told(monkeypatch):
+    from cmcfit.fitting import kernels
+
+    monkeypatch.setenv("CMCFIT_COMPILE_PROCESSES", "1")
+    assert kernels._start_second_process() is None
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
+    monkeypatch.setenv("CMCFIT_COMPILE_PROCESSES", "2")
+    assert kernels._start_second_process() is None
 
 
 def test_warmup_says_whether_it_compiled_or_loaded(monkeypatch, tmp_path):

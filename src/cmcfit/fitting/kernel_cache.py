@@ -56,11 +56,12 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Seconds a cold warm-up takes on a 2-core machine (``cmcfit warmup`` in an empty cache: 36.5 s
-#: with no other load, where the kernels of commit 7d21abc took 61 s on the same machine;
-#: several times that on a machine busy with other jobs: ``benchmarks/bench_warmup.py``); what
-#: the first-run line quotes, as an estimate, before a compile was timed on this machine.
-COMPILE_ESTIMATE_S = 35
+#: Seconds a cold warm-up takes on a 2-core machine (``cmcfit warmup`` in an empty cache, in two
+#: processes: 25.6 s with no other load, where the kernels of commit 7d21abc took 72 s on the same
+#: machine; 51 s of CPU time, about what one core takes alone, and more on a machine busy with
+#: other jobs: ``benchmarks/bench_warmup.py``); what the first-run line quotes, as an estimate,
+#: before a compile was timed on this machine.
+COMPILE_ESTIMATE_S = 26
 
 _HERE = Path(__file__).resolve().parent
 _KERNELS = _HERE / "kernels.py"

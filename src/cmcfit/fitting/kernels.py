@@ -9,25 +9,31 @@ module, the robust anatomy cost (:func:`robust_candidate_cost`, docs/robust.md).
 
 The anatomy kernel walks the samples once (:func:`_fused_pass`), in blocks of 128 whose rows of
 ``Rm`` and angles stay in the L1 cache. Per block, a vectorised loop forms the five entries of
-``Rj(k)`` it needs from ``v = Rm zt`` and ``w = zh^T Rm`` (33 multiply-adds a sample), the three
-arctangents (a branch-free Cephes-style ``atan2`` in two divisions, :func:`atan2_fast`),
-sin/cos θ1 and the half-bin quotients of θ1 and θ3 (:func:`_block_angles`); a second loop sums
-the u1-weighted terms of the location least squares, with b(k) = −sin θ1 xh + cos θ1 yh formed per
-sample (Σ b, Σ b^T Rm, Σ b · Σ_i p̃i), and θ2 (:func:`_block_sums`); a third the squared deviations
-of θ2 from the block's mean, merged into the running sum by Chan, Golub and LeVeque's update (as
-sound as two passes); a scalar loop counts the 5° bins of θ1 and θ3 and keeps the extremes of each
-2.5° half-bin, from which both the mode-centred ranges and the shortest arcs follow exactly, and
-the extremes of θ2 (:func:`_bin_block`). The sums are reduced to a 4 × 4 solve; the 2-DOF model's
-sums take a second pass, since they need θ2's mean (:func:`_two_dof_sums`). On a 4395-sample
-phantom repetition, one thread, an evaluation takes 79 µs against 87 µs for the kernel of commit
-7d21abc (four passes over the samples; minimum of 9 interleaved batches of 3000 in one process,
-CPU time, medians 84 and 92 µs, on a 2-core machine under a load of 7; 71 against 78 µs, medians
-72 and 84, under a load of 1.5: ``python benchmarks/bench_kernels.py``;
-``benchmarks/profile_kernel.py`` times the loops): the
-angle loop takes about two thirds of it, the binning loop a sixth, the sums a twentieth. The angle
-loop is bound by its floating-point work, the binning loop, scalar, by its loads and stores.
-Summed in this order, the costs differ from those of the four passes in their last bits (1e-13
-relative), far inside the reproducibility contract's tolerances.
+``Rj(k)`` it needs from ``v = Rm zt`` and ``w = zh^T Rm`` (33 multiply-adds a sample,
+:func:`_rj_entries`), θ2 (a branch-free Cephes-style ``atan2`` in two divisions,
+:func:`atan2_fast`), sin/cos θ1 without an arctangent, and for θ1 and θ3 only a pseudo-angle
+(:func:`_psi`: one division, monotone in the angle, so that binning and extremes need no
+arctangent; :func:`_block_psi`); a second loop sums the u1-weighted terms of the location least
+squares, with b(k) = −sin θ1 xh + cos θ1 yh formed per sample (Σ b, Σ b^T Rm, Σ b · Σ_i p̃i), and
+θ2 (:func:`_block_sums`); a third the squared deviations of θ2 from the block's mean, merged into
+the running sum by Chan, Golub and LeVeque's update (as sound as two passes); a scalar loop keeps
+the extremes of 144 equal cells of each pseudo-angle (at most 3.2° of angle wide) and of θ2
+(:func:`_bin_block`). Only the cells' extremes become angles (:func:`_psi_to_angle`), and the
+shortest arcs follow from them. Below 175° an arc is also the mode-centred range (the mode, a 5°
+bin centre, lies within 2.5° of the data, so the cut at mode ± 180° misses them), and so the
+literal cost needs no mode; a candidate with a wider arc takes a second pass that bins the
+pseudo-angles into the 2.5° half-bins of the published 5° histogram (:func:`_half_bins`: a
+table of boundaries, :func:`_psi_half_bin`), from which the mode, the mode-centred ranges and the
+arcs follow exactly (about a tenth of random candidates over the tilt disc, almost none near an
+anatomical answer). The sums are reduced to a 4 × 4 solve; the 2-DOF model's sums take a second
+pass, since they need θ2's mean (:func:`_two_dof_sums`). On a 4395-sample phantom repetition, one
+thread, an evaluation takes 63.7 µs against 82.8 µs for the kernel of commit 7d21abc (0.77×;
+minimum of 7 interleaved batches of 3000 random candidates over the admissible set in one
+process, CPU time, medians 65.4 and 87.2 µs, on a 2-core machine under a load of 8: ``python
+benchmarks/bench_kernels.py``; ``benchmarks/profile_kernel.py`` times the loops), and a default
+search per repetition 0.48 s against 0.67 s. The angle loop is bound by its floating-point work,
+the binning loop, scalar, by its loads and stores. The costs differ from those of commit 7d21abc
+in their last bits (1e-13 relative), far inside the reproducibility contract's tolerances.
 
 Compiling: a kernel that calls another links a copy of the callee's machine code and optimises and
 generates it again, so the cost kernels are compiled into few entry points. The anatomy cost is
@@ -37,11 +43,14 @@ robust cost into :func:`robust_candidate_cost` and :func:`batch_robust_tilt_cost
 one caller
 are inlined by numba rather than compiled apart; no kernel uses numba's BLAS products, ``lstsq``
 or an array assigned to a slice (each compiles numba's wrappers, or its message formatting, into
-every kernel that calls it); and no constant is passed as a literal (see ``_JIT``). A cold
-``cmcfit warmup`` takes 36.4 and 36.6 s against 61.3 and 60.8 s for commit 7d21abc on a 2-core
-machine with no other load, alternately on empty caches (0.60×; ``python
-benchmarks/bench_warmup.py --rounds 2``); about four fifths of it on a machine busy with other
-jobs (72 against 90 s under a load of 4).
+every kernel that calls it); and no constant is passed as a literal (see ``_JIT``). On a cold
+cache and a machine with two cores or more, :func:`compile_all` leaves the robust cost's entry
+points to a second process (``CMCFIT_COMPILE_PROCESSES=1`` keeps it to one), which compiles them
+into the same cache while this one compiles the anatomy cost's, then loads them. A cold ``cmcfit
+warmup`` takes 25.1 and 26.2 s against 74.8 and 69.4 s for commit 7d21abc on a 2-core machine
+with no other load, alternately on empty caches (0.36×; CPU time 51.4 against 74.0 s, 0.69×:
+``python benchmarks/bench_warmup.py --rounds 2``); a machine busy with other jobs gains less
+from the second process, down to the CPU time's ratio.
 
 The data are laid out structure-of-arrays: ``Rs`` is ``Rm`` as (9, N) with row ``3 i + j`` holding
 ``Rm[:, i, j]``; ``Ps`` is the centred ``Σ_i pmi(k)`` as (3, N).
@@ -174,74 +183,179 @@ def frame_from_z(z: np.ndarray) -> np.ndarray:
     return out
 
 
+@nb.njit(inline="always", **_JIT)
+def _frames(Rh, Rtt):
+    """The 15 entries of ``Rh`` (columns xh, yh, zh) and ``Rtt`` (columns xt', yt', zt) that
+    :func:`_rj_entries` reads, as a tuple of locals (so that a loop hoists them and vectorises)."""
+    return (Rh[0, 0], Rh[1, 0], Rh[2, 0], Rh[0, 1], Rh[1, 1], Rh[2, 1], Rh[0, 2], Rh[1, 2],
+            Rh[2, 2], Rtt[0, 0], Rtt[1, 0], Rtt[2, 0], Rtt[0, 1], Rtt[1, 1], Rtt[2, 1])
+
+
+@nb.njit(inline="always", **_JIT)
+def _rj_entries(Rs, k, F, zt0, zt1, zt2):
+    """The five entries of ``Rj(k) = Rh^T Rm(k) Rt^T`` the angles need: Rj33, Rj13, Rj23, Rj31,
+    Rj32, from ``v = Rm zt`` and ``w = zh^T Rm`` (33 multiply-adds instead of the 45 of five
+    9-term dot products); ``F`` from :func:`_frames`, ``zt`` the third column of ``Rtt``."""
+    xh0, xh1, xh2, yh0, yh1, yh2, zh0, zh1, zh2, xt0, xt1, xt2, yt0, yt1, yt2 = F
+    r0 = Rs[0, k]
+    r1 = Rs[1, k]
+    r2 = Rs[2, k]
+    r3 = Rs[3, k]
+    r4 = Rs[4, k]
+    r5 = Rs[5, k]
+    r6 = Rs[6, k]
+    r7 = Rs[7, k]
+    r8 = Rs[8, k]
+    v0 = r0 * zt0 + r1 * zt1 + r2 * zt2
+    v1 = r3 * zt0 + r4 * zt1 + r5 * zt2
+    v2 = r6 * zt0 + r7 * zt1 + r8 * zt2
+    w0 = zh0 * r0 + zh1 * r3 + zh2 * r6
+    w1 = zh0 * r1 + zh1 * r4 + zh2 * r7
+    w2 = zh0 * r2 + zh1 * r5 + zh2 * r8
+    rj33 = zh0 * v0 + zh1 * v1 + zh2 * v2
+    a13 = xh0 * v0 + xh1 * v1 + xh2 * v2
+    a23 = yh0 * v0 + yh1 * v1 + yh2 * v2
+    a31 = w0 * xt0 + w1 * xt1 + w2 * xt2
+    a32 = w0 * yt0 + w1 * yt1 + w2 * yt2
+    return rj33, a13, a23, a31, a32
+
+
+@nb.njit(inline="always", **_JIT)
+def _theta2_sin_cos(rj33, a13, a23):
+    """θ2 = atan2(√(Rj13² + Rj23²), Rj33) ∈ [0, π], and sin θ1, cos θ1 from Rj13, Rj23 without
+    an arctangent; at θ2 = 0 or π atan2 gives θ1 = 0, so (0, 1)."""
+    rho = math.sqrt(a13 * a13 + a23 * a23)
+    inv = 1.0 / rho if rho > 0 else 0.0
+    return atan2_fast(rho, rj33), a23 * inv, a13 * inv if rho > 0 else 1.0
+
+
 @nb.njit(**_JIT)
 def _block_angles(Rs, Rh, Rtt, start, stop, t1, t2, t3, s1, c1, f1, f3):
     """θ1, θ2, θ3 (radians) and sin θ1, cos θ1 of the samples ``start`` to ``stop`` − 1 into
     ``t1[:stop − start]`` ... ``c1[:stop − start]``, and the half-bin quotients
     ``(θ + π) / 2.5°`` of θ1 and θ3 into ``f1``, ``f3`` (divided here, four at a time, rather
-    than in the scalar binning loop); a vectorised loop.
+    than in a scalar binning loop); a vectorised loop (the robust kernel's angles).
 
     ``Rh`` is the hand frame (columns xh, yh, zh), ``Rtt`` the transposed thumb frame (columns
     xt', yt', zt); ``Rs`` (9, N) as :func:`candidate_cost`. The arctangents are
-    :func:`atan2_fast` (branch-free, so that the loop vectorises). The five entries of ``Rj``
-    are formed from ``v = Rm zt`` and ``w = zh^T Rm`` (33 multiply-adds a sample instead of the
-    45 of five 9-term dot products). The frames are copied to locals first, so that the loop
-    hoists them and vectorises; the index is unsigned, so that numba's wraparound of a negative
-    index does not turn the loads into gathers.
+    :func:`atan2_fast` (branch-free, so that the loop vectorises); the index is unsigned, so that
+    numba's wraparound of a negative index does not turn the loads into gathers.
     """
-    xh0, xh1, xh2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
-    yh0, yh1, yh2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
-    zh0, zh1, zh2 = Rh[0, 2], Rh[1, 2], Rh[2, 2]
-    xt0, xt1, xt2 = Rtt[0, 0], Rtt[1, 0], Rtt[2, 0]
-    yt0, yt1, yt2 = Rtt[0, 1], Rtt[1, 1], Rtt[2, 1]
+    F = _frames(Rh, Rtt)
     zt0, zt1, zt2 = Rtt[0, 2], Rtt[1, 2], Rtt[2, 2]
     for q in range(stop - start):
         k = np.uint64(start + q)  # unsigned: no wraparound of negative indices in the loop
-        r0 = Rs[0, k]
-        r1 = Rs[1, k]
-        r2 = Rs[2, k]
-        r3 = Rs[3, k]
-        r4 = Rs[4, k]
-        r5 = Rs[5, k]
-        r6 = Rs[6, k]
-        r7 = Rs[7, k]
-        r8 = Rs[8, k]
-        v0 = r0 * zt0 + r1 * zt1 + r2 * zt2
-        v1 = r3 * zt0 + r4 * zt1 + r5 * zt2
-        v2 = r6 * zt0 + r7 * zt1 + r8 * zt2
-        w0 = zh0 * r0 + zh1 * r3 + zh2 * r6
-        w1 = zh0 * r1 + zh1 * r4 + zh2 * r7
-        w2 = zh0 * r2 + zh1 * r5 + zh2 * r8
-        rj33 = zh0 * v0 + zh1 * v1 + zh2 * v2
-        a13 = xh0 * v0 + xh1 * v1 + xh2 * v2
-        a23 = yh0 * v0 + yh1 * v1 + yh2 * v2
-        a31 = w0 * xt0 + w1 * xt1 + w2 * xt2
-        a32 = w0 * yt0 + w1 * yt1 + w2 * yt2
-        rho = math.sqrt(a13 * a13 + a23 * a23)
-        t2[q] = atan2_fast(rho, rj33)
+        rj33, a13, a23, a31, a32 = _rj_entries(Rs, k, F, zt0, zt1, zt2)
+        t2[q], s1[q], c1[q] = _theta2_sin_cos(rj33, a13, a23)
         a1 = atan2_fast(a23, a13)
         a3 = atan2_fast(a32, -a31)
         t1[q] = a1
         t3[q] = a3
         f1[q] = (a1 + _PI) / _HALF
         f3[q] = (a3 + _PI) / _HALF
-        inv = 1.0 / rho if rho > 0 else 0.0
-        # sin θ1 and cos θ1; at θ2 = 0 or π atan2 gives θ1 = 0, so (0, 1)
-        s1[q] = a23 * inv
-        c1[q] = a13 * inv if rho > 0 else 1.0
+
+
+@nb.njit(inline="always", **_JIT)
+def _psi(y: float, x: float) -> float:
+    """The pseudo-angle of atan2(y, x) + π: a monotone map of (−π, π] onto (0, 4], piecewise
+    linear in ``x / (|x| + |y|)`` (one division, no arctangent): 1 + x/s below the x axis, 3 − x/s
+    on and above it, so −π⁺ ↦ 0⁺, −π/2 ↦ 1, 0 ↦ 2, π/2 ↦ 3 and π ↦ 4 (``(x, y) = 0`` ↦ 2, as
+    atan2(0, 0) = 0)."""
+    s = abs(x) + abs(y)
+    r = x / s if s > 0 else 1.0
+    return 1.0 + r if y < 0 else 3.0 - r
+
+
+def _psi_tables(cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """Half-bin lookup of a pseudo-angle (:func:`_psi`): ``cells`` equal cells of (0, 4]; for
+    each, the half-bin of its start and the pseudo-angle of the one half-bin boundary inside it
+    (``inf`` if none). The boundaries −π + j · 2.5° are at least 0.0218 apart in pseudo-angle (its
+    slope is at least 1/2 per radian), so a cell of 4/256 holds at most one."""
+    theta = -math.pi + _HALF * np.arange(1, 2 * _NBINS)
+    x, y = np.cos(theta), np.sin(theta)
+    s = np.abs(x) + np.abs(y)
+    bounds = np.where(y < 0, 1.0 + x / s, 3.0 - x / s)
+    width = 4.0 / cells
+    starts = width * np.arange(cells)
+    base = np.searchsorted(bounds, starts, side="right")
+    nxt = np.full(cells, np.inf)
+    inside = (base < bounds.size) & (bounds[np.minimum(base, bounds.size - 1)] < starts + width)
+    nxt[inside] = bounds[base[inside]]
+    if np.any(np.diff(base) > 1) or np.any(np.diff(bounds) < width):
+        raise AssertionError("a pseudo-angle cell holds more than one half-bin boundary")
+    return base.astype(np.uint64), nxt
+
+
+_PSI_CELLS = 256
+_PSI_SCALE = _PSI_CELLS / 4.0
+_PSI_TOP = np.uint64(_PSI_CELLS - 1)
+_PSI_BASE, _PSI_NEXT = _psi_tables(_PSI_CELLS)
+
+
+@nb.njit(inline="always", **_JIT)
+def _psi_half_bin(p):
+    """The 2.5° half-bin (0 … 143) of the angle whose pseudo-angle is ``p`` (:func:`_psi`), as
+    floor((θ + π) / 2.5°) (but for a sample within rounding of a boundary): a cell of
+    :func:`_psi_tables` and one comparison. The cell index is clamped as an unsigned integer
+    (π ↦ the last cell; a NaN, harmlessly, too)."""
+    c = min(np.uint64(int(p * _PSI_SCALE)), _PSI_TOP)
+    return _PSI_BASE[c] + np.uint64(p >= _PSI_NEXT[c])
+
+
+@nb.njit(inline="always", **_JIT)
+def _psi_to_angle(p):
+    """The angle of (−π, π] whose pseudo-angle (:func:`_psi`) is ``p`` (within a few ulp of
+    atan2 of the original point), and ±inf unchanged (an empty half-bin's extremes)."""
+    low = p < 2.0
+    r = p - 1.0 if low else 3.0 - p
+    a = abs(atan2_fast(1.0 - abs(r), r))
+    a = -a if low else a
+    return a if abs(p) < np.inf else p
+
+
+#: Equal cells of the pseudo-angle per unit (:func:`_block_psi`): 144 cells of (0, 4], each at
+#: most 2 / 36 rad = 3.2° wide (the pseudo-angle's slope is at least 1/2 per radian).
+_CELLS_PER_UNIT = 36.0
+#: Below this shortest arc (175°) the mode-centred range equals the arc (:func:`candidate_cost`).
+_LITERAL_ARC = _PI - 2 * _HALF
 
 
 @nb.njit(**_JIT)
-def _bin_block(t1, t3, t2, f1, f3, L, n, lo1, hi1, lo3, hi3, lo2, hi2):
-    """Add the first ``L`` angles of ``t1``, ``t3`` to the half-bin counts ``n`` (288: θ1's
-    144, then θ3's) and extremes (``lo1``, ``hi1``, ``lo3``, ``hi3``, 144) and return the
-    extremes of θ2 with those of ``t2[:L]``, starting from ``lo2``, ``hi2``; ``f1``, ``f3``
-    hold the quotients ``(θ + π) / 2.5°`` of ``t1``, ``t3``. See :func:`_bins`.
+def _block_psi(Rs, Rh, Rtt, start, stop, p1, t2, p3, s1, c1, f1, f3):
+    """As :func:`_block_angles` for the anatomy kernel, which needs θ1 and θ3 only binned: their
+    pseudo-angles (:func:`_psi`, one division each, no arctangent) into ``p1``, ``p3``, their
+    equal cells (``p · 36``, :data:`_CELLS_PER_UNIT`) into ``f1``, ``f3``, θ2 and sin θ1, cos θ1
+    into ``t2``, ``s1``, ``c1``; a vectorised loop."""
+    F = _frames(Rh, Rtt)
+    zt0, zt1, zt2 = Rtt[0, 2], Rtt[1, 2], Rtt[2, 2]
+    for q in range(stop - start):
+        k = np.uint64(start + q)
+        rj33, a13, a23, a31, a32 = _rj_entries(Rs, k, F, zt0, zt1, zt2)
+        t2[q], s1[q], c1[q] = _theta2_sin_cos(rj33, a13, a23)
+        a = _psi(a23, a13)
+        b = _psi(a32, -a31)
+        p1[q] = a
+        p3[q] = b
+        f1[q] = a * _CELLS_PER_UNIT
+        f3[q] = b * _CELLS_PER_UNIT
+
+
+@nb.njit(**_JIT)
+def _bin_block(v1, v3, t2, f1, f3, L, n, lo1, hi1, lo3, hi3, lo2, hi2):
+    """Add the first ``L`` values of ``v1``, ``v3`` to the bin counts ``n`` (288: those of
+    ``v1``'s 144 bins, then of ``v3``'s) and extremes (``lo1``, ``hi1``, ``lo3``, ``hi3``, 144),
+    and return the extremes of θ2 with those of ``t2[:L]``, starting from ``lo2``, ``hi2``.
+
+    ``f1``, ``f3`` hold each value's bin as a float (its integer part, clamped as an unsigned
+    integer to the last bin: a value on the top edge lands there, and, harmlessly, a NaN, whose
+    conversion is the most negative integer). The values are pseudo-angles (:func:`_psi`), in
+    equal cells (:func:`_block_psi`) or in the 2.5° half-bins (:func:`_half_bins`). Counts and
+    extremes are exact, so the order of the samples does not matter.
     """
     H = 2 * _NBINS
     for k in range(L):
-        a = t1[k]
-        b = t3[k]
+        a = v1[k]
+        b = v3[k]
         c = t2[k]
         j = min(np.uint64(int(f1[k])), _TOP)
         i = min(np.uint64(int(f3[k])), _TOP)
@@ -263,37 +377,6 @@ def _fold_bins(n, counts1, counts3):
     for j in range(_NBINS):
         counts1[j] = n[2 * j] + n[2 * j + 1]
         counts3[j] = n[H + 2 * j] + n[H + 2 * j + 1]
-
-
-@nb.njit(**_JIT)
-def _bins(t1, t3, t2, counts1, lo1, hi1, counts3, lo3, hi3):
-    """5° bins of θ1 and of θ3, angles in (−π, π] (``counts1``, ``counts3``, 72), the smallest
-    and largest angle of each 2.5° half-bin (``lo1``, ``hi1``, ``lo3``, ``hi3``, 144; ±inf when
-    empty), and the smallest and largest θ2, returned; one pass (:func:`_bin_block`).
-
-    The half-bins are what make both ranges exact without another pass over the samples: the cut
-    of the mode-centred range (mode ± π, the mode a bin centre) is a half-bin boundary, and a gap
-    between the samples wider than 2.5° always runs from one half-bin to another. The counts are
-    kept per half-bin and folded into the 5° bins at the end; ``(a + π) / 2.5°`` is never
-    negative for an angle in (−π, π], so truncation is the floor, and the index clamped as an
-    unsigned integer lands in the last half-bin for π itself (and, harmlessly, for a NaN, whose
-    conversion is the most negative integer). Counts and extremes are exact, so the order of
-    the samples does not matter (the fused pass of :func:`candidate_cost` bins block by block).
-    """
-    n = np.zeros(4 * _NBINS, dtype=np.int64)
-    lo1[:] = np.inf
-    hi1[:] = -np.inf
-    lo3[:] = np.inf
-    hi3[:] = -np.inf
-    N = t1.shape[0]
-    f1 = np.empty(N)
-    f3 = np.empty(N)
-    for k in range(N):
-        f1[k] = (t1[k] + _PI) / _HALF
-        f3[k] = (t3[k] + _PI) / _HALF
-    lo2, hi2 = _bin_block(t1, t3, t2, f1, f3, N, n, lo1, hi1, lo3, hi3, np.inf, -np.inf)
-    _fold_bins(n, counts1, counts3)
-    return lo2, hi2
 
 
 @nb.njit(inline="always", **_JIT)
@@ -355,15 +438,34 @@ def _sq_dev(t, L, m):
     return q
 
 
+@nb.njit(inline="always", **_JIT)
+def _clear_bins(n, lo1, hi1, lo3, hi3):
+    """Empty counts and extremes (±inf) before a pass of :func:`_bin_block`."""
+    n[:] = 0
+    lo1[:] = np.inf
+    hi1[:] = -np.inf
+    lo3[:] = np.inf
+    hi3[:] = -np.inf
+
+
+@nb.njit(inline="always", **_JIT)
+def _extremes_to_angles(lo1, hi1, lo3, hi3):
+    """The extremes of the bins, kept as pseudo-angles, into angles (:func:`_psi_to_angle`)."""
+    for x in (lo1, hi1, lo3, hi3):
+        for i in range(x.shape[0]):
+            x[i] = _psi_to_angle(x[i])
+
+
 @nb.njit(**_JIT)
 def _fused_pass(Rs, Ps, Rh, Rtt, buf, n, lo1, hi1, lo3, hi3):
     """Everything :func:`candidate_cost` needs from the samples, in one pass over them.
 
-    Block by block (:data:`_BLOCK` samples, in the L1 cache): the angles and sin/cos θ1 into
-    ``buf`` (:func:`_block_angles`); the u1-weighted sums of the location least squares and Σ θ2
-    (:func:`_block_sums`); the block's sum of squared deviations of θ2 from its own mean,
-    merged into the running one by Chan, Golub and LeVeque's update (no cancellation: as sound
-    as two passes); then the half-bins of θ1 and θ3 and the extremes of θ2 (:func:`_bin_block`).
+    Block by block (:data:`_BLOCK` samples, in the L1 cache): θ2, sin/cos θ1 and the
+    pseudo-angles of θ1 and θ3 with their cells into ``buf`` (:func:`_block_psi`); the
+    u1-weighted sums of the location least squares and Σ θ2 (:func:`_block_sums`); the block's
+    sum of squared deviations of θ2 from its own mean, merged into the running one by Chan,
+    Golub and LeVeque's update (no cancellation: as sound as two passes); then the cells of θ1
+    and θ3 and the extremes of θ2 (:func:`_bin_block`).
 
     Parameters
     ----------
@@ -374,12 +476,13 @@ def _fused_pass(Rs, Ps, Rh, Rtt, buf, n, lo1, hi1, lo3, hi3):
         The hand frame of the candidate (columns xh, yh, zh) and the transposed thumb frame
         (columns xt', yt', zt).
     buf : ndarray, shape (7, ≥ min(N, _BLOCK))
-        Scratch space: θ1, θ2, θ3, sin θ1, cos θ1 and the half-bin quotients of θ1 and θ3
-        of a block.
+        Scratch space: a block's pseudo-angles of θ1, θ2, pseudo-angles of θ3, sin θ1, cos θ1
+        and the cells of θ1 and θ3.
     n : ndarray of int64, shape (288,)
-        Out: half-bin counts of θ1, then of θ3 (:func:`_fold_bins`).
+        Out: sample counts of the 144 equal cells of θ1's pseudo-angle, then of θ3's.
     lo1, hi1, lo3, hi3 : ndarray, shape (144,)
-        Out: the extremes of each half-bin of θ1 and θ3 (±inf when empty).
+        Out: the smallest and largest angle (radians) of each cell of θ1 and θ3 (±inf when
+        empty).
 
     Returns
     -------
@@ -397,18 +500,14 @@ def _fused_pass(Rs, Ps, Rh, Rtt, buf, n, lo1, hi1, lo3, hi3):
     N = Rs.shape[1]
     xh0, xh1, xh2 = Rh[0, 0], Rh[1, 0], Rh[2, 0]
     yh0, yh1, yh2 = Rh[0, 1], Rh[1, 1], Rh[2, 1]
-    t1 = buf[0]
+    p1 = buf[0]
     t2 = buf[1]
-    t3 = buf[2]
+    p3 = buf[2]
     s1 = buf[3]
     c1 = buf[4]
     f1 = buf[5]
     f3 = buf[6]
-    n[:] = 0
-    lo1[:] = np.inf
-    hi1[:] = -np.inf
-    lo3[:] = np.inf
-    hi3[:] = -np.inf
+    _clear_bins(n, lo1, hi1, lo3, hi3)
     t2lo = np.inf
     t2hi = -np.inf
     ss = 0.0
@@ -423,7 +522,7 @@ def _fused_pass(Rs, Ps, Rh, Rtt, buf, n, lo1, hi1, lo3, hi3):
     for start in range(0, N, _BLOCK):
         stop = min(start + _BLOCK, N)
         L = stop - start
-        _block_angles(Rs, Rh, Rtt, start, stop, t1, t2, t3, s1, c1, f1, f3)
+        _block_psi(Rs, Rh, Rtt, start, stop, p1, t2, p3, s1, c1, f1, f3)
         bs, bc, b0, b1, b2, bh, bt = _block_sums(Rs, Ps, start, stop, t2, s1, c1,
                                                  xh0, xh1, xh2, yh0, yh1, yh2)
         ss += bs
@@ -439,15 +538,32 @@ def _fused_pass(Rs, Ps, Rh, Rtt, buf, n, lo1, hi1, lo3, hi3):
         m2 += delta * (L / total)
         q2 += qb + delta * delta * (done * (L / total))
         done = total
-        t2lo, t2hi = _bin_block(t1, t3, t2, f1, f3, L, n, lo1, hi1, lo3, hi3, t2lo, t2hi)
+        t2lo, t2hi = _bin_block(p1, p3, t2, f1, f3, L, n, lo1, hi1, lo3, hi3, t2lo, t2hi)
+    _extremes_to_angles(lo1, hi1, lo3, hi3)
     B, G = _b_and_g(ss, sc, g0, g1, g2, Rh)
     return m2, q2 / N, t2lo, t2hi, B, G, h
 
 
 @nb.njit(**_JIT)
-def _histograms(t1, t3, counts1, lo1, hi1, counts3, lo3, hi3):
-    """:func:`_bins` of θ1 and of θ3 without θ2."""
-    _bins(t1, t3, t1, counts1, lo1, hi1, counts3, lo3, hi3)
+def _half_bins(Rs, Rh, Rtt, buf, n, lo1, hi1, lo3, hi3):
+    """The 2.5° half-bins of θ1 and θ3 (floor((θ + π) / 2.5°), :func:`_psi_half_bin`): counts
+    ``n`` (288) and extremes (radians, 144 each), a second pass over the samples for the
+    mode-centred ranges of a candidate whose arcs do not give them (:func:`candidate_cost`)."""
+    N = Rs.shape[1]
+    p1 = buf[0]
+    p3 = buf[2]
+    f1 = buf[5]
+    f3 = buf[6]
+    _clear_bins(n, lo1, hi1, lo3, hi3)
+    for start in range(0, N, _BLOCK):
+        stop = min(start + _BLOCK, N)
+        L = stop - start
+        _block_psi(Rs, Rh, Rtt, start, stop, p1, buf[1], p3, buf[3], buf[4], f1, f3)
+        for k in range(L):
+            f1[k] = _psi_half_bin(p1[k])
+            f3[k] = _psi_half_bin(p3[k])
+        _bin_block(p1, p3, p1, f1, f3, L, n, lo1, hi1, lo3, hi3, np.inf, -np.inf)
+    _extremes_to_angles(lo1, hi1, lo3, hi3)
 
 
 @nb.njit(inline="always", **_JIT)
@@ -830,15 +946,21 @@ def candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, zh, zt, sigma2, mu
                                               bins[2], bins[3])
     ps = v2 / (2.0 * sigma2 * sigma2)
 
-    # RoM term: ranges after the canonical shift (literal), and the shortest arcs from the bins
-    counts3 = np.empty(_NBINS, dtype=np.int64)
-    _fold_bins(n, counts, counts3)
-    m1 = _mode_of(counts)
+    # RoM term: the shortest arcs from the cells, and the ranges after the canonical shift
+    # (literal): the arcs themselves below 175°; else both from the 2.5° half-bins of a second
+    # pass (the same arcs while a gap exceeds a cell; nearer the full circle, tighter bounds)
     a1 = _arc_from_bins(bins[0], bins[1])
-    r1 = _mode_range_from_bins(bins[0], bins[1], m1)
-    m3 = _mode_of(counts3)
     a3 = _arc_from_bins(bins[2], bins[3])
-    r3 = _mode_range_from_bins(bins[2], bins[3], m3)
+    r1 = a1
+    r3 = a3
+    if not (a1 < _LITERAL_ARC and a3 < _LITERAL_ARC):
+        _half_bins(Rs, Rh, Rtt, work, n, bins[0], bins[1], bins[2], bins[3])
+        counts3 = np.empty(_NBINS, dtype=np.int64)
+        _fold_bins(n, counts, counts3)
+        a1 = _arc_from_bins(bins[0], bins[1])
+        a3 = _arc_from_bins(bins[2], bins[3])
+        r1 = _mode_range_from_bins(bins[0], bins[1], _mode_of(counts))
+        r3 = _mode_range_from_bins(bins[2], bins[3], _mode_of(counts3))
     rom_lit = r3 / r1 if r1 > 0 else np.inf
     if arc:
         rom = a3 / a1 if a1 > 0 else np.inf
@@ -2356,11 +2478,8 @@ def _tiny_motion():
     return RelativeMotion.from_arrays(R, p + np.array([1.0, 2.0, 3.0]))
 
 
-def compile_all() -> dict[str, float]:
-    """Call every entry point with every specialization the library uses (compiling them, or
-    loading them from the cache); seconds per entry point."""
-    import time
-
+def _entry_calls() -> dict:
+    """Per kernel entry point, a call of it with every specialization the library uses."""
     from cmcfit.fitting.costs import Admissible, Weights
 
     m = _tiny_motion()
@@ -2369,7 +2488,7 @@ def compile_all() -> dict[str, float]:
     eye = np.eye(3)
     tilts = np.array([[0.1, 0.2, 0.3, 0.4], [0.0, 0.0, 0.0, 0.0]])
     axes = np.array([[0.1, 0.2, 0.97, 0.3, -0.1, 0.9]])
-    calls = {
+    return {
         "batch_tilt_costs": lambda: [
             TiltObjective(mm, eye, eye, w, method, adm, literal=lit).batch(tilts)
             for mm in (m, sub) for method in METHOD_CODES
@@ -2378,21 +2497,100 @@ def compile_all() -> dict[str, float]:
                                 for method in METHOD_CODES for arc in (False, True)],
         "cost_terms": lambda: [cost_terms(m, axes[0, :3], axes[0, 3:], w, two_dof=t, arc=a)
                                for t in (False, True) for a in (False, True)],
-        "batch_robust_tilt_costs": lambda: [
-            RobustTiltKernel(mm, eye, eye, w, adm).batch(tilts)
-            for mm in (m, sub) for adm in (None, Admissible())],
-        "robust_cost_terms": lambda: robust_cost_terms(m, axes[0, :3], axes[0, 3:], w),
         "nelder_mead_tilt": lambda: [
             TiltObjective(m, eye, eye, w, "anatomy", Admissible()).nelder_mead(
                 sim, tol_x=1e-3, tol_f=1e-3, max_evals=20, fixed=fixed)
             for sim, fixed in ((np.vstack([tilts[0], tilts[0] + 0.1 * np.eye(4)]), None),
                                (np.vstack([tilts[0, 2:], tilts[0, 2:] + 0.1 * np.eye(2)]),
                                 tilts[0, :2]))],
+        "batch_robust_tilt_costs": lambda: [
+            RobustTiltKernel(mm, eye, eye, w, adm).batch(tilts)
+            for mm in (m, sub) for adm in (None, Admissible())],
+        "robust_cost_terms": lambda: robust_cost_terms(m, axes[0, :3], axes[0, 3:], w),
     }
+
+
+#: The entry points a second process compiles on a cold cache (:func:`compile_all`): the robust
+#: cost shares no compiled code with the anatomy cost's entry points but the small helpers, and
+#: takes about as long to compile.
+_SECOND_PROCESS = ("batch_robust_tilt_costs", "robust_cost_terms")
+
+
+#: How many processes a cold compile may use (``1``: this one alone); the second process gets
+#: ``1``, so it never starts another.
+COMPILE_PROCESSES_ENV = "CMCFIT_COMPILE_PROCESSES"
+
+
+def compile_entries(names) -> None:
+    """Call the named entry points (:func:`_entry_calls`): what the second process of a cold
+    :func:`compile_all` runs (it starts no warm-up of its own, nor a process)."""
+    kernel_cache._checked = True
+    calls = _entry_calls()
+    for name in names:
+        calls[name]()
+
+
+def _compile_processes() -> int:
+    """``CMCFIT_COMPILE_PROCESSES`` (default 2; not a positive integer: 1)."""
+    import os
+
+    value = os.environ.get(COMPILE_PROCESSES_ENV, "2")
+    return int(value) if value.isdigit() and int(value) > 0 else 1
+
+
+def _start_second_process():
+    """A process that compiles the :data:`_SECOND_PROCESS` entry points into the same cache, or
+    None when this machine has one core, ``CMCFIT_COMPILE_PROCESSES`` is 1 or the process cannot
+    be started. Its environment is this one's (cache folder, ``NUMBA_CPU_NAME``), with this
+    package first on its path."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    if min(cores, _compile_processes()) < 2:
+        return None
+    root = str(Path(__file__).resolve().parents[2])
+    env = {**os.environ, COMPILE_PROCESSES_ENV: "1", "PYTHONPATH": os.pathsep.join(
+        [root, *filter(None, [os.environ.get("PYTHONPATH")])])}
+    code = f"from cmcfit.fitting import kernels; kernels.compile_entries({_SECOND_PROCESS!r})"
+    try:
+        return subprocess.Popen([sys.executable, "-c", code], env=env, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    except OSError:
+        return None
+
+
+def compile_all() -> dict[str, float]:
+    """Call every entry point with every specialization the library uses (compiling them, or
+    loading them from the cache); seconds per entry point.
+
+    On a cold cache and a machine with two cores or more, the robust cost's entry points are
+    compiled by a second process meanwhile (:func:`_start_second_process`) and then loaded here
+    from the cache; whatever that process did not leave there (it failed, or could not start)
+    is compiled here as usual.
+    """
+    import logging
+    import time
+
+    helper = None if kernel_cache.is_warm() else _start_second_process()
     entries = {}
-    for name, call in calls.items():
+    calls = _entry_calls()
+    order = [n for n in calls if helper is None or n not in _SECOND_PROCESS]
+    for name in [*order, *(n for n in calls if n not in order)]:
         t = time.perf_counter()
-        call()
+        if helper is not None and name in _SECOND_PROCESS:
+            _, err = helper.communicate()
+            if helper.returncode != 0:
+                logging.getLogger(__name__).debug(
+                    "the second compiling process failed (%s): %s", helper.returncode,
+                    err.decode(errors="replace").strip().splitlines()[-1:])
+            helper = None
+        calls[name]()
         entries[name] = time.perf_counter() - t
     return entries
 
