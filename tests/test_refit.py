@@ -15,6 +15,7 @@ from cmcfit.fitting.fit import fit_hand
 from cmcfit.fitting.motion import relative_motion
 from cmcfit.fitting.refit import Start, choose_repetition, refit
 from cmcfit.fitting.search import SearchOptions
+from cmcfit.fitting.spec import FitSpec
 from cmcfit.presets import DEFAULT
 from cmcfit.sensitivity import _Job, _refit
 from cmcfit.stats import line_angle_deg
@@ -78,7 +79,8 @@ def test_a_sensitivity_draw_chooses_as_the_fit(hand):
     job = _Job(task=SimpleNamespace(seed=1), starts=_starts(result),
                nominal_axes=(result.model.fe_axis, result.model.aa_axis), draws=(),
                start="warm")
-    row = _refit(job, motions, DEFAULT, OPTIONS, Weights())
+    spec = FitSpec.build(options=OPTIONS, seed=1, reference=DEFAULT)
+    row = _refit(job, motions, spec.with_weights(Weights()))
     assert row["cv_choice"] == result.cross_validation.choice + 1
     assert row["aa_from_nominal_deg"] < 0.5
 

@@ -23,7 +23,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -40,16 +40,18 @@ from cmcfit.fitting.costs import Weights
 from cmcfit.fitting.fit import fit_hand as fit_motions
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
 from cmcfit.fitting.search import SearchOptions
+from cmcfit.fitting.spec import FitSpec
 from cmcfit.fitting.verdict import QualityThresholds, segment_reasons
 from cmcfit.frames import hand_tcs, mirror_lab, points_in_frame
 from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
 from cmcfit.io.results import read_json, write_angles_csv, write_json
 from cmcfit.model import FitResult, JointModel
 from cmcfit.names import SIDES, Method, Repetitions, SearchKind, Side
-from cmcfit.presets import COONEY, DEFAULT, AxisReference, reference_from
+from cmcfit.presets import DEFAULT, AxisReference, reference_from
 
 __all__ = [
     "ConditioningOptions",
+    "FitSpec",
     "JointAngles",
     "Prepared",
     "angles",
@@ -119,6 +121,7 @@ def prepare(
     marker_map: MarkerMap | str | os.PathLike | None = None,
     side: Side | None = None,
     conditioning: ConditioningOptions | None = None,
+    spec: FitSpec | None = None,
 ) -> Prepared:
     """Read a trial (if a path), condition it and prepare its relative motion.
 
@@ -135,6 +138,10 @@ def prepare(
         Static-end clipping and motion checks (:mod:`cmcfit.fitting.conditioning`); the default
         clips static runs of at least 0.5 s under 20 mm/s.
         ``ConditioningOptions(clip_static=False)`` keeps every sample.
+    spec : FitSpec, optional
+        A fit's settings: its conditioning and its thresholds (the frame-to-frame turns
+        dropped, ``max_turn_deg``), so that the samples are exactly the fit's; not with
+        ``conditioning``.
 
     Returns
     -------
@@ -152,15 +159,18 @@ def prepare(
         If fewer than 100 samples are usable, a segment's markers are collinear, or the motion
         is degenerate (see :func:`cmcfit.fitting.conditioning.condition`).
     """
-    return Prepared(*_prepared(trial, marker_map, side, conditioning))
+    if spec is None:
+        spec = FitSpec.build(conditioning=conditioning)
+    elif conditioning is not None:
+        raise ValueError("Give `spec` or `conditioning`, not both")
+    return Prepared(*_prepared(trial, marker_map, side, spec))
 
 
 def _prepared(
     trial: Trial | str | os.PathLike,
     marker_map: MarkerMap | str | os.PathLike | None,
     side: str | None,
-    conditioning: ConditioningOptions | None,
-    thresholds: QualityThresholds | None = None,
+    spec: FitSpec,
 ) -> tuple[RelativeMotion, ConditioningReport]:
     mm = resolve_map(marker_map)
     side = resolve_side(side, mm)
@@ -168,10 +178,9 @@ def _prepared(
     markers = mm.apply(tr)
     whole = relative_motion(markers, mirror=(side == "left"), source=tr.source,
                             h3_side=mm.h3_side)
-    th = thresholds or QualityThresholds()
-    checks = segment_checks(markers, whole, tr.rate_hz, max_turn_deg=th.max_turn_deg,
-                            source=tr.source)
-    motion, report = condition(drop_flips(whole, checks), tr.rate_hz, conditioning)
+    checks = segment_checks(markers, whole, tr.rate_hz,
+                            max_turn_deg=spec.thresholds.max_turn_deg, source=tr.source)
+    motion, report = condition(drop_flips(whole, checks), tr.rate_hz, spec.conditioning)
     damaged = tuple(int(row[0]) for row in tr.meta.get("damaged_rows") or ())
     report = replace(report, segments=checks, damaged_rows=damaged)
     if damaged:  # rows the reader dropped count among the fit's dropped samples
@@ -233,14 +242,15 @@ def fit_hand(
     weights: Weights | None = None,
     reference: AxisReference | None = None,
     options: SearchOptions | None = None,
-    seed: int | np.random.Generator = 0,
-    method: Method = "anatomy",
+    seed: int | np.random.Generator | None = None,
+    method: Method | None = None,
     conditioning: ConditioningOptions | None = None,
     constant_axes: AxisReference | None = None,
     search: SearchKind | None = None,
     restarts: int | None = None,
     thresholds: QualityThresholds | None = None,
     repetitions: Repetitions | None = None,
+    spec: FitSpec | None = None,
 ) -> FitResult:
     """Fit the CMC joint model of one hand from one or two repetitions.
 
@@ -261,11 +271,12 @@ def fit_hand(
         ``SearchOptions()``, the ``global`` search over the admissible set. Its ``admissible``
         field sets the set (``Admissible(max_range_deg=..., singularity_margin_deg=...)``;
         ``Admissible(enabled=False)`` is the literal published problem, docs/admissible.md).
-    seed : int or numpy.random.Generator
-        An int ``s``: repetition i searches with the seed sequence (s, i). A Generator: ``s`` is
-        one draw from it, recorded in the model file (:func:`cmcfit.fitting.fit.hand_seed`).
-    method : {"anatomy", "constant", "recon3", "recon2", "anatomy-robust", "hybrid"}
-        How the axes are found (:func:`cmcfit.fitting.fit.fit_hand`).
+    seed : int or numpy.random.Generator, optional
+        Default 0. An int ``s``: repetition i searches with the seed sequence (s, i). A
+        Generator: ``s`` is one draw from it, recorded in the model file
+        (:func:`cmcfit.fitting.spec.hand_seed`).
+    method : {"anatomy", "constant", "recon3", "recon2", "anatomy-robust", "hybrid"}, optional
+        Default ``anatomy``. How the axes are found (:func:`cmcfit.fitting.fit.fit_hand`).
     conditioning : ConditioningOptions, optional
         Static-end clipping and the checks of the motion (default: clip static runs of at
         least 0.5 s under 20 mm/s; warn under 500 usable samples or 10 deg FE or AA range).
@@ -279,6 +290,11 @@ def fit_hand(
     repetitions : {"cross-validate", "joint"}, optional
         How the repetitions are combined (default: ``joint`` for ``hybrid``, ``cross-validate``
         for the others; :func:`cmcfit.fitting.fit.fit_hand`).
+    spec : FitSpec, optional
+        All of the fit's settings at once (:class:`cmcfit.fitting.spec.FitSpec`); not with
+        ``weights``, ``reference``, ``options``, ``seed``, ``method``, ``conditioning``,
+        ``constant_axes``, ``search``, ``restarts``, ``thresholds`` or ``repetitions``. Its
+        ``reference`` None is the protocol file's, else :data:`cmcfit.presets.DEFAULT`.
 
     Returns
     -------
@@ -298,19 +314,27 @@ def fit_hand(
     """
     if not 1 <= len(trials) <= 2:
         raise InputError(None, f"expected one or two repetitions, got {len(trials)}")
-    options = _options(options, search, restarts)
+    given: dict[str, Any] = {k: v for k, v in (("method", method), ("seed", seed), ("weights", weights),
+                               ("reference", reference),
+                               ("options", options), ("conditioning", conditioning),
+                               ("constant_axes", constant_axes), ("search", search),
+                               ("restarts", restarts), ("thresholds", thresholds),
+                               ("repetitions", repetitions)) if v is not None}
+    if spec is None:
+        spec = FitSpec.build(**given)
+    elif given:
+        raise ValueError(f"Give `spec` or the settings it holds ({', '.join(sorted(given))}), "
+                         "not both")
     mm = resolve_map(marker_map)
     side = resolve_side(side, mm)
+    spec = spec.with_reference(axis_reference(mm, spec.reference))
     read = [_trial(t) for t in trials]
-    prepared = [_prepared(t, mm, side, conditioning, thresholds) for t in read]
-    result = fit_motions([m for m, _ in prepared], side=side, method=method, weights=weights,
-                         reference=axis_reference(mm, reference), options=options, seed=seed,
-                         constant_axes=constant_axes or COONEY, thresholds=thresholds,
-                         repetitions=repetitions)
+    prepared = [_prepared(t, mm, side, spec) for t in read]
+    result = fit_motions([m for m, _ in prepared], spec, side=side)
     result = _with_conditioning(result, prepared)
     if result.quality is not None:
         extra = segment_reasons([r.segments for _, r in prepared if r.segments is not None],
-                                thresholds, borrowed=mm.borrowed())
+                                spec.thresholds, borrowed=mm.borrowed())
         if extra:
             result = replace(result, quality=result.quality.with_reasons(extra))
     return _with_hand_markers(result, read, prepared, mm)
@@ -333,20 +357,6 @@ def _with_hand_markers(
         parts.append(points_in_frame(R, o, m))
     H = np.concatenate(parts).mean(axis=0)
     return replace(result, model=replace(result.model, hand_markers_mm=H))
-
-
-def _options(options: SearchOptions | None, search: str | None,
-             restarts: int | None) -> SearchOptions:
-    if options is not None:
-        if search is not None or restarts is not None:
-            raise ValueError("Give `options` or `search`/`restarts`, not both")
-        return options
-    shorthand: dict = {}
-    if search is not None:
-        shorthand["kind"] = search
-    if restarts is not None:
-        shorthand["restarts"] = restarts
-    return SearchOptions(**shorthand)
 
 
 def _with_conditioning(

@@ -311,6 +311,10 @@ class FitResult:
         With ``repetitions="joint"``: the search over the joined samples, which gave the model
         (``repetitions`` then holds each repetition's own fit as a diagnostic); model file keys
         ``repetitions_mode: "joint"`` and ``joint``, written only then.
+    spec : FitSpec or None
+        The settings the fit ran with (:class:`cmcfit.fitting.spec.FitSpec`: what the
+        bootstrap prepares and refits the trials by); None for a result read from a file
+        (:meth:`cmcfit.fitting.spec.FitSpec.from_result` rebuilds what the file records).
     """
 
     model: JointModel
@@ -334,6 +338,7 @@ class FitResult:
     angle_range_deg: dict[str, tuple[float, float]] | None = None
     uncertainty: Uncertainty | None = None
     joint: JointFit | None = None
+    spec: Any = field(default=None, compare=False)
 
     @property
     def repetitions_mode(self) -> str:

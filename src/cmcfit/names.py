@@ -10,6 +10,7 @@ from typing import Literal, get_args
 
 __all__ = [
     "BAD_COST",
+    "BASELINE_METHOD",
     "COMPILED_OBJECTIVES",
     "EXPORT_SUFFIXES",
     "INFEASIBLE",
@@ -19,6 +20,7 @@ __all__ = [
     "PRESET_NAMES",
     "REPETITIONS",
     "SEARCHES",
+    "SENSITIVITY_METHODS",
     "SIDES",
     "STUDY_METHODS",
     "VERSION",
@@ -27,7 +29,6 @@ __all__ = [
     "Repetitions",
     "SearchKind",
     "Side",
-    "default_repetitions",
 ]
 
 #: The package's version (``cmcfit.__version__``; the same as pyproject.toml's), here at the
@@ -49,6 +50,13 @@ PAPER_METHODS: tuple[Method, ...] = ("anatomy", "constant", "recon3", "recon2")
 #: The methods in the order a study runs and tabulates them (the constant baseline first).
 STUDY_METHODS: tuple[Method, ...] = ("constant", "anatomy", "recon3", "recon2")
 
+#: The baseline of a study's figures: its axes are drawn beside every other method's.
+BASELINE_METHOD: Method = STUDY_METHODS[0]
+
+#: The methods whose answer the sensitivity to the anatomy cost's weights refits
+#: (``cmcfit sensitivity --method``).
+SENSITIVITY_METHODS: tuple[Method, ...] = ("anatomy", "hybrid")
+
 #: What a search minimises: every method but ``constant`` (which does not search).
 Objective = Literal["anatomy", "recon3", "recon2", "anatomy-robust"]
 OBJECTIVES: tuple[Objective, ...] = get_args(Objective)
@@ -63,11 +71,7 @@ COMPILED_OBJECTIVES: tuple[Objective, ...] = ("anatomy", "recon3", "recon2")
 Repetitions = Literal["cross-validate", "joint"]
 REPETITIONS: tuple[Repetitions, ...] = get_args(Repetitions)
 
-
-def default_repetitions(method: str) -> Repetitions:
-    """How a method combines the repetitions by default: ``joint`` for ``hybrid`` (its stage 1
-    is the joint search), ``cross-validate`` for the published methods."""
-    return "joint" if method == "hybrid" else "cross-validate"
+#: A method's default is its strategy's (:attr:`cmcfit.fitting.methods.FitMethod.repetitions`).
 
 
 #: The searches over the axis directions (:func:`cmcfit.fitting.search.search_axes`);

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import MISSING, asdict, dataclass, field, fields
-from typing import Any
+from functools import cached_property
+from typing import Any, NamedTuple
 
 from cmcfit.names import SEARCHES, SearchKind
 
@@ -28,6 +29,7 @@ __all__ = [
     "BootstrapOptions",
     "ConditioningOptions",
     "DemoOptions",
+    "KernelWeights",
     "PhantomOptions",
     "Ranges",
     "SearchOptions",
@@ -49,6 +51,23 @@ def changed_fields(settings: Any) -> dict[str, Any]:
     """
     return {f.name: getattr(settings, f.name) for f in fields(settings)
             if f.default is MISSING or getattr(settings, f.name) != f.default}
+
+
+class KernelWeights(NamedTuple):
+    """The anatomy cost's weights in the units the cost and the kernels compute in: σ2 in
+    radians, µd and σd in mm (floats). Built by :attr:`Weights.kernel`, the one conversion.
+
+    ``kernel`` is the value itself, so a function of the cost reads ``weights.kernel`` from
+    either a :class:`Weights` or its kernel units.
+    """
+
+    sigma_ps_rad: float
+    mu_d_mm: float
+    sigma_d_mm: float
+
+    @property
+    def kernel(self) -> KernelWeights:
+        return self
 
 
 @dataclass(frozen=True)
@@ -77,10 +96,11 @@ class Weights:
         if not math.isfinite(self.mu_d_mm):
             raise ValueError(f"Expected a finite `mu_d_mm`, got {self.mu_d_mm}")
 
-    @property
-    def sigma_ps_rad(self) -> float:
-        """σ2 in radians, as the cost uses it (the one conversion of the weights)."""
-        return math.radians(self.sigma_ps_deg)
+    @cached_property
+    def kernel(self) -> KernelWeights:
+        """The weights in kernel units (σ2 in radians): the one conversion of the weights."""
+        return KernelWeights(math.radians(self.sigma_ps_deg), float(self.mu_d_mm),
+                             float(self.sigma_d_mm))
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -41,6 +41,7 @@ import numpy as np
 
 from cmcfit.errors import CmcfitError, InputError
 from cmcfit.executors import cpu_time_s
+from cmcfit.names import SENSITIVITY_METHODS
 from cmcfit.options import WEIGHT_FIELDS, Ranges, SensitivityOptions, changed_fields
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -127,8 +128,7 @@ def _nominal(task: Any) -> dict:
     t0 = time.perf_counter()
     try:
         r = fit_hand(list(task.trials), side=task.side, marker_map=task.marker_map,
-                     weights=task.weights, options=task.options, seed=task.seed,
-                     method=task.method, thresholds=task.quality)
+                     spec=task.spec)
     except CmcfitError as exc:
         return {"error": str(exc)}
     warm = Start.from_fit(r.repetitions).warm or ()
@@ -148,26 +148,29 @@ def _nominal(task: Any) -> dict:
             "wall_s": time.perf_counter() - t0}
 
 
-def _prepare(task: Any) -> tuple[list, Any, Any]:
+def _prepare(task: Any) -> tuple[list, Any]:
+    """The task's prepared repetitions (by its spec, as its nominal fit) and its spec with the
+    reference resolved."""
     from cmcfit.api import axis_reference, prepare
 
-    motions = [prepare(t, marker_map=task.marker_map, side=task.side).motion
+    spec = task.spec
+    motions = [prepare(t, marker_map=task.marker_map, side=task.side, spec=spec).motion
                for t in task.trials]
-    return motions, axis_reference(task.marker_map), task.options
+    return motions, spec.with_reference(axis_reference(task.marker_map))
 
 
-def _refit(job: _Job, motions: list, reference: Any, opts: Any, weights: Any) -> dict:
-    """One draw's refit of one hand: the row of ``sensitivity.csv`` (without hand and draw)."""
+def _refit(job: _Job, motions: list, spec: Any) -> dict:
+    """One draw's refit of one hand by ``spec`` (the draw's weights): the row of
+    ``sensitivity.csv`` (without hand and draw)."""
     from cmcfit.fitting.refit import Start, refit
     from cmcfit.results import RangeOfMotion
     from cmcfit.stats import line_angle_deg
     from cmcfit.tables import axis_columns, rom_columns
 
-    adm = opts.admissible
-    start = (Start.from_seed(job.task.seed, len(motions)) if job.start == "cold"
+    adm = spec.admissible
+    start = (Start.from_seed(spec.seed, len(motions)) if job.start == "cold"
              else Start(warm=job.starts))
-    found = refit(motions, start, method=getattr(job.task, "method", "anatomy"),
-                  weights=weights, reference=reference, options=opts)
+    found = refit(motions, start, spec)
     ev, choice = found.evaluation, found.choice
     viol = ev.feasibility.violations(adm) if adm.enabled else {}
     return {
@@ -190,14 +193,14 @@ def _run_job(job: _Job) -> list[tuple[int, dict | None, str | None]]:
     from cmcfit.fitting.costs import Weights
 
     try:
-        motions, reference, opts = _prepare(job.task)
+        motions, spec = _prepare(job.task)
     except CmcfitError as exc:
         return [(i, None, str(exc)) for i, _ in job.draws]
     out: list[tuple[int, dict | None, str | None]] = []
     for i, w in job.draws:
         weights = Weights(**dict(zip(WEIGHTS, w)))
         try:
-            out.append((i, _refit(job, motions, reference, opts, weights), None))
+            out.append((i, _refit(job, motions, spec.with_weights(weights)), None))
         except CmcfitError as exc:
             out.append((i, None, str(exc)))
     return out
@@ -303,8 +306,8 @@ def run_sensitivity(
     from cmcfit.study import check_trials, open_executor, study_lock, tasks_of
 
     SensitivityOptions(draws=draws, start=start)  # checked
-    if method not in ("anatomy", "hybrid"):
-        raise ValueError(f"Expected `method` 'anatomy' or 'hybrid', got {method!r}")
+    if method not in SENSITIVITY_METHODS:
+        raise ValueError(f"Expected `method` in {SENSITIVITY_METHODS}, got {method!r}")
     t0, c0 = time.perf_counter(), cpu_time_s()
     out = Path(outdir)
     check_trials(manifest)

@@ -36,6 +36,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -53,6 +54,9 @@ from cmcfit.options import Admissible, SearchOptions, Weights, changed_fields
 from cmcfit.results import STUDY_SCHEMA, QualityThresholds, StudyRecord
 from cmcfit.studyfolder import HANDS_TABLE, TABLES, StudyFolder
 from cmcfit.tables import PAPER, TABLE_BUILDERS, VERDICT_NOTE, hand_rows, methods_present
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cmcfit.fitting.spec import FitSpec
 
 __all__ = [
     "LOCK_NAME",
@@ -150,6 +154,15 @@ class Task:
         """The search options that run (with the admissible set)."""
         return SearchOptions(kind=self.search, admissible=self.admissible)
 
+    @property
+    def spec(self) -> FitSpec:
+        """The spec the task's fit runs by (:class:`cmcfit.fitting.spec.FitSpec`; the
+        reference is the protocol file's)."""
+        from cmcfit.fitting.spec import FitSpec
+
+        return FitSpec.build(method=self.method, weights=self.weights, options=self.options,
+                             seed=self.seed, thresholds=self.quality)
+
     def fingerprint(self) -> str:
         """What the result depends on: the trials' names and content (SHA-256), the map, the
         approach, the weights, the search options, the seed, the schema and cmcfit's version
@@ -217,8 +230,7 @@ def run_task(task: Task, trials: list | None = None) -> TaskOutcome:
     t0 = time.perf_counter()
     try:
         result = fit_hand(trials or list(task.trials), side=task.side,
-                          marker_map=task.marker_map, weights=task.weights, options=task.options,
-                          seed=task.seed, method=task.method, thresholds=task.quality)
+                          marker_map=task.marker_map, spec=task.spec)
     except CmcfitError as exc:
         return TaskOutcome(task=task.name, error=str(exc))
     record = StudyRecord(subject=task.subject, trials=tuple(Path(t).name for t in task.trials),

@@ -40,7 +40,7 @@ from cmcfit.stats import line_angle_deg
 if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.fitting.motion import RelativeMotion
     from cmcfit.model import FitResult
-    from cmcfit.names import Method, Side
+    from cmcfit.names import Side
 
 __all__ = [
     "AxisCone",
@@ -143,14 +143,9 @@ class _Job:
     blocks: tuple[int, ...]
     seed: int
     replicates: tuple[int, ...]
-    method: str
-    weights: Any
-    reference: Any
-    options: Any
-    constant: Any
+    spec: Any  # the fit's FitSpec (a constant fit's: its model's axes)
     starts: tuple  # per repetition: ((zh, zt), ...) warm starts
     start: str
-    repetitions: str = "cross-validate"
 
 
 def _resample(m: RelativeMotion, block: int, rng: np.random.Generator) -> RelativeMotion:
@@ -168,15 +163,13 @@ def _replicate(job: _Job, b: int) -> np.ndarray:
     rng = np.random.default_rng(np.random.SeedSequence([job.seed, b]))
     motions = [_resample(m, k, rng) for m, k in zip(job.motions, job.blocks)]
     try:
-        if job.method == "constant":
-            start = Start(axes=job.constant)
+        if not job.spec.method.searches:
+            start = Start(axes=job.spec.constant_axes)
         elif job.start == "cold":
             start = Start(seeds=tuple(repetition_seeds(int(rng.integers(2**63)), len(motions))))
         else:
             start = Start(warm=job.starts)
-        ev = refit(motions, start, method=cast("Method", job.method), weights=job.weights,
-                   reference=job.reference, options=job.options,
-                   repetitions=job.repetitions).evaluation
+        ev = refit(motions, start, job.spec).evaluation
     except (FitError, ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
         # a degenerate resample: counted, not fatal
         log.debug("bootstrap replicate %d failed: %s", b, exc)
@@ -222,8 +215,9 @@ def bootstrap(
     Parameters
     ----------
     result : FitResult
-        The fit of ``motions`` (its method, weights, reference, search options and optima are
-        reused).
+        The fit of ``motions``: its spec (:attr:`~cmcfit.model.FitResult.spec`, else what its
+        model file records, :meth:`cmcfit.fitting.spec.FitSpec.from_result`) and its optima
+        are reused.
     motions : sequence of RelativeMotion
         The prepared repetitions the fit used, in the same order.
     n : int
@@ -264,24 +258,18 @@ def bootstrap(
     if start not in ("warm", "cold"):
         raise ValueError(f"Expected `start` 'warm' or 'cold', got {start!r}")
     from cmcfit.fitting.refit import Start
-    from cmcfit.fitting.search import SearchOptions
-    from cmcfit.presets import AxisReference
 
     t0 = time.perf_counter()
-    opts = result.optimizer.options
-    if result.model.method != "constant" and opts.kind == "none":
-        opts = SearchOptions(admissible=opts.admissible)
+    spec = _spec_of(result)
     starts = Start.from_fit(result.repetitions).warm or ()
     if result.joint is not None:  # a joint fit: its answer first in every repetition's starts
         from cmcfit.fitting.hybrid import joint_starts
 
         starts = joint_starts(result.joint, starts)
     m = result.model
-    constant = AxisReference(m.fe_axis, m.aa_axis, name="fit")
     chunks = [tuple(range(i, min(i + CHUNK, n))) for i in range(0, n, CHUNK)]
-    jobs = [_Job(tuple(motions), tuple(int(k) for k in block_samples), int(seed), c,
-                 m.method, result.weights, result.reference, opts, constant, starts,
-                 start, result.repetitions_mode) for c in chunks]
+    jobs = [_Job(tuple(motions), tuple(int(k) for k in block_samples), int(seed), c, spec,
+                 starts, start) for c in chunks]
     rows = map_jobs(_run_chunk, jobs, executor=executor, workers=workers,
                     on_done=on_done)
     table = np.vstack(rows)
@@ -313,6 +301,21 @@ def bootstrap(
     return out
 
 
+def _spec_of(result: FitResult) -> Any:
+    """The spec a replicate is refitted by: the fit's, with a ``constant`` fit's axes those of
+    its model (signed as reported); a result read from a file: what its file records."""
+    from dataclasses import replace
+
+    from cmcfit.fitting.spec import FitSpec
+    from cmcfit.presets import AxisReference
+
+    spec = result.spec if result.spec is not None else FitSpec.from_result(result)
+    if spec.method.searches:
+        return spec
+    m = result.model
+    return replace(spec, constant_axes=AxisReference(m.fe_axis, m.aa_axis, name="fit"))
+
+
 def bootstrap_trials(
     result: FitResult,
     trials: Sequence[Any],
@@ -328,20 +331,30 @@ def bootstrap_trials(
 ) -> Uncertainty:
     """:func:`bootstrap` of a fit of trial files (or :class:`~cmcfit.io.Trial` objects).
 
-    The trials are prepared again exactly as :func:`cmcfit.api.fit_hand` prepared them (same
-    marker map, side and conditioning), and each repetition's block is ``round(block_s ·
+    The trials are prepared again exactly as :func:`cmcfit.api.fit_hand` prepared them: the same
+    marker map and side, and the fit's spec (:attr:`~cmcfit.model.FitResult.spec`: its
+    conditioning and the thresholds of the turns it dropped), so that the replicates resample
+    the fit's own samples. ``conditioning`` is only for a result read from a file (which
+    records neither), with the default thresholds. Each repetition's block is ``round(block_s ·
     rate_hz)`` samples (at least 1).
 
     Raises
     ------
     ValueError
-        If ``block_s`` is not positive or ``n`` < 2.
+        If ``block_s`` is not positive or ``n`` < 2, or ``conditioning`` is given for a result
+        that has its spec.
     """
     from cmcfit.api import prepare
+    from cmcfit.fitting.spec import FitSpec
 
     BootstrapOptions(block_s=block_s)  # checked
+    if result.spec is not None and conditioning is not None:
+        raise ValueError("Expected no `conditioning` for a fit that has its spec (the "
+                         "bootstrap prepares the trials by the fit's own)")
+    spec = result.spec if result.spec is not None else FitSpec.from_result(
+        result, conditioning=conditioning)
     prepared = [prepare(t, marker_map=marker_map, side=cast("Side", result.model.side),
-                        conditioning=conditioning) for t in trials]
+                        spec=spec) for t in trials]
     motions = [p.motion for p in prepared]
     blocks = [max(1, round(block_s * p.report.rate_hz)) for p in prepared]
     return bootstrap(result, motions, n=n, block_samples=blocks, block_s=block_s, seed=seed,

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from cmcfit.api import axis_reference, fit_hand
+from cmcfit.fitting.spec import FitSpec
 from cmcfit.io import MarkerMap, Trial, resolve_map
 from cmcfit.io.results import json_bytes
 from cmcfit.model import FitResult
@@ -28,7 +29,38 @@ from cmcfit.presets import COONEY, AxisReference
 from cmcfit.results import QualityThresholds
 from cmcfit.summary import fit_summary_lines
 
-__all__ = ["FitRun", "fit_to_files"]
+__all__ = ["FitRun", "fit_spec", "fit_to_files"]
+
+
+def fit_spec(
+    *,
+    method: Method | str = "anatomy",
+    weights: Weights | None = None,
+    options: SearchOptions | None = None,
+    conditioning: ConditioningOptions | None = None,
+    thresholds: QualityThresholds | None = None,
+    seed: int = 0,
+    repetitions: Repetitions | None = None,
+    constant_fe: np.ndarray | None = None,
+    constant_aa: np.ndarray | None = None,
+) -> FitSpec:
+    """The spec of ``cmcfit fit`` (:meth:`cmcfit.fitting.spec.FitSpec.build`), with the axes
+    of the ``constant`` method from a user's directions (the other one:
+    :data:`cmcfit.presets.COONEY`'s; ``constant_axes`` in the errors).
+
+    Raises
+    ------
+    ValueError
+        As :meth:`FitSpec.build`.
+    """
+    constant = None
+    if constant_fe is not None or constant_aa is not None:
+        constant = AxisReference(constant_fe if constant_fe is not None else COONEY.fe_hand,
+                                 constant_aa if constant_aa is not None else COONEY.aa_thumb,
+                                 name="user")
+    return FitSpec.build(method=method, weights=weights, options=options,
+                         conditioning=conditioning, thresholds=thresholds, seed=seed,
+                         repetitions=repetitions, constant_axes=constant)
 
 
 @dataclass(frozen=True)
@@ -82,6 +114,7 @@ def fit_to_files(
     thresholds: QualityThresholds | None = None,
     seed: int = 0,
     repetitions: Repetitions | None = None,
+    spec: FitSpec | None = None,
     fe_reference: np.ndarray | None = None,
     aa_reference: np.ndarray | None = None,
     constant_fe: np.ndarray | None = None,
@@ -111,6 +144,10 @@ def fit_to_files(
         Axes of the ``constant`` method (the other one: :data:`cmcfit.presets.COONEY`'s).
     side, marker_map, method, weights, options, conditioning, thresholds, seed, repetitions
         As in :func:`cmcfit.api.fit_hand`.
+    spec : FitSpec, optional
+        The fit's settings at once (what ``cmcfit fit`` builds); then ``method``,
+        ``weights``, ``options``, ``conditioning``, ``thresholds``, ``repetitions`` and
+        ``constant_fe``/``constant_aa`` are not given, and ``seed`` is only the bootstrap's.
     on_progress : callable, optional
         ``on_progress(n_done, n_total)`` as the bootstrap's chunks of replicates finish.
     force : bool
@@ -129,14 +166,14 @@ def fit_to_files(
     FitError
         If the hand cannot be fitted.
     """
-    reference = None
+    if spec is None:
+        spec = fit_spec(method=method, weights=weights, options=options,
+                        conditioning=conditioning, thresholds=thresholds, seed=seed,
+                        repetitions=repetitions, constant_fe=constant_fe,
+                        constant_aa=constant_aa)
     if fe_reference is not None or aa_reference is not None:
-        reference = axis_reference(marker_map, fe=fe_reference, aa=aa_reference)
-    constant = None
-    if constant_fe is not None or constant_aa is not None:
-        constant = AxisReference(constant_fe if constant_fe is not None else COONEY.fe_hand,
-                                 constant_aa if constant_aa is not None else COONEY.aa_thumb,
-                                 name="user")
+        spec = spec.with_reference(axis_reference(marker_map, fe=fe_reference,
+                                                  aa=aa_reference))
     page = Path(report) if report is not None else None
     figures_dir = f"{page.stem}_figures" if page is not None and report_figures else None
     outs = [Output(Path(output), "-o", stdout_ok=True)] if output is not None else []
@@ -145,22 +182,20 @@ def fit_to_files(
     inputs = [t for t in trials if not isinstance(t, Trial)]
     # before the fit: nothing is lost
     check_outputs(outs, [*inputs, *map_inputs(marker_map)], force=force)
-    result = fit_hand(list(trials), side=side, marker_map=marker_map, weights=weights,
-                      reference=reference, options=options, seed=seed,
-                      conditioning=conditioning, method=method, constant_axes=constant,
-                      thresholds=thresholds, repetitions=repetitions)
+    result = fit_hand(list(trials), side=side, marker_map=marker_map, spec=spec)
     if strict and result.quality is not None and result.quality.verdict == "unreliable":
         return FitRun(result, refused=True)
     if bootstrap is not None:
         from cmcfit.fitting.verdict import bootstrap_prior_reasons
         from cmcfit.uncertainty import bootstrap_trials
 
-        unc = bootstrap_trials(result, list(trials), marker_map=marker_map,
-                               conditioning=conditioning, n=bootstrap, block_s=block_s,
-                               seed=seed, workers=workers, on_done=on_progress)
+        unc = bootstrap_trials(result, list(trials), marker_map=marker_map, n=bootstrap,
+                               block_s=block_s, seed=seed, workers=workers,
+                               on_done=on_progress)
         result = replace(result, uncertainty=unc)
         extra = bootstrap_prior_reasons(unc.d_mm, result.weights.mu_d_mm,
-                                        result.weights.sigma_d_mm, result.cost["d"], thresholds)
+                                        result.weights.sigma_d_mm, result.cost["d"],
+                                        spec.thresholds)
         if extra and result.quality is not None:  # a d interval that is the prior's
             result = replace(result, quality=result.quality.with_reasons(extra))
     if output is not None:  # the model first: a report cut short leaves the model

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from functools import partial
 from pathlib import Path
 
 import click
@@ -117,24 +118,24 @@ def fit(trials, side, map_, output, method, repetitions, constant_fe, constant_a
     """
     from cmcfit.io.thresholds import read_thresholds
     from cmcfit.outputs import is_stdout
-    from cmcfit.workflows import fit_to_files
+    from cmcfit.workflows import fit_spec, fit_to_files
 
     if len(trials) > 2:
         raise click.UsageError(f"expected one or two repetitions, got {len(trials)}")
-    _check_method(method, repetitions, constant_fe, constant_aa)
     settings = _settings(sigma_ps_deg, mu_d_mm, sigma_d_mm, clip_static, static_speed_mm_s,
                          static_min_s, admissible, max_range_deg, singularity_margin_deg,
                          search, restarts)
     thresholds = read_thresholds(quality_thresholds) if quality_thresholds is not None else None
+    spec = build(partial(fit_spec, **settings),
+                 {"repetitions": "--repetitions", "method": "--method",
+                  "constant_axes": "--constant-fe/--constant-aa"},
+                 method=method, repetitions=repetitions, constant_fe=constant_fe,
+                 constant_aa=constant_aa, thresholds=thresholds, seed=seed)
     run = fit_to_files(list(trials), output=output, report=report_path,
                        report_figures=report_figures, strict=strict, bootstrap=bootstrap_n,
-                       block_s=block_s, workers=workers, side=side, marker_map=map_,
-                       method=method, thresholds=thresholds, seed=seed, repetitions=repetitions,
-                       fe_reference=fe_reference,
-                       aa_reference=aa_reference, constant_fe=constant_fe,
-                       constant_aa=constant_aa, on_progress=progress("bootstrap", "chunk"),
-                       force=force,
-                       **settings)
+                       block_s=block_s, workers=workers, side=side, marker_map=map_, spec=spec,
+                       seed=seed, fe_reference=fe_reference, aa_reference=aa_reference,
+                       on_progress=progress("bootstrap", "chunk"), force=force)
     to_stdout = is_stdout(output)
     for line in run.summary_lines():
         click.echo(line, err=to_stdout)
@@ -149,15 +150,6 @@ def fit(trials, side, map_, output, method, repetitions, constant_fe, constant_a
         click.echo(f"  wrote {files.page} ({mb(files.page_bytes)}; {files.plotly_js.name} "
                    f"beside it{f', {len(files.figures)} figures' if files.figures else ''})",
                    err=to_stdout)
-
-
-def _check_method(method, repetitions, constant_fe, constant_aa) -> None:
-    """Usage errors of the method's options."""
-    if method == "constant" and repetitions == "joint":
-        raise click.UsageError("--repetitions joint needs a search method (constant does not "
-                               "search)")
-    if (constant_fe is not None or constant_aa is not None) and method != "constant":
-        raise click.UsageError("--constant-fe/--constant-aa go with --method constant")
 
 
 def _settings(sigma_ps_deg, mu_d_mm, sigma_d_mm, clip_static, static_speed_mm_s, static_min_s,

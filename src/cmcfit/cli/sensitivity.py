@@ -17,6 +17,7 @@ from cmcfit.cli.params import (
     workers_option,
 )
 from cmcfit.cli.progress import progress
+from cmcfit.names import SENSITIVITY_METHODS
 
 __all__ = ["sensitivity"]
 
@@ -35,7 +36,7 @@ __all__ = ["sensitivity"]
               callback=range_pair, metavar="LO,HI", help="Range of mu_d, mm.")
 @field_option("--sigma-d-mm", "sigma_d", field=("Ranges", "sigma_d_mm"), shown=shown_pair,
               callback=range_pair, metavar="LO,HI", help="Range of sigma_d, mm.")
-@click.option("--method", type=click.Choice(["anatomy", "hybrid"]), default="anatomy",
+@click.option("--method", type=click.Choice(SENSITIVITY_METHODS), default="anatomy",
               show_default=True,
               help="The approach refitted (hybrid: its stage 1 is the anatomy cost).")
 @field_option("--start", type=click.Choice(["warm", "cold"]),

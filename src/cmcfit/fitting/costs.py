@@ -31,6 +31,7 @@ from cmcfit.fitting.locate import Locations, locate, locate_dense, physical_sign
 from cmcfit.fitting.motion import RelativeMotion
 from cmcfit.joint import dh_rotation, joint_angles
 from cmcfit.names import Objective
+from cmcfit.options import KernelWeights
 from cmcfit.results import Admissible, Feasibility, Weights
 
 __all__ = [
@@ -158,8 +159,8 @@ class Evaluation:
         return self.R_t @ self.loc.q[0]
 
 
-def _terms(theta: np.ndarray, loc: Locations, w: Weights, arc: bool = True) -> dict:
-    sigma2 = w.sigma_ps_rad
+def _terms(theta: np.ndarray, loc: Locations, w: Weights | KernelWeights, arc: bool = True) -> dict:
+    sigma2 = w.kernel.sigma_ps_rad
     t2 = theta[:, 1]
     ps = float(np.mean((t2 - t2.mean()) ** 2) / (2 * sigma2**2))
     rng = arc_range if arc else angle_range
@@ -170,7 +171,7 @@ def _terms(theta: np.ndarray, loc: Locations, w: Weights, arc: bool = True) -> d
 
 
 def evaluate(
-    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | None = None,
+    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | KernelWeights | None = None,
     *, arc: bool = True,
 ) -> Evaluation:
     """Canonical angles, frames, locations and anatomy cost terms for one candidate.
@@ -202,14 +203,14 @@ def evaluate(
 
 
 def anatomy_cost(
-    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | None = None
+    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | KernelWeights | None = None
 ) -> float:
     """The anatomy-based cost of a candidate (see the module docstring)."""
     return evaluate(motion, zh, zt, weights).total
 
 
 def recon3_cost(
-    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | None = None
+    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | KernelWeights | None = None
 ) -> float:
     """Marker reconstruction RMS of the 3-DOF model for the candidate, mm (weights unused)."""
     return evaluate(motion, zh, zt, weights).rms_mm
@@ -229,7 +230,7 @@ def two_dof_rms(motion: RelativeMotion, ev: Evaluation) -> float:
 
 
 def recon2_cost(
-    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | None = None
+    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | KernelWeights | None = None
 ) -> float:
     """Marker reconstruction RMS of the 2-DOF model (θ2 fixed to its mean), mm."""
     return two_dof_rms(motion, evaluate(motion, zh, zt, weights))
@@ -381,7 +382,7 @@ def locate_huber(motion: RelativeMotion, R_h: np.ndarray, theta1: np.ndarray,
 
 
 def robust_terms(
-    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | None = None,
+    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | KernelWeights | None = None,
     options: RobustOptions | None = None,
 ) -> dict:
     """Terms of the robust anatomy cost of a candidate (docs/robust.md), numpy.
@@ -403,7 +404,7 @@ def robust_terms(
     zh = np.asarray(zh, dtype=float) / np.linalg.norm(zh)
     zt = np.asarray(zt, dtype=float) / np.linalg.norm(zt)
     theta, R_h, _ = joint_angles(motion.R, zh, zt)
-    sigma2 = w.sigma_ps_rad
+    sigma2 = w.kernel.sigma_ps_rad
     t2 = theta[:, 1]
     ps = _spread(t2, o.scale) ** 2 / (2 * sigma2**2)
     r1 = trimmed_arc(theta[:, 0], o.trim)
@@ -430,7 +431,7 @@ def robust_violation(terms: dict, adm: Admissible) -> float:
 
 
 def anatomy_robust_cost(
-    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | None = None
+    motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, weights: Weights | KernelWeights | None = None
 ) -> float:
     """The robust anatomy cost of a candidate (default :class:`RobustOptions`; no constraint)."""
     return robust_terms(motion, zh, zt, weights)["total"]

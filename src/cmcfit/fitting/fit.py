@@ -9,7 +9,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from cmcfit.fitting.costs import Evaluation, Weights
+from cmcfit.fitting.costs import Evaluation
 from cmcfit.fitting.kernels import cost_terms
 from cmcfit.fitting.locate import residuals
 from cmcfit.fitting.motion import RelativeMotion
@@ -22,10 +22,12 @@ from cmcfit.fitting.refit import (
     signed_evaluation,
 )
 from cmcfit.fitting.search import SearchOptions, SearchResult
+from cmcfit.fitting.spec import FitSpec
 from cmcfit.fitting.verdict import QualityThresholds, assess_fit
 from cmcfit.model import FitResult, JointModel, angle_ranges
-from cmcfit.names import METHODS, SIDES, Method, Repetitions, Side
-from cmcfit.presets import COONEY, DEFAULT, AxisReference
+from cmcfit.names import SIDES, Method, Repetitions, Side
+from cmcfit.options import KernelWeights, Weights
+from cmcfit.presets import DEFAULT, AxisReference
 from cmcfit.results import (
     CrossValidation,
     HybridChecks,
@@ -53,7 +55,7 @@ class _Measured:
 
 
 def _measure(motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, reference: AxisReference,
-             w: Weights, objective: str, *, whole: bool, arc: bool) -> _Measured:
+             w: KernelWeights, objective: str, *, whole: bool, arc: bool) -> _Measured:
     """The one evaluation path of a fit's result: axes signed into the reference hemispheres,
     angles, locations and anatomy terms (numpy); with ``whole`` (the final model), also the
     explicit-residual RMS, the 2-DOF RMS and the objective by the kernel. A repetition reports
@@ -65,7 +67,7 @@ def _measure(motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, reference: 
     return _whole(ev, motion, w, objective, arc)
 
 
-def _whole(ev: Evaluation, motion: RelativeMotion, w: Weights, objective: str,
+def _whole(ev: Evaluation, motion: RelativeMotion, w: KernelWeights, objective: str,
            arc: bool) -> _Measured:
     """The final model's numbers beyond the evaluation: the explicit-residual RMS, the 2-DOF RMS
     and the objective by the kernel."""
@@ -107,6 +109,7 @@ def _repetition(m: RelativeMotion, s: SearchResult, measured: _Measured,
 
 def fit_hand(
     motions: list[RelativeMotion],
+    spec: FitSpec | None = None,
     *,
     side: Side = "right",
     method: Method = "anatomy",
@@ -114,7 +117,7 @@ def fit_hand(
     reference: AxisReference = DEFAULT,
     options: SearchOptions | None = None,
     seed: int | np.random.Generator = 0,
-    constant_axes: AxisReference = COONEY,
+    constant_axes: AxisReference | None = None,
     thresholds: QualityThresholds | None = None,
     repetitions: Repetitions | None = None,
 ) -> FitResult:
@@ -128,6 +131,9 @@ def fit_hand(
     ----------
     motions : list of RelativeMotion
         One or two prepared repetitions of the same hand (mirrored already for a left hand).
+    spec : FitSpec, optional
+        The fit's settings (:class:`cmcfit.fitting.spec.FitSpec`); without it, one is built
+        from the keyword arguments below (:meth:`FitSpec.build`).
     side : {"right", "left"}
     method : {"anatomy", "constant", "recon3", "recon2", "anatomy-robust", "hybrid"}
         ``anatomy``: minimise the anatomy cost; ``constant``: no search, the axes of
@@ -146,7 +152,7 @@ def fit_hand(
         An int ``s``: repetition i searches with the seed sequence (s, i)
         (:func:`repetition_seeds`). A Generator: ``s`` is one draw from it (:func:`hand_seed`),
         recorded as the fit's seed, so a fit is repeated exactly from that int.
-    constant_axes : AxisReference
+    constant_axes : AxisReference, optional
         The axes of the ``constant`` method (default: the Cooney et al. 1981 preset).
     thresholds : QualityThresholds, optional
         Thresholds of the verdict (:func:`cmcfit.fitting.verdict.assess_fit`, docs/verdict.md).
@@ -162,33 +168,33 @@ def fit_hand(
     FitResult
         With :attr:`~cmcfit.model.FitResult.quality`, the verdict on the fit, computed from
         the repetitions' search facts, the cross-validation and ``motions`` (the near-identity
-        check of two repetitions).
+        check of two repetitions), and :attr:`~cmcfit.model.FitResult.spec`.
     """
-    if method not in METHODS:
-        raise ValueError(f"Expected `method` in {METHODS}, got {method!r}")
+    if spec is None:
+        spec = FitSpec.build(method=method, weights=weights, reference=reference,
+                             options=options, seed=seed, constant_axes=constant_axes,
+                             thresholds=thresholds, repetitions=repetitions)
     if not 1 <= len(motions) <= 2:
         raise ValueError(f"Expected one or two repetitions, got {len(motions)}")
     if side not in SIDES:
         raise ValueError(f"Expected `side` 'right' or 'left', got {side!r}")
-    w = weights or Weights()
-    opts = (SearchOptions(kind="none", admissible=(options or SearchOptions()).admissible)
-            if method == "constant" else (options or SearchOptions()))
-    adm = opts.admissible
-    arc = adm.enabled
-    base_seed = hand_seed(seed)
+    how = spec.method
+    w = spec.kernel_weights
+    reference = spec.reference_axes
+    opts = spec.options
+    arc = opts.admissible.enabled
     t0 = time.perf_counter()
-    seeds = tuple(repetition_seeds(base_seed, len(motions)))
-    start = Start(seeds=seeds, axes=constant_axes) if method == "constant" else Start(seeds=seeds)
-    found = refit(motions, start, method=method, weights=w, reference=reference, options=opts,
-                  repetitions=repetitions)
+    seeds = tuple(repetition_seeds(spec.seed, len(motions)))
+    start = Start(seeds=seeds) if how.searches else Start(seeds=seeds, axes=spec.constant_axes)
+    found = refit(motions, start, spec)
     fits, cv, choice, objective = found.answers, found.cv, found.choice, found.objective
     everything = found.motion
     final = _whole(found.evaluation, everything, w, objective, arc)
     ev = final.ev
     model = JointModel.from_evaluation(ev, side=side, mirrored=everything.mirrored,
-                                       method=method)
+                                       method=how.name)
     reps = tuple(_repetition(m, s, _measure(m, s.zh, s.zt, reference, w, objective, whole=False,
-                                            arc=arc), constant=(method == "constant"))
+                                            arc=arc), constant=not how.searches)
                  for m, s in zip(motions, fits))
     result = FitResult(
         model=model,
@@ -198,12 +204,12 @@ def fit_hand(
         rom_deg=RangeOfMotion.of_ranges(ev.ranges),
         cost={k: float(v) for k, v in ev.terms.items()},
         objective=Objective(name=objective, value=final.objective),
-        weights=w,
+        weights=spec.weights,
         reference=reference,
         n_samples=everything.n,
         n_dropped=sum(m.n_dropped for m in motions),
         optimizer=SearchDiagnostics(
-            options=opts, seed=base_seed,
+            options=opts, seed=spec.seed,
             evaluations=int(sum(s.n_evals for s in fits)
                             + (found.joint.n_evals if found.joint is not None else 0)),
             restarts_agreeing=tuple(s.n_agree for s in fits),
@@ -216,11 +222,12 @@ def fit_hand(
         evaluation=ev,
         angle_range_deg=angle_ranges(ev.theta),
         joint=_joint_fit(found, reference, w, objective, arc),
+        spec=spec,
     )
-    return replace(result, quality=assess_fit(result, list(motions), thresholds))
+    return replace(result, quality=assess_fit(result, list(motions), spec.thresholds))
 
 
-def _joint_fit(found, reference: AxisReference, w: Weights, objective: str,
+def _joint_fit(found, reference: AxisReference, w: KernelWeights, objective: str,
                arc: bool) -> JointFit | None:
     """The model file's record of a joint search (and of a two-stage fit's stages and checks)."""
     if found.joint is None:

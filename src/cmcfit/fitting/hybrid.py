@@ -50,6 +50,7 @@ from cmcfit.fitting.search import (
 )
 from cmcfit.joint import rotation_with_z
 from cmcfit.names import BAD_COST, INFEASIBLE, Objective
+from cmcfit.options import KernelWeights
 from cmcfit.presets import DEFAULT, AxisReference
 
 __all__ = [
@@ -97,7 +98,7 @@ def joint_search(
     motions: Sequence[RelativeMotion],
     *,
     method: Objective = "anatomy",
-    weights: Weights | None = None,
+    weights: Weights | KernelWeights | None = None,
     reference: AxisReference = DEFAULT,
     options: SearchOptions | None = None,
     seed: int = 0,
@@ -154,7 +155,7 @@ def search_aa_axis(
     motion: RelativeMotion,
     zh: np.ndarray,
     *,
-    weights: Weights | None = None,
+    weights: Weights | KernelWeights | None = None,
     reference: AxisReference = DEFAULT,
     options: SearchOptions | None = None,
     seed: int = 0,
@@ -305,7 +306,7 @@ class TwoStage:
 def two_stage(
     motions: Sequence[RelativeMotion],
     *,
-    weights: Weights | None = None,
+    weights: Weights | KernelWeights | None = None,
     reference: AxisReference = DEFAULT,
     options: SearchOptions | None = None,
     seed: int = 0,
@@ -385,7 +386,8 @@ WARM_AA_POLISH = 2
 
 
 def _warm(motion: RelativeMotion, starts: Sequence[tuple[np.ndarray, np.ndarray]], method: str,
-          weights: Weights, reference: AxisReference, options: SearchOptions) -> SearchResult:
+          weights: Weights | KernelWeights, reference: AxisReference,
+          options: SearchOptions) -> SearchResult:
     """Polish each start (zh, zt) on ``motion`` with the method's objective over the admissible
     set; the best as a SearchResult (``search="warm"``)."""
     from cmcfit.fitting.kernels import TiltObjective
@@ -412,7 +414,7 @@ def hybrid_diagnostics(
     motions: Sequence[RelativeMotion],
     answer: TwoStage,
     *,
-    weights: Weights | None = None,
+    weights: Weights | KernelWeights | None = None,
     reference: AxisReference = DEFAULT,
     options: SearchOptions | None = None,
     seeds: Sequence[int] = (),

@@ -959,8 +959,8 @@ def cost_terms(motion, zh: np.ndarray, zt: np.ndarray, weights, *, two_dof: bool
     ensure_compiled()
     axes = np.concatenate([np.asarray(zh, dtype=float), np.asarray(zt, dtype=float)])[None]
     fields = np.empty((1, len(KERNEL_FIELDS)))
-    batch_tilt_costs(*motion_arrays(motion), axes, _EYE, _EYE, math.radians(weights.sigma_ps_deg),
-                     float(weights.mu_d_mm), float(weights.sigma_d_mm), 2 if two_dof else 0,
+    batch_tilt_costs(*motion_arrays(motion), axes, _EYE, _EYE, *weights.kernel,
+                     2 if two_dof else 0,
                      np.empty((7, _BLOCK)), np.zeros(_NBINS, dtype=np.int64), bool(arc),
                      math.inf, -math.inf, np.empty(1), fields)
     return dict(zip(KERNEL_FIELDS, (float(v) for v in fields[0])))
@@ -979,9 +979,9 @@ def costs_of(motion, axes: np.ndarray, weights, method: str = "anatomy", *,
         return np.array([robust_cost_terms(motion, a[:3], a[3:], weights)["total"]
                          for a in axes])
     Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp = motion_arrays(motion)
-    return batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes,
-                       math.radians(weights.sigma_ps_deg), float(weights.mu_d_mm),
-                       float(weights.sigma_d_mm), METHOD_CODES[method], arc)
+    sigma2, mu_d, sigma_d = weights.kernel
+    return batch_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, sum_pp, axes, sigma2, mu_d, sigma_d,
+                       METHOD_CODES[method], arc)
 
 
 @nb.njit(inline="always", **_JIT)
@@ -1096,8 +1096,7 @@ class TiltObjective:
         self.admissible = on
         max_range = math.radians(admissible.max_range_deg) if on else 0.0
         margin = math.radians(admissible.singularity_margin_deg) if on else 0.0
-        self.params = (math.radians(weights.sigma_ps_deg), float(weights.mu_d_mm),
-                       float(weights.sigma_d_mm), METHOD_CODES[method])
+        self.params = (*weights.kernel, METHOD_CODES[method])
         self.constraint = (on, max_range, margin)
         self.work = np.empty((7, _BLOCK))
         self.counts = np.zeros(_NBINS, dtype=np.int64)
@@ -2274,8 +2273,7 @@ def _robust_params(weights, options) -> tuple:
 
     weights = weights or Weights()
     o = options or RobustOptions()
-    return (math.radians(weights.sigma_ps_deg), float(weights.mu_d_mm),
-            float(weights.sigma_d_mm), float(o.trim), float(1 - o.trim), o.scale == "mad",
+    return (*weights.kernel, float(o.trim), float(1 - o.trim), o.scale == "mad",
             float(o.huber_k), int(o.iterations))
 
 

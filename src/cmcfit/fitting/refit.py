@@ -16,35 +16,19 @@ the default of ``hybrid``, the two-stage estimator of :mod:`cmcfit.fitting.hybri
 from __future__ import annotations
 
 import logging
-import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from cmcfit.fitting.costs import Admissible, Evaluation, Weights, evaluate
-from cmcfit.fitting.hybrid import (
-    HybridDiagnostics,
-    TwoStage,
-    hybrid_diagnostics,
-    search_aa_axis,
-    two_stage,
-)
-from cmcfit.fitting.kernels import TiltObjective, costs_of
+from cmcfit.fitting.hybrid import HybridDiagnostics, TwoStage
+from cmcfit.fitting.methods import WARM_STEP, cost_of, warm_polish
 from cmcfit.fitting.motion import RelativeMotion, concatenate
-from cmcfit.fitting.search import (
-    RobustTiltObjective,
-    SearchOptions,
-    SearchResult,
-    axis_to_tilt,
-    feasibility_of,
-    into_hemisphere,
-    line_of_tilt,
-    polish_tilt,
-    search_axes,
-)
-from cmcfit.joint import rotation_with_z
-from cmcfit.names import REPETITIONS, Method, Repetitions, default_repetitions
+from cmcfit.fitting.search import SearchOptions, SearchResult, feasibility_of, into_hemisphere
+from cmcfit.fitting.spec import FitSpec, hand_seed
+from cmcfit.names import Method, Repetitions
+from cmcfit.options import KernelWeights
 from cmcfit.presets import DEFAULT, AxisReference
 
 __all__ = [
@@ -62,17 +46,13 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Step of a warm-start polish from a known optimum, radians of tilt.
-WARM_STEP = 0.05
-
-
 
 def signed_evaluation(
     motion: RelativeMotion,
     zh: np.ndarray,
     zt: np.ndarray,
     reference: AxisReference = DEFAULT,
-    weights: Weights | None = None,
+    weights: Weights | KernelWeights | None = None,
     *,
     arc: bool = True,
 ) -> Evaluation:
@@ -84,79 +64,9 @@ def signed_evaluation(
     return evaluate(motion, zh, zt, weights, arc=arc)
 
 
-def hand_seed(seed: int | np.random.Generator) -> int:
-    """The integer seed of a fit: ``seed`` itself, or one draw from a Generator.
-
-    A :class:`numpy.random.Generator` gives ``int(seed.integers(2**63))`` (one draw, so the
-    Generator advances and the same Generator state gives the same fit).
-    """
-    if isinstance(seed, np.random.Generator):
-        return int(seed.integers(2**63))
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"Expected `seed` an int or a numpy Generator, got {type(seed).__name__}")
-    return int(seed)
-
-
 def repetition_seeds(seed: int, n: int) -> list[int]:
     """Seeds of the searches of repetitions 0..n-1: the seed sequence (seed, i), one word each."""
     return [int(np.random.SeedSequence([seed, i]).generate_state(1)[0]) for i in range(n)]
-
-
-def cost_of(method: str, motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, w: Weights,
-            arc: bool = True) -> float:
-    """A method's cost of the axes ``zh`` (hand TCS) and ``zt`` (thumb TCS) on ``motion``, by the
-    kernel: the search's own numbers, and single-threaded, so the same bits in any process (a
-    threaded BLAS under the dense reference would not guarantee that). ``anatomy-robust``: its
-    kernel (:func:`cmcfit.fitting.kernels.robust_cost_terms`; trimmed arcs whatever ``arc``
-    says), equal to the numpy reference to 1e-9."""
-    return float(costs_of(motion, np.concatenate([zh, zt])[None], w, method, arc=arc)[0])
-
-
-def warm_polish(
-    motion: RelativeMotion,
-    starts: Sequence[tuple[np.ndarray, np.ndarray]],
-    method: str,
-    weights: Weights,
-    reference: AxisReference,
-    options: SearchOptions,
-) -> SearchResult:
-    """Polish each start (zh in the hand TCS, zt in the thumb TCS) on ``motion`` with the
-    search's objective over ``options.admissible``; the best polish as a search result
-    (``search="warm"``, ``restarts`` the polishes, ``feasibility`` of its axes on ``motion``)."""
-    R_h = rotation_with_z(reference.fe_hand)
-    R_t = rotation_with_z(reference.aa_thumb)
-    f: TiltObjective | RobustTiltObjective
-    if method == "anatomy-robust":
-        f = RobustTiltObjective(motion, R_h, R_t, weights, options.admissible)
-    else:
-        f = TiltObjective(motion, R_h, R_t, weights, method, options.admissible)
-    runs = []
-    best = None
-    for zh, zt in starts:
-        zh = into_hemisphere(zh, reference.fe_hand)
-        zt = into_hemisphere(zt, reference.aa_thumb)
-        x0 = np.concatenate([axis_to_tilt(zh, R_h), axis_to_tilt(zt, R_t)])
-        r = polish_tilt(f, x0, WARM_STEP, tol_x=options.tol_x, tol_f=options.tol_f,
-                        max_evals=options.max_evals)
-        runs.append(r)
-        if best is None or r.cost < best.cost:
-            best = r
-    if best is None:
-        raise ValueError("Expected at least one warm start per repetition, got none")
-    zh_best = line_of_tilt(best.tilt[:2], R_h)
-    zt_best = line_of_tilt(best.tilt[2:], R_t)
-    return SearchResult(zh=zh_best, zt=zt_best, cost=float(best.cost), restarts=tuple(runs),
-                        n_evals=int(f.n_evals), n_agree=1, search="warm", seed=-1,
-                        admissible=options.admissible)
-
-
-def _constant(motion: RelativeMotion, axes: AxisReference, w: Weights, seed: int,
-              arc: bool) -> SearchResult:
-    """The ``constant`` method's "search": the given axes, with their anatomy cost."""
-    t0 = time.perf_counter()
-    cost = cost_of("anatomy", motion, axes.fe_hand, axes.aa_thumb, w, arc)
-    return SearchResult(zh=axes.fe_hand, zt=axes.aa_thumb, cost=cost, restarts=(), n_evals=1,
-                        n_agree=1, search="none", seed=seed, elapsed_s=time.perf_counter() - t0)
 
 
 def _inadmissible(answer: SearchResult, motion: RelativeMotion, adm: Admissible) -> bool:
@@ -265,17 +175,10 @@ class Refit:
     checks: HybridDiagnostics | None = None
 
 
-def _warm_joint(everything: RelativeMotion, start: Start, method: str, w: Weights,
-                reference: AxisReference, opts: SearchOptions) -> SearchResult:
-    """A warm refit over the joined samples: polished from every repetition's warm starts."""
-    assert start.warm is not None
-    starts = [st for rep in start.warm for st in rep]
-    return warm_polish(everything, starts, method, w, reference, opts)
-
-
 def refit(
     motions: Sequence[RelativeMotion],
     start: Start,
+    spec: FitSpec | None = None,
     *,
     method: Method = "anatomy",
     weights: Weights | None = None,
@@ -291,21 +194,18 @@ def refit(
         One or two prepared repetitions of the same hand (mirrored already for a left hand).
     start : Start
         Seeds of the full search, warm starts, or given axes (one entry per repetition).
-    method : {"anatomy", "constant", "recon3", "recon2", "anatomy-robust", "hybrid"}
-        The objective (``constant``: ``start.axes``, with the anatomy cost cross-validated;
-        ``hybrid``: the two-stage estimator, docs/hybrid.md).
-    weights : Weights, optional
-    reference : AxisReference
-        Hemisphere centres of the search and of the signs of the evaluated axes.
-    options : SearchOptions, optional
-        The search and its admissible set (default ``SearchOptions()``).
-    repetitions : {"cross-validate", "joint"}, optional
-        ``cross-validate``: each repetition fitted alone, then two-fold cross-validation.
-        ``joint``: one search over the joined samples (seeded with repetition 0's seed, or
-        polished from every repetition's warm starts); each repetition's own fit is polished
-        from the joint search's best distinct optima and kept as a diagnostic. Default:
-        :func:`cmcfit.names.default_repetitions` (``joint`` for ``hybrid`` only). ``"each"``
-        is read as ``cross-validate``.
+    spec : FitSpec, optional
+        The fit's settings: its method (:mod:`cmcfit.fitting.methods`; ``constant``:
+        ``start.axes``, with the anatomy cost cross-validated; ``hybrid``: the two-stage
+        estimator, docs/hybrid.md), weights, reference (hemisphere centres of the search and of
+        the signs of the evaluated axes), search options and admissible set, and how the
+        repetitions are combined: ``cross-validate`` (each repetition fitted alone, then
+        two-fold cross-validation) or ``joint`` (one search over the joined samples, seeded
+        with repetition 0's seed or polished from every repetition's warm starts; each
+        repetition's own fit polished from the joint search's best distinct optima and kept as
+        a diagnostic).
+    method, weights, reference, options, repetitions : optional
+        Without ``spec``: its arguments (:meth:`FitSpec.build`).
 
     Returns
     -------
@@ -314,92 +214,48 @@ def refit(
     Raises
     ------
     ValueError
-        If ``start`` does not fit the method or the number of repetitions, or ``repetitions``
-        is unknown or ``joint`` for the constant method.
+        If ``start`` does not fit the method or the number of repetitions, or the arguments
+        make no spec (:meth:`FitSpec.build`).
     FitError
         If a search finds no finite cost.
     """
-    mode = default_repetitions(method) if repetitions is None else (
-        "cross-validate" if repetitions == "each" else repetitions)
-    if mode not in REPETITIONS:
-        raise ValueError(f"Expected `repetitions` in {REPETITIONS}, got {repetitions!r}")
+    if spec is None:
+        spec = FitSpec.build(method=method, weights=weights, options=options,
+                             repetitions=repetitions, reference=reference)
     n = len(motions)
     if not 1 <= n <= 2:
         raise ValueError(f"Expected one or two repetitions, got {n}")
-    w = weights or Weights()
-    opts = options or SearchOptions()
+    how = spec.method
+    opts = spec.options
     arc = opts.admissible.enabled
-    objective = {"constant": "anatomy", "hybrid": "recon2"}.get(method, method)
-    search_objective = "anatomy" if method == "hybrid" else method
-    answers: list[SearchResult] = []
     everything = concatenate(list(motions))
-    joint: SearchResult | None = None
-    stages: TwoStage | None = None
-    checks: HybridDiagnostics | None = None
-    if method == "constant" or start.axes is not None:
-        if start.axes is None or method != "constant":
+    if start.axes is not None or not how.searches:
+        if start.axes is None:
             raise ValueError("Expected given axes with the constant method, and only with it")
-        if mode == "joint":
-            raise ValueError("Expected `repetitions` 'cross-validate' with the constant method "
-                             "(it does not search), got 'joint'")
         seeds = list(start.seeds) if start.seeds is not None else [-1] * n
-        answers = [_constant(m, start.axes, w, s, arc) for m, s in zip(motions, seeds)]
+        found = how.from_axes(motions, start.axes, seeds, spec)
     elif start.seeds is not None:
         if len(start.seeds) != n:
             raise ValueError(f"Expected {n} seeds, got {len(start.seeds)}")
-        if mode == "joint":
-            if method == "hybrid":
-                stages = two_stage(list(motions), weights=w, reference=reference, options=opts,
-                                   seed=start.seeds[0])
-                checks = hybrid_diagnostics(list(motions), stages, weights=w,
-                                            reference=reference, options=opts,
-                                            seeds=start.seeds, mode="warm")
-                joint = stages.as_search()
-                answers = [r.as_search() for r in checks.repetitions]
-            else:
-                joint = search_axes(everything, method=method, weights=w, reference=reference,
-                                    options=opts, seed=start.seeds[0])
-                warm = [(o.zh, o.zt) for o in joint.optima[:3]] or [(joint.zh, joint.zt)]
-                for m, s in zip(motions, start.seeds):
-                    a = warm_polish(m, warm, method, w, reference, opts)
-                    answers.append(replace(a, seed=int(s),
-                                           feasibility=feasibility_of(m, a.zh, a.zt)))
-        else:
-            for m, s in zip(motions, start.seeds):
-                if method == "hybrid":
-                    answers.append(two_stage([m], weights=w, reference=reference, options=opts,
-                                             seed=s).as_search())
-                else:
-                    answers.append(search_axes(m, method=method, weights=w,
-                                               reference=reference, options=opts, seed=s))
+        found = how.from_seeds(motions, everything, start.seeds, spec)
+        if spec.repetitions != "joint":
+            for i, (m, a) in enumerate(zip(motions, found.answers)):
                 log.info("%s: repetition %d cost %.6g (%d of %d restarts agree)", m.source,
-                         len(answers), answers[-1].cost, answers[-1].n_agree,
-                         len(answers[-1].restarts))
+                         i + 1, a.cost, a.n_agree, len(a.restarts))
     else:
         assert start.warm is not None
         if len(start.warm) != n:
             raise ValueError(f"Expected warm starts for {n} repetitions, got {len(start.warm)}")
-        answers = [warm_polish(m, st, search_objective, w, reference, opts)
-                   for m, st in zip(motions, start.warm)]
-        if method == "hybrid":
-            answers = [replace(search_aa_axis(m, a.zh, weights=w, reference=reference,
-                                              options=opts), seed=-1)
-                       for m, a in zip(motions, answers)]
-        if mode == "joint":
-            s1 = _warm_joint(everything, start, search_objective, w, reference, opts)
-            if method == "hybrid":
-                stages = TwoStage(s1, search_aa_axis(everything, s1.zh, weights=w,
-                                                     reference=reference, options=opts))
-                joint = stages.as_search()
-            else:
-                joint = s1
-    cv = np.array([[cost_of(objective, motions[j], s.zh, s.zt, w, arc) for j in range(n)]
-                   for s in answers])
+        found = how.from_warm(motions, everything, start.warm, spec)
+    answers = found.answers
+    cv = np.array([[cost_of(how.objective, motions[j], s.zh, s.zt, spec.kernel_weights, arc)
+                    for j in range(n)] for s in answers])
     bad = [_inadmissible(s, m, opts.admissible) for s, m in zip(answers, motions)] \
         if n == 2 else [False]
     choice = choose_repetition(cv, bad)
-    final = joint if joint is not None else answers[choice]
-    ev = signed_evaluation(everything, final.zh, final.zt, reference, w, arc=arc)
-    return Refit(answers=tuple(answers), cv=cv, choice=choice, objective=objective,
-                 repetitions=mode, motion=everything, evaluation=ev, joint=joint,
-                 stages=stages, checks=checks)
+    final = found.joint if found.joint is not None else answers[choice]
+    ev = signed_evaluation(everything, final.zh, final.zt, spec.reference_axes,
+                           spec.kernel_weights, arc=arc)
+    return Refit(answers=tuple(answers), cv=cv, choice=choice, objective=how.objective,
+                 repetitions=spec.repetitions, motion=everything, evaluation=ev,
+                 joint=found.joint, stages=found.stages, checks=found.checks)

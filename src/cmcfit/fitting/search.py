@@ -45,6 +45,7 @@ from cmcfit.names import (
     SEARCHES,
     Objective,
 )
+from cmcfit.options import KernelWeights
 from cmcfit.presets import DEFAULT, AxisReference
 from cmcfit.results import (
     Admissible,
@@ -379,7 +380,7 @@ LITERAL_CELLS = 2
 
 
 def _literal_minimum(motion, f, coarse, best: Restart, best_cost: float, R_ref_h, R_ref_t,
-                     w: Weights, method: str, adm: Admissible, spacing: float,
+                     w: Weights | KernelWeights, method: str, adm: Admissible, spacing: float,
                      pairs: np.ndarray | None) -> tuple[LiteralMinimum | None, list[Restart]]:
     """Polish the literal cost from the best literal cells of the covering, the best literal
     candidate the polishes saw and the search's answer; returns the literal minimum if below
@@ -427,7 +428,8 @@ def _optima(runs: list[Restart], R_ref_h, R_ref_t, admissible: bool) -> tuple[Op
     return tuple(Optimum(good[i].cost, zh[j], zt[j]) for j, i in enumerate(keep))
 
 
-def _plain_cost(motion, tilt, R_ref_h, R_ref_t, w: Weights, method: str) -> float:
+def _plain_cost(motion, tilt, R_ref_h, R_ref_t, w: Weights | KernelWeights,
+                method: str) -> float:
     """The method's cost (shortest-arc ranges, no constraint) at a tilt."""
     from cmcfit.fitting.kernels import costs_of
 
@@ -495,7 +497,7 @@ def search_axes(
     motion: RelativeMotion,
     *,
     method: Objective = "anatomy",
-    weights: Weights | None = None,
+    weights: Weights | KernelWeights | None = None,
     reference: AxisReference = DEFAULT,
     options: SearchOptions | None = None,
     seed: int = 0,

@@ -404,9 +404,10 @@ def assess_fit(result, motions: list[RelativeMotion] | None = None,
     the repetitions and the cross-validation (``repetitions_disagree`` cannot occur: both
     repetitions have the same axes).
     """
-    adm = result.optimizer.options.admissible
-    if result.model.method == "constant":
-        adm = Admissible(enabled=False)
+    from cmcfit.fitting.methods import method_of
+
+    how = method_of(result.model.method)
+    adm = result.optimizer.options.admissible if how.checks_search else Admissible(enabled=False)
     reps = [RepetitionFacts.from_repetition(r, adm) for r in result.repetitions]
     cv = result.cross_validation.cost
     diff = None
@@ -420,7 +421,7 @@ def assess_fit(result, motions: list[RelativeMotion] | None = None,
         thumb = np.concatenate([np.asarray(m.p, dtype=float) for m in motions])
         extra += frame_reasons(result.model.p_h, thumb, mirrored=result.model.mirrored,
                                thresholds=thresholds)
-    if result.model.method in ("anatomy", "anatomy-robust"):
+    if how.checks_prior:
         extra += prior_reasons(result.model.d_mm, result.cost.get("d", float("nan")),
                                result.weights.mu_d_mm, thresholds)
     checks = getattr(result.joint, "checks", None)

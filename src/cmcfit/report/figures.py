@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from cmcfit.io import atomic_write_bytes
+from cmcfit.names import BASELINE_METHOD
 from cmcfit.report.data import AXIS_HALF_LENGTH_MM, DISTRIBUTIONS, METHOD_COLORS, REPEATABILITY
 
 __all__ = ["COHORT_FIGURES", "figure_files", "hand_figure_files", "write_figures"]
@@ -136,13 +137,13 @@ def _axes_3d(plt: Any, data: dict, stem: str) -> dict[str, bytes]:
     co = data["cohort"]
     L = AXIS_HALF_LENGTH_MM
     methods = [m for m in data["methods"] if any(x["method"] == m for x in co["means"])]
-    ref = [x for x in co["means"] if x["method"] == "constant"]
+    ref = [x for x in co["means"] if x["method"] == BASELINE_METHOD]
     fig = plt.figure(figsize=(12.5, 3.9 * len(methods) + 0.6))
     views = (("radial view (x–z)", (0, 2), "z dorsal (mm)"),
              ("palmar view (x–y)", (0, 1), "y radial (mm)"))
     for row, method in enumerate(methods):
         means = [x for x in co["means"] if x["method"] == method]
-        others = ref if method != "constant" else []
+        others = ref if method != BASELINE_METHOD else []
         c = _color(method)
         ax3 = fig.add_subplot(len(methods), 3, 3 * row + 1, projection="3d")
         _markers(ax3, co, (0, 1, 2))
