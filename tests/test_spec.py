@@ -63,8 +63,7 @@ def test_the_spec_carries_the_weights_in_kernel_units():
     ({"repetitions": "both"}, r"Expected `repetitions` in .*, got 'both'"),
     ({"method": "constant", "repetitions": "joint"},
      r"'cross-validate' with the constant method: `repetitions` joint needs a search method"),
-    ({"constant_axes": COONEY}, r"Expected `constant_axes` only with a method that does not "
-                                r"search, got method 'anatomy'"),
+    ({"constant_axes": COONEY}, r"`constant_axes` only with a method that does not search"),
     ({"options": SearchOptions(), "search": "paper"}, r"Give `options` or `search`/`restarts`"),
 ])
 def test_a_bad_spec_is_refused_when_built(kwargs, match):

@@ -107,18 +107,10 @@ def fit_to_files(
     workers: int | None = None,
     side: Side | None = None,
     marker_map: MarkerMap | str | os.PathLike | None = None,
-    method: Method = "anatomy",
-    weights: Weights | None = None,
-    options: SearchOptions | None = None,
-    conditioning: ConditioningOptions | None = None,
-    thresholds: QualityThresholds | None = None,
-    seed: int = 0,
-    repetitions: Repetitions | None = None,
     spec: FitSpec | None = None,
+    seed: int = 0,
     fe_reference: np.ndarray | None = None,
     aa_reference: np.ndarray | None = None,
-    constant_fe: np.ndarray | None = None,
-    constant_aa: np.ndarray | None = None,
     on_progress: Callable[[int, int], None] | None = None,
     force: bool = False,
 ) -> FitRun:
@@ -140,14 +132,13 @@ def fit_to_files(
     fe_reference, aa_reference : ndarray, shape (3,), optional
         A user's reference FE direction (hand TCS) and AA direction (thumb TCS); the other one
         is the protocol file's (:func:`cmcfit.api.axis_reference`).
-    constant_fe, constant_aa : ndarray, shape (3,), optional
-        Axes of the ``constant`` method (the other one: :data:`cmcfit.presets.COONEY`'s).
-    side, marker_map, method, weights, options, conditioning, thresholds, seed, repetitions
+    side, marker_map
         As in :func:`cmcfit.api.fit_hand`.
     spec : FitSpec, optional
-        The fit's settings at once (what ``cmcfit fit`` builds); then ``method``,
-        ``weights``, ``options``, ``conditioning``, ``thresholds``, ``repetitions`` and
-        ``constant_fe``/``constant_aa`` are not given, and ``seed`` is only the bootstrap's.
+        The fit's settings (:func:`fit_spec`, what ``cmcfit fit`` builds; default
+        ``FitSpec.build(seed=seed)``).
+    seed : int
+        The bootstrap's seed (and the fit's, without ``spec``).
     on_progress : callable, optional
         ``on_progress(n_done, n_total)`` as the bootstrap's chunks of replicates finish.
     force : bool
@@ -167,10 +158,7 @@ def fit_to_files(
         If the hand cannot be fitted.
     """
     if spec is None:
-        spec = fit_spec(method=method, weights=weights, options=options,
-                        conditioning=conditioning, thresholds=thresholds, seed=seed,
-                        repetitions=repetitions, constant_fe=constant_fe,
-                        constant_aa=constant_aa)
+        spec = FitSpec.build(seed=seed)
     if fe_reference is not None or aa_reference is not None:
         spec = spec.with_reference(axis_reference(marker_map, fe=fe_reference,
                                                   aa=aa_reference))

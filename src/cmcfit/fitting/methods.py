@@ -15,7 +15,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -44,7 +44,6 @@ from cmcfit.names import METHODS, Method, Objective, Repetitions
 from cmcfit.presets import AxisReference
 
 if TYPE_CHECKING:  # pragma: no cover
-    from cmcfit.fitting.spec import FitSpec
     from cmcfit.options import Admissible, KernelWeights, Weights
 
 __all__ = [
@@ -59,6 +58,23 @@ __all__ = [
 
 #: Step of a warm-start polish from a known optimum, radians of tilt.
 WARM_STEP = 0.05
+
+
+class FitSpec(Protocol):
+    """What a method reads of a fit's spec (:class:`cmcfit.fitting.spec.FitSpec`, which
+    imports this module)."""
+
+    @property
+    def kernel_weights(self) -> KernelWeights: ...
+
+    @property
+    def reference_axes(self) -> AxisReference: ...
+
+    @property
+    def options(self) -> SearchOptions: ...
+
+    @property
+    def repetitions(self) -> str: ...
 
 
 def cost_of(objective: str, motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray,
