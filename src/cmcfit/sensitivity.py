@@ -307,7 +307,8 @@ def run_sensitivity(
 
     SensitivityOptions(draws=draws, start=start)  # checked
     if method not in SENSITIVITY_METHODS:
-        raise ValueError(f"Expected `method` in {SENSITIVITY_METHODS}, got {method!r}")
+        raise ValueError(f"Expected `method` {' or '.join(map(repr, SENSITIVITY_METHODS))}, "
+                         f"got {method!r}")
     t0, c0 = time.perf_counter(), cpu_time_s()
     out = Path(outdir)
     check_trials(manifest)
