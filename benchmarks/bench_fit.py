@@ -33,11 +33,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _phantoms import phantom_repetitions
 
 from cmcfit.fitting import kernels
-from cmcfit.fitting.costs import Weights, _terms
+from cmcfit.fitting.costs import _terms
 from cmcfit.fitting.fit import fit_hand
 from cmcfit.fitting.locate import locate_dense
 from cmcfit.fitting.search import SearchOptions, search_axes
 from cmcfit.joint import joint_angles
+from cmcfit.options import Weights
 
 SIZES = (1000, 4500, 20000)
 
@@ -62,7 +63,7 @@ def median_time(f, repeats: int) -> float:
 def compile_times() -> tuple[float, float]:
     """Seconds for the first kernel call in a new interpreter: fresh cache, then warm cache."""
     code = ("import time, numpy as np; t=time.perf_counter();"
-            "from cmcfit.fitting import kernels; from cmcfit.fitting.costs import Weights;"
+            "from cmcfit.fitting import kernels; from cmcfit.options import Weights;"
             "from cmcfit.fitting.motion import RelativeMotion;"
             "from scipy.spatial.transform import Rotation;"
             "m=RelativeMotion.from_arrays(Rotation.random(50,random_state=0).as_matrix(),"

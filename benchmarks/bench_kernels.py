@@ -39,9 +39,9 @@ import _revision
 from _phantoms import PHANTOM_SETS, phantom_repetitions
 
 from cmcfit.fitting import kernels
-from cmcfit.fitting.costs import Admissible, Weights, robust_terms
+from cmcfit.fitting.costs import Admissible, robust_terms
 from cmcfit.fitting.search import search_axes
-from cmcfit.options import SearchOptions
+from cmcfit.options import SearchOptions, Weights
 
 
 def _per_eval_us(f, tilts) -> float:

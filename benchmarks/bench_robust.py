@@ -50,9 +50,10 @@ import _robust_before as before
 
 from cmcfit.fitting import kernels
 from cmcfit.fitting import search as search_module
-from cmcfit.fitting.costs import Admissible, Weights, robust_terms
+from cmcfit.fitting.costs import Admissible, robust_terms
 from cmcfit.fitting.motion import relative_motion
 from cmcfit.fitting.search import SearchOptions, search_axes
+from cmcfit.options import Weights
 from cmcfit.simulate import PhantomOptions, random_hand, simulate_repetition
 
 CORRUPTIONS = ("clean", "spikes", "swap", "dropout")

@@ -34,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _phantoms import PHANTOM_SETS, phantom_repetitions
 
-from cmcfit.fitting.costs import Admissible, Weights
+from cmcfit.fitting.costs import Admissible
 from cmcfit.fitting.kernels import TiltObjective
 from cmcfit.fitting.search import (
     LiteralMinimum,
@@ -47,6 +47,7 @@ from cmcfit.fitting.search import (
     tilt_to_axis,
 )
 from cmcfit.joint import rotation_with_z
+from cmcfit.options import Weights
 from cmcfit.presets import DEFAULT
 
 REL = 1e-3  # "reaches the minimum": at most 0.1 % above the best known cost

@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT.parent / "tests"))
 
 from _phantoms import PHANTOM_SETS, phantom_repetitions
 
-from cmcfit.fitting.costs import Admissible, Weights
+from cmcfit.fitting.costs import Admissible
 from cmcfit.fitting.hybrid import _FixedFE, line_angle_deg, search_aa_axis
 from cmcfit.fitting.kernels import TiltObjective
 from cmcfit.fitting.motion import concatenate
@@ -45,6 +45,7 @@ from cmcfit.fitting.search import (
     tilt_to_axis,
 )
 from cmcfit.joint import rotation_with_z
+from cmcfit.options import Weights
 from cmcfit.presets import DEFAULT
 
 REL = 1e-3

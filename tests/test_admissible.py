@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 
 from cmcfit import simulate
 from cmcfit.fitting import kernels
-from cmcfit.fitting.costs import Admissible, Feasibility, Weights, angle_range, arc_range, evaluate
+from cmcfit.fitting.costs import Admissible, Feasibility, angle_range, arc_range, evaluate
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
 from cmcfit.fitting.search import (
     SearchOptions,
@@ -28,6 +28,7 @@ from cmcfit.fitting.search import (
     tilt_to_axis,
 )
 from cmcfit.joint import mode_5deg, rotation_with_z, wrap_angle
+from cmcfit.options import Weights
 from cmcfit.presets import DEFAULT
 from cmcfit.reproducibility import compare_models
 

@@ -11,7 +11,7 @@ from phantom_b import LEVELS_B, random_case, trials_of
 
 from cmcfit import simulate
 from cmcfit.api import prepare
-from cmcfit.fitting.costs import Admissible, Weights
+from cmcfit.fitting.costs import Admissible
 from cmcfit.fitting.fit import fit_hand
 from cmcfit.fitting.hybrid import (
     _FixedFE,
@@ -25,6 +25,7 @@ from cmcfit.fitting.kernels import TiltObjective, costs_of
 from cmcfit.fitting.motion import concatenate, relative_motion
 from cmcfit.fitting.search import SearchOptions, axis_to_tilt, hemisphere_tilts, search_axes
 from cmcfit.joint import rotation_with_z
+from cmcfit.options import Weights
 from cmcfit.presets import DEFAULT
 
 

@@ -11,10 +11,11 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from cmcfit.fitting import kernels
-from cmcfit.fitting.costs import Weights, evaluate
+from cmcfit.fitting.costs import evaluate
 from cmcfit.fitting.motion import RelativeMotion
 from cmcfit.fitting.search import tilt_to_axis
 from cmcfit.joint import forward, rotation_with_z
+from cmcfit.options import Weights
 
 TOL = 1e-9
 FIELDS = dict(zip(kernels.KERNEL_FIELDS, range(len(kernels.KERNEL_FIELDS))))

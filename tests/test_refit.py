@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from cmcfit import simulate
-from cmcfit.fitting.costs import Admissible, Weights
+from cmcfit.fitting.costs import Admissible
 from cmcfit.fitting.fit import fit_hand
 from cmcfit.fitting.motion import relative_motion
 from cmcfit.fitting.refit import Start, choose_repetition, refit
 from cmcfit.fitting.search import SearchOptions
+from cmcfit.options import Weights
 from cmcfit.presets import DEFAULT
 from cmcfit.sensitivity import _Job, _refit
 from cmcfit.stats import line_angle_deg

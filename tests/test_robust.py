@@ -258,8 +258,8 @@ def test_order_statistics_equal_numpy(n):
 def test_the_cross_validation_cost_is_the_kernel_and_equals_the_reference(phantom):
     """refit.cost_of (the cross-validation's and the model file's objective) evaluates the
     robust kernel, equal to the numpy reference to 1e-9, whatever ``arc`` says."""
-    from cmcfit.fitting.costs import Weights
     from cmcfit.fitting.refit import cost_of
+    from cmcfit.options import Weights
 
     hand, markers = phantom
     m = relative_motion(_spiked(markers))

@@ -15,10 +15,11 @@ import pytest
 from scipy.optimize import minimize
 
 from cmcfit.fitting import kernels
-from cmcfit.fitting.costs import Admissible, Weights
+from cmcfit.fitting.costs import Admissible
 from cmcfit.fitting.hybrid import _FixedFE
 from cmcfit.fitting.motion import relative_motion
 from cmcfit.fitting.search import _initial_simplex, _nelder_mead, search_axes
+from cmcfit.options import Weights
 from cmcfit.simulate import PhantomOptions, random_hand, simulate_repetition
 
 

@@ -100,7 +100,8 @@ _BITS = """
 import hashlib, sys
 import numpy as np
 from cmcfit import simulate
-from cmcfit.fitting.costs import Admissible, Weights
+from cmcfit.fitting.costs import Admissible
+from cmcfit.options import Weights
 from cmcfit.fitting.kernels import RobustTiltKernel, costs_of
 from cmcfit.fitting.motion import relative_motion
 rng = np.random.default_rng(3)

@@ -48,7 +48,7 @@ _EXPORTS = {
     "SearchDiagnostics": "cmcfit.results",
     "SearchOptions": "cmcfit.fitting.search",
     "Trial": "cmcfit.io",
-    "Weights": "cmcfit.fitting.costs",
+    "Weights": "cmcfit.options",
     "angles": "cmcfit.api",
     "fit_hand": "cmcfit.api",
     "load_model": "cmcfit.api",
@@ -95,11 +95,12 @@ if TYPE_CHECKING:  # pragma: no cover - what the lazy names are, for type checke
     from cmcfit.api import JointAngles, Prepared, angles, fit_hand, load_model, prepare, save_model
     from cmcfit.errors import CmcfitError, FitError, InputError
     from cmcfit.fitting.conditioning import ConditioningOptions
-    from cmcfit.fitting.costs import Admissible, Weights
+    from cmcfit.fitting.costs import Admissible
     from cmcfit.fitting.search import SearchOptions
     from cmcfit.fitting.verdict import Quality, QualityThresholds
     from cmcfit.io import MarkerMap, Trial, read_trial, write_trial
     from cmcfit.model import FitResult, JointModel
+    from cmcfit.options import Weights
     from cmcfit.presets import AxisReference
     from cmcfit.results import CrossValidation, RangeOfMotion, RepetitionFit, SearchDiagnostics
     from cmcfit.simulate import PhantomOptions, simulate_cohort

@@ -36,7 +36,6 @@ from cmcfit.fitting.conditioning import (
     drop_flips,
     segment_checks,
 )
-from cmcfit.fitting.costs import Weights
 from cmcfit.fitting.fit import fit_hand as fit_motions
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
 from cmcfit.fitting.search import SearchOptions
@@ -46,6 +45,7 @@ from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
 from cmcfit.io.results import read_json, write_angles_csv, write_json
 from cmcfit.model import FitResult, JointModel
 from cmcfit.names import SIDES, Method, Repetitions, SearchKind, Side
+from cmcfit.options import Weights
 from cmcfit.presets import COONEY, DEFAULT, AxisReference, reference_from
 
 __all__ = [

@@ -16,6 +16,7 @@ import numpy as np
 from cmcfit.errors import InputError
 from cmcfit.joint import extract_angles, forward
 from cmcfit.names import SIDES
+from cmcfit.options import Weights
 from cmcfit.results import (
     CrossValidation,
     JointFit,
@@ -26,7 +27,6 @@ from cmcfit.results import (
     SearchDiagnostics,
     StudyRecord,
     Uncertainty,
-    Weights,
     json_float,
 )
 

@@ -27,7 +27,6 @@ from cmcfit.options import (
     Admissible,
     ConditioningOptions,
     SearchOptions,
-    Weights,
 )
 from cmcfit.stats import line_angle_deg
 
@@ -61,7 +60,6 @@ __all__ = [
     "SearchResult",
     "StudyRecord",
     "Uncertainty",
-    "Weights",
     "json_float",
 ]
 

@@ -187,7 +187,7 @@ def _refit(job: _Job, motions: list, reference: Any, opts: Any, weights: Any) ->
 
 def _run_job(job: _Job) -> list[tuple[int, dict | None, str | None]]:
     """The refits of a job's draws: (draw, row or None, error or None) each."""
-    from cmcfit.fitting.costs import Weights
+    from cmcfit.options import Weights
 
     try:
         motions, reference, opts = _prepare(job.task)

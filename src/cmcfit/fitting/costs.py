@@ -31,7 +31,8 @@ from cmcfit.fitting.locate import Locations, locate, locate_dense, physical_sign
 from cmcfit.fitting.motion import RelativeMotion
 from cmcfit.joint import dh_rotation, joint_angles
 from cmcfit.names import Objective
-from cmcfit.results import Admissible, Feasibility, Weights
+from cmcfit.options import Weights
+from cmcfit.results import Admissible, Feasibility
 
 __all__ = [
     "COSTS",
@@ -39,7 +40,6 @@ __all__ = [
     "Evaluation",
     "Feasibility",
     "RobustOptions",
-    "Weights",
     "anatomy_cost",
     "anatomy_robust_cost",
     "angle_range",

@@ -9,7 +9,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from cmcfit.fitting.costs import Evaluation, Weights
+from cmcfit.fitting.costs import Evaluation
 from cmcfit.fitting.kernels import cost_terms
 from cmcfit.fitting.locate import residuals
 from cmcfit.fitting.motion import RelativeMotion
@@ -25,6 +25,7 @@ from cmcfit.fitting.search import SearchOptions, SearchResult
 from cmcfit.fitting.verdict import QualityThresholds, assess_fit
 from cmcfit.model import FitResult, JointModel, angle_ranges
 from cmcfit.names import METHODS, SIDES, Method, Repetitions, Side
+from cmcfit.options import Weights
 from cmcfit.presets import COONEY, DEFAULT, AxisReference
 from cmcfit.results import (
     CrossValidation,

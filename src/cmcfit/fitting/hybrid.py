@@ -31,7 +31,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from cmcfit.errors import FitError
-from cmcfit.fitting.costs import Weights
 from cmcfit.fitting.motion import RelativeMotion, concatenate
 from cmcfit.fitting.search import (
     AGREE_TOL,
@@ -50,6 +49,7 @@ from cmcfit.fitting.search import (
 )
 from cmcfit.joint import rotation_with_z
 from cmcfit.names import BAD_COST, INFEASIBLE, Objective
+from cmcfit.options import Weights
 from cmcfit.presets import DEFAULT, AxisReference
 
 __all__ = [

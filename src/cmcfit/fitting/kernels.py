@@ -2270,7 +2270,8 @@ def batch_robust_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, tilts, R_ref_h, R
 
 
 def _robust_params(weights, options) -> tuple:
-    from cmcfit.fitting.costs import RobustOptions, Weights
+    from cmcfit.fitting.costs import RobustOptions
+    from cmcfit.options import Weights
 
     weights = weights or Weights()
     o = options or RobustOptions()
@@ -2361,7 +2362,8 @@ def compile_all() -> dict[str, float]:
     loading them from the cache); seconds per entry point."""
     import time
 
-    from cmcfit.fitting.costs import Admissible, Weights
+    from cmcfit.fitting.costs import Admissible
+    from cmcfit.options import Weights
 
     m = _tiny_motion()
     sub = m.subsample(30)

@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from cmcfit.fitting.costs import Admissible, Evaluation, Weights, evaluate
+from cmcfit.fitting.costs import Admissible, Evaluation, evaluate
 from cmcfit.fitting.hybrid import (
     HybridDiagnostics,
     TwoStage,
@@ -45,6 +45,7 @@ from cmcfit.fitting.search import (
 )
 from cmcfit.joint import rotation_with_z
 from cmcfit.names import REPETITIONS, Method, Repetitions, default_repetitions
+from cmcfit.options import Weights
 from cmcfit.presets import DEFAULT, AxisReference
 
 __all__ = [

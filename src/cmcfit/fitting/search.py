@@ -45,6 +45,7 @@ from cmcfit.names import (
     SEARCHES,
     Objective,
 )
+from cmcfit.options import Weights
 from cmcfit.presets import DEFAULT, AxisReference
 from cmcfit.results import (
     Admissible,
@@ -54,7 +55,6 @@ from cmcfit.results import (
     Restart,
     SearchOptions,
     SearchResult,
-    Weights,
 )
 from cmcfit.stats import line_angle_deg
 
