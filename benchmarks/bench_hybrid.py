@@ -81,8 +81,9 @@ def _skew_share(motion, zh_true, zt_true, zt_fit) -> tuple[float, float]:
 def hand_rows(args: tuple) -> list[dict]:
     generator, level, i, seed, n_samples, diagnostics, approaches = args
     from cmcfit.fitting.fit import fit_hand, signed_evaluation
-    from cmcfit.fitting.hybrid import hybrid_diagnostics, line_angle_deg, two_stage
+    from cmcfit.fitting.hybrid import hybrid_diagnostics, two_stage
     from cmcfit.fitting.motion import concatenate
+    from cmcfit.stats import line_angle_deg
 
     motions, truth = _cases(generator, level, i, seed, n_samples)
     joined = concatenate(motions)

@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT.parent / "tests"))
 from _phantoms import PHANTOM_SETS, phantom_repetitions
 
 from cmcfit.fitting.costs import Admissible
-from cmcfit.fitting.hybrid import _FixedFE, line_angle_deg, search_aa_axis
+from cmcfit.fitting.hybrid import _FixedFE, search_aa_axis
 from cmcfit.fitting.kernels import TiltObjective
 from cmcfit.fitting.motion import concatenate
 from cmcfit.fitting.search import (
@@ -47,6 +47,7 @@ from cmcfit.fitting.search import (
 from cmcfit.joint import rotation_with_z
 from cmcfit.options import Weights
 from cmcfit.presets import DEFAULT
+from cmcfit.stats import line_angle_deg
 
 REL = 1e-3
 

@@ -35,10 +35,12 @@ from cmcfit.fitting.motion import RelativeMotion, concatenate
 from cmcfit.fitting.search import (
     AGREE_TOL,
     BASIN_ANGLE,
+    WARM_STEP,
     Optimum,
     Restart,
     SearchOptions,
     SearchResult,
+    apart,
     axis_to_tilt,
     feasibility_of,
     hemisphere_tilts,
@@ -51,6 +53,7 @@ from cmcfit.joint import rotation_with_z
 from cmcfit.names import BAD_COST, INFEASIBLE, Objective
 from cmcfit.options import Weights
 from cmcfit.presets import DEFAULT, AxisReference
+from cmcfit.stats import line_angle_deg
 
 __all__ = [
     "AA_GRID",
@@ -60,7 +63,6 @@ __all__ = [
     "hybrid_diagnostics",
     "joint_search",
     "joint_starts",
-    "line_angle_deg",
     "search_aa_axis",
     "two_stage",
 ]
@@ -70,27 +72,6 @@ __all__ = [
 AA_GRID = 300
 #: Distinct cells of the stage-2 covering polished on all samples.
 AA_POLISH = 4
-
-
-def _apart(axes: np.ndarray, order, min_angle: float, k: int | None = None) -> list[int]:
-    """Indices taken greedily from ``order``, each more than ``min_angle`` (radians) from every
-    line already taken; at most ``k``. ``axes`` (n, 3) unit."""
-    chosen: list[int] = []
-    for i in order:
-        c = np.abs(axes[chosen] @ axes[i]) if chosen else np.zeros(0)
-        if np.all(np.arccos(np.clip(c, 0.0, 1.0)) > min_angle):
-            chosen.append(int(i))
-            if len(chosen) == k:
-                break
-    return chosen
-
-
-def line_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
-    """Angle between two lines (sign-free), degrees."""
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    c = abs(float(a @ b)) / float(np.linalg.norm(a) * np.linalg.norm(b))
-    return float(np.rad2deg(np.arccos(min(1.0, c))))
 
 
 def joint_search(
@@ -223,8 +204,8 @@ def search_aa_axis(
     pairs = f.full(tt)
     spacing = float(np.sqrt(2 * np.pi / grid))
     order = np.argsort(costs, kind="stable")
-    cells = _apart(tilt_to_axis(tt, R_ref_t), order[np.isfinite(costs[order])], 1.5 * spacing,
-                   int(polish))
+    cells = apart((tilt_to_axis(tt, R_ref_t),), order[np.isfinite(costs[order])], 1.5 * spacing,
+                  int(polish))
     if not cells:
         raise FitError(motion.source, "no AA axis gave a finite 2-DOF cost (degenerate motion)")
     runs = []
@@ -243,8 +224,8 @@ def search_aa_axis(
     optima: tuple[Optimum, ...] = ()
     n_basins = 1
     if good:
-        keep = _apart(tilt_to_axis(np.array([r.tilt[2:] for r in good]), R_ref_t),
-                      range(len(good)), BASIN_ANGLE)
+        keep = apart((tilt_to_axis(np.array([r.tilt[2:] for r in good]), R_ref_t),),
+                     range(len(good)), BASIN_ANGLE)
         optima = tuple(Optimum(good[i].cost, zh,
                                line_of_tilt(good[i].tilt[2:], R_ref_t))
                        for i in keep)
@@ -372,8 +353,6 @@ class HybridDiagnostics:
     elapsed_s: float = 0.0
 
 
-#: Step of a warm polish from a known answer, radians of tilt.
-WARM_STEP = 0.05
 #: Distinct optima of the joint stage 1 a repetition's warm stage 1 is polished from.
 WARM_STARTS = 3
 #: Nelder–Mead tolerances (tilt radians, cost) of the warm diagnostics: they are read against
@@ -476,11 +455,11 @@ def hybrid_diagnostics(
                                 seed=_stage2_seed(s), grid=grid, polish=polish)
         reps.append(TwoStage(r1, r2_own))
     nan = float("nan")
-    fe_apart = line_angle_deg(reps[0].zh, reps[1].zh) if len(reps) == 2 else nan
-    aa_apart = line_angle_deg(reps[0].zt, reps[1].zt) if len(reps) == 2 else nan
+    fe_apart = float(line_angle_deg(reps[0].zh, reps[1].zh)) if len(reps) == 2 else nan
+    aa_apart = float(line_angle_deg(reps[0].zt, reps[1].zt)) if len(reps) == 2 else nan
     return HybridDiagnostics(
-        recon2=r2, aa_to_recon2_deg=line_angle_deg(answer.zt, r2.zt),
-        fe_to_recon2_deg=line_angle_deg(answer.zh, r2.zh), repetitions=tuple(reps),
+        recon2=r2, aa_to_recon2_deg=float(line_angle_deg(answer.zt, r2.zt)),
+        fe_to_recon2_deg=float(line_angle_deg(answer.zh, r2.zh)), repetitions=tuple(reps),
         fe_apart_deg=fe_apart, aa_apart_deg=aa_apart, elapsed_s=time.perf_counter() - t0)
 
 

@@ -33,6 +33,7 @@ from cmcfit.fitting.hybrid import (
 from cmcfit.fitting.kernels import TiltObjective, costs_of
 from cmcfit.fitting.motion import RelativeMotion, concatenate
 from cmcfit.fitting.search import (
+    WARM_STEP,
     RobustTiltObjective,
     SearchOptions,
     SearchResult,
@@ -49,7 +50,6 @@ from cmcfit.options import Weights
 from cmcfit.presets import DEFAULT, AxisReference
 
 __all__ = [
-    "WARM_STEP",
     "Refit",
     "Start",
     "choose_repetition",
@@ -63,8 +63,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Step of a warm-start polish from a known optimum, radians of tilt.
-WARM_STEP = 0.05
 
 
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -65,12 +66,14 @@ __all__ = [
     "AGREE_TOL",
     "METHODS",
     "SEARCHES",
+    "WARM_STEP",
     "LiteralMinimum",
     "Optimum",
     "Restart",
     "RobustTiltObjective",
     "SearchOptions",
     "SearchResult",
+    "apart",
     "axis_to_tilt",
     "feasibility_of",
     "hemisphere_tilts",
@@ -218,18 +221,35 @@ def line_of_tilt(tilt: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
     return into_hemisphere(tilt_to_axis(tilt, R_ref), np.asarray(R_ref, dtype=float)[:, 2])
 
 
-def _apart(tilts, order, R_ref_h, R_ref_t, min_angle: float, k: int | None = None) -> list[int]:
-    """Indices taken greedily from ``order``, each more than ``min_angle`` (radians, on either
-    axis) from every index already taken; at most ``k``."""
-    zh, zt = _axes_of(tilts, R_ref_h, R_ref_t)
+def apart(lines: Sequence[np.ndarray], order, min_angle: float,
+          k: int | None = None) -> list[int]:
+    """Indices taken greedily from ``order``, each more than ``min_angle`` (radians) from every
+    index already taken on at least one of ``lines``; at most ``k``.
+
+    Parameters
+    ----------
+    lines : sequence of ndarray, shape (n, 3)
+        The candidates' axes, one array per axis (e.g. ``(zh, zt)``); sign-free (lines).
+    order : iterable of int
+        The candidates in the order they are taken (best first).
+    min_angle : float
+        Radians.
+    k : int, optional
+        Most indices taken.
+    """
     chosen: list[int] = []
     for i in order:
-        if all(np.deg2rad(line_angle_deg(zh[j], zh[i])) > min_angle
-               or np.deg2rad(line_angle_deg(zt[j], zt[i])) > min_angle for j in chosen):
+        if all(any(np.deg2rad(line_angle_deg(z[j], z[i])) > min_angle for z in lines)
+               for j in chosen):
             chosen.append(int(i))
             if len(chosen) == k:
                 break
     return chosen
+
+
+def _apart(tilts, order, R_ref_h, R_ref_t, min_angle: float, k: int | None = None) -> list[int]:
+    """:func:`apart` of candidate tilts (4-D rows), on either axis."""
+    return apart(_axes_of(tilts, R_ref_h, R_ref_t), order, min_angle, k)
 
 
 def _distinct(tilts, costs, R_ref_h, R_ref_t, k: int, min_angle: float) -> list[int]:
@@ -258,6 +278,8 @@ def _global_search(f, coarse, rng, R_ref_h, R_ref_t, *, grid, polish, tol_x, tol
 #: at the point it stopped at lets it move on along the kink.
 POLISH_ROUNDS = 2
 POLISH_RESTART_STEP = 0.05
+#: Step of a warm polish from a known answer (a fit's optimum, a joint search's), radians of tilt.
+WARM_STEP = 0.05
 
 
 def polish_tilt(f, x0, step, *, tol_x, tol_f, max_evals) -> Restart:

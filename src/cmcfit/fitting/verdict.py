@@ -91,6 +91,7 @@ from cmcfit.results import (
     Reason,
     RepetitionFit,
 )
+from cmcfit.stats import line_angle_deg
 
 if TYPE_CHECKING:
     from cmcfit.fitting.motion import RelativeMotion
@@ -170,16 +171,6 @@ class RepetitionFacts:
                    literal=rep.literal_minimum, admissible=admissible)
 
 
-def _line_deg(u: np.ndarray, v: np.ndarray) -> float:
-    """Angle between lines, degrees, by the formula the verdict's reason values have always
-    been computed with: :func:`cmcfit.stats.line_angle_deg` differs from it in the last bits,
-    and these values are written into model files."""
-    u = np.asarray(u, dtype=float)
-    v = np.asarray(v, dtype=float)
-    c = min(1.0, abs(float(u @ v)) / float(np.linalg.norm(u) * np.linalg.norm(v)))
-    return float(np.degrees(np.arccos(c)))
-
-
 def _fmt_axis(v: np.ndarray) -> str:
     return "(" + ", ".join(f"{x:.2f}" for x in v) + ")"
 
@@ -237,7 +228,7 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                               "and isolated FE or AA movements reach the boundary)"))
     for cost, zh, zt in r.others:
         if cost <= r.cost + th.ambiguity_rel * abs(r.cost):
-            ang = max(_line_deg(zh, r.zh), _line_deg(zt, r.zt))
+            ang = max(float(line_angle_deg(zh, r.zh)), float(line_angle_deg(zt, r.zt)))
             if ang > th.ambiguity_deg:
                 out.append(Reason("ambiguous", ang,
                                   f"{who}another basin costs {cost:.4f} against {r.cost:.4f} "
@@ -326,7 +317,7 @@ def assess(
                               f"{np.rad2deg(final.aa_arc):.1f}°)"))
     if two:
         a, b = repetitions
-        fe_ang, aa_ang = _line_deg(a.zh, b.zh), _line_deg(a.zt, b.zt)
+        fe_ang, aa_ang = float(line_angle_deg(a.zh, b.zh)), float(line_angle_deg(a.zt, b.zt))
         drop, drop_why = _repetition_to_drop(own, cross_validation)
         if difference_mm is not None and difference_mm < th.identical_mm:
             reasons.append(Reason("identical_repetitions", float(difference_mm),
