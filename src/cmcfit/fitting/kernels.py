@@ -57,6 +57,7 @@ import numpy as np
 
 from cmcfit.fitting import kernel_cache
 from cmcfit.fitting.kernel_cache import install_cache_locator
+from cmcfit.joint import MODE_BIN
 from cmcfit.names import BAD_COST, COMPILED_OBJECTIVES, INFEASIBLE
 
 # before the first @njit: the kernels cache in cmcfit's versioned cache directory
@@ -100,9 +101,9 @@ _PIO4 = math.pi / 4
 _PIO2 = math.pi / 2
 _PI = math.pi
 _TWO_PI = 2 * math.pi
-_BIN = math.radians(5.0)
+_BIN = float(MODE_BIN)  # the canonical reference's 5° bin (joint.MODE_BIN)
 _HALF = _BIN / 2
-_NBINS = 72
+_NBINS = round(_TWO_PI / _BIN)
 _TOP = np.uint64(2 * _NBINS - 1)  # the last half-bin, as an unsigned index
 
 #: Names of the values :func:`candidate_cost` returns, in order.
