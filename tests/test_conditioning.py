@@ -16,12 +16,12 @@ from cmcfit.api import ConditioningOptions, fit_hand, prepare
 from cmcfit.errors import FitError
 from cmcfit.fitting.conditioning import (
     ConditioningReport,
-    check_rom,
     condition,
     describe,
     orientation_spread_deg,
     static_bounds,
     thumb_speed,
+    with_rom,
 )
 from cmcfit.fitting.motion import relative_motion
 from cmcfit.io import Trial, write_trial
@@ -156,36 +156,41 @@ def test_too_few_samples_left_after_clipping():
     assert prepare(tr, marker_map=MAP, conditioning=ConditioningOptions(clip_static=False)).motion.n > 100
 
 
-def test_few_samples_warning(caplog):
+def test_few_samples_are_the_verdicts():
+    """Conditioning refuses under MIN_SAMPLES and warns of nothing: few samples are the
+    verdict's ``few_samples`` (QualityThresholds.min_samples, the one threshold)."""
     trial = _phantom(7, n_samples=600)
     _, report = prepare(trial, marker_map=MAP)
-    assert len(report.warnings) == 1
-    assert report.warnings[0].startswith(f"only {report.n_usable} usable samples (500 or more")
-    assert "500 or more make a meaningful fit" in caplog.text
+    assert report.warnings == ()
+    result = fit_hand([trial], marker_map=MAP, seed=1)
+    few = [r for r in result.quality.reasons if r.code == "few_samples"]
+    assert [r.value for r in few] == [float(report.n_usable)]
+    assert "(< 500)" in few[0].message
 
 
-def test_small_rom_warning():
+def test_with_rom_records_the_shortest_arcs():
     report = ConditioningReport(source="x", rate_hz=RATE, n_samples=1000, start=100, stop=900,
                                 n_usable=800, spread_deg=8.0)
     theta = np.column_stack([np.linspace(0, 0.5, 50), np.full(50, 1.5), np.linspace(0, 0.1, 50)])
-    checked = check_rom(report, theta)
+    checked = with_rom(report, theta)
     assert checked.rom_deg.fe == pytest.approx(np.degrees(0.5))
-    assert checked.warnings == (
-        ("small motion: FE range 28.6 deg, AA range 5.7 deg under the fitted model (under 10 "
-         "deg the axes are poorly determined)"),
-    )
-    assert check_rom(report, theta * 4).warnings == ()
+    assert checked.rom_deg.aa == pytest.approx(np.degrees(0.1))
+    assert checked.warnings == ()
+    wrapped = theta.copy()  # θ1 across ±180°: the shortest arc, not max − min
+    wrapped[:, 0] = np.where(theta[:, 0] < 0.25, np.pi - 0.25 + theta[:, 0],
+                             -np.pi - 0.25 + theta[:, 0])
+    assert with_rom(report, wrapped).rom_deg.fe == pytest.approx(np.degrees(0.5))
 
 
-def test_small_rom_reaches_the_fit_result(caplog):
+def test_small_rom_reaches_the_verdict():
     rng = np.random.default_rng(8)
     hand = replace(random_hand(rng), rom_deg=(4.0, 3.0))
     trial, _ = simulate_repetition(hand, rng, PhantomOptions(n_samples=1500))
     result = fit_hand([trial], marker_map=MAP, seed=1)
     cond = result.repetitions[0].conditioning
     assert cond.rom_deg.aa < 10
-    assert any(w.startswith("small motion: FE range") for w in cond.warnings)
-    assert "small motion" in caplog.text
+    assert cond.warnings == ()
+    assert "unidentified_dof" in {r.code for r in result.quality.reasons}
 
 
 def test_orientation_spread():
@@ -205,9 +210,8 @@ def test_options_are_checked():
     for kw, match in [({"static_speed_mm_s": 0}, "static_speed_mm_s` > 0, got 0"),
                       ({"static_speed_mm_s": float("nan")}, "static_speed_mm_s` > 0"),
                       ({"static_min_s": -1}, "static_min_s` >= 0, got -1"),
-                      ({"min_rom_deg": -2}, "min_rom_deg` >= 0"),
                       ({"min_spread_deg": float("inf")}, "min_spread_deg` >= 0"),
-                      ({"min_samples": -1}, "min_samples` >= 0")]:
+                      ({"static_min_s": float("nan")}, "static_min_s` >= 0")]:
         with pytest.raises(ValueError, match=match):
             ConditioningOptions(**kw)
 
@@ -292,8 +296,8 @@ def test_cli_warning_lines(tmp_path):
     write_trial(tmp_path / "short.trc", trial)
     r = _run("fit", tmp_path / "short.trc", "--map", MAP, "-o", tmp_path / "m.json")
     assert r.returncode == 0, r.stderr
-    assert "  warning: repetition 1: only " in r.stdout
-    assert "WARNING cmcfit.api:" in r.stderr and "500 or more make a meaningful fit" in r.stderr
+    assert "usable samples (< 500)" in r.stdout  # the verdict's few_samples
+    assert "  warning: repetition 1:" not in r.stdout  # said once, by the verdict
 
 
 @pytest.mark.parametrize(("args", "match"), [

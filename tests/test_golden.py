@@ -31,6 +31,9 @@ FILES = sorted(GOLDEN.glob("*.json"))
 #: verdict on the fit, each repetition's segment checks in its conditioning report).
 ADDED = {"hand_markers_mm", "thumb_markers_mm", "angle_range_deg", "quality"}
 ADDED_NESTED = {"admissible", "feasibility", "optima", "segments"}
+#: Keys the model file no longer writes: the conditioning's own small-motion thresholds (the
+#: verdict's ``min_samples`` and ``min_range_deg`` are the one home of both checks).
+REMOVED_NESTED = {"min_rom_deg", "min_samples"}
 
 
 def _without_added(obj):
@@ -39,6 +42,17 @@ def _without_added(obj):
     if isinstance(obj, list):
         return [_without_added(v) for v in obj]
     return obj
+
+
+def _golden(path: Path) -> dict:
+    """A golden file without the keys the model file no longer writes (:data:`REMOVED_NESTED`,
+    under ``repetitions[i]["conditioning"]``)."""
+    data = json.loads(path.read_text())
+    for rep in data["repetitions"]:
+        cond = rep.get("conditioning") or {}
+        for key in REMOVED_NESTED:
+            cond.pop(key, None)
+    return data
 
 
 @cache
@@ -69,7 +83,7 @@ def test_fit_equals_the_pre_change_code(path, phantom):
     result = cmcfit.fit_hand([data / t for t in hand["trials"]],
                              marker_map=data / f"protocol_{side}.toml", method=method,
                              options=literal, seed=11)
-    golden = json.loads(path.read_text())
+    golden = _golden(path)
     new = _without_added(json.loads(json.dumps(result.to_dict())))
     new = {k: v for k, v in new.items() if k not in ADDED}
     assert list(new) == list(golden)  # same keys, same order
@@ -80,7 +94,7 @@ def test_fit_equals_the_pre_change_code(path, phantom):
 
 @pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
 def test_model_file_reads_back_into_the_same_object(path):
-    golden = json.loads(path.read_text())
+    golden = _golden(path)
     result = FitResult.from_dict(golden, source=str(path))
     # a file from before the admissible set reads as the literal problem, which then is written
     assert result.optimizer.options.admissible == Admissible(enabled=False)

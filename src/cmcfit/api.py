@@ -31,10 +31,10 @@ from cmcfit.errors import InputError
 from cmcfit.fitting.conditioning import (
     ConditioningOptions,
     ConditioningReport,
-    check_rom,
     condition,
     drop_flips,
     segment_checks,
+    with_rom,
 )
 from cmcfit.fitting.fit import fit_hand as fit_motions
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
@@ -176,8 +176,6 @@ def _prepared(
     report = replace(report, segments=checks, damaged_rows=damaged)
     if damaged:  # rows the reader dropped count among the fit's dropped samples
         motion = replace(motion, n_damaged=len(damaged))
-    for line in report.warnings:
-        logger.warning("%s: %s", tr.source, line)
     return motion, report
 
 
@@ -352,13 +350,11 @@ def _options(options: SearchOptions | None, search: str | None,
 def _with_conditioning(
     result: FitResult, prepared: list[tuple[RelativeMotion, ConditioningReport]]
 ) -> FitResult:
-    """The result with each repetition's conditioning report (and range-of-motion check)."""
+    """The result with each repetition's conditioning report (and range of motion)."""
     reps = []
     for rep, (motion, report) in zip(result.repetitions, prepared):
-        checked = check_rom(report, result.model.angles(motion))
-        for line in checked.warnings[len(report.warnings):]:
-            logger.warning("%s: %s", report.source, line)
-        reps.append(replace(rep, conditioning=checked.record()))
+        reps.append(replace(rep, conditioning=with_rom(report, result.model.angles(motion))
+                            .record()))
     return replace(result, repetitions=tuple(reps))
 
 

@@ -21,7 +21,6 @@ __all__ = [
     "GLOBAL_GRID",
     "GLOBAL_POLISH",
     "GLOBAL_SUBSAMPLE",
-    "MIN_SAMPLES",
     "QUICK_VALIDATION",
     "WEIGHT_FIELDS",
     "Admissible",
@@ -267,10 +266,6 @@ _TOLERANCES: dict[str, tuple[float, float, int]] = {"paper": (1e-4, 1e-4, 200 * 
                                                      "global": (1e-6, 1e-9, 2000)}
 
 
-#: Usable samples per repetition under which a fit gets a warning (conditioning and verdict).
-MIN_SAMPLES = 500
-
-
 @dataclass(frozen=True)
 class ConditioningOptions:
     """How a repetition is conditioned before a fit.
@@ -283,10 +278,6 @@ class ConditioningOptions:
         Thumb-marker speed in the hand TCS under which a sample is static, mm/s (> 0).
     static_min_s : float
         Shortest static run that is clipped, s (>= 0).
-    min_rom_deg : float
-        FE or AA range of motion under which a fit gets a warning, degrees.
-    min_samples : int
-        Usable samples under which a fit gets a warning.
     min_spread_deg : float
         Orientation spread of the thumb in the hand under which the motion is degenerate (a
         :class:`~cmcfit.errors.FitError`), degrees.
@@ -300,8 +291,6 @@ class ConditioningOptions:
     clip_static: bool = True
     static_speed_mm_s: float = 20.0
     static_min_s: float = 0.5
-    min_rom_deg: float = 10.0
-    min_samples: int = MIN_SAMPLES
     min_spread_deg: float = 1.0
 
     def __post_init__(self) -> None:
@@ -311,12 +300,8 @@ class ConditioningOptions:
             )
         if not (math.isfinite(self.static_min_s) and self.static_min_s >= 0):
             raise ValueError(f"Expected `static_min_s` >= 0, got {self.static_min_s}")
-        for name in ("min_rom_deg", "min_spread_deg"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"Expected `{name}` >= 0, got {value}")
-        if self.min_samples < 0:
-            raise ValueError(f"Expected `min_samples` >= 0, got {self.min_samples}")
+        if not (math.isfinite(self.min_spread_deg) and self.min_spread_deg >= 0):
+            raise ValueError(f"Expected `min_spread_deg` >= 0, got {self.min_spread_deg}")
 
     def to_dict(self) -> dict:
         """The options, JSON-ready."""
@@ -324,8 +309,6 @@ class ConditioningOptions:
             "clip_static": bool(self.clip_static),
             "static_speed_mm_s": float(self.static_speed_mm_s),
             "static_min_s": float(self.static_min_s),
-            "min_rom_deg": float(self.min_rom_deg),
-            "min_samples": int(self.min_samples),
             "min_spread_deg": float(self.min_spread_deg),
         }
 

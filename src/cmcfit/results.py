@@ -23,7 +23,6 @@ from cmcfit.options import (
     GLOBAL_GRID,
     GLOBAL_POLISH,
     GLOBAL_SUBSAMPLE,
-    MIN_SAMPLES,
     Admissible,
     ConditioningOptions,
     SearchOptions,
@@ -36,6 +35,7 @@ __all__ = [
     "GLOBAL_POLISH",
     "GLOBAL_SUBSAMPLE",
     "LEVEL",
+    "PUBLISHED_RMS_MM",
     "STUDY_SCHEMA",
     "TRUTH_SCHEMA",
     "VERDICTS",
@@ -70,6 +70,9 @@ TRUTH_SCHEMA = "cmcfit.truth/1"
 
 #: Coverage of the bootstrap's cones and intervals.
 LEVEL = 0.95
+
+#: The marker reconstruction rms Chang & Pollard (2008) report per approach, mm (48 hands).
+PUBLISHED_RMS_MM = {"anatomy": 2.4, "constant": 2.2, "recon3": 1.9, "recon2": 2.0}
 
 
 def json_float(v: Any) -> float:
@@ -367,9 +370,11 @@ class QualityThresholds:
     identical_mm : float
         Repetitions whose thumb-marker trajectories differ by less (rms, mm) are one movement.
     min_samples : int
-        Fewest usable samples per repetition without a warning.
+        Fewest usable samples per repetition without a warning (a fit refuses fewer than
+        :data:`cmcfit.fitting.motion.MIN_SAMPLES`).
     max_rms_mm : float
-        Largest marker reconstruction rms without a warning, mm (paper: 2.4).
+        Largest marker reconstruction rms without a warning, mm (the paper's anatomy fits:
+        :data:`PUBLISHED_RMS_MM`).
     literal_rel : float
         A degenerate literal minimum counts when below the admissible one by more than this
         fraction.
@@ -378,6 +383,9 @@ class QualityThresholds:
     prior_d_mm, prior_cost : float
         d within ``prior_d_mm`` of µd (mm) with a d term of the cost below ``prior_cost``: d is
         the prior's, not the data's.
+    prior_width_share : float
+        A bootstrap interval of d that holds µd, with the d term below ``prior_cost``, and is
+        narrower than this share of σd is the prior's interval, not the data's.
     max_spread_mm : float
         Largest spread (5th to 95th percentile) of an inter-marker distance of a segment, mm.
     thin_triangle_deg, degenerate_triangle_deg : float
@@ -405,12 +413,13 @@ class QualityThresholds:
     aa_disagree_deg: float = 35.0
     cv_ratio: float = 1.5
     identical_mm: float = 1.0
-    min_samples: int = MIN_SAMPLES
+    min_samples: int = 500
     max_rms_mm: float = 6.0
     literal_rel: float = 1e-6
     unreliable_rms_mm: float = 10.0
     prior_d_mm: float = 0.1
     prior_cost: float = 1e-4
+    prior_width_share: float = 0.1
     max_spread_mm: float = 4.0
     thin_triangle_deg: float = 10.0
     degenerate_triangle_deg: float = 3.0

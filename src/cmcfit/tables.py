@@ -16,7 +16,7 @@ import numpy as np
 
 from cmcfit.model import FitResult
 from cmcfit.presets import COONEY
-from cmcfit.results import RangeOfMotion
+from cmcfit.results import PUBLISHED_RMS_MM, RangeOfMotion
 from cmcfit.stats import describe, fold_to_hemisphere, line_angle_deg, spherical_mean
 
 __all__ = [
@@ -51,7 +51,7 @@ PAPER = {
                "max >= 49 with the other approaches)",
     "d_mm": "4.6 ± 1.2 (anatomy)",
     "skew_deg": "87 ± 17 (anatomy)",
-    "rms_mm": "anatomy 2.4, constant 2.2, recon3 1.9, recon2 2.0",
+    "rms_mm": ", ".join(f"{k} {v:.1f}" for k, v in PUBLISHED_RMS_MM.items()),
     "fe_distal": "FE axis distal to the AA axis in 0 % of hands with the anatomy cost, against "
                  "10 %, 35 % and 67 % with the other approaches",
     "deviation_deg": "mean axis deviation 9 (FE) and 22 (AA) with the anatomy cost",

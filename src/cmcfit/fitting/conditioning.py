@@ -15,9 +15,13 @@ Then the motion is checked:
   frame spreads less than ``min_spread_deg`` (99th percentile of the angle from the mean
   orientation, after a 0.25 s moving average) — a static trial, or thumb markers that are
   really on the hand;
-* **too small for a meaningful fit** (a warning, logged and kept in the report): fewer than
-  ``min_samples`` usable samples, or, once a model is fitted (:func:`check_rom`), an FE or AA
-  range of motion under ``min_rom_deg``.
+* **too few samples to fit** (a :class:`~cmcfit.errors.FitError`): fewer than
+  :data:`~cmcfit.fitting.motion.MIN_SAMPLES` usable samples once the static ends are clipped.
+
+Whether what is left makes a meaningful fit — enough samples, FE and AA ranges (shortest arcs)
+that identify the axes — is the verdict's to say (``few_samples``, ``unidentified_dof``;
+docs/verdict.md), with its thresholds (:class:`~cmcfit.results.QualityThresholds`).
+:func:`with_rom` records each repetition's ranges under the fitted model.
 
 Units: mm, s, degrees at the boundary (options, reports); radians inside.
 
@@ -38,6 +42,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from cmcfit.errors import FitError
+from cmcfit.fitting.costs import feasibility_of_angles
 from cmcfit.fitting.motion import MIN_SAMPLES, RelativeMotion
 from cmcfit.options import ConditioningOptions
 from cmcfit.results import Conditioning, RangeOfMotion
@@ -45,7 +50,6 @@ from cmcfit.results import Conditioning, RangeOfMotion
 __all__ = [
     "ConditioningOptions",
     "ConditioningReport",
-    "check_rom",
     "condition",
     "describe",
     "drop_flips",
@@ -53,6 +57,7 @@ __all__ = [
     "segment_checks",
     "static_bounds",
     "thumb_speed",
+    "with_rom",
 ]
 
 logger = logging.getLogger(__name__)
@@ -90,10 +95,11 @@ class ConditioningReport:
         degrees.
     options : ConditioningOptions
     rom_deg : RangeOfMotion or None
-        FE, AA and PS range of motion of this repetition under the fitted model, degrees
-        (filled in by :func:`check_rom`).
+        FE, AA and PS range of motion of this repetition under the fitted model (shortest
+        arcs), degrees (filled in by :func:`with_rom`).
     warnings : tuple of str
-        Reasons the fit may not be meaningful.
+        Reasons the fit may not be meaningful (none are raised here now: the verdict holds the
+        checks of the samples and the ranges; model files written before may carry some).
     segments : dict or None
         The segment checks (:func:`segment_checks`).
     damaged_rows : tuple of int
@@ -361,11 +367,6 @@ def condition(
             f"spread, under {opts.min_spread_deg:g} deg): are T1, T2, T3 on the thumb "
             "metacarpal and H1, H2, H3 on the hand?",
         )
-    warnings: list[str] = []
-    if motion.n < opts.min_samples:
-        warnings.append(
-            f"only {motion.n} usable samples ({opts.min_samples} or more make a meaningful fit)"
-        )
     report = ConditioningReport(
         source=source,
         rate_hz=float(rate_hz),
@@ -375,43 +376,32 @@ def condition(
         n_usable=motion.n,
         spread_deg=spread,
         options=opts,
-        warnings=tuple(warnings),
     )
     logger.info("%s: %s", source, report.summary())
     return motion, report
 
 
-def check_rom(
-    report: ConditioningReport, theta: np.ndarray
-) -> ConditioningReport:
-    """Add the range of motion under a fitted model, and a warning if it is small.
+def with_rom(report: ConditioningReport, theta: np.ndarray) -> ConditioningReport:
+    """The report with the repetition's range of motion under a fitted model.
 
     Parameters
     ----------
     report : ConditioningReport
         The repetition's report from :func:`condition`.
     theta : ndarray, shape (n, 3)
-        (θ1 FE, θ2 PS, θ3 AA) of the repetition's kept samples under the model, radians.
+        (θ1 FE, θ2 PS, θ3 AA) of the repetition's kept samples under the model, canonical,
+        radians.
 
     Returns
     -------
     ConditioningReport
-        With ``rom_deg`` set and, if the FE or AA range is under ``min_rom_deg``, a warning.
+        With ``rom_deg`` set: the shortest arcs of θ1 and θ3 and the spread of θ2
+        (:meth:`~cmcfit.results.Feasibility.rom`, the ranges the verdict reads), degrees.
     """
     theta = np.asarray(theta, dtype=float)
-    if theta.size:
-        rom = np.degrees(np.ptp(theta, axis=0))
-    else:
-        rom = np.zeros(3)
-    rom_deg = RangeOfMotion(fe=float(rom[0]), aa=float(rom[2]), ps=float(rom[1]))
-    warnings = list(report.warnings)
-    limit = report.options.min_rom_deg
-    if rom_deg.fe < limit or rom_deg.aa < limit:
-        warnings.append(
-            f"small motion: FE range {rom_deg.fe:.1f} deg, AA range {rom_deg.aa:.1f} deg "
-            f"under the fitted model (under {limit:g} deg the axes are poorly determined)"
-        )
-    return replace(report, rom_deg=rom_deg, warnings=tuple(warnings))
+    rom_deg = (feasibility_of_angles(theta).rom() if theta.size
+               else RangeOfMotion(fe=0.0, aa=0.0, ps=0.0))
+    return replace(report, rom_deg=rom_deg)
 
 
 #: Marker names of each segment's three axis markers, in the protocol's order.

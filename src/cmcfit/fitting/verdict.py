@@ -36,7 +36,8 @@ Codes (severity):
 ``few_samples`` (warning)
     Fewer than ``min_samples`` usable samples in a repetition; value: the count.
 ``high_rms`` (warning)
-    Marker reconstruction rms above ``max_rms_mm`` (the paper reports 2.4 mm); value: the rms.
+    Marker reconstruction rms above ``max_rms_mm`` (the paper's rms:
+    :data:`~cmcfit.results.PUBLISHED_RMS_MM`); value: the rms.
 ``very_high_rms`` (unreliable)
     Marker reconstruction rms above ``unreliable_rms_mm`` (about 4× the paper's): not a thumb
     CMC motion under this map; value: the rms.
@@ -81,6 +82,7 @@ import numpy as np
 
 from cmcfit.results import (
     CODES,
+    PUBLISHED_RMS_MM,
     VERDICTS,
     Admissible,
     Feasibility,
@@ -112,8 +114,10 @@ __all__ = [
     "segment_reasons",
 ]
 
-#: What to record to identify both axes (the advice of the range reasons).
-RECORD = "record a circumduction covering FE and AA, at least 20° each"
+def _record(th: QualityThresholds) -> str:
+    """What to record to identify both axes (the advice of the range reasons): ranges of at
+    least ``min_range_deg``."""
+    return f"record a circumduction covering FE and AA, at least {th.min_range_deg:g}° each"
 
 
 @dataclass(frozen=True)
@@ -188,7 +192,7 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                           f"{_fmt_axis(lit.zt)} (RoM FE {lit.rom_deg.fe:.0f}°, AA "
                           f"{lit.rom_deg.aa:.0f}°), rejected: {lit.reason}",
                           f"{who}nothing to change in this fit (the admissible answer is the one "
-                          f"reported); to make the literal problem agree too, {RECORD}"))
+                          f"reported); to make the literal problem agree too, {_record(th)}"))
     f = r.feasibility
     if f is not None and r.admissible.enabled and not f.admissible(r.admissible):
         dist = f.boundary_distance_deg(r.admissible)
@@ -201,7 +205,7 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                           f"{np.rad2deg(f.theta2_max):.1f}°): the data do not fit the joint model",
                           f"{who}check --map and --side against `cmcfit markers FILE`, look for "
                           "label swaps (frame_jumps) and markers off the metacarpals "
-                          f"(non_rigid_segment); then {RECORD}"))
+                          f"(non_rigid_segment); then {_record(th)}"))
     elif f is not None and r.admissible.enabled:
         dist = f.boundary_distance_deg(r.admissible)
         if dist < th.boundary_deg:
@@ -223,7 +227,7 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                               f"{who}the answer sits on the admissible boundary ("
                               f"{'; '.join(which)}): the cost would go lower outside the set, "
                               "so these data do not determine the axes",
-                              f"{who}{RECORD} (this one moved FE over "
+                              f"{who}{_record(th)} (this one moved FE over "
                               f"{np.rad2deg(f.fe_arc):.0f}°, AA over {np.rad2deg(f.aa_arc):.0f}°, "
                               "and isolated FE or AA movements reach the boundary)"))
     for cost, zh, zt in r.others:
@@ -235,7 +239,7 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                                   f"({100 * (cost - r.cost) / abs(r.cost):.2f} % more) with axes "
                                   f"{ang:.1f}° away: FE {_fmt_axis(r.zh)} / {_fmt_axis(zh)}, AA "
                                   f"{_fmt_axis(r.zt)} / {_fmt_axis(zt)}",
-                                  f"{who}do not use either basin's axes alone: {RECORD}"
+                                  f"{who}do not use either basin's axes alone: {_record(th)}"
                                   + ("" if label else ", or add a second repetition so that "
                                      "the cross-validation decides")))
                 break
@@ -246,25 +250,27 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                               f"{who}{name} moved over {v:.1f}° only (< {th.min_range_deg:g}°): "
                               f"too little to identify the {name} axis",
                               f"{who}record a movement with more {name}: a circumduction "
-                              f"covering FE and AA, at least {max(th.min_range_deg, 20):g}° each "
+                              f"covering FE and AA, at least {th.min_range_deg:g}° each "
                               f"({name} moved {v:.0f}° here)"))
     if r.n_samples < th.min_samples:
         out.append(Reason("few_samples", float(r.n_samples),
                           f"{who}{r.n_samples} usable samples (< {th.min_samples})",
                           f"{who}record longer or fill the gaps: at least {th.min_samples} "
                           f"samples with all six markers ({r.n_samples} here)"))
+    paper_rms = PUBLISHED_RMS_MM["anatomy"]
     if r.rms_mm > th.unreliable_rms_mm:
         out.append(Reason("very_high_rms", float(r.rms_mm),
                           f"{who}marker reconstruction rms {r.rms_mm:.2f} mm (> "
-                          f"{th.unreliable_rms_mm:g} mm, {r.rms_mm / 2.4:.0f}× the paper's "
-                          "2.4 mm): the markers do not move like a thumb on a hand",
+                          f"{th.unreliable_rms_mm:g} mm, {r.rms_mm / paper_rms:.0f}× the "
+                          f"paper's {paper_rms:.1f} mm): the markers do not move like a thumb "
+                          "on a hand",
                           f"{who}check --map against `cmcfit markers FILE`: H1–H3 on the "
                           "dorsum of the 2nd/3rd metacarpals, T1–T3 on the thumb metacarpal "
                           "of the same hand, and --side"))
     elif r.rms_mm > th.max_rms_mm:
         out.append(Reason("high_rms", float(r.rms_mm),
                           f"{who}marker reconstruction rms {r.rms_mm:.2f} mm (> "
-                          f"{th.max_rms_mm:g} mm; the paper reports 2.4 mm)",
+                          f"{th.max_rms_mm:g} mm; the paper reports {paper_rms:.1f} mm)",
                           f"{who}check the labels (frame_jumps) and the markers' bones "
                           "(non_rigid_segment): a marker on skin that slides, or on another "
                           "bone, raises the rms; a thumb on a moving hand needs all six "
@@ -334,7 +340,7 @@ def assess(
                                   f"{_fmt_axis(b.zh)}, AA {_fmt_axis(a.zt)} / {_fmt_axis(b.zt)}",
                                   f"drop repetition {drop + 1} ({drop_why}) and fit the other "
                                   "alone, or record both again with the same map, side and "
-                                  f"movement ({RECORD})"))
+                                  f"movement ({_record(th)})"))
         if cross_validation is not None:
             cv = np.asarray(cross_validation, dtype=float)
             ratios = [cv[i, 1 - i] / cv[1 - i, 1 - i] for i in range(2)
@@ -508,7 +514,7 @@ def prior_reasons(d_mm: float, cost_d: float, mu_d_mm: float,
                        f"d = {abs(d_mm):.2f} mm is the prior µd = {mu_d_mm:g} mm (d term of the "
                        f"cost {cost_d:.1e}): the data do not pull d, the prior sets it, and a "
                        "bootstrap interval of d then reflects the prior's pull, not the data",
-                       f"report d as not determined by this trial; {RECORD} to identify it")]
+                       f"report d as not determined by this trial; {_record(th)} to identify it")]
     return []
 
 
@@ -516,9 +522,9 @@ def bootstrap_prior_reasons(d_interval_mm: tuple[float, float], mu_d_mm: float,
                             sigma_d_mm: float, cost_d: float,
                             thresholds: QualityThresholds | None = None) -> list[Reason]:
     """``on_prior`` for a bootstrap interval of d that the prior explains: it holds µd (within
-    ``prior_d_mm``), the fit's d term is below ``prior_cost``, and it is narrower than a tenth
-    of σd (the data would have to pin d to a tenth of the prior's own width, with no pull on
-    it).
+    ``prior_d_mm``), the fit's d term is below ``prior_cost``, and it is narrower than
+    ``prior_width_share`` of σd (a tenth by default: the data would have to pin d to a tenth of
+    the prior's own width, with no pull on it).
 
     Parameters
     ----------
@@ -535,13 +541,13 @@ def bootstrap_prior_reasons(d_interval_mm: tuple[float, float], mu_d_mm: float,
     if not (np.isfinite(lo) and np.isfinite(hi) and np.isfinite(cost_d)):
         return []
     near = lo - th.prior_d_mm <= mu_d_mm <= hi + th.prior_d_mm
-    if near and cost_d < th.prior_cost and hi - lo < 0.1 * sigma_d_mm:
+    if near and cost_d < th.prior_cost and hi - lo < th.prior_width_share * sigma_d_mm:
         return [Reason("on_prior", hi - lo,
                        f"the bootstrap interval of d, {lo:.2f} to {hi:.2f} mm, sits on the "
                        f"prior µd = {mu_d_mm:g} mm and is {hi - lo:.2f} mm wide (σd = "
                        f"{sigma_d_mm:g} mm) with no pull of the data on d: it is the prior's "
                        "interval, not the data's",
-                       f"do not quote this interval as the uncertainty of d; {RECORD} to "
+                       f"do not quote this interval as the uncertainty of d; {_record(th)} to "
                        "identify d")]
     return []
 

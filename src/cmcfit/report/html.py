@@ -23,6 +23,7 @@ from cmcfit.errors import InputError
 from cmcfit.io import MarkerMap, Trial, atomic_write_bytes
 from cmcfit.outputs import GENERATOR_META
 from cmcfit.report import data as rdata
+from cmcfit.results import PUBLISHED_RMS_MM
 
 __all__ = ["PLOTLY_JS", "ReportFiles", "render_page", "write_hand_report", "write_study_report"]
 
@@ -310,7 +311,8 @@ def render_page(data: dict, *, plotly_src: str = PLOTLY_JS) -> str:
         parts.append(table_html(t, caption=t["title"]))
         parts.append('<p class="note">fe_distal_share: share of hands whose FE axis is distal '
                      "to the AA axis (d &lt; 0). Published (Chang &amp; Pollard 2008, 48 hands, "
-                     "anatomy cost): d 4.6 ± 1.2 mm, skew 87 ± 17°, rms 2.4 mm; FE distal in 0 "
+                     "anatomy cost): d 4.6 ± 1.2 mm, skew 87 ± 17°, rms "
+                     f"{PUBLISHED_RMS_MM['anatomy']:.1f} mm; FE distal in 0 "
                      "% of hands (10 %, 35 %, 67 % with constant, recon3, recon2).</p>")
     if data.get("verdict_counts"):
         parts.append(_verdict_counts_html(data["verdict_counts"], data.get("verdict_note", "")))
