@@ -7,8 +7,9 @@ recorder filled by holding its last position. Both costs run cmcfit's default se
 (``search_axes``, the global search; ``--grid``/``--polish`` change it). Prints a table of the FE
 and AA axis errors against the truth (degrees; mean and max over hands) per corruption and cost,
 the search time per repetition of each cost, and the time per evaluation of the robust kernel
-(against the previous robust kernel, benchmarks/_robust_before.py, in the same process), of its
-numpy reference and of the anatomy kernel.
+(against the robust kernel of the git revision ``--before``, default ae95912, the first compiled
+robust cost: ``src/cmcfit/fitting/kernels.py`` of that commit imported beside this checkout's by
+benchmarks/_revision.py, in the same process), of its numpy reference and of the anatomy kernel.
 
 ``--json PATH`` writes every fit (hand, corruption, cost, the objective value the search reached,
 the axis errors, seconds); ``--compare PATH`` reads such a file from an earlier run (the same
@@ -17,14 +18,14 @@ hands) and prints, fit by fit, how the objective values and axis errors moved.
 repetitions of each movement) with ``cmcfit fit ... --method COST`` for both costs and prints
 docs/robust.md's Markdown table (the wall time of each command, start-up included).
 ``--speed`` instead times the search per repetition on a 4500-sample phantom repetition, seeds
-interleaved in one process: ``anatomy``; ``anatomy-robust`` as it searched before
-(benchmarks/_robust_before.py's kernel, and every covering cell polished on all samples), the same
-search with today's kernel, and today's search.
+interleaved in one process: ``anatomy``; ``anatomy-robust`` as it searched before (the kernel
+of ``--before``, and every covering cell polished on all samples), the same search with today's
+kernel, and today's search.
 
     .venv/bin/python benchmarks/bench_robust.py [--hands 12] [--samples 1500] [--json F]
-        [--compare F]
+        [--compare F] [--before REV]
     .venv/bin/python benchmarks/bench_robust.py --heidelberg
-    .venv/bin/python benchmarks/bench_robust.py --speed [--seeds 5]
+    .venv/bin/python benchmarks/bench_robust.py --speed [--seeds 5] [--before REV]
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import _robust_before as before
+import _revision
 
 from cmcfit.fitting import kernels
 from cmcfit.fitting import search as search_module
@@ -55,6 +56,7 @@ from cmcfit.fitting.motion import relative_motion
 from cmcfit.fitting.search import SearchOptions, search_axes
 from cmcfit.options import Weights
 from cmcfit.simulate import PhantomOptions, random_hand, simulate_repetition
+from cmcfit.stats import line_angle_deg
 
 CORRUPTIONS = ("clean", "spikes", "swap", "dropout")
 COSTS = ("anatomy", "anatomy-robust")
@@ -88,11 +90,6 @@ def corrupt(markers: np.ndarray, kind: str, rng: np.random.Generator) -> np.ndar
     return m
 
 
-def _line_deg(u: np.ndarray, v: np.ndarray) -> float:
-    c = abs(float(u @ v)) / (np.linalg.norm(u) * np.linalg.norm(v))
-    return float(np.degrees(np.arccos(min(1.0, c))))
-
-
 def fits(hands: int, samples: int, opts: SearchOptions) -> list[dict]:
     """Every fit of the benchmark: each hand, corruption and cost."""
     rows = []
@@ -109,7 +106,8 @@ def fits(hands: int, samples: int, opts: SearchOptions) -> list[dict]:
                 t0 = time.perf_counter()
                 s = search_axes(motion, method=method, options=opts, seed=h)  # type: ignore[arg-type]
                 rows.append({"hand": h, "data": kind, "cost": method, "objective": float(s.cost),
-                             "fe_err": _line_deg(s.zh, zh_true), "aa_err": _line_deg(s.zt, zt_true),
+                             "fe_err": float(line_angle_deg(s.zh, zh_true)),
+                             "aa_err": float(line_angle_deg(s.zt, zt_true)),
                              "seconds": time.perf_counter() - t0, "evaluations": int(s.n_evals)})
     return rows
 
@@ -151,8 +149,9 @@ def compare(rows: list[dict], path: Path) -> None:
               f"{fe.mean():+.2f}°, AA {aa.mean():+.2f}°; time ratio median {np.median(t):.2f}")
 
 
-def per_evaluation(samples: int) -> None:
-    """µs per evaluation on one phantom repetition: the robust kernel now and before, its numpy
+def per_evaluation(samples: int, before) -> None:
+    """µs per evaluation on one phantom repetition: the robust kernel now and of ``before`` (the
+    kernels module of a revision, :func:`_revision.load_kernels`), its numpy
     reference, the anatomy kernel (batches of random tilts, interleaved; min over rounds)."""
     rng = np.random.default_rng(1000)
     hand = random_hand(rng)
@@ -193,8 +192,9 @@ def _previous_search(f, motion, make, rng, R_ref_h, R_ref_t, opts):
                                         max_evals=opts.max_evals)
 
 
-def speed(seeds: int) -> None:
-    """Search seconds per repetition (median over seeds, interleaved in one process)."""
+def speed(seeds: int, before) -> None:
+    """Search seconds per repetition (median over seeds, interleaved in one process); ``before``
+    is the kernels module of a revision (:func:`_revision.load_kernels`)."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from _phantoms import phantom_repetitions
 
@@ -257,7 +257,7 @@ def heidelberg() -> None:
                 print(f"| {movement} 0+1 | {method} | {m['quality']['verdict']} | "
                       f"{rom['fe']:.0f} / {rom['aa']:.0f} / {rom['ps']:.0f} | "
                       f"{m['skew_deg']:.0f} | {m['d_mm']:.1f} | {m['rms_mm']:.2f} | {objective} | "
-                      f"{_line_deg(fe, plain[0]):.0f}, {_line_deg(aa, plain[1]):.0f} | "
+                      f"{line_angle_deg(fe, plain[0]):.0f}, {line_angle_deg(aa, plain[1]):.0f} | "
                       f"{seconds:.2f} |")
 
 
@@ -275,13 +275,20 @@ def main() -> None:
     ap.add_argument("--speed", action="store_true",
                     help="search time per repetition, before and today, instead of the phantoms")
     ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--before", default="ae95912",
+                    help="git revision of the robust kernel compared (default: the first "
+                         "compiled robust cost)")
     args = ap.parse_args()
     if args.heidelberg:
         heidelberg()
         return
+    before = _revision.load_kernels(args.before)
+    others = _revision.package_differences(args.before)
+    print(f"before: {args.before} ({_revision.commit_of(args.before)[:12]}); "
+          f"{len(others)} other files of the package differ from it")
     if args.speed:
-        per_evaluation(args.timing_samples)
-        speed(args.seeds)
+        per_evaluation(args.timing_samples, before)
+        speed(args.seeds, before)
         return
     opts = SearchOptions(grid_per_axis=args.grid, polish=args.polish)
     rows = fits(args.hands, args.samples, opts)
@@ -290,7 +297,7 @@ def main() -> None:
         compare(rows, args.compare)
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=1))
-    per_evaluation(args.timing_samples)
+    per_evaluation(args.timing_samples, before)
 
 
 if __name__ == "__main__":
