@@ -42,6 +42,7 @@ from cmcfit.fitting import kernels
 from cmcfit.fitting.costs import Admissible, robust_terms
 from cmcfit.fitting.search import search_axes
 from cmcfit.options import SearchOptions, Weights
+from cmcfit.stats import line_angle_deg
 
 
 def _per_eval_us(f, tilts) -> float:
@@ -74,11 +75,6 @@ def anatomy_speed(m, before, rounds: int) -> None:
 SEARCHES = (("anatomy", True), ("anatomy", False), ("recon3", True), ("recon2", True))
 
 
-def _axis_deg(a, b) -> float:
-    c = abs(float(np.dot(a, b))) / (np.linalg.norm(a) * np.linalg.norm(b))
-    return float(np.degrees(np.arccos(min(c, 1.0))))
-
-
 def same_answers(before, n_samples: int) -> None:
     w = Weights()
     tilts = np.random.default_rng(1).uniform(-1.5, 1.5, (2000, 4))
@@ -102,8 +98,8 @@ def same_answers(before, n_samples: int) -> None:
                 with _revision.kernels_as(before):  # the search imports the kernels per call
                     s_old = search_axes(rep, method=method, seed=3, options=opts)
                 worst_cost = max(worst_cost, abs(s_new.cost - s_old.cost) / abs(s_old.cost))
-                worst_axis = max(worst_axis, _axis_deg(s_new.zh, s_old.zh),
-                                 _axis_deg(s_new.zt, s_old.zt))
+                worst_axis = max(worst_axis, float(line_angle_deg(s_new.zh, s_old.zh)),
+                                 float(line_angle_deg(s_new.zt, s_old.zt)))
                 same_evals = same_evals and s_new.n_evals == s_old.n_evals
     names = ", ".join(m if a else f"{m} literal" for m, a in SEARCHES)
     print(f"objective values, now against before, over {len(PHANTOM_SETS)} phantom sets x 2 "

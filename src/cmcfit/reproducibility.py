@@ -121,7 +121,9 @@ class Breach:
         return f"{self.path}: {self.kind} {self.difference:.3g}{unit} > {self.limit:.3g}"
 
 
-def _line_angle_deg(a, b) -> float:
+def _direction_angle_deg(a, b) -> float:
+    """Angle between two signed directions (a reported axis keeps its sign), degrees; 0 between
+    two zero vectors, 180 between a zero and a non-zero one."""
     u, v = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     nu, nv = float(np.linalg.norm(u)), float(np.linalg.norm(v))
     if nu == 0 or nv == 0:
@@ -205,7 +207,7 @@ class _Walk:
                              self.tol.length_mm, "mm")
                 return
             if _is_axis(key) and len(old) == 3 and all(_is_num(v) for v in old):
-                self.add(path, "axis", _line_angle_deg(new, old), self.tol.axis_deg, "°")
+                self.add(path, "axis", _direction_angle_deg(new, old), self.tol.axis_deg, "°")
                 return
             for i, (a, b) in enumerate(zip(new, old)):
                 self.walk(a, b, f"{path}[{i}]", key, parent, scale)
