@@ -31,12 +31,11 @@ from cmcfit.errors import InputError
 from cmcfit.fitting.conditioning import (
     ConditioningOptions,
     ConditioningReport,
-    check_rom,
     condition,
     drop_flips,
     segment_checks,
+    with_rom,
 )
-from cmcfit.fitting.costs import Weights
 from cmcfit.fitting.fit import fit_hand as fit_motions
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
 from cmcfit.fitting.search import SearchOptions
@@ -47,6 +46,7 @@ from cmcfit.io import MarkerMap, Trial, read_trial, resolve_map
 from cmcfit.io.results import read_json, write_angles_csv, write_json
 from cmcfit.model import FitResult, JointModel
 from cmcfit.names import SIDES, Method, Repetitions, SearchKind, Side
+from cmcfit.options import Weights
 from cmcfit.presets import DEFAULT, AxisReference, reference_from
 
 __all__ = [
@@ -185,8 +185,6 @@ def _prepared(
     report = replace(report, segments=checks, damaged_rows=damaged)
     if damaged:  # rows the reader dropped count among the fit's dropped samples
         motion = replace(motion, n_damaged=len(damaged))
-    for line in report.warnings:
-        logger.warning("%s: %s", tr.source, line)
     return motion, report
 
 
@@ -362,13 +360,11 @@ def _with_hand_markers(
 def _with_conditioning(
     result: FitResult, prepared: list[tuple[RelativeMotion, ConditioningReport]]
 ) -> FitResult:
-    """The result with each repetition's conditioning report (and range-of-motion check)."""
+    """The result with each repetition's conditioning report (and range of motion)."""
     reps = []
     for rep, (motion, report) in zip(result.repetitions, prepared):
-        checked = check_rom(report, result.model.angles(motion))
-        for line in checked.warnings[len(report.warnings):]:
-            logger.warning("%s: %s", report.source, line)
-        reps.append(replace(rep, conditioning=checked.record()))
+        reps.append(replace(rep, conditioning=with_rom(report, result.model.angles(motion))
+                            .record()))
     return replace(result, repetitions=tuple(reps))
 
 

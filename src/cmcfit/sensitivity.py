@@ -190,7 +190,7 @@ def _refit(job: _Job, motions: list, spec: Any) -> dict:
 
 def _run_job(job: _Job) -> list[tuple[int, dict | None, str | None]]:
     """The refits of a job's draws: (draw, row or None, error or None) each."""
-    from cmcfit.fitting.costs import Weights
+    from cmcfit.options import Weights
 
     try:
         motions, spec = _prepare(job.task)

@@ -66,6 +66,7 @@ import numpy as np
 
 from cmcfit.fitting import kernel_cache
 from cmcfit.fitting.kernel_cache import install_cache_locator
+from cmcfit.joint import MODE_BIN
 from cmcfit.names import BAD_COST, COMPILED_OBJECTIVES, INFEASIBLE
 
 # before the first @njit: the kernels cache in cmcfit's versioned cache directory
@@ -109,9 +110,9 @@ _PIO4 = math.pi / 4
 _PIO2 = math.pi / 2
 _PI = math.pi
 _TWO_PI = 2 * math.pi
-_BIN = math.radians(5.0)
+_BIN = float(MODE_BIN)  # the canonical reference's 5° bin (joint.MODE_BIN)
 _HALF = _BIN / 2
-_NBINS = 72
+_NBINS = round(_TWO_PI / _BIN)
 _TOP = np.uint64(2 * _NBINS - 1)  # the last half-bin, as an unsigned index
 
 #: Names of the values :func:`candidate_cost` returns, in order.
@@ -2391,7 +2392,8 @@ def batch_robust_tilt_costs(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, tilts, R_ref_h, R
 
 
 def _robust_params(weights, options) -> tuple:
-    from cmcfit.fitting.costs import RobustOptions, Weights
+    from cmcfit.fitting.costs import RobustOptions
+    from cmcfit.options import Weights
 
     weights = weights or Weights()
     o = options or RobustOptions()
@@ -2478,7 +2480,8 @@ def _tiny_motion():
 
 def _entry_calls() -> dict:
     """Per kernel entry point, a call of it with every specialization the library uses."""
-    from cmcfit.fitting.costs import Admissible, Weights
+    from cmcfit.fitting.costs import Admissible
+    from cmcfit.options import Weights
 
     m = _tiny_motion()
     sub = m.subsample(30)

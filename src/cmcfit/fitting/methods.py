@@ -29,6 +29,7 @@ from cmcfit.fitting.hybrid import (
 from cmcfit.fitting.kernels import TiltObjective, costs_of
 from cmcfit.fitting.motion import RelativeMotion
 from cmcfit.fitting.search import (
+    WARM_STEP,
     RobustTiltObjective,
     SearchOptions,
     SearchResult,
@@ -55,10 +56,6 @@ __all__ = [
     "method_of",
     "warm_polish",
 ]
-
-#: Step of a warm-start polish from a known optimum, radians of tilt.
-WARM_STEP = 0.05
-
 
 class FitSpec(Protocol):
     """What a method reads of a fit's spec (:class:`cmcfit.fitting.spec.FitSpec`, which

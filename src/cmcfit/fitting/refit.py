@@ -21,18 +21,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cmcfit.fitting.costs import Admissible, Evaluation, Weights, evaluate
+from cmcfit.fitting.costs import Admissible, Evaluation, evaluate
 from cmcfit.fitting.hybrid import HybridDiagnostics, TwoStage
-from cmcfit.fitting.methods import WARM_STEP, cost_of, warm_polish
+from cmcfit.fitting.methods import cost_of, warm_polish
 from cmcfit.fitting.motion import RelativeMotion, concatenate
 from cmcfit.fitting.search import SearchOptions, SearchResult, feasibility_of, into_hemisphere
 from cmcfit.fitting.spec import FitSpec, hand_seed
 from cmcfit.names import Method, Repetitions
-from cmcfit.options import KernelWeights
+from cmcfit.options import KernelWeights, Weights
 from cmcfit.presets import DEFAULT, AxisReference
 
 __all__ = [
-    "WARM_STEP",
     "Refit",
     "Start",
     "choose_repetition",
@@ -45,6 +44,8 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+
 
 
 def signed_evaluation(
