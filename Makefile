@@ -23,7 +23,7 @@ $(VENV)/.installed-test: $(BIN)/python pyproject.toml
 	$(BIN)/cmcfit warmup
 	touch $@
 
-# Compile the kernels again (after editing src/cmcfit/fitting/kernels.py, say)
+# Compile the kernels again (after editing src/cmcfit/fitting/kernels/, say)
 warmup: $(VENV)/.installed
 	$(BIN)/cmcfit warmup
 

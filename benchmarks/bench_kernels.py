@@ -5,7 +5,7 @@ thread. Prints:
 
 - µs per anatomy evaluation (batches of 3000 random tilts over the admissible set on a 4500-sample
   phantom repetition, 4395 samples kept) for ``cmcfit.fitting.kernels`` and for the kernels of
-  the revision ``--before`` (``src/cmcfit/fitting/kernels.py`` of that commit, imported beside
+  the revision ``--before`` (the kernels of that commit, imported beside
   this checkout's by ``benchmarks/_revision.py``), batches interleaved, CPU time of this
   thread, min and median;
 - the same objective values: the largest relative difference over every benchmark phantom set,

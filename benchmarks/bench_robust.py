@@ -8,7 +8,7 @@ recorder filled by holding its last position. Both costs run cmcfit's default se
 and AA axis errors against the truth (degrees; mean and max over hands) per corruption and cost,
 the search time per repetition of each cost, and the time per evaluation of the robust kernel
 (against the robust kernel of the git revision ``--before``, default ae95912, the first compiled
-robust cost: ``src/cmcfit/fitting/kernels.py`` of that commit imported beside this checkout's by
+robust cost: the kernels of that commit imported beside this checkout's by
 benchmarks/_revision.py, in the same process), of its numpy reference and of the anatomy kernel.
 
 ``--json PATH`` writes every fit (hand, corruption, cost, the objective value the search reached,

@@ -6,7 +6,7 @@ Run: ``python benchmarks/profile_kernel.py [--before 7d21abc] [--rounds 25]``. O
 candidates. Each stage is a compiled loop over the candidates calling that stage alone, its inputs
 computed beforehand; the stages are timed in interleaved rounds, CPU time of this thread, and the
 minimum and median over the rounds are printed in µs per evaluation. Now the samples are walked
-once, block by block (``kernels._fused_pass``): the stages are its loops, each over every block
+once, block by block (``kernels.anatomy._fused_pass``): the stages are its loops, each over every block
 (θ2 and the pseudo-angles of θ1 and θ3, the location sums and Σ θ2, the squared deviations of θ2,
 the cells), and the extremes' conversion to angles; they do not add up exactly to the whole
 evaluation (caches, the frames, the small arrays, the 4 × 4 solve, and the second pass of the
@@ -34,11 +34,12 @@ import _revision
 from _phantoms import phantom_repetitions
 
 from cmcfit.fitting import kernels as now
+from cmcfit.fitting.kernels import _common, anatomy
 from cmcfit.fitting.search import tilt_to_axis
 
 _FLAGS = {"fastmath": {"reassoc", "contract", "nsz"}, "error_model": "numpy"}
 _SIGMA2, _MU_D, _SIGMA_D = np.radians(5.0), 4.0, 2.0
-_B = now._BLOCK
+_B = _common.BLOCK
 
 
 def _whole(k, work_shape):
@@ -65,7 +66,7 @@ def _angles_now(Rs, Rhs, Rtts, buf, reps):
     for r in range(reps):
         i = r % Rhs.shape[0]
         for start in range(0, N, _B):
-            now._block_psi(Rs, Rhs[i], Rtts[i], start, min(start + _B, N), buf[0], buf[1],
+            anatomy._block_psi(Rs, Rhs[i], Rtts[i], start, min(start + _B, N), buf[0], buf[1],
                            buf[2], buf[3], buf[4], buf[5], buf[6])
     return 0.0
 
@@ -76,7 +77,7 @@ def _sums_now(Rs, Ps, Rh, buf, reps):
     acc = 0.0
     for _ in range(reps):
         for start in range(0, N, _B):
-            x = now._block_sums(Rs, Ps, start, min(start + _B, N), buf[1], buf[3], buf[4],
+            x = _common.block_sums(Rs, Ps, start, min(start + _B, N), buf[1], buf[3], buf[4],
                                 Rh[0, 0], Rh[1, 0], Rh[2, 0], Rh[0, 1], Rh[1, 1], Rh[2, 1])
             acc += x[2] + x[5]
     return acc
@@ -88,7 +89,7 @@ def _theta2_now(Rs, buf, reps):
     acc = 0.0
     for _ in range(reps):
         for start in range(0, N, _B):
-            acc += now._sq_dev(buf[1], min(_B, N - start), 1.5)
+            acc += anatomy._sq_dev(buf[1], min(_B, N - start), 1.5)
     return acc
 
 
@@ -100,7 +101,7 @@ def _bins_now(Rs, buf, reps):
     acc = 0.0
     for _ in range(reps):
         for start in range(0, N, _B):
-            lo, _hi = now._bin_block(buf[0], buf[2], buf[1], buf[5], buf[6], min(_B, N - start),
+            lo, _hi = anatomy._bin_block(buf[0], buf[2], buf[1], buf[5], buf[6], min(_B, N - start),
                                      n, b[0], b[1], b[2], b[3], np.inf, -np.inf)
             acc += lo
     return acc
@@ -112,7 +113,7 @@ def _extremes_now(Rs, buf, reps):
     acc = 0.0
     for _ in range(reps):
         b[:] = 2.5
-        now._extremes_to_angles(b[0], b[1], b[2], b[3])
+        anatomy._extremes_to_angles(b[0], b[1], b[2], b[3])
         acc += b[0, 0]
     return acc
 
@@ -140,7 +141,7 @@ def main() -> None:
     Rhs = np.stack([now.frame_from_z(z) for z in zhs])
     Rtts = np.stack([now.frame_from_z(z) for z in zts])
     buf = np.empty((7, _B))
-    now._block_psi(Rs, Rhs[0], Rtts[0], 0, _B, *buf)
+    anatomy._block_psi(Rs, Rhs[0], Rtts[0], 0, _B, *buf)
     table = {
         "candidate_cost, before": (_whole(before, (5, m.n)), (*arrays, zhs, zts)),
         "candidate_cost, now": (_whole(now, (7, _B)), (*arrays, zhs, zts)),

@@ -28,6 +28,7 @@ from cmcfit.fitting.search import (
     tilt_to_axis,
 )
 from cmcfit.joint import mode_5deg, rotation_with_z, wrap_angle
+from cmcfit.names import INFEASIBLE
 from cmcfit.options import Weights
 from cmcfit.presets import DEFAULT
 from cmcfit.reproducibility import compare_models
@@ -188,7 +189,7 @@ def test_objective_is_the_cost_inside_the_set_and_ranks_violations_above():
     obj = f.batch(tilts)
     axes = np.array([np.r_[tilt_to_axis(t[:2], R_h), tilt_to_axis(t[2:], R_t)] for t in tilts])
     cost = kernels.costs_of(motion, axes, w)
-    inside = obj < kernels.INFEASIBLE
+    inside = obj < INFEASIBLE
     assert 0 < inside.sum() < len(tilts)  # both kinds are present
     # untouched inside the set (to rounding: the kernel turns tilts into axes itself)
     assert np.allclose(obj[inside], cost[inside], rtol=1e-12, atol=0)
@@ -196,7 +197,7 @@ def test_objective_is_the_cost_inside_the_set_and_ranks_violations_above():
     for i in np.flatnonzero(~inside)[:20]:
         fz = feasibility_of(motion, axes[i, :3], axes[i, 3:])
         assert not fz.admissible(adm)
-        assert obj[i] - kernels.INFEASIBLE == pytest.approx(sum(fz.violations(adm).values()),
+        assert obj[i] - INFEASIBLE == pytest.approx(sum(fz.violations(adm).values()),
                                                             rel=1e-6)
     for i in np.flatnonzero(inside)[:20]:
         assert feasibility_of(motion, axes[i, :3], axes[i, 3:]).admissible(adm)
@@ -306,4 +307,4 @@ def test_both_searches_stay_inside_the_set(search, method):
     assert res.admissible == adm
     assert res.optima and res.optima[0].cost == pytest.approx(res.cost)
     for o in res.optima:
-        assert feasibility_of(motion, o.zh, o.zt).admissible(adm) or o.cost >= kernels.INFEASIBLE
+        assert feasibility_of(motion, o.zh, o.zt).admissible(adm) or o.cost >= INFEASIBLE

@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from cmcfit.fitting import kernels
 from cmcfit.fitting.costs import evaluate
+from cmcfit.fitting.kernels import _common, anatomy
 from cmcfit.fitting.motion import RelativeMotion
 from cmcfit.fitting.search import tilt_to_axis
 from cmcfit.joint import forward, rotation_with_z
@@ -188,43 +189,43 @@ def _points_on_half_bin_edges(rng, n):
 @settings(max_examples=300, deadline=None)
 @given(y=st.floats(-1e3, 1e3), x=st.floats(-1e3, 1e3))
 def test_pseudo_angle_is_monotone_and_gives_back_the_angle(y, x):
-    """:func:`kernels._psi` maps atan2(y, x) ∈ (−π, π] monotonically onto (0, 4] (checked
-    against a point turned by a small angle), and :func:`kernels._psi_to_angle` gives the angle
+    """:func:`anatomy._psi` maps atan2(y, x) ∈ (−π, π] monotonically onto (0, 4] (checked
+    against a point turned by a small angle), and :func:`anatomy._psi_to_angle` gives the angle
     back as atan2 does (as angles: ±π alike)."""
-    p = kernels._psi(y, x)
+    p = anatomy._psi(y, x)
     assert 0.0 <= p <= 4.0
     if x == 0 and y == 0:
         assert p == 2.0
         return
     ref = math.atan2(y, x)
-    assert _circle_diff(kernels._psi_to_angle(p), ref) <= 1e-15 * math.pi
+    assert _circle_diff(anatomy._psi_to_angle(p), ref) <= 1e-15 * math.pi
     a = ref + 1e-3
     if a < math.pi:
-        assert kernels._psi(math.sin(a), math.cos(a)) > kernels._psi(math.sin(ref),
+        assert anatomy._psi(math.sin(a), math.cos(a)) > anatomy._psi(math.sin(ref),
                                                                         math.cos(ref))
     for inf in (math.inf, -math.inf):
-        assert kernels._psi_to_angle(inf) == inf
+        assert anatomy._psi_to_angle(inf) == inf
 
 
 @pytest.mark.parametrize("seed", range(4))
 def test_half_bin_of_the_pseudo_angle_is_floor_of_the_angle(seed):
-    """:func:`kernels._psi_half_bin` is floor((θ + π) / 2.5°) (π in the last half-bin), but for
+    """:func:`anatomy._psi_half_bin` is floor((θ + π) / 2.5°) (π in the last half-bin), but for
     a point within rounding (1e-12 rad) of a half-bin edge, which may land on either side."""
     rng = np.random.default_rng(seed)
     y, x = _points_on_half_bin_edges(rng, 20000)
     t = np.arctan2(y, x)
     half = math.radians(2.5)
     ref = np.clip(np.floor((t + math.pi) / half).astype(np.int64), 0, 143)
-    got = np.array([kernels._psi_half_bin(kernels._psi(a, b)) for a, b in zip(y, x)])
+    got = np.array([anatomy._psi_half_bin(anatomy._psi(a, b)) for a, b in zip(y, x)])
     edge = np.abs((t + math.pi) / half - np.round((t + math.pi) / half)) * half < 1e-12
     assert np.array_equal(got[~edge], ref[~edge])
     assert np.all(np.abs(got[edge] - ref[edge]) <= 1)
-    assert kernels._psi_half_bin(kernels._psi(0.0, -1.0)) == 143  # atan2(0, −1) = π
+    assert anatomy._psi_half_bin(anatomy._psi(0.0, -1.0)) == 143  # atan2(0, −1) = π
 
 
 @pytest.mark.parametrize("n", [1, 2, 7, 300, 4395])
 def test_bin_block_counts_and_extremes(n):
-    """:func:`kernels._bin_block`: the counts and extremes of each bin its quotients name
+    """:func:`anatomy._bin_block`: the counts and extremes of each bin its quotients name
     (clamped to the last), exactly, and the θ2 extremes, for any order of the samples."""
     rng = np.random.default_rng(n)
     v1 = rng.uniform(0, 4, n)
@@ -235,7 +236,7 @@ def test_bin_block_counts_and_extremes(n):
     n_ = np.zeros(288, dtype=np.int64)
     bins = np.empty((4, 144))
     bins[0::2], bins[1::2] = np.inf, -np.inf
-    lo2, hi2 = kernels._bin_block(v1, v3, t2, f1, f3, n, n_, bins[0], bins[1], bins[2], bins[3],
+    lo2, hi2 = anatomy._bin_block(v1, v3, t2, f1, f3, n, n_, bins[0], bins[1], bins[2], bins[3],
                                   np.inf, -np.inf)
     assert (lo2, hi2) == (t2.min(), t2.max())
     for v, f, counts, lo, hi in ((v1, f1, n_[:144], bins[0], bins[1]),
@@ -316,7 +317,7 @@ def test_least_norm_is_numpys_minimum_norm_least_squares(rank):
             X = rng.normal(size=(n, rank)) * rng.uniform(0.1, 100.0)
             A = X @ X.T  # symmetric, rank ``rank``, as the normal equations are
             r = rng.normal(size=n) * 10.0
-            got = kernels._least_norm.py_func(A, r)  # its arithmetic, without a compile
+            got = _common._least_norm.py_func(A, r)  # its arithmetic, without a compile
             ref = np.linalg.lstsq(A, r, rcond=None)[0]
             scale = max(np.linalg.norm(ref), 1e-300)
             assert np.linalg.norm(got - ref) <= 1e-9 * scale

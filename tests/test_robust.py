@@ -23,6 +23,7 @@ from cmcfit.fitting.costs import (
     robust_terms,
     trimmed_arc,
 )
+from cmcfit.fitting.kernels import robust
 from cmcfit.fitting.locate import locate
 from cmcfit.fitting.motion import relative_motion
 from cmcfit.fitting.search import RobustTiltObjective, axis_to_tilt
@@ -239,7 +240,7 @@ def test_the_kernel_trimmed_arc_equals_the_reference(n, spread_deg):
     np.minimum.at(lo, j, a)
     np.maximum.at(hi, j, a)
     for trim in (0.0, 0.01, 0.1):
-        got = kernels._trimmed_arc_kernel(a, lo, hi, np.empty(n), np.empty(n), trim, 1 - trim)
+        got = robust._trimmed_arc_kernel(a, lo, hi, np.empty(n), np.empty(n), trim, 1 - trim)
         assert got == pytest.approx(trimmed_arc(a, trim), rel=1e-12, abs=1e-12)
 
 
@@ -249,8 +250,8 @@ def test_order_statistics_equal_numpy(n):
     for x in (rng.normal(size=n), np.round(rng.normal(size=n), 1), np.full(n, 2.5),
               np.r_[rng.normal(size=n - 1), 1e6] if n > 1 else np.ones(1)):
         buf = np.empty(n)
-        assert kernels._median(x, n, buf) == np.median(x)
-        lo, hi = kernels._quantiles(x, n, 0.01, 0.99, buf)
+        assert robust._median(x, n, buf) == np.median(x)
+        lo, hi = robust._quantiles(x, n, 0.01, 0.99, buf)
         assert (lo, hi) == pytest.approx(tuple(np.quantile(x, [0.01, 0.99])), rel=1e-15)
 
 

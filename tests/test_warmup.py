@@ -120,10 +120,9 @@ for m in (motion, motion.subsample(750)):
 """
 
 _MISSES = """
-import numba
 from cmcfit import simulate_cohort, fit_hand
 from cmcfit.simulate import PhantomOptions
-from cmcfit.fitting import kernels
+from cmcfit.fitting import kernel_cache
 import sys, pathlib
 out = pathlib.Path(sys.argv[1])
 cohort = simulate_cohort(out, n_subjects=1, seed=2, options=PhantomOptions(n_samples=900))
@@ -131,19 +130,18 @@ hand = cohort["hands"][0]
 for method in ("anatomy", "recon2", "anatomy-robust", "hybrid"):
     fit_hand([out / t for t in hand["trials"]], marker_map=out / f"protocol_{hand['side']}.toml",
              method=method)
-misses = {name: sum(f.stats.cache_misses.values()) for name in dir(kernels)
-          if isinstance(f := getattr(kernels, name), numba.core.registry.CPUDispatcher)}
+misses = {name: sum(f.stats.cache_misses.values())
+          for name, f in kernel_cache.kernel_dispatchers().items()}
 print(sum(misses.values()), {k: v for k, v in misses.items() if v})
 """
 
 
 _TWO_PROCESSES = """
-import json, numba
-from cmcfit.fitting import kernels
+import json
+from cmcfit.fitting import kernel_cache
 from cmcfit.fitting.warmup import warmup
 assert warmup().compiled
-stats = {name: f.stats for name in dir(kernels)
-         if isinstance(f := getattr(kernels, name), numba.core.registry.CPUDispatcher)}
+stats = {name: f.stats for name, f in kernel_cache.kernel_dispatchers().items()}
 print(json.dumps([sorted(k for k, s in stats.items() if sum(s.cache_misses.values())),
                   sorted(k for k, s in stats.items() if sum(s.cache_hits.values())
                          and not sum(s.cache_misses.values()))]))
@@ -217,7 +215,8 @@ def test_a_failed_second_compiling_process_leaves_the_compile_to_this_one(monkey
     """:func:`kernels.compile_all` on a cold cache: the robust entry points are left to a second
     process; when that process fails, they are compiled (here: called) in this one all the same,
     after the others, and the failure is logged (debug)."""
-    from cmcfit.fitting import kernel_cache, kernels
+    from cmcfit.fitting import kernel_cache
+    from cmcfit.fitting.kernels import objectives as kernels
 
     called = []
     monkeypatch.setattr(kernels, "_entry_calls", lambda: {
@@ -237,7 +236,7 @@ def test_a_failed_second_compiling_process_leaves_the_compile_to_this_one(monkey
 
 
 def test_no_second_compiling_process_on_one_core_or_when_told(monkeypatch):
-    from cmcfit.fitting import kernels
+    from cmcfit.fitting.kernels import objectives as kernels
 
     monkeypatch.setenv("CMCFIT_COMPILE_PROCESSES", "1")
     assert kernels._start_second_process() is None

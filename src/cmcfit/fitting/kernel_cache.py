@@ -50,6 +50,7 @@ __all__ = [
     "install_cache_locator",
     "is_warm",
     "kernel_cache_dir",
+    "kernel_dispatchers",
     "last_compile_seconds",
     "mark_warm",
 ]
@@ -64,14 +65,20 @@ log = logging.getLogger(__name__)
 COMPILE_ESTIMATE_S = 26
 
 _HERE = Path(__file__).resolve().parent
-_KERNELS = _HERE / "kernels.py"
-#: Files whose content decides what the kernels compile to (the kernels read constants of names).
-_SOURCES = (_KERNELS, _HERE.parent / "names.py")
+#: The kernels package: numba caches the functions of its modules here.
+_KERNELS = _HERE / "kernels"
+
+
+def _sources() -> list[Path]:
+    """Files whose content decides what the kernels compile to: the kernels package, and the
+    modules whose constants they read (``names``, ``joint.MODE_BIN``)."""
+    return [*sorted(_KERNELS.glob("*.py")), _HERE.parent / "names.py", _HERE.parent / "joint.py"]
 
 
 def _source_key() -> str:
     h = hashlib.sha256()
-    for path in _SOURCES:
+    for path in _sources():
+        h.update(path.name.encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:16]
 
@@ -109,9 +116,9 @@ def kernel_cache_dir() -> Path:
 
 def install_cache_locator() -> None:
     """Make numba cache the functions of :mod:`cmcfit.fitting.kernels` in
-    :func:`kernel_cache_dir` (called by that module before it defines its kernels).
+    :func:`kernel_cache_dir` (called by that package before its modules define their kernels).
 
-    The locator answers only for the kernels' source file and only when ``NUMBA_CACHE_DIR`` is
+    The locator answers only for the kernels' source files and only when ``NUMBA_CACHE_DIR`` is
     unset and the directory can be written; otherwise numba's own locators decide.
     """
     from numba.core import caching
@@ -119,7 +126,7 @@ def install_cache_locator() -> None:
     if any(getattr(c, "_cmcfit", False) for c in caching.CacheImpl._locator_classes):
         return
     cache_dir = str(kernel_cache_dir())
-    kernels_file = os.path.normcase(str(_KERNELS))
+    kernels_dir = os.path.normcase(str(_KERNELS))
 
     class _KernelCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):
         _cmcfit = True
@@ -136,7 +143,8 @@ def install_cache_locator() -> None:
         def from_function(cls, py_func, py_file):
             from numba.core import config
 
-            if config.CACHE_DIR or os.path.normcase(os.path.abspath(py_file)) != kernels_file:
+            folder = os.path.dirname(os.path.normcase(os.path.abspath(py_file)))
+            if config.CACHE_DIR or folder != kernels_dir:
                 return None
             return super().from_function(py_func, py_file)
 
@@ -176,13 +184,24 @@ def is_warm() -> bool:
 def compiled_here() -> bool | None:
     """Whether this process compiled a kernel (numba's cache misses of the loaded kernels
     module), or None when the kernels are not imported."""
-    kernels = sys.modules.get("cmcfit.fitting.kernels")
-    if kernels is None:
+    if "cmcfit.fitting.kernels" not in sys.modules:
         return None
     from numba.core.registry import CPUDispatcher
 
-    return any(sum(f.stats.cache_misses.values()) for f in vars(kernels).values()
+    return any(sum(f.stats.cache_misses.values()) for f in kernel_dispatchers().values()
                if isinstance(f, CPUDispatcher))
+
+
+def kernel_dispatchers() -> dict:
+    """Every compiled function of the loaded kernels package, by name (its modules' numba
+    dispatchers; empty when the kernels are not imported)."""
+    from numba.core.registry import CPUDispatcher
+
+    out = {}
+    for name, module in list(sys.modules.items()):
+        if name == "cmcfit.fitting.kernels" or name.startswith("cmcfit.fitting.kernels."):
+            out.update({k: f for k, f in vars(module).items() if isinstance(f, CPUDispatcher)})
+    return out
 
 
 def mark_warm(seconds: float, entries: dict[str, float], *, compiled: bool | None = None) -> None:
