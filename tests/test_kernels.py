@@ -317,7 +317,7 @@ def test_least_norm_is_numpys_minimum_norm_least_squares(rank):
             X = rng.normal(size=(n, rank)) * rng.uniform(0.1, 100.0)
             A = X @ X.T  # symmetric, rank ``rank``, as the normal equations are
             r = rng.normal(size=n) * 10.0
-            got = _common._least_norm.py_func(A, r)  # its arithmetic, without a compile
+            got = _common.least_norm.py_func(A, r)  # its arithmetic, without a compile
             ref = np.linalg.lstsq(A, r, rcond=None)[0]
             scale = max(np.linalg.norm(ref), 1e-300)
             assert np.linalg.norm(got - ref) <= 1e-9 * scale

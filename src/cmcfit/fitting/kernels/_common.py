@@ -245,7 +245,7 @@ def block_sums(Rs, Ps, start, stop, t2, s1, c1, xh0, xh1, xh2, yh0, yh1, yh2):
 
 
 @nb.njit(**JIT)
-def _least_norm(A: np.ndarray, r: np.ndarray) -> np.ndarray:
+def least_norm(A: np.ndarray, r: np.ndarray) -> np.ndarray:
     """The minimum-norm least-squares solution of ``A x = r`` (A (n, n), r (n,)), as
     ``numpy.linalg.lstsq(A, r, rcond=None)``: singular values below ``n ε σ_max`` count as 0.
 
@@ -309,23 +309,21 @@ def _least_norm(A: np.ndarray, r: np.ndarray) -> np.ndarray:
     return x
 
 
-@nb.njit(**JIT)
-def solve_pivoted(A: np.ndarray, r: np.ndarray, rel_tol: float) -> np.ndarray:
-    """``A x = r`` (n × n) by Gaussian elimination with partial pivoting; the least-norm
-    solution (:func:`_least_norm`) when a pivot is 0 or below ``rel_tol`` times
-    ``|A00| + |Ann|`` (the 4 × 4 location equations pass 1e-12, the robust kernel's weighted
-    ones 0)."""
-    n = r.shape[0]
+@nb.njit(inline="always", **JIT)
+def _solve4(A: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Gaussian elimination with partial pivoting; least-norm fallback when singular."""
     M = A.copy()
     b = r.copy()
-    floor = rel_tol * (abs(M[0, 0]) + abs(M[n - 1, n - 1]) + 1e-300)
+    n = 4
+    ok = True
     for c in range(n):
         p = c
         for i in range(c + 1, n):
             if abs(M[i, c]) > abs(M[p, c]):
                 p = i
-        if abs(M[p, c]) < floor or M[p, c] == 0.0:
-            return _least_norm(A, r)
+        if abs(M[p, c]) < 1e-12 * (abs(M[0, 0]) + abs(M[3, 3]) + 1e-300):
+            ok = False
+            break
         if p != c:
             for j in range(n):
                 M[c, j], M[p, j] = M[p, j], M[c, j]
@@ -335,6 +333,8 @@ def solve_pivoted(A: np.ndarray, r: np.ndarray, rel_tol: float) -> np.ndarray:
             for j in range(c, n):
                 M[i, j] -= f * M[c, j]
             b[i] -= f * b[c]
+    if not ok:
+        return least_norm(A, r)
     x = np.empty(n)
     for i in range(n - 1, -1, -1):
         s = b[i]
@@ -376,7 +376,7 @@ def solve_locations(N, S, G, T, B, h, sum_p, sum_pp):
     GG = G[0] * G[0] + G[1] * G[1] + G[2] * G[2]
     A[3, 3] = 3.0 * N - 3.0 * GG / N
     r[3] = h - (G[0] * T_sum[0] + G[1] * T_sum[1] + G[2] * T_sum[2]) / N
-    x = solve_pivoted(A, r, 1e-12)
+    x = _solve4(A, r)
     d = x[3]
     # q_i = (T_i − S^T ph − G^T d) / N; SSE = Σ|y|² − x^T A^T y
     qT = 0.0

@@ -26,8 +26,8 @@ from ._common import (
     excess,
     frame_from_z,
     frames,
+    least_norm,
     rj_entries,
-    solve_pivoted,
     theta2_sin_cos,
 )
 
@@ -516,6 +516,37 @@ def _trimmed_arc_binned(t, bidx, n_h, lo, hi, u, buf, buf2, trim, q_hi):
     return _lerp(out[2], out[3], g_hi) - _lerp(out[0], out[1], g_lo)
 
 
+@nb.njit(**JIT)
+def _solve_dense(A, r):
+    """Gaussian elimination with partial pivoting (n × n); least squares when a pivot is 0."""
+    n = r.shape[0]
+    M = A.copy()
+    b = r.copy()
+    for c in range(n):
+        p = c
+        for i in range(c + 1, n):
+            if abs(M[i, c]) > abs(M[p, c]):
+                p = i
+        if M[p, c] == 0.0:
+            return least_norm(A, r)
+        if p != c:
+            for j in range(n):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+            b[c], b[p] = b[p], b[c]
+        for i in range(c + 1, n):
+            f = M[i, c] / M[c, c]
+            for j in range(c, n):
+                M[i, j] -= f * M[c, j]
+            b[i] -= f * b[c]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, n):
+            s -= M[i, j] * x[j]
+        x[i] = s / M[i, i]
+    return x
+
+
 @nb.njit(inline="always", **JIT)
 def _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A, r):
     """The unweighted normal equations of the 13 location unknowns, from the per-trial sums and
@@ -840,7 +871,7 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
     A0 = np.empty((13, 13))
     r0 = np.empty(13)
     _ordinary_normal(Rs, Ps, s1, c1, Rh, sum_R, sum_p, sum_Rtp, A0, r0)
-    x = solve_pivoted(A0, r0, 0.0)
+    x = _solve_dense(A0, r0)
     if iterations > 0 and math.isfinite(huber_k):
         E2 = E.ravel()
         n3N = 3 * N
@@ -867,7 +898,7 @@ def robust_candidate_cost(Rs, Ps, P9, sum_R, sum_p, sum_Rtp, zh, zt, sigma2, mu_
             Aw = A0.copy()
             rw = r0.copy()
             _downweight(Rs, P9, s1, c1, Rh, E2, idx, nd, c, Aw, rw)
-            x = solve_pivoted(Aw, rw, 0.0)
+            x = _solve_dense(Aw, rw)
     # physical sign: mean_k b(k) · (c(k) − ph), c the centroid of the thumb markers, from the
     # sums of the ordinary equations (Σ b = A0[0:3, 3] / 3, Σ b · Σ_i p̃i = r0[3])
     side = r0[3] / 3.0 - (A0[0, 3] * x[0] + A0[1, 3] * x[1] + A0[2, 3] * x[2]) / 3.0
