@@ -8,11 +8,16 @@ as it is, with ``--side left``, with H2/H3 swapped, with T2/T3 swapped; six foot
 C3D (tests/data/c3d/Sample01/Eb015pi.c3d) mapped to H1-T3. Each row: the case, the exit code, the
 verdict and reason lines exactly as printed (everything up to the first blank line of the output),
 and the FE axis location ``A_h[:3, 3]`` (hand TCS, mm) of the written model.
+
+``--before REV`` also fits every case with the code of the git revision ``REV`` (its ``src/``
+exported to a temporary folder, its own kernel cache) and prints, per case, the verdict, the
+reason codes (each once, from the model file) and ``quality.next_step`` before and after.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -47,13 +52,53 @@ def cases(ph: Path) -> list[tuple[str, list[str]]]:
             ("phantom right, --side left", [*reps, "--side", "left", "--map", _inline(RIGHT)]),
             ("phantom right, H2/H3 swapped", [*reps, "--side", "right", "--map", _inline(swap_h)]),
             ("phantom right, T2/T3 swapped", [*reps, "--side", "right", "--map", _inline(swap_t)]),
-            ("gait C3D foot markers", [str(C3D), "--map", foot])]
+            ("gait C3D foot markers", [str(C3D), "--map", foot]),
+            ("heidelberg flexion 0+1, --repetitions joint",
+             [h["flexion_trial0"], h["flexion_trial1"], "--map", HMAP, "--repetitions", "joint"]),
+            ("heidelberg abduction 0+1, --method hybrid",
+             [h["abduction_trial0"], h["abduction_trial1"], "--map", HMAP, "--method", "hybrid"])]
     return out
+
+
+def _model_facts(path: Path) -> tuple[str, str, str]:
+    """Verdict, reason codes (each once, in the file's order) and next step of a model file."""
+    if not path.exists():
+        return "-", "-", "-"
+    q = json.loads(path.read_text(encoding="utf-8")).get("quality") or {}
+    codes_ = ", ".join(dict.fromkeys(r["code"] for r in q.get("reasons", []))) or "-"
+    return q.get("verdict", "none"), codes_, q.get("next_step") or "-"
+
+
+def before_after(rev: str, tmp: Path, ph: Path) -> list[str]:
+    """The table of verdict, codes and next step per case, with the code of ``rev`` and of this
+    checkout."""
+    src = tmp / "before"
+    src.mkdir()
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "src"], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
+    envs = {"before": dict(os.environ, PYTHONPATH=str(src / "src"),
+                           CMCFIT_CACHE_DIR=str(tmp / "cache-before")),
+            "after": dict(os.environ, PYTHONPATH=str(ROOT / "src"))}
+    rows = ["| case | verdict before | codes before | verdict after | codes after | next step |",
+            "| --- | --- | --- | --- | --- | --- |"]
+    for k, (name, args) in enumerate(cases(ph)):
+        facts = {}
+        for which, env in envs.items():
+            model = tmp / f"{which}_{k}.json"
+            subprocess.run([sys.executable, "-m", "cmcfit", "fit", *args, "-o", str(model)],
+                           capture_output=True, text=True, check=False, env=env, cwd=tmp)
+            facts[which] = _model_facts(model)
+        (vb, cb, _), (va, ca, na) = facts["before"], facts["after"]
+        rows.append(f"| {name} | {vb} | {cb} | {va} | {ca} | {na.replace('|', '/')} |")
+        print(rows[-1], flush=True)
+    return rows
 
 
 def compact(text: str) -> list[str]:
     """The verdict, reason, advice and warning lines of a ``cmcfit fit`` output."""
-    keep = ("verdict:", "UNRELIABLE ", "WARNING ", "advice:", "warning:", "error:", "cmcfit:")
+    keep = ("verdict:", "UNRELIABLE ", "WARNING ", "advice:", "next step:", "warning:", "error:",
+            "cmcfit:")
     return [ln.strip() for ln in text.splitlines()
             if ln.strip().startswith(keep) and not ln.startswith("WARNING cmcfit.")]
 
@@ -61,7 +106,8 @@ def compact(text: str) -> list[str]:
 def codes(lines: list[str]) -> tuple[str, str]:
     """The verdict and the reason codes (in printed order) of :func:`compact` lines."""
     verdict = lines[0].removeprefix("verdict: ").split(" (")[0] if lines else "-"
-    found = [m.group(2) for ln in lines if (m := re.match(r"(UNRELIABLE|WARNING) (\w+):", ln))]
+    found = [m.group(2) for ln in lines
+             if (m := re.match(r"(UNRELIABLE|WARNING) (\w+)( \(.*?\))?:", ln))]
     return verdict, ", ".join(dict.fromkeys(found)) or "-"
 
 
@@ -90,8 +136,12 @@ def main(argv: list[str]) -> None:
             verdict, found = codes(compact(text))
             short.append(f"| {name} | {run.returncode} | {verdict} | {found} | {loc} |")
             print(f"=== {name} (exit {run.returncode}, loc {loc})\n{text}\n", flush=True)
+        if "--before" in argv:
+            rev = argv[argv.index("--before") + 1]
+            print("\n".join(before_after(rev, Path(tmp), ph)))
     table = "\n".join(rows) + "\n"
-    paths = [a for a in argv[1:] if not a.startswith("--")]
+    rev_at = argv.index("--before") + 1 if "--before" in argv else -1
+    paths = [a for i, a in enumerate(argv) if i > 0 and i != rev_at and not a.startswith("--")]
     if paths:
         Path(paths[0]).write_text(table, encoding="utf-8")
     print(table)

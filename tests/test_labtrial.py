@@ -105,7 +105,11 @@ def test_thumb_marker_order():
     thumb[:, :, 1] = 40.0
     thumb[:, 1, 0], thumb[:, 2, 0], thumb[:, 2, 2] = 30.0, 25.0, 5.0  # T2 5 mm farther than T3
     (r,) = frame_reasons(np.array([0.0, 25.0, -20.0]), thumb)
-    assert r.code == "thumb_marker_order" and "T2 and T3" in r.advice
+    assert r.code == "thumb_marker_order" and "T2 = the marker now mapped to T3" in r.advice
+    # T1/T2 swapped: named as such, not as T2/T3
+    swapped = thumb[:, [1, 0, 2]]
+    (r,) = frame_reasons(np.array([0.0, 25.0, -20.0]), swapped)
+    assert "T1 = the marker now mapped to T2" in r.advice
 
 
 def test_markers_states_the_frame_of_a_proposed_map(phantom_dir, capsys):
@@ -231,12 +235,21 @@ def test_advice_names_the_repetition_to_drop():
     cv = np.array([[1.0, 2.0], [9.0, 1.0]])  # repetition 2's solution fits repetition 1 worse
     q = assess([_facts(**far), _facts()], cross_validation=cv)
     advice = {r.code: r.advice for r in q.reasons}
-    assert advice["repetitions_disagree"].startswith("drop repetition 2 (its solution costs 9.00×")
-    assert advice["cv_mismatch"].startswith("drop repetition 2")
+    assert advice["repetitions_disagree"].startswith(
+        "repetition 2 is the doubtful one (its solution costs 9.00×")
+    assert "fit repetition 1 alone" in advice["cv_mismatch"]
     q = assess([_facts(**far, rms_mm=193.0), _facts()], cross_validation=cv)
     advice = {r.code: r.advice for r in q.reasons}
     assert advice["repetitions_disagree"].startswith(
-        "drop repetition 1 (its own search is unreliable: very_high_rms)")
+        "repetition 1 is the doubtful one (its own search is unreliable: very_high_rms)")
+    # the cross-validation kept repetition 1: never advise leaving it out
+    q = assess([_facts(**far, rms_mm=193.0), _facts()], cross_validation=cv, kept=0)
+    r = next(x for x in q.reasons if x.code == "repetitions_disagree")
+    assert r.repetition == 1 and "do not use it; record both again" in r.advice
+    assert "alone" not in r.advice
+    q = assess([_facts(**far), _facts()], cross_validation=cv, kept=0)
+    r = next(x for x in q.reasons if x.code == "repetitions_disagree")
+    assert r.repetition == 2 and "fit repetition 1 alone" in r.advice
 
 
 def test_one_repetition_is_a_warning():
@@ -289,8 +302,12 @@ def test_fit_prints_the_advice(tmp_path):
                        cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "WARNING single_repetition" in r.stdout
-    assert "      advice: record and fit a second" in r.stdout
-    assert r.stderr.count("sits on the thumb proximal phalanx") == 1  # each warning once
+    assert "  next step: record again" in r.stdout and "advice:" not in r.stdout
+    assert r.stdout.count("sits on the thumb proximal phalanx") == 1  # each reason once
+    assert "proximal phalanx" not in r.stderr  # no log line repeats a reason
+    v = subprocess.run([sys.executable, "-m", "cmcfit", "fit", trial, "--map", HEIDELBERG,
+                        "--verbose"], capture_output=True, text=True, check=False, cwd=tmp_path)
+    assert "      advice: record a second repetition" in v.stdout
 
 
 # ---------------------------------------------------------------------------- 5. angle flags

@@ -198,3 +198,16 @@ def test_full_precision_cells_are_compared_by_their_columns_kind():
     assert len(compare_tables(far, old)) == 1
     assert compare_tables(far.replace("anatomy", "recon2"), old.replace("anatomy", "recon2")) \
         == []  # the anatomy terms of a reconstruction fit: first order
+
+
+def test_keys_added_since_the_reference_are_tolerated_only_when_it_lacks_them():
+    a = {"quality": {"verdict": "ok", "reasons": []}, "d_mm": 1.0}
+    b = copy.deepcopy(a)
+    b["quality"]["next_step"] = "none"
+    b["marker_map"] = {"labels": {}}
+    assert compare_models(b, a) == []
+    c = copy.deepcopy(b)
+    c["quality"]["next_step"] = "record again"
+    assert [x.path for x in compare_models(c, b)] == ["/quality/next_step"]
+    b["quality"]["extra"] = 1
+    assert compare_models(b, a)[0].path == "/quality"

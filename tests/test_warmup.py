@@ -36,13 +36,14 @@ def test_a_cold_cache_says_so_once_and_warms_up(monkeypatch, caplog):
     calls = []
     monkeypatch.setattr(warmup, "_checked", False)
     monkeypatch.setattr(warmup, "is_warm", lambda: False)
-    with caplog.at_level(logging.WARNING, logger="cmcfit.fitting.kernel_cache"):
+    with caplog.at_level(logging.INFO, logger="cmcfit.fitting.kernel_cache"):
         warmup.ensure_compiled(lambda: calls.append(1))
         warmup.ensure_compiled(lambda: calls.append(1))
     lines = [r for r in caplog.records if "compiling the kernels" in r.getMessage()]
     assert len(lines) == 1 and calls == [1]
     assert "first run only, about" in lines[0].getMessage()
     assert getattr(lines[0], "cmcfit_now", False)  # shown at once by the CLI
+    assert lines[0].levelno < logging.WARNING  # a progress line, not a warning
 
 
 def test_the_first_run_line_quotes_the_last_compile_of_this_machine(monkeypatch, tmp_path):
@@ -97,7 +98,8 @@ def test_a_warm_cache_says_nothing(monkeypatch, caplog):
 
 
 _BITS = """
-import hashlib, sys
+import hashlib, logging, sys
+logging.basicConfig(level=logging.INFO, format="%(message)s")  # the compile notice: progress
 import numpy as np
 from cmcfit import simulate
 from cmcfit.fitting.costs import Admissible

@@ -28,6 +28,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from cmcfit.errors import InputError
+from cmcfit.fitting.advice import with_next_step
 from cmcfit.fitting.conditioning import (
     ConditioningOptions,
     ConditioningReport,
@@ -335,7 +336,10 @@ def fit_hand(
                                 spec.thresholds, borrowed=mm.borrowed())
         if extra:
             result = replace(result, quality=result.quality.with_reasons(extra))
-    return _with_hand_markers(result, read, prepared, mm)
+    result = _with_hand_markers(result, read, prepared, mm)
+    as_given = None if marker_map is None or isinstance(marker_map, MarkerMap) else str(marker_map)
+    result = replace(result, model=replace(result.model, marker_map=mm.to_model(as_given)))
+    return with_next_step(result, spec.thresholds)
 
 
 def _with_hand_markers(
@@ -381,6 +385,8 @@ def angles(
     model : JointModel
     trial : Trial or path
     marker_map : as in :func:`fit`
+        Default: the map the model remembers (its model file's ``marker_map``) when the trial
+        has its labels, else the identity map. A map given here wins.
 
     Returns
     -------
@@ -393,16 +399,28 @@ def angles(
         If the protocol file gives a side other than the model's (a left model on a right
         trial gives plausible-looking wrong angles), or the trial cannot be read.
     """
-    mm = resolve_map(marker_map)
+    tr = _trial(trial)
+    mm = resolve_map(marker_map) if marker_map is not None else _remembered_map(model, tr)
     if mm.side is not None and mm.side != model.side:
         raise InputError(mm.source, f"protocol says side {mm.side!r} but the model is of a "
                                     f"{model.side} hand: refusing angles of the wrong hand")
-    tr = _trial(trial)
     motion = relative_motion(mm.apply(tr), mirror=model.mirrored, source=tr.source,
                              min_samples=1, h3_side=mm.h3_side)
     theta = np.full((tr.n_samples, 3), np.nan)
     theta[motion.keep] = model.angles(motion)
     return JointAngles(time_s=np.asarray(tr.time_s), theta=theta, source=tr.source)
+
+
+def _remembered_map(model: JointModel, trial: Trial) -> MarkerMap:
+    """The map a model remembers, when the trial has its labels (else the identity map: the
+    error then names the markers the trial lacks)."""
+    if model.marker_map is None:
+        return MarkerMap.default()
+    mm = MarkerMap.from_model(model.marker_map, source="the model's marker_map")
+    have = set(trial.labels)
+    if set(mm.labels.values()) <= have or not set(MarkerMap.default().labels.values()) <= have:
+        return mm
+    return MarkerMap.default()
 
 
 def save_model(result: FitResult, path: str | os.PathLike) -> None:

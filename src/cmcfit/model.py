@@ -86,6 +86,12 @@ class JointModel:
         Rows T1, T2, T3 in the thumb TCS, mm: the marker positions the location least squares
         solved for (``qi − q1``, so T1 is the origin), the ones the model's forward kinematics
         moves. Model file key ``thumb_markers_mm``.
+    marker_map : dict, optional
+        The marker map the model was fitted with (model file key ``marker_map``): ``labels``
+        (protocol name → file label), ``h3_side``, ``segments`` (when a segment has more than
+        three markers) and ``given`` (the ``--map`` text or protocol path as given, when there
+        was one). ``cmcfit angles`` reads a trial with it (:meth:`MarkerMap.from_model
+        <cmcfit.io.markermap.MarkerMap.from_model>`); None in model files written before.
     """
 
     R_h: np.ndarray
@@ -99,6 +105,7 @@ class JointModel:
     method: str = "anatomy"
     hand_markers_mm: np.ndarray | None = None
     thumb_markers_mm: np.ndarray | None = None
+    marker_map: dict[str, Any] | None = field(default=None, compare=False)
 
     def __eq__(self, other: object) -> bool:
         """Equal models: the same model-file keys (arrays compared by value)."""
@@ -187,6 +194,8 @@ class JointModel:
         for key, names, value in _marker_entries(self):
             if value is not None:
                 out[key] = {n: _list(v) for n, v in zip(names, value)}
+        if self.marker_map is not None:
+            out["marker_map"] = dict(self.marker_map)
         return out
 
     @classmethod
@@ -221,7 +230,12 @@ class JointModel:
             raise InputError(source, f"`side` must be 'right' or 'left', got {side!r}")
         markers = {key: _read_markers(data, key, names, source)
                    for key, names in (("hand_markers_mm", _HAND), ("thumb_markers_mm", _THUMB))}
-        return cls(R_h=A_h[:3, :3], p_h=A_h[:3, 3], R_t=A_t[:3, :3], p_t=A_t[:3, 3],
+        mmap = data.get("marker_map")
+        if mmap is not None and not (isinstance(mmap, dict)
+                                     and isinstance(mmap.get("labels"), dict)):
+            raise InputError(source, "`marker_map` must be a table with `labels`, got "
+                                     f"{mmap!r}")
+        return cls(marker_map=mmap, R_h=A_h[:3, :3], p_h=A_h[:3, 3], R_t=A_t[:3, :3], p_t=A_t[:3, 3],
                    dh_d_mm=dh_d, d_mm=d_mm, side=side, mirrored=mirrored, method=method,
                    **markers)
 
@@ -430,17 +444,51 @@ class FitResult:
     __hash__ = None  # type: ignore[assignment]
 
     def __repr__(self) -> str:
+        """The verdict and the next step first, then the hand, the axes and the numbers."""
         m = self.model
         reps = len(self.repetitions)
         fe = ", ".join(f"{v:+.3f}" for v in m.fe_axis)
         aa = ", ".join(f"{v:+.3f}" for v in m.aa_axis)
         r = self.rom_deg
-        return (f"FitResult({m.side} hand, method={m.method!r}, search={self.optimizer.search!r}, "
+        q = self.quality
+        head = ("verdict=None" if q is None else
+                f"verdict={q.verdict!r}, codes={list(dict.fromkeys(q.codes))!r}, "
+                f"next_step={q.next_step!r}")
+        return (f"FitResult({head}, {m.side} hand, method={m.method!r}, "
+                f"search={self.optimizer.search!r}, "
                 f"{reps} repetition(s), {self.n_samples} samples; fe_axis=[{fe}], "
                 f"aa_axis=[{aa}], d_mm={m.d_mm:.3f}, skew_deg={self.skew_deg:.2f}, "
                 f"rom_deg=(fe {r.fe:.1f}, aa {r.aa:.1f}, ps {r.ps:.1f}), "
                 f"rms_mm={self.rms_mm:.3f}, {self.objective.name} cost="
                 f"{self.objective.value:.5g})")
+
+    def _repr_html_(self) -> str:
+        """A notebook's display: the verdict, its reasons (each code once) and the next step
+        first, then the axes and the numbers."""
+        from html import escape
+
+        m, q, r = self.model, self.quality, self.rom_deg
+        verdict = "NONE" if q is None else q.verdict.upper()
+        rows = []
+        if q is not None:
+            for code, rs in q.grouped():
+                rows.append(f"<li><b>{escape(rs[0].severity.upper())} {escape(code)}</b>: "
+                            f"{escape(rs[0].message)}</li>")
+        step = (f"<p><b>next step:</b> {escape(q.next_step)}</p>"
+                if q is not None and q.next_step else "")
+        fe = ", ".join(f"{v:+.3f}" for v in m.fe_axis)
+        aa = ", ".join(f"{v:+.3f}" for v in m.aa_axis)
+        return (f"<div><p><b>verdict: {escape(verdict)}</b> ({escape(m.side)} hand, "
+                f"{escape(m.method)}, {len(self.repetitions)} repetition(s), "
+                f"{self.n_samples} samples)</p>"
+                + (f"<ul>{''.join(rows)}</ul>" if rows else "") + step
+                + "<table>"
+                f"<tr><td>FE axis (hand TCS)</td><td>[{fe}]</td></tr>"
+                f"<tr><td>AA axis (thumb TCS)</td><td>[{aa}]</td></tr>"
+                f"<tr><td>d</td><td>{m.d_mm:.2f} mm</td></tr>"
+                f"<tr><td>skew</td><td>{self.skew_deg:.1f}°</td></tr>"
+                f"<tr><td>RoM FE, AA, PS</td><td>{r.fe:.1f}°, {r.aa:.1f}°, {r.ps:.1f}°</td></tr>"
+                f"<tr><td>rms</td><td>{self.rms_mm:.3f} mm</td></tr></table></div>")
 
 
 _TIMINGS = frozenset({"elapsed_s", "search_time_s", "wall_s", "pid"})

@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "ADDED_KEYS",
     "PATH_KEYS",
     "Breach",
     "Tolerances",
@@ -98,6 +99,10 @@ class Tolerances:
 PATH_KEYS = frozenset({"evaluations", "restarts", "restarts_agreeing", "basins_within_1pct",
                        "optima", "elapsed_s", "search_time_s", "literal_time_s", "wall_s", "pid",
                        "source", "fingerprint", "n_coarse"})
+#: Keys a newer model file may hold that an older reference lacks (the model's marker map, the
+#: verdict's next step, the repetition a reason is about): not compared when the reference has
+#: none; compared as any other key when it has them.
+ADDED_KEYS = frozenset({"marker_map", "next_step", "repetition"})
 #: Methods whose ``cost`` block (the anatomy cost at the answer) is not what they minimised.
 _EVALUATED = frozenset({"recon3", "recon2", "hybrid"})
 #: Keys of costs: compared relative to their total.
@@ -185,8 +190,8 @@ class _Walk:
         if key in PATH_KEYS:
             return
         if isinstance(old, dict) and isinstance(new, dict):
-            if list(new) != list(old):
-                self.mismatch(path, f"keys {sorted(set(new) ^ set(old))}")
+            if [k for k in new if k in old or k not in ADDED_KEYS] != list(old):
+                self.mismatch(path, f"keys {sorted((set(new) - ADDED_KEYS) ^ set(old))}")
             for k in old:
                 if k in new:
                     s = _scale_of(old, k) if k in _COST_KEYS else scale

@@ -462,12 +462,18 @@ class QualityThresholds:
 @dataclass(frozen=True)
 class Reason:
     """One reason of a verdict: a code of :data:`CODES`, its number, a sentence and what to do
-    about it (``advice``, model file key ``advice``; empty in model files written before)."""
+    about it (``advice``, model file key ``advice``; empty in model files written before).
+
+    ``repetition`` (1-based; model file key ``repetition``, written only when set) is the
+    repetition the reason is about; None for the fit as a whole or the reported model. For
+    ``repetitions_disagree`` and ``cv_mismatch`` it is the repetition the verdict doubts (the one
+    the advice would leave out)."""
 
     code: str
     value: float
     message: str
     advice: str = ""
+    repetition: int | None = None
 
     def __post_init__(self) -> None:
         if self.code not in CODES:
@@ -478,22 +484,30 @@ class Reason:
         return CODES[self.code]
 
     def to_dict(self) -> dict:
-        return {"code": self.code, "value": float(self.value), "message": self.message,
-                "severity": self.severity, "advice": self.advice}
+        out = {"code": self.code, "value": float(self.value), "message": self.message,
+               "severity": self.severity, "advice": self.advice}
+        if self.repetition is not None:
+            out["repetition"] = int(self.repetition)
+        return out
 
     @classmethod
     def from_dict(cls, data: dict) -> Reason:
         value = data["value"]
+        rep = data.get("repetition")
         return cls(code=str(data["code"]), value=json_float(value),
-                   message=str(data["message"]), advice=str(data.get("advice") or ""))
+                   message=str(data["message"]), advice=str(data.get("advice") or ""),
+                   repetition=None if rep is None else int(rep))
 
 
 @dataclass(frozen=True)
 class Quality:
-    """A verdict and its reasons (the worst reason's severity, ``ok`` without reasons)."""
+    """A verdict, its reasons (the worst reason's severity, ``ok`` without reasons) and the one
+    next step chosen from them by the decision table of docs/verdict.md (``next_step``, model
+    file key ``quality.next_step``; empty in model files written before it existed)."""
 
     verdict: str
     reasons: tuple[Reason, ...] = ()
+    next_step: str = ""
 
     def __post_init__(self) -> None:
         if self.verdict not in VERDICTS:
@@ -506,19 +520,35 @@ class Quality:
 
     @property
     def codes(self) -> tuple[str, ...]:
+        """The reasons' codes, in order (a code once per reason)."""
         return tuple(r.code for r in self.reasons)
 
     def with_reasons(self, extra: list[Reason]) -> Quality:
-        """This verdict with more reasons (the worst severity of all)."""
+        """This verdict with more reasons (the worst severity of all; the next step is chosen
+        again by :func:`cmcfit.fitting.advice.with_next_step`)."""
         return Quality.of([*self.reasons, *extra])
 
+    def grouped(self) -> list[tuple[str, list[Reason]]]:
+        """The reasons by code, the worst severity first, then in the order of their first
+        reason: what a terminal prints once per code."""
+        by: dict[str, list[Reason]] = {}
+        for r in self.reasons:
+            by.setdefault(r.code, []).append(r)
+        order = sorted(by, key=lambda c: -VERDICTS.index(CODES[c]))
+        return [(c, by[c]) for c in order]
+
     def to_dict(self) -> dict:
-        return {"verdict": self.verdict, "reasons": [r.to_dict() for r in self.reasons]}
+        out: dict[str, Any] = {"verdict": self.verdict,
+                               "reasons": [r.to_dict() for r in self.reasons]}
+        if self.next_step:
+            out["next_step"] = self.next_step
+        return out
 
     @classmethod
     def from_dict(cls, data: dict) -> Quality:
         return cls(verdict=str(data["verdict"]),
-                   reasons=tuple(Reason.from_dict(r) for r in data.get("reasons", [])))
+                   reasons=tuple(Reason.from_dict(r) for r in data.get("reasons", [])),
+                   next_step=str(data.get("next_step") or ""))
 
 
 @dataclass(frozen=True)

@@ -31,23 +31,38 @@ def _fmt_vec(v: np.ndarray) -> str:
     return "[" + ", ".join(f"{x:+.4f}" for x in v) + "]"
 
 
-def verdict_lines(q: Quality | None) -> list[str]:
-    """The verdict on a fit (:attr:`FitResult.quality`) and one line per reason, the worst
+def _where(r) -> str:
+    if r.repetition is not None:
+        return f"repetition {r.repetition}"
+    return "the reported model" if r.message.startswith("the reported model") else "the fit"
+
+
+def verdict_lines(q: Quality | None, *, verbose: bool = False) -> list[str]:
+    """The verdict on a fit (:attr:`FitResult.quality`): each reason code once, the worst
     first (``WARNING`` and ``UNRELIABLE`` in capitals, so that they are seen without reading
-    the numbers)."""
+    the numbers), the repetitions it was found in listed inside it, and ``next step: …`` last.
+    ``verbose``: every reason's line and its advice."""
     if q is None:
         return ["  verdict: none (a model file written before verdicts existed)"]
-    if q.verdict == "ok":
-        return ["  verdict: ok"]
-    n = len(q.reasons)
+    step = [f"  next step: {q.next_step}"] if q.next_step else []
+    if q.verdict == "ok" and not q.reasons:
+        return ["  verdict: ok", *(step if verbose else [])]
+    groups = q.grouped()
+    n = len(groups)
     lines = [(f"  verdict: {q.verdict.upper()} ({n} reason{'s' if n != 1 else ''}; "
               "docs/verdict.md)")]
-    order = ("unreliable", "warning", "ok")
-    for r in sorted(q.reasons, key=lambda r: order.index(r.severity)):
-        lines.append(f"    {r.severity.upper()} {r.code}: {r.message}")
-        if r.advice:
-            lines.append(f"      advice: {r.advice}")
-    return lines
+    for code, rs in groups:
+        severity = rs[0].severity.upper()
+        if verbose:
+            for r in rs:
+                lines.append(f"    {severity} {code}: {r.message}")
+                if r.advice:
+                    lines.append(f"      advice: {r.advice}")
+            continue
+        where = list(dict.fromkeys(_where(r) for r in rs))
+        inside = f" ({', '.join(where)})" if len(rs) > 1 else ""
+        lines.append(f"    {severity} {code}{inside}: {rs[0].message}")
+    return lines + step
 
 
 def verdict_count_lines(rows: list[HandRow], methods: Sequence[str]) -> list[str]:
@@ -91,7 +106,7 @@ def _joint_lines(result: FitResult) -> list[str]:
     return out
 
 
-def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
+def fit_summary_lines(result: FitResult, *, label: str = "", verbose: bool = False) -> list[str]:
     """Human summary of a fit: the verdict first, then axes, separation, skew, ranges, cost,
     search, warnings."""
     from cmcfit.fitting.conditioning import describe  # light: numpy and fitting.motion only
@@ -117,7 +132,7 @@ def fit_summary_lines(result: FitResult, *, label: str = "") -> list[str]:
     lines = [
         (f"{label}{m.side} hand{' (mirrored)' if m.mirrored else ''}: {result.n_samples} "
          f"samples from {count(len(reps), 'repetition')}, {result.n_dropped} dropped {why}"),
-        *verdict_lines(result.quality),
+        *verdict_lines(result.quality, verbose=verbose),
         f"  FE axis (hand TCS):  {_fmt_vec(m.fe_axis)}",
         f"  AA axis (thumb TCS): {_fmt_vec(m.aa_axis)}",
         f"  d = {m.d_mm:.2f} mm (AA axis {where} the FE axis), skew = {result.skew_deg:.1f} deg",

@@ -84,10 +84,11 @@ class FitRun:
     output: Path | None = None
     report: Any = None
 
-    def summary_lines(self) -> list[str]:
+    def summary_lines(self, *, verbose: bool = False) -> list[str]:
         """The terminal summary: the verdict and the numbers, then the bootstrap's lines (and
-        that nothing was written when no model file was asked for)."""
-        lines = fit_summary_lines(self.result)
+        that nothing was written when no model file was asked for); ``verbose``: every reason
+        line and its advice."""
+        lines = fit_summary_lines(self.result, verbose=verbose)
         if self.result.uncertainty is not None:
             lines += self.result.uncertainty.summary_lines()
         if self.output is None and not self.refused:
@@ -185,7 +186,10 @@ def fit_to_files(
                                         result.weights.sigma_d_mm, result.cost["d"],
                                         spec.thresholds)
         if extra and result.quality is not None:  # a d interval that is the prior's
-            result = replace(result, quality=result.quality.with_reasons(extra))
+            from cmcfit.fitting.advice import with_next_step
+
+            result = with_next_step(replace(result, quality=result.quality.with_reasons(extra)),
+                                    spec.thresholds)
     if output is not None:  # the model first: a report cut short leaves the model
         write_output(output, json_bytes(result.to_dict()))
     files = None

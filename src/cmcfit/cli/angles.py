@@ -27,7 +27,11 @@ __all__ = ["angles"]
                    "degrees (the CSV's flags column).")
 @force_option
 def angles(model, trial, map_, output, fmt, margin_deg, force) -> None:
-    """Joint angles of any trial of a hand under its fitted MODEL."""
+    """Joint angles of any trial of a hand under its fitted MODEL.
+
+    The trial is read with the marker map and side the model was fitted with (when the trial
+    has those labels); --map wins over it.
+    """
     from cmcfit.api import angles as angles_api
     from cmcfit.api import load_model
     from cmcfit.outputs import Output, check_outputs, is_stdout, map_inputs, write_output
@@ -36,6 +40,10 @@ def angles(model, trial, map_, output, fmt, margin_deg, force) -> None:
                   force=force)
     jm = load_model(model)
     ja = angles_api(jm, trial, marker_map=map_)
+    if map_ is None and jm.marker_map is not None:
+        given = jm.marker_map.get("given")
+        click.echo(f"markers: the model's map{f' ({given})' if given else ''}, {jm.side} hand",
+                   err=is_stdout(output))
     from cmcfit.angle_flags import check_angles
     from cmcfit.io.results import read_json
 

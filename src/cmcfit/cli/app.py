@@ -30,6 +30,10 @@ __all__ = ["cli", "main"]
 
 log = logging.getLogger("cmcfit")
 _FORMAT = "%(levelname)s %(name)s: %(message)s"
+#: A progress line (the kernel compile): plain, not a warning.
+_PROGRESS = "cmcfit: %(message)s"
+#: Loggers whose progress records (``extra={"cmcfit_now": True}``, level INFO) are shown.
+_PROGRESS_LOGGERS = ("cmcfit.fitting.kernel_cache",)
 
 
 class _DeferredHandler(logging.Handler):
@@ -37,16 +41,17 @@ class _DeferredHandler(logging.Handler):
     a user error (whose one-line message says what matters)."""
 
     def __init__(self) -> None:
-        super().__init__(logging.WARNING)
+        super().__init__(logging.INFO)
         self.records: list[logging.LogRecord] = []
 
     def emit(self, record: logging.LogRecord) -> None:
         if getattr(record, "cmcfit_now", False):  # progress that cannot wait (kernel compile)
             target = logging.StreamHandler(sys.stderr)
-            target.setFormatter(logging.Formatter(_FORMAT))
+            target.setFormatter(logging.Formatter(_PROGRESS))
             target.handle(record)
             return
-        self.records.append(record)
+        if record.levelno >= logging.WARNING:
+            self.records.append(record)
 
     def finish(self, show: bool) -> None:
         records, self.records = self.records, []
@@ -76,6 +81,8 @@ def cli(verbose: int) -> None:
         if _deferred not in root.handlers:
             root.addHandler(_deferred)
         root.setLevel(logging.WARNING)
+        for name in _PROGRESS_LOGGERS:
+            logging.getLogger(name).setLevel(logging.INFO)
 
 
 for _command in (fit, angles, export_command, markers, simulate, study, report, demo, validate,

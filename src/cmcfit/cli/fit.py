@@ -96,6 +96,9 @@ __all__ = ["fit"]
               metavar="FILE.toml",
               help="Thresholds of the verdict: a TOML file with a [quality] table "
                    "(docs/verdict.md; default: the built-in thresholds).")
+@click.option("--verbose", is_flag=True,
+              help="Print every reason of the verdict, once per repetition, with its advice "
+                   "(default: each reason code once and the one next step).")
 @click.option("--strict", is_flag=True,
               help="Exit with code 3 and write nothing (no model, no report) when the verdict "
                    "is unreliable.")
@@ -110,11 +113,12 @@ def fit(trials, side, map_, output, method, repetitions, constant_fe, constant_a
         restarts, seed,
         sigma_ps_deg, mu_d_mm, sigma_d_mm, fe_reference, aa_reference, clip_static,
         static_speed_mm_s, static_min_s, report_path, report_figures, admissible, max_range_deg,
-        singularity_margin_deg, quality_thresholds, strict, bootstrap_n, block_s,
+        singularity_margin_deg, quality_thresholds, verbose, strict, bootstrap_n, block_s,
         workers, force) -> None:
     """Fit the CMC joint model of one hand from one or two calibration repetitions.
 
-    The verdict on the fit (ok, warning or unreliable, with its reasons) is printed first.
+    The verdict on the fit (ok, warning or unreliable, with its reasons, each code once) is
+    printed first, and the one next step last in it (--verbose: every reason and its advice).
     """
     from cmcfit.io.thresholds import read_thresholds
     from cmcfit.outputs import is_stdout
@@ -137,7 +141,8 @@ def fit(trials, side, map_, output, method, repetitions, constant_fe, constant_a
                        seed=seed, fe_reference=fe_reference, aa_reference=aa_reference,
                        on_progress=progress("bootstrap", "chunk"), force=force)
     to_stdout = is_stdout(output)
-    for line in run.summary_lines():
+    verbose = verbose or bool(click.get_current_context().find_root().params.get("verbose"))
+    for line in run.summary_lines(verbose=verbose):
         click.echo(line, err=to_stdout)
     if run.refused:
         click.echo("cmcfit: the fit is unreliable and --strict was given: nothing written",

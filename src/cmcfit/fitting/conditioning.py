@@ -562,7 +562,8 @@ def drop_flips(motion: RelativeMotion, checks: dict) -> RelativeMotion:
         out |= (index >= a) & (index <= b)
     keep = motion.keep.copy()
     keep[index[out]] = False
-    logger.warning("%s: dropped %d samples in %d flipped run(s) of the thumb frame", motion.source,
+    # the verdict says it (frame_jumps): a log record would repeat the reason
+    logger.info("%s: dropped %d samples in %d flipped run(s) of the thumb frame", motion.source,
                    int(out.sum()), len(runs))
     return RelativeMotion.from_arrays(motion.R[~out], motion.p[~out], keep, source=motion.source,
                                       mirrored=motion.mirrored)

@@ -9,6 +9,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from cmcfit.fitting.advice import with_next_step
 from cmcfit.fitting.costs import Evaluation
 from cmcfit.fitting.kernels import cost_terms
 from cmcfit.fitting.locate import residuals
@@ -224,7 +225,8 @@ def fit_hand(
         joint=_joint_fit(found, reference, w, objective, arc),
         spec=spec,
     )
-    return replace(result, quality=assess_fit(result, list(motions), spec.thresholds))
+    result = replace(result, quality=assess_fit(result, list(motions), spec.thresholds))
+    return with_next_step(result, spec.thresholds)
 
 
 def _joint_fit(found, reference: AxisReference, w: KernelWeights, objective: str,

@@ -261,7 +261,8 @@ def ensure_compiled(compile_all: Callable[[], object]) -> None:
     except OSError:
         return
     if cold:
-        log.warning("%s", compile_notice(), extra={"cmcfit_now": True})
+        # progress, not a warning: the command line prints it at once as a plain line
+        log.info("%s", compile_notice(), extra={"cmcfit_now": True})
         compile_all()
 
 

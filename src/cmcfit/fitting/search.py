@@ -608,7 +608,7 @@ def search_axes(
     t_lit = 0.0
     cost = best.cost
     if adm.enabled and robust and best.cost >= INFEASIBLE:
-        log.warning("%s: no admissible axes found for the robust cost; the answer is the least "
+        log.info("%s: no admissible axes found for the robust cost; the answer is the least "
                     "inadmissible candidate", motion.source)
         cost = f.__class__(motion, R_ref_h, R_ref_t, w, Admissible(enabled=False))(best.tilt)
     elif adm.enabled and not robust:
@@ -616,7 +616,8 @@ def search_axes(
         inadmissible = best.cost >= INFEASIBLE
         if inadmissible:
             cost = _plain_cost(motion, best.tilt, R_ref_h, R_ref_t, w, method)
-            log.warning("%s: no admissible axes found; the answer is the least inadmissible "
+            # the verdict says it (inadmissible): a log record would repeat the reason
+            log.info("%s: no admissible axes found; the answer is the least inadmissible "
                         "candidate (violation %.3g°)", motion.source,
                         np.rad2deg(best.cost - INFEASIBLE))
         literal, extra = _literal_minimum(motion, f, coarse, best, cost, R_ref_h, R_ref_t, w,

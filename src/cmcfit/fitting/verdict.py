@@ -75,7 +75,7 @@ of every code, its severity, threshold and advice is in docs/verdict.md.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -112,12 +112,19 @@ __all__ = [
     "prior_reasons",
     "repetition_difference_mm",
     "segment_reasons",
+    "thumb_order",
 ]
 
-def _record(th: QualityThresholds) -> str:
-    """What to record to identify both axes (the advice of the range reasons): ranges of at
-    least ``min_range_deg``."""
-    return f"record a circumduction covering FE and AA, at least {th.min_range_deg:g}° each"
+def _record(th: QualityThresholds, rom: RangeOfMotion | None = None) -> str:
+    """What to record to identify both axes (the advice of the range reasons): a circumduction,
+    FE and AA in one movement; the threshold ``min_range_deg`` is quoted only for a range of
+    ``rom`` that fell short of it."""
+    short = [(name, v) for name, v in (("FE", rom.fe if rom is not None else None),
+                                        ("AA", rom.aa if rom is not None else None))
+             if v is not None and v < th.min_range_deg]
+    more = "".join(f", at least {th.min_range_deg:g}° of {name} ({name} moved {v:.0f}° here)"
+                   for name, v in short)
+    return f"record a circumduction covering FE and AA together{more}"
 
 
 @dataclass(frozen=True)
@@ -180,9 +187,14 @@ def _fmt_axis(v: np.ndarray) -> str:
 
 
 def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
-                        label: bool) -> list[Reason]:
-    who = f"repetition {i + 1} ({r.source}): " if label else ""
-    out: list[Reason] = []
+                        label: bool, who: str | None = None) -> list[Reason]:
+    """The reasons of one search's facts; ``label``: name repetition ``i`` in the sentences and
+    the reasons (two repetitions); ``who`` replaces the name (the reported model)."""
+    if who is None:
+        who = f"repetition {i + 1} ({r.source}): " if label else ""
+    number = i + 1 if label else None
+    found: list[Reason] = []
+    out = _Tagged(found, number)
     lit = r.literal
     if lit is not None and lit.degenerate and lit.below_by > th.literal_rel * abs(r.cost):
         pct = 100.0 * lit.below_by / abs(r.cost)
@@ -192,7 +204,8 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                           f"{_fmt_axis(lit.zt)} (RoM FE {lit.rom_deg.fe:.0f}°, AA "
                           f"{lit.rom_deg.aa:.0f}°), rejected: {lit.reason}",
                           f"{who}nothing to change in this fit (the admissible answer is the one "
-                          f"reported); to make the literal problem agree too, {_record(th)}"))
+                          f"reported); to make the literal problem agree too, "
+                          f"{_record(th, r.rom_deg)}"))
     f = r.feasibility
     if f is not None and r.admissible.enabled and not f.admissible(r.admissible):
         dist = f.boundary_distance_deg(r.admissible)
@@ -205,7 +218,7 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                           f"{np.rad2deg(f.theta2_max):.1f}°): the data do not fit the joint model",
                           f"{who}check --map and --side against `cmcfit markers FILE`, look for "
                           "label swaps (frame_jumps) and markers off the metacarpals "
-                          f"(non_rigid_segment); then {_record(th)}"))
+                          f"(non_rigid_segment); then {_record(th, r.rom_deg)}"))
     elif f is not None and r.admissible.enabled:
         dist = f.boundary_distance_deg(r.admissible)
         if dist < th.boundary_deg:
@@ -227,9 +240,8 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                               f"{who}the answer sits on the admissible boundary ("
                               f"{'; '.join(which)}): the cost would go lower outside the set, "
                               "so these data do not determine the axes",
-                              f"{who}{_record(th)} (this one moved FE over "
-                              f"{np.rad2deg(f.fe_arc):.0f}°, AA over {np.rad2deg(f.aa_arc):.0f}°, "
-                              "and isolated FE or AA movements reach the boundary)"))
+                              f"{who}{_record(th, r.rom_deg)}: an isolated FE or AA movement "
+                              f"reaches the boundary ({'; '.join(which)} here)"))
     for cost, zh, zt in r.others:
         if cost <= r.cost + th.ambiguity_rel * abs(r.cost):
             ang = max(float(line_angle_deg(zh, r.zh)), float(line_angle_deg(zt, r.zt)))
@@ -239,7 +251,8 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                                   f"({100 * (cost - r.cost) / abs(r.cost):.2f} % more) with axes "
                                   f"{ang:.1f}° away: FE {_fmt_axis(r.zh)} / {_fmt_axis(zh)}, AA "
                                   f"{_fmt_axis(r.zt)} / {_fmt_axis(zt)}",
-                                  f"{who}do not use either basin's axes alone: {_record(th)}"
+                                  f"{who}do not use either basin's axes alone: "
+                                  f"{_record(th, r.rom_deg)}"
                                   + ("" if label else ", or add a second repetition so that "
                                      "the cross-validation decides")))
                 break
@@ -249,9 +262,8 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
             out.append(Reason("unidentified_dof", float(v),
                               f"{who}{name} moved over {v:.1f}° only (< {th.min_range_deg:g}°): "
                               f"too little to identify the {name} axis",
-                              f"{who}record a movement with more {name}: a circumduction "
-                              f"covering FE and AA, at least {th.min_range_deg:g}° each "
-                              f"({name} moved {v:.0f}° here)"))
+                              f"{who}record a movement with more {name}: "
+                              f"{_record(th, r.rom_deg)}"))
     if r.n_samples < th.min_samples:
         out.append(Reason("few_samples", float(r.n_samples),
                           f"{who}{r.n_samples} usable samples (< {th.min_samples})",
@@ -275,7 +287,23 @@ def _repetition_reasons(i: int, r: RepetitionFacts, th: QualityThresholds,
                           "(non_rigid_segment): a marker on skin that slides, or on another "
                           "bone, raises the rms; a thumb on a moving hand needs all six "
                           "markers tracked"))
-    return out
+    return found
+
+
+class _Tagged:
+    """A list's ``append`` that sets each reason's ``repetition``."""
+
+    def __init__(self, target: list[Reason], repetition: int | None) -> None:
+        self.target, self.repetition = target, repetition
+
+    def append(self, reason: Reason) -> None:
+        self.target.append(replace(reason, repetition=self.repetition))
+
+
+#: The checks of a search's facts that judge its answer as a model (and so the reported model
+#: too): the admissible set, the ranges, the rms.
+MODEL_CODES = frozenset({"inadmissible", "on_boundary", "unidentified_dof", "high_rms",
+                         "very_high_rms"})
 
 
 def assess(
@@ -285,6 +313,8 @@ def assess(
     difference_mm: float | None = None,
     final: Feasibility | None = None,
     thresholds: QualityThresholds | None = None,
+    model: RepetitionFacts | None = None,
+    kept: int | None = None,
 ) -> Quality:
     """The verdict on a fit of one or two repetitions.
 
@@ -298,8 +328,18 @@ def assess(
         :func:`repetition_difference_mm` of the two repetitions' data, mm.
     final : Feasibility, optional
         The final model's facts on all repetitions together (two repetitions: the chosen axes
-        on both); not admissible → ``inadmissible``.
+        on both); not admissible → ``inadmissible``. Ignored with ``model``, whose feasibility
+        it is.
     thresholds : QualityThresholds, optional
+    model : RepetitionFacts, optional
+        The reported model on all the data (its feasibility, ranges, rms, samples): judged as a
+        model by the checks of :data:`MODEL_CODES`, in every mode. With one repetition fitted
+        alone the model is that repetition's answer, and only what its own checks did not say
+        is added.
+    kept : int, optional
+        The repetition whose answer was reported (0-based: the cross-validation's choice);
+        None when the answer comes from both (a joint search) or with one repetition. The
+        advice never leaves out the repetition whose answer was reported.
 
     Returns
     -------
@@ -314,17 +354,21 @@ def assess(
     for i, r in enumerate(repetitions):
         own.append(_repetition_reasons(i, r, th, two))
         reasons += own[-1]
-    adm = repetitions[0].admissible
-    if two and final is not None and adm.enabled and not final.admissible(adm):
-        viol = ", ".join(f"{k} by {np.rad2deg(v):.1f}°" for k, v in final.violations(adm).items())
-        reasons.append(Reason("inadmissible", -final.boundary_distance_deg(adm),
-                              f"the final model is not admissible on both repetitions together "
-                              f"({viol}; FE range {np.rad2deg(final.fe_arc):.1f}°, AA range "
-                              f"{np.rad2deg(final.aa_arc):.1f}°)"))
+    if model is None and final is not None:
+        model = replace(repetitions[0], feasibility=final, rom_deg=final.rom(),
+                        rms_mm=-np.inf, n_samples=th.min_samples, others=(), literal=None)
+    if model is not None:
+        said = {r.code for r in reasons}
+        for found in _repetition_reasons(0, replace(model, others=(), literal=None), th, False,
+                                         who="the reported model (the final model on all the "
+                                             "data): "):
+            if found.code in MODEL_CODES and (two or found.code not in said):
+                reasons.append(found)
     if two:
         a, b = repetitions
         fe_ang, aa_ang = float(line_angle_deg(a.zh, b.zh)), float(line_angle_deg(a.zt, b.zt))
-        drop, drop_why = _repetition_to_drop(own, cross_validation)
+        drop, drop_why = _repetition_to_drop(own, cross_validation, kept)
+        leave_out = _leave_out_advice(drop, drop_why, kept, repetitions, th)
         if difference_mm is not None and difference_mm < th.identical_mm:
             reasons.append(Reason("identical_repetitions", float(difference_mm),
                                   f"the two repetitions' thumb markers differ by "
@@ -338,9 +382,7 @@ def assess(
                                   f"(limit {th.fe_disagree_deg:g}°), AA {aa_ang:.1f}° apart "
                                   f"(limit {th.aa_disagree_deg:g}°): FE {_fmt_axis(a.zh)} / "
                                   f"{_fmt_axis(b.zh)}, AA {_fmt_axis(a.zt)} / {_fmt_axis(b.zt)}",
-                                  f"drop repetition {drop + 1} ({drop_why}) and fit the other "
-                                  "alone, or record both again with the same map, side and "
-                                  f"movement ({_record(th)})"))
+                                  leave_out, repetition=drop + 1))
         if cross_validation is not None:
             cv = np.asarray(cross_validation, dtype=float)
             ratios = [cv[i, 1 - i] / cv[1 - i, 1 - i] for i in range(2)
@@ -353,21 +395,39 @@ def assess(
                                       f"repetition {j + 1}, whose own solution costs "
                                       f"{cv[j, j]:.2f} ({max(ratios):.2f}×): the repetitions do "
                                       "not look like one joint",
-                                      f"drop repetition {drop + 1} ({drop_why}) and fit the "
-                                      "other alone; check that both use the same map and side"))
+                                      f"{leave_out}; check that both use the same map and side",
+                                      repetition=drop + 1))
     if not two:
         reasons.append(Reason("single_repetition", 1.0,
                               "one repetition: nothing cross-checks the answer",
-                              "record and fit a second repetition of the calibration movement "
-                              "(cmcfit fit REP1 REP2)"))
+                              "record a second repetition of the same calibration movement and "
+                              "fit both (cmcfit fit REP1 REP2)"))
     return Quality.of(reasons)
 
 
-def _repetition_to_drop(own: list[list[Reason]],
-                        cross_validation: np.ndarray | None) -> tuple[int, str]:
+def _leave_out_advice(drop: int, why: str, kept: int | None, reps: list[RepetitionFacts],
+                      th: QualityThresholds) -> str:
+    """The advice of two repetitions that disagree: leave out the doubtful one (never the one
+    whose answer was reported), or record both again."""
+    again = f"record both again with the same map, side and movement ({_record(th)})"
+    other = 1 - drop
+    if kept is not None and drop == kept:
+        return (f"the reported answer is repetition {kept + 1}'s, and it is the doubtful one "
+                f"({why}): do not use it; {again}")
+    if kept is not None:
+        return (f"the reported answer is repetition {kept + 1}'s; repetition {drop + 1} is the "
+                f"doubtful one ({why}): to leave it out, fit repetition {kept + 1} alone "
+                f"(cmcfit fit {reps[kept].source}), or {again}")
+    return (f"repetition {drop + 1} is the doubtful one ({why}): to leave it out, fit "
+            f"repetition {other + 1} alone (cmcfit fit {reps[other].source}), or {again}")
+
+
+def _repetition_to_drop(own: list[list[Reason]], cross_validation: np.ndarray | None,
+                        kept: int | None = None) -> tuple[int, str]:
     """Which of two repetitions to drop first, and why: the one whose own search has the worse
-    reasons (worst severity, then how many); on a tie, the one whose solution fits the other's
-    data worse relative to that repetition's own solution (the cross-validation ratio)."""
+    reasons (worst severity, then how many); on a tie, the one the cross-validation did not
+    keep (``kept``), else the one whose solution fits the other's data worse relative to that
+    repetition's own solution (the cross-validation ratio)."""
     def score(rs: list[Reason]) -> tuple[int, int]:
         worst = max((VERDICTS.index(r.severity) for r in rs), default=0)
         return worst, sum(VERDICTS.index(r.severity) == worst for r in rs) if rs else 0
@@ -378,6 +438,8 @@ def _repetition_to_drop(own: list[list[Reason]],
         worst = VERDICTS[max(a, b)[0]]
         codes = ", ".join(dict.fromkeys(r.code for r in own[i] if r.severity == worst))
         return i, f"its own search is {worst}: {codes}"
+    if kept is not None:
+        return 1 - kept, "the cross-validation kept the other's solution"
     if cross_validation is not None:
         cv = np.asarray(cross_validation, dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -410,9 +472,10 @@ def assess_fit(result, motions: list[RelativeMotion] | None = None,
     diff = None
     if motions is not None and len(motions) == 2:
         diff = repetition_difference_mm(motions[0], motions[1])
-    final = result.evaluation.feasibility if result.evaluation is not None else None
     q = assess(reps, cross_validation=None if cv is None or len(reps) < 2 else np.array(cv),
-               difference_mm=diff, final=final, thresholds=thresholds)
+               difference_mm=diff, model=_model_facts(result, adm), thresholds=thresholds,
+               kept=(result.cross_validation.choice
+                     if len(reps) == 2 and result.joint is None else None))
     extra: list[Reason] = []
     if motions:
         thumb = np.concatenate([np.asarray(m.p, dtype=float) for m in motions])
@@ -432,6 +495,21 @@ def assess_fit(result, motions: list[RelativeMotion] | None = None,
             advice="compare with --method anatomy and --method recon2 on the same trials and "
                    "with --bootstrap; record a circumduction covering FE and AA"))
     return q.with_reasons(extra) if extra else q
+
+
+def _model_facts(result, adm: Admissible) -> RepetitionFacts | None:
+    """The reported model's facts on all the data (None for a result read from a file, which
+    has no evaluation)."""
+    ev = result.evaluation
+    if ev is None:
+        return None
+    f = ev.feasibility
+    return RepetitionFacts(source="all the data", cost=float(result.objective.value),
+                           zh=np.asarray(result.model.fe_axis, dtype=float),
+                           zt=np.asarray(result.model.aa_axis, dtype=float), feasibility=f,
+                           rom_deg=f.rom() if f is not None else result.rom_deg,
+                           n_samples=int(result.n_samples), rms_mm=float(result.rms_mm),
+                           admissible=adm)
 
 
 def frame_reasons(fe_location_mm: np.ndarray, thumb_markers_mm: np.ndarray, *,
@@ -492,16 +570,56 @@ def frame_reasons(fe_location_mm: np.ndarray, thumb_markers_mm: np.ndarray, *,
                           "CMC joint lies radial and palmar (y > 0, z < 0) and the thumb radial "
                           f"(y > 0): {cause}; every axis, angle and export is in a wrong frame",
                           advice))
-    d12 = float(np.median(np.linalg.norm(p[:, 1] - p[:, 0], axis=1)))
-    d13 = float(np.median(np.linalg.norm(p[:, 2] - p[:, 0], axis=1)))
-    if d12 > d13 + th.marker_order_mm:
-        out.append(Reason("thumb_marker_order", d12 - d13,
-                          f"T2 sits {d12:.1f} mm from T1 and T3 {d13:.1f} mm: the protocol's T3 "
-                          "(distal ulnar) is on the diagonal from T1 and so the farther one",
-                          "check T2 and T3 (T2 distal radial, T3 distal ulnar on the thumb "
-                          "metacarpal): swapped, they turn the thumb frame and the AA axis's "
-                          "sign"))
+    dist = {(i, j): float(np.median(np.linalg.norm(p[:, j] - p[:, i], axis=1)))
+            for i, j in ((0, 1), (0, 2), (1, 2))}
+    order = thumb_order(dist[0, 1], dist[0, 2], dist[1, 2], th.marker_order_mm)
+    if order is not None:
+        labels = ("T1", "T2", "T3")
+        wrong = [f"the marker mapped to {have} is the protocol's {want}"
+                 for have, want in zip(labels, order) if have != want]
+        fix = ", ".join(f"{want} = the marker now mapped to {have}"
+                        for have, want in zip(labels, order) if have != want)
+        out.append(Reason("thumb_marker_order", abs(dist[0, 1] - dist[0, 2]),
+                          f"T1–T2 {dist[0, 1]:.1f} mm, T1–T3 {dist[0, 2]:.1f} mm, T2–T3 "
+                          f"{dist[1, 2]:.1f} mm: the protocol's T1 (base) is opposite the "
+                          "shortest side, T3 (distal ulnar) on the long diagonal from it, so "
+                          f"{'; '.join(wrong)}",
+                          f"correct the map ({fix}; T1 base, T2 distal radial, T3 distal ulnar "
+                          "on the thumb metacarpal) and fit again: the order turns the thumb "
+                          "frame and the AA axis's sign"))
     return out
+
+
+def thumb_order(d12: float, d13: float, d23: float,
+                margin_mm: float) -> tuple[str, str, str] | None:
+    """The protocol's names of the markers mapped to T1, T2, T3, from their distances (mm),
+    when they are not T1, T2, T3: the protocol's T1 (base) is the marker opposite the shortest
+    side (T2–T3, across the metacarpal head), and T3 (distal ulnar) the one farther from it
+    (the diagonal). Each comparison must clear ``margin_mm``; without a clear shortest side
+    only T2/T3 are compared. None when the order is the protocol's (or the distances do not
+    say).
+
+    >>> thumb_order(40.0, 30.0, 15.0, 2.0)
+    ('T1', 'T3', 'T2')
+    >>> thumb_order(40.0, 15.0, 43.0, 2.0)
+    ('T2', 'T1', 'T3')
+    >>> thumb_order(40.0, 43.0, 15.0, 2.0) is None
+    True
+    """
+    d = {(0, 1): d12, (0, 2): d13, (1, 2): d23}
+    edges = sorted(d, key=d.__getitem__)
+    names = ["T1", "T2", "T3"]
+    if d[edges[1]] - d[edges[0]] > margin_mm:
+        first = ({0, 1, 2} - set(edges[0])).pop()
+        a, b = sorted(edges[0])
+        da, db = d[min(first, a), max(first, a)], d[min(first, b), max(first, b)]
+        near, far = (a, b) if abs(da - db) <= margin_mm or da < db else (b, a)
+        names = [""] * 3
+        names[first], names[near], names[far] = "T1", "T2", "T3"
+    elif d12 > d13 + margin_mm:
+        names = ["T1", "T3", "T2"]
+    out = (names[0], names[1], names[2])
+    return None if out == ("T1", "T2", "T3") else out
 
 
 def prior_reasons(d_mm: float, cost_d: float, mu_d_mm: float,
@@ -575,9 +693,10 @@ def segment_reasons(checks: list[dict], thresholds: QualityThresholds | None = N
     """
     th = thresholds or QualityThresholds()
     two = len(checks) == 2
-    out: list[Reason] = []
+    found: list[Reason] = []
     for i, c in enumerate(checks):
         who = f"repetition {i + 1} ({c['source']}): " if two else ""
+        out = _Tagged(found, i + 1 if two else None)
         for seg, pairs in c["spread_mm"].items():
             if not pairs:
                 continue
@@ -630,7 +749,7 @@ def segment_reasons(checks: list[dict], thresholds: QualityThresholds | None = N
                               f"flipping marker triangle{gone}",
                               f"{who}re-label the markers at samples {spans}{more} in the "
                               "capture software (or cut them out), then fit again"))
-    return out
+    return found
 
 
 def repetition_difference_mm(a: RelativeMotion, b: RelativeMotion, max_lag: int = 100) -> float:

@@ -362,6 +362,27 @@ class MarkerMap:
 
     # -- constructors -------------------------------------------------------------------------
 
+    def to_model(self, given: str | None = None) -> dict[str, Any]:
+        """What a model file remembers of the map (key ``marker_map``): ``labels``,
+        ``h3_side``, ``segments`` (only with more than three markers on a segment) and
+        ``given`` (the ``--map`` text or protocol path, when there was one)."""
+        out: dict[str, Any] = {"labels": dict(self.labels), "h3_side": self.h3_side}
+        if self.segments:
+            out["segments"] = {k: list(v) for k, v in self.segments.items()}
+        if given:
+            out["given"] = str(given)
+        return out
+
+    @classmethod
+    def from_model(cls, data: dict[str, Any], source: str | None = None) -> MarkerMap:
+        """The map a model file remembers (:meth:`to_model`); errors name ``source``."""
+        try:
+            return cls(dict(data["labels"]), source=source,
+                       segments={k: tuple(v) for k, v in dict(data.get("segments", {})).items()},
+                       h3_side=str(data.get("h3_side", "radial")))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(source, f"malformed `marker_map` in the model file ({exc})") from None
+
     @classmethod
     def default(cls) -> MarkerMap:
         """The identity map: the file labels are H1, H2, H3, T1, T2, T3."""
@@ -538,8 +559,8 @@ class MarkerMap:
             As :meth:`indices`.
         """
         index = self.indices(trial)
-        for message in self.borrowed():
-            logger.warning("%s: %s", trial.source, message)
+        for message in self.borrowed():  # a fit's verdict says it (non_rigid_segment)
+            logger.info("%s: %s", trial.source, message)
         if not self.clusters:
             return trial.markers[:, index, :]  # fancy indexing: a new array
         from cmcfit.frames import fitted_axis_markers
