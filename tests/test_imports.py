@@ -151,5 +151,5 @@ def command_body_lines() -> dict[str, int]:
 
 def test_every_command_is_thin():
     lines = command_body_lines()
-    assert len(lines) == 11  # ten commands and warmup
+    assert len(lines) == 12  # eleven commands and warmup
     assert max(lines.values()) <= 40, lines

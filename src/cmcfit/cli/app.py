@@ -14,6 +14,7 @@ import sys
 import click
 
 from cmcfit.cli.angles import angles
+from cmcfit.cli.check import check
 from cmcfit.cli.demo import demo
 from cmcfit.cli.export import export_command
 from cmcfit.cli.fit import fit
@@ -85,7 +86,7 @@ def cli(verbose: int) -> None:
             logging.getLogger(name).setLevel(logging.INFO)
 
 
-for _command in (fit, angles, export_command, markers, simulate, study, report, demo, validate,
+for _command in (fit, check, angles, export_command, markers, simulate, study, report, demo, validate,
                  sensitivity, warmup):
     cli.add_command(_command)
 
