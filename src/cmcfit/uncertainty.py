@@ -238,7 +238,8 @@ def bootstrap(
     level : float
         Coverage of the cones and intervals.
     on_done : callable, optional
-        ``on_done(n_done, n_total)`` as each chunk of replicates is refitted (for progress).
+        ``on_done(n_done, n_total)`` in replicates, as each chunk of replicates is refitted
+        (for progress).
 
     Returns
     -------
@@ -270,8 +271,9 @@ def bootstrap(
     chunks = [tuple(range(i, min(i + CHUNK, n))) for i in range(0, n, CHUNK)]
     jobs = [_Job(tuple(motions), tuple(int(k) for k in block_samples), int(seed), c, spec,
                  starts, start) for c in chunks]
+    replicates = None if on_done is None else _replicates_done(on_done, n)
     rows = map_jobs(_run_chunk, jobs, executor=executor, workers=workers,
-                    on_done=on_done)
+                    on_done=replicates)
     table = np.vstack(rows)
     ok = table[:, 11] == 1.0
     good = table[ok]
@@ -359,3 +361,12 @@ def bootstrap_trials(
     blocks = [max(1, round(block_s * p.report.rate_hz)) for p in prepared]
     return bootstrap(result, motions, n=n, block_samples=blocks, block_s=block_s, seed=seed,
                      workers=workers, executor=executor, on_done=on_done)
+
+
+def _replicates_done(on_done: Callable[[int, int], None], n: int) -> Callable[[int, int], None]:
+    """A chunk-count callback that reports replicates (every chunk but the last holds
+    :data:`CHUNK`)."""
+    def report(chunks_done: int, n_chunks: int) -> None:
+        on_done(n if chunks_done >= n_chunks else min(n, chunks_done * CHUNK), n)
+
+    return report

@@ -81,8 +81,8 @@ def test_heidelberg_map_is_proposed_with_the_borrowed_marker_warning():
     assert "proposed map: --map preset:qualisys-heidelberg" in result.output
 
 
-def test_applying_the_heidelberg_map_warns(caplog):
-    caplog.set_level(logging.WARNING, logger="cmcfit.io.markermap")
+def test_applying_the_heidelberg_map_says_so(caplog):
+    caplog.set_level(logging.INFO, logger="cmcfit.io.markermap")  # info: the verdict says it
     trial = read_trial(HEIDELBERG[0])
     markers = MarkerMap.preset("qualisys-heidelberg").apply(trial)
     assert markers.shape == (trial.n_samples, 6, 3)
@@ -261,7 +261,7 @@ def test_cluster_keeps_samples_where_an_axis_marker_is_missing():
 
 
 def test_protocol_file_with_segments_and_bones(tmp_path, caplog):
-    caplog.set_level(logging.WARNING, logger="cmcfit.io.markermap")
+    caplog.set_level(logging.INFO, logger="cmcfit.io.markermap")  # info: the verdict says it
     path = tmp_path / "hand.toml"
     path.write_text(
         'side = "right"\n'

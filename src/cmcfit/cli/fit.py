@@ -139,7 +139,7 @@ def fit(trials, side, map_, output, method, repetitions, constant_fe, constant_a
                        report_figures=report_figures, strict=strict, bootstrap=bootstrap_n,
                        block_s=block_s, workers=workers, side=side, marker_map=map_, spec=spec,
                        seed=seed, fe_reference=fe_reference, aa_reference=aa_reference,
-                       on_progress=progress("bootstrap", "chunk"), force=force)
+                       on_progress=progress("bootstrap", "replicate"), force=force)
     to_stdout = is_stdout(output)
     verbose = verbose or bool(click.get_current_context().find_root().params.get("verbose"))
     for line in run.summary_lines(verbose=verbose):
