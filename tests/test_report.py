@@ -28,7 +28,7 @@ from cmcfit.errors import InputError
 from cmcfit.io import MarkerMap, resolve_map
 from cmcfit.io.manifest import read_manifest
 from cmcfit.report import write_hand_report, write_study_report
-from cmcfit.report.data import hand_data, stride_for, study_data
+from cmcfit.report.data import hand_data, stride_for, study_data, study_inputs
 from cmcfit.simulate import PhantomOptions, simulate_cohort
 from cmcfit.study import run_study
 
@@ -302,6 +302,19 @@ def test_a_missing_trial_is_a_note_not_a_failure(study_out, tmp_path):
                      side="right")
     assert hand["reps"] == [] and "gone.trc" in hand["notes"][0]
     assert hand["geometry"]["hand_markers"] is None
+
+
+def test_the_study_report_counts_its_hands_as_they_are_done(study_out, tmp_path):
+    """``on_progress`` (the bar of ``cmcfit report``) is called once per hand, in order, ending
+    at the number of hands, with and without the figures."""
+    out = study_out[0] / "out"
+    n = len(study_inputs(out).jobs)
+    assert n > 1
+    for figures in (False, True):
+        seen: list[tuple[int, int]] = []
+        write_study_report(out, output=tmp_path / f"r{figures}.html", figures=figures,
+                           workers=1, on_progress=lambda d, t, seen=seen: seen.append((d, t)))
+        assert seen == [(i + 1, n) for i in range(n)]
 
 
 def test_report_of_a_folder_that_is_no_study(tmp_path):

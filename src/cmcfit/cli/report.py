@@ -20,6 +20,7 @@ __all__ = ["report"]
 @force_option
 def report(outdir, output, figures, workers, force) -> None:
     """Write the HTML report of a study OUTDIR (the output folder of `cmcfit study`)."""
+    from cmcfit.cli.progress import progress
     from cmcfit.outputs import check_outputs, report_outputs
     from cmcfit.report import write_study_report
 
@@ -28,5 +29,6 @@ def report(outdir, output, figures, workers, force) -> None:
               for p in outdir.glob(pattern)] if outdir.is_dir() else []
     check_outputs(report_outputs(page, figures="figures" if figures else None, what="-o"),
                   inputs, force=force)
-    files = write_study_report(outdir, output=output, figures=figures, workers=workers)
+    files = write_study_report(outdir, output=output, figures=figures, workers=workers,
+                               on_progress=progress("report", "hand"))
     echo_report(files)

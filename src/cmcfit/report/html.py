@@ -13,7 +13,7 @@ import html
 import logging
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -449,9 +449,11 @@ def _hand_figures(hand: dict) -> dict[str, bytes]:
 
 
 def _gather_study(inputs: rdata.StudyInputs, *, figures: bool, executor: Any,
+                  on_progress: Callable[[int, int], None] | None = None,
                   ) -> tuple[dict, dict[str, bytes]]:
     """The page data of a study and its figures (relative path → bytes, in a fixed order:
-    the cohort's figures, then each hand's), the per-hand work on ``executor`` (None: here).
+    the cohort's figures, then each hand's), the per-hand work on ``executor`` (None: here);
+    ``on_progress(n_done, n_hands)`` as each hand is done (its data, and its figures if drawn).
 
     Jobs, in this order: the distributions and repeatability figures (from the models alone);
     each hand's page data (its trials read, its angles and marker paths); as each hand's data
@@ -473,19 +475,26 @@ def _gather_study(inputs: rdata.StudyInputs, *, figures: bool, executor: Any,
         gathered = [ex.submit(rdata.hand_job_data, job) for job in inputs.jobs]
         futures += gathered
         hands, drawn = [], []
+        n = len(gathered)
         for f in gathered:
             hands.append(f.result())
             if figures:
                 drawn.append(ex.submit(_hand_figures, hands[-1]))
                 futures.append(drawn[-1])
+            elif on_progress is not None:
+                on_progress(len(hands), n)
         data = rdata.assemble_study_data(inputs, hands, cohort)
         files: dict[str, bytes] = {}
         if figures:
             axes = cohort_part(data, "axes_3d")
             if axes is not None:
                 files.update(_cohort_figure(axes, "axes_3d"))
-            for f in boxes + drawn:
+            for f in boxes:
                 files.update(f.result())
+            for i, f in enumerate(drawn):
+                files.update(f.result())
+                if on_progress is not None:
+                    on_progress(i + 1, n)
     except BaseException:
         for f in futures:
             f.cancel()
@@ -501,6 +510,7 @@ def write_study_report(
     max_points: int = rdata.MAX_POINTS_PER_REP,
     workers: int | None = None,
     executor: Any = None,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> ReportFiles:
     """Write the report of a study output folder.
 
@@ -520,6 +530,9 @@ def write_study_report(
     executor : concurrent.futures.Executor, optional
         An open executor to run the per-hand work on (the study's,
         :func:`cmcfit.executors.open_executor`); left open.
+    on_progress : callable, optional
+        Called as ``on_progress(n_done, n_hands)`` as each hand's data and figures are done
+        (the CLI's progress bar).
 
     Returns
     -------
@@ -542,7 +555,8 @@ def write_study_report(
     inputs = rdata.study_inputs(out, max_points=max_points)
     _check_targets(page, "figures" if figures else None)
     with pool_or_inline(executor, workers, len(inputs.jobs)) as ex:
-        data, files = _gather_study(inputs, figures=figures, executor=ex)
+        data, files = _gather_study(inputs, figures=figures, executor=ex,
+                                    on_progress=on_progress)
     return _write_page(data, page, "figures" if figures else None, t0,
                        figure_files=files if figures else None)
 
