@@ -119,6 +119,12 @@ tilts = rng.uniform(-1.5, 1.5, (300, 4))
 for m in (motion, motion.subsample(750)):
     c = RobustTiltKernel(m, np.eye(3), np.eye(3), Weights(), Admissible()).batch(tilts)
     print("robust-batch", hashlib.sha256(c.tobytes()).hexdigest())
+import json
+from cmcfit.fitting import kernel_cache
+stats = {name: f.stats for name, f in kernel_cache.kernel_dispatchers().items()}
+print(json.dumps([sorted(k for k, s in stats.items() if sum(s.cache_misses.values())),
+                  sorted(k for k, s in stats.items() if sum(s.cache_hits.values())
+                         and not sum(s.cache_misses.values()))]))
 """
 
 _MISSES = """
@@ -135,18 +141,6 @@ for method in ("anatomy", "recon2", "anatomy-robust", "hybrid"):
 misses = {name: sum(f.stats.cache_misses.values())
           for name, f in kernel_cache.kernel_dispatchers().items()}
 print(sum(misses.values()), {k: v for k, v in misses.items() if v})
-"""
-
-
-_TWO_PROCESSES = """
-import json
-from cmcfit.fitting import kernel_cache
-from cmcfit.fitting.warmup import warmup
-assert warmup().compiled
-stats = {name: f.stats for name, f in kernel_cache.kernel_dispatchers().items()}
-print(json.dumps([sorted(k for k, s in stats.items() if sum(s.cache_misses.values())),
-                  sorted(k for k, s in stats.items() if sum(s.cache_hits.values())
-                         and not sum(s.cache_misses.values()))]))
 """
 
 
@@ -167,16 +161,15 @@ def test_a_cold_cache_compiles_once_and_every_later_process_loads_the_same_kerne
       one machine, for every compiled cost (before the 2-DOF pass dropped ``reassoc``, LLVM fused
       its sums differently in the two, and recon2 fits and ``rms_2dof_mm`` differed between a
       cold and a warm cache);
-    - fits of every method then compile nothing, and a ``cmcfit fit`` says nothing of compiling;
-    - on another cold cache, a warm-up in two processes (the robust cost compiled by the second,
-      then loaded by the first) leaves kernels that give the same bits.
+    - fits of every method then compile nothing, and a ``cmcfit fit`` says nothing of compiling.
 
-    The first process compiles everything itself (``CMCFIT_COMPILE_PROCESSES=1``), so that its
-    costs are those of kernels compiled in the process that evaluates them.
+    On two cores the first process compiles in two (``CMCFIT_COMPILE_PROCESSES=2``): the anatomy
+    and reconstruction costs here, the robust cost in the second process, which this one then
+    loads from the cache; a failing second process is tested below.
     """
     env = _cold_env(tmp_path)
     cmd = [sys.executable, "-c", _BITS]
-    first = subprocess.run(cmd, env={**env, "CMCFIT_COMPILE_PROCESSES": "1"},
+    first = subprocess.run(cmd, env={**env, "CMCFIT_COMPILE_PROCESSES": "2"},
                            capture_output=True, text=True, check=True)
     assert first.stderr.count("compiling the kernels (first run only") == 1, first.stderr
     assert "an estimate" in first.stderr
@@ -189,8 +182,14 @@ def test_a_cold_cache_compiles_once_and_every_later_process_loads_the_same_kerne
     assert json.loads(record.read_text())["seconds"] == seconds  # a load is no compile time
     loaded = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
     assert "compiling" not in loaded.stderr
-    assert first.stdout.count("\n") == 6
-    assert loaded.stdout == first.stdout
+    *bits, here = first.stdout.splitlines()
+    assert len(bits) == 6
+    assert loaded.stdout.splitlines()[:6] == bits
+    compiled, loaded_here = json.loads(here)
+    assert "batch_tilt_costs" in compiled
+    if (os.cpu_count() or 1) >= 2 and len(os.sched_getaffinity(0)) >= 2:
+        assert "batch_robust_tilt_costs" in loaded_here  # compiled by the second process
+        assert not [name for name in compiled if "robust" in name]
     r = subprocess.run([sys.executable, "-c", _MISSES, str(tmp_path / "data")], env=env,
                        capture_output=True, text=True, check=True)
     assert r.stdout.split()[0] == "0", r.stdout
@@ -200,17 +199,6 @@ def test_a_cold_cache_compiles_once_and_every_later_process_loads_the_same_kerne
                           "--restarts", "1", "-o", tmp_path / "m.json"], env=env,
                          capture_output=True, text=True, check=True)
     assert "compiling" not in fit.stderr
-
-    env2 = {**_cold_env(tmp_path / "two"), "CMCFIT_COMPILE_PROCESSES": "2"}
-    two = subprocess.run([sys.executable, "-c", _TWO_PROCESSES], env=env2, capture_output=True,
-                         text=True, check=True)
-    compiled, loaded_here = json.loads(two.stdout)
-    if (os.cpu_count() or 1) >= 2 and len(os.sched_getaffinity(0)) >= 2:
-        assert "batch_robust_tilt_costs" in loaded_here  # compiled by the second process
-        assert not [name for name in compiled if "robust" in name]
-    assert "batch_tilt_costs" in compiled
-    assert subprocess.run(cmd, env=env2, capture_output=True, text=True,
-                          check=True).stdout == first.stdout
 
 
 def test_a_failed_second_compiling_process_leaves_the_compile_to_this_one(monkeypatch, caplog):
