@@ -186,10 +186,7 @@ def compiled_here() -> bool | None:
     module), or None when the kernels are not imported."""
     if "cmcfit.fitting.kernels" not in sys.modules:
         return None
-    from numba.core.registry import CPUDispatcher
-
-    return any(sum(f.stats.cache_misses.values()) for f in kernel_dispatchers().values()
-               if isinstance(f, CPUDispatcher))
+    return any(sum(f.stats.cache_misses.values()) for f in kernel_dispatchers().values())
 
 
 def kernel_dispatchers() -> dict:
