@@ -182,6 +182,60 @@ def hand_errors(level: Level, hand_index: int, *, seed: int, n_samples: int,
     return rows
 
 
+def fit_row(fit: Any, truth: dict, *, other: Any = None) -> dict:
+    """What a fit can observe beside its true errors (one row of the calibration data).
+
+    Parameters
+    ----------
+    fit : FitResult
+    truth : dict
+        :func:`cmcfit.simulate.truth_entry`'s keys ``fe_axis``, ``aa_axis``, ``d_mm``,
+        ``skew_deg``.
+    other : RepetitionFit, optional
+        For a fit of one repetition: another repetition's own fit of the same hand, whose axes
+        the fit's cone should hold too (``other_fe_deg``, ``other_aa_deg``).
+
+    Returns
+    -------
+    dict
+        Errors (``fe_err_deg``, ``aa_err_deg``, ``d_err_mm``, ``skew_err_deg``); the fit's rms,
+        ranges, samples and repetitions; the angles between the repetitions' own axes
+        (``between_fe_deg``, ``between_aa_deg``; NaN with one); each repetition's own errors;
+        the verdict and its codes; and the calibrated cone's half-angles.
+    """
+    reps = fit.repetitions
+    nan = float("nan")
+    row: dict[str, Any] = {
+        "fe_err_deg": float(line_angle_deg(fit.model.fe_axis, truth["fe_axis"])),
+        "aa_err_deg": float(line_angle_deg(fit.model.aa_axis, truth["aa_axis"])),
+        "d_err_mm": fit.model.d_mm - truth["d_mm"],
+        "skew_err_deg": fit.skew_deg - truth["skew_deg"],
+        "rms_mm": fit.rms_mm, "rom_fe_deg": fit.rom_deg.fe, "rom_aa_deg": fit.rom_deg.aa,
+        "rom_ps_deg": fit.rom_deg.ps, "n_samples": fit.n_samples, "n_repetitions": len(reps),
+        "between_fe_deg": (float(line_angle_deg(reps[0].fe_axis, reps[1].fe_axis))
+                           if len(reps) > 1 else nan),
+        "between_aa_deg": (float(line_angle_deg(reps[0].aa_axis, reps[1].aa_axis))
+                           if len(reps) > 1 else nan),
+    }
+    for k, rep in enumerate(reps[:2], start=1):
+        row[f"rep{k}_fe_err_deg"] = float(line_angle_deg(rep.fe_axis, truth["fe_axis"]))
+        row[f"rep{k}_aa_err_deg"] = float(line_angle_deg(rep.aa_axis, truth["aa_axis"]))
+        row[f"rep{k}_rms_mm"] = rep.rms_mm
+    checks = fit.joint.checks if fit.joint is not None else None
+    row["aa_to_two_dof_deg"] = checks.aa_to_two_dof_deg if checks is not None else nan
+    row["fe_to_two_dof_deg"] = checks.fe_to_two_dof_deg if checks is not None else nan
+    if other is not None:
+        row["other_fe_deg"] = float(line_angle_deg(fit.model.fe_axis, other.fe_axis))
+        row["other_aa_deg"] = float(line_angle_deg(fit.model.aa_axis, other.aa_axis))
+    q = fit.quality
+    row["verdict"] = q.verdict if q is not None else ""
+    row["codes"] = " ".join(dict.fromkeys(q.codes)) if q is not None else ""
+    cone = getattr(fit, "cone", None)
+    row["cone_fe_deg"] = cone.fe_deg if cone is not None else nan
+    row["cone_aa_deg"] = cone.aa_deg if cone is not None else nan
+    return row
+
+
 def _task(args: tuple) -> list[dict]:
     level, i, seed, n_samples, methods = args
     return hand_errors(level, i, seed=seed, n_samples=n_samples, methods=methods)
