@@ -21,7 +21,10 @@ def small():
 @pytest.mark.slow
 def test_rows_and_summary(small):
     assert len(small.rows) == 2 * 2 * 3
-    assert all(set(r) == set(HAND_COLUMNS) for r in small.rows)
+    assert all(set(HAND_COLUMNS) <= set(r) for r in small.rows)
+    # what each fit showed beside its errors: the cone and the verdict the validation reads
+    assert all(r["verdict"] in ("ok", "warning", "unreliable") for r in small.rows)
+    assert all(np.isfinite(r["cone_fe_deg"]) == (r["approach"] != "constant") for r in small.rows)
     assert len(small.summary) == 2 * 3 and all(tuple(r) == COLUMNS for r in small.summary)
     exact = [r for r in small.rows if r["level"] == "exact" and r["approach"] == "recon3"]
     # without noise or artifact the reconstruction optimum is the true model

@@ -18,6 +18,7 @@ from cmcfit.joint import extract_angles, forward
 from cmcfit.names import SIDES
 from cmcfit.options import Weights
 from cmcfit.results import (
+    CalibratedCone,
     CrossValidation,
     JointFit,
     Objective,
@@ -321,6 +322,10 @@ class FitResult:
     uncertainty : Uncertainty or None
         The moving-block bootstrap of the fit (:mod:`cmcfit.uncertainty`), written only when
         computed (model file key ``uncertainty``).
+    cone : CalibratedCone or None
+        The calibrated 95 % cones about the axes (:mod:`cmcfit.fitting.cone`, docs/validation.md):
+        what the distance to the truth can be, measured on phantoms; model file key ``cone``.
+        Every search method's fit sets it; None for ``constant`` and for older model files.
     joint : JointFit or None
         With ``repetitions="joint"``: the search over the joined samples, which gave the model
         (``repetitions`` then holds each repetition's own fit as a diagnostic); model file keys
@@ -352,6 +357,7 @@ class FitResult:
     angle_range_deg: dict[str, tuple[float, float]] | None = None
     uncertainty: Uncertainty | None = None
     joint: JointFit | None = None
+    cone: CalibratedCone | None = None
     spec: Any = field(default=None, compare=False)
 
     @property
@@ -385,6 +391,8 @@ class FitResult:
             out["quality"] = self.quality.to_dict()
         if self.uncertainty is not None:
             out["uncertainty"] = self.uncertainty.to_dict()
+        if self.cone is not None:
+            out["cone"] = self.cone.to_dict()
         if self.joint is not None:
             out["repetitions_mode"] = "joint"
             out["joint"] = self.joint.to_dict()
@@ -429,6 +437,7 @@ class FitResult:
                 uncertainty=(Uncertainty.from_dict(data["uncertainty"])
                              if "uncertainty" in data else None),
                 joint=JointFit.from_dict(data["joint"]) if data.get("joint") else None,
+                cone=CalibratedCone.from_dict(data["cone"]) if data.get("cone") else None,
             )
         except KeyError as exc:
             raise InputError(source, f"model file lacks the key {exc.args[0]!r}") from None

@@ -41,6 +41,7 @@ __all__ = [
     "VERDICTS",
     "Admissible",
     "AxisCone",
+    "CalibratedCone",
     "Conditioning",
     "CrossValidation",
     "Feasibility",
@@ -343,6 +344,7 @@ CODES: dict[str, str] = {
     "frame_jumps": "warning",
     "many_frame_jumps": "unreliable",
     "two_dof_apart": "warning",
+    "wide_cone": "warning",
 }
 
 
@@ -403,6 +405,11 @@ class QualityThresholds:
     two_dof_apart_deg : float
         A two-stage fit's AA axis further than this from the AA axis of the 2-DOF
         reconstruction over both axes is doubted (``hybrid`` only), degrees.
+    max_cone_fe_deg, max_cone_aa_deg : float
+        Widest calibrated 95 % cone (:mod:`cmcfit.fitting.cone`) of the FE (AA) axis without a
+        warning (``wide_cone``), degrees: chosen on phantom hands of two generators so that no
+        ``ok`` fit was further than 10° (FE) or 20° (AA) from the truth, with a margin of 10 %
+        on the closest case (docs/validation.md, "Verdict against error").
     """
 
     boundary_deg: float = 0.5
@@ -428,6 +435,8 @@ class QualityThresholds:
     max_dropped_share: float = 0.1
     marker_order_mm: float = 2.0
     two_dof_apart_deg: float = 15.0
+    max_cone_fe_deg: float = 12.0
+    max_cone_aa_deg: float = 22.0
 
     def __post_init__(self) -> None:
         for name, v in asdict(self).items():
@@ -1080,6 +1089,73 @@ class AxisCone:
         m = [float(v) for v in data["mean"]]
         return cls(mean=(m[0], m[1], m[2]), half_angle_deg=float(data["half_angle_deg"]),
                    from_estimate_deg=float(data["from_estimate_deg"]))
+
+
+@dataclass(frozen=True)
+class CalibratedCone:
+    """The calibrated 95 % cones about a fit's axes (model file key ``cone``): half-angles
+    measured against the truth on phantom hands, so that the true axis lies inside in at least
+    90 % of hands (:mod:`cmcfit.fitting.cone`, docs/validation.md "Calibrated cones").
+
+    Attributes
+    ----------
+    fe_deg, aa_deg : float
+        Half-angles of the cones about the fitted FE axis (hand TCS) and AA axis (thumb TCS),
+        degrees (at most 90: an axis is a line).
+    level : float
+        The nominal coverage (0.95).
+    method : str
+        The method whose measured errors set the cone.
+    basis : str
+        ``"two repetitions"`` (their own axes' spread is read) or ``"one repetition"`` (a wider
+        cone: nothing shows the spread between recordings).
+    parts : dict of str to dict of str to float
+        Per axis (``fe``, ``aa``), the terms the half-angle is made of, degrees: ``bias``
+        (the method's error floor), ``artifact`` (grows with the rms), ``between`` (from the
+        repetitions' spread), ``two_dof`` (from the distance to the 2-DOF reconstruction
+        polished from the answer) and ``bootstrap`` (the moving-block bootstrap's cone, when
+        run).
+    observed : dict of str to float
+        What the fit showed that the terms read (:class:`cmcfit.fitting.cone.Observed`).
+    """
+
+    fe_deg: float
+    aa_deg: float
+    level: float
+    method: str
+    basis: str
+    parts: dict[str, dict[str, float]] = field(default_factory=dict)
+    observed: dict[str, float] = field(default_factory=dict)
+
+    def half_angle_deg(self, axis: str) -> float:
+        """The half-angle of ``axis`` (``fe`` or ``aa``), degrees."""
+        if axis not in ("fe", "aa"):
+            raise ValueError(f"Expected `axis` 'fe' or 'aa', got {axis!r}")
+        return self.fe_deg if axis == "fe" else self.aa_deg
+
+    def contains(self, axis: str, estimate: np.ndarray, other: np.ndarray) -> bool:
+        """Whether the line ``other`` lies inside the cone of ``axis`` about ``estimate``."""
+        return bool(line_angle_deg(np.asarray(estimate, float), np.asarray(other, float))
+                    <= self.half_angle_deg(axis))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"level": float(self.level), "method": self.method, "basis": self.basis,
+                "fe_half_angle_deg": float(self.fe_deg),
+                "aa_half_angle_deg": float(self.aa_deg),
+                "parts": {a: {k: float(v) for k, v in p.items()}
+                          for a, p in self.parts.items()},
+                "observed": {k: float(v) for k, v in self.observed.items()}}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> CalibratedCone:
+        """Inverse of :meth:`to_dict`."""
+        return cls(fe_deg=float(data["fe_half_angle_deg"]),
+                   aa_deg=float(data["aa_half_angle_deg"]), level=float(data["level"]),
+                   method=str(data["method"]), basis=str(data["basis"]),
+                   parts={str(a): {str(k): float(v) for k, v in p.items()}
+                          for a, p in dict(data.get("parts", {})).items()},
+                   observed={str(k): json_float(v)
+                             for k, v in dict(data.get("observed", {})).items()})
 
 
 @dataclass(frozen=True)

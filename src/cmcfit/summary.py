@@ -106,6 +106,18 @@ def _joint_lines(result: FitResult) -> list[str]:
     return out
 
 
+def _cone_lines(result: FitResult) -> list[str]:
+    """The calibrated cones: how far from the truth the axes can be (docs/validation.md)."""
+    cone = result.cone
+    if cone is None:
+        return []
+    widest = {a: max(cone.parts.get(a, {"bias": 0.0}).items(), key=lambda kv: kv[1])[0]
+              for a in ("fe", "aa")}
+    return [(f"  calibrated {100 * cone.level:g} % cones ({cone.basis}): FE {cone.fe_deg:.1f} "
+             f"deg (widest term: {widest['fe']}), AA {cone.aa_deg:.1f} deg (widest term: "
+             f"{widest['aa']})")]
+
+
 def fit_summary_lines(result: FitResult, *, label: str = "", verbose: bool = False) -> list[str]:
     """Human summary of a fit: the verdict first, then axes, separation, skew, ranges, cost,
     search, warnings."""
@@ -135,6 +147,7 @@ def fit_summary_lines(result: FitResult, *, label: str = "", verbose: bool = Fal
         *verdict_lines(result.quality, verbose=verbose),
         f"  FE axis (hand TCS):  {_fmt_vec(m.fe_axis)}",
         f"  AA axis (thumb TCS): {_fmt_vec(m.aa_axis)}",
+        *_cone_lines(result),
         f"  d = {m.d_mm:.2f} mm (AA axis {where} the FE axis), skew = {result.skew_deg:.1f} deg",
         f"  RoM: FE {rom.fe:.1f} deg, AA {rom.aa:.1f} deg, PS {rom.ps:.1f} deg",
         (f"  rms = {result.rms_mm:.3f} mm; cost = {c['total']:.4f} (ps {c['ps']:.4f}, "

@@ -49,8 +49,9 @@ __all__ = [
     "write_validation",
 ]
 
-#: The approaches validated: the published ones and the two-stage estimator (docs/hybrid.md).
-METHODS: tuple[str, ...] = (*PAPER_METHODS, "hybrid")
+#: The approaches validated: the published ones, the robust anatomy cost (docs/robust.md) and
+#: the two-stage estimator (docs/hybrid.md).
+METHODS: tuple[str, ...] = (*PAPER_METHODS, "anatomy-robust", "hybrid")
 
 log = logging.getLogger(__name__)
 
@@ -178,8 +179,14 @@ def hand_errors(level: Level, hand_index: int, *, seed: int, n_samples: int,
             "aa_skew_err_deg": _skew_component_deg(truth["fe_axis"], truth["aa_axis"],
                                                    fit.model.aa_axis, hand.model,
                                                    np.concatenate(thetas)),
+            "generator": "cmcfit", "repetitions_fitted": 2,
+            **{k: v for k, v in fit_row(fit, truth).items() if k not in _ERRORS},
         })
     return rows
+
+
+#: fit_row's keys that hand_errors already has (the same values).
+_ERRORS = frozenset({"d_err_mm", "skew_err_deg", "rms_mm"})
 
 
 def fit_row(fit: Any, truth: dict, *, other: Any = None) -> dict:
@@ -230,9 +237,12 @@ def fit_row(fit: Any, truth: dict, *, other: Any = None) -> dict:
     q = fit.quality
     row["verdict"] = q.verdict if q is not None else ""
     row["codes"] = " ".join(dict.fromkeys(q.codes)) if q is not None else ""
-    cone = getattr(fit, "cone", None)
+    cone = fit.cone
     row["cone_fe_deg"] = cone.fe_deg if cone is not None else nan
     row["cone_aa_deg"] = cone.aa_deg if cone is not None else nan
+    seen = cone.observed if cone is not None else {}
+    row["two_dof_fe_deg"] = float(seen.get("two_dof_fe_deg", nan))
+    row["two_dof_aa_deg"] = float(seen.get("two_dof_aa_deg", nan))
     return row
 
 
@@ -392,11 +402,12 @@ def write_validation(result: ValidationResult, outdir: str | os.PathLike, *,
             w.writeheader()
             for r in rows:
                 w.writerow({c: (f"{r[c]:.6g}" if isinstance(r[c], float) else r[c])
-                            for c in cols})
+                            for c in cols if c in r})
         tmp.replace(out / name)
         written.append(out / name)
 
-    csv_file("validation.csv", HAND_COLUMNS, result.rows)
+    csv_file("validation.csv", list(dict.fromkeys(k for r in result.rows for k in r)),
+             result.rows)
     csv_file("validation_summary.csv", COLUMNS, result.summary)
     md = (f"Validation against ground truth: {result.hands} phantom hands per level, "
           f"{result.n_samples} samples per repetition, seed {result.seed}; errors are fitted "
@@ -408,6 +419,9 @@ def write_validation(result: ValidationResult, outdir: str | os.PathLike, *,
                "published approach of the level (lowest mean), mean and 95 % bootstrap interval "
                "(hands resampled), degrees; negative is closer to the truth.\n\n"
                + markdown_table(paired, PAIRED_COLUMNS))
+    from cmcfit.trust import trust_markdown
+
+    md += "\n" + trust_markdown(result.rows)
     tmp = out / ".validation.md.tmp"
     tmp.write_text(md, encoding="utf-8")
     tmp.replace(out / "validation.md")

@@ -185,7 +185,14 @@ def fit_to_files(
         extra = bootstrap_prior_reasons(unc.d_mm, result.weights.mu_d_mm,
                                         result.weights.sigma_d_mm, result.cost["d"],
                                         spec.thresholds)
-        if extra and result.quality is not None:  # a d interval that is the prior's
+        if result.cone is not None:  # the bootstrap's cones widen the calibrated ones
+            from cmcfit.fitting.cone import widened
+            from cmcfit.fitting.verdict import cone_reasons
+
+            result = replace(result, cone=widened(result.cone, unc))
+            if result.quality is not None and "wide_cone" not in result.quality.codes:
+                extra += cone_reasons(result.cone, spec.thresholds)
+        if extra and result.quality is not None:  # a d interval that is the prior's, a wide cone
             from cmcfit.fitting.advice import with_next_step
 
             result = with_next_step(replace(result, quality=result.quality.with_reasons(extra)),

@@ -225,6 +225,9 @@ def fit_hand(
         joint=_joint_fit(found, reference, w, objective, arc),
         spec=spec,
     )
+    from cmcfit.fitting.cone import cone_of_fit  # the calibrated cone first: the verdict reads it
+
+    result = replace(result, cone=cone_of_fit(result, list(motions)))
     result = replace(result, quality=assess_fit(result, list(motions), spec.thresholds))
     return with_next_step(result, spec.thresholds)
 

@@ -64,6 +64,7 @@ __all__ = [
     "joint_search",
     "joint_starts",
     "search_aa_axis",
+    "two_dof_polish",
     "two_stage",
 ]
 
@@ -388,6 +389,18 @@ def _warm(motion: RelativeMotion, starts: Sequence[tuple[np.ndarray, np.ndarray]
                         feasibility=feasibility_of(motion, zh, zt))
 
 
+def two_dof_polish(motion: RelativeMotion, zh: np.ndarray, zt: np.ndarray, *,
+                   weights: Weights | KernelWeights | None = None,
+                   reference: AxisReference = DEFAULT,
+                   options: SearchOptions | None = None) -> SearchResult:
+    """The 2-DOF reconstruction over both axes polished from ``(zh, zt)`` on ``motion``, with
+    the tolerances ``WARM_TOL``: the second criterion a fit's answer is held against (a
+    ``hybrid`` fit's check, and every search method's calibrated cone, docs/validation.md)."""
+    opts = replace(options or SearchOptions(), tol_x=WARM_TOL[0], tol_f=WARM_TOL[1])
+    return _warm(motion, [(np.asarray(zh, float), np.asarray(zt, float))], "recon2",
+                 weights or Weights(), reference, opts)
+
+
 def hybrid_diagnostics(
     motions: Sequence[RelativeMotion],
     answer: TwoStage,
@@ -440,8 +453,9 @@ def hybrid_diagnostics(
                          seed=recon2_seed)
     else:
         grid, polish = min(grid, WARM_AA_GRID), min(polish, WARM_AA_POLISH)
+        r2 = two_dof_polish(joined, answer.zh, answer.zt, weights=w, reference=reference,
+                            options=opts)
         opts = replace(opts, tol_x=WARM_TOL[0], tol_f=WARM_TOL[1])
-        r2 = _warm(joined, [(answer.zh, answer.zt)], "recon2", w, reference, opts)
     starts = [(o.zh, o.zt) for o in s1.optima[:WARM_STARTS]] or [(s1.zh, s1.zt)]
     reps = []
     for i, (m, s) in enumerate(zip(motions, seeds)):

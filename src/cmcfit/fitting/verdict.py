@@ -76,7 +76,7 @@ of every code, its severity, threshold and advice is in docs/verdict.md.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -100,6 +100,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CODES",
+    "CONE_ADVICE",
     "VERDICTS",
     "Quality",
     "QualityThresholds",
@@ -108,6 +109,7 @@ __all__ = [
     "assess",
     "assess_fit",
     "bootstrap_prior_reasons",
+    "cone_reasons",
     "frame_reasons",
     "prior_reasons",
     "repetition_difference_mm",
@@ -494,7 +496,49 @@ def assess_fit(result, motions: list[RelativeMotion] | None = None,
             "axis of stage 1 and the 2-DOF criterion do not agree on this hand",
             advice="compare with --method anatomy and --method recon2 on the same trials and "
                    "with --bootstrap; record a circumduction covering FE and AA"))
+    extra += cone_reasons(result.cone, th)
     return q.with_reasons(extra) if extra else q
+
+
+#: What narrows a cone, by the term that widens it most (cmcfit.fitting.cone).
+CONE_ADVICE = {
+    "bias": "this method's own error is that large on phantoms: fit with --method hybrid "
+            "(the default), whose cone is narrower",
+    "artifact": "the markers move on the skin (rms {rms:.1f} mm): place them on bony "
+                "landmarks (docs/protocol.md) and record again",
+    "between": "the two repetitions' own axes are {between:.0f}° apart: record both again with "
+               "the same movement, a circumduction covering FE and AA together",
+    "two_dof": "the 2-DOF reconstruction moves {two_dof:.0f}° away from this answer: record a "
+               "circumduction covering FE and AA together (docs/protocol.md)",
+    "bootstrap": "the answer moves that much when its own samples are resampled: record longer "
+                 "or a larger movement",
+}
+
+
+def cone_reasons(cone: Any, thresholds: QualityThresholds | None = None) -> list[Reason]:
+    """``wide_cone`` when a calibrated cone (:class:`~cmcfit.results.CalibratedCone`) is wider
+    than ``max_cone_fe_deg`` / ``max_cone_aa_deg``: the truth can be further than an ``ok``
+    fit's bound. The advice follows the term that widens the cone most."""
+    if cone is None:
+        return []
+    th = thresholds or QualityThresholds()
+    wide = [(a, h, lim) for a, h, lim in (("FE", cone.fe_deg, th.max_cone_fe_deg),
+                                          ("AA", cone.aa_deg, th.max_cone_aa_deg)) if h > lim]
+    if not wide:
+        return []
+    axis = max(wide, key=lambda w: w[1] / max(w[2], 1e-9))[0].lower()
+    parts = cone.parts.get(axis, {})
+    term = max(parts, key=parts.get) if parts else "bias"
+    seen = {k: float(v) for k, v in cone.observed.items()}
+    say = CONE_ADVICE.get(term, CONE_ADVICE["bias"]).format(
+        rms=seen.get("rms_mm", float("nan")),
+        between=seen.get(f"between_{axis}_deg", float("nan")),
+        two_dof=seen.get(f"two_dof_{axis}_deg", float("nan")))
+    what = ", ".join(f"{a} {h:.1f}° (limit {lim:g}°)" for a, h, lim in wide)
+    return [Reason("wide_cone", max(h for _, h, _ in wide),
+                   f"the calibrated 95 % cone is wide: {what}; the widest term of the "
+                   f"{axis.upper()} cone is {term} ({parts.get(term, float('nan')):.1f}°), so "
+                   "the axis may be that far from the truth", say)]
 
 
 def _model_facts(result, adm: Admissible) -> RepetitionFacts | None:

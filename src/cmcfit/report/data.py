@@ -827,14 +827,22 @@ def single_hand_data(result: FitResult | dict, trials: Sequence[Trial | str | os
     method = result.model.method
     hand = hand_data({method: result}, trials, marker_map, side=side)
     u = result.uncertainty
+    cone = result.cone
+
+    def half(a: str) -> float:
+        if cone is not None:  # the calibrated cones (cmcfit.fitting.cone)
+            return _r(cone.half_angle_deg(a.lower()), 2)
+        return 0.0 if u is None else _r(getattr(u, a.lower()).half_angle_deg, 2)
+
     axes = [{"method": method, "axis": a, "n": 1,
              "point": hand["geometry"]["axes"][0][f"{a.lower()}_point"],
              "dir": hand["geometry"]["axes"][0][f"{a.lower()}_dir"],
-             "half_angle_deg": 0.0 if u is None else _r(getattr(u, a.lower()).half_angle_deg, 2),
-             "frame": "hand TCS"} for a in ("FE", "AA")]
-    if u is not None:  # the bootstrap cones (cmcfit.uncertainty), drawn about the estimate
+             "half_angle_deg": half(a), "frame": "hand TCS"} for a in ("FE", "AA")]
+    if cone is not None or u is not None:  # drawn about the estimate
+        what = (f"calibrated {100 * cone.level:g} % cones" if cone is not None
+                else f"bootstrap {100 * u.level:g} % cones")  # type: ignore[union-attr]
         for a in axes:
-            a["cone"] = f"bootstrap {100 * u.level:g} % cones"
+            a["cone"] = what
     names = [Path(t.source if isinstance(t, Trial) else t).name for t in trials]
     return {
         "kind": "hand",
@@ -842,12 +850,31 @@ def single_hand_data(result: FitResult | dict, trials: Sequence[Trial | str | os
         "meta": {"trials": [str(getattr(t, "source", t)) for t in trials],
                  "version": _version(), "phantom": False},
         "methods": [method], "colors": METHOD_COLORS,
-        "tables": [] if u is None else [_uncertainty_table(u)],
+        "tables": ([] if cone is None else [_cone_table(cone)])
+                  + ([] if u is None else [_uncertainty_table(u)]),
         "cohort": {"hand_markers": hand["geometry"]["hand_markers"],
                    "thumb_markers": hand["geometry"]["thumb_markers"], "means": axes},
         "distributions": None, "repeatability": None,
         "hands": [hand],
     }
+
+
+def _cone_table(cone: Any) -> dict:
+    """The calibrated cones of one fit as a page table: each axis's half-angle and its terms."""
+    names = ("bias", "artifact", "between", "two_dof", "bootstrap")
+    cols = [n for n in names if any(n in cone.parts.get(a, {}) for a in ("fe", "aa"))]
+    label = {"bias": "method bias", "artifact": "artifact (rms)",
+             "between": "between repetitions", "two_dof": "2-DOF check",
+             "bootstrap": "bootstrap"}
+    return {"id": "cone",
+            "title": f"Calibrated {100 * cone.level:g} % cones ({cone.method}, "
+                     f"{cone.basis}): the true axis lay inside in at least 90 % of phantom "
+                     "hands (docs/validation.md); half-angle and the terms it is made of, deg",
+            "columns": [{"name": "axis"}, {"name": "half-angle (deg)", "fmt": 1},
+                        *({"name": label[n], "fmt": 1} for n in cols)],
+            "rows": [[a.upper(), _r(cone.half_angle_deg(a), 2),
+                      *(_r(cone.parts.get(a, {}).get(n, float("nan")), 2) for n in cols)]
+                     for a in ("fe", "aa")]}
 
 
 def _uncertainty_table(u: Any) -> dict:

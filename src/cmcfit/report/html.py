@@ -330,7 +330,9 @@ def render_page(data: dict, *, plotly_src: str = PLOTLY_JS) -> str:
                  '<p class="note">Hand TCS (x distal along the 3rd metacarpal, y radial, z '
                  "dorsal; mm). Solid: FE axis; dashed: AA axis, shown at the reference pose "
                  "(θ1 = θ3 = 0, θ2 = skew). Cones: the mean deviation of the hands from the "
-                 "mean axis (for one hand with a bootstrap: its 95 % bootstrap cones). Markers: H1–H3 and T1–T3 at the reference pose. Click the legend "
+                 "mean axis (for one hand: its calibrated 95 % cones, docs/validation.md, widened "
+                 "by the bootstrap when one was run). Markers: H1–H3 and T1–T3 at the "
+                 "reference pose. Click the legend "
                  "to show or hide"
                  + ("; pick a hand to see its own axes, markers and T2 path."
                     if data["kind"] == "study" else ".") + "</p>")

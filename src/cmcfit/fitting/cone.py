@@ -1,0 +1,244 @@
+"""The calibrated 95 % cone of a fit's axes: how far the truth can be (docs/validation.md,
+"Calibrated cones").
+
+A bootstrap of one recording sees only that recording's sampling variability: neither the
+difference between two recordings of the same hand (the soft-tissue artifact is drawn anew each
+time) nor the estimator's own bias. The calibrated cone is built from what a fit can observe
+and was measured against the truth on phantom hands of two independent generators:
+
+* ``bias``: the method's error floor, a constant per method and axis (the anatomy cost's AA axis
+  is ~19° off even on exact data);
+* ``artifact``: a term proportional to the fit's marker reconstruction rms (mm), which grows
+  with the soft-tissue artifact and the noise;
+* ``between``: a multiple of the angle between the two repetitions' own axes, the
+  random-effect term of two recordings (with one repetition there is none, and the other
+  terms are those measured on single repetitions, wider);
+* ``two_dof``: a multiple of the angle between the fit's axis and the 2-DOF reconstruction
+  over both axes polished from the fit's answer on all the data, beyond a free part (what the
+  two criteria disagree by on exact data): a second criterion that moves away from an answer
+  the data do not hold (for ``hybrid`` its own check, for the other search methods one
+  polish, about a quarter of a second);
+* ``bootstrap``: the moving-block bootstrap's cone, when one was run (it only widens).
+
+The half-angle is the root sum of squares of the terms, at most 90° (an axis is a line). The
+constants (:data:`CALIBRATION`) were searched on 12 hands a level of each generator at the
+exact, default and moderate levels: the most hands inside the cone in the worst generator and
+level, with the median half-angle at most three times the median true error + 2° in each
+(benchmarks/calibration.py; docs/validation.md has what they reach, method by method).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from cmcfit.results import LEVEL, CalibratedCone
+from cmcfit.stats import line_angle_deg
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cmcfit.fitting.motion import RelativeMotion
+    from cmcfit.model import FitResult
+    from cmcfit.results import Uncertainty
+
+__all__ = ["CALIBRATION", "AxisTerms", "Observed", "calibrated_cone", "cone_of_fit",
+           "observe", "widened"]
+
+#: Largest half-angle of a cone about a line, degrees.
+MAX_HALF_ANGLE_DEG = 90.0
+
+
+@dataclass(frozen=True)
+class AxisTerms:
+    """The constants of one axis's cone for one method: ``bias`` (degrees), ``artifact``
+    (degrees per mm of rms), ``between`` (a factor on the repetitions' angle), ``two_dof`` (a
+    factor on the distance to the 2-DOF reconstruction beyond ``two_dof_free`` degrees, the
+    disagreement the two criteria show on exact data, plus ``two_dof_free_per_mm`` degrees per
+    mm of rms, the 2-DOF criterion's own scatter under artifact)."""
+
+    bias: float
+    artifact: float
+    between: float
+    two_dof: float
+    two_dof_free: float = 0.0
+    two_dof_free_per_mm: float = 0.0
+
+
+@dataclass(frozen=True)
+class MethodTerms:
+    """One method's constants: with two repetitions and with one (``single``)."""
+
+    fe: AxisTerms
+    aa: AxisTerms
+    single_fe: AxisTerms
+    single_aa: AxisTerms
+
+    def axis(self, axis: str, repetitions: int) -> AxisTerms:
+        if repetitions >= 2:
+            return self.fe if axis == "fe" else self.aa
+        return self.single_fe if axis == "fe" else self.single_aa
+
+
+def _t(bias: float, artifact: float, between: float, two_dof: float,
+       two_dof_free: float = 0.0, two_dof_free_per_mm: float = 0.0) -> AxisTerms:
+    return AxisTerms(bias, artifact, between, two_dof, two_dof_free, two_dof_free_per_mm)
+
+
+#: The measured constants per method, from ``python benchmarks/calibration.py --from-csv ROWS
+#: --fit`` on 12 hands a level of both generators (docs/validation.md "Calibrated cones"):
+#: two repetitions held with errors 15 % larger than measured (``hybrid``, the default, with
+#: the median half-angle up to the sharpness limit; the others at 0.9 of it), one repetition
+#: with the errors as measured.
+CALIBRATION: dict[str, MethodTerms] = {
+    "anatomy": MethodTerms(fe=_t(4.5, 2.0, 0.5, 1.5, 2.0), aa=_t(22.5, 6.0, 0.0, 1.5, 6.0),
+                           single_fe=_t(5.5, 1.0, 0.0, 1.5, 2.0),
+                           single_aa=_t(26.0, 10.0, 0.0, 0.5, 8.0)),
+    "recon3": MethodTerms(fe=_t(0.5, 25.0, 0.5, 1.25, 8.0), aa=_t(0.5, 8.0, 0.75, 1.5, 6.0),
+                          single_fe=_t(0.5, 20.0, 0.0, 3.0, 8.0),
+                          single_aa=_t(0.5, 15.0, 0.0, 3.0, 8.0)),
+    "recon2": MethodTerms(fe=_t(4.0, 5.0, 0.0, 3.0), aa=_t(4.0, 3.0, 0.0, 2.5),
+                          single_fe=_t(7.5, 6.0, 0.0, 0.0), single_aa=_t(7.5, 15.0, 0.0, 0.0)),
+    "anatomy-robust": MethodTerms(fe=_t(6.0, 2.0, 0.75, 1.0), aa=_t(13.5, 10.0, 0.0, 2.0, 8.0),
+                                  single_fe=_t(6.5, 3.0, 0.0, 1.0),
+                                  single_aa=_t(30.0, 8.0, 0.0, 0.5, 2.0)),
+    "hybrid": MethodTerms(fe=_t(3.5, 2.0, 0.75, 1.25, 0.0, 2.0), aa=_t(4.5, 6.0, 1.0, 1.25),
+                          single_fe=_t(5.5, 1.0, 0.0, 1.5, 2.0),
+                          single_aa=_t(7.5, 8.0, 0.0, 3.0)),
+    # the literature's axes do not come from the data: their distance to a hand is the
+    # spread of hands about them (the largest error of both generators, 21.0° and 33.2°,
+    # times 1.15), the same with one repetition
+    "constant": MethodTerms(fe=_t(24.0, 0.0, 0.0, 0.0), aa=_t(38.0, 0.0, 0.0, 0.0),
+                            single_fe=_t(24.0, 0.0, 0.0, 0.0),
+                            single_aa=_t(38.0, 0.0, 0.0, 0.0)),
+}
+
+
+@dataclass(frozen=True)
+class Observed:
+    """What a fit shows that the cone reads (degrees, mm).
+
+    Attributes
+    ----------
+    rms_mm : float
+        The fit's marker reconstruction rms.
+    repetitions : int
+        Repetitions fitted.
+    between_fe_deg, between_aa_deg : float
+        Angles between the two repetitions' own axes (NaN with one repetition).
+    two_dof_fe_deg, two_dof_aa_deg : float
+        Angles between the fit's axes and the 2-DOF reconstruction polished from them.
+    """
+
+    rms_mm: float
+    repetitions: int
+    between_fe_deg: float
+    between_aa_deg: float
+    two_dof_fe_deg: float
+    two_dof_aa_deg: float
+
+    def to_dict(self) -> dict[str, float]:
+        return {"rms_mm": float(self.rms_mm), "repetitions": int(self.repetitions),
+                "between_fe_deg": float(self.between_fe_deg),
+                "between_aa_deg": float(self.between_aa_deg),
+                "two_dof_fe_deg": float(self.two_dof_fe_deg),
+                "two_dof_aa_deg": float(self.two_dof_aa_deg)}
+
+
+def calibrated_cone(method: str, observed: Observed,
+                    bootstrap: Uncertainty | None = None) -> CalibratedCone | None:
+    """The calibrated cone of a fit by ``method`` from what it shows.
+
+    Parameters
+    ----------
+    method : str
+        A method of :data:`CALIBRATION`.
+    observed : Observed
+    bootstrap : Uncertainty, optional
+        The fit's bootstrap: its cones are a term too.
+
+    Returns
+    -------
+    CalibratedCone or None
+        None for a method without constants.
+    """
+    terms = CALIBRATION.get(method)
+    if terms is None:
+        return None
+    halves: dict[str, float] = {}
+    parts: dict[str, dict[str, float]] = {}
+    for axis in ("fe", "aa"):
+        t = terms.axis(axis, observed.repetitions)
+        between = getattr(observed, f"between_{axis}_deg")
+        p = {"bias": t.bias, "artifact": t.artifact * max(observed.rms_mm, 0.0),
+             "between": t.between * (between if np.isfinite(between) else 0.0),
+             "two_dof": t.two_dof * max(0.0, _finite(getattr(observed, f"two_dof_{axis}_deg"))
+                                        - t.two_dof_free
+                                        - t.two_dof_free_per_mm * max(observed.rms_mm, 0.0))}
+        if bootstrap is not None:
+            p["bootstrap"] = float(getattr(bootstrap, axis).half_angle_deg)
+        parts[axis] = p
+        halves[axis] = float(min(MAX_HALF_ANGLE_DEG, np.sqrt(sum(v * v for v in p.values()))))
+    basis = "two repetitions" if observed.repetitions >= 2 else "one repetition"
+    return CalibratedCone(fe_deg=halves["fe"], aa_deg=halves["aa"], level=LEVEL, method=method,
+                          basis=basis, parts=parts, observed=observed.to_dict())
+
+
+def _finite(v: float) -> float:
+    return float(v) if np.isfinite(v) else 0.0
+
+
+def observe(result: FitResult, motions: Sequence[RelativeMotion]) -> Observed:
+    """What ``result`` (a fit of ``motions``) shows: its rms, its repetitions' spread and its
+    distance from the 2-DOF reconstruction polished from its answer on all the data (a
+    ``hybrid`` fit's own check when it has one)."""
+    reps = result.repetitions
+    nan = float("nan")
+    two = len(reps) >= 2
+    checks = getattr(result.joint, "checks", None)
+    terms = CALIBRATION.get(result.model.method)
+    reads = terms is not None and any(t.two_dof > 0 for t in (
+        terms.fe, terms.aa, terms.single_fe, terms.single_aa))
+    if not reads:  # no term reads it: no polish
+        fe2 = aa2 = nan
+    elif checks is not None:
+        fe2, aa2 = float(checks.fe_to_two_dof_deg), float(checks.aa_to_two_dof_deg)
+    else:
+        from cmcfit.fitting.hybrid import two_dof_polish
+        from cmcfit.fitting.motion import concatenate
+
+        spec = result.spec
+        r2 = two_dof_polish(concatenate(list(motions)), result.model.fe_axis,
+                            result.model.aa_axis, weights=spec.kernel_weights,
+                            reference=spec.reference_axes, options=spec.options)
+        fe2 = float(line_angle_deg(result.model.fe_axis, r2.zh))
+        aa2 = float(line_angle_deg(result.model.aa_axis, r2.zt))
+    def apart(a: Sequence[float], b: Sequence[float]) -> float:
+        return float(line_angle_deg(np.asarray(a, float), np.asarray(b, float))) if two else nan
+
+    return Observed(
+        rms_mm=float(result.rms_mm), repetitions=len(reps),
+        between_fe_deg=apart(reps[0].fe_axis, reps[-1].fe_axis),
+        between_aa_deg=apart(reps[0].aa_axis, reps[-1].aa_axis),
+        two_dof_fe_deg=fe2, two_dof_aa_deg=aa2)
+
+
+def cone_of_fit(result: FitResult, motions: Sequence[RelativeMotion]) -> CalibratedCone | None:
+    """The calibrated cone of ``result`` (None for a method without constants)."""
+    if result.model.method not in CALIBRATION:
+        return None
+    return calibrated_cone(result.model.method, observe(result, motions), result.uncertainty)
+
+
+def widened(cone: CalibratedCone, bootstrap: Uncertainty) -> CalibratedCone:
+    """``cone`` with the bootstrap's cones as a term too (from its recorded observations)."""
+    o: dict[str, Any] = dict(cone.observed)
+    observed = Observed(rms_mm=float(o["rms_mm"]), repetitions=int(o["repetitions"]),
+                        between_fe_deg=float(o["between_fe_deg"]),
+                        between_aa_deg=float(o["between_aa_deg"]),
+                        two_dof_fe_deg=float(o["two_dof_fe_deg"]),
+                        two_dof_aa_deg=float(o["two_dof_aa_deg"]))
+    out = calibrated_cone(cone.method, observed, bootstrap)
+    assert out is not None  # the cone's method has constants
+    return out

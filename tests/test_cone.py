@@ -1,0 +1,153 @@
+"""The calibrated cone (cmcfit.fitting.cone), the wide_cone verdict and the trust tables
+(cmcfit.trust): the terms, the model file, the bootstrap widening, and the truth inside the cone
+on phantom hands of both generators."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from cmcfit.fitting.cone import CALIBRATION, MAX_HALF_ANGLE_DEG, Observed, calibrated_cone
+from cmcfit.fitting.verdict import cone_reasons
+from cmcfit.results import CalibratedCone, QualityThresholds
+from cmcfit.trust import coverage_rows, pooled_rows, recalibrated, verdict_rows
+
+SEARCH_METHODS = ("anatomy", "recon3", "recon2", "anatomy-robust", "hybrid")
+
+
+def _seen(**kw) -> Observed:
+    base = {"rms_mm": 1.0, "repetitions": 2, "between_fe_deg": 4.0, "between_aa_deg": 8.0,
+            "two_dof_fe_deg": 3.0, "two_dof_aa_deg": 5.0}
+    base.update(kw)
+    return Observed(**base)
+
+
+def test_every_method_has_constants_and_the_literature_axes_are_never_narrow():
+    assert set(CALIBRATION) == {*SEARCH_METHODS, "constant"}
+    cone = calibrated_cone("constant", _seen(rms_mm=0.0))
+    th = QualityThresholds()
+    # whatever the data, the literature's axes are as far from a hand as hands are apart
+    assert cone.fe_deg > th.max_cone_fe_deg and cone.aa_deg > th.max_cone_aa_deg
+    assert calibrated_cone("no-such-method", _seen()) is None
+
+
+@pytest.mark.parametrize("method", SEARCH_METHODS)
+def test_the_half_angle_is_the_root_sum_of_its_terms(method):
+    cone = calibrated_cone(method, _seen())
+    for axis in ("fe", "aa"):
+        parts = cone.parts[axis]
+        t = CALIBRATION[method].axis(axis, 2)
+        assert parts["bias"] == t.bias
+        assert parts["artifact"] == pytest.approx(t.artifact * 1.0)
+        assert parts["between"] == pytest.approx(t.between * (4.0 if axis == "fe" else 8.0))
+        assert parts["two_dof"] == pytest.approx(
+            t.two_dof * max(0.0, (3.0 if axis == "fe" else 5.0) - t.two_dof_free
+                            - t.two_dof_free_per_mm * 1.0))
+        want = min(MAX_HALF_ANGLE_DEG, float(np.sqrt(sum(v * v for v in parts.values()))))
+        assert cone.half_angle_deg(axis) == pytest.approx(want)
+    assert cone.basis == "two repetitions" and cone.level == 0.95
+
+
+@pytest.mark.parametrize("method", SEARCH_METHODS)
+def test_more_of_every_observation_never_narrows_the_cone(method):
+    base = calibrated_cone(method, _seen())
+    for key in ("rms_mm", "between_fe_deg", "between_aa_deg", "two_dof_fe_deg",
+                "two_dof_aa_deg"):
+        wider = calibrated_cone(method, _seen(**{key: 3 * getattr(_seen(), key)}))
+        assert wider.fe_deg >= base.fe_deg and wider.aa_deg >= base.aa_deg
+    huge = calibrated_cone(method, _seen(rms_mm=1e3, two_dof_fe_deg=90, two_dof_aa_deg=90))
+    assert huge.fe_deg == huge.aa_deg == MAX_HALF_ANGLE_DEG
+
+
+class _Boot:
+    """What the widening reads of a bootstrap: its cones' half-angles."""
+
+    class _C:
+        def __init__(self, h):
+            self.half_angle_deg = h
+
+    def __init__(self, fe, aa):
+        self.fe, self.aa = self._C(fe), self._C(aa)
+
+
+def test_a_bootstrap_only_widens_the_cone():
+    from cmcfit.fitting.cone import widened
+
+    cone = calibrated_cone("hybrid", _seen())
+    w = widened(cone, _Boot(6.0, 12.0))
+    assert w.fe_deg > cone.fe_deg and w.aa_deg > cone.aa_deg
+    assert w.parts["fe"]["bootstrap"] == 6.0 and w.parts["aa"]["bootstrap"] == 12.0
+    assert w.fe_deg == pytest.approx(np.hypot(cone.fe_deg, 6.0))
+
+
+def test_the_cone_round_trips_through_json():
+    cone = calibrated_cone("anatomy", _seen(repetitions=1, between_fe_deg=float("nan"),
+                                            between_aa_deg=float("nan")))
+    back = CalibratedCone.from_dict(json.loads(json.dumps(cone.to_dict())))
+    assert back.fe_deg == cone.fe_deg and back.aa_deg == cone.aa_deg
+    assert back.parts == cone.parts and back.basis == "one repetition"
+    assert np.isnan(back.observed["between_fe_deg"])
+
+
+def test_wide_cone_names_the_axis_the_widest_term_and_its_advice():
+    th = QualityThresholds()
+    narrow = CalibratedCone(5.0, 12.0, 0.95, "hybrid", "two repetitions",
+                            {"fe": {"bias": 5.0}, "aa": {"bias": 12.0}}, {})
+    assert cone_reasons(narrow, th) == []
+    wide = CalibratedCone(5.0, 31.0, 0.95, "hybrid", "two repetitions",
+                          {"fe": {"bias": 5.0}, "aa": {"bias": 3.0, "between": 30.0}},
+                          {"between_aa_deg": 40.0, "rms_mm": 1.0})
+    (r,) = cone_reasons(wide, th)
+    assert r.code == "wide_cone" and r.severity == "warning" and r.value == 31.0
+    assert "AA 31.0° (limit 22°)" in r.message and "between" in r.message
+    assert "40° apart" in r.advice and "record both again" in r.advice
+    loose = QualityThresholds(max_cone_aa_deg=40.0)
+    assert cone_reasons(narrow, QualityThresholds(max_cone_fe_deg=4.0))[0].value == 5.0
+    assert cone_reasons(wide, loose) == []
+
+
+def _row(gen, level, hand, approach, fe, aa, *, reps=2, verdict="ok", codes="", **seen):
+    base = {"rms_mm": 0.5, "between_fe_deg": 2.0, "between_aa_deg": 3.0, "two_dof_fe_deg": 1.0,
+            "two_dof_aa_deg": 1.0}
+    base.update(seen)
+    return {"generator": gen, "level": level, "hand": hand, "approach": approach,
+            "repetitions_fitted": reps, "n_repetitions": reps, "fe_err_deg": fe,
+            "aa_err_deg": aa, "verdict": verdict, "codes": codes, **base}
+
+
+def test_recalibrated_rows_decide_wide_cone_again_and_keep_the_other_codes():
+    rows = [_row("g", "default", 0, "hybrid", 1.0, 2.0, codes="wide_cone"),
+            _row("g", "default", 1, "hybrid", 1.0, 2.0, verdict="warning",
+                 codes="non_rigid_segment", two_dof_aa_deg=80.0),
+            _row("g", "default", 2, "constant", 9.0, 15.0)]
+    a, b, c = recalibrated(rows)
+    assert a["verdict"] == "ok" and a["codes"] == ""  # a narrow cone: no wide_cone
+    assert b["verdict"] == "warning" and b["codes"].split() == ["non_rigid_segment",
+                                                                "wide_cone"]
+    assert c["verdict"] == "warning" and c["codes"] == "wide_cone"  # the literature's axes
+    assert c["cone_fe_deg"] == CALIBRATION["constant"].fe.bias
+
+
+def test_coverage_verdict_and_pooled_tables_count_what_they_say():
+    rows = []
+    for h in range(4):
+        rows.append(_row("g", "default", h, "hybrid", 1.0 + h, 2.0, cone_fe_deg=2.5,
+                         cone_aa_deg=30.0, verdict="ok" if h < 3 else "warning"))
+        rows.append(_row("g", "default", h, "anatomy", 2.0 + h, 25.0, cone_fe_deg=9.0,
+                         cone_aa_deg=30.0, verdict="ok"))
+    cov = {r["approach"]: r for r in coverage_rows(rows)}
+    assert cov["hybrid"]["FE truth in cone"] == 0.5  # errors 1, 2 inside 2.5; 3, 4 outside
+    assert cov["hybrid"]["AA truth in cone"] == 1.0
+    assert cov["hybrid"]["FE cone median deg"] == 2.5
+    assert cov["hybrid"]["FE err median deg"] == 2.5
+    assert cov["anatomy"]["sharp"] == "yes"  # 9 <= 3 * 3.5 + 2 and 30 <= 3 * 25 + 2
+    ver = {r["approach"]: r for r in verdict_rows(rows)}
+    assert (ver["hybrid"]["ok"], ver["hybrid"]["warning"]) == (3, 1)
+    assert ver["hybrid"]["ok beyond bounds"] == 0 and ver["hybrid"]["within bounds ok"] == 0.75
+    assert ver["anatomy"]["ok beyond bounds"] == 4  # AA 25° > 20°, all ok
+    assert ver["anatomy"]["beyond bounds not ok"] == 0.0
+    (fe, aa) = pooled_rows(rows, "hybrid", ["anatomy"], levels=("default",))
+    assert fe["axis"] == "FE" and fe["mean diff deg"] == pytest.approx(-1.0)
+    assert aa["mean diff deg"] == pytest.approx(-23.0) and aa["hands"] == 4
