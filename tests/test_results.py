@@ -63,6 +63,15 @@ def test_a_generator_seed_is_one_draw_recorded_as_the_fit_seed(motions):
         hand_seed(1.5)  # type: ignore[arg-type]
 
 
+def test_a_one_repetition_hybrid_fit_reads_back_equal_despite_its_nans(motions):
+    from cmcfit.io.results import json_bytes
+
+    result = fit_hand(motions[:1], method="hybrid", seed=2)
+    assert np.isnan(result.joint.checks.fe_apart_deg)  # one repetition: nothing to be apart
+    back = FitResult.from_dict(json.loads(json_bytes(result.to_dict())))
+    assert np.isnan(back.joint.checks.fe_apart_deg) and back == result
+
+
 def test_results_read_back_and_compare_by_value(motions, tmp_path):
     result = fit_hand(motions, options=SearchOptions(kind="paper", restarts=2), seed=1)
     cmcfit.save_model(result, tmp_path / "m.json")

@@ -436,7 +436,8 @@ class FitResult:
             raise InputError(source, f"malformed model file ({exc})") from None
 
     def __eq__(self, other: object) -> bool:
-        """Equal results: the same model file, timings aside (arrays compared by value)."""
+        """Equal results: the same model file, timings aside (arrays compared by value, a NaN
+        as the file's null)."""
         if not isinstance(other, FitResult):
             return NotImplemented
         return _without_timings(self.to_dict()) == _without_timings(other.to_dict())
@@ -495,10 +496,14 @@ _TIMINGS = frozenset({"elapsed_s", "search_time_s", "wall_s", "pid"})
 
 
 def _without_timings(obj: Any) -> Any:
+    """A model-file dict without its timings, a non-finite number as the file writes it (null),
+    so that two equal fits compare equal (a one-repetition ``hybrid`` fit holds NaN)."""
     if isinstance(obj, dict):
         return {k: _without_timings(v) for k, v in obj.items() if k not in _TIMINGS}
     if isinstance(obj, list):
         return [_without_timings(v) for v in obj]
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
     return obj
 
 
