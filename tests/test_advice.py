@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 import cmcfit
-from cmcfit.fitting.advice import ACTIONS, TABLE, next_step
+from cmcfit.fitting.advice import ACTIONS, TABLE, fit_command, next_step
 from cmcfit.io import MarkerMap, resolve_map
+from cmcfit.names import DEFAULT_METHOD
 from cmcfit.results import CODES, Quality, Reason
 
 DATA = Path(__file__).parent / "data"
@@ -123,12 +124,13 @@ def test_record_again_says_what_the_recording_needs():
 
 
 def test_a_pair_never_advises_dropping_the_reported_repetition():
+    """A cross-validated fit (the published anatomy cost) reports one repetition's answer."""
     pairs = [[_hd("abduction_trial0"), _hd("abduction_trial1")],
              [_hd("flexion_trial0"), _hd("flexion_trial1")],
              [_hd("abduction_trial1"), _hd("flexion_trial1")],
              [_hd("flexion_trial0"), _hd("abduction_trial0")]]
     for trials in pairs:
-        r = cmcfit.fit_hand(trials, marker_map=HMAP)
+        r = cmcfit.fit_hand(trials, marker_map=HMAP, method="anatomy")
         kept = r.cross_validation.choice + 1
         for reason in r.quality.reasons:
             if reason.code in ("repetitions_disagree", "cv_mismatch"):
@@ -183,6 +185,11 @@ def test_the_next_step_is_in_the_model_file_and_printed_last(tmp_path):
 def test_a_fit_repr_leads_with_its_verdict_and_next_step():
     r = cmcfit.fit_hand([_hd("flexion_trial1")], marker_map=HMAP)
     text = repr(r)
+    # the command of a step names the method unless it is the default
+    assert r.model.method == DEFAULT_METHOD
+    assert "--method" not in fit_command(r, ["rep1.csv"])
+    anatomy = replace(r, model=replace(r.model, method="anatomy"))
+    assert fit_command(anatomy, ["rep1.csv"]).endswith("--side right --method anatomy")
     assert text.startswith(f"FitResult(verdict={r.quality.verdict!r}")
     assert "next_step=" in text.split("fe_axis")[0]
     html = r._repr_html_()

@@ -31,8 +31,11 @@ def test_fit_and_angles_commands(phantom_dir, tmp_path):
     out, truth = phantom_dir
     hand = next(h for h in truth["hands"] if h["side"] == "left")
     model = tmp_path / "model.json"
+    # the published anatomy cost, cross-validated: its model file holds both repetitions'
+    # searches and the cross-validation
     r = run("fit", *(out / t for t in hand["trials"]), "--side", "left", "--map",
-            out / "protocol_left.toml", "--search", "paper", "--restarts", "3", "-o", model)
+            out / "protocol_left.toml", "--method", "anatomy", "--search", "paper", "--restarts",
+            "3", "-o", model)
     assert r.returncode == 0, r.stderr
     assert "FE axis" in r.stdout and "RoM" in r.stdout and "time:" in r.stdout
     data = json.loads(model.read_text())
@@ -71,17 +74,39 @@ def test_weights_and_map_string(phantom_dir, tmp_path):
     hand = next(h for h in truth["hands"] if h["side"] == "right")
     spec = ",".join(f"{k}={v}" for k, v in hand["map"].items())
     model = tmp_path / "m.json"
-    r = run("fit", out / hand["trials"][0], "--map", spec, "--restarts", "2", "--mu-d-mm", "3",
-            "--sigma-ps-deg", "4", "-o", model)
+    r = run("fit", out / hand["trials"][0], "--map", spec, "--method", "anatomy", "--restarts",
+            "2", "--mu-d-mm", "3", "--sigma-ps-deg", "4", "-o", model)
     assert r.returncode == 0, r.stderr
     data = json.loads(model.read_text())
     assert data["weights"] == {"sigma_ps_deg": 4.0, "mu_d_mm": 3.0, "sigma_d_mm": 5.0}
     assert len(data["repetitions"]) == 1 and data["side"] == "right"
-    # the default search is the global one, and it says what it did
+    # the default search is the global one, and it says what it did (the anatomy search's own
+    # record: every cell of its grid a coarse candidate)
     opt = data["optimizer"]
     assert opt["search"] == "global"
     assert opt["coarse_candidates"] == [opt["grid_per_axis"] ** 2]
     assert opt["basins_within_1pct"][0] >= 1 and opt["evaluations"] > 0
+
+
+def test_the_default_method_is_hybrid_and_anatomy_is_one_flag_away(phantom_dir, tmp_path):
+    from cmcfit.cli.fit import fit
+    from cmcfit.names import DEFAULT_METHOD
+
+    option = next(p for p in fit.params if p.name == "method")
+    assert option.default == DEFAULT_METHOD == "hybrid"
+    out, truth = phantom_dir
+    hand = next(h for h in truth["hands"] if h["side"] == "right")
+    trials = [out / t for t in hand["trials"]]
+    for args, method, mode in (((), "hybrid", "joint"),
+                               (("--method", "anatomy"), "anatomy", None)):
+        model = tmp_path / f"{method}.json"
+        r = run("fit", *trials, "--map", out / "protocol_right.toml", *args, "-o", model)
+        assert r.returncode == 0, r.stderr
+        data = json.loads(model.read_text())
+        # hybrid combines the repetitions jointly; the published anatomy fit cross-validates
+        # them as before (its model file has no repetitions_mode)
+        assert data["method"] == method and data.get("repetitions_mode") == mode
+        assert ("joint" in data) == (mode == "joint")
 
 
 def test_simulate_command(tmp_path):

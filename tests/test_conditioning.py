@@ -186,7 +186,9 @@ def test_small_rom_reaches_the_verdict():
     rng = np.random.default_rng(8)
     hand = replace(random_hand(rng), rom_deg=(4.0, 3.0))
     trial, _ = simulate_repetition(hand, rng, PhantomOptions(n_samples=1500))
-    result = fit_hand([trial], marker_map=MAP, seed=1)
+    # the anatomy cost's answer moves AA under 10° (the two-stage answer's AA axis gives
+    # 11.9°): a range under conditioning's old warning threshold, said by the verdict alone
+    result = fit_hand([trial], marker_map=MAP, seed=1, method="anatomy")
     cond = result.repetitions[0].conditioning
     assert cond.rom_deg.aa < 10
     assert cond.warnings == ()

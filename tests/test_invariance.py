@@ -19,6 +19,7 @@ from cmcfit.fitting.motion import relative_motion
 from cmcfit.fitting.search import SearchOptions
 from cmcfit.frames import mirror_lab
 from cmcfit.model import FitResult
+from cmcfit.names import DEFAULT_METHOD
 
 MODEL_KEYS = ("fe_axis", "aa_axis", "d_mm", "skew_deg", "A_h", "A_t")
 RESTARTS = 2
@@ -42,15 +43,16 @@ SEARCHES = ("global", "paper")
 
 
 def _fit(trials, *, mirror: bool = False, side: str = "right", seed: int = 0,
-         restarts: int = RESTARTS, search: str = "global") -> FitResult:
+         restarts: int = RESTARTS, search: str = "global",
+         method: str = DEFAULT_METHOD) -> FitResult:
     motions = [relative_motion(t, mirror=mirror) for t in trials]
-    return fit_hand(motions, side=side, seed=seed,
+    return fit_hand(motions, side=side, seed=seed, method=method,
                     options=SearchOptions(kind=search, restarts=restarts))
 
 
 @cache
-def _baseline(search: str = "global") -> FitResult:
-    return _fit(_phantom()[1], search=search)
+def _baseline(search: str = "global", method: str = DEFAULT_METHOD) -> FitResult:
+    return _fit(_phantom()[1], search=search, method=method)
 
 
 def _assert_same_model(a: FitResult, b: FitResult, atol: float) -> None:
@@ -94,8 +96,9 @@ def test_rigid_lab_move_leaves_fitted_model_unchanged(search, q, t):
     trials = _phantom()[1]
     Q = _rotation(q)
     moved = [m @ Q.T + t for m in trials]
-    result = _fit(moved, search=search)
-    base = _baseline(search)
+    # the published anatomy fit, whose searches the tolerances below describe
+    result = _fit(moved, search=search, method="anatomy")
+    base = _baseline(search, "anatomy")
     if search == "paper":
         _assert_same_model(base, result, atol=1e-8)
     else:

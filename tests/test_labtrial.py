@@ -41,8 +41,9 @@ def _inline(m: dict[str, str]) -> str:
 
 
 @cache
-def _heidelberg_fit(name: str):
-    return cmcfit.fit_hand([heidelberg_trial(name)], marker_map=HEIDELBERG)
+def _heidelberg_fit(name: str, method: str | None = None):
+    """A lab trial fitted with ``method`` (None: the default method)."""
+    return cmcfit.fit_hand([heidelberg_trial(name)], marker_map=HEIDELBERG, method=method)
 
 
 # ------------------------------------------------------------------ 1. the documented frame
@@ -263,7 +264,8 @@ def test_d_on_its_prior():
     (r,) = prior_reasons(4.99, 3.9e-6, 5.0)
     assert r.code == "on_prior" and "µd = 5 mm" in r.message
     assert prior_reasons(4.5, 3.9e-6, 5.0) == [] and prior_reasons(4.99, 0.01, 5.0) == []
-    assert "on_prior" in _heidelberg_fit("Thumb_flexion_trial1").quality.codes
+    # the anatomy cost's prior on d (the two-stage fit is not checked for it)
+    assert "on_prior" in _heidelberg_fit("Thumb_flexion_trial1", "anatomy").quality.codes
     # the bootstrap's "d 4.96 to 5.10 mm" of a fit with cost d = 0.0000 is the prior's
     (r,) = bootstrap_prior_reasons((4.96, 5.10), 5.0, 5.0, 3.9e-6)
     assert r.code == "on_prior" and "4.96 to 5.10 mm" in r.message and "not the data's" in r.message

@@ -76,7 +76,7 @@ def test_fit_reaches_cost_of_true_axes_on_every_repetition(phantom_dir):
     for hand in truth["hands"]:
         side = hand["side"]
         result = cmcfit.fit_hand([out / t for t in hand["trials"]], marker_map=out /
-                            f"protocol_{side}.toml", seed=1)
+                            f"protocol_{side}.toml", seed=1, method="anatomy")
         assert result.model.side == side
         assert result.model.mirrored == (side == "left")
         for rep, name in zip(result.repetitions, hand["trials"]):

@@ -1,6 +1,6 @@
 """The one refit (cmcfit.fitting.refit): the fit, a bootstrap replicate and a sensitivity draw
 choose between two repetitions by the same rule, on a hand whose one repetition is
-inadmissible."""
+inadmissible (the published anatomy cost, cross-validated: the mode that chooses)."""
 
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ def hand():
         o = simulate.PhantomOptions(n_samples=1200, ps_sd_deg=sd)
         markers = simulate.simulate_repetition(truth, rng, o)[0].markers[:, :6]
         motions.append(relative_motion(markers, source=f"rep{i + 1}"))
-    return fit_hand(motions, seed=1, options=OPTIONS), motions
+    return fit_hand(motions, seed=1, options=OPTIONS, method="anatomy"), motions
 
 
 def _starts(result):
@@ -57,8 +57,8 @@ def test_the_hand_has_one_inadmissible_repetition_that_a_plain_argmin_would_pick
 
 def test_a_warm_refit_chooses_as_the_fit(hand):
     result, motions = hand
-    found = refit(motions, Start(warm=_starts(result)), weights=result.weights,
-                  reference=result.reference, options=OPTIONS)
+    found = refit(motions, Start(warm=_starts(result)), method="anatomy",
+                  weights=result.weights, reference=result.reference, options=OPTIONS)
     assert found.choice == result.cross_validation.choice
     assert line_angle_deg(found.evaluation.zt, result.model.aa_axis) < 0.5
 
@@ -80,7 +80,7 @@ def test_a_sensitivity_draw_chooses_as_the_fit(hand):
     job = _Job(task=SimpleNamespace(seed=1), starts=_starts(result),
                nominal_axes=(result.model.fe_axis, result.model.aa_axis), draws=(),
                start="warm")
-    spec = FitSpec.build(options=OPTIONS, seed=1, reference=DEFAULT)
+    spec = FitSpec.build(method="anatomy", options=OPTIONS, seed=1, reference=DEFAULT)
     row = _refit(job, motions, spec.with_weights(Weights()))
     assert row["cv_choice"] == result.cross_validation.choice + 1
     assert row["aa_from_nominal_deg"] < 0.5

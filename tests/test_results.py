@@ -27,7 +27,9 @@ def motions():
 
 def test_the_model_file_records_the_options_that_ran(motions):
     opts = SearchOptions(kind="paper", restarts=2, tol_x=1e-3, max_evals=120)
-    result = fit_hand(motions[:1], options=opts, seed=4)
+    # the anatomy search runs the restarts itself (a two-stage fit's repetition is polished
+    # from the joint search's optima)
+    result = fit_hand(motions[:1], options=opts, seed=4, method="anatomy")
     written = result.to_dict()["optimizer"]
     assert SearchOptions.from_dict(written) == opts
     assert written["tol_x"] == 1e-3 and written["max_evals"] == 120
@@ -58,7 +60,10 @@ def test_a_generator_seed_is_one_draw_recorded_as_the_fit_seed(motions):
     b = fit_hand(motions[:1], options=SearchOptions(kind="paper", restarts=2), seed=s)
     assert a.optimizer.seed == s
     assert a == b
-    assert a.repetitions[0].seed == repetition_seeds(s, 1)[0]
+    # the search that ran with repetition 0's seed: the joint one of a joint fit (the default
+    # method's), else the repetition's own
+    searched = a.joint.search if a.joint is not None else a.repetitions[0]
+    assert searched.seed == repetition_seeds(s, 1)[0]
     with pytest.raises(TypeError, match="`seed`"):
         hand_seed(1.5)  # type: ignore[arg-type]
 

@@ -11,7 +11,7 @@ import pytest
 
 from cmcfit.fitting.methods import REGISTRY, FitMethod, method_of
 from cmcfit.fitting.spec import FitSpec
-from cmcfit.names import METHODS
+from cmcfit.names import DEFAULT_METHOD, METHODS
 from cmcfit.options import Admissible, KernelWeights, SearchOptions, Weights
 from cmcfit.presets import COONEY
 from cmcfit.results import QualityThresholds
@@ -37,13 +37,14 @@ def test_a_method_pickles_as_its_registry_entry():
 
 def test_the_spec_is_frozen_and_fills_the_defaults_once():
     spec = FitSpec.build()
-    assert spec.method is REGISTRY["anatomy"]
+    assert DEFAULT_METHOD == "hybrid" and spec.method is REGISTRY[DEFAULT_METHOD]
     assert spec.weights == Weights() and spec.options == SearchOptions()
     assert spec.thresholds == QualityThresholds() and spec.seed == 0
-    assert spec.repetitions == "cross-validate" and spec.constant_axes is COONEY
+    assert spec.repetitions == "joint" and spec.constant_axes is COONEY
     with pytest.raises(dataclasses.FrozenInstanceError):
         spec.seed = 1  # type: ignore[misc]
-    assert FitSpec.build(method="hybrid").repetitions == "joint"
+    # the published anatomy cost is one argument away, cross-validated as published
+    assert FitSpec.build(method="anatomy").repetitions == "cross-validate"
     assert FitSpec.build(method="anatomy", repetitions="each").repetitions == "cross-validate"
     const = FitSpec.build(method="constant", options=SearchOptions(
         admissible=Admissible(max_range_deg=150.0)))
@@ -72,7 +73,7 @@ def test_a_bad_spec_is_refused_when_built(kwargs, match):
 
 
 def test_a_spec_of_the_wrong_types_is_refused():
-    good = FitSpec.build()
+    good = FitSpec.build(method="anatomy")  # cross-validated: the search is what `constant` refuses
     with pytest.raises(TypeError, match="Expected `weights` a Weights, got dict"):
         dataclasses.replace(good, weights={"sigma_ps_deg": 5.0})
     with pytest.raises(ValueError, match="Expected the search of the constant method"):

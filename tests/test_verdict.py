@@ -221,9 +221,10 @@ def test_cli_on_heidelberg_prints_the_verdict_and_strict_exits_3(tmp_path):
     repetition, d on its prior, a thumb segment that is not rigid and nearly collinear), so
     --strict writes it."""
     model, page = tmp_path / "m.json", tmp_path / "r.html"
+    # the published anatomy cost, whose admissible set and d prior the verdicts below are of
     r = run("fit", HEIDELBERG / "Thumb_abduction_trial0.csv", "--map",
-            "preset:qualisys-heidelberg", "--strict", "-o", model, "--report", page,
-            "--no-report-figures")
+            "preset:qualisys-heidelberg", "--method", "anatomy", "--strict", "-o", model,
+            "--report", page, "--no-report-figures")
     assert r.returncode == 3, r.stderr
     lines = r.stdout.splitlines()
     assert lines[1].startswith("  verdict: UNRELIABLE")
@@ -231,7 +232,7 @@ def test_cli_on_heidelberg_prints_the_verdict_and_strict_exits_3(tmp_path):
     assert "--strict" in r.stderr and "nothing written" in r.stderr
     assert list(tmp_path.iterdir()) == []
     r = run("fit", HEIDELBERG / "Thumb_flexion_trial1.csv", "--map",
-            "preset:qualisys-heidelberg", "--strict", "-o", model)
+            "preset:qualisys-heidelberg", "--method", "anatomy", "--strict", "-o", model)
     assert r.returncode == 0, r.stderr
     assert r.stdout.splitlines()[1].startswith("  verdict: WARNING")
     q = json.loads(model.read_text())["quality"]

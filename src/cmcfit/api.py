@@ -275,7 +275,9 @@ def fit_hand(
         Generator: ``s`` is one draw from it, recorded in the model file
         (:func:`cmcfit.fitting.spec.hand_seed`).
     method : {"anatomy", "constant", "recon3", "recon2", "anatomy-robust", "hybrid"}, optional
-        Default ``anatomy``. How the axes are found (:func:`cmcfit.fitting.fit.fit_hand`).
+        Default: hybrid (:data:`cmcfit.names.DEFAULT_METHOD`), the two-stage estimator;
+        ``"anatomy"`` is the published anatomy cost. How the axes are found
+        (:func:`cmcfit.fitting.fit.fit_hand`).
     conditioning : ConditioningOptions, optional
         Static-end clipping and the checks of the motion (default: clip static runs of at
         least 0.5 s under 20 mm/s; warn under 500 usable samples or 10 deg FE or AA range).

@@ -12,6 +12,7 @@ __all__ = [
     "BAD_COST",
     "BASELINE_METHOD",
     "COMPILED_OBJECTIVES",
+    "DEFAULT_METHOD",
     "EXPORT_SUFFIXES",
     "INFEASIBLE",
     "METHODS",
@@ -44,10 +45,17 @@ VERSION = "0.1.0"
 Method = Literal["anatomy", "constant", "recon3", "recon2", "anatomy-robust", "hybrid"]
 METHODS: tuple[Method, ...] = get_args(Method)
 
+#: The default method of a fit (``cmcfit fit``, :func:`cmcfit.api.fit_hand`), of the API and of
+#: a manifest (which runs it beside the published approaches): the two-stage estimator, chosen
+#: by the pooled paired comparison of docs/validation.md. The published anatomy cost is
+#: ``--method anatomy`` (``method="anatomy"``).
+DEFAULT_METHOD: Method = "hybrid"
+
 #: The published approaches (Chang & Pollard 2008): what the validation cohorts run by default.
 PAPER_METHODS: tuple[Method, ...] = ("anatomy", "constant", "recon3", "recon2")
 
-#: The methods in the order a study runs and tabulates them (the constant baseline first).
+#: The published approaches in the order a study runs and tabulates them (the constant baseline
+#: first): the paper's Tables II-IV.
 STUDY_METHODS: tuple[Method, ...] = ("constant", "anatomy", "recon3", "recon2")
 
 #: The baseline of a study's figures: its axes are drawn beside every other method's.

@@ -22,7 +22,7 @@ from cmcfit.fitting.spec import FitSpec
 from cmcfit.io import MarkerMap, Trial, resolve_map
 from cmcfit.io.results import json_bytes
 from cmcfit.model import FitResult
-from cmcfit.names import Method, Repetitions, Side
+from cmcfit.names import DEFAULT_METHOD, Method, Repetitions, Side
 from cmcfit.options import BootstrapOptions, ConditioningOptions, SearchOptions, Weights
 from cmcfit.outputs import Output, check_outputs, map_inputs, report_outputs, write_output
 from cmcfit.presets import COONEY, AxisReference
@@ -34,7 +34,7 @@ __all__ = ["FitRun", "fit_spec", "fit_to_files"]
 
 def fit_spec(
     *,
-    method: Method | str = "anatomy",
+    method: Method | str = DEFAULT_METHOD,
     weights: Weights | None = None,
     options: SearchOptions | None = None,
     conditioning: ConditioningOptions | None = None,

@@ -22,7 +22,7 @@ from cmcfit.cli.params import (
     workers_option,
 )
 from cmcfit.cli.progress import progress
-from cmcfit.names import METHODS, REPETITIONS, SEARCHES, SIDES
+from cmcfit.names import DEFAULT_METHOD, METHODS, REPETITIONS, SEARCHES, SIDES
 
 __all__ = ["fit"]
 
@@ -36,13 +36,14 @@ __all__ = ["fit"]
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
               help="Model file to write (JSON); - for standard output (the summary then goes "
                    "to standard error).")
-@click.option("--method", type=click.Choice(METHODS), default=METHODS[0], show_default=True,
-              help="anatomy: the anatomy-based cost; constant: fixed in vitro axes (Cooney 1981, "
-                   "or --constant-fe/--constant-aa); recon3/recon2: minimise the marker "
-                   "reconstruction RMS of the 3-DOF / 2-DOF model; anatomy-robust: the anatomy "
-                   "cost with trimmed ranges, MAD scale of θ2, Huber locations "
-                   "(docs/robust.md); hybrid: the FE axis of the anatomy cost, the AA axis of "
-                   "the 2-DOF reconstruction at it (docs/hybrid.md).")
+@click.option("--method", type=click.Choice(METHODS), default=DEFAULT_METHOD, show_default=True,
+              help=f"The default is {DEFAULT_METHOD}; --method anatomy is the published "
+                   "estimator. hybrid: the FE axis of the anatomy cost, the AA axis of the 2-DOF "
+                   "reconstruction at it (docs/hybrid.md); anatomy: the anatomy-based cost of "
+                   "the paper; constant: fixed in vitro axes (Cooney 1981, or --constant-fe/--constant-aa); "
+                   "recon3/recon2: minimise the marker reconstruction RMS of the 3-DOF / 2-DOF "
+                   "model; anatomy-robust: the anatomy cost with trimmed ranges, MAD scale of "
+                   "θ2, Huber locations (docs/robust.md).")
 @click.option("--repetitions", type=click.Choice(REPETITIONS), default=None,
               help="cross-validate: fit each repetition alone, keep the one that "
                    "cross-validates better (the published procedure; default of every method "

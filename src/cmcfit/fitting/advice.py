@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cmcfit.fitting.verdict import thumb_order
+from cmcfit.names import DEFAULT_METHOD
 from cmcfit.results import Quality, QualityThresholds, Reason
 
 if TYPE_CHECKING:
@@ -90,8 +91,9 @@ class NextStep:
 def fit_command(result: FitResult, files: list[str], *, side: str | None = None,
                 labels: dict[str, str] | None = None) -> str:
     """``cmcfit fit FILES --map MAP --side SIDE [--method M]``: the command that fits ``files``
-    as this fit was run (the map as given, when the model remembers it), or with another
-    ``side`` or map ``labels`` (written inline)."""
+    as this fit was run (the map as given, when the model remembers it; ``--method`` unless the
+    fit's method is the default, :data:`cmcfit.names.DEFAULT_METHOD`), or with another ``side``
+    or map ``labels`` (written inline)."""
     m = result.model
     remembered = m.marker_map or {}
     given = remembered.get("given")
@@ -103,7 +105,7 @@ def fit_command(result: FitResult, files: list[str], *, side: str | None = None,
     if given:
         parts += ["--map", f"'{given}'" if "," in given or " " in given else given]
     parts += ["--side", side or m.side]
-    if m.method != "anatomy":
+    if m.method != DEFAULT_METHOD:  # the CLI's default needs no flag; every other method one
         parts += ["--method", m.method]
     return " ".join(parts)
 

@@ -26,7 +26,7 @@ from cmcfit.fitting.search import SearchOptions, SearchResult
 from cmcfit.fitting.spec import FitSpec
 from cmcfit.fitting.verdict import QualityThresholds, assess_fit
 from cmcfit.model import FitResult, JointModel, angle_ranges
-from cmcfit.names import SIDES, Method, Repetitions, Side
+from cmcfit.names import DEFAULT_METHOD, SIDES, Method, Repetitions, Side
 from cmcfit.options import KernelWeights, Weights
 from cmcfit.presets import DEFAULT, AxisReference
 from cmcfit.results import (
@@ -113,7 +113,7 @@ def fit_hand(
     spec: FitSpec | None = None,
     *,
     side: Side = "right",
-    method: Method = "anatomy",
+    method: Method = DEFAULT_METHOD,
     weights: Weights | None = None,
     reference: AxisReference = DEFAULT,
     options: SearchOptions | None = None,
@@ -124,8 +124,10 @@ def fit_hand(
 ) -> FitResult:
     """Fit one hand from one or two repetitions (docs/method.md, "Two repetitions").
 
-    Each repetition is fitted alone; with two, each solution's cost is evaluated on the other
-    repetition and the solution with the lower cross-validation cost is kept. The final angles,
+    With ``repetitions`` ``cross-validate`` (the published methods' default) each repetition
+    is fitted alone; with two, each solution's cost is evaluated on the other repetition and the
+    solution with the lower cross-validation cost is kept. With ``joint`` (the default of
+    ``hybrid``, the default method) one search runs over the joined samples. The final angles,
     locations, cost terms and rms are computed on all repetitions together.
 
     Parameters
@@ -137,7 +139,8 @@ def fit_hand(
         from the keyword arguments below (:meth:`FitSpec.build`).
     side : {"right", "left"}
     method : {"anatomy", "constant", "recon3", "recon2", "anatomy-robust", "hybrid"}
-        ``anatomy``: minimise the anatomy cost; ``constant``: no search, the axes of
+        Default :data:`cmcfit.names.DEFAULT_METHOD` (``hybrid``). ``anatomy``: minimise the
+        anatomy cost (the published estimator); ``constant``: no search, the axes of
         ``constant_axes``; ``recon3`` / ``recon2``: minimise the marker reconstruction RMS of the
         3-DOF model / of the 2-DOF model (θ2 fixed to its mean); ``anatomy-robust``: the anatomy
         cost with trimmed ranges, a MAD scale of θ2 and a Huber location fit (docs/robust.md);

@@ -27,7 +27,7 @@ from cmcfit.fitting.methods import cost_of, warm_polish
 from cmcfit.fitting.motion import RelativeMotion, concatenate
 from cmcfit.fitting.search import SearchOptions, SearchResult, feasibility_of, into_hemisphere
 from cmcfit.fitting.spec import FitSpec, hand_seed
-from cmcfit.names import Method, Repetitions
+from cmcfit.names import DEFAULT_METHOD, Method, Repetitions
 from cmcfit.options import KernelWeights, Weights
 from cmcfit.presets import DEFAULT, AxisReference
 
@@ -181,7 +181,7 @@ def refit(
     start: Start,
     spec: FitSpec | None = None,
     *,
-    method: Method = "anatomy",
+    method: Method = DEFAULT_METHOD,
     weights: Weights | None = None,
     reference: AxisReference = DEFAULT,
     options: SearchOptions | None = None,
@@ -206,7 +206,8 @@ def refit(
         repetition's own fit polished from the joint search's best distinct optima and kept as
         a diagnostic).
     method, weights, reference, options, repetitions : optional
-        Without ``spec``: its arguments (:meth:`FitSpec.build`).
+        Without ``spec``: its arguments (:meth:`FitSpec.build`; ``method`` default
+        :data:`cmcfit.names.DEFAULT_METHOD`, ``hybrid``).
 
     Returns
     -------

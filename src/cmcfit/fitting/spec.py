@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cmcfit.fitting.methods import FitMethod, method_of
-from cmcfit.names import REPETITIONS, Method, Repetitions
+from cmcfit.names import DEFAULT_METHOD, REPETITIONS, Method, Repetitions
 from cmcfit.options import ConditioningOptions, KernelWeights, SearchOptions, Weights
 from cmcfit.presets import COONEY, DEFAULT, AxisReference
 from cmcfit.results import QualityThresholds
@@ -112,7 +112,7 @@ class FitSpec:
     def build(
         cls,
         *,
-        method: Method | str | FitMethod = "anatomy",
+        method: Method | str | FitMethod = DEFAULT_METHOD,
         weights: Weights | None = None,
         options: SearchOptions | None = None,
         search: str | None = None,
@@ -127,7 +127,8 @@ class FitSpec:
         """The spec of a fit from its arguments (those of :func:`cmcfit.api.fit_hand`): the one
         place the defaults of a fit are filled in.
 
-        ``search`` and ``restarts`` are shorthand for
+        ``method`` defaults to :data:`cmcfit.names.DEFAULT_METHOD` (``hybrid``; ``"anatomy"``
+        is the published anatomy cost). ``search`` and ``restarts`` are shorthand for
         ``options=SearchOptions(kind=search, restarts=restarts)`` (not with ``options``);
         ``repetitions`` None is the method's default (``joint`` for ``hybrid``,
         ``cross-validate`` for the others), ``"each"`` reads as ``cross-validate``. A Generator
