@@ -16,6 +16,8 @@ Examples
 --------
 >>> stride_for(4500, 600), stride_for(300, 600)
 (8, 1)
+>>> primary_method(["constant", "anatomy", "hybrid"]), primary_method(["recon2", "anatomy"])
+('hybrid', 'anatomy')
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from cmcfit.io import MarkerMap, Trial, read_trial
 from cmcfit.io.results import read_json
 from cmcfit.joint import dh_rotation
 from cmcfit.model import FitResult, JointModel
+from cmcfit.names import DEFAULT_METHOD
 from cmcfit.results import TRUTH_SCHEMA
 from cmcfit.stats import fold_to_hemisphere, line_angle_deg, spherical_mean
 
@@ -52,6 +55,7 @@ __all__ = [
     "cohort_data",
     "hand_data",
     "hand_job_data",
+    "primary_method",
     "reference_pose",
     "stride_for",
     "study_data",
@@ -105,6 +109,21 @@ _TABLE_ORDER = ("summary", "table2_axes", "table3_rom", "table4_repeatability")
 
 
 # ------------------------------------------------------------------------------------ helpers
+
+
+def primary_method(methods: Sequence[str]) -> str:
+    """The approach a report shows first (its angles, its verdict, its cones drawn): the default
+    method (:data:`cmcfit.names.DEFAULT_METHOD`) when the hand was fitted with it, else the
+    published ``anatomy``, else the first of ``methods``.
+
+    Raises
+    ------
+    ValueError
+        If ``methods`` is empty.
+    """
+    if not methods:
+        raise ValueError("Expected at least one method, got none")
+    return next((m for m in (DEFAULT_METHOD, "anatomy") if m in methods), methods[0])
 
 
 def stride_for(n: int, max_points: int) -> int:
@@ -322,7 +341,7 @@ def hand_data(
     -------
     dict
         JSON-ready: ``key``, ``label``, ``methods``, ``primary`` (the approach whose angles are
-        plotted: anatomy if present), ``numbers``, ``agreement``, ``diagnostics`` (tables:
+        plotted: :func:`primary_method`), ``numbers``, ``agreement``, ``diagnostics`` (tables:
         ``columns``, ``rows``), ``restarts`` (approach → cost of each restart per repetition),
         ``cv`` (approach → cross-validation matrix and choice), ``reps`` (per repetition:
         display start ``t0`` and step ``dt`` in s, ``fe``, ``ps``, ``aa`` in degrees, ``t2``
@@ -341,7 +360,7 @@ def hand_data(
     results = {k: _as_result(v, f"{subject} {side or ''} {k}".strip())
                for k, v in models.items()}
     methods = list(results)
-    primary = "anatomy" if "anatomy" in results else methods[0]
+    primary = primary_method(methods)
     first = results[primary]
     side = side or first.model.side
     mirrored = bool(first.model.mirrored)
@@ -721,7 +740,8 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
     Returns
     -------
     dict
-        JSON-ready: ``kind`` ("study"), ``title``, ``meta``, ``methods``, ``colors``,
+        JSON-ready: ``kind`` ("study"), ``title``, ``meta``, ``methods``, ``primary`` (the
+        approach shown first, :func:`primary_method`), ``colors``,
         ``tables`` (summary, Tables II–IV, every hand, and the truth comparison of a phantom
         study), ``verdict_counts`` (approach → hands per verdict) and ``verdict_note`` (how
         the tables treat flagged hands), ``cohort`` (mean axes with cone half-angles, reference markers),
@@ -744,8 +764,8 @@ def study_data(outdir: str | os.PathLike, *, max_points: int = MAX_POINTS_PER_RE
 
 def cohort_data(inputs: StudyInputs) -> dict:
     """The part of :func:`study_data` that needs the models only (not the hands' trials):
-    ``kind``, ``title``, ``meta``, ``methods``, ``colors``, ``tables``, ``verdict_counts``,
-    ``verdict_note``, ``distributions``, ``repeatability``."""
+    ``kind``, ``title``, ``meta``, ``methods``, ``primary``, ``colors``, ``tables``,
+    ``verdict_counts``, ``verdict_note``, ``distributions``, ``repeatability``."""
     from cmcfit.studyfolder import TABLES
     from cmcfit.tables import TABLE_BUILDERS, VERDICT_NOTE, hand_rows, verdict_counts
 
@@ -794,7 +814,8 @@ def cohort_data(inputs: StudyInputs) -> dict:
                  "search": spec.get("search"), "seed": spec.get("seed"),
                  "weights": spec.get("weights"), "phantom": bool(truth),
                  "version": _version()},
-        "methods": methods, "colors": METHOD_COLORS,
+        "methods": methods, "primary": primary_method(methods) if methods else None,
+        "colors": METHOD_COLORS,
         "tables": tables,
         "verdict_counts": verdict_counts(rows, methods), "verdict_note": VERDICT_NOTE,
         "distributions": {"quantities": [list(q) for q in DISTRIBUTIONS],
@@ -811,8 +832,8 @@ def assemble_study_data(inputs: StudyInputs, hands: list[dict],
     each of ``inputs.jobs``, in order); ``cohort`` is :func:`cohort_data` when already made."""
     part = cohort if cohort is not None else cohort_data(inputs)
     table2 = next((t for t in part["tables"] if t["id"] == "table2_axes"), None)
-    data = {k: part[k] for k in ("kind", "title", "meta", "methods", "colors", "tables",
-                                 "verdict_counts", "verdict_note")}
+    data = {k: part[k] for k in ("kind", "title", "meta", "methods", "primary", "colors",
+                                 "tables", "verdict_counts", "verdict_note")}
     data["cohort"] = _cohort(hands, inputs.models, inputs.methods, table2)
     data["distributions"] = part["distributions"]
     data["repeatability"] = part["repeatability"]
@@ -841,7 +862,7 @@ def single_hand_data(result: FitResult | dict, trials: Sequence[Trial | str | os
         "title": f"cmcfit: {hand['label']} ({method}), {' + '.join(names)}",
         "meta": {"trials": [str(getattr(t, "source", t)) for t in trials],
                  "version": _version(), "phantom": False},
-        "methods": [method], "colors": METHOD_COLORS,
+        "methods": [method], "primary": method, "colors": METHOD_COLORS,
         "tables": [] if u is None else [_uncertainty_table(u)],
         "cohort": {"hand_markers": hand["geometry"]["hand_markers"],
                    "thumb_markers": hand["geometry"]["thumb_markers"], "means": axes},

@@ -152,7 +152,7 @@
                      'thumb markers, reference pose (' + who + ')');
     if (hm) { traces.push(hm); }
     if (tm) { traces.push(tm); }
-    var primary = D.methods.indexOf('anatomy') >= 0 ? 'anatomy' : D.methods[0];
+    var primary = D.primary || D.methods[0]; // cmcfit.report.data.primary_method
     var cones = [];
     D.methods.forEach(function (method) {
       var ms = co.means.filter(function (m) { return m.method === method; });
