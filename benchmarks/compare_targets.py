@@ -8,7 +8,8 @@ numba's portable x86-64 code, which rounds like another CPU; ``native`` is this 
 1. the reference fits of ``tests/data/reproducibility`` (every search method on a small phantom
    cohort, default settings) and the golden fits of ``tests/data/golden`` (the literal published
    problem, admissible off);
-2. ``cmcfit demo --no-figures`` (the 12-hand phantom cohort, four approaches, the tables).
+2. ``cmcfit demo --no-figures`` (the 12-hand phantom cohort, the manifest's default approaches:
+   the published four and ``hybrid``; the tables).
 
 Then prints, for the fits and for the demo's model files, the largest difference of each kind
 (axis, angle, length, rms, cost, other) against its tolerance (``cmcfit.reproducibility``), the

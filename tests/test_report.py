@@ -206,7 +206,8 @@ def _distinct_colours(png: bytes) -> int:
 
 @pytest.fixture(scope="module")
 def study_out(tmp_path_factory):
-    """Two subjects (four hands), 1200 samples per repetition, all four approaches."""
+    """Two subjects (four hands), 1200 samples per repetition, the manifest's default
+    approaches: the published four and the default method (hybrid)."""
     base = tmp_path_factory.mktemp("report")
     simulate_cohort(base / "data", n_subjects=2, options=PhantomOptions(n_samples=1200), seed=3)
     result = run_study(read_manifest(base / "data" / "study.toml"), base / "out", workers=2)
@@ -228,7 +229,8 @@ def test_stride_keeps_at_most_max_points():
 def test_study_data_holds_every_hand_and_table(study_out):
     base, _ = study_out
     data = study_data(base / "out")
-    assert data["methods"] == ["constant", "anatomy", "recon3", "recon2"]
+    assert data["methods"] == ["constant", "anatomy", "recon3", "recon2", "hybrid"]
+    assert data["primary"] == "hybrid"
     assert [h["key"] for h in data["hands"]] == ["S01_right", "S01_left", "S02_right",
                                                  "S02_left"]
     ids = {t["id"] for t in data["tables"]}
@@ -241,14 +243,14 @@ def test_study_data_holds_every_hand_and_table(study_out):
         assert all(v["verdict"] in ("ok", "warning", "unreliable")
                    for v in hand["verdicts"].values())
     for hand in data["hands"]:
-        assert hand["primary"] == "anatomy" and len(hand["reps"]) == 2
+        assert hand["primary"] == "hybrid" and len(hand["reps"]) == 2
         for rep in hand["reps"]:
             assert len(rep["fe"]) <= 600 and len(rep["t2"][0]) == len(rep["fe"])
             assert set(rep["ps_by"]) == set(data["methods"])
-        assert len(hand["geometry"]["axes"]) == 4
+        assert len(hand["geometry"]["axes"]) == 5
         assert np.array(hand["geometry"]["hand_markers"]).shape == (3, 3)
     means = {(m["method"], m["axis"]): m for m in data["cohort"]["means"]}
-    assert len(means) == 8
+    assert len(means) == 10
     assert means[("constant", "FE")]["half_angle_deg"] == pytest.approx(0.0, abs=1e-6)
     assert means[("anatomy", "AA")]["half_angle_deg"] > 0
     for m in means.values():
@@ -286,10 +288,9 @@ def test_the_aa_axis_is_carried_into_the_hand_tcs_by_the_model(study_out):
     hand = next(h for h in study_data(base / "out")["hands"] if h["key"] == "S01_right")
     t1 = np.array(hand["geometry"]["thumb_markers"][0])
     ref = np.array(hand["geometry"]["reference_R"])
-    anatomy = load_model(base / "out" / "models" / "S01_right_anatomy.json")
-    skew = json.loads((base / "out" / "models" / "S01_right_anatomy.json").read_text())[
-        "skew_deg"]
-    R, p = reference_pose(anatomy, skew)
+    # the markers are shown at the primary approach's reference pose
+    primary = base / "out" / "models" / f"S01_right_{hand['primary']}.json"
+    R, p = reference_pose(load_model(primary), json.loads(primary.read_text())["skew_deg"])
     np.testing.assert_allclose(t1, p, atol=0.01)  # T1 is the thumb TCS origin
     np.testing.assert_allclose(ref, R, atol=1e-5)
 
@@ -500,7 +501,7 @@ def test_demo_command_writes_the_study_and_the_report(tmp_path):
     r = _run(*args)
     assert r.returncode == 0, r.stderr
     assert "Against the truth (2 hands" in r.stdout
-    for method in ("constant", "anatomy", "recon3", "recon2"):
+    for method in ("constant", "anatomy", "recon3", "recon2", "hybrid"):
         assert f"\n  {method} " in r.stdout
         assert (out / "study" / "models" / f"S01_left_{method}.json").is_file()
     assert (out / "phantom" / "truth.json").is_file()
@@ -508,7 +509,7 @@ def test_demo_command_writes_the_study_and_the_report(tmp_path):
     assert (out / "study" / "report.html").is_file() and (out / "study" / "plotly.min.js").is_file()
     assert f"Report: {out / 'study' / 'report.html'}" in r.stdout
     again = _run(*args)  # a second run reuses the fits
-    assert again.returncode == 0 and "0 fits, 8 reused" in again.stdout
+    assert again.returncode == 0 and "0 fits, 10 reused" in again.stdout
 
 
 def test_demo_rejects_an_odd_number_of_hands(tmp_path):
@@ -592,13 +593,14 @@ def test_study_report_renders_in_chromium(study_out, tmp_path):
         else:
             assert p["paths"] > 0, p
     assert state["view3d_colours"] > 200  # the WebGL scene drew, not a blank canvas
-    assert state["tables"]["table-summary"] == 4 and state["tables"]["table-table2_axes"] == 8
-    assert state["tables"]["table-table3_rom"] == 4
-    assert state["tables"]["table-table4_repeatability"] == 4
-    assert state["tables"]["table-hands"] == 16 and state["tables"]["table-truth"] == 4
+    # five approaches (the published four and hybrid), four hands
+    assert state["tables"]["table-summary"] == 5 and state["tables"]["table-table2_axes"] == 10
+    assert state["tables"]["table-table3_rom"] == 5
+    assert state["tables"]["table-table4_repeatability"] == 5
+    assert state["tables"]["table-hands"] == 20 and state["tables"]["table-truth"] == 5
     assert state["cards"] == 4
     assert state["verdict_badges"] == 4, state["verdict_badges"]  # one on every card's header
-    assert state["verdict_counts_rows"] == 4  # the cohort summary's counts, one per approach
+    assert state["verdict_counts_rows"] == 5  # the cohort summary's counts, one per approach
     assert shot.stat().st_size > 50_000
 
 

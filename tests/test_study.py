@@ -18,6 +18,7 @@ import pytest
 from cmcfit.errors import InputError
 from cmcfit.io.manifest import read_manifest
 from cmcfit.io.tables import read_table
+from cmcfit.names import STUDY_DEFAULT_METHODS
 from cmcfit.simulate import PhantomOptions, simulate_cohort
 from cmcfit.study import run_study, task_seed, tasks_of
 
@@ -43,15 +44,22 @@ def _tables(out: Path) -> dict:
     return {t: (out / t).read_text() for t in TABLES}
 
 
+#: Hands of the cohort below, and its hand-approach fits (the manifest's default methods: the
+#: published four and the default method, hybrid).
+HANDS = 6
+FITS = HANDS * len(STUDY_DEFAULT_METHODS)
+
+
 @pytest.fixture(scope="module")
 def cohort(tmp_path_factory):
     """Three subjects, both hands, 1500 samples per repetition, and its study on 2 workers."""
     base = tmp_path_factory.mktemp("cohort")
     simulate_cohort(base / "data", n_subjects=3, options=PhantomOptions(n_samples=1500), seed=11)
     manifest = read_manifest(base / "data" / "study.toml")
+    assert manifest.methods == ("constant", "anatomy", "recon3", "recon2", "hybrid")
     ref = base / "ref"
     result = run_study(manifest, ref, workers=2)
-    assert not result.failures and len(result.fitted) == 24
+    assert not result.failures and len(result.fitted) == FITS == 30
     return manifest, ref
 
 
@@ -117,7 +125,8 @@ def test_seeds_depend_on_hand_and_approach_only(cohort):
 def test_outputs_and_tables(cohort):
     manifest, ref = cohort
     models = sorted(p.name for p in (ref / "models").glob("*.json"))
-    assert len(models) == 24 and "S01_left_recon2.json" in models
+    assert len(models) == FITS and "S01_left_recon2.json" in models
+    assert "S01_left_hybrid.json" in models
     for t in TABLES:
         assert (ref / t).is_file()
     for t in TABLES[1:]:
@@ -127,7 +136,7 @@ def test_outputs_and_tables(cohort):
             "skew_deg", "rom_fe_deg", "rom_aa_deg", "rom_ps_deg", "rms_mm", "cost_total",
             "rep1_fe_x", "rep2_aa_z", "diff_fe_deg", "diff_aa_deg", "diff_skew_deg", "diff_d_mm"}
     assert need <= set(rows[0])
-    assert [r["method"] for r in rows[:4]] == list(manifest.methods)
+    assert [r["method"] for r in rows[:len(manifest.methods)]] == list(manifest.methods)
     t2 = read_table(ref / "table2_axes.csv")
     for r in t2:  # plain numbers, whatever numpy type they were computed in
         float(r["mean_x"]), float(r["angle_to_constant_deg"])
@@ -152,7 +161,7 @@ def test_outputs_and_tables(cohort):
         for v in ("warning", "unreliable"):
             n = sum(r["verdict"] == v for r in sel)
             assert int(summary[method][f"n_{v}"]) == n == spec["verdict_counts"][method][v]
-    assert len(spec["verdicts"]) == 24
+    assert len(spec["verdicts"]) == FITS
     assert spec["verdicts"]["S01_left_recon2"]["verdict"] in VERDICTS
     assert "whatever their verdict" in (ref / "summary.md").read_text()
 
@@ -199,7 +208,7 @@ def test_dask_cluster_gives_the_same_results(cohort, tmp_path):
         result = run_study(manifest, tmp_path / "dask", scheduler=cluster.scheduler_address)
         with distributed.Client(cluster) as client:
             assert len(client.scheduler_info()["workers"]) == 2
-    assert len(result.fitted) == 24
+    assert len(result.fitted) == FITS
     pids = {json.loads(p.read_text())["study"]["pid"] for p in (tmp_path / "dask" / "models"
                                                                 ).glob("*.json")}
     assert os.getpid() not in pids and len(pids) >= 1
@@ -225,12 +234,12 @@ def test_resume_skips_done_work_and_force_redoes_it(cohort, tmp_path):
     victim.unlink()
     before = {p.name: p.stat().st_mtime_ns for p in (out / "models").glob("*.json")}
     result = run_study(manifest, out, workers=2)
-    assert result.fitted == ["S02_left_anatomy"] and len(result.skipped) == 23
+    assert result.fitted == ["S02_left_anatomy"] and len(result.skipped) == FITS - 1
     assert before == {p.name: p.stat().st_mtime_ns for p in (out / "models").glob("*.json")
                       if p.name != victim.name}
     assert _tables(out) == _tables(ref)
     result = run_study(manifest, out, workers=2, force=True)
-    assert len(result.fitted) == 24 and not result.skipped
+    assert len(result.fitted) == FITS and not result.skipped
 
 
 @pytest.mark.slow
@@ -246,11 +255,11 @@ def test_failed_hand_is_recorded_and_the_study_goes_on(cohort, tmp_path):
                        check=False)
     assert r.returncode == 1
     assert "Traceback" not in r.stderr
-    assert "4 fit(s) failed" in r.stderr and "S03_left_anatomy" in r.stderr
+    assert f"{len(manifest.methods)} fit(s) failed" in r.stderr and "S03_left_anatomy" in r.stderr
     failures = json.loads((out / "failures.json").read_text())
     assert sorted(failures) == [f"S03_left_{m}" for m in sorted(manifest.methods)]
     assert all("S03_left_rep2.trc" in v for v in failures.values())
-    assert len(list((out / "models").glob("*.json"))) == 20
+    assert len(list((out / "models").glob("*.json"))) == FITS - len(manifest.methods)
     assert "S03" not in [row["subject"] for row in read_table(out / "hands.csv")
                          if row["side"] == "left"]
 
@@ -271,7 +280,7 @@ def test_killed_study_resumes_without_refitting(cohort, tmp_path):
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=60)
     done = {p.name: p.read_bytes() for p in models.glob("*.json")}
-    assert 8 <= len(done) < 24
+    assert 8 <= len(done) < FITS
     for content in done.values():
         json.loads(content)  # every model file is complete
     r = subprocess.run([sys.executable, "-m", "cmcfit", "study", manifest.path, "-o", out,
@@ -279,8 +288,8 @@ def test_killed_study_resumes_without_refitting(cohort, tmp_path):
                        check=False)
     assert r.returncode == 0, r.stderr
     assert f"{len(done)} hand-approach fits already done" in r.stderr
-    assert f"{24 - len(done)} fitted, {len(done)} already done" in r.stdout
-    assert "Verdicts (hands per approach):" in r.stdout  # the counts, over all 24 fits
+    assert f"{FITS - len(done)} fitted, {len(done)} already done" in r.stdout
+    assert "Verdicts (hands per approach):" in r.stdout  # the counts, over all the fits
     assert all(re.search(rf"\n  {m} +\d+ ok, \d+ warning, \d+ unreliable", r.stdout)
                for m in manifest.methods)
     for name, content in done.items():

@@ -273,5 +273,6 @@ def test_a_study_on_a_cold_cache_compiles_once_not_once_per_worker(tmp_path):
     assert r.stderr.count("compiling the kernels (first run only") == 1, r.stderr
     assert r.stderr.index("compiling the kernels") < r.stderr.index("[1/")
     assert "an estimate" in r.stderr  # nothing was timed in this new cache root before
-    assert len(list((tmp_path / "out" / "models").glob("*.json"))) == 8
+    # two hands, each with the manifest's default approaches (the published four and hybrid)
+    assert len(list((tmp_path / "out" / "models").glob("*.json"))) == 10
     assert list(Path(env["CMCFIT_CACHE_DIR"]).glob("compile-*.json"))

@@ -23,6 +23,7 @@ __all__ = [
     "SEARCHES",
     "SENSITIVITY_METHODS",
     "SIDES",
+    "STUDY_DEFAULT_METHODS",
     "STUDY_METHODS",
     "VERSION",
     "Method",
@@ -57,6 +58,11 @@ PAPER_METHODS: tuple[Method, ...] = ("anatomy", "constant", "recon3", "recon2")
 #: The published approaches in the order a study runs and tabulates them (the constant baseline
 #: first): the paper's Tables II-IV.
 STUDY_METHODS: tuple[Method, ...] = ("constant", "anatomy", "recon3", "recon2")
+
+#: What a study runs when its manifest names no methods: the published approaches, then the
+#: default method (:data:`DEFAULT_METHOD`).
+STUDY_DEFAULT_METHODS: tuple[Method, ...] = tuple(dict.fromkeys((*STUDY_METHODS,
+                                                                 DEFAULT_METHOD)))
 
 #: The baseline of a study's figures: its axes are drawn beside every other method's.
 BASELINE_METHOD: Method = STUDY_METHODS[0]

@@ -29,7 +29,8 @@ __all__ = ["demo"]
 @figures_option
 @force_option
 def demo(outdir, hands, samples, seed, workers, figures, force) -> None:
-    """Simulate a phantom cohort, fit it with all four approaches, and write the report.
+    """Simulate a phantom cohort, fit it with the paper's four approaches and the default
+    method (hybrid), and write the report.
 
     The phantom (trials, truth.json, study.toml) goes to OUTDIR/phantom, the study (models,
     tables, report.html, figures) to OUTDIR/study. A second run reuses the fits already done.

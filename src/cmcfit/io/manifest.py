@@ -4,7 +4,7 @@ Layout (paths are relative to the manifest's folder)::
 
     [defaults]                      # all optional
     map = { H1 = "RMC3B", H2 = "RMC3H", H3 = "RMC2H", T1 = "RTMCB", T2 = "RTMCH", T3 = "RTMCU" }
-    methods = ["constant", "anatomy", "recon3", "recon2"]
+    methods = ["constant", "anatomy", "recon3", "recon2", "hybrid"]
     weights = { sigma_ps_deg = 5.0, mu_d_mm = 5.0, sigma_d_mm = 5.0 }
     search = "global"               # or "paper"
     seed = 0
@@ -35,14 +35,16 @@ from cmcfit.errors import InputError
 from cmcfit.io._common import atomic_write_bytes, read_input_text
 from cmcfit.io.markermap import MarkerMap, resolve_map
 from cmcfit.names import METHODS as ALL_METHODS
-from cmcfit.names import SEARCHES, SIDES, STUDY_METHODS, Method, SearchKind, Side
+from cmcfit.names import SEARCHES, SIDES, STUDY_DEFAULT_METHODS, Method, SearchKind, Side
 from cmcfit.options import ADMISSIBLE_FIELDS, WEIGHT_FIELDS, Admissible, Weights
 from cmcfit.results import QualityThresholds
 
 __all__ = ["METHODS", "HandSpec", "Manifest", "read_manifest", "write_manifest"]
 
-#: Approaches a study can run, in the order the tables list them.
-METHODS: tuple[Method, ...] = STUDY_METHODS
+#: The approaches of a manifest that names none, in the order the tables list them: the
+#: published four, then the default method (``defaults.methods = ["constant", "anatomy",
+#: "recon3", "recon2"]`` runs the paper's approaches only).
+METHODS: tuple[Method, ...] = STUDY_DEFAULT_METHODS
 
 
 @dataclass(frozen=True)
