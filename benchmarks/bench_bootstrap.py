@@ -4,6 +4,8 @@ Calibration (docs/validation.md): on phantom hands at two artifact levels, each 
 fitted alone and bootstrapped; the other repetition's axis (an independent draw of the same hand)
 should fall inside the 95 % cone about as often as 95 % of the time if the cone described the
 repetition-to-repetition spread; the cone is also held against the true error of the estimate.
+Every fit is the published anatomy cost's (``method="anatomy"``), as in docs/validation.md's
+tables.
 
     python benchmarks/bench_bootstrap.py [--hands 4] [--n 60] [--time-n 200] [--iid]
 """
@@ -42,7 +44,7 @@ def hand(seed: int, n_samples: int = 4500, **level):
 
 def warm_vs_cold(n: int, workers: int) -> None:
     _, motions = hand(100)
-    fit = fit_hand(motions, seed=0)
+    fit = fit_hand(motions, seed=0, method="anatomy")
     t0 = time.perf_counter()
     warm = bootstrap(fit, motions, n=n, block_samples=[100, 100], seed=1, workers=workers)
     tw = time.perf_counter() - t0
@@ -66,7 +68,7 @@ def warm_vs_cold(n: int, workers: int) -> None:
 
 def timing(n: int, workers: int) -> None:
     _, motions = hand(101)
-    fit = fit_hand(motions, seed=0)
+    fit = fit_hand(motions, seed=0, method="anatomy")
     c0 = os.times()
     u = bootstrap(fit, motions, n=n, block_samples=[100, 100], seed=2, workers=workers)
     c1 = os.times()
@@ -86,7 +88,7 @@ def calibration(hands: int, n: int, workers: int, block: int) -> None:
         basins = []
         for k in range(hands):
             h, motions = hand(200 + k, **level)
-            fits = [fit_hand([m], seed=k) for m in motions]
+            fits = [fit_hand([m], seed=k, method="anatomy") for m in motions]
             for r in range(2):
                 u = bootstrap(fits[r], [motions[r]], n=n, block_samples=[block], seed=k,
                               workers=workers)

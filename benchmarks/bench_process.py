@@ -6,8 +6,10 @@ figure is a fresh interpreter (``python -m cmcfit``) of whatever cmcfit the inte
 (set ``PYTHONPATH`` to time another checkout). Prints:
 
 - **set-up**: ``cmcfit warmup`` in an empty cache directory (``CMCFIT_CACHE_DIR``), then the
-  first and the second ``cmcfit fit`` of two 4500-sample phantom repetitions in that cache;
-- **fit against numpy**: ``cmcfit fit`` of one repetition (median of ``--runs``) against the same
+  first and the second ``cmcfit fit --method anatomy`` of two 4500-sample phantom repetitions in
+  that cache;
+- **fit against numpy**: ``cmcfit fit --method anatomy`` of one repetition (median of ``--runs``)
+  against the same
   command with the compiled objectives replaced by the plain numpy costs
   (``cmcfit.fitting.costs.evaluate``, the reference the kernels are tested against; same search,
   same file, start-up included), and the ratio;
@@ -108,7 +110,8 @@ def _has_warmup() -> bool:
 
 def setup_fits(data: Path, runs: int) -> None:
     fit = [PY, "-m", "cmcfit", "fit", str(data / "S01_right_rep1.trc"),
-           str(data / "S01_right_rep2.trc"), "--map", str(data / "protocol_right.toml")]
+           str(data / "S01_right_rep2.trc"), "--map", str(data / "protocol_right.toml"),
+           "--method", "anatomy"]
     with tempfile.TemporaryDirectory() as cache:
         if _has_warmup():
             env = dict(os.environ, CMCFIT_CACHE_DIR=cache)
@@ -124,7 +127,9 @@ def setup_fits(data: Path, runs: int) -> None:
 
 
 def fit_against_numpy(data: Path, runs: int, numpy_runs: int) -> None:
-    args = ["fit", str(data / "S01_right_rep1.trc"), "--map", str(data / "protocol_right.toml")]
+    # the anatomy cost: the numpy implementation replaces its objective only
+    args = ["fit", str(data / "S01_right_rep1.trc"), "--map", str(data / "protocol_right.toml"),
+            "--method", "anatomy"]
     _run([PY, "-m", "cmcfit", *args])  # warm the caches
     with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False) as fh:
         fh.write(_NUMPY_RUN)

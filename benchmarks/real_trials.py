@@ -4,8 +4,9 @@ problem: a Markdown table.
 
 Run: ``python benchmarks/real_trials.py`` (about a minute: twelve ``cmcfit fit`` processes);
 ``--docs`` also writes the table into docs/admissible.md (between its ``real-trials`` markers).
-Each case runs ``cmcfit fit TRIAL [TRIAL] --map preset:qualisys-heidelberg -o MODEL`` (defaults:
-the admissible set) and the same with ``--admissible off``, and reads the model files. Columns:
+Each case runs ``cmcfit fit TRIAL [TRIAL] --map preset:qualisys-heidelberg --method anatomy -o
+MODEL`` (the published anatomy cost, whose literal problem the table is about; defaults: the
+admissible set) and the same with ``--admissible off``, and reads the model files. Columns:
 trial(s); the verdict and its reason codes (the model file's ``quality``, as the command printed
 it); FE/AA/PS range of motion (degrees, shortest arcs), skew (degrees) and d (mm) of the final
 model; the rejected literal minimum of each repetition (its cost against the admissible one, and
@@ -33,7 +34,7 @@ SHORT = {"Thumb_abduction_trial0": "abduction 0", "Thumb_abduction_trial1": "abd
 
 def _fit(names: tuple[str, ...], out: Path, *extra: str) -> tuple[dict, str]:
     cmd = [sys.executable, "-m", "cmcfit", "fit", *(str(DATA / f"{n}.csv") for n in names),
-           "--map", "preset:qualisys-heidelberg", "-o", str(out), *extra]
+           "--map", "preset:qualisys-heidelberg", "--method", "anatomy", "-o", str(out), *extra]
     run = subprocess.run(cmd, capture_output=True, text=True, check=True)
     return json.loads(out.read_text(encoding="utf-8")), run.stdout
 
