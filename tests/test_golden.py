@@ -29,8 +29,9 @@ FILES = sorted(GOLDEN.glob("*.json"))
 #: Keys added to the model file since (additive: the exports' marker positions and angle ranges,
 #: the admissible set the search ran with, each repetition's feasibility facts and optima, the
 #: verdict on the fit, each repetition's segment checks in its conditioning report, the marker
-#: map the model was fitted with).
-ADDED = {"hand_markers_mm", "thumb_markers_mm", "angle_range_deg", "quality", "marker_map"}
+#: map the model was fitted with, the calibrated cone).
+ADDED = {"hand_markers_mm", "thumb_markers_mm", "angle_range_deg", "quality", "marker_map",
+         "cone"}
 ADDED_NESTED = {"admissible", "feasibility", "optima", "segments"}
 #: Keys the model file no longer writes: the conditioning's own small-motion thresholds (the
 #: verdict's ``min_samples`` and ``min_range_deg`` are the one home of both checks).

@@ -125,7 +125,7 @@ def test_costs_are_compared_relative_to_their_total():
 def test_verdicts_codes_counts_and_keys_must_be_equal():
     a = _model()
     b = copy.deepcopy(a)
-    b["quality"]["verdict"] = "warning"
+    b["quality"]["verdict"] = "unreliable" if a["quality"]["verdict"] != "unreliable" else "ok"
     assert [x.path for x in compare_models(b, a)] == ["/quality/verdict"]
     b = copy.deepcopy(a)
     b["n_samples"] += 1

@@ -205,8 +205,9 @@ def test_cli_fit_bad_block_length(phantom_dir, tmp_path):
 
 
 @pytest.mark.slow
-def test_one_hand_report_draws_the_bootstrap_cones(phantom_dir):
+def test_one_hand_report_draws_the_calibrated_cones_widened_by_the_bootstrap(phantom_dir):
     from cmcfit.api import fit_hand as fit_files
+    from cmcfit.fitting.cone import widened
     from cmcfit.io import resolve_map
     from cmcfit.report.data import single_hand_data
     from cmcfit.report.html import render_page
@@ -219,16 +220,22 @@ def test_one_hand_report_draws_the_bootstrap_cones(phantom_dir):
     result = fit_files(trials, marker_map=mm)
     u = bootstrap_trials(result, trials, marker_map=mm, n=3, block_s=0.5)
     assert u.block_samples == (50, 50)
-    data = single_hand_data(replace(result, uncertainty=u), trials, mm)
+    cone = widened(result.cone, u)
+    data = single_hand_data(replace(result, uncertainty=u, cone=cone), trials, mm)
     cones = {m["axis"]: m for m in data["cohort"]["means"]}
-    assert cones["FE"]["half_angle_deg"] == pytest.approx(u.fe.half_angle_deg, abs=0.01)
-    assert cones["AA"]["half_angle_deg"] == pytest.approx(u.aa.half_angle_deg, abs=0.01)
-    assert cones["AA"]["cone"] == "bootstrap 95 % cones"
-    assert [t["id"] for t in data["tables"]] == ["uncertainty"]
-    assert "Bootstrap (3 moving-block replicates" in render_page(data)
-    plain = single_hand_data(result, trials, mm)
-    assert plain["tables"] == [] and all(m["half_angle_deg"] == 0 for m in
-                                         plain["cohort"]["means"])
+    assert cones["FE"]["half_angle_deg"] == pytest.approx(cone.fe_deg, abs=0.01)
+    assert cones["AA"]["half_angle_deg"] == pytest.approx(cone.aa_deg, abs=0.01)
+    # the bootstrap only widens the calibrated cone
+    assert cone.fe_deg >= max(u.fe.half_angle_deg, result.cone.fe_deg)
+    assert cone.aa_deg >= max(u.aa.half_angle_deg, result.cone.aa_deg)
+    assert cones["AA"]["cone"] == "calibrated 95 % cones"
+    assert [t["id"] for t in data["tables"]] == ["cone", "uncertainty"]
+    page = render_page(data)
+    assert "Bootstrap (3 moving-block replicates" in page and "Calibrated 95 % cones" in page
+    plain = single_hand_data(result, trials, mm)  # no bootstrap: the calibrated cones alone
+    assert [t["id"] for t in plain["tables"]] == ["cone"]
+    assert [m["half_angle_deg"] for m in plain["cohort"]["means"]] == pytest.approx(
+        [result.cone.fe_deg, result.cone.aa_deg], abs=0.01)
     with pytest.raises(ValueError, match="block_s"):
         bootstrap_trials(result, trials, marker_map=mm, n=3, block_s=0.0)
 

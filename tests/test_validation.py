@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import subprocess
 import sys
 
@@ -24,7 +25,7 @@ def test_rows_and_summary(small):
     assert all(set(HAND_COLUMNS) <= set(r) for r in small.rows)
     # what each fit showed beside its errors: the cone and the verdict the validation reads
     assert all(r["verdict"] in ("ok", "warning", "unreliable") for r in small.rows)
-    assert all(np.isfinite(r["cone_fe_deg"]) == (r["approach"] != "constant") for r in small.rows)
+    assert all(np.isfinite(r["cone_fe_deg"]) and np.isfinite(r["cone_aa_deg"]) for r in small.rows)
     assert len(small.summary) == 2 * 3 and all(tuple(r) == COLUMNS for r in small.summary)
     exact = [r for r in small.rows if r["level"] == "exact" and r["approach"] == "recon3"]
     # without noise or artifact the reconstruction optimum is the true model
@@ -47,7 +48,9 @@ def test_rows_and_summary(small):
 def test_same_hands_for_any_worker_count(small):
     two = run_validation(hands=2, n_samples=600, levels=LEVELS[:2],
                          methods=("anatomy", "constant", "recon3"), workers=2)
-    assert two.rows == small.rows
+    # the same numbers (a NaN, e.g. a check the method has not, equal to itself)
+    assert [json.dumps(r, sort_keys=True) for r in two.rows] == [
+        json.dumps(r, sort_keys=True) for r in small.rows]
 
 
 @pytest.mark.slow
@@ -72,10 +75,12 @@ def test_validate_quick_cli(tmp_path):
                         "--no-figures"], capture_output=True, text=True, check=False,
                        timeout=600)
     assert r.returncode == 0, r.stderr
-    assert "60 fits in" in r.stdout
+    assert "72 fits in" in r.stdout  # 3 hands, 4 levels, 6 approaches
+    assert "calibrated 95 % cones: truth inside" in r.stdout
+    assert "verdicts against the errors" in r.stdout
     with (out / "validation_summary.csv").open() as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 4 * 5 and set(rows[0]) == set(COLUMNS)
+    assert len(rows) == 4 * 6 and set(rows[0]) == set(COLUMNS)
     assert {row["level"] for row in rows} == {lv.name for lv in LEVELS}
 
 

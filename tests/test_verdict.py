@@ -218,8 +218,8 @@ def test_cli_quality_thresholds_file(phantom_dir, tmp_path):
 def test_cli_on_heidelberg_prints_the_verdict_and_strict_exits_3(tmp_path):
     """abduction 0 has no admissible axes (docs/admissible.md, "Real trials"): unreliable, so
     --strict exits 3 and writes neither the model nor the report; flexion 1 is a warning (one
-    repetition, d on its prior, a thumb segment that is not rigid and nearly collinear), so
-    --strict writes it."""
+    repetition, d on its prior, a thumb segment that is not rigid and nearly collinear, and the
+    anatomy cost's calibrated AA cone wider than an ok fit's), so --strict writes it."""
     model, page = tmp_path / "m.json", tmp_path / "r.html"
     # the published anatomy cost, whose admissible set and d prior the verdicts below are of
     r = run("fit", HEIDELBERG / "Thumb_abduction_trial0.csv", "--map",
@@ -237,4 +237,4 @@ def test_cli_on_heidelberg_prints_the_verdict_and_strict_exits_3(tmp_path):
     assert r.stdout.splitlines()[1].startswith("  verdict: WARNING")
     q = json.loads(model.read_text())["quality"]
     assert q["verdict"] == "warning" and {r["code"] for r in q["reasons"]} == {
-        "single_repetition", "on_prior", "non_rigid_segment", "thin_triangle"}
+        "single_repetition", "on_prior", "non_rigid_segment", "thin_triangle", "wide_cone"}

@@ -100,9 +100,9 @@ PATH_KEYS = frozenset({"evaluations", "restarts", "restarts_agreeing", "basins_w
                        "optima", "elapsed_s", "search_time_s", "literal_time_s", "wall_s", "pid",
                        "source", "fingerprint", "n_coarse"})
 #: Keys a newer model file may hold that an older reference lacks (the model's marker map, the
-#: verdict's next step, the repetition a reason is about): not compared when the reference has
-#: none; compared as any other key when it has them.
-ADDED_KEYS = frozenset({"marker_map", "next_step", "repetition"})
+#: verdict's next step, the repetition a reason is about, the calibrated cone): not compared
+#: when the reference has none; compared as any other key when it has them.
+ADDED_KEYS = frozenset({"marker_map", "next_step", "repetition", "cone"})
 #: Methods whose ``cost`` block (the anatomy cost at the answer) is not what they minimised.
 _EVALUATED = frozenset({"recon3", "recon2", "hybrid"})
 #: Keys of costs: compared relative to their total.

@@ -26,10 +26,12 @@ from typing import Any
 
 import numpy as np
 
+from cmcfit.names import DEFAULT_METHOD, PAPER_METHODS
 from cmcfit.results import CODES, VERDICTS, QualityThresholds
 
 __all__ = ["BOUNDS_DEG", "COVERAGE_COLUMNS", "POOLED_COLUMNS", "VERDICT_COLUMNS", "coverage_rows",
-           "pooled_rows", "read_rows", "recalibrated", "trust_markdown", "verdict_rows"]
+           "pooled_rows", "read_rows", "recalibrated", "table", "trust_markdown",
+           "verdict_rows"]
 
 #: The levels a cone and a verdict are held to (the hard level is shown, not held).
 HELD_LEVELS = ("exact", "default", "moderate")
@@ -224,8 +226,8 @@ def table(rows: Sequence[dict], columns: Sequence[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def trust_markdown(rows: Sequence[dict], *, default: str = "hybrid",
-                   published: Sequence[str] = ("anatomy", "recon2", "constant")) -> str:
+def trust_markdown(rows: Sequence[dict], *, default: str = DEFAULT_METHOD,
+                   published: Sequence[str] = PAPER_METHODS) -> str:
     """The three tables (coverage, verdict against error, the pooled comparison of
     ``default`` against ``published``) as Markdown."""
     text = ("Calibrated 95 % cones: the share of fits whose cone holds the true axis (and, "

@@ -30,7 +30,9 @@ __all__ = ["validate"]
 @figures_option
 @force_option
 def validate(quick, hands, samples, output, seed, workers, figures, force) -> None:
-    """Every approach on phantom cohorts at several artifact levels, against the truth."""
+    """Every approach on phantom cohorts at several artifact levels, against the truth: the
+    errors, whether each fit's calibrated 95 % cone holds the true axis and how wide it is, and
+    the verdicts against the errors (validation.md in the output folder)."""
     from cmcfit.validation import markdown_table, run_validation, write_validation
 
     if output.exists() and not output.is_dir():
@@ -43,7 +45,14 @@ def validate(quick, hands, samples, output, seed, workers, figures, force) -> No
     result = run_validation(hands=hands or base.hands, n_samples=samples or base.n_samples,
                             seed=seed, workers=workers, on_done=progress("validate", "hand"))
     files = write_validation(result, output, figures=figures)
+    from cmcfit.trust import COVERAGE_COLUMNS, VERDICT_COLUMNS, coverage_rows, table, verdict_rows
+
     click.echo(markdown_table(result.summary), nl=False)
+    click.echo("\ncalibrated 95 % cones: truth inside, median half-angle and median error")
+    click.echo(table(coverage_rows(result.rows), COVERAGE_COLUMNS[1:4] + COVERAGE_COLUMNS[5:7]
+                     + COVERAGE_COLUMNS[9:]), nl=False)
+    click.echo("\nverdicts against the errors (ok bounds: FE 10°, AA 20°)")
+    click.echo(table(verdict_rows(result.rows), VERDICT_COLUMNS[1:]), nl=False)
     click.echo(f"  {len(result.rows)} fits in {result.wall_s:.1f} s (CPU {result.cpu_s:.1f} s)")
     for f in files:
         click.echo(f"  wrote {f}")

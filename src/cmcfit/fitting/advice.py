@@ -12,7 +12,9 @@ codes the verdict has. What the step does is an :class:`NextStep` ``action``:
     check): use the model with the caveat said.
 ``refit``
     The same trials with a corrected input (``changes``: the side, a swap of two markers, the
-    order of T1–T3), then fit again.
+    order of T1–T3), then fit again; or by the default method (``changes``: ``method``) when a
+    fit's only doubt is a calibrated cone as wide as its method's own error (``wide_cone``
+    whose widest term is the method's bias, docs/validation.md).
 ``fit_alone``
     Two repetitions disagree and the reported answer is one repetition's: fit that one alone
     (``repetition``, 1-based; the step names the command). It never leaves out the repetition
@@ -61,6 +63,7 @@ TABLE: tuple[tuple[frozenset[str], str], ...] = (
     (frozenset({"frame_jumps"}), "relabel"),
     (frozenset({"few_samples", "high_rms", "ambiguous"}), "record"),
     (frozenset({"single_repetition"}), "record"),
+    (frozenset({"wide_cone"}), "record"),
     (frozenset({"on_prior", "two_dof_apart", "literal_degenerate"}), "accept"),
 )
 
@@ -89,12 +92,13 @@ class NextStep:
 
 
 def fit_command(result: FitResult, files: list[str], *, side: str | None = None,
-                labels: dict[str, str] | None = None) -> str:
+                labels: dict[str, str] | None = None, method: str | None = None) -> str:
     """``cmcfit fit FILES --map MAP --side SIDE [--method M]``: the command that fits ``files``
     as this fit was run (the map as given, when the model remembers it; ``--method`` unless the
     fit's method is the default, :data:`cmcfit.names.DEFAULT_METHOD`), or with another ``side``
-    or map ``labels`` (written inline)."""
+    or map ``labels`` (written inline), or by another ``method``."""
     m = result.model
+    method = method or m.method
     remembered = m.marker_map or {}
     given = remembered.get("given")
     if labels is not None:
@@ -105,8 +109,8 @@ def fit_command(result: FitResult, files: list[str], *, side: str | None = None,
     if given:
         parts += ["--map", f"'{given}'" if "," in given or " " in given else given]
     parts += ["--side", side or m.side]
-    if m.method != DEFAULT_METHOD:  # the CLI's default needs no flag; every other method one
-        parts += ["--method", m.method]
+    if method != DEFAULT_METHOD:  # the CLI's default needs no flag; every other method one
+        parts += ["--method", method]
     return " ".join(parts)
 
 
@@ -121,7 +125,8 @@ def _corrected(result: FitResult, files: list[str], changes: dict[str, Any]) -> 
         for have, want in zip(("T1", "T2", "T3"), changes["order"]):
             labels[want] = old[have]
     new_map = labels if labels and {"swap", "order"} & set(changes) else None
-    return fit_command(result, files, side=changes.get("side"), labels=new_map)
+    return fit_command(result, files, side=changes.get("side"), labels=new_map,
+                       method=changes.get("method"))
 
 
 def _by_code(q: Quality) -> dict[str, list[Reason]]:
@@ -159,9 +164,22 @@ def _needs(by: dict[str, list[Reason]], result: FitResult, th: QualityThresholds
     if "few_samples" in by:
         need.append(f"at least {th.min_samples} samples with all six markers (record longer or "
                     "fill the gaps)")
+    for r in by.get("wide_cone", []):
+        if not r.advice.startswith("this method's own error"):
+            need.append(r.advice.split(": ", 1)[-1])
     if len(result.repetitions) == 1 or "identical_repetitions" in by:
         need.append("two separate repetitions of the movement, fitted together")
     return need
+
+
+def _cone_is_the_methods(result: FitResult, th: QualityThresholds) -> bool:
+    """Whether the widest term of the fit's widest calibrated cone is the method's own bias."""
+    cone = result.cone
+    if cone is None:
+        return False
+    axis = "fe" if cone.fe_deg / th.max_cone_fe_deg >= cone.aa_deg / th.max_cone_aa_deg else "aa"
+    parts = cone.parts.get(axis, {})
+    return bool(parts) and max(parts, key=parts.__getitem__) == "bias"
 
 
 def _frame_fix(result: FitResult) -> tuple[dict[str, Any], str]:
@@ -219,6 +237,12 @@ def next_step(result: FitResult, quality: Quality | None = None,
     by = _by_code(q)
     files = [r.source for r in result.repetitions]
     action = next((a for codes, a in TABLE if codes & set(by)), "accept")
+    if (action == "record" and set(by) <= {"wide_cone", "on_prior", "literal_degenerate"}
+            and _cone_is_the_methods(result, th) and result.model.method != DEFAULT_METHOD):
+        changes = {"method": DEFAULT_METHOD}
+        return NextStep("refit", f"fit with the default method, whose calibrated cone is "
+                                 f"narrower than this method's own error: "
+                                 f"{_corrected(result, files, changes)}", changes=changes)
     check = "check the new recording with `cmcfit check TRIAL --map MAP` before fitting it"
     if action == "record":
         return NextStep("record", f"record again, with {'; '.join(_needs(by, result, th))}; "

@@ -88,9 +88,9 @@ def _t(bias: float, artifact: float, between: float, two_dof: float,
 
 #: The measured constants per method, from ``python benchmarks/calibration.py --from-csv ROWS
 #: --fit`` on 12 hands a level of both generators (docs/validation.md "Calibrated cones"):
-#: two repetitions held with errors 15 % larger than measured (``hybrid``, the default, with
-#: the median half-angle up to the sharpness limit; the others at 0.9 of it), one repetition
-#: with the errors as measured.
+#: two repetitions held with errors 15 % larger than measured (``hybrid``, the default, and
+#: ``recon2``'s FE axis with the median half-angle up to the sharpness limit, the others at 0.9
+#: of it; ``recon2``'s AA axis as measured), one repetition with the errors as measured.
 CALIBRATION: dict[str, MethodTerms] = {
     "anatomy": MethodTerms(fe=_t(4.5, 2.0, 0.5, 1.5, 2.0), aa=_t(22.5, 6.0, 0.0, 1.5, 6.0),
                            single_fe=_t(5.5, 1.0, 0.0, 1.5, 2.0),
@@ -98,7 +98,9 @@ CALIBRATION: dict[str, MethodTerms] = {
     "recon3": MethodTerms(fe=_t(0.5, 25.0, 0.5, 1.25, 8.0), aa=_t(0.5, 8.0, 0.75, 1.5, 6.0),
                           single_fe=_t(0.5, 20.0, 0.0, 3.0, 8.0),
                           single_aa=_t(0.5, 15.0, 0.0, 3.0, 8.0)),
-    "recon2": MethodTerms(fe=_t(4.0, 5.0, 0.0, 3.0), aa=_t(4.0, 3.0, 0.0, 2.5),
+    # recon2's AA errors are the 2-DOF criterion's own: its check cannot see them, and its
+    # cone holds the truth in 9 of 12 hands in the worst generator and level
+    "recon2": MethodTerms(fe=_t(4.5, 6.0, 1.0, 2.0, 0.0, 4.0), aa=_t(5.5, 5.0, 0.0, 3.0, 2.0),
                           single_fe=_t(7.5, 6.0, 0.0, 0.0), single_aa=_t(7.5, 15.0, 0.0, 0.0)),
     "anatomy-robust": MethodTerms(fe=_t(6.0, 2.0, 0.75, 1.0), aa=_t(13.5, 10.0, 0.0, 2.0, 8.0),
                                   single_fe=_t(6.5, 3.0, 0.0, 1.0),
