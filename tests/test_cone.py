@@ -151,3 +151,66 @@ def test_coverage_verdict_and_pooled_tables_count_what_they_say():
     (fe, aa) = pooled_rows(rows, "hybrid", ["anatomy"], levels=("default",))
     assert fe["axis"] == "FE" and fe["mean diff deg"] == pytest.approx(-1.0)
     assert aa["mean diff deg"] == pytest.approx(-23.0) and aa["hands"] == 4
+
+
+def _b_trials(level: str, i: int, n_samples: int = 3000):
+    import sys
+    from dataclasses import replace
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from phantom_b import LEVELS_B, random_case, trials_of
+
+    opt = replace(LEVELS_B[level], n_samples=n_samples)
+    case = random_case(np.random.default_rng(np.random.SeedSequence([0, 1000 + i])), opt)
+    return trials_of(case, f"b-{level}-{i}"), None, case.truth
+
+
+def _cmcfit_trials(level: str, i: int, n_samples: int = 3000):
+    from cmcfit.validation import LEVELS, phantom_hand
+
+    ph = phantom_hand({x.name: x for x in LEVELS}[level], i, seed=0, n_samples=n_samples)
+    return ph.trials, ph.marker_map, ph.truth
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("make", [_cmcfit_trials, _b_trials], ids=["cmcfit", "b"])
+def test_on_phantoms_of_both_generators_the_cone_holds_the_truth_and_ok_bounds_it(make):
+    """The default method's calibrated cone about each axis holds the true axis, an ok fit is
+    within 10° FE / 20° AA of it, and one repetition's cone is no narrower than the two's
+    median spread charges it (docs/validation.md, "Calibrated cones")."""
+    from cmcfit.api import fit_hand
+    from cmcfit.stats import line_angle_deg
+    from cmcfit.trust import BOUNDS_DEG
+
+    for i in range(2):
+        trials, mm, truth = make("default", i)
+        fit = fit_hand(trials, side="right", marker_map=mm, seed=i)
+        assert fit.model.method == "hybrid" and fit.cone.basis == "two repetitions"
+        fe = float(line_angle_deg(fit.model.fe_axis, truth["fe_axis"]))
+        aa = float(line_angle_deg(fit.model.aa_axis, truth["aa_axis"]))
+        assert fe <= fit.cone.fe_deg and aa <= fit.cone.aa_deg
+        if fit.quality.verdict == "ok":
+            assert fe <= BOUNDS_DEG["fe"] and aa <= BOUNDS_DEG["aa"]
+        else:
+            assert fit.quality.verdict == "warning"
+        one = fit_hand(trials[:1], side="right", marker_map=mm, seed=i)
+        assert one.cone.basis == "one repetition"
+        a, b = CALIBRATION["hybrid"].typical_between[1]
+        assert one.cone.aa_deg >= CALIBRATION["hybrid"].aa.between * (a + b * one.rms_mm)
+
+
+@pytest.mark.slow
+def test_the_published_anatomy_cost_is_never_ok_and_its_next_step_is_the_default():
+    """Its AA cone is at least its measured bias (22.5°, above the 22° of an ok fit); where
+    nothing else is doubted the next step is to fit with the default method."""
+    from cmcfit.api import fit_hand
+
+    trials, mm, _ = _cmcfit_trials("exact", 0)
+    fit = fit_hand(trials, side="right", marker_map=mm, method="anatomy", seed=0)
+    assert fit.cone.parts["aa"]["bias"] == CALIBRATION["anatomy"].aa.bias
+    assert fit.cone.aa_deg > QualityThresholds().max_cone_aa_deg
+    assert "wide_cone" in fit.quality.codes and fit.quality.verdict == "warning"
+    if set(fit.quality.codes) == {"wide_cone"}:
+        assert fit.quality.next_step.startswith("fit with the default method")
+        assert "--method" not in fit.quality.next_step.split(": ", 1)[1]

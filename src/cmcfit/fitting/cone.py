@@ -30,7 +30,7 @@ level, with the median half-angle at most three times the median true error + 2�
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -68,12 +68,17 @@ class AxisTerms:
 
 @dataclass(frozen=True)
 class MethodTerms:
-    """One method's constants: with two repetitions and with one (``single``)."""
+    """One method's constants: with two repetitions and with one (``single``), and the angle
+    two repetitions of this method are typically apart (``typical_between``: per axis, degrees
+    at zero rms and per mm of rms; the median line over both generators), which a fit of one
+    repetition is charged with: its cone is never narrower than a two-repetition fit's with
+    that spread."""
 
     fe: AxisTerms
     aa: AxisTerms
     single_fe: AxisTerms
     single_aa: AxisTerms
+    typical_between: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
 
     def axis(self, axis: str, repetitions: int) -> AxisTerms:
         if repetitions >= 2:
@@ -94,20 +99,25 @@ def _t(bias: float, artifact: float, between: float, two_dof: float,
 CALIBRATION: dict[str, MethodTerms] = {
     "anatomy": MethodTerms(fe=_t(4.5, 2.0, 0.5, 1.5, 2.0), aa=_t(22.5, 6.0, 0.0, 1.5, 6.0),
                            single_fe=_t(5.5, 1.0, 0.0, 1.5, 2.0),
-                           single_aa=_t(26.0, 10.0, 0.0, 0.5, 8.0)),
+                           single_aa=_t(26.0, 10.0, 0.0, 0.5, 8.0),
+                           typical_between=((7.0, 0.0), (9.0, 1.5))),
     "recon3": MethodTerms(fe=_t(0.5, 25.0, 0.5, 1.25, 8.0), aa=_t(0.5, 8.0, 0.75, 1.5, 6.0),
                           single_fe=_t(0.5, 20.0, 0.0, 3.0, 8.0),
-                          single_aa=_t(0.5, 15.0, 0.0, 3.0, 8.0)),
+                          single_aa=_t(0.5, 15.0, 0.0, 3.0, 8.0),
+                          typical_between=((0.5, 11.0), (4.0, 5.5))),
     # recon2's AA errors are the 2-DOF criterion's own: its check cannot see them, and its
     # cone holds the truth in 9 of 12 hands in the worst generator and level
     "recon2": MethodTerms(fe=_t(4.5, 6.0, 1.0, 2.0, 0.0, 4.0), aa=_t(5.5, 5.0, 0.0, 3.0, 2.0),
-                          single_fe=_t(7.5, 6.0, 0.0, 0.0), single_aa=_t(7.5, 15.0, 0.0, 0.0)),
+                          single_fe=_t(7.5, 6.0, 0.0, 0.0), single_aa=_t(7.5, 15.0, 0.0, 0.0),
+                          typical_between=((8.0, 0.0), (14.5, 0.5))),
     "anatomy-robust": MethodTerms(fe=_t(6.0, 2.0, 0.75, 1.0), aa=_t(13.5, 10.0, 0.0, 2.0, 8.0),
                                   single_fe=_t(6.5, 3.0, 0.0, 1.0),
-                                  single_aa=_t(30.0, 8.0, 0.0, 0.5, 2.0)),
+                                  single_aa=_t(30.0, 8.0, 0.0, 0.5, 2.0),
+                                  typical_between=((6.5, 0.5), (12.0, 0.5))),
     "hybrid": MethodTerms(fe=_t(3.5, 2.0, 0.75, 1.25, 0.0, 2.0), aa=_t(4.5, 6.0, 1.0, 1.25),
                           single_fe=_t(5.5, 1.0, 0.0, 1.5, 2.0),
-                          single_aa=_t(7.5, 8.0, 0.0, 3.0)),
+                          single_aa=_t(7.5, 8.0, 0.0, 3.0),
+                          typical_between=((7.0, 0.0), (12.5, 0.0))),
     # the literature's axes do not come from the data: their distance to a hand is the
     # spread of hands about them (the largest error of both generators, 21.0° and 33.2°,
     # times 1.15), the same with one repetition
@@ -170,21 +180,36 @@ def calibrated_cone(method: str, observed: Observed,
         return None
     halves: dict[str, float] = {}
     parts: dict[str, dict[str, float]] = {}
-    for axis in ("fe", "aa"):
-        t = terms.axis(axis, observed.repetitions)
-        between = getattr(observed, f"between_{axis}_deg")
-        p = {"bias": t.bias, "artifact": t.artifact * max(observed.rms_mm, 0.0),
-             "between": t.between * (between if np.isfinite(between) else 0.0),
-             "two_dof": t.two_dof * max(0.0, _finite(getattr(observed, f"two_dof_{axis}_deg"))
-                                        - t.two_dof_free
-                                        - t.two_dof_free_per_mm * max(observed.rms_mm, 0.0))}
+    for k, axis in enumerate(("fe", "aa")):
+        p = _terms(terms.axis(axis, observed.repetitions), observed, axis)
+        if observed.repetitions < 2:  # never narrower than two repetitions typically apart
+            a, b = terms.typical_between[k]
+            typical = replace(observed, **{f"between_{axis}_deg": a + b * max(observed.rms_mm,
+                                                                                0.0)})
+            two = _terms(terms.axis(axis, 2), typical, axis)
+            if _rss(two) > _rss(p):
+                p = two
         if bootstrap is not None:
             p["bootstrap"] = float(getattr(bootstrap, axis).half_angle_deg)
         parts[axis] = p
-        halves[axis] = float(min(MAX_HALF_ANGLE_DEG, np.sqrt(sum(v * v for v in p.values()))))
+        halves[axis] = min(MAX_HALF_ANGLE_DEG, _rss(p))
     basis = "two repetitions" if observed.repetitions >= 2 else "one repetition"
     return CalibratedCone(fe_deg=halves["fe"], aa_deg=halves["aa"], level=LEVEL, method=method,
                           basis=basis, parts=parts, observed=observed.to_dict())
+
+
+def _terms(t: AxisTerms, observed: Observed, axis: str) -> dict[str, float]:
+    """The terms of one axis's cone, degrees."""
+    between = getattr(observed, f"between_{axis}_deg")
+    rms = max(observed.rms_mm, 0.0)
+    return {"bias": t.bias, "artifact": t.artifact * rms,
+            "between": t.between * (between if np.isfinite(between) else 0.0),
+            "two_dof": t.two_dof * max(0.0, _finite(getattr(observed, f"two_dof_{axis}_deg"))
+                                       - t.two_dof_free - t.two_dof_free_per_mm * rms)}
+
+
+def _rss(parts: dict[str, float]) -> float:
+    return float(np.sqrt(sum(v * v for v in parts.values())))
 
 
 def _finite(v: float) -> float:
