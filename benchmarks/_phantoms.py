@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import csv
+from pathlib import Path
+
 import numpy as np
 
 from cmcfit.fitting.motion import RelativeMotion, relative_motion
@@ -31,3 +34,12 @@ def phantom_repetitions(hand_seed: int, n_samples: int, reps: int = 2,
                                        source=f"hand{hand_seed}-rep{r + 1}")
         out.append(relative_motion(trial.markers[:, :6], source=trial.source))
     return out
+
+
+def write_rows(path: Path, rows: list[dict]) -> None:
+    """Per-hand rows as CSV, the columns in the order they first appear."""
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)

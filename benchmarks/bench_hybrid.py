@@ -188,11 +188,9 @@ def main() -> None:
     rows = [r for part in map_jobs(hand_rows, tasks, workers=args.workers) for r in part]
     wall = time.perf_counter() - t0
     if args.csv:
-        keys = list(dict.fromkeys(k for r in rows for k in r))
-        with args.csv.open("w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=keys)
-            w.writeheader()
-            w.writerows(rows)
+        from _phantoms import write_rows
+
+        write_rows(args.csv, rows)
     print(f"{len(tasks)} hands in {wall:.0f} s wall ({args.workers} workers)\n")
     report(rows, gens, args.levels)
 

@@ -184,8 +184,9 @@ def calibrated_cone(method: str, observed: Observed,
         p = _terms(terms.axis(axis, observed.repetitions), observed, axis)
         if observed.repetitions < 2:  # never narrower than two repetitions typically apart
             a, b = terms.typical_between[k]
-            typical = replace(observed, **{f"between_{axis}_deg": a + b * max(observed.rms_mm,
-                                                                                0.0)})
+            spread = a + b * max(observed.rms_mm, 0.0)
+            typical = (replace(observed, between_fe_deg=spread) if axis == "fe"
+                       else replace(observed, between_aa_deg=spread))
             two = _terms(terms.axis(axis, 2), typical, axis)
             if _rss(two) > _rss(p):
                 p = two
