@@ -11,8 +11,10 @@ and was measured against the truth on phantom hands of two independent generator
 * ``artifact``: a term proportional to the fit's marker reconstruction rms (mm), which grows
   with the soft-tissue artifact and the noise;
 * ``between``: a multiple of the angle between the two repetitions' own axes, the
-  random-effect term of two recordings (with one repetition there is none, and the other
-  terms are those measured on single repetitions, wider);
+  random-effect term of two recordings. A fit of one repetition has its own constants, and is
+  charged with the spread two repetitions of its method typically show
+  (:attr:`MethodTerms.typical_between`): its cone is never narrower than the two-repetition
+  cone at that spread;
 * ``two_dof``: a multiple of the angle between the fit's axis and the 2-DOF reconstruction
   over both axes polished from the fit's answer on all the data, beyond a free part (what the
   two criteria disagree by on exact data): a second criterion that moves away from an answer
@@ -242,6 +244,7 @@ def observe(result: FitResult, motions: Sequence[RelativeMotion]) -> Observed:
                             reference=spec.reference_axes, options=spec.options)
         fe2 = float(line_angle_deg(result.model.fe_axis, r2.zh))
         aa2 = float(line_angle_deg(result.model.aa_axis, r2.zt))
+
     def apart(a: Sequence[float], b: Sequence[float]) -> float:
         return float(line_angle_deg(np.asarray(a, float), np.asarray(b, float))) if two else nan
 
