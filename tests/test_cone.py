@@ -77,9 +77,11 @@ def test_a_bootstrap_only_widens_the_cone():
 
     cone = calibrated_cone("hybrid", _seen())
     w = widened(cone, _Boot(6.0, 12.0))
-    assert w.fe_deg > cone.fe_deg and w.aa_deg > cone.aa_deg
+    assert w.fe_deg >= cone.fe_deg and w.aa_deg >= cone.aa_deg
     assert w.parts["fe"]["bootstrap"] == 6.0 and w.parts["aa"]["bootstrap"] == 12.0
-    assert w.fe_deg == pytest.approx(np.hypot(cone.fe_deg, 6.0))
+    assert w.fe_deg == pytest.approx(max(cone.fe_deg, 6.0))
+    big = widened(cone, _Boot(40.0, 1.0))  # the wider of the two
+    assert big.fe_deg == 40.0 and big.aa_deg == pytest.approx(cone.aa_deg)
 
 
 def test_the_cone_round_trips_through_json():

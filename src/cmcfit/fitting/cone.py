@@ -20,9 +20,11 @@ and was measured against the truth on phantom hands of two independent generator
   two criteria disagree by on exact data): a second criterion that moves away from an answer
   the data do not hold (for ``hybrid`` its own check, for the other search methods one
   polish, about a quarter of a second);
-* ``bootstrap``: the moving-block bootstrap's cone, when one was run (it only widens).
+* ``bootstrap``: the moving-block bootstrap's cone, when one was run: the half-angle is the
+  wider of the two (the ``between`` term already holds the sampling variability of a
+  recording, so adding the two would count it twice).
 
-The half-angle is the root sum of squares of the terms, at most 90° (an axis is a line). The
+The half-angle is the root sum of squares of the other terms, at most 90° (an axis is a line). The
 constants (:data:`CALIBRATION`) were searched on 12 hands a level of each generator at the
 exact, default and moderate levels: the most hands inside the cone in the worst generator and
 level, with the median half-angle at most three times the median true error + 2° in each
@@ -192,10 +194,12 @@ def calibrated_cone(method: str, observed: Observed,
             two = _terms(terms.axis(axis, 2), typical, axis)
             if _rss(two) > _rss(p):
                 p = two
-        if bootstrap is not None:
+        half = _rss(p)
+        if bootstrap is not None:  # the bootstrap's own cone, where it is the wider
             p["bootstrap"] = float(getattr(bootstrap, axis).half_angle_deg)
+            half = max(half, p["bootstrap"])
         parts[axis] = p
-        halves[axis] = min(MAX_HALF_ANGLE_DEG, _rss(p))
+        halves[axis] = min(MAX_HALF_ANGLE_DEG, half)
     basis = "two repetitions" if observed.repetitions >= 2 else "one repetition"
     return CalibratedCone(fe_deg=halves["fe"], aa_deg=halves["aa"], level=LEVEL, method=method,
                           basis=basis, parts=parts, observed=observed.to_dict())
