@@ -216,3 +216,13 @@ def test_the_published_anatomy_cost_is_never_ok_and_its_next_step_is_the_default
     if set(fit.quality.codes) == {"wide_cone"}:
         assert fit.quality.next_step.startswith("fit with the default method")
         assert "--method" not in fit.quality.next_step.split(": ", 1)[1]
+
+
+def test_the_widest_term_is_the_bootstraps_only_where_it_sets_the_half_angle():
+    cone = CalibratedCone(30.0, 30.0, 0.95, "anatomy", "two repetitions",
+                          {"fe": {"bias": 22.5, "two_dof": 19.8, "bootstrap": 21.0},
+                           "aa": {"bias": 5.0, "bootstrap": 30.0}}, {})
+    assert cone.widest_term("fe") == "bias"  # rss 30.0 of the others > 21.0
+    assert cone.widest_term("aa") == "bootstrap"
+    (r,) = cone_reasons(cone, QualityThresholds())
+    assert "the widest term of the FE cone is bias" in r.message

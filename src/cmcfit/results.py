@@ -1133,6 +1133,17 @@ class CalibratedCone:
             raise ValueError(f"Expected `axis` 'fe' or 'aa', got {axis!r}")
         return self.fe_deg if axis == "fe" else self.aa_deg
 
+    def widest_term(self, axis: str) -> str:
+        """The term that sets ``axis``'s half-angle: ``bootstrap`` where the bootstrap's cone is
+        the wider, else the largest of the others."""
+        parts = dict(self.parts.get(axis, {}))
+        boot = parts.pop("bootstrap", None)
+        if not parts:
+            return "bootstrap" if boot is not None else "bias"
+        if boot is not None and boot >= float(np.sqrt(sum(v * v for v in parts.values()))):
+            return "bootstrap"
+        return max(parts, key=parts.__getitem__)
+
     def contains(self, axis: str, estimate: np.ndarray, other: np.ndarray) -> bool:
         """Whether the line ``other`` lies inside the cone of ``axis`` about ``estimate``."""
         return bool(line_angle_deg(np.asarray(estimate, float), np.asarray(other, float))

@@ -111,8 +111,7 @@ def _cone_lines(result: FitResult) -> list[str]:
     cone = result.cone
     if cone is None:
         return []
-    widest = {a: max(cone.parts.get(a, {"bias": 0.0}).items(), key=lambda kv: kv[1])[0]
-              for a in ("fe", "aa")}
+    widest = {a: cone.widest_term(a) for a in ("fe", "aa")}
     return [(f"  calibrated {100 * cone.level:g} % cones ({cone.basis}): FE {cone.fe_deg:.1f} "
              f"deg (widest term: {widest['fe']}), AA {cone.aa_deg:.1f} deg (widest term: "
              f"{widest['aa']})")]

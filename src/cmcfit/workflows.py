@@ -185,13 +185,19 @@ def fit_to_files(
         extra = bootstrap_prior_reasons(unc.d_mm, result.weights.mu_d_mm,
                                         result.weights.sigma_d_mm, result.cost["d"],
                                         spec.thresholds)
-        if result.cone is not None:  # the bootstrap's cones widen the calibrated ones
+        quality = result.quality
+        if result.cone is not None and quality is not None:
+            # the bootstrap's cones widen the calibrated ones: wide_cone is said again of them
             from cmcfit.fitting.cone import widened
             from cmcfit.fitting.verdict import cone_reasons
+            from cmcfit.results import Quality
 
             result = replace(result, cone=widened(result.cone, unc))
-            if result.quality is not None and "wide_cone" not in result.quality.codes:
-                extra += cone_reasons(result.cone, spec.thresholds)
+            wide = cone_reasons(result.cone, spec.thresholds)
+            if wide:  # (a cone that was wide is wider still: its reason is replaced)
+                kept = [r for r in quality.reasons if r.code != "wide_cone"]
+                result = replace(result, quality=Quality.of(kept))
+                extra += wide
         if extra and result.quality is not None:  # a d interval that is the prior's, a wide cone
             from cmcfit.fitting.advice import with_next_step
 

@@ -178,8 +178,7 @@ def _cone_is_the_methods(result: FitResult, th: QualityThresholds) -> bool:
     if cone is None:
         return False
     axis = "fe" if cone.fe_deg / th.max_cone_fe_deg >= cone.aa_deg / th.max_cone_aa_deg else "aa"
-    parts = cone.parts.get(axis, {})
-    return bool(parts) and max(parts, key=parts.__getitem__) == "bias"
+    return cone.widest_term(axis) == "bias"
 
 
 def _frame_fix(result: FitResult) -> tuple[dict[str, Any], str]:

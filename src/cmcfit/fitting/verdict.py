@@ -528,7 +528,7 @@ def cone_reasons(cone: Any, thresholds: QualityThresholds | None = None) -> list
         return []
     axis = max(wide, key=lambda w: w[1] / max(w[2], 1e-9))[0].lower()
     parts = cone.parts.get(axis, {})
-    term = max(parts, key=parts.get) if parts else "bias"
+    term = cone.widest_term(axis)
     seen = {k: float(v) for k, v in cone.observed.items()}
     say = CONE_ADVICE.get(term, CONE_ADVICE["bias"]).format(
         rms=seen.get("rms_mm", float("nan")),
