@@ -43,7 +43,7 @@ test: $(VENV)/.installed-test
 # (docs/reproducibility.md). CI runs it after `make test`.
 GENERIC_CACHE ?= $(or $(XDG_CACHE_HOME),$(HOME)/.cache)/cmcfit-generic
 NUMERICAL_TESTS := tests/test_golden.py tests/test_kernels.py tests/test_admissible.py \
-                   tests/test_reproducibility.py
+                   tests/test_reproducibility.py tests/test_cone.py
 test-generic: $(VENV)/.installed-test
 	NUMBA_CPU_NAME=generic CMCFIT_CACHE_DIR=$(GENERIC_CACHE) $(BIN)/cmcfit warmup
 	NUMBA_CPU_NAME=generic CMCFIT_CACHE_DIR=$(GENERIC_CACHE) $(BIN)/python -m pytest -n auto --dist loadfile $(NUMERICAL_TESTS)
