@@ -45,10 +45,22 @@ from cmcfit.results import Quality, QualityThresholds, Reason
 if TYPE_CHECKING:
     from cmcfit.model import FitResult
 
-__all__ = ["ACTIONS", "TABLE", "NextStep", "fit_command", "next_step", "with_next_step"]
+__all__ = ["ACTIONS", "CONE_NEEDS", "TABLE", "NextStep", "fit_command", "next_step", "with_next_step"]
 
 #: What a next step does (module docstring).
 ACTIONS = ("use", "accept", "refit", "fit_alone", "relabel", "record")
+
+#: What a new recording needs to narrow a calibrated cone, by the cone's widest term (the
+#: method's own bias is narrowed by the default method, not by a recording).
+CONE_NEEDS = {
+    "artifact": "the markers on bony landmarks and firmly attached (the rms says they move on "
+                "the skin)",
+    "between": "the same movement in both repetitions (their own axes were far apart)",
+    "two_dof": "a circumduction covering FE and AA together (the 2-DOF check moved away from "
+               "the answer)",
+    "bootstrap": "a longer recording or a larger movement (the answer moved with its own "
+                 "samples)",
+}
 
 #: The decision table: (codes, action), the first row whose codes the verdict has wins.
 TABLE: tuple[tuple[frozenset[str], str], ...] = (
@@ -164,9 +176,10 @@ def _needs(by: dict[str, list[Reason]], result: FitResult, th: QualityThresholds
     if "few_samples" in by:
         need.append(f"at least {th.min_samples} samples with all six markers (record longer or "
                     "fill the gaps)")
-    for r in by.get("wide_cone", []):
-        if not r.advice.startswith("this method's own error"):
-            need.append(r.advice.split(": ", 1)[-1])
+    if "wide_cone" in by and result.cone is not None:
+        for term in dict.fromkeys(result.cone.widest_term(a) for a in ("fe", "aa")):
+            if term in CONE_NEEDS:
+                need.append(CONE_NEEDS[term])
     if len(result.repetitions) == 1 or "identical_repetitions" in by:
         need.append("two separate repetitions of the movement, fitted together")
     return need
