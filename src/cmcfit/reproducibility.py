@@ -78,6 +78,12 @@ class Tolerances:
         The anatomy cost and its terms of a fit that minimised another criterion (``recon3``,
         ``recon2``, ``hybrid``'s AA stage), relative to their total: evaluated away from their
         stationary point, they move to first order with the axes (docs/reproducibility.md).
+    cone_deg : float
+        A calibrated cone's half-angle and its terms, degrees (model file key ``cone``). Its
+        ``two_dof`` term is a factor (at most 3) times the angle between the fit's axis and the
+        2-DOF reconstruction polished from it to the warm tolerance (one final simplex,
+        0.0081°, apart between machines, beside the axis's own 0.01°): 3 × 0.02° = 0.06°,
+        stated as 0.1°.
     other_rel : float
         Any other float (a count-like ratio, a reason's number), relative; with an absolute floor
         of ``other_abs``.
@@ -90,6 +96,7 @@ class Tolerances:
     rms_mm: float = 0.001
     cost_rel: float = 1e-6
     evaluated_cost_rel: float = 1e-5
+    cone_deg: float = 0.1
     other_rel: float = 1e-6
     other_abs: float = 1e-3
 
@@ -236,6 +243,8 @@ class _Walk:
         t = self.tol
         if key.startswith("rms") or parent.startswith("rms"):
             self.add(path, "rms", diff, t.rms_mm, "mm")
+        elif path.startswith("/cone/"):
+            self.add(path, "angle", diff, t.cone_deg, "°")
         elif scale is not None:
             limit = t.evaluated_cost_rel if self.evaluated and self.in_cost_block else t.cost_rel
             self.add(path, "cost", diff / scale if scale > 0 else diff, limit, "relative")

@@ -58,6 +58,9 @@ from cmcfit.stats import line_angle_deg
 __all__ = [
     "AA_GRID",
     "AA_POLISH",
+    "WARM_AA_GRID",
+    "WARM_AA_POLISH",
+    "WARM_TOL",
     "HybridDiagnostics",
     "TwoStage",
     "hybrid_diagnostics",

@@ -20,6 +20,9 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from cmcfit.fitting.hybrid import (
+    WARM_AA_GRID,
+    WARM_AA_POLISH,
+    WARM_TOL,
     HybridDiagnostics,
     TwoStage,
     hybrid_diagnostics,
@@ -308,9 +311,24 @@ class Hybrid(FitMethod):
 
     def from_warm(self, motions: Sequence[RelativeMotion], everything: RelativeMotion,
                   warm: Sequence, spec: FitSpec) -> Found:
-        answers = tuple(replace(self._stage2(m, self.polish(m, st, spec), spec), seed=-1)
+        """Each repetition polished from its warm starts, then its stage 2; with ``joint``
+        (the answer is the joined samples'), each repetition's stage 2 is a diagnostic and runs
+        as a fit's own diagnostics run it (``WARM_AA_GRID`` directions, ``WARM_AA_POLISH``
+        polishes, tolerances ``WARM_TOL``: :func:`cmcfit.fitting.hybrid.hybrid_diagnostics`)."""
+        joint = spec.repetitions == "joint"
+
+        def stage2(m: RelativeMotion, s1: SearchResult) -> SearchResult:
+            if not joint:
+                return self._stage2(m, s1, spec)
+            return search_aa_axis(m, s1.zh, weights=spec.kernel_weights,
+                                  reference=spec.reference_axes,
+                                  options=replace(spec.options, tol_x=WARM_TOL[0],
+                                                  tol_f=WARM_TOL[1]),
+                                  grid=WARM_AA_GRID, polish=WARM_AA_POLISH)
+
+        answers = tuple(replace(stage2(m, self.polish(m, st, spec)), seed=-1)
                         for m, st in zip(motions, warm))
-        if spec.repetitions != "joint":
+        if not joint:
             return Found(answers)
         s1 = self.polish(everything, [s for rep in warm for s in rep], spec)
         stages = TwoStage(s1, self._stage2(everything, s1, spec))
