@@ -45,21 +45,12 @@ LIMITS = {"exact": (2.5, 2.5), "default": (4.5, 10.5), "moderate": (9.5, 18.0)}
 
 def _cases(generator: str, level: str, i: int, seed: int, n_samples: int):
     """(motions, truth) of hand i: prepared as ``cmcfit fit`` prepares a file."""
+    from _phantoms import phantom_case
+
     from cmcfit.api import prepare
 
-    if generator == "cmcfit":
-        from cmcfit.validation import LEVELS, phantom_hand
-
-        lv = {x.name: x for x in LEVELS}[level]
-        ph = phantom_hand(lv, i, seed=seed, n_samples=n_samples)
-        return [prepare(t, marker_map=ph.marker_map).motion for t in ph.trials], ph.truth
-    from dataclasses import replace
-
-    from phantom_b import LEVELS_B, random_case, trials_of
-
-    opt = replace(LEVELS_B[level], n_samples=n_samples)
-    case = random_case(np.random.default_rng(np.random.SeedSequence([seed, 1000 + i])), opt)
-    return [prepare(t).motion for t in trials_of(case, f"b-{level}-{i}")], case.truth
+    trials, mm, truth = phantom_case(generator, level, i, seed, n_samples)
+    return [prepare(t, marker_map=mm).motion for t in trials], truth
 
 
 def _skew_share(motion, zh_true, zt_true, zt_fit) -> tuple[float, float]:

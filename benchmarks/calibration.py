@@ -34,22 +34,6 @@ SEARCH_METHODS = ("anatomy", "recon3", "recon2", "anatomy-robust", "hybrid")
 METHODS = ("constant", *SEARCH_METHODS)
 
 
-def case(generator: str, level: str, i: int, seed: int, n_samples: int):
-    """(trials, marker map, truth) of hand ``i`` of ``generator`` at ``level``."""
-    if generator == "cmcfit":
-        from cmcfit.validation import LEVELS, phantom_hand
-
-        ph = phantom_hand({x.name: x for x in LEVELS}[level], i, seed=seed, n_samples=n_samples)
-        return ph.trials, ph.marker_map, ph.truth
-    from dataclasses import replace
-
-    from phantom_b import LEVELS_B, random_case, trials_of
-
-    opt = replace(LEVELS_B[level], n_samples=n_samples)
-    c = random_case(np.random.default_rng(np.random.SeedSequence([seed, 1000 + i])), opt)
-    return trials_of(c, f"b-{level}-{i}"), None, c.truth
-
-
 def _bootstrapped(fit, trials, mm, n: int, row: dict) -> None:
     """Add the bootstrap's cones (``boot_fe_deg``, ``boot_aa_deg``) and the calibrated cone
     widened by them (``cone_boot_fe_deg``, ``cone_boot_aa_deg``) to ``row``."""
@@ -67,10 +51,12 @@ def _bootstrapped(fit, trials, mm, n: int, row: dict) -> None:
 
 def hand_rows(args: tuple) -> list[dict]:
     generator, level, i, seed, n_samples, methods, single, n_boot = args
+    from _phantoms import phantom_case
+
     from cmcfit.api import fit_hand
     from cmcfit.validation import fit_row
 
-    trials, mm, truth = case(generator, level, i, seed, n_samples)
+    trials, mm, truth = phantom_case(generator, level, i, seed, n_samples)
     rows = []
     for m in methods:
         t0 = time.process_time()

@@ -15,6 +15,7 @@ __all__ = [
     "describe",
     "fold_to_hemisphere",
     "line_angle_deg",
+    "mean_interval",
     "spherical_mean",
     "vector_angle_deg",
 ]
@@ -104,6 +105,15 @@ def line_angle_deg(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Angle between lines (sign-free, in [0°, 90°]), degrees; u (..., 3), v (3,) or (..., 3)."""
     a = vector_angle_deg(u, v)
     return np.minimum(a, 180.0 - a)
+
+
+def mean_interval(d: np.ndarray, n_boot: int = 10000, seed: int = 0) -> tuple[float, float]:
+    """95 % bootstrap interval of the mean of ``d`` (its entries resampled ``n_boot`` times
+    from ``numpy.random.default_rng(seed)``)."""
+    d = np.asarray(d, dtype=float)
+    idx = np.random.default_rng(seed).integers(0, d.size, (n_boot, d.size))
+    lo, hi = np.percentile(d[idx].mean(axis=1), [2.5, 97.5])
+    return float(lo), float(hi)
 
 
 def describe(x: np.ndarray) -> dict[str, float]:

@@ -28,6 +28,7 @@ import numpy as np
 
 from cmcfit.names import DEFAULT_METHOD, PAPER_METHODS
 from cmcfit.results import CODES, VERDICTS, QualityThresholds
+from cmcfit.stats import mean_interval
 
 __all__ = ["BOUNDS_DEG", "COVERAGE_COLUMNS", "POOLED_COLUMNS", "VERDICT_COLUMNS", "coverage_rows",
            "pooled_rows", "read_rows", "recalibrated", "table", "trust_markdown",
@@ -52,6 +53,8 @@ VERDICT_COLUMNS = ("generator", "level", "approach", "ok", "warning", "unreliabl
 POOLED_COLUMNS = ("axis", "approach", "vs", "hands", "mean diff deg", "95% CI deg",
                   "approach mean deg", "vs mean deg")
 
+#: The row keys a cone reads (:class:`cmcfit.fitting.cone.Observed`), beside the repetitions.
+_OBSERVED = ("rms_mm", "between_fe_deg", "between_aa_deg", "two_dof_fe_deg", "two_dof_aa_deg")
 _INT = {"hand", "repetitions_fitted", "n_samples", "n_repetitions"}
 _TEXT = {"generator", "level", "approach", "verdict", "codes"}
 
@@ -97,11 +100,8 @@ def recalibrated(rows: Sequence[dict], thresholds: QualityThresholds | None = No
     out = []
     for r in rows:
         r = dict(r)
-        seen = Observed(rms_mm=_f(r, "rms_mm"), repetitions=int(r.get("n_repetitions") or 2),
-                        between_fe_deg=_f(r, "between_fe_deg"),
-                        between_aa_deg=_f(r, "between_aa_deg"),
-                        two_dof_fe_deg=_f(r, "two_dof_fe_deg"),
-                        two_dof_aa_deg=_f(r, "two_dof_aa_deg"))
+        seen = Observed.from_dict({**{k: _f(r, k) for k in _OBSERVED},
+                                   "repetitions": int(r.get("n_repetitions") or 2)})
         cone = calibrated_cone(str(r["approach"]), seen)
         codes = [c for c in str(r.get("codes", "")).split() if c != "wide_cone"]
         if cone is not None:
@@ -205,24 +205,24 @@ def pooled_rows(rows: Sequence[dict], approach: str, versus: Sequence[str],
             a = np.array([_f(p, f"{ax}_err_deg") for p, _ in pairs])
             b = np.array([_f(q, f"{ax}_err_deg") for _, q in pairs])
             d = a - b
-            idx = np.random.default_rng(seed).integers(0, d.size, (n_boot, d.size))
-            lo, hi = np.percentile(d[idx].mean(axis=1), [2.5, 97.5])
+            lo, hi = mean_interval(d, n_boot, seed)
             out.append(dict(zip(POOLED_COLUMNS, (ax.upper(), approach, other, len(pairs),
                                                  float(d.mean()), f"[{lo:+.2f}, {hi:+.2f}]",
                                                  float(a.mean()), float(b.mean())))))
     return out
 
 
-def _fmt(v: Any) -> str:
+def _fmt(v: Any, missing: str) -> str:
     if isinstance(v, (float, np.floating)):
-        return "–" if not np.isfinite(v) else f"{v:.2f}"
+        return missing if np.isnan(v) else f"{v:.2f}"
     return str(v)
 
 
-def table(rows: Sequence[dict], columns: Sequence[str]) -> str:
-    """``rows`` as a Markdown table of ``columns``."""
+def table(rows: Sequence[dict], columns: Sequence[str], *, missing: str = "–") -> str:
+    """``rows`` as a Markdown table of ``columns``: floats to two decimals, NaN as
+    ``missing``."""
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    lines += ["| " + " | ".join(_fmt(r[c]) for c in columns) + " |" for r in rows]
+    lines += ["| " + " | ".join(_fmt(r[c], missing) for c in columns) + " |" for r in rows]
     return "\n".join(lines) + "\n"
 
 

@@ -31,7 +31,7 @@ from cmcfit.executors import cpu_time_s, map_jobs
 from cmcfit.names import PAPER_METHODS
 from cmcfit.options import ValidationOptions
 from cmcfit.simulate import PhantomOptions
-from cmcfit.stats import line_angle_deg
+from cmcfit.stats import line_angle_deg, mean_interval
 
 __all__ = [
     "COLUMNS",
@@ -296,13 +296,6 @@ def _sd(x: np.ndarray) -> float:
     return float(x.std(ddof=1)) if x.size > 1 else 0.0
 
 
-def _interval(d: np.ndarray, n_boot: int = 10000, seed: int = 0) -> tuple[float, float]:
-    """95 % bootstrap interval of the mean of ``d`` (the hands resampled)."""
-    idx = np.random.default_rng(seed).integers(0, d.size, (n_boot, d.size))
-    lo, hi = np.percentile(d[idx].mean(axis=1), [2.5, 97.5])
-    return float(lo), float(hi)
-
-
 def paired_rows(rows: Sequence[dict], published: Sequence[str] = PAPER_METHODS) -> list[dict]:
     """Per level, each approach beyond ``published`` against the best published approach of the
     level on each axis (lowest mean error): the mean per-hand difference of the axis error and
@@ -329,7 +322,7 @@ def paired_rows(rows: Sequence[dict], published: Sequence[str] = PAPER_METHODS) 
                 means = {p: float(col(p, key).mean()) for p in pub}
                 best = min(pub, key=means.__getitem__)
                 d = col(a, key) - col(best, key)
-                lo, hi = _interval(d)
+                lo, hi = mean_interval(d)
                 cells += [best, float(d.mean()), f"[{lo:+.1f}, {hi:+.1f}]"]
             out.append(dict(zip(PAIRED_COLUMNS, cells)))
     return out
@@ -370,17 +363,12 @@ def run_validation(*, hands: int = ValidationOptions.hands,
                             wall_s=time.perf_counter() - t0, cpu_s=cpu_time_s() - c0)
 
 
-def _fmt(v) -> str:
-    if isinstance(v, (float, np.floating)):
-        return f"{v:.2f}"
-    return str(v)
-
-
 def markdown_table(summary: Sequence[dict], columns: Sequence[str] = COLUMNS) -> str:
-    """The summary as a Markdown table (columns :data:`COLUMNS`, or ``columns``)."""
-    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    lines += ["| " + " | ".join(_fmt(r[c]) for c in columns) + " |" for r in summary]
-    return "\n".join(lines) + "\n"
+    """The summary as a Markdown table (columns :data:`COLUMNS`, or ``columns``; a NaN as
+    ``nan``)."""
+    from cmcfit.trust import table
+
+    return table(summary, columns, missing="nan")
 
 
 def write_validation(result: ValidationResult, outdir: str | os.PathLike, *,

@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cmcfit.fitting.verdict import thumb_order
+from cmcfit.fitting.verdict import thumb_order, widest_axis
 from cmcfit.names import DEFAULT_METHOD
 from cmcfit.results import Quality, QualityThresholds, Reason
 
@@ -190,8 +190,7 @@ def _cone_is_the_methods(result: FitResult, th: QualityThresholds) -> bool:
     cone = result.cone
     if cone is None:
         return False
-    axis = "fe" if cone.fe_deg / th.max_cone_fe_deg >= cone.aa_deg / th.max_cone_aa_deg else "aa"
-    return cone.widest_term(axis) == "bias"
+    return cone.widest_term(widest_axis(cone, th)) == "bias"
 
 
 def _frame_fix(result: FitResult) -> tuple[dict[str, Any], str]:

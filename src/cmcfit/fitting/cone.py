@@ -33,7 +33,7 @@ level, with the median half-angle at most three times the median true error + 2Â
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -154,6 +154,15 @@ class Observed:
     two_dof_fe_deg: float
     two_dof_aa_deg: float
 
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Observed:
+        """Inverse of :meth:`to_dict` (a cone's ``observed``, or a row of benchmarks)."""
+        return cls(rms_mm=float(data["rms_mm"]), repetitions=int(data["repetitions"]),
+                   between_fe_deg=float(data["between_fe_deg"]),
+                   between_aa_deg=float(data["between_aa_deg"]),
+                   two_dof_fe_deg=float(data["two_dof_fe_deg"]),
+                   two_dof_aa_deg=float(data["two_dof_aa_deg"]))
+
     def to_dict(self) -> dict[str, float]:
         return {"rms_mm": float(self.rms_mm), "repetitions": int(self.repetitions),
                 "between_fe_deg": float(self.between_fe_deg),
@@ -223,10 +232,10 @@ def _finite(v: float) -> float:
     return float(v) if np.isfinite(v) else 0.0
 
 
-def observe(result: FitResult, motions: Sequence[RelativeMotion]) -> Observed:
-    """What ``result`` (a fit of ``motions``) shows: its rms, its repetitions' spread and its
-    distance from the 2-DOF reconstruction polished from its answer on all the data (a
-    ``hybrid`` fit's own check when it has one)."""
+def observe(result: FitResult, everything: RelativeMotion) -> Observed:
+    """What ``result`` shows: its rms, its repetitions' spread and its distance from the 2-DOF
+    reconstruction polished from its answer on ``everything`` (the fit's repetitions joined;
+    a ``hybrid`` fit's own check when it has one)."""
     reps = result.repetitions
     nan = float("nan")
     two = len(reps) >= 2
@@ -240,10 +249,9 @@ def observe(result: FitResult, motions: Sequence[RelativeMotion]) -> Observed:
         fe2, aa2 = float(checks.fe_to_two_dof_deg), float(checks.aa_to_two_dof_deg)
     else:
         from cmcfit.fitting.hybrid import two_dof_polish
-        from cmcfit.fitting.motion import concatenate
 
         spec = result.spec
-        r2 = two_dof_polish(concatenate(list(motions)), result.model.fe_axis,
+        r2 = two_dof_polish(everything, result.model.fe_axis,
                             result.model.aa_axis, weights=spec.kernel_weights,
                             reference=spec.reference_axes, options=spec.options)
         fe2 = float(line_angle_deg(result.model.fe_axis, r2.zh))
@@ -259,21 +267,16 @@ def observe(result: FitResult, motions: Sequence[RelativeMotion]) -> Observed:
         two_dof_fe_deg=fe2, two_dof_aa_deg=aa2)
 
 
-def cone_of_fit(result: FitResult, motions: Sequence[RelativeMotion]) -> CalibratedCone | None:
-    """The calibrated cone of ``result`` (None for a method without constants)."""
+def cone_of_fit(result: FitResult, everything: RelativeMotion) -> CalibratedCone | None:
+    """The calibrated cone of ``result``, a fit of the repetitions joined in ``everything``
+    (None for a method without constants)."""
     if result.model.method not in CALIBRATION:
         return None
-    return calibrated_cone(result.model.method, observe(result, motions), result.uncertainty)
+    return calibrated_cone(result.model.method, observe(result, everything), result.uncertainty)
 
 
 def widened(cone: CalibratedCone, bootstrap: Uncertainty) -> CalibratedCone:
     """``cone`` with the bootstrap's cones as a term too (from its recorded observations)."""
-    o: dict[str, Any] = dict(cone.observed)
-    observed = Observed(rms_mm=float(o["rms_mm"]), repetitions=int(o["repetitions"]),
-                        between_fe_deg=float(o["between_fe_deg"]),
-                        between_aa_deg=float(o["between_aa_deg"]),
-                        two_dof_fe_deg=float(o["two_dof_fe_deg"]),
-                        two_dof_aa_deg=float(o["two_dof_aa_deg"]))
-    out = calibrated_cone(cone.method, observed, bootstrap)
+    out = calibrated_cone(cone.method, Observed.from_dict(cone.observed), bootstrap)
     assert out is not None  # the cone's method has constants
     return out

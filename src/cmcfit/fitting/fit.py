@@ -230,7 +230,7 @@ def fit_hand(
     )
     from cmcfit.fitting.cone import cone_of_fit  # the calibrated cone first: the verdict reads it
 
-    result = replace(result, cone=cone_of_fit(result, list(motions)))
+    result = replace(result, cone=cone_of_fit(result, everything))
     result = replace(result, quality=assess_fit(result, list(motions), spec.thresholds))
     return with_next_step(result, spec.thresholds)
 

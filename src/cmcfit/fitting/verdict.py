@@ -115,6 +115,7 @@ __all__ = [
     "repetition_difference_mm",
     "segment_reasons",
     "thumb_order",
+    "widest_axis",
 ]
 
 def _record(th: QualityThresholds, rom: RangeOfMotion | None = None) -> str:
@@ -515,6 +516,14 @@ CONE_ADVICE = {
 }
 
 
+def widest_axis(cone: Any, thresholds: QualityThresholds) -> str:
+    """The axis (``fe`` or ``aa``) whose calibrated cone is furthest over its limit
+    (``max_cone_fe_deg``, ``max_cone_aa_deg``), relative to the limit."""
+    fe = cone.fe_deg / max(thresholds.max_cone_fe_deg, 1e-9)
+    aa = cone.aa_deg / max(thresholds.max_cone_aa_deg, 1e-9)
+    return "fe" if fe >= aa else "aa"
+
+
 def cone_reasons(cone: Any, thresholds: QualityThresholds | None = None) -> list[Reason]:
     """``wide_cone`` when a calibrated cone (:class:`~cmcfit.results.CalibratedCone`) is wider
     than ``max_cone_fe_deg`` / ``max_cone_aa_deg``: the truth can be further than an ``ok``
@@ -526,7 +535,7 @@ def cone_reasons(cone: Any, thresholds: QualityThresholds | None = None) -> list
                                           ("AA", cone.aa_deg, th.max_cone_aa_deg)) if h > lim]
     if not wide:
         return []
-    axis = max(wide, key=lambda w: w[1] / max(w[2], 1e-9))[0].lower()
+    axis = widest_axis(cone, th)
     parts = cone.parts.get(axis, {})
     term = cone.widest_term(axis)
     seen = {k: float(v) for k, v in cone.observed.items()}
