@@ -61,15 +61,15 @@ def hand_rows(args: tuple) -> list[dict]:
     for m in methods:
         t0 = time.process_time()
         fit = fit_hand(trials, side="right", marker_map=mm, method=m, seed=i)
-        r = {"generator": generator, "level": level, "hand": i, "approach": m,
+        r = {"generator": generator, "level": level, "seed": seed, "hand": i, "approach": m,
              "repetitions_fitted": 2, **fit_row(fit, truth), "cpu_s": time.process_time() - t0}
         if n_boot:
             _bootstrapped(fit, trials, mm, n_boot, r)
         rows.append(r)
         if single and m != "constant":
             one = fit_hand(trials[:1], side="right", marker_map=mm, method=m, seed=i)
-            r1 = {"generator": generator, "level": level, "hand": i, "approach": m,
-                  "repetitions_fitted": 1, **fit_row(one, truth, other=fit.repetitions[1])}
+            r1 = {"generator": generator, "level": level, "seed": seed, "hand": i,
+                  "approach": m, "repetitions_fitted": 1, **fit_row(one, truth, other=fit.repetitions[1])}
             if n_boot:
                 _bootstrapped(one, trials[:1], mm, n_boot, r1)
             rows.append(r1)
@@ -80,21 +80,25 @@ def hand_rows(args: tuple) -> list[dict]:
 #: between and two_dof (factors).
 GRID = (np.arange(0.5, 30.01, 0.5), (0, 1, 2, 3, 4, 5, 6, 8, 10, 12, 15, 20, 25, 30),
         (0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0),
-        (0, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0), (0, 2, 4, 6, 8), (0, 2, 4, 6))
+        (0, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0), (0, 2, 4, 6, 8))
+#: (the last: two_dof_free, degrees)
 
 
 def fit_terms(rows: list[dict], method: str, axis: str, repetitions: int,
-              margin: float = 1.15, sharp_limit: float = 0.9, per_mm: bool = False):
-    """The constants (bias, artifact, between, two_dof) of one method's cone on one axis.
+              margin: float = 1.15, sharp_limit: float = 0.9):
+    """The constants (bias, artifact, between, two_dof, two_dof_free) of one method's cone on
+    one axis.
 
     Over the held levels and both generators: the cone of every cell must stay sharp (median
     half-angle ≤ ``sharp_limit`` × (3 × median error + 2°)); among those, the constants that
-    cover the most hands in the worst cell with errors ``margin`` times larger (a margin for
-    generators not seen here), then the most hands overall, then the narrowest cones.
+    hold the truth in 90 % of the hands of every cell (or as near as they come), then cover the
+    most hands in the worst cell with errors ``margin`` times larger (a margin for generators
+    not seen here), then the most hands overall, then the narrowest cones.
 
     Returns
     -------
-    ((worst, total, -sharpness), (bias, artifact, between, two_dof, two_dof_free)) or None
+    ((worst share held, the same with the margin, total share with it, -sharpness), terms)
+    or None
     """
     from cmcfit.trust import HELD_LEVELS
 
@@ -103,10 +107,10 @@ def fit_terms(rows: list[dict], method: str, axis: str, repetitions: int,
     cells: dict = {}
     for r in sel:
         cells.setdefault((r["generator"], r["level"]), []).append(r)
-    B, A, K, C, X0, X1 = np.meshgrid(GRID[0], GRID[1],
-                                     GRID[2] if repetitions == 2 else (0.0,), GRID[3], GRID[4],
-                                     GRID[5] if per_mm else (0.0,), indexing="ij")
-    worst = np.full(B.shape, 10**9)
+    B, A, K, C, X0 = np.meshgrid(GRID[0], GRID[1], GRID[2] if repetitions == 2 else (0.0,),
+                                 GRID[3], GRID[4], indexing="ij")
+    worst = np.full(B.shape, 1.0)
+    held = np.full(B.shape, 1.0)
     total = np.zeros(B.shape)
     sharp = np.zeros(B.shape)
     sharp_sum = np.zeros(B.shape)
@@ -118,36 +122,149 @@ def fit_terms(rows: list[dict], method: str, axis: str, repetitions: int,
         d, x = col(f"between_{axis}_deg"), col(f"two_dof_{axis}_deg")
         h = np.minimum(90, np.sqrt(B[..., None] ** 2 + (A[..., None] * rms) ** 2
                                    + (K[..., None] * d) ** 2
-                                   + (C[..., None] * np.maximum(
-                                       x - X0[..., None] - X1[..., None] * rms, 0)) ** 2))
-        cov = np.sum(margin * e <= h, axis=-1)
+                                   + (C[..., None] * np.maximum(x - X0[..., None], 0)) ** 2))
+        cov = np.mean(margin * e <= h, axis=-1)
         worst = np.minimum(worst, cov)
-        total += cov
+        held = np.minimum(held, np.mean(e <= h, axis=-1))
+        total += cov / len(cells)
         ratio = np.median(h, axis=-1) / (3 * np.median(e) + 2)
         sharp = np.maximum(sharp, ratio)
         sharp_sum += ratio
     ok = sharp <= sharp_limit
     if not ok.any():
         return None
-    score = np.where(ok, worst * 1e6 + total * 1e2 - sharp_sum / len(cells), -np.inf)
+    score = np.where(ok, np.floor(np.minimum(held, 0.9) * 1e3) * 1e10
+                     + np.floor(worst * 1e3) * 1e6 + np.floor(total * 1e3) * 1e1
+                     - sharp_sum / len(cells), -np.inf)
     i = np.unravel_index(int(np.argmax(score)), score.shape)
-    return ((int(worst[i]), int(total[i]), -float(sharp_sum[i] / len(cells))),
-            (float(B[i]), float(A[i]), float(K[i]), float(C[i]), float(X0[i]), float(X1[i])))
+    return ((float(held[i]), float(worst[i]), float(total[i]),
+             -float(sharp_sum[i] / len(cells))),
+            tuple(float(g[i]) for g in (B, A, K, C, X0)))
 
 
-def print_fit(rows: list[dict]) -> None:
-    """--fit: the constants of every method, axis and number of repetitions."""
+def typical_between(rows: list[dict], method: str, axis: str) -> tuple[float, float]:
+    """The angle two repetitions of ``method`` are typically apart on ``axis``, as degrees at
+    zero rms and per mm of rms: the least-squares line through the medians (rms, angle) of the
+    held cells of both generators, neither part negative, rounded to 0.5."""
+    from cmcfit.trust import HELD_LEVELS
+
+    pts = []
+    for g in sorted({r["generator"] for r in rows}):
+        for lv in HELD_LEVELS:
+            c = [r for r in rows if r["approach"] == method and r["generator"] == g
+                 and r["level"] == lv and int(r["repetitions_fitted"]) == 2]
+            if c:
+                pts.append((np.median([float(r["rms_mm"]) for r in c]),
+                            np.nanmedian([float(r[f"between_{axis}_deg"]) for r in c])))
+    x, y = np.array(pts).T
+    b, a = np.polyfit(x, y, 1)
+    if b < 0:
+        a, b = float(np.median(y)), 0.0
+    elif a < 0:
+        a, b = 0.0, float(np.sum(x * y) / np.sum(x * x))
+    return float(np.round(2 * a) / 2), float(np.round(2 * b) / 2)
+
+
+def fit_calibration(rows: list[dict], log=None) -> dict:
+    """Every search method's constants from ``rows`` (:func:`fit_terms`, two repetitions with
+    errors 15 % larger and the median half-angle at most 0.9 of the sharpness limit, one
+    repetition as measured up to the limit; :func:`typical_between`), and ``constant``'s fixed
+    cone: the 95th percentile of its errors in either generator times 1.15, rounded up to
+    0.5°."""
+    from cmcfit.fitting.cone import AxisTerms, MethodTerms
+
+    out = {}
     for method in SEARCH_METHODS:
+        t = {}
         for reps in (2, 1):
             for axis in ("fe", "aa"):
                 best = fit_terms(rows, method, axis, reps, margin=1.15 if reps == 2 else 1.0,
                                  sharp_limit=0.9 if reps == 2 else 1.0)
-                if best is None:
-                    print(f"{method:15s} {reps} {axis}: no constants keep every cell sharp")
-                    continue
-                (worst, total, sharp), terms = best
-                print(f"{method:15s} {reps} {axis}: bias, artifact, between, two_dof, free = "
-                      f"{terms}  worst cell {worst}, all {total}, sharpness {-sharp:.2f}")
+                if best is None:  # no sharp constants: the narrowest bias alone
+                    best = ((0.0, 0.0, 0.0, 0.0), (GRID[0][0], 0.0, 0.0, 0.0, 0.0))
+                (held, worst, total, sharp), terms = best
+                t[(reps, axis)] = AxisTerms(*terms)
+                if log:
+                    log(f"{method:15s} {reps} {axis}: {terms}  worst cell {held:.0%} "
+                        f"({worst:.0%} with the margin), all {total:.0%}, "
+                        f"sharpness {-sharp:.2f}")
+        out[method] = MethodTerms(fe=t[(2, "fe")], aa=t[(2, "aa")], single_fe=t[(1, "fe")],
+                                  single_aa=t[(1, "aa")],
+                                  typical_between=(typical_between(rows, method, "fe"),
+                                                   typical_between(rows, method, "aa")))
+    two = [r for r in rows if r["approach"] == "constant" and int(r["repetitions_fitted"]) == 2]
+    if two:
+        fe, aa = (float(np.ceil(2 * 1.15 * max(
+            np.percentile([float(r[f"{ax}_err_deg"]) for r in two if r["generator"] == g], 95)
+            for g in {r["generator"] for r in two})) / 2) for ax in ("fe", "aa"))
+        out["constant"] = MethodTerms(*(AxisTerms(v, 0.0, 0.0, 0.0) for v in (fe, aa, fe, aa)))
+    return out
+
+
+def literal(calibration: dict) -> str:
+    """``calibration`` as the source of cone.CALIBRATION's entries."""
+    def t(a) -> str:
+        v = [a.bias, a.artifact, a.between, a.two_dof, a.two_dof_free]
+        while len(v) > 4 and v[-1] == 0:
+            v.pop()
+        return "_t(" + ", ".join(f"{x:g}" for x in v) + ")"
+
+    lines = []
+    for m, mt in calibration.items():
+        lines.append(f'    "{m}": MethodTerms(fe={t(mt.fe)}, aa={t(mt.aa)},\n'
+                     f"        single_fe={t(mt.single_fe)}, single_aa={t(mt.single_aa)},\n"
+                     f"        typical_between={mt.typical_between}),")
+    return "\n".join(lines)
+
+
+def fit_thresholds(rows: list[dict], calibration: dict, margin: float = 1.1) -> list[tuple]:
+    """Verdict thresholds (max_cone_fe_deg, max_cone_aa_deg) with no ``ok`` fit beyond the
+    bounds at any generator and level, none either at thresholds ``margin`` times larger;
+    best first by the smallest share of fits within the bounds that stay ``ok`` at the
+    default level (the default method, either generator)."""
+    from cmcfit.names import DEFAULT_METHOD
+    from cmcfit.results import QualityThresholds
+    from cmcfit.trust import recalibrated, verdict_rows
+
+    def judged(fe: float, aa: float) -> list[dict]:
+        th = QualityThresholds(max_cone_fe_deg=fe, max_cone_aa_deg=aa)
+        return verdict_rows(recalibrated(rows, th, calibration=calibration))
+
+    out = []
+    for fe in np.arange(8.0, 20.01, 1.0):
+        for aa in np.arange(14.0, 36.01, 2.0):
+            v = judged(fe, aa)
+            if any(r["ok beyond bounds"] for r in v):
+                continue
+            if any(r["ok beyond bounds"] for r in judged(margin * fe, margin * aa)):
+                continue
+            share = {r["generator"]: r["within bounds ok"] for r in v
+                     if r["approach"] == DEFAULT_METHOD and r["level"] == "default"}
+            out.append((min(share.values()), share, float(fe), float(aa)))
+    out.sort(key=lambda t: (-t[0], -t[2] - t[3]))
+    return out
+
+
+def print_fit(rows: list[dict], holdout: list[dict] | None = None) -> None:
+    """--fit: the constants of every method, axis and number of repetitions, as the source of
+    cone.CALIBRATION; the verdict's thresholds they allow; with ``holdout``, the coverage and
+    the verdict tables they give on those rows."""
+    from cmcfit.trust import recalibrated, trust_markdown
+
+    cal = fit_calibration(rows, log=print)
+    print("\n" + literal(cal) + "\n")
+    ranked = fit_thresholds(rows, cal)
+    print("verdict thresholds (FE, AA deg) with no ok fit beyond the bounds, a 10 % margin:")
+    for share, per, fe, aa in ranked[:5]:
+        print(f"  {fe:.0f} / {aa:.0f}: within the bounds ok at the default level "
+              + ", ".join(f"{g} {v:.0%}" for g, v in sorted(per.items())))
+    if holdout and ranked:
+        from cmcfit.results import QualityThresholds
+
+        _, _, fe, aa = ranked[0]
+        th = QualityThresholds(max_cone_fe_deg=fe, max_cone_aa_deg=aa)
+        print(f"\nOn the held-out rows, with these constants and {fe:.0f} / {aa:.0f}:\n")
+        print(trust_markdown(recalibrated(holdout, th, calibration=cal)))
 
 
 def print_bootstrap(rows: list[dict]) -> None:
@@ -179,14 +296,17 @@ def main() -> None:
     ap.add_argument("--csv", type=Path, help="write the per-fit rows here")
     ap.add_argument("--from-csv", type=Path, nargs="+", help="report on rows written before")
     ap.add_argument("--fit", action="store_true",
-                    help="with --from-csv: search the cone's constants per method and axis")
+                    help="with --from-csv: search the cone's constants per method and axis, "
+                         "and the verdict's thresholds")
+    ap.add_argument("--holdout", type=Path, nargs="+",
+                    help="with --fit: the tables the fitted constants give on these rows")
     args = ap.parse_args()
     from cmcfit.trust import read_rows, recalibrated, trust_markdown
 
     if args.from_csv:
         rows = recalibrated([r for f in args.from_csv for r in read_rows(f)])
         if args.fit:
-            print_fit(rows)
+            print_fit(rows, [r for f in args.holdout or () for r in read_rows(f)])
             return
         print(trust_markdown(rows))
         if any("boot_fe_deg" in r for r in rows):

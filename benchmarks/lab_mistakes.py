@@ -53,10 +53,12 @@ def cases(ph: Path) -> list[tuple[str, list[str]]]:
             ("phantom right, H2/H3 swapped", [*reps, "--side", "right", "--map", _inline(swap_h)]),
             ("phantom right, T2/T3 swapped", [*reps, "--side", "right", "--map", _inline(swap_t)]),
             ("gait C3D foot markers", [str(C3D), "--map", foot]),
-            ("heidelberg flexion 0+1, --repetitions joint",
-             [h["flexion_trial0"], h["flexion_trial1"], "--map", HMAP, "--repetitions", "joint"]),
-            ("heidelberg abduction 0+1, --method hybrid",
-             [h["abduction_trial0"], h["abduction_trial1"], "--map", HMAP, "--method", "hybrid"])]
+            # the published estimator, one flag away from the default (``hybrid``)
+            ("heidelberg abduction 0+1, --method anatomy",
+             [h["abduction_trial0"], h["abduction_trial1"], "--map", HMAP, "--method", "anatomy"]),
+            ("heidelberg flexion 0+1, --method anatomy --repetitions joint",
+             [h["flexion_trial0"], h["flexion_trial1"], "--map", HMAP, "--method", "anatomy",
+              "--repetitions", "joint"])]
     return out
 
 

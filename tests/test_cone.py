@@ -43,8 +43,7 @@ def test_the_half_angle_is_the_root_sum_of_its_terms(method):
         assert parts["artifact"] == pytest.approx(t.artifact * 1.0)
         assert parts["between"] == pytest.approx(t.between * (4.0 if axis == "fe" else 8.0))
         assert parts["two_dof"] == pytest.approx(
-            t.two_dof * max(0.0, (3.0 if axis == "fe" else 5.0) - t.two_dof_free
-                            - t.two_dof_free_per_mm * 1.0))
+            t.two_dof * max(0.0, (3.0 if axis == "fe" else 5.0) - t.two_dof_free))
         want = min(MAX_HALF_ANGLE_DEG, float(np.sqrt(sum(v * v for v in parts.values()))))
         assert cone.half_angle_deg(axis) == pytest.approx(want)
     assert cone.basis == "two repetitions" and cone.level == 0.95
@@ -155,6 +154,40 @@ def test_coverage_verdict_and_pooled_tables_count_what_they_say():
     assert aa["mean diff deg"] == pytest.approx(-23.0) and aa["hands"] == 4
 
 
+def test_other_constants_and_seeds_are_read_as_they_say():
+    """``recalibrated(..., calibration=)`` judges with the constants given; hands of another
+    seed are other hands in the pooled comparison."""
+    from cmcfit.fitting.cone import AxisTerms, MethodTerms
+
+    wide = AxisTerms(40.0, 0.0, 0.0, 0.0)
+    other = {"hybrid": MethodTerms(fe=wide, aa=wide, single_fe=wide, single_aa=wide)}
+    row = _row("g", "default", 0, "hybrid", 1.0, 2.0)
+    (mine,) = recalibrated([row])
+    (theirs,) = recalibrated([row], calibration=other)
+    assert mine["verdict"] == "ok" and mine["cone_fe_deg"] < 40.0
+    assert theirs["cone_fe_deg"] == theirs["cone_aa_deg"] == 40.0
+    assert theirs["verdict"] == "warning" and theirs["codes"] == "wide_cone"
+    rows = [dict(_row("g", "default", 0, m, fe, 2.0), seed=s)
+            for s in (0, 1) for m, fe in (("hybrid", 1.0), ("anatomy", 3.0 + s))]
+    (fe, _) = pooled_rows(rows, "hybrid", ["anatomy"], levels=("default",))
+    assert fe["hands"] == 2 and fe["mean diff deg"] == pytest.approx(-2.5)
+
+
+def test_a_methods_own_terms_send_it_to_the_default_method():
+    """The bias of any method, and the 2-DOF distance of a method other than the default, are
+    narrowed by fitting with the default method; the default's 2-DOF distance and every other
+    term by a new recording."""
+    from cmcfit.fitting.verdict import methods_own
+
+    def cone(method):
+        return CalibratedCone(30.0, 30.0, 0.95, method, "two repetitions", {}, {})
+
+    assert methods_own(cone("anatomy"), "bias") and methods_own(cone("hybrid"), "bias")
+    assert methods_own(cone("anatomy"), "two_dof") and methods_own(cone("recon3"), "two_dof")
+    assert not methods_own(cone("hybrid"), "two_dof")
+    assert not any(methods_own(cone("anatomy"), t) for t in ("artifact", "between", "bootstrap"))
+
+
 def _b_trials(level: str, i: int, n_samples: int = 3000):
     import sys
     from dataclasses import replace
@@ -203,19 +236,25 @@ def test_on_phantoms_of_both_generators_the_cone_holds_the_truth_and_ok_bounds_i
 
 
 @pytest.mark.slow
-def test_the_published_anatomy_cost_is_never_ok_and_its_next_step_is_the_default():
-    """Its AA cone is at least its measured bias (22.5°, above the 22° of an ok fit); where
-    nothing else is doubted the next step is to fit with the default method."""
+def test_the_published_anatomy_cost_is_told_to_fit_with_the_default_method():
+    """Its AA cone holds at least its measured bias (21°); where the cone is wide from the
+    method's own terms (its bias, or its distance to the 2-DOF reconstruction the default method
+    takes the AA axis from) and nothing else is doubted, the next step is to fit with the
+    default method, not to record again."""
     from cmcfit.api import fit_hand
+    from cmcfit.fitting.verdict import methods_own, widest_axis
 
-    trials, mm, _ = _cmcfit_trials("exact", 0)
-    fit = fit_hand(trials, side="right", marker_map=mm, method="anatomy", seed=0)
+    trials, mm, _ = _cmcfit_trials("exact", 1)
+    fit = fit_hand(trials, side="right", marker_map=mm, method="anatomy", seed=1)
     assert fit.cone.parts["aa"]["bias"] == CALIBRATION["anatomy"].aa.bias
+    assert fit.cone.aa_deg >= CALIBRATION["anatomy"].aa.bias
     assert fit.cone.aa_deg > QualityThresholds().max_cone_aa_deg
-    assert "wide_cone" in fit.quality.codes and fit.quality.verdict == "warning"
-    if set(fit.quality.codes) == {"wide_cone"}:
-        assert fit.quality.next_step.startswith("fit with the default method")
-        assert "--method" not in fit.quality.next_step.split(": ", 1)[1]
+    assert set(fit.quality.codes) == {"wide_cone"} and fit.quality.verdict == "warning"
+    axis = widest_axis(fit.cone, QualityThresholds())
+    assert methods_own(fit.cone, fit.cone.widest_term(axis))
+    assert "--method hybrid (the default)" in fit.quality.reasons[0].advice
+    assert fit.quality.next_step.startswith("fit with the default method")
+    assert "--method" not in fit.quality.next_step.split(": ", 1)[1]
 
 
 def test_the_widest_term_is_the_bootstraps_only_where_it_sets_the_half_angle():

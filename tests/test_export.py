@@ -158,6 +158,7 @@ def test_export_command(hands, tmp_path, capsys):
     assert "wrote" in capsys.readouterr().out and (tmp_path / "l.urdf").is_file()
     main(["export", str(model), "--format", "all", "-o", str(tmp_path / "new" / "dir")])
     assert len(list((tmp_path / "new" / "dir").iterdir())) == 3
+    capsys.readouterr()  # what it printed (with the verdict line of a model that is not ok)
     _fails(["export", model, "--format", "osim", "-o", tmp_path], capsys, match="is a folder")
     _fails(["export", model, "--format", "all", "-o", tmp_path / "l.urdf"], capsys,
            match="is a file")

@@ -407,9 +407,9 @@ class QualityThresholds:
         reconstruction over both axes is doubted (``hybrid`` only), degrees.
     max_cone_fe_deg, max_cone_aa_deg : float
         Widest calibrated 95 % cone (:mod:`cmcfit.fitting.cone`) of the FE (AA) axis without a
-        warning (``wide_cone``), degrees: chosen on phantom hands of two generators so that no
-        ``ok`` fit was further than 10° (FE) or 20° (AA) from the truth, with a margin of 10 %
-        on the closest case (docs/validation.md, "Verdict against error").
+        warning (``wide_cone``), degrees: chosen on 36 phantom hands a level of two generators
+        so that no ``ok`` fit was further than 10° (FE) or 20° (AA) from the truth, none either
+        at thresholds 10 % wider (docs/validation.md, "Verdict against error").
     """
 
     boundary_deg: float = 0.5
@@ -435,7 +435,7 @@ class QualityThresholds:
     max_dropped_share: float = 0.1
     marker_order_mm: float = 2.0
     two_dof_apart_deg: float = 15.0
-    max_cone_fe_deg: float = 12.0
+    max_cone_fe_deg: float = 9.0
     max_cone_aa_deg: float = 22.0
 
     def __post_init__(self) -> None:

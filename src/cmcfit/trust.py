@@ -21,14 +21,17 @@ from __future__ import annotations
 
 import csv
 import os
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cmcfit.names import DEFAULT_METHOD, PAPER_METHODS
 from cmcfit.results import CODES, VERDICTS, QualityThresholds
 from cmcfit.stats import mean_interval
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cmcfit.fitting.cone import MethodTerms
 
 __all__ = ["BOUNDS_DEG", "COVERAGE_COLUMNS", "POOLED_COLUMNS", "VERDICT_COLUMNS", "coverage_rows",
            "pooled_rows", "read_rows", "recalibrated", "table", "trust_markdown",
@@ -55,7 +58,7 @@ POOLED_COLUMNS = ("axis", "approach", "vs", "hands", "mean diff deg", "95% CI de
 
 #: The row keys a cone reads (:class:`cmcfit.fitting.cone.Observed`), beside the repetitions.
 _OBSERVED = ("rms_mm", "between_fe_deg", "between_aa_deg", "two_dof_fe_deg", "two_dof_aa_deg")
-_INT = {"hand", "repetitions_fitted", "n_samples", "n_repetitions"}
+_INT = {"hand", "seed", "repetitions_fitted", "n_samples", "n_repetitions"}
 _TEXT = {"generator", "level", "approach", "verdict", "codes"}
 
 
@@ -89,10 +92,11 @@ def _f(row: dict, key: str) -> float:
         return float("nan")
 
 
-def recalibrated(rows: Sequence[dict], thresholds: QualityThresholds | None = None) -> list[dict]:
+def recalibrated(rows: Sequence[dict], thresholds: QualityThresholds | None = None, *,
+                 calibration: Mapping[str, MethodTerms] | None = None) -> list[dict]:
     """The rows with the cone (``cone_fe_deg``, ``cone_aa_deg``) and the verdict (``verdict``,
-    ``codes``) the package's constants and ``thresholds`` give from each row's observables: the
-    other codes are kept, ``wide_cone`` is decided again."""
+    ``codes``) the package's constants (or ``calibration``'s) and ``thresholds`` give from each
+    row's observables: the other codes are kept, ``wide_cone`` is decided again."""
     from cmcfit.fitting.cone import Observed, calibrated_cone
     from cmcfit.fitting.verdict import cone_reasons
 
@@ -102,7 +106,7 @@ def recalibrated(rows: Sequence[dict], thresholds: QualityThresholds | None = No
         r = dict(r)
         seen = Observed.from_dict({**{k: _f(r, k) for k in _OBSERVED},
                                    "repetitions": int(r.get("n_repetitions") or 2)})
-        cone = calibrated_cone(str(r["approach"]), seen)
+        cone = calibrated_cone(str(r["approach"]), seen, calibration=calibration)
         codes = [c for c in str(r.get("codes", "")).split() if c != "wide_cone"]
         if cone is not None:
             r["cone_fe_deg"], r["cone_aa_deg"] = cone.fe_deg, cone.aa_deg
@@ -191,10 +195,12 @@ def pooled_rows(rows: Sequence[dict], approach: str, versus: Sequence[str],
     """Per axis, ``approach``'s error minus each of ``versus``'s on the same hands (fits of two
     repetitions), pooled over every generator and the ``levels``: mean and 95 % bootstrap
     interval of the per-hand difference (``n_boot`` resamples of the hands); negative is
-    closer to the truth."""
+    closer to the truth. A hand is its generator, level, ``seed`` (0 when the rows have none)
+    and ``hand``."""
     two = [r for r in rows if int(r.get("repetitions_fitted", 2)) == 2 and r["level"] in levels]
-    by = {(r["generator"], r["level"], int(r["hand"]), r["approach"]): r for r in two}
-    hands = sorted({k[:3] for k in by})
+    by = {(r["generator"], r["level"], int(r.get("seed", 0)), int(r["hand"]), r["approach"]): r
+          for r in two}
+    hands = sorted({k[:4] for k in by})
     out = []
     for ax in ("fe", "aa"):
         for other in versus:

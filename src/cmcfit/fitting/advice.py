@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cmcfit.fitting.verdict import thumb_order, widest_axis
+from cmcfit.fitting.verdict import methods_own, thumb_order, widest_axis
 from cmcfit.names import DEFAULT_METHOD
 from cmcfit.results import Quality, QualityThresholds, Reason
 
@@ -178,7 +178,7 @@ def _needs(by: dict[str, list[Reason]], result: FitResult, th: QualityThresholds
                     "fill the gaps)")
     if "wide_cone" in by and result.cone is not None:
         for term in dict.fromkeys(result.cone.widest_term(a) for a in ("fe", "aa")):
-            if term in CONE_NEEDS:
+            if term in CONE_NEEDS and not methods_own(result.cone, term):
                 need.append(CONE_NEEDS[term])
     if len(result.repetitions) == 1 or "identical_repetitions" in by:
         need.append("two separate repetitions of the movement, fitted together")
@@ -186,11 +186,12 @@ def _needs(by: dict[str, list[Reason]], result: FitResult, th: QualityThresholds
 
 
 def _cone_is_the_methods(result: FitResult, th: QualityThresholds) -> bool:
-    """Whether the widest term of the fit's widest calibrated cone is the method's own bias."""
+    """Whether the widest term of the fit's widest calibrated cone is the method's own (its
+    bias, or its distance to the default method's criterion: :func:`verdict.methods_own`)."""
     cone = result.cone
     if cone is None:
         return False
-    return cone.widest_term(widest_axis(cone, th)) == "bias"
+    return methods_own(cone, cone.widest_term(widest_axis(cone, th)))
 
 
 def _frame_fix(result: FitResult) -> tuple[dict[str, Any], str]:

@@ -25,7 +25,7 @@ and was measured against the truth on phantom hands of two independent generator
   recording, so adding the two would count it twice).
 
 The half-angle is the root sum of squares of the other terms, at most 90° (an axis is a line). The
-constants (:data:`CALIBRATION`) were searched on 12 hands a level of each generator at the
+constants (:data:`CALIBRATION`) were searched on 36 hands a level of each generator at the
 exact, default and moderate levels: the most hands inside the cone in the worst generator and
 level, with the median half-angle at most three times the median true error + 2° in each
 (benchmarks/calibration.py; docs/validation.md has what they reach, method by method).
@@ -47,7 +47,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from cmcfit.model import FitResult
     from cmcfit.results import Uncertainty
 
-__all__ = ["CALIBRATION", "AxisTerms", "Observed", "calibrated_cone", "cone_of_fit",
+__all__ = ["CALIBRATION", "AxisTerms", "MethodTerms", "Observed", "calibrated_cone", "cone_of_fit",
            "observe", "widened"]
 
 #: Largest half-angle of a cone about a line, degrees.
@@ -58,16 +58,15 @@ MAX_HALF_ANGLE_DEG = 90.0
 class AxisTerms:
     """The constants of one axis's cone for one method: ``bias`` (degrees), ``artifact``
     (degrees per mm of rms), ``between`` (a factor on the repetitions' angle), ``two_dof`` (a
-    factor on the distance to the 2-DOF reconstruction beyond ``two_dof_free`` degrees, the
-    disagreement the two criteria show on exact data, plus ``two_dof_free_per_mm`` degrees per
-    mm of rms, the 2-DOF criterion's own scatter under artifact)."""
+    factor on the distance to the 2-DOF reconstruction beyond ``two_dof_free`` degrees, what
+    the two criteria disagree by without a fault of the fit). Every term grows with what it
+    reads, so more of any observation never narrows the cone."""
 
     bias: float
     artifact: float
     between: float
     two_dof: float
     two_dof_free: float = 0.0
-    two_dof_free_per_mm: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -91,43 +90,39 @@ class MethodTerms:
 
 
 def _t(bias: float, artifact: float, between: float, two_dof: float,
-       two_dof_free: float = 0.0, two_dof_free_per_mm: float = 0.0) -> AxisTerms:
-    return AxisTerms(bias, artifact, between, two_dof, two_dof_free, two_dof_free_per_mm)
+       two_dof_free: float = 0.0) -> AxisTerms:
+    return AxisTerms(bias, artifact, between, two_dof, two_dof_free)
 
 
 #: The measured constants per method, from ``python benchmarks/calibration.py --from-csv ROWS
-#: --fit`` on 12 hands a level of both generators (docs/validation.md "Calibrated cones"):
-#: two repetitions held with errors 15 % larger than measured (``hybrid``, the default, and
-#: ``recon2``'s FE axis with the median half-angle up to the sharpness limit, the others at 0.9
-#: of it; ``recon2``'s AA axis as measured), one repetition with the errors as measured.
+#: --fit`` on 36 hands a level of both generators (seeds 0, 1 and 2; docs/validation.md
+#: "Calibrated cones"): two repetitions held in 90 % of the hands of every cell where they can
+#: be, then with errors 15 % larger than measured, the median half-angle at most 0.9 of the
+#: sharpness limit; one repetition with the errors as measured; ``typical_between`` the
+#: least-squares line through the cells' medians.
 CALIBRATION: dict[str, MethodTerms] = {
-    "anatomy": MethodTerms(fe=_t(4.5, 2.0, 0.5, 1.5, 2.0), aa=_t(22.5, 6.0, 0.0, 1.5, 6.0),
-                           single_fe=_t(5.5, 1.0, 0.0, 1.5, 2.0),
-                           single_aa=_t(26.0, 10.0, 0.0, 0.5, 8.0),
-                           typical_between=((7.0, 0.0), (9.0, 1.5))),
-    "recon3": MethodTerms(fe=_t(0.5, 25.0, 0.5, 1.25, 8.0), aa=_t(0.5, 8.0, 0.75, 1.5, 6.0),
-                          single_fe=_t(0.5, 20.0, 0.0, 3.0, 8.0),
-                          single_aa=_t(0.5, 15.0, 0.0, 3.0, 8.0),
-                          typical_between=((0.5, 11.0), (4.0, 5.5))),
+    "anatomy": MethodTerms(fe=_t(6.5, 1, 1, 1.25), aa=_t(21, 8, 0, 1.5, 8),
+                           single_fe=_t(5, 4, 0, 1), single_aa=_t(13.5, 10, 0, 1),
+                           typical_between=((3.0, 1.5), (3.5, 3.0))),
+    "recon3": MethodTerms(fe=_t(0.5, 25, 0.5, 1.25, 8), aa=_t(0.5, 12, 0.5, 1.5, 8),
+                          single_fe=_t(0.5, 20, 0, 3, 8), single_aa=_t(0.5, 15, 0, 3, 8),
+                          typical_between=((8.5, 8.0), (7.0, 8.5))),
     # recon2's AA errors are the 2-DOF criterion's own: its check cannot see them, and its
-    # cone holds the truth in 9 of 12 hands in the worst generator and level
-    "recon2": MethodTerms(fe=_t(4.5, 6.0, 1.0, 2.0, 0.0, 4.0), aa=_t(5.5, 5.0, 0.0, 3.0, 2.0),
-                          single_fe=_t(7.5, 6.0, 0.0, 0.0), single_aa=_t(7.5, 15.0, 0.0, 0.0),
-                          typical_between=((8.0, 0.0), (14.5, 0.5))),
-    "anatomy-robust": MethodTerms(fe=_t(6.0, 2.0, 0.75, 1.0), aa=_t(13.5, 10.0, 0.0, 2.0, 8.0),
-                                  single_fe=_t(6.5, 3.0, 0.0, 1.0),
-                                  single_aa=_t(30.0, 8.0, 0.0, 0.5, 2.0),
-                                  typical_between=((6.5, 0.5), (12.0, 0.5))),
-    "hybrid": MethodTerms(fe=_t(3.5, 2.0, 0.75, 1.25, 0.0, 2.0), aa=_t(4.5, 6.0, 1.0, 1.25),
-                          single_fe=_t(5.5, 1.0, 0.0, 1.5, 2.0),
-                          single_aa=_t(7.5, 8.0, 0.0, 3.0),
-                          typical_between=((7.0, 0.0), (12.5, 0.0))),
+    # cone holds the truth in 78 % of the hands of the worst generator and level
+    "recon2": MethodTerms(fe=_t(6.5, 6, 1, 3, 2), aa=_t(6, 0, 1.25, 1.5, 6),
+                          single_fe=_t(7.5, 10, 0, 0), single_aa=_t(6.5, 10, 0, 0),
+                          typical_between=((2.0, 4.0), (5.0, 5.0))),
+    "anatomy-robust": MethodTerms(fe=_t(5.5, 3, 1.25, 1.5, 4), aa=_t(23.5, 8, 0, 2.5, 8),
+                                  single_fe=_t(6.5, 3, 0, 1), single_aa=_t(28.5, 8, 0, 0.75),
+                                  typical_between=((3.5, 1.5), (5.0, 3.5))),
+    "hybrid": MethodTerms(fe=_t(5.5, 0, 0.5, 1.5), aa=_t(6.5, 6, 1, 2.5),
+                          single_fe=_t(6, 1, 0, 1.25), single_aa=_t(6.5, 8, 0, 3),
+                          typical_between=((3.5, 1.5), (5.5, 5.0))),
     # the literature's axes do not come from the data: their distance to a hand is the
-    # spread of hands about them (the largest error of both generators, 21.0° and 33.2°,
-    # times 1.15), the same with one repetition
-    "constant": MethodTerms(fe=_t(24.0, 0.0, 0.0, 0.0), aa=_t(38.0, 0.0, 0.0, 0.0),
-                            single_fe=_t(24.0, 0.0, 0.0, 0.0),
-                            single_aa=_t(38.0, 0.0, 0.0, 0.0)),
+    # spread of hands about them (the 95th percentile of the errors of either generator,
+    # 23.4° and 31.6°, times 1.15), the same with one repetition
+    "constant": MethodTerms(fe=_t(27, 0, 0, 0), aa=_t(36.5, 0, 0, 0),
+                            single_fe=_t(27, 0, 0, 0), single_aa=_t(36.5, 0, 0, 0)),
 }
 
 
@@ -172,7 +167,9 @@ class Observed:
 
 
 def calibrated_cone(method: str, observed: Observed,
-                    bootstrap: Uncertainty | None = None) -> CalibratedCone | None:
+                    bootstrap: Uncertainty | None = None, *,
+                    calibration: Mapping[str, MethodTerms] | None = None
+                    ) -> CalibratedCone | None:
     """The calibrated cone of a fit by ``method`` from what it shows.
 
     Parameters
@@ -182,13 +179,16 @@ def calibrated_cone(method: str, observed: Observed,
     observed : Observed
     bootstrap : Uncertainty, optional
         The fit's bootstrap: its cones are a term too.
+    calibration : mapping of str to MethodTerms, optional
+        Other constants than :data:`CALIBRATION` (benchmarks/calibration.py holds constants
+        searched on some rows against others).
 
     Returns
     -------
     CalibratedCone or None
         None for a method without constants.
     """
-    terms = CALIBRATION.get(method)
+    terms = (CALIBRATION if calibration is None else calibration).get(method)
     if terms is None:
         return None
     halves: dict[str, float] = {}
@@ -221,7 +221,7 @@ def _terms(t: AxisTerms, observed: Observed, axis: str) -> dict[str, float]:
     return {"bias": t.bias, "artifact": t.artifact * rms,
             "between": t.between * (between if np.isfinite(between) else 0.0),
             "two_dof": t.two_dof * max(0.0, _finite(getattr(observed, f"two_dof_{axis}_deg"))
-                                       - t.two_dof_free - t.two_dof_free_per_mm * rms)}
+                                       - t.two_dof_free)}
 
 
 def _rss(parts: dict[str, float]) -> float:

@@ -80,6 +80,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from cmcfit.names import DEFAULT_METHOD
 from cmcfit.results import (
     CODES,
     PUBLISHED_RMS_MM,
@@ -111,6 +112,7 @@ __all__ = [
     "bootstrap_prior_reasons",
     "cone_reasons",
     "frame_reasons",
+    "methods_own",
     "prior_reasons",
     "repetition_difference_mm",
     "segment_reasons",
@@ -505,6 +507,9 @@ def assess_fit(result, motions: list[RelativeMotion] | None = None,
 CONE_ADVICE = {
     "bias": "this method's own error is that large on phantoms: fit with --method hybrid "
             "(the default), whose cone is narrower",
+    "method_two_dof": "this method's answer is {two_dof:.0f}° from the 2-DOF reconstruction, "
+                      "the criterion the default method takes the AA axis from: fit with "
+                      "--method hybrid (the default)",
     "artifact": "the markers move on the skin (rms {rms:.1f} mm): place them on bony "
                 "landmarks (docs/protocol.md) and record again",
     "between": "the two repetitions' own axes are {between:.0f}° apart: record both again with "
@@ -514,6 +519,13 @@ CONE_ADVICE = {
     "bootstrap": "the answer moves that much when its own samples are resampled: record longer "
                  "or a larger movement",
 }
+
+
+def methods_own(cone: Any, term: str) -> bool:
+    """Whether ``term`` of ``cone`` is narrowed by the default method rather than by a new
+    recording: the method's own bias, or, for a method other than the default, its distance to
+    the 2-DOF reconstruction (the default method's criterion for the AA axis)."""
+    return term == "bias" or (term == "two_dof" and cone.method != DEFAULT_METHOD)
 
 
 def widest_axis(cone: Any, thresholds: QualityThresholds) -> str:
@@ -539,7 +551,8 @@ def cone_reasons(cone: Any, thresholds: QualityThresholds | None = None) -> list
     parts = cone.parts.get(axis, {})
     term = cone.widest_term(axis)
     seen = {k: float(v) for k, v in cone.observed.items()}
-    say = CONE_ADVICE.get(term, CONE_ADVICE["bias"]).format(
+    key = "method_two_dof" if term == "two_dof" and methods_own(cone, term) else term
+    say = CONE_ADVICE.get(key, CONE_ADVICE["bias"]).format(
         rms=seen.get("rms_mm", float("nan")),
         between=seen.get(f"between_{axis}_deg", float("nan")),
         two_dof=seen.get(f"two_dof_{axis}_deg", float("nan")))
