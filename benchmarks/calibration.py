@@ -1,10 +1,13 @@
 """Per-fit observables and true errors on both phantom generators: the data the calibrated cone
 and the verdict's thresholds are measured on (docs/validation.md, "Calibrated cones").
 
-Run: ``python benchmarks/calibration.py --csv rows.csv`` (both generators, the levels exact,
-default and moderate, 12 hands a level, every method, seed 0, 2 workers), then
-``python benchmarks/calibration.py --from-csv rows.csv`` to print coverage, sharpness and the
-verdict-vs-error table from the rows without fitting again.
+Run: ``python benchmarks/calibration.py --seed S --csv rows_S.csv`` (both generators, the levels
+exact, default and moderate, 12 hands a level, every method, 2 workers; about 8 minutes), for
+S = 0, 1, 2: the 36 hands a level the package's constants come from. Then
+``--from-csv rows_0.csv rows_1.csv rows_2.csv`` prints coverage, sharpness, the verdict-vs-error
+table and the pooled comparison from the rows without fitting again; with ``--fit`` the
+constants (as the source of ``cmcfit.fitting.cone.CALIBRATION``) and the verdict thresholds they
+allow, and with ``--fit --holdout ROWS`` what constants searched on some sets give on another.
 
 Every hand is fitted as ``cmcfit fit`` fits two files (:func:`cmcfit.api.fit_hand`, seeded with
 the hand's index) and, for the single-repetition cone, as ``cmcfit fit`` fits its first
@@ -166,9 +169,10 @@ def typical_between(rows: list[dict], method: str, axis: str) -> tuple[float, fl
 
 
 def fit_calibration(rows: list[dict], log=None) -> dict:
-    """Every search method's constants from ``rows`` (:func:`fit_terms`, two repetitions with
-    errors 15 % larger and the median half-angle at most 0.9 of the sharpness limit, one
-    repetition as measured up to the limit; :func:`typical_between`), and ``constant``'s fixed
+    """Every search method's constants from ``rows`` (:func:`fit_terms`: two repetitions held
+    in 90 % of every cell, then with errors 15 % larger, the median half-angle at most 0.9 of
+    the sharpness limit; one repetition as measured up to the limit; :func:`typical_between`),
+    and ``constant``'s fixed
     cone: the 95th percentile of its errors in either generator times 1.15, rounded up to
     0.5°."""
     from cmcfit.fitting.cone import AxisTerms, MethodTerms
