@@ -889,8 +889,9 @@ def _cone_table(cone: Any) -> dict:
              "bootstrap": "bootstrap"}
     return {"id": "cone",
             "title": f"Calibrated {100 * cone.level:g} % cones ({cone.method}, "
-                     f"{cone.basis}): the true axis lay inside in at least 90 % of phantom "
-                     "hands (docs/validation.md); half-angle and the terms it is made of, deg",
+                     f"{cone.basis}): measured against the true axis of phantom hands "
+                     "(docs/validation.md has the share they hold per method and level); "
+                     "half-angle and the terms it is made of, deg",
             "columns": [{"name": "axis"}, {"name": "half-angle (deg)", "fmt": 1},
                         *({"name": label[n], "fmt": 1} for n in cols)],
             "rows": [[a.upper(), _r(cone.half_angle_deg(a), 2),
