@@ -188,6 +188,24 @@ def test_a_methods_own_terms_send_it_to_the_default_method():
     assert not any(methods_own(cone("anatomy"), t) for t in ("artifact", "between", "bootstrap"))
 
 
+def test_the_default_methods_own_bias_is_not_advised_against():
+    """A wide cone of the default method whose widest term is its bias gets the advice of the
+    widest term a recording narrows; another method's bias sends it to the default."""
+    from cmcfit.fitting.verdict import advised_term
+
+    parts = {"fe": {"bias": 5.5, "artifact": 0.0, "between": 4.0, "two_dof": 4.5},
+             "aa": {"bias": 6.5, "artifact": 3.0, "between": 2.0, "two_dof": 0.0}}
+    hybrid = CalibratedCone(9.2, 7.4, 0.95, "hybrid", "two repetitions", parts,
+                            {"rms_mm": 0.5, "between_fe_deg": 8.0, "two_dof_fe_deg": 3.0})
+    assert hybrid.widest_term("fe") == "bias" and advised_term(hybrid, "fe") == "two_dof"
+    (r,) = cone_reasons(hybrid)
+    assert "the widest term of the FE cone is bias" in r.message
+    assert "--method" not in r.advice and "2-DOF reconstruction moves" in r.advice
+    anatomy = CalibratedCone(9.2, 7.4, 0.95, "anatomy", "two repetitions", parts, {})
+    assert advised_term(anatomy, "fe") == "bias"
+    assert "--method hybrid" in cone_reasons(anatomy)[0].advice
+
+
 def _b_trials(level: str, i: int, n_samples: int = 3000):
     import sys
     from dataclasses import replace

@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cmcfit.fitting.verdict import methods_own, thumb_order, widest_axis
+from cmcfit.fitting.verdict import advised_term, methods_own, thumb_order, widest_axis
 from cmcfit.names import DEFAULT_METHOD
 from cmcfit.results import Quality, QualityThresholds, Reason
 
@@ -177,7 +177,7 @@ def _needs(by: dict[str, list[Reason]], result: FitResult, th: QualityThresholds
         need.append(f"at least {th.min_samples} samples with all six markers (record longer or "
                     "fill the gaps)")
     if "wide_cone" in by and result.cone is not None:
-        for term in dict.fromkeys(result.cone.widest_term(a) for a in ("fe", "aa")):
+        for term in dict.fromkeys(advised_term(result.cone, a) for a in ("fe", "aa")):
             if term in CONE_NEEDS and not methods_own(result.cone, term):
                 need.append(CONE_NEEDS[term])
     if len(result.repetitions) == 1 or "identical_repetitions" in by:

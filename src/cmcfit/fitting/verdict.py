@@ -107,6 +107,7 @@ __all__ = [
     "QualityThresholds",
     "Reason",
     "RepetitionFacts",
+    "advised_term",
     "assess",
     "assess_fit",
     "bootstrap_prior_reasons",
@@ -528,6 +529,19 @@ def methods_own(cone: Any, term: str) -> bool:
     return term == "bias" or (term == "two_dof" and cone.method != DEFAULT_METHOD)
 
 
+def advised_term(cone: Any, axis: str) -> str:
+    """The term whose advice a wide cone gets: its widest (:meth:`CalibratedCone.widest_term`),
+    but for the default method not its own bias, which no step narrows: then the widest of the
+    terms a new recording narrows."""
+    term = cone.widest_term(axis)
+    if term == "bias" and cone.method == DEFAULT_METHOD:
+        rest = {k: v for k, v in cone.parts.get(axis, {}).items()
+                if k not in ("bias", "bootstrap") and v > 0}
+        if rest:
+            return max(rest, key=rest.__getitem__)
+    return term
+
+
 def widest_axis(cone: Any, thresholds: QualityThresholds) -> str:
     """The axis (``fe`` or ``aa``) whose calibrated cone is furthest over its limit
     (``max_cone_fe_deg``, ``max_cone_aa_deg``), relative to the limit."""
@@ -551,7 +565,8 @@ def cone_reasons(cone: Any, thresholds: QualityThresholds | None = None) -> list
     parts = cone.parts.get(axis, {})
     term = cone.widest_term(axis)
     seen = {k: float(v) for k, v in cone.observed.items()}
-    key = "method_two_dof" if term == "two_dof" and methods_own(cone, term) else term
+    advised = advised_term(cone, axis)
+    key = "method_two_dof" if advised == "two_dof" and methods_own(cone, advised) else advised
     say = CONE_ADVICE.get(key, CONE_ADVICE["bias"]).format(
         rms=seen.get("rms_mm", float("nan")),
         between=seen.get(f"between_{axis}_deg", float("nan")),
