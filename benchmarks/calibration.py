@@ -72,7 +72,8 @@ def hand_rows(args: tuple) -> list[dict]:
         if single and m != "constant":
             one = fit_hand(trials[:1], side="right", marker_map=mm, method=m, seed=i)
             r1 = {"generator": generator, "level": level, "seed": seed, "hand": i,
-                  "approach": m, "repetitions_fitted": 1, **fit_row(one, truth, other=fit.repetitions[1])}
+                  "approach": m, "repetitions_fitted": 1,
+                  **fit_row(one, truth, other=fit.repetitions[1])}
             if n_boot:
                 _bootstrapped(one, trials[:1], mm, n_boot, r1)
             rows.append(r1)
@@ -85,6 +86,19 @@ GRID = (np.arange(0.5, 30.01, 0.5), (0, 1, 2, 3, 4, 5, 6, 8, 10, 12, 15, 20, 25,
         (0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0),
         (0, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0), (0, 2, 4, 6, 8))
 #: (the last: two_dof_free, degrees)
+
+
+def _cells(rows: list[dict], method: str, repetitions: int) -> dict[tuple[str, str], list[dict]]:
+    """``method``'s fits of ``repetitions`` repetitions at the held levels, by (generator,
+    level)."""
+    from cmcfit.trust import HELD_LEVELS
+
+    cells: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        if (r["approach"] == method and r["level"] in HELD_LEVELS
+                and int(r["repetitions_fitted"]) == repetitions):
+            cells.setdefault((r["generator"], r["level"]), []).append(r)
+    return cells
 
 
 def fit_terms(rows: list[dict], method: str, axis: str, repetitions: int,
@@ -103,13 +117,7 @@ def fit_terms(rows: list[dict], method: str, axis: str, repetitions: int,
     ((worst share held, the same with the margin, total share with it, -sharpness), terms)
     or None
     """
-    from cmcfit.trust import HELD_LEVELS
-
-    sel = [r for r in rows if r["approach"] == method and r["level"] in HELD_LEVELS
-           and int(r["repetitions_fitted"]) == repetitions]
-    cells: dict = {}
-    for r in sel:
-        cells.setdefault((r["generator"], r["level"]), []).append(r)
+    cells = _cells(rows, method, repetitions)
     B, A, K, C, X0 = np.meshgrid(GRID[0], GRID[1], GRID[2] if repetitions == 2 else (0.0,),
                                  GRID[3], GRID[4], indexing="ij")
     worst = np.full(B.shape, 1.0)
@@ -149,16 +157,9 @@ def typical_between(rows: list[dict], method: str, axis: str) -> tuple[float, fl
     """The angle two repetitions of ``method`` are typically apart on ``axis``, as degrees at
     zero rms and per mm of rms: the least-squares line through the medians (rms, angle) of the
     held cells of both generators, neither part negative, rounded to 0.5."""
-    from cmcfit.trust import HELD_LEVELS
-
-    pts = []
-    for g in sorted({r["generator"] for r in rows}):
-        for lv in HELD_LEVELS:
-            c = [r for r in rows if r["approach"] == method and r["generator"] == g
-                 and r["level"] == lv and int(r["repetitions_fitted"]) == 2]
-            if c:
-                pts.append((np.median([float(r["rms_mm"]) for r in c]),
-                            np.nanmedian([float(r[f"between_{axis}_deg"]) for r in c])))
+    pts = [(np.median([float(r["rms_mm"]) for r in c]),
+            np.nanmedian([float(r[f"between_{axis}_deg"]) for r in c]))
+           for c in _cells(rows, method, 2).values()]
     x, y = np.array(pts).T
     b, a = np.polyfit(x, y, 1)
     if b < 0:
@@ -172,9 +173,8 @@ def fit_calibration(rows: list[dict], log=None) -> dict:
     """Every search method's constants from ``rows`` (:func:`fit_terms`: two repetitions held
     in 90 % of every cell, then with errors 15 % larger, the median half-angle at most 0.9 of
     the sharpness limit; one repetition as measured up to the limit; :func:`typical_between`),
-    and ``constant``'s fixed
-    cone: the 95th percentile of its errors in either generator times 1.15, rounded up to
-    0.5°."""
+    and ``constant``'s fixed cone: the 95th percentile of its errors in either generator times
+    1.15, rounded up to 0.5°."""
     from cmcfit.fitting.cone import AxisTerms, MethodTerms
 
     out = {}
@@ -328,9 +328,10 @@ def main() -> None:
 
         write_rows(args.csv, rows)
     print(f"{len(tasks)} hands in {wall:.0f} s wall ({args.workers} workers)\n")
-    print(trust_markdown(recalibrated(rows)))
+    judged = recalibrated(rows)
+    print(trust_markdown(judged))
     if args.bootstrap:
-        print_bootstrap(recalibrated(rows))
+        print_bootstrap(judged)
 
 
 if __name__ == "__main__":

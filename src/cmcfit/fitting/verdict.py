@@ -506,11 +506,11 @@ def assess_fit(result, motions: list[RelativeMotion] | None = None,
 
 #: What narrows a cone, by the term that widens it most (cmcfit.fitting.cone).
 CONE_ADVICE = {
-    "bias": "this method's own error is that large on phantoms: fit with --method hybrid "
-            "(the default), whose cone is narrower",
+    "bias": "this method's own error is that large on phantoms: fit with --method "
+            + DEFAULT_METHOD + " (the default), whose cone is narrower",
     "method_two_dof": "this method's answer is {two_dof:.0f}° from the 2-DOF reconstruction, "
                       "the criterion the default method takes the AA axis from: fit with "
-                      "--method hybrid (the default)",
+                      "--method " + DEFAULT_METHOD + " (the default)",
     "artifact": "the markers move on the skin (rms {rms:.1f} mm): place them on bony "
                 "landmarks (docs/protocol.md) and record again",
     "between": "the two repetitions' own axes are {between:.0f}° apart: record both again with "
