@@ -49,6 +49,12 @@ class InputError(CmcfitError):
         where = one_line(self.source) if self.source else None
         super().__init__(f"{where}: {self.reason}" if where else self.reason)
 
+    def __reduce__(self):
+        # Rebuilt from (source, reason), not from the formatted message in ``args``: an error
+        # raised in a worker process reaches the caller as the same error (a process pool
+        # pickles it; the default would call ``__init__`` with one argument and break the pool).
+        return type(self), (self.source, self.reason)
+
 
 class FitError(InputError):
     """Data that reads fine but cannot give a joint model (too few samples, degenerate motion)."""
