@@ -36,22 +36,26 @@ def phantom_repetitions(hand_seed: int, n_samples: int, reps: int = 2,
     return out
 
 
-def phantom_case(generator: str, level: str, i: int, seed: int, n_samples: int):
+def phantom_case(generator: str, level: str, i: int, seed: int, n_samples: int,
+                 repetitions: int = 2):
     """(trials, marker map or None, truth) of hand ``i`` at ``level``: ``cmcfit`` is the
     package's phantom with the hands of ``cmcfit validate``; ``b`` the independent generator of
     tests/phantom_b.py (hand i from the seed sequence (seed, 1000 + i); the caller puts tests/
-    on ``sys.path``)."""
+    on ``sys.path``). Repetitions beyond two are new draws of the artifact on the same hand,
+    after the two of the validation."""
     if generator == "cmcfit":
         from cmcfit.validation import LEVELS, phantom_hand
 
-        ph = phantom_hand({x.name: x for x in LEVELS}[level], i, seed=seed, n_samples=n_samples)
+        ph = phantom_hand({x.name: x for x in LEVELS}[level], i, seed=seed, n_samples=n_samples,
+                          repetitions=repetitions)
         return ph.trials, ph.marker_map, ph.truth
     from dataclasses import replace
 
     from phantom_b import LEVELS_B, random_case, trials_of
 
     opt = replace(LEVELS_B[level], n_samples=n_samples)
-    c = random_case(np.random.default_rng(np.random.SeedSequence([seed, 1000 + i])), opt)
+    c = random_case(np.random.default_rng(np.random.SeedSequence([seed, 1000 + i])), opt,
+                    repetitions)
     return trials_of(c, f"b-{level}-{i}"), None, c.truth
 
 

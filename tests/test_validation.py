@@ -90,3 +90,18 @@ def test_validate_output_is_a_file(tmp_path):
     r = subprocess.run([sys.executable, "-m", "cmcfit", "validate", "--quick", "-o", str(f)],
                        capture_output=True, text=True, check=False, timeout=600)
     assert r.returncode == 2 and "not a folder" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_more_repetitions_of_a_hand_keep_the_validations_two():
+    """Repetitions beyond two (benchmarks/redraw.py) are new draws after the validation's own."""
+    from cmcfit.validation import phantom_hand
+
+    level = {x.name: x for x in LEVELS}["default"]
+    two = phantom_hand(level, 3, seed=1, n_samples=600)
+    four = phantom_hand(level, 3, seed=1, n_samples=600, repetitions=4)
+    assert len(four.trials) == 4
+    for a, b in zip(two.trials, four.trials[:2]):
+        np.testing.assert_array_equal(a.markers, b.markers)
+    assert not np.allclose(four.trials[2].markers, four.trials[0].markers)
+    for key in ("fe_axis", "aa_axis", "d_mm"):
+        np.testing.assert_array_equal(two.truth[key], four.truth[key])

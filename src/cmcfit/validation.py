@@ -130,16 +130,20 @@ class PhantomHand:
     marker_map: Any
 
 
-def phantom_hand(level: Level, hand_index: int, *, seed: int, n_samples: int) -> PhantomHand:
+def phantom_hand(level: Level, hand_index: int, *, seed: int, n_samples: int,
+                 repetitions: int = 2) -> PhantomHand:
     """The validation's phantom hand ``hand_index`` at ``level`` (hand *i* from the seed
-    sequence (``seed``, *i*), a right hand), as every approach is validated on it."""
+    sequence (``seed``, *i*), a right hand), as every approach is validated on it.
+
+    ``repetitions`` beyond the validation's two are drawn after them from the same generator:
+    the first two are the validation's whatever the number."""
     from cmcfit.io import MarkerMap
     from cmcfit.simulate import marker_map_for, random_hand, simulate_repetition, truth_entry
 
     rng = np.random.default_rng(np.random.SeedSequence([seed, hand_index]))
     hand = random_hand(rng)
     trials, thetas = [], []
-    for r in range(2):
+    for r in range(repetitions):
         trial, theta = simulate_repetition(hand, rng, level.options(n_samples),
                                            source=f"{level.name}-hand{hand_index}-rep{r + 1}")
         trials.append(trial)
