@@ -10,7 +10,10 @@ files; then the four are fitted as two repetitions of twice the samples (repetit
 * the correlation of the errors of A and B across hands: the share of the error a second
   recording of the same hand repeats (what an observable of the hand could predict);
 * the errors' medians and 90th percentiles with two and with four recordings, the hands within
-  10° FE / 20° AA, and how many of those are ``ok``.
+  10° FE / 20° AA, and how many of those are ``ok``;
+* per draw, how many calibrated cones hold the true axis and how many ``ok`` fits are beyond the
+  bounds: draw B and the four recordings are hands the cone's constants and the verdict's
+  thresholds were not chosen on.
 
 Run: ``python benchmarks/redraw.py`` (hybrid, the default level, seeds 0–2, 12 hands: 72 hands,
 about 4 minutes on 2 cores); ``--csv ROWS`` keeps the per-fit rows.
@@ -61,12 +64,15 @@ def hand_rows(args: tuple) -> list[dict]:
 
 
 def summary(rows: list[dict]) -> list[str]:
-    """Two markdown tables: the errors per generator and axis, and the ``ok`` share per
-    generator."""
+    """Three markdown tables: the errors per generator and axis; the fits within the bounds
+    that are ``ok``, per generator; the cones and the ``ok`` fits per generator and draw."""
     errors = [("| generator | axis | hands | errors of A and B: correlation | median / p90 "
                "error, A; B (deg) | median / p90 error, four recordings (deg) |"),
               "|---|---|---|---|---|---|"]
     oks = ["| generator | within 10° / 20° and ok: A | B | four recordings |", "|---|---|---|---|"]
+    cones = [("| generator | draw | truth in the calibrated cone FE / AA | FE cone / error, "
+              "median deg | AA cone / error, median deg | ok | ok beyond 10° / 20° |"),
+             "|---|---|---|---|---|---|---|"]
     for g in dict.fromkeys(r["generator"] for r in rows):
         by = {d: sorted((r for r in rows if r["generator"] == g and r["draw"] == d),
                         key=lambda r: (r["seed"], r["hand"])) for d in DRAWS}
@@ -83,7 +89,18 @@ def summary(rows: list[dict]) -> list[str]:
             ok = sum(r["verdict"] == "ok" for r in within)
             cells.append(f"{ok} of {len(within)} ({100 * ok / max(len(within), 1):.0f} %)")
         oks.append(f"| {g} | " + " | ".join(cells) + " |")
-    return errors + [""] + oks
+        for d in DRAWS:
+            rs = by[d]
+            inside = [sum(r[f"{ax}_err_deg"] <= r[f"cone_{ax}_deg"] for r in rs)
+                      for ax in ("fe", "aa")]
+            med = [f"{np.median([r[f'cone_{ax}_deg'] for r in rs]):.1f} / "
+                   f"{np.median([r[f'{ax}_err_deg'] for r in rs]):.1f}" for ax in ("fe", "aa")]
+            ok = [r for r in rs if r["verdict"] == "ok"]
+            out_of = sum(r["fe_err_deg"] > BOUNDS["fe"] or r["aa_err_deg"] > BOUNDS["aa"]
+                         for r in ok)
+            cones.append(f"| {g} | {d} | {inside[0]} / {inside[1]} of {len(rs)} | {med[0]} | "
+                         f"{med[1]} | {len(ok)} | {out_of} |")
+    return errors + [""] + oks + [""] + cones
 
 
 def main() -> None:
