@@ -8,6 +8,7 @@ Every fit is the published anatomy cost's (``method="anatomy"``), as in docs/val
 tables.
 
     python benchmarks/bench_bootstrap.py [--hands 4] [--n 60] [--time-n 200] [--iid]
+    python benchmarks/bench_bootstrap.py --only-timing --method hybrid --time-n 40
 """
 
 from __future__ import annotations
@@ -66,16 +67,19 @@ def warm_vs_cold(n: int, workers: int) -> None:
     print(f"  time warm {tw:.1f} s, cold {tc:.1f} s")
 
 
-def timing(n: int, workers: int) -> None:
+def timing(n: int, workers: int, method: str = "anatomy") -> None:
     _, motions = hand(101)
-    fit = fit_hand(motions, seed=0, method="anatomy")
+    fit = fit_hand(motions, seed=0, method=method)
     c0 = os.times()
     u = bootstrap(fit, motions, n=n, block_samples=[100, 100], seed=2, workers=workers)
     c1 = os.times()
     cpu = (c1.user + c1.system + c1.children_user + c1.children_system
            - c0.user - c0.system - c0.children_user - c0.children_system)
-    print(f"time for N = {n} on one hand (2 x 4500 samples, {workers} workers): "
+    print(f"time for N = {n} on one hand ({method}, 2 x 4500 samples, {workers} workers): "
           f"{u.elapsed_s:.1f} s wall, {cpu:.1f} s CPU")
+    # the replicates' axes, to hold one version's against another's
+    print(f"  cones FE {u.fe.half_angle_deg:.6f} / AA {u.aa.half_angle_deg:.6f} deg, "
+          f"mean AA axis {np.round(np.mean(u.aa_axes, axis=0), 9).tolist()}")
 
 
 def calibration(hands: int, n: int, workers: int, block: int) -> None:
@@ -114,9 +118,16 @@ def main() -> None:
     ap.add_argument("--compare-n", type=int, default=20)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--iid", action="store_true", help="also calibrate blocks of one sample")
+    ap.add_argument("--only-timing", action="store_true",
+                    help="only the time for --time-n replicates (with --method)")
+    ap.add_argument("--method", default="anatomy",
+                    help="the method of the timed fit (the calibration's is anatomy)")
     args = ap.parse_args()
+    if args.only_timing:
+        timing(args.time_n, args.workers, args.method)
+        return
     warm_vs_cold(args.compare_n, args.workers)
-    timing(args.time_n, args.workers)
+    timing(args.time_n, args.workers, args.method)
     calibration(args.hands, args.n, args.workers, 100)
     if args.iid:
         calibration(args.hands, args.n, args.workers, 1)

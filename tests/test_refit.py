@@ -100,3 +100,36 @@ def test_start_and_mode_errors(hand):
         refit(motions, Start(axes=DEFAULT), method="anatomy")
     with pytest.raises(ValueError, match="Expected at least one warm start"):
         refit(motions, Start(warm=((), ())))
+
+
+@pytest.fixture(scope="module")
+def hybrid_fit(hand):
+    _, motions = hand
+    return fit_hand(motions, seed=1, method="hybrid"), motions
+
+
+def test_the_joint_answer_alone_is_the_joint_answer_of_the_whole_refit(hybrid_fit):
+    """A bootstrap replicate asks a joint refit for its answer alone (answers=False): the same
+    final axes, bit for bit, as the refit that also seeks each repetition's own answer."""
+    from cmcfit.uncertainty import _resample
+
+    result, motions = hybrid_fit
+    rng = np.random.default_rng(7)
+    resampled = [_resample(m, 100, rng) for m in motions]
+    start = Start(warm=_starts(result))
+    whole = refit(resampled, start, result.spec)
+    alone = refit(resampled, start, result.spec, answers=False)
+    assert result.spec.repetitions == "joint" and len(whole.answers) == 2
+    assert alone.answers == () and alone.cv.shape == (0, 0)
+    for key in ("zh", "zt", "theta", "ranges"):
+        np.testing.assert_array_equal(getattr(alone.evaluation, key),
+                                      getattr(whole.evaluation, key))
+    assert alone.evaluation.loc.d_physical == whole.evaluation.loc.d_physical
+
+
+def test_answers_false_is_ignored_where_the_answer_is_chosen_between_repetitions(hand):
+    result, motions = hand
+    found = refit(motions, Start(warm=_starts(result)), method="anatomy",
+                  weights=result.weights, reference=result.reference, options=OPTIONS,
+                  answers=False)
+    assert len(found.answers) == 2 and found.choice == result.cross_validation.choice

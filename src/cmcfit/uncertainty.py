@@ -169,7 +169,9 @@ def _replicate(job: _Job, b: int) -> np.ndarray:
             start = Start(seeds=tuple(repetition_seeds(int(rng.integers(2**63)), len(motions))))
         else:
             start = Start(warm=job.starts)
-        ev = refit(motions, start, job.spec).evaluation
+        # a replicate reads only the final axes: a joint fit's repetitions' own answers
+        # (diagnostics the joint answer does not depend on) are not sought
+        ev = refit(motions, start, job.spec, answers=False).evaluation
     except (FitError, ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
         # a degenerate resample: counted, not fatal
         log.debug("bootstrap replicate %d failed: %s", b, exc)

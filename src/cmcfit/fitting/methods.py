@@ -212,14 +212,16 @@ class FitMethod:
         return Found(tuple(answers), joint=joint)
 
     def from_warm(self, motions: Sequence[RelativeMotion], everything: RelativeMotion,
-                  warm: Sequence, spec: FitSpec) -> Found:
+                  warm: Sequence, spec: FitSpec, *, answers: bool = True) -> Found:
         """Each repetition polished from its warm starts; with ``joint``, the joined samples
-        polished from every repetition's starts too."""
-        answers = tuple(self.polish(m, st, spec) for m, st in zip(motions, warm))
-        if spec.repetitions != "joint":
-            return Found(answers)
-        return Found(answers, joint=self.polish(everything, [s for rep in warm for s in rep],
-                                                spec))
+        polished from every repetition's starts too (and, with ``answers=False``, only they:
+        the joint answer does not depend on the repetitions' own)."""
+        joint = spec.repetitions == "joint"
+        own = tuple(self.polish(m, st, spec) for m, st in zip(motions, warm)) \
+            if answers or not joint else ()
+        if not joint:
+            return Found(own)
+        return Found(own, joint=self.polish(everything, [s for rep in warm for s in rep], spec))
 
     def from_axes(self, motions: Sequence[RelativeMotion], axes: AxisReference,
                   seeds: Sequence[int], spec: FitSpec) -> Found:
@@ -266,7 +268,9 @@ class Constant(FitMethod):
                    seeds: Sequence[int], spec: FitSpec) -> Found:
         raise ValueError("Expected given axes with the constant method, and only with it")
 
-    from_warm = from_seeds  # type: ignore[assignment]
+    def from_warm(self, motions: Sequence[RelativeMotion], everything: RelativeMotion,
+                  warm: Sequence, spec: FitSpec, *, answers: bool = True) -> Found:
+        raise ValueError("Expected given axes with the constant method, and only with it")
 
     def from_axes(self, motions: Sequence[RelativeMotion], axes: AxisReference,
                   seeds: Sequence[int], spec: FitSpec) -> Found:
@@ -310,11 +314,12 @@ class Hybrid(FitMethod):
                      stages=stages, checks=checks)
 
     def from_warm(self, motions: Sequence[RelativeMotion], everything: RelativeMotion,
-                  warm: Sequence, spec: FitSpec) -> Found:
+                  warm: Sequence, spec: FitSpec, *, answers: bool = True) -> Found:
         """Each repetition polished from its warm starts, then its stage 2; with ``joint``
         (the answer is the joined samples'), each repetition's stage 2 is a diagnostic and runs
         as a fit's own diagnostics run it (``WARM_AA_GRID`` directions, ``WARM_AA_POLISH``
-        polishes, tolerances ``WARM_TOL``: :func:`cmcfit.fitting.hybrid.hybrid_diagnostics`)."""
+        polishes, tolerances ``WARM_TOL``: :func:`cmcfit.fitting.hybrid.hybrid_diagnostics`),
+        and with ``answers=False`` it does not run (the joint answer does not depend on it)."""
         joint = spec.repetitions == "joint"
 
         def stage2(m: RelativeMotion, s1: SearchResult) -> SearchResult:
@@ -326,13 +331,13 @@ class Hybrid(FitMethod):
                                                   tol_f=WARM_TOL[1]),
                                   grid=WARM_AA_GRID, polish=WARM_AA_POLISH)
 
-        answers = tuple(replace(stage2(m, self.polish(m, st, spec)), seed=-1)
-                        for m, st in zip(motions, warm))
+        own = tuple(replace(stage2(m, self.polish(m, st, spec)), seed=-1)
+                    for m, st in zip(motions, warm)) if answers or not joint else ()
         if not joint:
-            return Found(answers)
+            return Found(own)
         s1 = self.polish(everything, [s for rep in warm for s in rep], spec)
         stages = TwoStage(s1, self._stage2(everything, s1, spec))
-        return Found(answers, joint=stages.as_search(), stages=stages)
+        return Found(own, joint=stages.as_search(), stages=stages)
 
 
 #: Every method by its name, in the order of :data:`cmcfit.names.METHODS`.

@@ -140,7 +140,7 @@ class Refit:
     answers : tuple of SearchResult
         Each repetition's own answer (its axes in the hand / thumb TCS, cost, search facts); with
         ``repetitions="joint"`` a diagnostic (for ``hybrid``: each repetition's own two-stage
-        answer).
+        answer), empty when :func:`refit` was asked for the joint answer alone.
     cv : ndarray, shape (n, n)
         ``cv[i, j]``: the objective of answer i on repetition j.
     choice : int
@@ -186,6 +186,7 @@ def refit(
     reference: AxisReference = DEFAULT,
     options: SearchOptions | None = None,
     repetitions: Repetitions | str | None = None,
+    answers: bool = True,
 ) -> Refit:
     """Fit or refit the repetitions of one hand and evaluate the final axes on all of them.
 
@@ -208,6 +209,11 @@ def refit(
     method, weights, reference, options, repetitions : optional
         Without ``spec``: its arguments (:meth:`FitSpec.build`; ``method`` default
         :data:`cmcfit.names.DEFAULT_METHOD`, ``hybrid``).
+    answers : bool
+        False: from warm starts with ``joint``, the joint answer alone (each repetition's own
+        answer is a diagnostic the joint answer does not depend on; ``Refit.answers`` is then
+        empty, ``cv`` 0 × 0): for a caller that reads only the evaluation, the bootstrap's
+        replicates. Ignored otherwise.
 
     Returns
     -------
@@ -248,16 +254,19 @@ def refit(
         assert start.warm is not None
         if len(start.warm) != n:
             raise ValueError(f"Expected warm starts for {n} repetitions, got {len(start.warm)}")
-        found = how.from_warm(motions, everything, start.warm, spec)
-    answers = found.answers
-    cv = np.array([[cost_of(how.objective, motions[j], s.zh, s.zt, spec.kernel_weights, arc)
-                    for j in range(n)] for s in answers])
-    bad = [_inadmissible(s, m, opts.admissible) for s, m in zip(answers, motions)] \
-        if n == 2 else [False]
-    choice = choose_repetition(cv, bad)
-    final = found.joint if found.joint is not None else answers[choice]
+        found = how.from_warm(motions, everything, start.warm, spec, answers=answers)
+    own = found.answers
+    if own:
+        cv = np.array([[cost_of(how.objective, motions[j], s.zh, s.zt, spec.kernel_weights,
+                                arc) for j in range(n)] for s in own])
+        bad = [_inadmissible(s, m, opts.admissible) for s, m in zip(own, motions)] \
+            if n == 2 else [False]
+        choice = choose_repetition(cv, bad)
+    else:  # the joint answer alone (answers=False)
+        cv, choice = np.zeros((0, 0)), 0
+    final = found.joint if found.joint is not None else own[choice]
     ev = signed_evaluation(everything, final.zh, final.zt, spec.reference_axes,
                            spec.kernel_weights, arc=arc)
-    return Refit(answers=tuple(answers), cv=cv, choice=choice, objective=how.objective,
+    return Refit(answers=tuple(own), cv=cv, choice=choice, objective=how.objective,
                  repetitions=spec.repetitions, motion=everything, evaluation=ev,
                  joint=found.joint, stages=found.stages, checks=found.checks)
