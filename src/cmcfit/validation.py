@@ -136,7 +136,8 @@ def phantom_hand(level: Level, hand_index: int, *, seed: int, n_samples: int,
     sequence (``seed``, *i*), a right hand), as every approach is validated on it.
 
     ``repetitions`` beyond the validation's two are drawn after them from the same generator:
-    the first two are the validation's whatever the number."""
+    the first two are the validation's whatever the number (the truth's axes and d too; its
+    ranges and skew are those of every repetition drawn)."""
     from cmcfit.io import MarkerMap
     from cmcfit.simulate import marker_map_for, random_hand, simulate_repetition, truth_entry
 
