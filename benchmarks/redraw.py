@@ -34,7 +34,14 @@ sys.path.insert(0, str(ROOT / "tests"))
 from cmcfit.executors import map_jobs
 
 DRAWS = ("A", "B", "A+B")
-BOUNDS = {"fe": 10.0, "aa": 20.0}
+
+
+def _beyond(r: dict) -> bool:
+    """Whether a fit is further from the truth than the bounds an ``ok`` is held to
+    (:data:`cmcfit.trust.BOUNDS_DEG`)."""
+    from cmcfit.trust import BOUNDS_DEG
+
+    return r["fe_err_deg"] > BOUNDS_DEG["fe"] or r["aa_err_deg"] > BOUNDS_DEG["aa"]
 
 
 def _joined(trials):
@@ -84,8 +91,7 @@ def summary(rows: list[dict]) -> list[str]:
                           f"{mp['B']} | {mp['A+B']} |")
         cells = []
         for d in DRAWS:
-            within = [r for r in by[d] if r["fe_err_deg"] <= BOUNDS["fe"]
-                      and r["aa_err_deg"] <= BOUNDS["aa"]]
+            within = [r for r in by[d] if not _beyond(r)]
             ok = sum(r["verdict"] == "ok" for r in within)
             cells.append(f"{ok} of {len(within)} ({100 * ok / max(len(within), 1):.0f} %)")
         oks.append(f"| {g} | " + " | ".join(cells) + " |")
@@ -96,8 +102,7 @@ def summary(rows: list[dict]) -> list[str]:
             med = [f"{np.median([r[f'cone_{ax}_deg'] for r in rs]):.1f} / "
                    f"{np.median([r[f'{ax}_err_deg'] for r in rs]):.1f}" for ax in ("fe", "aa")]
             ok = [r for r in rs if r["verdict"] == "ok"]
-            out_of = sum(r["fe_err_deg"] > BOUNDS["fe"] or r["aa_err_deg"] > BOUNDS["aa"]
-                         for r in ok)
+            out_of = sum(_beyond(r) for r in ok)
             cones.append(f"| {g} | {d} | {inside[0]} / {inside[1]} of {len(rs)} | {med[0]} | "
                          f"{med[1]} | {len(ok)} | {out_of} |")
     return errors + [""] + oks + [""] + cones
